@@ -12,7 +12,7 @@ use iceoryx2::port::LoanError;
 use iceoryx2::prelude::{AllocationStrategy, BackpressureStrategy, ServiceName};
 use iceoryx2::sample::Sample;
 use iceoryx2::sample_mut::SampleMut;
-use lidarflow_cloud::{ClusterBox, FrameHeader, Point, StageStamp};
+use lidarflow_cloud::{ClusterBox, FrameHeader, FramePose, Point, StageStamp};
 use std::fmt::Debug;
 
 use iceoryx2::prelude::ZeroCopySend;
@@ -36,6 +36,10 @@ impl Item for ClusterBox {
     const TOPIC: &'static str = "boxes";
 }
 
+impl Item for FramePose {
+    const TOPIC: &'static str = "poses";
+}
+
 /// A node's output of point frames.
 pub type FramePublisher = ItemPublisher<Point>;
 /// A node's input of point frames.
@@ -50,6 +54,10 @@ pub type Received = ItemReceived<Point>;
 pub type BoxPublisher = ItemPublisher<ClusterBox>;
 /// A subscription to a clusterer's boxes.
 pub type BoxSubscriber = ItemSubscriber<ClusterBox>;
+/// A mapper's output of poses (one per frame).
+pub type PosePublisher = ItemPublisher<FramePose>;
+/// A subscription to a mapper's poses.
+pub type PoseSubscriber = ItemSubscriber<FramePose>;
 
 /// A frame operation that failed on the hot path; small and `Copy`, counted by the caller.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]

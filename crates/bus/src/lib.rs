@@ -28,7 +28,8 @@ mod topic;
 pub use cleanup::{remove_dead_nodes, CleanupReport};
 pub use frames::{
     BoxPublisher, BoxSubscriber, Frame, FrameError, FramePublisher, FrameSubscriber, FrameWriter,
-    Item, ItemFrame, ItemPublisher, ItemReceived, ItemSubscriber, ItemWriter, Received,
+    Item, ItemFrame, ItemPublisher, ItemReceived, ItemSubscriber, ItemWriter, PosePublisher,
+    PoseSubscriber, Received,
 };
 pub use iceoryx2::prelude::ipc::Service;
 pub use stats::{StatsPublisher, StatsSample, StatsSubscriber};

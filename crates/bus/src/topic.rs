@@ -78,6 +78,18 @@ impl TopicSpec {
         spec
     }
 
+    /// The spec of a mapper's pose topic: one pose per frame, for subscribers outside
+    /// the graph (a robot's planner, a test). Poses are 80 bytes, so the topic keeps
+    /// [`lidarflow_graph::MAX_BUFFER`] of them per subscriber, and it is never lossless:
+    /// a listener that stops reading must not stall the mapper.
+    pub fn poses_for_node(graph: &Graph, id: NodeId) -> Self {
+        let mut spec = Self::for_node(graph, id);
+        spec.max_points = 1;
+        spec.buffer = lidarflow_graph::MAX_BUFFER;
+        spec.lossless = false;
+        spec
+    }
+
     /// The points service name: `lidarflow/{graph}/{node}/points`.
     pub fn points_service(&self) -> String {
         self.service::<Point>()

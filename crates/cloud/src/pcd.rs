@@ -1,4 +1,5 @@
-//! PCD (Point Cloud Library) files: the binary layout `record` writes, and a reader for it.
+//! PCD (Point Cloud Library) files: the binary layout `record` writes, and a reader for
+//! any PCD with x, y, z (binary or ascii).
 //!
 //! The fields are `x y z intensity time_ns ring return label cluster`, one record per point, little
 //! endian, as PCL, Open3D and CloudCompare read them. The frame's sequence number and
@@ -14,9 +15,6 @@ SIZE 4 4 4 2 4 1 1 1 2\n\
 TYPE F F F U U U U U U\n\
 COUNT 1 1 1 1 1 1 1 1 1\n";
 
-/// The `FIELDS` lidarflow writes and reads.
-const FIELDS: &str = "x y z intensity time_ns ring return label cluster";
-
 /// Bytes of one point record in a binary file.
 pub const RECORD_BYTES: usize = 4 + 4 + 4 + 2 + 4 + 1 + 1 + 1 + 2;
 
@@ -31,16 +29,17 @@ pub enum PcdError {
         /// What was wrong.
         reason: String,
     },
-    /// The fields are not the ones lidarflow writes.
-    #[error(
-        "PCD fields are `{found}`, expected `x y z intensity time_ns ring return label cluster`"
-    )]
+    /// The fields lack a readable `x`, `y` or `z` (float, or integer of 1-8 bytes).
+    #[error("PCD fields are `{found}`: a point cloud needs x, y and z")]
     Fields {
         /// The `FIELDS` line as found.
         found: String,
     },
-    /// Only `binary` data is read.
-    #[error("PCD data encoding `{0}` is not supported (only binary)")]
+    /// The data is neither `binary` nor `ascii` (e.g. `binary_compressed`).
+    #[error(
+        "PCD data encoding `{0}` is not supported (binary or ascii; re-save the file with \
+         pcl_convert_pcd_ascii_binary or Open3D)"
+    )]
     Encoding(String),
     /// The data section is shorter than `POINTS` records.
     #[error("PCD data is truncated: {points} points need {needed} bytes, {found} present")]
@@ -94,14 +93,85 @@ pub fn encode_binary(header: &FrameHeader, points: &[Point], out: &mut Vec<u8>) 
     }
 }
 
-/// Reads a binary PCD file with lidarflow's fields.
+/// One field of a PCD file: where it sits in a record and how to read it.
+#[derive(Debug, Clone, Copy)]
+struct Field {
+    offset: usize,
+    size: usize,
+    kind: u8,
+}
+
+impl Field {
+    /// The field's first value in a binary record, as f64.
+    fn read(&self, record: &[u8]) -> f64 {
+        let b = &record[self.offset..self.offset + self.size];
+        match (self.kind, self.size) {
+            (b'F', 4) => f64::from(f32::from_le_bytes([b[0], b[1], b[2], b[3]])),
+            (b'F', 8) => f64::from_le_bytes([b[0], b[1], b[2], b[3], b[4], b[5], b[6], b[7]]),
+            (b'U', 1) => f64::from(b[0]),
+            (b'U', 2) => f64::from(u16::from_le_bytes([b[0], b[1]])),
+            (b'U', 4) => f64::from(u32::from_le_bytes([b[0], b[1], b[2], b[3]])),
+            (b'I', 1) => f64::from(b[0] as i8),
+            (b'I', 2) => f64::from(i16::from_le_bytes([b[0], b[1]])),
+            (b'I', 4) => f64::from(i32::from_le_bytes([b[0], b[1], b[2], b[3]])),
+            (b'U', 8) => {
+                u64::from_le_bytes([b[0], b[1], b[2], b[3], b[4], b[5], b[6], b[7]]) as f64
+            }
+            (b'I', 8) => {
+                i64::from_le_bytes([b[0], b[1], b[2], b[3], b[4], b[5], b[6], b[7]]) as f64
+            }
+            _ => f64::NAN,
+        }
+    }
+}
+
+/// The point fields a PCD file may carry, by name, and the slot each fills.
+const KNOWN: [&str; 9] = [
+    "x",
+    "y",
+    "z",
+    "intensity",
+    "time_ns",
+    "ring",
+    "return",
+    "label",
+    "cluster",
+];
+
+/// Sets point field `slot` (an index into [`KNOWN`]) from `v`, saturating integers.
+fn set(point: &mut Point, slot: usize, v: f64) {
+    let sat = |max: f64| {
+        if v.is_finite() {
+            v.clamp(0.0, max)
+        } else {
+            0.0
+        }
+    };
+    match slot {
+        0 => point.x = v as f32,
+        1 => point.y = v as f32,
+        2 => point.z = v as f32,
+        3 => point.intensity = sat(f64::from(u16::MAX)) as u16,
+        4 => point.time_offset_ns = sat(f64::from(u32::MAX)) as u32,
+        5 => point.ring = sat(255.0) as u8,
+        6 => point.return_index = sat(255.0) as u8,
+        7 => point.label = sat(255.0) as u8,
+        _ => point.cluster = sat(f64::from(u16::MAX)) as u16,
+    }
+}
+
+/// Reads a PCD file: lidarflow's own, or any other with `x y z` fields (PCL, Open3D,
+/// CloudCompare), binary or ascii. Fields lidarflow knows by name (`intensity`,
+/// `time_ns`, `ring`, `return`, `label`, `cluster`) are kept, the rest skipped.
 pub fn decode(bytes: &[u8]) -> Result<PcdCloud, PcdError> {
     let mut offset = 0;
     let mut line_no = 0;
     let mut points_declared = None;
     let mut sequence = None;
     let mut first_point_ns = None;
-    loop {
+    let (mut names, mut sizes, mut kinds, mut counts) =
+        (Vec::new(), Vec::new(), Vec::new(), Vec::new());
+    let ascii = loop {
         line_no += 1;
         let rest = &bytes[offset..];
         let Some(end) = rest.iter().position(|&b| b == b'\n') else {
@@ -124,59 +194,129 @@ pub fn decode(bytes: &[u8]) -> Result<PcdCloud, PcdError> {
             continue;
         }
         let (key, value) = line.split_once(' ').unwrap_or((line, ""));
+        let words = || value.split_whitespace();
+        let numbers = |what: &str| -> Result<Vec<usize>, PcdError> {
+            words()
+                .map(|w| w.parse::<usize>())
+                .collect::<Result<_, _>>()
+                .map_err(|_| PcdError::Header {
+                    line: line_no,
+                    reason: format!("{what} `{value}` is not a list of counts"),
+                })
+        };
         match key {
-            "FIELDS" if value != FIELDS => {
-                return Err(PcdError::Fields {
-                    found: value.to_string(),
-                });
-            }
+            "FIELDS" => names = words().map(str::to_string).collect(),
+            "SIZE" => sizes = numbers("SIZE")?,
+            "COUNT" => counts = numbers("COUNT")?,
+            "TYPE" => kinds = words().map(|w| w.bytes().next().unwrap_or(b'?')).collect(),
             "POINTS" => {
                 points_declared = Some(value.parse::<usize>().map_err(|_| PcdError::Header {
                     line: line_no,
                     reason: format!("POINTS `{value}` is not a count"),
                 })?);
             }
-            "DATA" => {
-                if value != "binary" {
-                    return Err(PcdError::Encoding(value.to_string()));
-                }
-                break;
-            }
+            "DATA" => match value {
+                "binary" => break false,
+                "ascii" => break true,
+                other => return Err(PcdError::Encoding(other.to_string())),
+            },
             _ => {}
         }
-    }
+    };
     let points = points_declared.ok_or(PcdError::Header {
         line: line_no,
         reason: "no POINTS line before DATA".into(),
     })?;
-    let data = &bytes[offset..];
-    let needed = points * RECORD_BYTES;
-    if data.len() < needed {
-        return Err(PcdError::Truncated {
-            points,
-            needed,
-            found: data.len(),
+    if counts.is_empty() {
+        counts = vec![1; names.len()];
+    }
+    if sizes.len() != names.len() || kinds.len() != names.len() || counts.len() != names.len() {
+        return Err(PcdError::Header {
+            line: line_no,
+            reason: format!(
+                "FIELDS has {} names but SIZE {}, TYPE {} and COUNT {} entries",
+                names.len(),
+                sizes.len(),
+                kinds.len(),
+                counts.len()
+            ),
         });
     }
-    let points = data[..needed]
-        .chunks_exact(RECORD_BYTES)
-        .map(|r| Point {
-            x: f32::from_le_bytes([r[0], r[1], r[2], r[3]]),
-            y: f32::from_le_bytes([r[4], r[5], r[6], r[7]]),
-            z: f32::from_le_bytes([r[8], r[9], r[10], r[11]]),
-            intensity: u16::from_le_bytes([r[12], r[13]]),
-            time_offset_ns: u32::from_le_bytes([r[14], r[15], r[16], r[17]]),
-            ring: r[18],
-            return_index: r[19],
-            label: r[20],
-            cluster: u16::from_le_bytes([r[21], r[22]]),
-            ..Point::default()
-        })
-        .collect();
+    // slot -> (field, value index in an ascii row)
+    let mut slots: [Option<(Field, usize)>; KNOWN.len()] = [None; KNOWN.len()];
+    let (mut record_bytes, mut column) = (0, 0);
+    for i in 0..names.len() {
+        let field = Field {
+            offset: record_bytes,
+            size: sizes[i],
+            kind: kinds[i],
+        };
+        let readable = matches!(
+            (field.kind, field.size),
+            (b'F', 4 | 8) | (b'U' | b'I', 1 | 2 | 4 | 8)
+        );
+        if let Some(slot) = KNOWN.iter().position(|k| *k == names[i]) {
+            if readable && counts[i] >= 1 {
+                slots[slot] = Some((field, column));
+            }
+        }
+        record_bytes += sizes[i] * counts[i];
+        column += counts[i];
+    }
+    if slots[..3].iter().any(Option::is_none) {
+        return Err(PcdError::Fields {
+            found: names.join(" "),
+        });
+    }
+    let data = &bytes[offset..];
+    let mut out = Vec::with_capacity(points.min(data.len() / record_bytes.max(1) + 1));
+    if ascii {
+        let text = String::from_utf8_lossy(data);
+        let mut rows = text.lines().filter(|l| !l.trim().is_empty());
+        for n in 0..points {
+            let Some(row) = rows.next() else {
+                return Err(PcdError::Truncated {
+                    points,
+                    needed: points,
+                    found: n,
+                });
+            };
+            let values: Vec<&str> = row.split_whitespace().collect();
+            let mut point = Point::default();
+            for (slot, entry) in slots.iter().enumerate() {
+                if let Some((_, col)) = entry {
+                    let v = values
+                        .get(*col)
+                        .and_then(|w| w.parse::<f64>().ok())
+                        .unwrap_or(f64::NAN);
+                    set(&mut point, slot, v);
+                }
+            }
+            out.push(point);
+        }
+    } else {
+        let needed = points * record_bytes;
+        if data.len() < needed {
+            return Err(PcdError::Truncated {
+                points,
+                needed,
+                found: data.len(),
+            });
+        }
+        for record in data[..needed].chunks_exact(record_bytes.max(1)) {
+            let mut point = Point::default();
+            for (slot, entry) in slots.iter().enumerate() {
+                if let Some((field, _)) = entry {
+                    set(&mut point, slot, field.read(record));
+                }
+            }
+            out.push(point);
+        }
+    }
     Ok(PcdCloud {
         sequence,
         first_point_ns,
-        points,
+        points: out,
     })
 }
 
@@ -242,12 +382,48 @@ mod tests {
     }
 
     #[test]
-    fn foreign_fields_and_ascii_are_refused() {
-        let foreign = b"VERSION 0.7\nFIELDS x y z\nPOINTS 0\nDATA binary\n";
-        assert!(matches!(decode(foreign), Err(PcdError::Fields { .. })));
-        let ascii =
-            b"FIELDS x y z intensity time_ns ring return label cluster\nPOINTS 0\nDATA ascii\n";
-        assert_eq!(decode(ascii), Err(PcdError::Encoding("ascii".into())));
+    fn foreign_files_are_read_by_field_name() {
+        // Open3D-style: x y z as doubles plus rgb we do not keep, ascii.
+        let ascii = b"VERSION 0.7\nFIELDS x y z rgb\nSIZE 8 8 8 4\nTYPE F F F F\nCOUNT 1 1 1 1\n\
+WIDTH 2\nHEIGHT 1\nPOINTS 2\nDATA ascii\n1.5 -2 3 0\n4 5 6.25 0\n";
+        let cloud = decode(ascii).unwrap();
+        assert_eq!(cloud.points.len(), 2);
+        assert_eq!(
+            (cloud.points[1].x, cloud.points[1].y, cloud.points[1].z),
+            (4.0, 5.0, 6.25)
+        );
+        assert_eq!(cloud.points[0].x, 1.5);
+        // PCL-style binary: x y z intensity(float) with padding field `_` (count 4).
+        let mut binary =
+            b"FIELDS x y z _ intensity\nSIZE 4 4 4 1 4\nTYPE F F F U F\nCOUNT 1 1 1 4 1\n\
+POINTS 1\nDATA binary\n"
+                .to_vec();
+        for v in [7.0f32, 8.0, 9.0] {
+            binary.extend_from_slice(&v.to_le_bytes());
+        }
+        binary.extend_from_slice(&[0, 0, 0, 0]);
+        binary.extend_from_slice(&70000.0f32.to_le_bytes());
+        let p = decode(&binary).unwrap().points[0];
+        assert_eq!((p.x, p.y, p.z, p.intensity), (7.0, 8.0, 9.0, u16::MAX));
+    }
+
+    #[test]
+    fn files_without_xyz_or_with_unknown_encodings_are_refused() {
+        let no_z = b"FIELDS x y\nSIZE 4 4\nTYPE F F\nPOINTS 0\nDATA binary\n";
+        assert!(matches!(decode(no_z), Err(PcdError::Fields { .. })));
+        let compressed =
+            b"FIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nPOINTS 0\nDATA binary_compressed\n";
+        assert_eq!(
+            decode(compressed),
+            Err(PcdError::Encoding("binary_compressed".into()))
+        );
+        let mismatched = b"FIELDS x y z\nSIZE 4 4\nTYPE F F F\nPOINTS 0\nDATA binary\n";
+        assert!(matches!(decode(mismatched), Err(PcdError::Header { .. })));
+        let short_ascii = b"FIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nPOINTS 2\nDATA ascii\n1 2 3\n";
+        assert!(matches!(
+            decode(short_ascii),
+            Err(PcdError::Truncated { .. })
+        ));
         assert!(matches!(
             decode(b"VERSION 0.7\n"),
             Err(PcdError::Header { .. })

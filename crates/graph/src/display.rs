@@ -34,6 +34,7 @@ fn parameters(kind: &NodeKind) -> Vec<(&'static str, String)> {
         NodeKind::Filter(p) => crate::stages::describe_filter(p),
         NodeKind::Ground(p) => crate::stages::describe_ground(p),
         NodeKind::Cluster(p) => crate::stages::describe_cluster(p),
+        NodeKind::Mapper(p) => crate::mapping::describe_mapper(p),
         NodeKind::Record(p) => vec![
             ("dir", p.dir.display().to_string()),
             ("every", p.every.to_string()),

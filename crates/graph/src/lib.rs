@@ -12,6 +12,7 @@ use std::time::Duration;
 
 mod diagnostics;
 mod display;
+mod mapping;
 mod sensor;
 mod stages;
 mod suggest;
@@ -19,6 +20,9 @@ mod validate;
 
 pub use diagnostics::{Diagnostic, Diagnostics};
 pub use lidarflow_velodyne::{Model as VelodyneModel, ReturnMode};
+pub use mapping::{
+    CloudFormat, MapFile, MapperParams, TrajectoryFile, TrajectoryFormat, DEFAULT_GLOBAL_VOXEL_M,
+};
 pub use sensor::{
     PcapSource, SimScene, SimSource, Source, Speed, UdpSource, VelodyneParams, DEFAULT_MAX_RANGE_M,
     DEFAULT_MIN_RANGE_M, DEFAULT_RECV_BUFFER_BYTES, DEFAULT_RPM, FRAME_SIZE_MARGIN, MAX_RPM,
@@ -228,6 +232,9 @@ pub enum NodeKind {
     /// `kind = "cluster"`: clusters the not-ground points, writes their cluster ids,
     /// and publishes a box per cluster on a side topic.
     Cluster(ClusterParams),
+    /// `kind = "mapper"`: LiDAR odometry against a local map; publishes each frame's
+    /// pose on a side topic and the points (dynamic ones labelled) on its own.
+    Mapper(MapperParams),
 }
 
 impl NodeKind {
@@ -241,6 +248,7 @@ impl NodeKind {
             NodeKind::Filter(_) => "filter",
             NodeKind::Ground(_) => "ground",
             NodeKind::Cluster(_) => "cluster",
+            NodeKind::Mapper(_) => "mapper",
         }
     }
 
@@ -252,7 +260,8 @@ impl NodeKind {
             | NodeKind::Record(_)
             | NodeKind::Filter(_)
             | NodeKind::Ground(_)
-            | NodeKind::Cluster(_) => Some(DataKind::Points),
+            | NodeKind::Cluster(_)
+            | NodeKind::Mapper(_) => Some(DataKind::Points),
         }
     }
 
@@ -264,7 +273,8 @@ impl NodeKind {
             | NodeKind::Velodyne(_)
             | NodeKind::Filter(_)
             | NodeKind::Ground(_)
-            | NodeKind::Cluster(_) => Some(DataKind::Points),
+            | NodeKind::Cluster(_)
+            | NodeKind::Mapper(_) => Some(DataKind::Points),
             NodeKind::Record(_) => None,
         }
     }

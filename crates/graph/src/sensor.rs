@@ -549,7 +549,12 @@ impl Checker<'_> {
         parsed
     }
 
-    fn path(&mut self, value: &Value<'_>, what: &str, base_dir: &Path) -> Option<PathBuf> {
+    pub(crate) fn path(
+        &mut self,
+        value: &Value<'_>,
+        what: &str,
+        base_dir: &Path,
+    ) -> Option<PathBuf> {
         match value.get_ref() {
             DeValue::String(s) if !s.is_empty() => Some(base_dir.join(s.as_ref())),
             _ => {

@@ -291,7 +291,7 @@ impl Checker<'_> {
     }
 
     /// A string key with a fixed set of values (and a default when absent).
-    fn choice(
+    pub(crate) fn choice(
         &mut self,
         entries: &mut Entries<'_, '_>,
         key: &str,
@@ -349,7 +349,7 @@ impl Checker<'_> {
         }
     }
 
-    fn expected(&mut self, value: &Value<'_>, what: &str, expect: &str) {
+    pub(crate) fn expected(&mut self, value: &Value<'_>, what: &str, expect: &str) {
         let found = self.found(value);
         self.error(
             value.span().start,

@@ -35,6 +35,7 @@ const KINDS: &[&str] = &[
     "filter",
     "ground",
     "cluster",
+    "mapper",
 ];
 const SYNTHETIC_KEYS: &[&str] = &[
     "rate_hz",
@@ -532,6 +533,10 @@ impl<'s> Checker<'s> {
             Some("cluster") => (
                 Some(NodeKind::Cluster(self.cluster(&mut entries, &at))),
                 crate::stages::CLUSTER_KEYS,
+            ),
+            Some("mapper") => (
+                Some(NodeKind::Mapper(self.mapper(&mut entries, &at, base_dir))),
+                crate::mapping::MAPPER_KEYS,
             ),
             _ => (None, &[][..]),
         };

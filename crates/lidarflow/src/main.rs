@@ -6,6 +6,7 @@
 
 mod capture;
 mod check;
+mod eval_traj;
 mod export;
 mod kinds;
 mod node;
@@ -57,6 +58,8 @@ enum Command {
     Export(export::ExportArgs),
     /// Simulate a VLP-16 drive: a pcap capture plus the ground truth.
     Sim(simulate::SimArgs),
+    /// Score a trajectory against its ground truth: ATE (RMSE) and RPE (% over 10 m).
+    EvalTraj(eval_traj::EvalTrajArgs),
 }
 
 fn main() -> ExitCode {
@@ -70,6 +73,7 @@ fn main() -> ExitCode {
         Command::Replay(args) => capture::replay(&args),
         Command::Export(args) => export::export(&args),
         Command::Sim(args) => simulate::simulate(&args),
+        Command::EvalTraj(args) => eval_traj::eval_traj(&args),
     };
     match result {
         Ok(code) => code,

@@ -12,7 +12,7 @@ use lidarflow_graph::SimScene;
 use lidarflow_pcap::Writer;
 use lidarflow_profile::clock::realtime_ns;
 
-use crate::kinds::velodyne::{new_simulator, DATA_PORT, POSITION_PORT};
+use crate::kinds::velodyne::{new_simulator, StreetStart, DATA_PORT, POSITION_PORT};
 use crate::ConfigError;
 
 /// Address the simulated sensor sends from (Velodyne's factory default).
@@ -38,6 +38,14 @@ pub struct SimArgs {
     /// Seed of the scene, noise and dropouts.
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
+    /// Street: start at rest and accelerate to 5 m/s at 1 m/s² (a recorded drive's
+    /// start), instead of driving at 5 m/s from the first packet.
+    #[arg(long)]
+    pub from_rest: bool,
+    /// Street: where the drive starts, metres along the street (the layout repeats
+    /// every 300 m), e.g. to localise a second drive in the first one's map.
+    #[arg(long, default_value_t = 0.0)]
+    pub start_x_m: f64,
     /// Folder for capture.pcap, trajectory.tum and labels.lfgt.
     #[arg(long)]
     pub out: PathBuf,
@@ -65,6 +73,11 @@ pub fn simulate(args: &SimArgs) -> anyhow::Result<ExitCode> {
             return Err(ConfigError(format!("--scene {other}: expected street or room")).into())
         }
     };
+    if !args.start_x_m.is_finite() {
+        return Err(
+            ConfigError(format!("--start-x-m {}: expected a number", args.start_x_m)).into(),
+        );
+    }
     if !(args.seconds.is_finite() && args.seconds > 0.0) {
         return Err(ConfigError(format!(
             "--seconds {}: expected a positive number",
@@ -72,8 +85,17 @@ pub fn simulate(args: &SimArgs) -> anyhow::Result<ExitCode> {
         ))
         .into());
     }
-    let mut simulator = new_simulator(scene, args.seed, args.rpm, realtime_ns())
-        .map_err(|e| ConfigError(format!("{e:#}")))?;
+    let mut simulator = new_simulator(
+        scene,
+        args.seed,
+        args.rpm,
+        realtime_ns(),
+        StreetStart {
+            from_rest: args.from_rest,
+            start_x_m: args.start_x_m,
+        },
+    )
+    .map_err(|e| ConfigError(format!("{e:#}")))?;
     std::fs::create_dir_all(&args.out)
         .with_context(|| format!("cannot create {}", args.out.display()))?;
     let create = |name: &str| -> anyhow::Result<BufWriter<File>> {

@@ -44,6 +44,37 @@ pub fn mark_dynamic(
     marked
 }
 
+/// [`mark_dynamic`] for the odometry: `xyz[i]` is point `points[index[i]]` after
+/// deskewing (sensor frame at the frame's end); the label goes on the original point.
+pub(crate) fn mark_indexed(
+    map: &VoxelMap,
+    points: &mut [Point],
+    xyz: &[[f64; 3]],
+    index: &[u32],
+    map_from_sensor: &Pose,
+    threshold_m: f32,
+) -> usize {
+    if !(threshold_m.is_finite() && threshold_m > 0.0) {
+        return 0;
+    }
+    let iso = map_from_sensor.to_isometry();
+    let mut marked = 0;
+    for (p, &i) in xyz.iter().zip(index) {
+        let q = iso * nalgebra::Point3::from(*p);
+        let Some(point) = points.get_mut(i as usize) else {
+            continue;
+        };
+        if map
+            .distance_to_nearest_m([q.x, q.y, q.z], f64::from(threshold_m))
+            .is_none()
+        {
+            point.label = LABEL_DYNAMIC;
+            marked += 1;
+        }
+    }
+    marked
+}
+
 #[cfg(test)]
 mod tests {
     #![allow(clippy::unwrap_used)]

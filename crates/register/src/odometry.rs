@@ -168,6 +168,15 @@ impl OdometryConfig {
     }
 }
 
+/// What [`Odometry::estimate`] hands to [`Odometry::commit`].
+#[derive(Debug, Clone, Copy)]
+struct Step {
+    outcome: Registration,
+    prediction: Isometry3<f64>,
+    first: bool,
+    since_last_s: f64,
+}
+
 /// LiDAR odometry: registers each frame against a local map it maintains.
 #[derive(Debug, Clone)]
 pub struct Odometry {
@@ -181,6 +190,8 @@ pub struct Odometry {
     last_delta_s: f64,
     last_end_ns: Option<u64>,
     deskewed: Vec<[f64; 3]>,
+    /// Index into the frame's points of each `deskewed` entry.
+    deskewed_index: Vec<u32>,
     frame_map: Vec<[f64; 3]>,
     source: Vec<[f64; 3]>,
     downsampler: Downsampler,
@@ -215,6 +226,7 @@ impl Odometry {
             last_delta_s: 0.0,
             last_end_ns: None,
             deskewed: Vec::with_capacity(n),
+            deskewed_index: Vec::with_capacity(n),
             frame_map: Vec::with_capacity(n),
             source: Vec::with_capacity(n),
             downsampler,
@@ -266,6 +278,61 @@ impl Odometry {
         frame_start_ns: u64,
         frame_end_ns: u64,
     ) -> Registration {
+        let step = self.estimate(points, frame_start_ns, frame_end_ns);
+        self.commit(&step, frame_end_ns);
+        step.outcome
+    }
+
+    /// [`Self::register_frame`] with change detection: once the frame is registered,
+    /// and before it joins the map, every point (deskewed, so a moving sensor does not
+    /// smear it) with no point of `static_map` — or, when `None`, of the local map built
+    /// from the earlier frames — within `threshold_m` gets
+    /// [`crate::LABEL_DYNAMIC`]. Returns the registration and how many points it marked;
+    /// a frame that could not be registered marks nothing (no pose to compare with), as
+    /// does the first frame against the local map (there is nothing earlier).
+    pub fn register_frame_marking_dynamic(
+        &mut self,
+        points: &mut [Point],
+        frame_start_ns: u64,
+        frame_end_ns: u64,
+        threshold_m: f32,
+        static_map: Option<&VoxelMap>,
+    ) -> (Registration, usize) {
+        let step = self.estimate(points, frame_start_ns, frame_end_ns);
+        let mut marked = 0;
+        let map = static_map.unwrap_or(&self.map);
+        if step.outcome.quality.is_usable() && (static_map.is_some() || !step.first) {
+            marked = crate::dynamic::mark_indexed(
+                map,
+                points,
+                &self.deskewed,
+                &self.deskewed_index,
+                &step.outcome.pose,
+                threshold_m,
+            );
+        }
+        self.commit(&step, frame_end_ns);
+        (step.outcome, marked)
+    }
+
+    /// Adds the last frame's points (deskewed, full resolution, moved by its pose) to
+    /// `map`: a mapper's whole-drive map, kept apart from the bounded local map. Call it
+    /// only after a usable registration.
+    pub fn add_last_frame_to(&self, map: &mut VoxelMap) {
+        map.insert_transformed(&self.deskewed, &self.last_pose);
+    }
+
+    /// Starts over inside a known map: clears the local map, fills it with
+    /// `points_in_map` (e.g. a saved map) and makes `map_from_sensor` the pose the next
+    /// frame is registered from (e.g. what [`crate::global_register`] found).
+    pub fn start_in_map(&mut self, points_in_map: &[Point], map_from_sensor: &Pose) {
+        self.reset();
+        self.map.insert_points(points_in_map);
+        self.last_pose = map_from_sensor.to_isometry();
+    }
+
+    /// Prediction, deskew, downsampling and ICP: everything but the map update.
+    fn estimate(&mut self, points: &[Point], frame_start_ns: u64, frame_end_ns: u64) -> Step {
         // Time going backwards is a replay starting over (or a clock reset): what came
         // before does not describe what follows, so start a new map.
         if self.last_end_ns.is_some_and(|last| frame_end_ns < last) {
@@ -314,6 +381,22 @@ impl Odometry {
             self.track(&prediction)
         };
 
+        Step {
+            outcome,
+            prediction,
+            first,
+            since_last_s,
+        }
+    }
+
+    /// The map update and motion bookkeeping after [`Self::estimate`].
+    fn commit(&mut self, step: &Step, frame_end_ns: u64) {
+        let Step {
+            outcome,
+            prediction,
+            first,
+            since_last_s,
+        } = *step;
         let estimate = outcome.pose.to_isometry();
         if outcome.quality.is_usable() && !first {
             self.threshold.update(&(prediction.inverse() * estimate));
@@ -331,7 +414,6 @@ impl Odometry {
         if self.last_end_ns.is_none_or(|last| frame_end_ns > last) {
             self.last_end_ns = Some(frame_end_ns);
         }
-        outcome
     }
 
     /// Eqs. 2-3: drops non-finite and out-of-range points and moves each to the sensor
@@ -340,6 +422,7 @@ impl Odometry {
     /// to the end of the scan).
     fn deskew(&mut self, points: &[Point], frame_start_ns: u64, frame_end_ns: u64) {
         self.deskewed.clear();
+        self.deskewed_index.clear();
         let (min2, max2) = (
             self.config.min_range_m.powi(2),
             self.config.max_range_m.powi(2),
@@ -351,13 +434,14 @@ impl Odometry {
         let span_s = frame_end_ns.saturating_sub(frame_start_ns) as f64 * 1e-9;
         let step_s = (span_s / DESKEW_TIME_STEPS).max(1e-6);
         let mut cached: Option<(i64, Isometry3<f64>)> = None;
-        for p in points {
+        for (i, p) in points.iter().enumerate() {
             let xyz = [f64::from(p.x), f64::from(p.y), f64::from(p.z)];
             let r2 = xyz[0] * xyz[0] + xyz[1] * xyz[1] + xyz[2] * xyz[2];
             // `!(a < b)` style tests also drop NaN.
             if !(r2 < max2 && r2 > min2) {
                 continue;
             }
+            self.deskewed_index.push(i as u32);
             let Some((rho, phi)) = &twist else {
                 self.deskewed.push(xyz);
                 continue;

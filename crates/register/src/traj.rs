@@ -6,7 +6,6 @@
 //! are paired with the ground truth interpolated at their stamps (linear in position,
 //! spherical in rotation), so a 10 Hz estimate can be compared with a 750 Hz truth.
 
-use std::fmt::Write as _;
 use std::io;
 
 use nalgebra::{Isometry3, Matrix3, Rotation3, Translation3, UnitQuaternion, Vector3};
@@ -270,18 +269,16 @@ fn parse_seconds_ns(s: &str) -> Option<u64> {
 /// Writes a TUM trajectory (seconds with nine decimals, positions and quaternions with
 /// nine).
 pub fn write_tum(out: &mut impl io::Write, poses: &[(u64, Pose)]) -> io::Result<()> {
-    let mut line = String::new();
+    // Formatted straight into `out`: a mapper writes a line per frame without allocating.
     for (t, p) in poses {
-        line.clear();
         let [x, y, z] = p.translation_m;
         let [qx, qy, qz, qw] = p.rotation_xyzw;
-        let _ = writeln!(
-            line,
+        writeln!(
+            out,
             "{}.{:09} {x:.9} {y:.9} {z:.9} {qx:.9} {qy:.9} {qz:.9} {qw:.9}",
             t / 1_000_000_000,
             t % 1_000_000_000
-        );
-        out.write_all(line.as_bytes())?;
+        )?;
     }
     Ok(())
 }
@@ -323,20 +320,16 @@ pub fn parse_kitti(text: &str) -> Result<Vec<Pose>, TrajError> {
 
 /// Writes a KITTI trajectory (12 numbers per line, nine decimals).
 pub fn write_kitti(out: &mut impl io::Write, poses: &[Pose]) -> io::Result<()> {
-    let mut line = String::new();
     for p in poses {
-        line.clear();
         let iso = p.to_isometry();
         let r = iso.rotation.to_rotation_matrix();
         let t = iso.translation.vector;
         for row in 0..3 {
             for col in 0..3 {
-                let _ = write!(line, "{:.9} ", r[(row, col)]);
+                write!(out, "{:.9} ", r[(row, col)])?;
             }
-            let _ = write!(line, "{:.9}", t[row]);
-            line.push(if row == 2 { '\n' } else { ' ' });
+            write!(out, "{:.9}{}", t[row], if row == 2 { '\n' } else { ' ' })?;
         }
-        out.write_all(line.as_bytes())?;
     }
     Ok(())
 }

@@ -412,6 +412,71 @@ fn change_detection_marks_what_the_static_map_lacks() {
 }
 
 #[test]
+fn odometry_marks_dynamic_points_on_the_raw_scan_against_a_static_map() {
+    // The same static map as above, in the world frame; the odometry starts in it at the
+    // true pose and marks each raw (skewed) scan after deskewing it itself, so a label
+    // landing on the wrong point or a smeared comparison shows in the class counts.
+    let drive = common::street(2.0);
+    let is_thing = |c: Class| matches!(c, Class::Car | Class::Pedestrian);
+    let mut static_points = Vec::new();
+    for j in [0, 4, 8, 12, 16] {
+        let world = drive.world(j);
+        static_points.extend(
+            world
+                .iter()
+                .zip(&drive.frames[j].truth)
+                .filter(|(_, t)| !is_thing(t.class))
+                .map(|(p, _)| *p),
+        );
+    }
+    let config = OdometryConfig::default();
+    let mut static_map =
+        VoxelMap::new(config.voxel_size_m, config.max_points_per_voxel, 1 << 20).unwrap();
+    static_map.insert_points(&static_points);
+    let mut odometry = Odometry::new(config).unwrap();
+    odometry.start_in_map(&static_points, &drive.truth(drive.frames[0].end_ns));
+    let (mut things, mut things_marked, mut statics, mut static_marked) = (0, 0, 0, 0);
+    for (k, frame) in drive.frames.iter().enumerate().take(12) {
+        let mut scan = frame.points.clone();
+        let (r, marked) = odometry.register_frame_marking_dynamic(
+            &mut scan,
+            frame.start_ns,
+            frame.end_ns,
+            0.5,
+            Some(&static_map),
+        );
+        assert!(r.quality.is_usable(), "frame {k}: {:?}", r.quality);
+        let flagged = scan.iter().filter(|p| p.label == LABEL_DYNAMIC).count();
+        assert_eq!(marked, flagged);
+        if k < 2 {
+            continue; // the velocity (and so the deskew) is known from the third frame
+        }
+        for (p, t) in scan.iter().zip(&frame.truth) {
+            if p.range_m() >= 40.0 || p.range_m() < 1.0 {
+                continue;
+            }
+            let dynamic = p.label == LABEL_DYNAMIC;
+            if is_thing(t.class) {
+                things += 1;
+                things_marked += usize::from(dynamic);
+            } else {
+                statics += 1;
+                static_marked += usize::from(dynamic);
+            }
+        }
+    }
+    assert!(things > 1000, "{things}");
+    assert!(
+        things_marked as f64 > 0.8 * things as f64,
+        "{things_marked} of {things}"
+    );
+    assert!(
+        (static_marked as f64) < 0.04 * statics as f64,
+        "{static_marked} of {statics}"
+    );
+}
+
+#[test]
 fn map_memory_stays_flat_on_a_looping_replay() {
     // A replay loops back in time: the odometry starts a new map each loop, so the
     // map, its memory and the trajectory repeat instead of growing.

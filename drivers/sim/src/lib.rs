@@ -1,6 +1,6 @@
 //! A simulated sensor: a scene ray-cast into points, so graphs run without hardware.
 //!
-//! Two simulators live here, both pure (no files, sockets or clocks; the caller owns
+//! Three simulators live here, all pure (no files, sockets or clocks; the caller owns
 //! I/O and pacing):
 //!
 //! - [`Scanner`] casts the static [`Room`] into [`lidarflow_cloud::Point`]s directly,
@@ -24,6 +24,43 @@
 //! assert_eq!(stamp.index, 0);
 //! ```
 //!
+//! - [`OusterSimulator`] is a spinning Ouster OS1 (OS1-64 at 1024x10 by default;
+//!   16-128 channels, 512/1024/2048 columns at 10 or 20 Hz): it casts the same scenes
+//!   for every pixel from the pose at its column's time, and encodes genuine lidar
+//!   packets of profile RNG19_RFL8_SIG16_NIR16 (see below), one [`GroundTruth`] per
+//!   pixel; [`OusterSimulator::metadata_json`] gives the sensor metadata they decode with.
+//!
+//! # The simulated Ouster
+//!
+//! Packets follow spec §2 (`shared/spec/lidar_formats.md`): a STANDARD 32-byte header
+//! (packet type 1, frame id u16 wrapping at 65536, init id, serial), 16 columns of
+//! (timestamp ns, measurement id, status valid, H pixels of range mm / reflectivity /
+//! signal / near-IR), and a 32-byte footer ending in the CRC-64/XZ of the packet when
+//! [`OusterConfig::firmware`] is 3.0 or later (the default, "v3.0.1"). Row u looks
+//! along altitude `16.6° - 33.2° u / (H - 1)` (top row first) and azimuth offset
+//! 3.1°, 1.0°, -1.0°, -3.1° by `u mod 4`; `pixel_shift_by_row` is that offset in
+//! columns, rounded. The ray of pixel (row u, measurement id v) is the inverse of §2.7's
+//! XYZ: from the beam origin 15.806 mm out from the lidar axis at the encoder angle
+//! `2π (1 - v/W)`, through the `lidar_to_sensor_transform` (a half turn about z, lidar
+//! origin 36.18 mm above the sensor origin), so ouster-sdk's formula (and
+//! `lidarflow-ouster`) turns the range back into the surface point, in the same sensor
+//! frame the trajectory poses. Columns are 1 s / (W fps) apart from
+//! [`OusterConfig::start_epoch_ns`] (PTP time); the pose is evaluated per column.
+//! Noise, dropouts and the maximum range work as for the VLP-16, keyed by
+//! (seed, packet, column, row). Truth entry `col H + row` of a packet is pixel (row) of
+//! its column `col`; a decoder emits the returns (range > 0) in exactly that order.
+//!
+//! ```
+//! use lidarflow_sim::{GroundTruth, OusterConfig, OusterSimulator, Scene, Trajectory};
+//! let mut sim = OusterSimulator::new(Scene::street(7), Trajectory::street(), OusterConfig::default())
+//!     .expect("the default configuration is valid");
+//! let mut packet = vec![0u8; sim.packet_bytes()];
+//! let mut truth = vec![GroundTruth::default(); sim.pixels_per_packet()];
+//! let stamp = sim.next_packet(&mut packet, &mut truth).expect("buffers of the right size");
+//! assert_eq!((packet.len(), sim.packets_per_frame(), stamp.index), (12_544, 64, 0));
+//! assert!(sim.metadata_json().contains("\"lidar_mode\": \"1024x10\""));
+//! ```
+//!
 //! # The street
 //!
 //! World frame: x along the street, y left, z up. The road is the plane
@@ -39,7 +76,7 @@
 //! 8-11 m/s; sixteen pedestrians (cylinder and head) walk both ways on both sidewalks.
 //! The layout repeats every 300 m ([`STREET_TILE_LENGTH_M`]); each repetition's
 //! objects are distinct instances. The default drive ([`StreetDrive`]) goes down the
-//! right lane at 5 m/s, weaving ±1 m over 80 m, the sensor 1.73 m above the road with
+//! right lane at 5 m/s (or starts at rest: [`Trajectory::street_from_rest`]), weaving ±1 m over 80 m, the sensor 1.73 m above the road with
 //! its axes in the road plane.
 //!
 //! # Noise and dropouts
@@ -73,6 +110,9 @@
 //! `packet,block,channel,class,object_id` per returned point only, for eyes and
 //! spreadsheets.
 
+pub mod ouster;
+mod ouster_config;
+mod ouster_meta;
 mod pose;
 mod rng;
 mod room;
@@ -80,10 +120,16 @@ pub mod scene;
 mod truth;
 pub mod vlp16;
 
+pub use ouster::{
+    BeamRay, OusterConfig, OusterConfigError, OusterSimulator, PacketBufferError,
+    DEFAULT_OUSTER_CHANNELS, DEFAULT_OUSTER_COLUMNS_PER_FRAME, DEFAULT_OUSTER_FIRMWARE,
+    DEFAULT_OUSTER_FPS, DEFAULT_OUSTER_INIT_ID, DEFAULT_OUSTER_SERIAL_NUMBER, OUSTER_IMU_PORT,
+    OUSTER_LIDAR_PORT, OUSTER_MAX_ENCODABLE_RANGE_M,
+};
 pub use pose::{
     Pose, StreetDrive, Trajectory, DEFAULT_DRIVE_SPEED_MPS, DEFAULT_LANE_Y_M,
-    DEFAULT_MOUNT_HEIGHT_M, DEFAULT_ROOM_YAW_RATE_RAD_S, DEFAULT_WEAVE_AMPLITUDE_M,
-    DEFAULT_WEAVE_WAVELENGTH_M,
+    DEFAULT_MOUNT_HEIGHT_M, DEFAULT_ROOM_YAW_RATE_RAD_S, DEFAULT_START_ACCEL_MPS2,
+    DEFAULT_WEAVE_AMPLITUDE_M, DEFAULT_WEAVE_WAVELENGTH_M,
 };
 pub use room::{noisy, Aabb, Room, Scanner, MAX_RANGE_M, VLP16_ELEVATION_DEG};
 pub use scene::{
@@ -101,5 +147,7 @@ pub use vlp16::{
     Vlp16Config, DATA_PACKET_BYTES, POSITION_PACKET_BYTES, RETURNS_PER_PACKET,
 };
 
+#[cfg(test)]
+mod ouster_tests;
 #[cfg(test)]
 mod packet_tests;

@@ -98,6 +98,11 @@ pub(crate) fn sub(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
 /// 0.5 m during one revolution, so uncompensated scans are visibly skewed.
 pub const DEFAULT_DRIVE_SPEED_MPS: f64 = 5.0;
 
+/// Acceleration of a drive that starts at rest ([`Trajectory::street_from_rest`]),
+/// m/s²: a gentle urban start (0 to 18 km/h in 5 s, 12.5 m), well inside what a car
+/// does, so the odometry sees standstill, acceleration and cruise in one drive.
+pub const DEFAULT_START_ACCEL_MPS2: f64 = 1.0;
+
 /// Lateral position of the drive, metres: the centre of the right-hand driving lane of
 /// [`crate::Scene::street`] (lanes are 3.5 m wide either side of y = 0).
 pub const DEFAULT_LANE_Y_M: f64 = -1.75;
@@ -119,7 +124,9 @@ pub const DEFAULT_ROOM_YAW_RATE_RAD_S: f64 = 0.1;
 
 /// A car driving along the street (world +x) on the road surface, weaving gently.
 ///
-/// Position at time t: `x = start_x + speed t`, `y = lane_y + A sin(2π x / λ)`,
+/// Position at time t: `x = start_x + d(t)`, with `d = speed t` when the drive starts at
+/// speed and, with `accel_mps2 > 0`, `d = a t² / 2` until the speed is reached
+/// (`T = speed / a`) and `speed T / 2 + speed (t - T)` after (at rest for t < 0); `y = lane_y + A sin(2π x / λ)`,
 /// `z = road(x, y) + mount_height`. Heading follows the path tangent
 /// (`yaw = atan(dy/dx)`), and pitch and roll put the sensor's z axis on the road normal:
 /// `pitch = -atan(g·h)`, `roll = atan(cos(pitch) g·l)` with g the road gradient and h, l
@@ -131,6 +138,8 @@ pub struct StreetDrive {
     pub start_x_m: f64,
     /// Speed along world x, m/s.
     pub speed_mps: f64,
+    /// Acceleration from rest at t = 0 up to `speed_mps`, m/s²; 0 = already at speed.
+    pub accel_mps2: f64,
     /// Lateral centre of the path, metres.
     pub lane_y_m: f64,
     /// Lateral weave amplitude, metres (0 = straight).
@@ -149,6 +158,7 @@ impl Default for StreetDrive {
         Self {
             start_x_m: 0.0,
             speed_mps: DEFAULT_DRIVE_SPEED_MPS,
+            accel_mps2: 0.0,
             lane_y_m: DEFAULT_LANE_Y_M,
             weave_amplitude_m: DEFAULT_WEAVE_AMPLITUDE_M,
             weave_wavelength_m: DEFAULT_WEAVE_WAVELENGTH_M,
@@ -199,6 +209,15 @@ impl Trajectory {
         Self::Street(StreetDrive::default())
     }
 
+    /// The street's default drive, but starting at rest and accelerating at
+    /// [`DEFAULT_START_ACCEL_MPS2`]: what a recorded drive looks like.
+    pub fn street_from_rest() -> Self {
+        Self::Street(StreetDrive {
+            accel_mps2: DEFAULT_START_ACCEL_MPS2,
+            ..StreetDrive::default()
+        })
+    }
+
     /// The sensor pose `time_s` seconds after the simulation started.
     pub fn pose_at(&self, time_s: f64) -> Pose {
         match *self {
@@ -228,8 +247,23 @@ impl Trajectory {
 }
 
 impl StreetDrive {
+    /// Distance driven along x by `time_s`.
+    fn distance_m(&self, time_s: f64) -> f64 {
+        let v = self.speed_mps;
+        if self.accel_mps2.is_nan() || self.accel_mps2 <= 0.0 || v == 0.0 {
+            return v * time_s;
+        }
+        let ramp_s = v.abs() / self.accel_mps2;
+        let t = time_s.max(0.0);
+        if t < ramp_s {
+            0.5 * (v / ramp_s) * t * t
+        } else {
+            0.5 * v * ramp_s + v * (t - ramp_s)
+        }
+    }
+
     fn pose_at(&self, time_s: f64) -> Pose {
-        let x = self.start_x_m + self.speed_mps * time_s;
+        let x = self.start_x_m + self.distance_m(time_s);
         let (mut y, mut dy_dx) = (self.lane_y_m, 0.0);
         if self.weave_wavelength_m > 0.0 {
             let k = std::f64::consts::TAU / self.weave_wavelength_m;
@@ -270,6 +304,23 @@ mod tests {
 
     fn close(a: [f64; 3], b: [f64; 3], tol: f64) -> bool {
         a.iter().zip(b).all(|(x, y)| (x - y).abs() < tol)
+    }
+
+    #[test]
+    fn a_drive_from_rest_accelerates_then_cruises() {
+        let Trajectory::Street(drive) = Trajectory::street_from_rest() else {
+            unreachable!()
+        };
+        let x = |t: f64| drive.pose_at(t).position_m[0];
+        let v = |t: f64| (x(t + 1e-4) - x(t - 1e-4)) / 2e-4;
+        assert_eq!(x(-1.0), x(0.0));
+        assert!(v(0.0).abs() < 1e-3, "starts at rest: {}", v(0.0));
+        let ramp_s = drive.speed_mps / drive.accel_mps2;
+        assert!((v(ramp_s / 2.0) - drive.speed_mps / 2.0).abs() < 1e-6);
+        assert!((v(ramp_s + 3.0) - drive.speed_mps).abs() < 1e-6);
+        // Continuous where the ramp ends.
+        assert!((x(ramp_s + 1e-9) - x(ramp_s - 1e-9)).abs() < 1e-6);
+        assert!((x(ramp_s) - 0.5 * drive.speed_mps * ramp_s).abs() < 1e-9);
     }
 
     #[test]

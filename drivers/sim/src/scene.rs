@@ -613,6 +613,12 @@ impl Scene {
         finish(best)
     }
 
+    /// The most object copies [`Self::collect_candidates`] can gather (three tile copies
+    /// of every object), so a simulator can reserve its candidate buffer once.
+    pub(crate) fn max_candidates(&self) -> usize {
+        self.objects.len().saturating_mul(3)
+    }
+
     /// Casts `ray` against the ground and the objects in `candidates` only.
     pub(crate) fn cast_among(
         &self,

@@ -1,6 +1,7 @@
 //! Node kinds: one module per kind, one `match` arm here. A new kind adds its
 //! parameter struct to the graph crate, a module here, and an arm below.
 
+mod mapper;
 mod passthrough;
 mod record;
 mod stages;
@@ -46,6 +47,15 @@ pub fn run(stage: &mut Stage<'_>) -> anyhow::Result<()> {
             consume(stage, |stage, frame, received_ns| {
                 handler.handle(stage, frame, received_ns)
             })
+        }
+        NodeKind::Mapper(params) => {
+            let publisher = stage.publisher()?;
+            let mut handler = mapper::Mapper::new(stage, params, publisher)?;
+            consume(stage, |stage, frame, received_ns| {
+                handler.handle(stage, frame, received_ns)
+            })?;
+            handler.save_map(stage);
+            Ok(())
         }
         NodeKind::Record(params) => {
             let mut handler = record::Record::new(stage, params)?;

@@ -368,7 +368,13 @@ impl SimInput {
             params.model == lidarflow_velodyne::Model::Vlp16,
             "sim:// simulates a VLP-16; set `model = \"VLP-16\"`"
         );
-        let simulator = new_simulator(sim.scene, sim.seed, params.rpm, realtime_ns())?;
+        let simulator = new_simulator(
+            sim.scene,
+            sim.seed,
+            params.rpm,
+            realtime_ns(),
+            StreetStart::default(),
+        )?;
         let start_epoch_ns = simulator.config().start_epoch_ns;
         Ok(Self {
             simulator,
@@ -403,18 +409,37 @@ impl SimInput {
     }
 }
 
+/// Where and how the simulated street drive starts.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct StreetStart {
+    /// Start at rest and accelerate (instead of at 5 m/s from the first packet).
+    pub from_rest: bool,
+    /// World x of the start, metres along the street.
+    pub start_x_m: f64,
+}
+
 /// A VLP-16 simulator in `scene`, its clock starting at `start_epoch_ns`.
 pub fn new_simulator(
     scene: SimScene,
     seed: u64,
     rpm: u32,
     start_epoch_ns: u64,
+    start: StreetStart,
 ) -> anyhow::Result<lidarflow_sim::PacketSimulator> {
     let (scene, trajectory) = match scene {
-        SimScene::Street => (
-            lidarflow_sim::Scene::street(seed),
-            lidarflow_sim::Trajectory::street(),
-        ),
+        SimScene::Street => {
+            let mut drive = lidarflow_sim::StreetDrive {
+                start_x_m: start.start_x_m,
+                ..lidarflow_sim::StreetDrive::default()
+            };
+            if start.from_rest {
+                drive.accel_mps2 = lidarflow_sim::DEFAULT_START_ACCEL_MPS2;
+            }
+            (
+                lidarflow_sim::Scene::street(seed),
+                lidarflow_sim::Trajectory::Street(drive),
+            )
+        }
         SimScene::Room => {
             let room = lidarflow_sim::Room::default();
             (

@@ -1,0 +1,371 @@
+//! `mapper`: LiDAR odometry and mapping. Per frame: register against the local map
+//! (`lidarflow-register`'s KISS-ICP-style [`Odometry`]), publish the points (dynamic
+//! ones labelled when change detection is on) and the pose, append the pose to the
+//! trajectory file; at shutdown, and on `SIGUSR1`, write the whole-drive map.
+
+use std::fs::File;
+use std::io::{BufWriter, Write as _};
+use std::path::Path;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
+
+use anyhow::Context;
+use lidarflow_bus::{Frame, FramePublisher, PosePublisher, TopicSpec};
+use lidarflow_cloud::{pcd, ply, pose_quality, FrameHeader, FramePose, Point};
+use lidarflow_graph::{CloudFormat, MapFile, MapperParams, TrajectoryFormat};
+use lidarflow_register::{
+    global_register, traj, GlobalConfig, Odometry, Pose, Quality, Registration, VoxelMap,
+};
+
+use crate::node::Stage;
+
+/// Voxel size of the whole-drive map written to `map`, metres: 0.1 m keeps curbs,
+/// poles and window recesses visible while a 300 m street stays a few million points.
+pub const MAP_VOXEL_M: f64 = 0.1;
+/// Most voxels of the whole-drive map (one point each): 8 M points, 96 MB of points;
+/// a drive that covers more keeps its first 8 M and counts the rest.
+pub const MAP_MAX_VOXELS: usize = 8 << 20;
+
+/// Whole frames global registration tries before the mapper gives up on the initial
+/// map: RANSAC over FPFH matches fails on some street scans (a frame facing a blank
+/// wall, or one whose features repeat) and succeeds on the next; five frames is half a
+/// second at 10 Hz.
+pub const LOCALISE_ATTEMPTS: u32 = 5;
+
+/// A mapper node's state.
+pub struct Mapper {
+    odometry: Odometry,
+    params: MapperParams,
+    publisher: FramePublisher,
+    poses: PosePublisher,
+    trajectory: Option<(BufWriter<File>, TrajectoryFormat)>,
+    /// The whole-drive map written to `params.map`.
+    drive_map: Option<VoxelMap>,
+    /// The saved map, waiting for the first frame to be localised in it.
+    initial: Option<Vec<Point>>,
+    /// The saved map as the static reference of change detection.
+    static_map: Option<VoxelMap>,
+    write_map: Arc<AtomicBool>,
+    /// Frames global registration has failed on so far.
+    attempts: u32,
+    scratch: Vec<Point>,
+    encoded: Vec<u8>,
+}
+
+/// Reads a PCD or PLY point cloud.
+pub fn read_cloud(file: &MapFile) -> anyhow::Result<Vec<Point>> {
+    let bytes = std::fs::read(&file.path)
+        .with_context(|| format!("cannot read {}", file.path.display()))?;
+    let points = match file.format {
+        CloudFormat::Pcd => pcd::decode(&bytes)
+            .map(|c| c.points)
+            .map_err(anyhow::Error::from),
+        CloudFormat::Ply => ply::decode(&bytes).map_err(anyhow::Error::from),
+    };
+    points.with_context(|| format!("cannot read the point cloud {}", file.path.display()))
+}
+
+impl Mapper {
+    /// Opens the output topics, the trajectory file, and reads `initial_map`.
+    pub fn new(
+        stage: &Stage<'_>,
+        params: &MapperParams,
+        publisher: FramePublisher,
+    ) -> anyhow::Result<Self> {
+        let odometry = Odometry::new(params.odometry)?;
+        let spec = TopicSpec::poses_for_node(stage.graph, stage.node.id);
+        let poses = PosePublisher::create(&stage.bus, &spec, u32::from(stage.node.id))?;
+        let trajectory = match &params.trajectory {
+            Some(t) => {
+                create_parent(&t.path)?;
+                let file = File::create(&t.path).with_context(|| {
+                    format!("cannot create the trajectory file {}", t.path.display())
+                })?;
+                let mut out = BufWriter::new(file);
+                if t.format == TrajectoryFormat::Tum {
+                    writeln!(out, "# lidarflow mapper `{}`: t x y z qx qy qz qw (map_from_sensor at the frame's last point)", stage.node.name)?;
+                }
+                Some((out, t.format))
+            }
+            None => None,
+        };
+        let drive_map = match &params.map {
+            Some(m) => {
+                create_parent(&m.path)?;
+                Some(VoxelMap::new(MAP_VOXEL_M, 1, MAP_MAX_VOXELS)?)
+            }
+            None => None,
+        };
+        let (initial, static_map) = match &params.initial_map {
+            Some(file) => {
+                let points = read_cloud(file)?;
+                anyhow::ensure!(
+                    !points.is_empty(),
+                    "initial_map {} holds no points",
+                    file.path.display()
+                );
+                eprintln!(
+                    "[{}] initial map {}: {} points; localising the first frame in it",
+                    stage.node.name,
+                    file.path.display(),
+                    points.len()
+                );
+                let static_map = match params.dynamic_threshold_m {
+                    Some(_) => {
+                        let v = params.odometry.voxel_size_m;
+                        let mut map =
+                            VoxelMap::new(v, params.odometry.max_points_per_voxel, MAP_MAX_VOXELS)?;
+                        map.insert_points(&points);
+                        Some(map)
+                    }
+                    None => None,
+                };
+                (Some(points), static_map)
+            }
+            None => (None, None),
+        };
+        let write_map = Arc::new(AtomicBool::new(false));
+        signal_hook::flag::register(signal_hook::consts::SIGUSR1, Arc::clone(&write_map))
+            .context("cannot install the SIGUSR1 handler")?;
+        Ok(Self {
+            odometry,
+            params: params.clone(),
+            publisher,
+            poses,
+            trajectory,
+            drive_map,
+            initial,
+            static_map,
+            write_map,
+            attempts: 0,
+            scratch: Vec::new(),
+            encoded: Vec::new(),
+        })
+    }
+
+    /// Registers one frame, publishes its points and pose, logs the pose.
+    pub fn handle(&mut self, stage: &mut Stage<'_>, frame: &Frame, received_ns: u64) {
+        let header = *frame.header();
+        if self.initial.is_some() && header.is_partial() {
+            // A cut-short scan (a stream's first frame starts mid-revolution) is a poor
+            // fingerprint: wait for a whole revolution to localise in the initial map.
+            stage.log_limited(&format_args!(
+                "frame {} is partial; localising in the initial map from the first whole frame",
+                header.sequence
+            ));
+            stage.frame_done(received_ns, received_ns, header.source_complete_ns);
+            return;
+        }
+        if let Some(initial) = self.initial.take() {
+            if !self.localise(stage, frame.points(), &initial) {
+                self.attempts += 1;
+                if self.attempts < LOCALISE_ATTEMPTS {
+                    // Try again on the next frame; this one passes on without a pose.
+                    self.initial = Some(initial);
+                    self.forward_unregistered(stage, frame, received_ns);
+                    return;
+                }
+                eprintln!(
+                    "[{}] no consensus in {LOCALISE_ATTEMPTS} frames; mapping from scratch in a new map frame",
+                    stage.node.name
+                );
+            }
+        }
+        let mut writer = match self.publisher.loan_frame() {
+            Ok(writer) => writer,
+            Err(e) => {
+                stage.frame_failed(&e);
+                return;
+            }
+        };
+        let (odometry, threshold, static_map) = (
+            &mut self.odometry,
+            self.params.dynamic_threshold_m,
+            self.static_map.as_ref(),
+        );
+        let mut outcome = None;
+        let filled = writer.fill(|out| {
+            let input = frame.points();
+            let n = input.len().min(out.len());
+            out[..n].copy_from_slice(&input[..n]);
+            let (start, end) = (header.first_point_ns, header.last_point_ns);
+            outcome = Some(match threshold {
+                Some(t) => {
+                    odometry
+                        .register_frame_marking_dynamic(&mut out[..n], start, end, t, static_map)
+                        .0
+                }
+                None => odometry.register_frame(&out[..n], start, end),
+            });
+            Ok::<_, std::convert::Infallible>(n)
+        });
+        if let Err(e) = filled {
+            stage.frame_failed(&e);
+            return;
+        }
+        let Some(outcome) = outcome else { return };
+        if outcome.quality.is_usable() {
+            if let Some(map) = &mut self.drive_map {
+                self.odometry.add_last_frame_to(map);
+            }
+        } else {
+            stage.log_limited(&format_args!(
+                "frame {}: {:?} ({} points used); the pose is the constant-velocity prediction",
+                header.sequence, outcome.quality, outcome.source_points
+            ));
+        }
+        let pose = frame_pose(&outcome, header.last_point_ns);
+        if let Err(e) = self.poses.publish_slice(&header, received_ns, &[pose]) {
+            stage.frame_failed(&format_args!("poses: {e}"));
+        }
+        if let Err(e) = append_trajectory(&mut self.trajectory, header.last_point_ns, &outcome.pose)
+        {
+            stage.frame_failed(&format_args!("cannot write the trajectory: {e}"));
+        }
+        match writer.send(&header, received_ns) {
+            Ok(sent) => {
+                let done = sent.last_stamp().map_or(received_ns, |s| s.published_ns);
+                stage.frame_done(received_ns, done, sent.source_complete_ns);
+            }
+            Err(e) => stage.frame_failed(&e),
+        }
+        if self.write_map.swap(false, Ordering::Relaxed) {
+            self.save_map(stage);
+        }
+    }
+
+    /// Publishes a frame's points unchanged, with no pose (while localising).
+    fn forward_unregistered(&mut self, stage: &mut Stage<'_>, frame: &Frame, received_ns: u64) {
+        match self
+            .publisher
+            .publish_slice(frame.header(), received_ns, frame.points())
+        {
+            Ok(sent) => {
+                let done = sent.last_stamp().map_or(received_ns, |s| s.published_ns);
+                stage.frame_done(received_ns, done, sent.source_complete_ns);
+            }
+            Err(e) => stage.frame_failed(&e),
+        }
+    }
+
+    /// Global registration of a frame in the saved map; on success the odometry starts
+    /// there. Returns whether it found its place.
+    fn localise(&mut self, stage: &mut Stage<'_>, scan: &[Point], initial: &[Point]) -> bool {
+        let config = GlobalConfig::for_voxel_size(self.params.global_voxel_m);
+        match global_register(scan, initial, &config) {
+            Ok(r) if r.quality.is_usable() => {
+                let [x, y, z] = r.pose.translation_m;
+                eprintln!(
+                    "[{}] localised in the initial map at ({x:.2}, {y:.2}, {z:.2}) m, {:.1} deg, {} inliers, rmse {:.3} m",
+                    stage.node.name,
+                    r.pose.rotation_angle_rad().to_degrees(),
+                    r.inliers,
+                    r.rmse_m
+                );
+                self.odometry.start_in_map(initial, &r.pose);
+                true
+            }
+            Ok(r) => {
+                eprintln!(
+                    "[{}] could not localise frame {} in the initial map ({:?})",
+                    stage.node.name,
+                    self.attempts + 1,
+                    r.quality
+                );
+                false
+            }
+            Err(e) => {
+                eprintln!("[{}] global registration failed: {e}", stage.node.name);
+                false
+            }
+        }
+    }
+
+    /// Writes the whole-drive map to `map` (through a temporary file, so a reader never
+    /// sees half a map).
+    pub fn save_map(&mut self, stage: &mut Stage<'_>) {
+        let (Some(map), Some(file)) = (&self.drive_map, &self.params.map) else {
+            return;
+        };
+        map.points(&mut self.scratch);
+        match file.format {
+            CloudFormat::Pcd => {
+                let header = FrameHeader {
+                    point_count: self.scratch.len() as u32,
+                    ..FrameHeader::default()
+                };
+                pcd::encode_binary(&header, &self.scratch, &mut self.encoded);
+            }
+            CloudFormat::Ply => ply::encode_binary(&self.scratch, &mut self.encoded),
+        }
+        let tmp = file.path.with_extension("partial");
+        let written =
+            std::fs::write(&tmp, &self.encoded).and_then(|()| std::fs::rename(&tmp, &file.path));
+        match written {
+            Ok(()) => eprintln!(
+                "[{}] map written: {} ({} points{})",
+                stage.node.name,
+                file.path.display(),
+                self.scratch.len(),
+                if map.refused_points() > 0 {
+                    format!(
+                        ", {} points beyond the map's capacity left out",
+                        map.refused_points()
+                    )
+                } else {
+                    String::new()
+                }
+            ),
+            Err(e) => stage.frame_failed(&format_args!(
+                "cannot write the map {}: {e}",
+                file.path.display()
+            )),
+        }
+    }
+}
+
+/// Appends one pose to the trajectory file, if there is one.
+fn append_trajectory(
+    trajectory: &mut Option<(BufWriter<File>, TrajectoryFormat)>,
+    stamp_ns: u64,
+    pose: &Pose,
+) -> std::io::Result<()> {
+    let Some((out, format)) = trajectory else {
+        return Ok(());
+    };
+    match format {
+        TrajectoryFormat::Tum => traj::write_tum(out, &[(stamp_ns, *pose)])?,
+        TrajectoryFormat::Kitti => traj::write_kitti(out, std::slice::from_ref(pose))?,
+    }
+    // A line per frame reaches the file at once: a crash loses no pose.
+    out.flush()
+}
+
+/// The pose message of a registration.
+fn frame_pose(r: &Registration, stamp_ns: u64) -> FramePose {
+    FramePose {
+        stamp_ns,
+        position_m: r.pose.translation_m,
+        orientation_xyzw: r.pose.rotation_xyzw,
+        rmse_m: r.rmse_m as f32,
+        inliers: u32::try_from(r.inliers).unwrap_or(u32::MAX),
+        source_points: u32::try_from(r.source_points).unwrap_or(u32::MAX),
+        iterations: u16::try_from(r.iterations).unwrap_or(u16::MAX),
+        quality: match r.quality {
+            Quality::Good => pose_quality::GOOD,
+            Quality::NotConverged => pose_quality::NOT_CONVERGED,
+            Quality::NotEnoughStructure => pose_quality::NOT_ENOUGH_STRUCTURE,
+            Quality::Diverged => pose_quality::DIVERGED,
+            Quality::NoConsensus => pose_quality::NO_CONSENSUS,
+        },
+        reserved: 0,
+    }
+}
+
+fn create_parent(path: &Path) -> anyhow::Result<()> {
+    match path.parent() {
+        Some(dir) if !dir.as_os_str().is_empty() => std::fs::create_dir_all(dir)
+            .with_context(|| format!("cannot create the folder {}", dir.display())),
+        _ => Ok(()),
+    }
+}
