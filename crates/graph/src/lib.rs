@@ -22,6 +22,7 @@ pub use diagnostics::{Diagnostic, Diagnostics};
 pub use lidarflow_velodyne::{Model as VelodyneModel, ReturnMode};
 pub use mapping::{
     CloudFormat, MapFile, MapperParams, TrajectoryFile, TrajectoryFormat, DEFAULT_GLOBAL_VOXEL_M,
+    DEFAULT_MAP_VOXEL_M,
 };
 pub use sensor::{
     PcapSource, SimScene, SimSource, Source, Speed, UdpSource, VelodyneParams, DEFAULT_MAX_RANGE_M,

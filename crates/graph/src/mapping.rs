@@ -17,6 +17,8 @@ pub struct MapperParams {
     pub trajectory: Option<TrajectoryFile>,
     /// Where the map is written at shutdown and on `SIGUSR1`.
     pub map: Option<MapFile>,
+    /// Voxel size of the whole-drive `map`, metres (one point per voxel).
+    pub map_voxel_m: f64,
     /// A saved map to localise in first, by global registration (PCD or PLY).
     pub initial_map: Option<MapFile>,
     /// Voxel size of the global registration's features, metres.
@@ -25,6 +27,10 @@ pub struct MapperParams {
     /// dynamic (`label = 3`), metres; `None` leaves labels as they came.
     pub dynamic_threshold_m: Option<f32>,
 }
+
+/// Default `map_voxel_m`: 0.1 m keeps curbs, poles and window recesses visible while
+/// 25 s of street (125 m) stays under a million points (20 MB of PCD).
+pub const DEFAULT_MAP_VOXEL_M: f64 = 0.1;
 
 /// Default `global_voxel_m`: Open3D's global-registration tutorial downsamples to
 /// 5 cm for a room-sized scan; a street scan spans 100 m with VLP-16 rings 0.5-1 m
@@ -38,6 +44,7 @@ impl Default for MapperParams {
             odometry: OdometryConfig::default(),
             trajectory: None,
             map: None,
+            map_voxel_m: DEFAULT_MAP_VOXEL_M,
             initial_map: None,
             global_voxel_m: DEFAULT_GLOBAL_VOXEL_M,
             dynamic_threshold_m: None,
@@ -105,6 +112,7 @@ pub(crate) const MAPPER_KEYS: &[&str] = &[
     "trajectory",
     "format",
     "map",
+    "map_voxel_m",
     "initial_map",
     "global_voxel_m",
     "dynamic_threshold_m",
@@ -202,6 +210,11 @@ impl Checker<'_> {
         if let Some((_, v)) = entries.take("map") {
             params.map = self.cloud_file(v, &format!("`map` {at}"), base_dir, false);
         }
+        if let Some((_, v)) = entries.take("map_voxel_m") {
+            if let Some(m) = self.metres(v, &format!("`map_voxel_m` {at}")) {
+                params.map_voxel_m = m;
+            }
+        }
         if let Some((_, v)) = entries.take("initial_map") {
             params.initial_map = self.cloud_file(v, &format!("`initial_map` {at}"), base_dir, true);
         }
@@ -273,6 +286,7 @@ pub(crate) fn describe_mapper(p: &MapperParams) -> Vec<(&'static str, String)> {
             ),
         ),
         ("map", file(p.map.as_ref().map(|m| m.path.as_path()))),
+        ("map_voxel_m", p.map_voxel_m.to_string()),
         (
             "initial_map",
             file(p.initial_map.as_ref().map(|m| m.path.as_path())),

@@ -328,7 +328,10 @@ trajectory = "{name}.tum"
         );
     }
     assert!(compared >= 25, "{compared}");
-    // And it is 40 m down the street from drive 1's start, as the truth says.
-    let x = est2[0].1.translation_m[0];
-    assert!((x - 40.0).abs() < 1.0, "{x}");
+    // And it is 40 m (plus what it drove before it was localised) down the street from
+    // drive 1's map origin, as the truth says.
+    let (t2, first2) = est2[0];
+    let truth_dx = at(&truth2, t2).unwrap().translation_m[0] - est1[0].2.translation_m[0];
+    let x = first2.translation_m[0];
+    assert!(truth_dx >= 40.0 && (x - truth_dx).abs() < 0.5, "{x} vs {truth_dx}");
 }

@@ -315,11 +315,10 @@ impl Odometry {
         (step.outcome, marked)
     }
 
-    /// Adds the last frame's points (deskewed, full resolution, moved by its pose) to
-    /// `map`: a mapper's whole-drive map, kept apart from the bounded local map. Call it
-    /// only after a usable registration.
-    pub fn add_last_frame_to(&self, map: &mut VoxelMap) {
-        map.insert_transformed(&self.deskewed, &self.last_pose);
+    /// The last frame's points in range, deskewed to its end (sensor frame, full
+    /// resolution): with [`Self::last_pose`], what a whole-drive map is built from.
+    pub fn last_frame_deskewed(&self) -> &[[f64; 3]] {
+        &self.deskewed
     }
 
     /// Starts over inside a known map: clears the local map, fills it with

@@ -3,6 +3,7 @@
 //! ones labelled when change detection is on) and the pose, append the pose to the
 //! trajectory file; at shutdown, and on `SIGUSR1`, write the whole-drive map.
 
+use std::collections::HashSet;
 use std::fs::File;
 use std::io::{BufWriter, Write as _};
 use std::path::Path;
@@ -19,12 +20,10 @@ use lidarflow_register::{
 
 use crate::node::Stage;
 
-/// Voxel size of the whole-drive map written to `map`, metres: 0.1 m keeps curbs,
-/// poles and window recesses visible while a 300 m street stays a few million points.
-pub const MAP_VOXEL_M: f64 = 0.1;
-/// Most voxels of the whole-drive map (one point each): 8 M points, 96 MB of points;
-/// a drive that covers more keeps its first 8 M and counts the rest.
-pub const MAP_MAX_VOXELS: usize = 8 << 20;
+/// Most points of the whole-drive map (one per voxel): 4 M points, about 100 MB
+/// (a robot computer's budget for one node); a drive that covers more keeps its first
+/// 4 M and the node says how many it left out. Raise `map_voxel_m` to cover more ground.
+pub const MAP_MAX_POINTS: usize = 4 << 20;
 
 /// Whole frames global registration tries before the mapper gives up on the initial
 /// map: RANSAC over FPFH matches fails on some street scans (a frame facing a blank
@@ -40,7 +39,7 @@ pub struct Mapper {
     poses: PosePublisher,
     trajectory: Option<(BufWriter<File>, TrajectoryFormat)>,
     /// The whole-drive map written to `params.map`.
-    drive_map: Option<VoxelMap>,
+    drive_map: Option<DriveMap>,
     /// The saved map, waiting for the first frame to be localised in it.
     initial: Option<Vec<Point>>,
     /// The saved map as the static reference of change detection.
@@ -92,7 +91,7 @@ impl Mapper {
         let drive_map = match &params.map {
             Some(m) => {
                 create_parent(&m.path)?;
-                Some(VoxelMap::new(MAP_VOXEL_M, 1, MAP_MAX_VOXELS)?)
+                Some(DriveMap::new(params.map_voxel_m, MAP_MAX_POINTS))
             }
             None => None,
         };
@@ -114,7 +113,7 @@ impl Mapper {
                     Some(_) => {
                         let v = params.odometry.voxel_size_m;
                         let mut map =
-                            VoxelMap::new(v, params.odometry.max_points_per_voxel, MAP_MAX_VOXELS)?;
+                            VoxelMap::new(v, params.odometry.max_points_per_voxel, MAP_MAX_POINTS)?;
                         map.insert_points(&points);
                         Some(map)
                     }
@@ -206,7 +205,7 @@ impl Mapper {
         let Some(outcome) = outcome else { return };
         if outcome.quality.is_usable() {
             if let Some(map) = &mut self.drive_map {
-                self.odometry.add_last_frame_to(map);
+                map.insert(self.odometry.last_frame_deskewed(), &outcome.pose);
             }
         } else {
             stage.log_limited(&format_args!(
@@ -287,7 +286,9 @@ impl Mapper {
         let (Some(map), Some(file)) = (&self.drive_map, &self.params.map) else {
             return;
         };
-        map.points(&mut self.scratch);
+        self.scratch.clear();
+        self.scratch
+            .extend(map.points.iter().map(|&[x, y, z]| Point::at(x, y, z)));
         match file.format {
             CloudFormat::Pcd => {
                 let header = FrameHeader {
@@ -303,14 +304,15 @@ impl Mapper {
             std::fs::write(&tmp, &self.encoded).and_then(|()| std::fs::rename(&tmp, &file.path));
         match written {
             Ok(()) => eprintln!(
-                "[{}] map written: {} ({} points{})",
+                "[{}] map written: {} ({} points, {:.0} MB in memory{})",
                 stage.node.name,
                 file.path.display(),
                 self.scratch.len(),
-                if map.refused_points() > 0 {
+                map.memory_bytes() as f64 / 1e6,
+                if map.refused > 0 {
                     format!(
                         ", {} points beyond the map's capacity left out",
-                        map.refused_points()
+                        map.refused
                     )
                 } else {
                     String::new()
@@ -321,6 +323,55 @@ impl Mapper {
                 file.path.display()
             )),
         }
+    }
+}
+
+/// The whole-drive map: the first point seen in each `voxel_m` cube, at most
+/// `max_points`. A hash set of packed voxel keys (8 bytes) beside the points (12 bytes):
+/// about 26 bytes per point, so the 4 M-point default stays near 100 MB; the local map
+/// of the odometry (normals and 20 points per voxel) would take several times that.
+struct DriveMap {
+    inv_voxel_m: f64,
+    max_points: usize,
+    keys: HashSet<u64>,
+    points: Vec<[f32; 3]>,
+    refused: u64,
+}
+
+impl DriveMap {
+    fn new(voxel_m: f64, max_points: usize) -> Self {
+        Self {
+            inv_voxel_m: 1.0 / voxel_m,
+            max_points,
+            keys: HashSet::new(),
+            points: Vec::new(),
+            refused: 0,
+        }
+    }
+
+    /// Adds sensor-frame points moved by `map_from_sensor`.
+    fn insert(&mut self, points: &[[f64; 3]], map_from_sensor: &Pose) {
+        for p in points {
+            let [qx, qy, qz] = map_from_sensor.transform_point(*p);
+            // 21 bits per axis: ±104 km at 0.1 m, far beyond any drive's local frame.
+            let cell = |c: f64| ((c * self.inv_voxel_m).floor() as i64 & 0x1f_ffff) as u64;
+            let key = cell(qx) | cell(qy) << 21 | cell(qz) << 42;
+            if self.keys.contains(&key) {
+                continue;
+            }
+            if self.points.len() >= self.max_points {
+                self.refused += 1;
+                continue;
+            }
+            self.keys.insert(key);
+            self.points.push([qx as f32, qy as f32, qz as f32]);
+        }
+    }
+
+    /// Bytes its buffers hold.
+    fn memory_bytes(&self) -> usize {
+        self.keys.capacity() * (std::mem::size_of::<u64>() + 1)
+            + self.points.capacity() * std::mem::size_of::<[f32; 3]>()
     }
 }
 
