@@ -314,6 +314,21 @@ impl<T: Item> ItemWriter<'_, T> {
         &mut self.sample.payload_mut()[..self.len]
     }
 
+    /// The places after the items pushed so far, for a producer that writes items in
+    /// place (a decoder emitting a column at a time) and then [`commit`](Self::commit)s
+    /// how many it wrote: no staging buffer, no copy.
+    pub fn spare_mut(&mut self) -> &mut [T] {
+        let len = self.len;
+        &mut self.sample.payload_mut()[len..]
+    }
+
+    /// Appends the first `n` places of the last [`spare_mut`](Self::spare_mut) slice
+    /// (capped at the capacity).
+    pub fn commit(&mut self, n: usize) {
+        let capacity = self.sample.payload().len();
+        self.len = (self.len + n).min(capacity);
+    }
+
     /// Lets `write` fill the frame's places directly (all `max_points` of them) and
     /// keeps the first `n` it reports: for a stage whose algorithm writes its output
     /// into a slice (a filter, the ground segmenter). `n` is capped at the capacity.

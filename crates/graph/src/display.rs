@@ -31,6 +31,7 @@ fn parameters(kind: &NodeKind) -> Vec<(&'static str, String)> {
         ],
         NodeKind::Passthrough(p) => vec![("work_ms", p.work_ms.to_string())],
         NodeKind::Velodyne(p) => crate::sensor::describe(p),
+        NodeKind::Ouster(p) => crate::ouster::describe(p),
         NodeKind::Filter(p) => crate::stages::describe_filter(p),
         NodeKind::Ground(p) => crate::stages::describe_ground(p),
         NodeKind::Cluster(p) => crate::stages::describe_cluster(p),

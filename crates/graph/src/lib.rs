@@ -13,16 +13,22 @@ use std::time::Duration;
 mod diagnostics;
 mod display;
 mod mapping;
+mod ouster;
 mod sensor;
 mod stages;
 mod suggest;
 mod validate;
 
 pub use diagnostics::{Diagnostic, Diagnostics};
+pub use lidarflow_ouster::SensorInfo as OusterSensorInfo;
 pub use lidarflow_velodyne::{Model as VelodyneModel, ReturnMode};
 pub use mapping::{
     CloudFormat, MapFile, MapperParams, TrajectoryFile, TrajectoryFormat, DEFAULT_GLOBAL_VOXEL_M,
     DEFAULT_MAP_VOXEL_M,
+};
+pub use ouster::{
+    OusterParams, METADATA_HOWTO, OUSTER_IMU_PORT, OUSTER_LIDAR_PORT, SIM_CHANNELS,
+    SIM_COLUMNS_PER_FRAME,
 };
 pub use sensor::{
     PcapSource, SimScene, SimSource, Source, Speed, UdpSource, VelodyneParams, DEFAULT_MAX_RANGE_M,
@@ -113,9 +119,9 @@ impl Graph {
     /// batch job, in which every frame must pass every node, so producers wait for
     /// their consumers instead of overwriting the oldest frame.
     pub fn is_batch(&self) -> bool {
-        self.nodes.iter().any(|n| match &n.kind {
-            NodeKind::Velodyne(p) => matches!(
-                &p.source,
+        let replays_at_max = |source: &Source| {
+            matches!(
+                source,
                 Source::Pcap(PcapSource {
                     speed: Speed::Max,
                     ..
@@ -123,7 +129,11 @@ impl Graph {
                     speed: Speed::Max,
                     ..
                 })
-            ),
+            )
+        };
+        self.nodes.iter().any(|n| match &n.kind {
+            NodeKind::Velodyne(p) => replays_at_max(&p.source),
+            NodeKind::Ouster(p) => replays_at_max(&p.source),
             _ => false,
         })
     }
@@ -226,6 +236,9 @@ pub enum NodeKind {
     /// `kind = "velodyne"`: decodes a Velodyne sensor's packets (live, pcap or simulated)
     /// into point frames.
     Velodyne(VelodyneParams),
+    /// `kind = "ouster"`: decodes an Ouster OS0/OS1/OS2's lidar packets (live, pcap or
+    /// simulated) into point frames, with the sensor's metadata JSON.
+    Ouster(OusterParams),
     /// `kind = "filter"`: crops, downsamples and removes outliers, in the file's order.
     Filter(FilterParams),
     /// `kind = "ground"`: labels every point ground or not ground.
@@ -246,6 +259,7 @@ impl NodeKind {
             NodeKind::Passthrough(_) => "passthrough",
             NodeKind::Record(_) => "record",
             NodeKind::Velodyne(_) => "velodyne",
+            NodeKind::Ouster(_) => "ouster",
             NodeKind::Filter(_) => "filter",
             NodeKind::Ground(_) => "ground",
             NodeKind::Cluster(_) => "cluster",
@@ -256,7 +270,7 @@ impl NodeKind {
     /// The data the kind reads; `None` for a source.
     pub fn consumes(&self) -> Option<DataKind> {
         match self {
-            NodeKind::Synthetic(_) | NodeKind::Velodyne(_) => None,
+            NodeKind::Synthetic(_) | NodeKind::Velodyne(_) | NodeKind::Ouster(_) => None,
             NodeKind::Passthrough(_)
             | NodeKind::Record(_)
             | NodeKind::Filter(_)
@@ -272,6 +286,7 @@ impl NodeKind {
             NodeKind::Synthetic(_)
             | NodeKind::Passthrough(_)
             | NodeKind::Velodyne(_)
+            | NodeKind::Ouster(_)
             | NodeKind::Filter(_)
             | NodeKind::Ground(_)
             | NodeKind::Cluster(_)

@@ -164,6 +164,21 @@ pub(crate) const VELODYNE_KEYS: &[&str] = &[
     "sensor_address",
 ];
 
+/// A sensor kind's UDP data port, for `source` parsing.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct SensorPort {
+    /// The port number (Velodyne 2368, Ouster 7502).
+    pub(crate) number: u16,
+    /// `udp://ADDR` (or `udp://`) without a port means this port.
+    pub(crate) optional: bool,
+}
+
+/// Velodyne's data port; `velodyne` sources spell it out.
+const VELODYNE_PORT: SensorPort = SensorPort {
+    number: 2368,
+    optional: false,
+};
+
 const MODEL_NAMES: &[&str] = &["VLP-16", "Puck Hi-Res", "VLP-32C", "HDL-32E"];
 const RETURN_MODES: &[&str] = &["strongest", "last", "dual"];
 const SCHEMES: &[&str] = &["udp", "pcap", "sim"];
@@ -213,7 +228,7 @@ impl Checker<'_> {
                 }
             },
         };
-        let source = self.source(entries, name, name_span.clone(), base_dir);
+        let source = self.source(entries, name, name_span.clone(), base_dir, VELODYNE_PORT);
         let mut params = VelodyneParams {
             model: model.unwrap_or(Model::Vlp16),
             source: source.clone().unwrap_or(Source::Sim(SimSource {
@@ -326,20 +341,24 @@ impl Checker<'_> {
         Some(params)
     }
 
-    /// `source` and the keys that belong to its scheme.
-    fn source(
+    /// `source` and the keys that belong to its scheme. `port` is the kind's data port:
+    /// it appears in the messages' examples, and an `ouster` `udp://ADDR` without a port
+    /// listens on it.
+    pub(crate) fn source(
         &mut self,
         entries: &mut Entries<'_, '_>,
         name: &str,
         name_span: Range<usize>,
         base_dir: &Path,
+        port: SensorPort,
     ) -> Option<Source> {
+        let example = port.number;
         let at = format!("in node `{name}`");
         let Some((_, value)) = entries.take("source") else {
             self.error(
                 name_span.start,
                 format!(
-                    "node `{name}` has no `source`; add one of `source = \"udp://0.0.0.0:2368\"`, \
+                    "node `{name}` has no `source`; add one of `source = \"udp://0.0.0.0:{example}\"`, \
                      \"pcap://capture.pcap\" or \"sim://street\""
                 ),
             );
@@ -350,7 +369,7 @@ impl Checker<'_> {
             self.error(
                 value.span().start,
                 format!(
-                    "`source` {at} must be a string such as \"udp://0.0.0.0:2368\", found {found}"
+                    "`source` {at} must be a string such as \"udp://0.0.0.0:{example}\", found {found}"
                 ),
             );
             return None;
@@ -390,20 +409,31 @@ impl Checker<'_> {
                 wrong_scheme(self, looping, "pcap://");
                 wrong_scheme(self, seconds, "sim://");
                 wrong_scheme(self, seed, "sim://");
-                let bind = match SocketAddrV4::from_str(rest) {
-                    Ok(bind) => Some(bind),
-                    Err(_) => {
+                let parsed = SocketAddrV4::from_str(rest).ok().or_else(|| {
+                    if !port.optional {
+                        return None;
+                    }
+                    if rest.is_empty() {
+                        return Some(SocketAddrV4::new(Ipv4Addr::UNSPECIFIED, example));
+                    }
+                    Ipv4Addr::from_str(rest)
+                        .ok()
+                        .map(|ip| SocketAddrV4::new(ip, example))
+                });
+                let bind = match parsed {
+                    Some(bind) => Some(bind),
+                    None => {
                         self.error(
                             value.span().start,
                             format!(
-                                "`source` {at}: \"{rest}\" is not an IPv4 address and port, such as 0.0.0.0:2368"
+                                "`source` {at}: \"{rest}\" is not an IPv4 address and port, such as 0.0.0.0:{example}"
                             ),
                         );
                         None
                     }
                 };
                 let mut udp = UdpSource {
-                    bind: bind.unwrap_or(SocketAddrV4::new(Ipv4Addr::UNSPECIFIED, 2368)),
+                    bind: bind.unwrap_or(SocketAddrV4::new(Ipv4Addr::UNSPECIFIED, example)),
                     recv_buffer_bytes: DEFAULT_RECV_BUFFER_BYTES,
                     multicast_group: None,
                     sensor_address: None,
@@ -600,12 +630,35 @@ impl Checker<'_> {
 
 /// `key = value` pairs of a velodyne node for `lidarflow check`.
 pub(crate) fn describe(p: &VelodyneParams) -> Vec<(&'static str, String)> {
+    let mut out = vec![("model", p.model.name().to_string())];
+    describe_source(&p.source, &mut out);
+    out.push(("rpm", p.rpm.to_string()));
+    out.push((
+        "return_mode",
+        p.return_mode.map_or_else(
+            || "from packets".to_string(),
+            |m| format!("{m:?}").to_lowercase(),
+        ),
+    ));
+    if let Some(c) = &p.calibration {
+        out.push(("calibration", c.display().to_string()));
+    }
+    out.push(("cut_angle_deg", p.cut_angle_deg.to_string()));
+    if let Some((a, b)) = p.fov_deg {
+        out.push(("fov_deg", format!("[{a}, {b}]")));
+    }
+    out.push(("min_range_m", p.min_range_m.to_string()));
+    out.push(("max_range_m", p.max_range_m.to_string()));
+    out
+}
+
+/// Appends `source` and its scheme's keys to a `lidarflow check` listing.
+pub(crate) fn describe_source(source: &Source, out: &mut Vec<(&'static str, String)>) {
     let speed = |s: &Speed| match s {
         Speed::Factor(f) => f.to_string(),
         Speed::Max => "max".to_string(),
     };
-    let mut out = vec![("model", p.model.name().to_string())];
-    match &p.source {
+    match source {
         Source::Udp(u) => {
             out.push(("source", format!("udp://{}", u.bind)));
             out.push(("recv_buffer_bytes", u.recv_buffer_bytes.to_string()));
@@ -638,22 +691,4 @@ pub(crate) fn describe(p: &VelodyneParams) -> Vec<(&'static str, String)> {
             out.push(("seed", s.seed.to_string()));
         }
     }
-    out.push(("rpm", p.rpm.to_string()));
-    out.push((
-        "return_mode",
-        p.return_mode.map_or_else(
-            || "from packets".to_string(),
-            |m| format!("{m:?}").to_lowercase(),
-        ),
-    ));
-    if let Some(c) = &p.calibration {
-        out.push(("calibration", c.display().to_string()));
-    }
-    out.push(("cut_angle_deg", p.cut_angle_deg.to_string()));
-    if let Some((a, b)) = p.fov_deg {
-        out.push(("fov_deg", format!("[{a}, {b}]")));
-    }
-    out.push(("min_range_m", p.min_range_m.to_string()));
-    out.push(("max_range_m", p.max_range_m.to_string()));
-    out
 }

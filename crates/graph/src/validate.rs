@@ -32,6 +32,7 @@ const KINDS: &[&str] = &[
     "passthrough",
     "record",
     "velodyne",
+    "ouster",
     "filter",
     "ground",
     "cluster",
@@ -522,6 +523,11 @@ impl<'s> Checker<'s> {
                     .map(NodeKind::Velodyne),
                 crate::sensor::VELODYNE_KEYS,
             ),
+            Some("ouster") => (
+                self.ouster(&mut entries, &name, key.span(), base_dir)
+                    .map(NodeKind::Ouster),
+                crate::ouster::OUSTER_KEYS,
+            ),
             Some("filter") => (
                 Some(NodeKind::Filter(self.filter(&mut entries, &at))),
                 crate::stages::FILTER_KEYS,
@@ -938,6 +944,7 @@ fn build(
         let max_points = match (&kind, input) {
             (NodeKind::Synthetic(p), _) => p.rings as usize * p.columns as usize,
             (NodeKind::Velodyne(p), _) => p.frame_capacity(),
+            (NodeKind::Ouster(p), _) => p.frame_capacity(),
             (_, Some(input)) => nodes
                 .get(usize::from(input))
                 .map_or(0, |input| input.max_points),

@@ -28,9 +28,13 @@ pub enum Format {
 pub struct ExportArgs {
     /// The capture to decode.
     pub capture: PathBuf,
-    /// Sensor model: VLP-16, Puck Hi-Res, VLP-32C or HDL-32E.
+    /// Sensor model: VLP-16, Puck Hi-Res, VLP-32C, HDL-32E, or an Ouster (OS0-*, OS1-*,
+    /// OS2-*: then --metadata is needed; --metadata alone also means Ouster).
+    #[arg(long, required_unless_present = "metadata")]
+    pub model: Option<String>,
+    /// Ouster sensor metadata JSON (`curl http://<sensor>/api/v1/sensor/metadata`).
     #[arg(long)]
-    pub model: String,
+    pub metadata: Option<PathBuf>,
     /// Folder for the frames (created if missing).
     #[arg(long, required_if_eq("format", "pcd"))]
     pub out: Option<PathBuf>,
@@ -49,7 +53,8 @@ pub struct ExportArgs {
     /// Drop points nearer than this, metres.
     #[arg(long, default_value_t = lidarflow_graph::DEFAULT_MIN_RANGE_M)]
     pub min_range_m: f32,
-    /// Decode only packets sent to this UDP port (default: 2368 data and 8308 position).
+    /// Decode only packets sent to this UDP port (default: 2368 data and 8308 position;
+    /// Ouster: the metadata's lidar port, 7502).
     #[arg(long)]
     pub port: Option<u16>,
 }
@@ -72,22 +77,52 @@ impl FrameSink for FileSink {
     }
 
     fn finish(&mut self, frame: &FrameInfo) {
+        self.write_frame(
+            frame.index,
+            frame.first_point_ns,
+            frame.last_point_ns,
+            frame.partial,
+        );
+    }
+}
+
+impl lidarflow_ouster::FrameSink for FileSink {
+    fn push(&mut self, point: Point) -> bool {
+        self.points.push(point);
+        true
+    }
+
+    fn push_slice(&mut self, points: &[Point]) -> usize {
+        self.points.extend_from_slice(points);
+        points.len()
+    }
+
+    fn finish(&mut self, frame: &lidarflow_ouster::FrameInfo) {
+        self.write_frame(
+            frame.index,
+            frame.first_column_ns,
+            frame.last_column_ns,
+            frame.partial,
+        );
+    }
+}
+
+impl FileSink {
+    /// Writes the collected points as frame `index` and starts the next frame.
+    fn write_frame(&mut self, index: u64, first_point_ns: u64, last_point_ns: u64, partial: bool) {
         self.frames += 1;
-        self.partial += u64::from(frame.partial);
+        self.partial += u64::from(partial);
         self.written_points += self.points.len() as u64;
         if let (Some(dir), None) = (&self.out, &self.error) {
             let header = FrameHeader {
-                sequence: frame.index,
-                first_point_ns: frame.first_point_ns,
-                last_point_ns: frame.last_point_ns,
+                sequence: index,
+                first_point_ns,
+                last_point_ns,
                 point_count: self.points.len() as u32,
                 ..FrameHeader::default()
             };
             pcd::encode_binary(&header, &self.points, &mut self.encoded);
-            let path = dir.join(format!(
-                "frame_{:06}_{}.pcd",
-                frame.index, frame.first_point_ns
-            ));
+            let path = dir.join(format!("frame_{index:06}_{first_point_ns}.pcd"));
             if let Err(e) = std::fs::write(&path, &self.encoded) {
                 self.error =
                     Some(anyhow::Error::new(e).context(format!("cannot write {}", path.display())));
@@ -97,10 +132,21 @@ impl FrameSink for FileSink {
     }
 }
 
+/// True when `--model` names an Ouster sensor (OS0/OS1/OS2, OS-1-64, ...).
+fn is_ouster_model(model: &str) -> bool {
+    model
+        .to_ascii_uppercase()
+        .replace(['-', ' ', '_'], "")
+        .starts_with("OS")
+}
+
 /// Decodes the capture, writes the frames, prints a summary.
 pub fn export(args: &ExportArgs) -> anyhow::Result<ExitCode> {
-    let model: Model = args
-        .model
+    let model_name = args.model.as_deref().unwrap_or("");
+    if args.metadata.is_some() || is_ouster_model(model_name) {
+        return export_ouster(args);
+    }
+    let model: Model = model_name
         .parse()
         .map_err(|e: lidarflow_velodyne::UnknownModel| ConfigError(e.to_string()))?;
     let mut config = DecoderConfig::new(model);
@@ -130,15 +176,7 @@ pub fn export(args: &ExportArgs) -> anyhow::Result<ExitCode> {
         }
         _ => None,
     };
-    let mut sink = FileSink {
-        points: Vec::with_capacity(120_000),
-        encoded: Vec::new(),
-        out,
-        frames: 0,
-        partial: 0,
-        written_points: 0,
-        error: None,
-    };
+    let mut sink = FileSink::new(out);
     let mut reader = open_capture(&args.capture)?;
     let filter = Filter {
         dst_port: args.port,
@@ -213,6 +251,134 @@ pub fn export(args: &ExportArgs) -> anyhow::Result<ExitCode> {
     }
     if let Some(e) = damage {
         // Every frame before the damage was exported; the error says where it is.
+        return Err(anyhow::Error::new(e).context(format!("capture {}", args.capture.display())));
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+impl FileSink {
+    fn new(out: Option<PathBuf>) -> FileSink {
+        FileSink {
+            points: Vec::with_capacity(120_000),
+            encoded: Vec::new(),
+            out,
+            frames: 0,
+            partial: 0,
+            written_points: 0,
+            error: None,
+        }
+    }
+}
+
+/// The frames folder, created, when PCD output is asked for.
+fn out_dir(args: &ExportArgs) -> anyhow::Result<Option<PathBuf>> {
+    Ok(match (args.format, &args.out) {
+        (Format::Pcd, Some(dir)) => {
+            std::fs::create_dir_all(dir)
+                .with_context(|| format!("cannot create {}", dir.display()))?;
+            Some(dir.clone())
+        }
+        _ => None,
+    })
+}
+
+/// `export` of an Ouster capture with its metadata JSON.
+fn export_ouster(args: &ExportArgs) -> anyhow::Result<ExitCode> {
+    use lidarflow_ouster::{Decoder, DecoderConfig, SensorInfo};
+    let Some(path) = &args.metadata else {
+        return Err(ConfigError(format!(
+            "--model {}: an Ouster capture needs its --metadata JSON ({})",
+            args.model.as_deref().unwrap_or("?"),
+            lidarflow_graph::METADATA_HOWTO
+        ))
+        .into());
+    };
+    if args.calibration.is_some() || args.return_mode.is_some() {
+        return Err(ConfigError(
+            "--calibration and --return-mode are Velodyne options; the Ouster metadata says both"
+                .to_string(),
+        )
+        .into());
+    }
+    let text = std::fs::read_to_string(path)
+        .with_context(|| format!("cannot read the metadata {}", path.display()))?;
+    let info = SensorInfo::from_json(&text)
+        .map_err(|e| ConfigError(format!("metadata {}: {e}", path.display())))?;
+    let mut decoder = Decoder::new(&info, DecoderConfig::default())
+        .map_err(|e| ConfigError(format!("metadata {}: {e}", path.display())))?;
+    let lidar_port = args.port.unwrap_or_else(|| {
+        info.udp_port_lidar
+            .filter(|&p| p != 0)
+            .unwrap_or(lidarflow_graph::OUSTER_LIDAR_PORT)
+    });
+    let mut sink = FileSink::new(out_dir(args)?);
+    let mut reader = open_capture(&args.capture)?;
+    let started = Instant::now();
+    let mut damage = None;
+    let mut warned = false;
+    let (mut imu_packets, mut skipped_ports) = (0u64, 0u64);
+    loop {
+        let packet = match reader.next_udp(&Filter::ANY) {
+            Some(Ok(packet)) => packet,
+            Some(Err(e)) => {
+                damage = Some(e);
+                break;
+            }
+            None => break,
+        };
+        if packet.dst.port() != lidar_port {
+            if packet.payload.len() == lidarflow_ouster::IMU_PACKET_BYTES {
+                imu_packets += 1;
+            } else {
+                skipped_ports += 1;
+            }
+            continue;
+        }
+        decoder.push_packet(packet.payload, packet.timestamp_ns, &mut sink);
+        if let Some(warning) = decoder.take_warning() {
+            if !warned {
+                eprintln!("lidarflow: {warning}");
+                warned = true;
+            }
+        }
+        if let Some(e) = sink.error.take() {
+            return Err(e);
+        }
+    }
+    decoder.flush(&mut sink);
+    if let Some(e) = sink.error.take() {
+        return Err(e);
+    }
+    let elapsed = started.elapsed().as_secs_f64();
+    let c = decoder.counters();
+    println!(
+        "{}: {} frames ({} partial), {} points, {} lidar packets, {} IMU packets, {} lost packets in {:.2} s ({:.1} M points/s)",
+        args.capture.display(),
+        sink.frames,
+        sink.partial,
+        sink.written_points,
+        c.lidar_packets,
+        c.imu_packets + imu_packets,
+        c.missing_packets,
+        elapsed,
+        sink.written_points as f64 / elapsed.max(1e-9) / 1e6
+    );
+    let r = &c.rejected;
+    if r.total() > 0 || skipped_ports > 0 {
+        println!(
+            "skipped: {} wrong length, {} wrong packet type, {} CRC mismatch, {} serial mismatch, \
+             {} measurement id out of range, {skipped_ports} on other ports",
+            r.wrong_length,
+            r.wrong_packet_type,
+            r.crc_mismatch,
+            r.serial_mismatch,
+            r.measurement_id_out_of_range
+        );
+    }
+    if let (Some(out), Format::Pcd) = (&args.out, args.format) {
+        println!("frames written to {}", out.display());
+    }
+    if let Some(e) = damage {
         return Err(anyhow::Error::new(e).context(format!("capture {}", args.capture.display())));
     }
     Ok(ExitCode::SUCCESS)

@@ -25,6 +25,10 @@ pub const STATS_INTERVAL_NS: u64 = 1_000_000_000;
 /// Longest a node sleeps before checking for SIGTERM, so `run` stops within its 2 s.
 pub const WAKE_CHECK: Duration = Duration::from_millis(100);
 
+/// How long a batch producer waits after its consumers subscribed before it sends:
+/// see [`Stage::publisher`].
+pub const BATCH_CONNECT_SETTLE: Duration = Duration::from_millis(250);
+
 /// Environment variable through which `run` tells a child its launcher's pid, so the
 /// child can ask the kernel to stop it when the launcher dies.
 pub const PARENT_PID_ENV: &str = "LIDARFLOW_PARENT_PID";
@@ -43,6 +47,7 @@ pub struct Stage<'g> {
     next_stats_ns: u64,
     error_log: RateLimit,
     note_log: RateLimit,
+    stop_seen: std::cell::Cell<bool>,
 }
 
 impl<'g> Stage<'g> {
@@ -67,15 +72,55 @@ impl<'g> Stage<'g> {
                     );
                     said = true;
                 }
-                let _ = self.bus.wait(Duration::from_millis(5));
+                let _ = self.nap(Duration::from_millis(5));
             }
+            // iceoryx2 0.10: a subscriber whose first look at a new publisher comes after
+            // the publisher's first sample was delivered can miss that sample for good
+            // (seen with 30 MB Ouster topics: 1 run in 2 of a one-frame capture lost its
+            // only frame). Consumers poll at least every 100 ms (WAKE_CHECK), so waiting
+            // 250 ms lets each connect before data flows.
+            let _ = self.nap(BATCH_CONNECT_SETTLE);
         }
         Ok(publisher)
     }
 
-    /// True once SIGINT or SIGTERM has arrived.
+    /// True once SIGINT or SIGTERM has arrived (remembered: iceoryx2 reports a
+    /// termination request once, and a source that stopped on it must not then linger).
     pub fn stopping(&self) -> bool {
-        termination_requested(&self.bus)
+        if !self.stop_seen.get() && termination_requested(&self.bus) {
+            self.stop_seen.set(true);
+        }
+        self.stop_seen.get()
+    }
+
+    /// A source under `run` whose input has ended stays up until the launcher stops
+    /// the graph: its consumers map a publisher's shared memory when they first read
+    /// from it, so a source that exited right after its last (or only) frame could take
+    /// that frame with it. The stats say it ended, which is what the launcher waits for.
+    fn linger(&mut self) {
+        self.recorder.source_ended();
+        self.send_stats(monotonic_ns());
+        self.next_stats_ns = monotonic_ns() + STATS_INTERVAL_NS;
+        while !self.stopping() {
+            let now = monotonic_ns();
+            self.tick(now);
+            let nap = self
+                .until_tick(now)
+                .clamp(Duration::from_millis(1), WAKE_CHECK);
+            if !self.nap(nap) {
+                break;
+            }
+        }
+    }
+
+    /// Sleeps up to `duration` on the iceoryx2 node; false (and remembered by
+    /// [`Self::stopping`]) when a termination request ended the sleep.
+    pub fn nap(&self, duration: Duration) -> bool {
+        if self.bus.wait(duration).is_err() {
+            self.stop_seen.set(true);
+            return false;
+        }
+        true
     }
 
     /// Records a finished frame and logs (rate-limited) when it missed the budget.
@@ -210,8 +255,16 @@ pub fn run_node(path: &Path, name: &str) -> anyhow::Result<ExitCode> {
         next_stats_ns: now + STATS_INTERVAL_NS,
         error_log: RateLimit::default(),
         note_log: RateLimit::default(),
+        stop_seen: std::cell::Cell::new(false),
     };
     let result = kinds::run(&mut stage).with_context(|| format!("node `{name}`"));
+    if result.is_ok()
+        && !stage.stopping()
+        && node.input.is_none()
+        && std::env::var_os(PARENT_PID_ENV).is_some()
+    {
+        stage.linger();
+    }
     // The last partial interval, so the launcher's summary counts every frame.
     stage.send_stats(monotonic_ns());
     result.map(|()| ExitCode::SUCCESS)

@@ -18,7 +18,7 @@ use lidarflow_bus::{
 };
 use lidarflow_graph::{Graph, RestartPolicy};
 use lidarflow_profile::clock::monotonic_ns;
-use lidarflow_profile::{render_table, Report, StageTotals};
+use lidarflow_profile::{render_table, stats_flags, Report, StageTotals};
 use nix::sys::signal::{kill, Signal};
 use nix::unistd::Pid;
 
@@ -43,6 +43,11 @@ pub const STOP_GRACE: Duration = Duration::from_millis(1500);
 
 /// After every source has finished, stop once no stage has made progress for this long.
 pub const DRAIN_QUIET: Duration = Duration::from_millis(700);
+
+/// After every source has finished, the longest the launcher waits for consumers to
+/// account for the frames their inputs published (a stuck node); then it stops anyway
+/// and says how many frames were not accounted for.
+pub const DRAIN_GIVE_UP: Duration = Duration::from_secs(10);
 
 /// How often the launcher checks its children and reads stats.
 const POLL: Duration = Duration::from_millis(50);
@@ -153,16 +158,31 @@ pub fn run(args: &RunArgs) -> anyhow::Result<ExitCode> {
         if children.iter().all(|c| c.finished.is_some()) {
             break StopReason::NothingRunning;
         }
-        let sources_done = children
-            .iter()
-            .filter(|c| c.is_source)
-            .all(|c| c.finished.is_some());
+        let sources_done = children.iter().zip(&totals).all(|(c, t)| {
+            !c.is_source
+                || c.finished.is_some()
+                || t.counters.flags & stats_flags::SOURCE_ENDED != 0
+        });
         let progress: u64 = totals.iter().map(|t| t.counters.frames_out).sum();
         if progress != last_progress.0 {
             last_progress = (progress, now);
         }
-        if sources_done && now - last_progress.1 >= DRAIN_QUIET.as_nanos() as u64 {
-            break StopReason::SourcesFinished;
+        let quiet_ns = now - last_progress.1;
+        if sources_done && quiet_ns >= DRAIN_QUIET.as_nanos() as u64 {
+            // Stats arrive once a second per node: quiet alone can be a consumer whose
+            // last frames are not in its stats yet (a one-frame capture raced this).
+            let missing = unaccounted(&graph, &children, &totals);
+            if missing == 0 {
+                break StopReason::SourcesFinished;
+            }
+            if quiet_ns >= DRAIN_GIVE_UP.as_nanos() as u64 {
+                eprintln!(
+                    "lidarflow: stopping with {missing} frame(s) not accounted for by the \
+                     consumers after {} s without progress",
+                    DRAIN_GIVE_UP.as_secs()
+                );
+                break StopReason::SourcesFinished;
+            }
         }
         if live && now >= next_table_ns {
             print_table(&graph, &totals, now - start_ns, tty);
@@ -351,6 +371,21 @@ fn stop_all(children: &mut [Supervised]) {
             let _ = p.wait();
         }
     }
+}
+
+/// Frames published by some node that its running consumers have not yet reported as
+/// received or dropped.
+fn unaccounted(graph: &Graph, children: &[Supervised], totals: &[StageTotals]) -> u64 {
+    graph
+        .nodes
+        .iter()
+        .filter(|n| children[usize::from(n.id)].finished.is_none())
+        .filter_map(|n| {
+            let input = &totals[usize::from(n.input?)].counters;
+            let own = &totals[usize::from(n.id)].counters;
+            Some(input.frames_out.saturating_sub(own.frames_in + own.dropped))
+        })
+        .sum()
 }
 
 /// Merges every queued stats interval into the totals.

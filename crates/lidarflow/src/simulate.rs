@@ -12,8 +12,10 @@ use lidarflow_graph::SimScene;
 use lidarflow_pcap::Writer;
 use lidarflow_profile::clock::realtime_ns;
 
+use crate::kinds::ouster::new_ouster_simulator;
 use crate::kinds::velodyne::{new_simulator, StreetStart, DATA_PORT, POSITION_PORT};
 use crate::ConfigError;
+use lidarflow_graph::OUSTER_LIDAR_PORT;
 
 /// Address the simulated sensor sends from (Velodyne's factory default).
 const SENSOR_ADDR: SocketAddrV4 = SocketAddrV4::new(Ipv4Addr::new(192, 168, 1, 201), 2368);
@@ -23,7 +25,7 @@ const HOST_IP: Ipv4Addr = Ipv4Addr::new(255, 255, 255, 255);
 /// Arguments of `lidarflow sim`.
 #[derive(clap::Args)]
 pub struct SimArgs {
-    /// Sensor model to simulate (only VLP-16 for now).
+    /// Sensor model to simulate: VLP-16, or OS1-64 (an Ouster OS1-64 in 1024x10).
     #[arg(long, default_value = "VLP-16")]
     pub model: String,
     /// Scene: street or room.
@@ -46,26 +48,26 @@ pub struct SimArgs {
     /// every 300 m), e.g. to localise a second drive in the first one's map.
     #[arg(long, default_value_t = 0.0)]
     pub start_x_m: f64,
-    /// Folder for capture.pcap, trajectory.tum and labels.lfgt.
+    /// Folder for capture.pcap, trajectory.tum and labels.lfgt (OS1-64: capture.pcap,
+    /// metadata.json and trajectory.tum).
     #[arg(long)]
     pub out: PathBuf,
 }
 
 /// Simulates the drive and writes the capture and the ground truth.
 pub fn simulate(args: &SimArgs) -> anyhow::Result<ExitCode> {
-    if !matches!(
-        args.model
-            .to_ascii_uppercase()
-            .replace(['-', ' '], "")
-            .as_str(),
-        "VLP16"
-    ) {
-        return Err(ConfigError(format!(
-            "--model {}: the simulator encodes VLP-16 packets only",
-            args.model
-        ))
-        .into());
-    }
+    let model = args.model.to_ascii_uppercase().replace(['-', ' ', '_'], "");
+    let ouster = match model.as_str() {
+        "VLP16" => false,
+        "OS164" => true,
+        _ => {
+            return Err(ConfigError(format!(
+                "--model {}: the simulator encodes VLP-16 or OS1-64 packets",
+                args.model
+            ))
+            .into())
+        }
+    };
     let scene = match args.scene.as_str() {
         "street" => SimScene::Street,
         "room" => SimScene::Room,
@@ -84,6 +86,15 @@ pub fn simulate(args: &SimArgs) -> anyhow::Result<ExitCode> {
             args.seconds
         ))
         .into());
+    }
+    if ouster {
+        if args.from_rest || args.start_x_m != 0.0 || args.rpm != 600 {
+            return Err(ConfigError(
+                "--from-rest, --start-x-m and --rpm apply to the VLP-16 simulator only".to_string(),
+            )
+            .into());
+        }
+        return simulate_ouster(args, scene);
     }
     let mut simulator = new_simulator(
         scene,
@@ -151,6 +162,67 @@ pub fn simulate(args: &SimArgs) -> anyhow::Result<ExitCode> {
         args.seconds,
         args.scene,
         args.rpm,
+        started.elapsed().as_secs_f64(),
+        args.out.display()
+    );
+    Ok(ExitCode::SUCCESS)
+}
+
+/// Address the simulated Ouster sends from (a typical link-local sensor address).
+const OUSTER_SENSOR_ADDR: SocketAddrV4 =
+    SocketAddrV4::new(Ipv4Addr::new(169, 254, 0, 64), OUSTER_LIDAR_PORT);
+/// Address it sends to (the host, as `udp_dest` would set it).
+const OUSTER_HOST_ADDR: SocketAddrV4 =
+    SocketAddrV4::new(Ipv4Addr::new(169, 254, 0, 1), OUSTER_LIDAR_PORT);
+
+/// `lidarflow sim --model OS1-64`: lidar packets to port 7502 (one pcap record per
+/// datagram: the writer and reader take up to 65507-byte payloads), the metadata that
+/// decodes them, and the true trajectory (one pose per packet).
+fn simulate_ouster(args: &SimArgs, scene: SimScene) -> anyhow::Result<ExitCode> {
+    let mut simulator = new_ouster_simulator(scene, args.seed, realtime_ns())
+        .map_err(|e| ConfigError(format!("{e:#}")))?;
+    std::fs::create_dir_all(&args.out)
+        .with_context(|| format!("cannot create {}", args.out.display()))?;
+    let create = |name: &str| -> anyhow::Result<BufWriter<File>> {
+        let path = args.out.join(name);
+        Ok(BufWriter::new(File::create(&path).with_context(|| {
+            format!("cannot create {}", path.display())
+        })?))
+    };
+    let mut metadata = create("metadata.json")?;
+    metadata.write_all(simulator.metadata_json().as_bytes())?;
+    metadata.flush()?;
+    let mut pcap = Writer::new(create("capture.pcap")?).context("cannot write capture.pcap")?;
+    let mut tum = create("trajectory.tum")?;
+    writeln!(tum, "{}", lidarflow_sim::TUM_HEADER)?;
+    let started = Instant::now();
+    let mut packet = vec![0u8; simulator.packet_bytes()];
+    let mut truth = vec![lidarflow_sim::GroundTruth::default(); simulator.pixels_per_packet()];
+    let end_ns = simulator.config().start_epoch_ns + (args.seconds * 1e9) as u64;
+    let mut packets = 0u64;
+    loop {
+        let stamp = simulator
+            .next_packet(&mut packet, &mut truth)
+            .context("the simulator's packet buffer")?;
+        if stamp.capture_ns > end_ns {
+            break;
+        }
+        pcap.write_udp(
+            stamp.capture_ns,
+            OUSTER_SENSOR_ADDR,
+            OUSTER_HOST_ADDR,
+            &packet,
+        )?;
+        let pose = simulator.pose_at_ns(stamp.first_firing_ns);
+        lidarflow_sim::write_tum_pose(&mut tum, stamp.first_firing_ns, &pose)?;
+        packets += 1;
+    }
+    pcap.flush()?;
+    tum.flush()?;
+    println!(
+        "simulated {:.1} s of {} with an OS1-64 1024x10: {packets} lidar packets in {:.1} s -> {}/capture.pcap, metadata.json, trajectory.tum",
+        args.seconds,
+        args.scene,
         started.elapsed().as_secs_f64(),
         args.out.display()
     );

@@ -333,5 +333,8 @@ trajectory = "{name}.tum"
     let (t2, first2) = est2[0];
     let truth_dx = at(&truth2, t2).unwrap().translation_m[0] - est1[0].2.translation_m[0];
     let x = first2.translation_m[0];
-    assert!(truth_dx >= 40.0 && (x - truth_dx).abs() < 0.5, "{x} vs {truth_dx}");
+    assert!(
+        truth_dx >= 40.0 && (x - truth_dx).abs() < 0.5,
+        "{x} vs {truth_dx}"
+    );
 }

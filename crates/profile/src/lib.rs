@@ -10,7 +10,7 @@ pub mod clock;
 mod recorder;
 mod report;
 
-pub use recorder::{MissNotice, StageRecorder, StatsError, StatsHeader};
+pub use recorder::{stats_flags, MissNotice, StageRecorder, StatsError, StatsHeader};
 pub use report::{render_table, LatencySummary, Report, StageReport, StageTotals};
 
 /// Largest latency a histogram tracks, nanoseconds (60 s); longer values saturate.

@@ -44,8 +44,16 @@ pub struct StatsHeader {
     /// Bytes of the processing histogram at the start of the payload; the end-to-end
     /// histogram follows.
     pub processing_bytes: u32,
-    /// Reserved, always 0.
-    pub reserved: u32,
+    /// Bits of [`stats_flags`].
+    pub flags: u32,
+}
+
+/// Bits of [`StatsHeader::flags`].
+pub mod stats_flags {
+    /// A source whose input has ended (a capture replayed to its end, a simulation's
+    /// `seconds` done): it stays up, publishing nothing, so its consumers can still
+    /// read its last frames, until the launcher stops the graph.
+    pub const SOURCE_ENDED: u32 = 1;
 }
 
 /// Why stats could not be encoded or decoded.
@@ -118,6 +126,12 @@ impl StageRecorder {
             unreported_worst_ns: 0,
             last_notice_ns: None,
         }
+    }
+
+    /// Marks a source as ended ([`stats_flags::SOURCE_ENDED`] in this and every later
+    /// interval).
+    pub fn source_ended(&mut self) {
+        self.interval.flags |= stats_flags::SOURCE_ENDED;
     }
 
     /// Counts a frame taken from the input.
@@ -202,6 +216,7 @@ impl StageRecorder {
             node_id: header.node_id,
             pid: header.pid,
             since_ns: now_ns,
+            flags: header.flags,
             ..StatsHeader::default()
         };
         self.processing.reset();

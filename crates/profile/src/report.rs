@@ -67,6 +67,7 @@ impl StageTotals {
         c.errors += header.errors;
         c.lost_packets += header.lost_packets;
         c.bad_packets += header.bad_packets;
+        c.flags |= header.flags;
         let seconds = header.until_ns.saturating_sub(header.since_ns) as f64 / 1e9;
         // A node's last interval ends when it stops and may be a few milliseconds
         // long; a rate over it would be noise, so keep the last full interval's.

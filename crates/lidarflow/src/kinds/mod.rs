@@ -2,8 +2,10 @@
 //! parameter struct to the graph crate, a module here, and an arm below.
 
 mod mapper;
+pub mod ouster;
 mod passthrough;
 mod record;
+mod sources;
 mod stages;
 mod synthetic;
 pub mod velodyne;
@@ -29,6 +31,7 @@ pub fn run(stage: &mut Stage<'_>) -> anyhow::Result<()> {
             })
         }
         NodeKind::Velodyne(params) => velodyne::run(stage, params),
+        NodeKind::Ouster(params) => ouster::run(stage, params),
         NodeKind::Filter(params) => {
             let mut handler = stages::Filter::new(params, stage.publisher()?);
             consume(stage, |stage, frame, received_ns| {

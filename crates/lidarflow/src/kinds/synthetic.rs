@@ -36,7 +36,7 @@ pub fn run(stage: &mut Stage<'_>, params: &SyntheticParams) -> anyhow::Result<()
                 break;
             }
             let nap = Duration::from_nanos(next_ns - now).min(WAKE_CHECK);
-            if stage.bus.wait(nap).is_err() {
+            if !stage.nap(nap) {
                 break;
             }
         }

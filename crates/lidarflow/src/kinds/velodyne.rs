@@ -1,31 +1,27 @@
 //! `velodyne`: decode a Velodyne sensor's packets, live, replayed or simulated, into
 //! point frames written straight into shared memory.
 
-use std::fs::File;
-use std::io::BufReader;
 use std::path::Path;
-use std::time::Duration;
 
 use anyhow::Context;
 use lidarflow_bus::{FramePublisher, FrameWriter};
 use lidarflow_cloud::{frame_flags, FrameHeader, Point};
-use lidarflow_graph::{PcapSource, SimScene, SimSource, Source, Speed, UdpSource, VelodyneParams};
-use lidarflow_pcap::{Filter, Pacer, Reader};
+use lidarflow_graph::{SimScene, SimSource, Source, VelodyneParams};
+use lidarflow_pcap::Pacer;
 use lidarflow_profile::clock::{monotonic_ns, realtime_ns};
 use lidarflow_velodyne::{
     Calibration, Decoder, DecoderConfig, FrameInfo, FrameSink, PacketOutcome,
 };
 
-use crate::node::{Stage, WAKE_CHECK};
+pub use super::sources::open_capture;
+use super::sources::{open_udp, pacer_speed, sleep_until, Next, PcapInput, DATAGRAM_BYTES};
+use crate::node::Stage;
 use crate::udp::{Datagram, UdpInput};
 
 /// UDP port Velodyne sensors send data packets to.
 pub const DATA_PORT: u16 = 2368;
 /// UDP port Velodyne sensors send position (GPS/PPS) packets to.
 pub const POSITION_PORT: u16 = 8308;
-
-/// Room for any UDP datagram a sensor could send, so nothing is ever truncated.
-const DATAGRAM_BYTES: usize = 65_536;
 
 /// Runs the node: opens the source, decodes every packet, publishes every frame.
 pub fn run(stage: &mut Stage<'_>, params: &VelodyneParams) -> anyhow::Result<()> {
@@ -49,7 +45,9 @@ pub fn run(stage: &mut Stage<'_>, params: &VelodyneParams) -> anyhow::Result<()>
         }
         sink.stage.tick(monotonic_ns());
         let (len, host_time_ns) = match input.next(&mut buf, sink.stage)? {
-            Next::Packet { len, host_time_ns } => (len, host_time_ns),
+            Next::Packet {
+                len, host_time_ns, ..
+            } => (len, host_time_ns),
             Next::Idle => continue,
             Next::End => {
                 decoder.flush(&mut sink);
@@ -207,17 +205,6 @@ impl FrameSink for ShmSink<'_, '_> {
     }
 }
 
-/// What the next read from a source gave.
-enum Next {
-    /// A datagram of `len` bytes at the start of the buffer, at `host_time_ns` (ns
-    /// since the epoch: capture time for pcap and sim, receive time for udp).
-    Packet { len: usize, host_time_ns: u64 },
-    /// Nothing yet (a receive timed out, or a foreign packet was dropped).
-    Idle,
-    /// The source ended (a pcap without `loop`, a sim with `seconds`).
-    End,
-}
-
 /// Where packets come from.
 enum Input {
     Udp(UdpInput),
@@ -229,7 +216,10 @@ impl Input {
     fn open(source: &Source, params: &VelodyneParams) -> anyhow::Result<Self> {
         Ok(match source {
             Source::Udp(udp) => Input::Udp(open_udp(udp)?),
-            Source::Pcap(pcap) => Input::Pcap(Box::new(PcapInput::open(pcap)?)),
+            Source::Pcap(pcap) => Input::Pcap(Box::new(PcapInput::open(
+                pcap,
+                &[DATA_PORT, POSITION_PORT],
+            )?)),
             Source::Sim(sim) => Input::Sim(Box::new(SimInput::open(sim, params)?)),
         })
     }
@@ -240,6 +230,7 @@ impl Input {
                 Datagram::Packet { len, .. } => Next::Packet {
                     len,
                     host_time_ns: realtime_ns(),
+                    port: DATA_PORT,
                 },
                 Datagram::Timeout | Datagram::Foreign => Next::Idle,
             }),
@@ -254,101 +245,6 @@ impl Input {
             _ => 0,
         }
     }
-}
-
-fn open_udp(udp: &UdpSource) -> anyhow::Result<UdpInput> {
-    let (input, warning) = UdpInput::open(
-        udp.bind,
-        udp.recv_buffer_bytes,
-        udp.multicast_group,
-        udp.sensor_address,
-    )?;
-    if let Some(warning) = warning {
-        eprintln!("lidarflow: {warning}");
-    }
-    Ok(input)
-}
-
-/// Sleeps until `due_ns` (monotonic) in naps short enough to notice SIGTERM; false
-/// when the node is stopping.
-fn sleep_until(stage: &mut Stage<'_>, due_ns: u64) -> bool {
-    loop {
-        let now = monotonic_ns();
-        stage.tick(now);
-        if stage.stopping() {
-            return false;
-        }
-        if now >= due_ns {
-            return true;
-        }
-        let nap = Duration::from_nanos(due_ns - now).min(WAKE_CHECK);
-        if stage.bus.wait(nap).is_err() {
-            return false;
-        }
-    }
-}
-
-fn pacer_speed(speed: Speed) -> anyhow::Result<lidarflow_pcap::Speed> {
-    Ok(match speed {
-        Speed::Max => lidarflow_pcap::Speed::MAX,
-        Speed::Factor(f) => lidarflow_pcap::Speed::factor(f)?,
-    })
-}
-
-/// A capture replayed at its recorded pace (or a multiple, or as fast as possible).
-struct PcapInput {
-    source: PcapSource,
-    reader: Reader<BufReader<File>>,
-    pacer: Pacer,
-    start_ns: u64,
-}
-
-impl PcapInput {
-    fn open(source: &PcapSource) -> anyhow::Result<Self> {
-        Ok(Self {
-            source: source.clone(),
-            reader: open_capture(&source.path)?,
-            pacer: Pacer::new(pacer_speed(source.speed)?),
-            start_ns: monotonic_ns(),
-        })
-    }
-
-    fn next(&mut self, buf: &mut [u8], stage: &mut Stage<'_>) -> anyhow::Result<Next> {
-        let filter = Filter::ANY;
-        let packet = match self.reader.next_udp(&filter) {
-            Some(Ok(packet)) => packet,
-            Some(Err(e)) => {
-                // Every packet before the damage was delivered; say where it is.
-                return Err(e).with_context(|| format!("capture {}", self.source.path.display()));
-            }
-            None if self.source.looping => {
-                self.reader = open_capture(&self.source.path)?;
-                self.pacer = Pacer::new(pacer_speed(self.source.speed)?);
-                self.start_ns = monotonic_ns();
-                return Ok(Next::Idle);
-            }
-            None => return Ok(Next::End),
-        };
-        if !matches!(packet.dst.port(), DATA_PORT | POSITION_PORT) {
-            return Ok(Next::Idle);
-        }
-        let len = packet.payload.len().min(buf.len());
-        buf[..len].copy_from_slice(&packet.payload[..len]);
-        let host_time_ns = packet.timestamp_ns;
-        if let Some(due) = self.pacer.due_after(host_time_ns) {
-            if !sleep_until(stage, self.start_ns + due.as_nanos() as u64) {
-                return Ok(Next::Idle);
-            }
-        }
-        Ok(Next::Packet { len, host_time_ns })
-    }
-}
-
-/// Opens a capture for reading, with a message that names the file.
-pub fn open_capture(path: &Path) -> anyhow::Result<Reader<BufReader<File>>> {
-    let file =
-        File::open(path).with_context(|| format!("cannot open the capture {}", path.display()))?;
-    Reader::new(BufReader::new(file)).with_context(|| format!("capture {}", path.display()))
 }
 
 /// The simulator, driving through its scene and encoding genuine VLP-16 packets.
@@ -405,6 +301,7 @@ impl SimInput {
         Ok(Next::Packet {
             len,
             host_time_ns: stamp.capture_ns,
+            port: DATA_PORT,
         })
     }
 }
@@ -426,7 +323,24 @@ pub fn new_simulator(
     start_epoch_ns: u64,
     start: StreetStart,
 ) -> anyhow::Result<lidarflow_sim::PacketSimulator> {
-    let (scene, trajectory) = match scene {
+    let (scene, trajectory) = scene_and_trajectory(scene, seed, start);
+    let config = lidarflow_sim::Vlp16Config {
+        rpm,
+        seed,
+        start_epoch_ns,
+        ..lidarflow_sim::Vlp16Config::default()
+    };
+    lidarflow_sim::PacketSimulator::new(scene, trajectory, config)
+        .context("simulator configuration")
+}
+
+/// The simulator's scene and the sensor's path through it.
+pub fn scene_and_trajectory(
+    scene: SimScene,
+    seed: u64,
+    start: StreetStart,
+) -> (lidarflow_sim::Scene, lidarflow_sim::Trajectory) {
+    match scene {
         SimScene::Street => {
             let mut drive = lidarflow_sim::StreetDrive {
                 start_x_m: start.start_x_m,
@@ -447,13 +361,5 @@ pub fn new_simulator(
                 lidarflow_sim::Trajectory::room(&room),
             )
         }
-    };
-    let config = lidarflow_sim::Vlp16Config {
-        rpm,
-        seed,
-        start_epoch_ns,
-        ..lidarflow_sim::Vlp16Config::default()
-    };
-    lidarflow_sim::PacketSimulator::new(scene, trajectory, config)
-        .context("simulator configuration")
+    }
 }

@@ -1,0 +1,186 @@
+//! `ouster` nodes: where packets come from, and the sensor metadata that decodes them.
+
+use std::ops::Range;
+use std::path::{Path, PathBuf};
+
+use lidarflow_ouster::SensorInfo;
+
+use crate::sensor::{SensorPort, Source};
+use crate::validate::{Checker, Entries};
+
+/// UDP port Ouster sensors send lidar packets to (factory setting).
+pub const OUSTER_LIDAR_PORT: u16 = 7502;
+/// UDP port Ouster sensors send IMU packets to (factory setting).
+pub const OUSTER_IMU_PORT: u16 = 7503;
+/// Columns per frame of `sim://`: the simulator is an OS1 in lidar mode 1024x10.
+pub const SIM_COLUMNS_PER_FRAME: usize = 1024;
+/// Channels of `sim://`: the simulator is an OS1-64.
+pub const SIM_CHANNELS: usize = 64;
+
+/// How the sensor's metadata URL is spelt in messages.
+pub const METADATA_HOWTO: &str = "curl http://<sensor>/api/v1/sensor/metadata > FILE.json";
+
+/// Parameters of an `ouster` node.
+#[derive(Debug, Clone, PartialEq)]
+pub struct OusterParams {
+    /// Where packets come from.
+    pub source: Source,
+    /// The metadata file, resolved against the graph file's folder; `None` for `sim://`
+    /// without one (the simulator's own metadata is used).
+    pub metadata: Option<PathBuf>,
+    /// The metadata as read when the graph was loaded; `None` exactly when `metadata` is.
+    /// Boxed: the beam tables make it large, and it sits in every `NodeKind`.
+    pub info: Option<Box<SensorInfo>>,
+    /// Points one frame may hold; `None` sizes it from the metadata.
+    pub max_points: Option<usize>,
+}
+
+impl OusterParams {
+    /// Points one frame can hold: `max_points`, or columns x channels x returns of the
+    /// metadata (the simulator's OS1-64 1024x10 single return for `sim://`). No margin:
+    /// the decoder fills each (column, row, return) of a frame at most once (duplicate
+    /// packets are dropped), so this bound is exact.
+    pub fn frame_capacity(&self) -> usize {
+        if let Some(max) = self.max_points {
+            return max;
+        }
+        match &self.info {
+            Some(info) => {
+                let returns = if info.profile.is_dual() { 2 } else { 1 };
+                usize::from(info.columns_per_frame) * usize::from(info.pixels_per_column) * returns
+            }
+            None => SIM_COLUMNS_PER_FRAME * SIM_CHANNELS,
+        }
+    }
+}
+
+/// Every key an `ouster` node may have besides the common ones.
+pub(crate) const OUSTER_KEYS: &[&str] = &[
+    "metadata",
+    "source",
+    "speed",
+    "loop",
+    "seconds",
+    "seed",
+    "max_points",
+    "recv_buffer_bytes",
+    "multicast_group",
+    "sensor_address",
+];
+
+impl Checker<'_> {
+    /// Reads and checks an `ouster` node's parameters, reading its metadata file (None
+    /// when a required one is missing or wrong; every problem is reported).
+    pub(crate) fn ouster(
+        &mut self,
+        entries: &mut Entries<'_, '_>,
+        name: &str,
+        name_span: Range<usize>,
+        base_dir: &Path,
+    ) -> Option<OusterParams> {
+        let at = format!("in node `{name}`");
+        let port = SensorPort {
+            number: OUSTER_LIDAR_PORT,
+            optional: true,
+        };
+        let source = self.source(entries, name, name_span.clone(), base_dir, port);
+        let is_sim = matches!(source, Some(Source::Sim(_)));
+        let (metadata, info, metadata_ok) = match entries.take("metadata") {
+            None if is_sim || source.is_none() => (None, None, true),
+            None => {
+                self.error(
+                    name_span.start,
+                    format!(
+                        "node `{name}` (kind ouster) has no `metadata`; add `metadata = \"sensor.json\"`, \
+                         the sensor's metadata JSON ({METADATA_HOWTO})"
+                    ),
+                );
+                (None, None, false)
+            }
+            Some((_, value)) => {
+                let what = format!("`metadata` {at}");
+                match self.path(value, &what, base_dir) {
+                    None => (None, None, false),
+                    Some(path) => {
+                        let read = std::fs::read_to_string(&path)
+                            .map_err(|e| format!("cannot read {}: {e}", path.display()))
+                            .and_then(|text| {
+                                SensorInfo::from_json(&text)
+                                    .map_err(|e| format!("{}: {e}", path.display()))
+                            });
+                        match read {
+                            Ok(info) => (Some(path), Some(Box::new(info)), true),
+                            Err(problem) => {
+                                self.error(
+                                    value.span().start,
+                                    format!(
+                                        "{what}: {problem} (get it from the sensor: {METADATA_HOWTO})"
+                                    ),
+                                );
+                                (None, None, false)
+                            }
+                        }
+                    }
+                }
+            }
+        };
+        let mut max_points = None;
+        if let Some((_, v)) = entries.take("max_points") {
+            let max = self.integer(
+                v,
+                &format!("`max_points` {at}"),
+                1..=100_000_000,
+                "points per frame",
+            );
+            max_points = max.and_then(|m| usize::try_from(m).ok());
+            max?;
+        }
+        if !metadata_ok {
+            return None;
+        }
+        Some(OusterParams {
+            source: source?,
+            metadata,
+            info,
+            max_points,
+        })
+    }
+}
+
+/// `key = value` pairs of an ouster node for `lidarflow check`.
+pub(crate) fn describe(p: &OusterParams) -> Vec<(&'static str, String)> {
+    let mut out = Vec::new();
+    out.push((
+        "metadata",
+        p.metadata.as_ref().map_or_else(
+            || "from the simulator".to_string(),
+            |m| m.display().to_string(),
+        ),
+    ));
+    if let Some(info) = &p.info {
+        let mode = info.lidar_mode.map_or_else(
+            || format!("{}x?", info.columns_per_frame),
+            |m| m.to_string(),
+        );
+        out.push((
+            "sensor",
+            format!(
+                "{} {} ch {} {} (serial {})",
+                if info.prod_line.is_empty() {
+                    "?"
+                } else {
+                    &info.prod_line
+                },
+                info.pixels_per_column,
+                mode,
+                info.profile,
+                info.serial_number
+            ),
+        ));
+    }
+    crate::sensor::describe_source(&p.source, &mut out);
+    if let Some(m) = p.max_points {
+        out.push(("max_points", m.to_string()));
+    }
+    out
+}

@@ -1,0 +1,364 @@
+//! `ouster`: decode an Ouster sensor's lidar packets, live, replayed or simulated, into
+//! point frames written into shared memory.
+
+use anyhow::Context;
+use lidarflow_bus::{FramePublisher, FrameWriter};
+use lidarflow_cloud::{frame_flags, FrameHeader, Point};
+use lidarflow_graph::{OusterParams, SimScene, SimSource, Source};
+use lidarflow_ouster::{Decoder, DecoderConfig, FrameInfo, FrameSink, PacketOutcome, SensorInfo};
+use lidarflow_pcap::Pacer;
+use lidarflow_profile::clock::{monotonic_ns, realtime_ns};
+
+use super::sources::{open_udp, pacer_speed, sleep_until, Next, PcapInput, DATAGRAM_BYTES};
+use super::velodyne::{scene_and_trajectory, StreetStart};
+use crate::node::Stage;
+use crate::udp::{Datagram, UdpInput};
+
+/// UDP port Ouster sensors send lidar packets to, unless the metadata names another.
+pub const LIDAR_PORT: u16 = lidarflow_graph::OUSTER_LIDAR_PORT;
+/// UDP port Ouster sensors send IMU packets to, unless the metadata names another.
+pub const IMU_PORT: u16 = lidarflow_graph::OUSTER_IMU_PORT;
+
+/// Runs the node: opens the source, decodes every packet, publishes every frame.
+pub fn run(stage: &mut Stage<'_>, params: &OusterParams) -> anyhow::Result<()> {
+    let publisher = stage.publisher()?;
+    let mut input = Input::open(&params.source, params.info.as_deref())?;
+    let info = match (&params.info, &input) {
+        (Some(info), _) => SensorInfo::clone(info),
+        (None, Input::Sim(sim)) => SensorInfo::from_json(&sim.simulator.metadata_json())
+            .context("the simulator's metadata")?,
+        (None, _) => anyhow::bail!("node `{}` has no metadata", stage.node.name),
+    };
+    let mut decoder = Decoder::new(&info, DecoderConfig::default())
+        .context("the decoder refused the sensor metadata")?;
+    let (lidar_port, imu_port) = ports(&info);
+    let mut buf = vec![0u8; DATAGRAM_BYTES];
+    let mut sink = ShmSink {
+        stage,
+        publisher: &publisher,
+        writer: None,
+        received_ns: 0,
+        loan_failed: false,
+    };
+    let mut imu_port_packets = 0u64;
+    let mut reported_rejects = 0;
+    let mut reported_lost = 0;
+    loop {
+        if sink.stage.stopping() {
+            break;
+        }
+        sink.stage.tick(monotonic_ns());
+        let (len, host_time_ns) = match input.next(&mut buf, sink.stage)? {
+            Next::Packet { port, .. } if port == imu_port && port != lidar_port => {
+                imu_port_packets += 1;
+                continue;
+            }
+            Next::Packet {
+                len, host_time_ns, ..
+            } => (len, host_time_ns),
+            Next::Idle => continue,
+            Next::End => {
+                decoder.flush(&mut sink);
+                break;
+            }
+        };
+        sink.received_ns = monotonic_ns();
+        let outcome = decoder.push_packet(&buf[..len], host_time_ns, &mut sink);
+        // The decoder explains each kind of mismatch once; say it before the
+        // (rate-limited) per-packet lines, which would otherwise hold it back.
+        if let Some(warning) = decoder.take_warning() {
+            eprintln!("[{}] {warning}", sink.stage.node.name);
+        }
+        if let PacketOutcome::Rejected(reason) = outcome {
+            sink.stage.log_limited(&format_args!(
+                "packet refused ({} so far): {reason}",
+                decoder.counters().rejected.total()
+            ));
+        }
+        let c = decoder.counters();
+        sink.stage
+            .recorder
+            .bad_packets(c.rejected.total() - reported_rejects);
+        reported_rejects = c.rejected.total();
+        sink.stage
+            .recorder
+            .lost_packets(c.missing_packets - reported_lost);
+        reported_lost = c.missing_packets;
+    }
+    let foreign = input.foreign_packets();
+    if foreign > 0 {
+        sink.stage.recorder.bad_packets(foreign);
+    }
+    report(sink.stage, &decoder, imu_port_packets, foreign);
+    let c = decoder.counters();
+    if c.lidar_packets == 0 && c.rejected.total() > 0 {
+        anyhow::bail!(
+            "none of the {} packets fit the metadata ({}): is it this sensor's? \
+             (get it from the sensor: {})",
+            c.rejected.total(),
+            describe_info(&info),
+            lidarflow_graph::METADATA_HOWTO
+        );
+    }
+    Ok(())
+}
+
+/// Lidar and IMU ports: the metadata's, else the factory ones.
+fn ports(info: &SensorInfo) -> (u16, u16) {
+    (
+        info.udp_port_lidar
+            .filter(|&p| p != 0)
+            .unwrap_or(LIDAR_PORT),
+        info.udp_port_imu.filter(|&p| p != 0).unwrap_or(IMU_PORT),
+    )
+}
+
+/// "OS-1-64 serial 123, 1024x10, RNG19_RFL8_SIG16_NIR16" for messages.
+fn describe_info(info: &SensorInfo) -> String {
+    format!(
+        "{} serial {}, {} columns x {} channels, {}",
+        if info.prod_line.is_empty() {
+            "unknown product"
+        } else {
+            &info.prod_line
+        },
+        info.serial_number,
+        info.columns_per_frame,
+        info.pixels_per_column,
+        info.profile
+    )
+}
+
+/// Prints the decoder's totals when the node stops (they explain every lost point).
+fn report(stage: &Stage<'_>, decoder: &Decoder, imu_port_packets: u64, foreign: u64) {
+    let c = decoder.counters();
+    let r = &c.rejected;
+    eprintln!(
+        "[{}] {} lidar packets, {} IMU packets, {} refused ({} wrong length, {} wrong packet type, \
+         {} CRC mismatch of {} checked, {} serial mismatch, {} measurement id out of range), \
+         {} from other addresses, {} late, {} duplicate, {} lost packets, {} missing columns; \
+         {} frames ({} partial), {} points ({} over max_points, {} no-return pixels)",
+        stage.node.name,
+        c.lidar_packets,
+        c.imu_packets + imu_port_packets,
+        r.total(),
+        r.wrong_length,
+        r.wrong_packet_type,
+        r.crc_mismatch,
+        c.crc_checked,
+        r.serial_mismatch,
+        r.measurement_id_out_of_range,
+        foreign,
+        c.late_packets,
+        c.duplicate_packets,
+        c.missing_packets,
+        c.missing_columns,
+        c.frames,
+        c.partial_frames,
+        c.points,
+        c.overflow_points,
+        c.zero_range_returns,
+    );
+}
+
+/// Lets the decoder write points straight into a loaned shared-memory frame.
+struct ShmSink<'a, 'g> {
+    stage: &'a mut Stage<'g>,
+    publisher: &'a FramePublisher,
+    writer: Option<FrameWriter<'a>>,
+    /// When the packet being decoded arrived (monotonic ns).
+    received_ns: u64,
+    /// A loan failed for the current frame (reported once per frame).
+    loan_failed: bool,
+}
+
+impl ShmSink<'_, '_> {
+    fn loan(&mut self) -> bool {
+        if self.writer.is_some() {
+            return true;
+        }
+        match self.publisher.loan_frame() {
+            Ok(writer) => {
+                self.writer = Some(writer);
+                true
+            }
+            Err(e) => {
+                if !self.loan_failed {
+                    self.stage.frame_failed(&e);
+                    self.loan_failed = true;
+                }
+                false
+            }
+        }
+    }
+}
+
+impl FrameSink for ShmSink<'_, '_> {
+    fn push(&mut self, point: Point) -> bool {
+        self.loan() && self.writer.as_mut().is_some_and(|w| w.push(point))
+    }
+
+    /// The rest of the loaned sample: the decoder writes each column's points there.
+    fn spare(&mut self) -> &mut [Point] {
+        if !self.loan() {
+            return &mut [];
+        }
+        match self.writer.as_mut() {
+            Some(writer) => writer.spare_mut(),
+            None => &mut [],
+        }
+    }
+
+    fn commit(&mut self, n: usize) {
+        if let Some(writer) = self.writer.as_mut() {
+            writer.commit(n);
+        }
+    }
+
+    fn finish(&mut self, frame: &FrameInfo) {
+        self.loan_failed = false;
+        if !self.loan() {
+            return;
+        }
+        let Some(writer) = self.writer.take() else {
+            return;
+        };
+        let complete_ns = monotonic_ns();
+        let header = FrameHeader {
+            sequence: frame.index,
+            first_point_ns: frame.first_column_ns,
+            last_point_ns: frame.last_column_ns,
+            source_complete_ns: complete_ns,
+            flags: if frame.partial {
+                frame_flags::PARTIAL
+            } else {
+                0
+            },
+            ..FrameHeader::default()
+        };
+        self.stage.recorder.frame_in();
+        match writer.send(&header, self.received_ns) {
+            Ok(sent) => {
+                let done = sent.last_stamp().map_or(complete_ns, |s| s.published_ns);
+                self.stage
+                    .frame_done(self.received_ns, done, self.received_ns);
+            }
+            Err(e) => self.stage.frame_failed(&e),
+        }
+        if frame.overflow_points > 0 {
+            self.stage.log_limited(&format_args!(
+                "frame {} had {} more points than the topic holds ({}); set `max_points` higher",
+                frame.index,
+                frame.overflow_points,
+                self.publisher.max_points()
+            ));
+        }
+    }
+}
+
+/// Where packets come from.
+enum Input {
+    /// The socket and the port it listens on.
+    Udp(UdpInput, u16),
+    Pcap(Box<PcapInput>),
+    Sim(Box<SimInput>),
+}
+
+impl Input {
+    fn open(source: &Source, info: Option<&SensorInfo>) -> anyhow::Result<Self> {
+        Ok(match source {
+            Source::Udp(udp) => Input::Udp(open_udp(udp)?, udp.bind.port()),
+            Source::Pcap(pcap) => {
+                let (lidar, imu) = info.map_or((LIDAR_PORT, IMU_PORT), ports);
+                Input::Pcap(Box::new(PcapInput::open(pcap, &[lidar, imu])?))
+            }
+            Source::Sim(sim) => Input::Sim(Box::new(SimInput::open(sim)?)),
+        })
+    }
+
+    fn next(&mut self, buf: &mut [u8], stage: &mut Stage<'_>) -> anyhow::Result<Next> {
+        match self {
+            Input::Udp(udp, port) => Ok(match udp.recv(buf)? {
+                Datagram::Packet { len, .. } => Next::Packet {
+                    len,
+                    host_time_ns: realtime_ns(),
+                    port: *port,
+                },
+                Datagram::Timeout | Datagram::Foreign => Next::Idle,
+            }),
+            Input::Pcap(pcap) => pcap.next(buf, stage),
+            Input::Sim(sim) => sim.next(buf, stage),
+        }
+    }
+
+    fn foreign_packets(&self) -> u64 {
+        match self {
+            Input::Udp(udp, _) => udp.from_others,
+            _ => 0,
+        }
+    }
+}
+
+/// The simulator: an OS1-64 in lidar mode 1024x10 driving through its scene, encoding
+/// genuine lidar packets.
+struct SimInput {
+    simulator: lidarflow_sim::OusterSimulator,
+    truth: Vec<lidarflow_sim::GroundTruth>,
+    packet: Vec<u8>,
+    pacer: Pacer,
+    start_ns: u64,
+    end_epoch_ns: Option<u64>,
+}
+
+impl SimInput {
+    fn open(sim: &SimSource) -> anyhow::Result<Self> {
+        let simulator = new_ouster_simulator(sim.scene, sim.seed, realtime_ns())?;
+        let start_epoch_ns = simulator.config().start_epoch_ns;
+        Ok(Self {
+            truth: vec![lidarflow_sim::GroundTruth::default(); simulator.pixels_per_packet()],
+            packet: vec![0; simulator.packet_bytes()],
+            simulator,
+            pacer: Pacer::new(pacer_speed(sim.speed)?),
+            start_ns: monotonic_ns(),
+            end_epoch_ns: sim.seconds.map(|s| start_epoch_ns + (s * 1e9) as u64),
+        })
+    }
+
+    fn next(&mut self, buf: &mut [u8], stage: &mut Stage<'_>) -> anyhow::Result<Next> {
+        let stamp = self
+            .simulator
+            .next_packet(&mut self.packet, &mut self.truth)
+            .context("the simulator's packet buffer")?;
+        if self.end_epoch_ns.is_some_and(|end| stamp.capture_ns > end) {
+            return Ok(Next::End);
+        }
+        let len = self.packet.len().min(buf.len());
+        buf[..len].copy_from_slice(&self.packet[..len]);
+        if let Some(due) = self.pacer.due_after(stamp.capture_ns) {
+            if !sleep_until(stage, self.start_ns + due.as_nanos() as u64) {
+                return Ok(Next::Idle);
+            }
+        }
+        Ok(Next::Packet {
+            len,
+            host_time_ns: stamp.capture_ns,
+            port: LIDAR_PORT,
+        })
+    }
+}
+
+/// An OS1-64 1024x10 simulator in `scene`, its clock starting at `start_epoch_ns`.
+pub fn new_ouster_simulator(
+    scene: SimScene,
+    seed: u64,
+    start_epoch_ns: u64,
+) -> anyhow::Result<lidarflow_sim::OusterSimulator> {
+    let (scene, trajectory) = scene_and_trajectory(scene, seed, StreetStart::default());
+    let config = lidarflow_sim::OusterConfig {
+        seed,
+        start_epoch_ns,
+        ..lidarflow_sim::OusterConfig::default()
+    };
+    lidarflow_sim::OusterSimulator::new(scene, trajectory, config)
+        .context("Ouster simulator configuration")
+}

@@ -1,0 +1,139 @@
+//! Packet sources shared by the sensor kinds (`velodyne`, `ouster`): live UDP, a
+//! paced pcap replay, and the pacing helpers the simulators use.
+
+use std::fs::File;
+use std::io::BufReader;
+use std::path::Path;
+use std::time::Duration;
+
+use anyhow::Context;
+use lidarflow_graph::{PcapSource, Speed, UdpSource};
+use lidarflow_pcap::{Filter, Pacer, Reader};
+use lidarflow_profile::clock::monotonic_ns;
+
+use crate::node::{Stage, WAKE_CHECK};
+use crate::udp::UdpInput;
+
+/// Room for any UDP datagram a sensor could send, so nothing is ever truncated.
+pub(crate) const DATAGRAM_BYTES: usize = 65_536;
+
+/// What the next read from a source gave.
+pub(crate) enum Next {
+    /// A datagram of `len` bytes at the start of the buffer, at `host_time_ns` (ns
+    /// since the epoch: capture time for pcap and sim, receive time for udp).
+    /// `port` is the datagram's destination port.
+    Packet {
+        len: usize,
+        host_time_ns: u64,
+        port: u16,
+    },
+    /// Nothing yet (a receive timed out, or a foreign packet was dropped).
+    Idle,
+    /// The source ended (a pcap without `loop`, a sim with `seconds`).
+    End,
+}
+
+pub(crate) fn open_udp(udp: &UdpSource) -> anyhow::Result<UdpInput> {
+    let (input, warning) = UdpInput::open(
+        udp.bind,
+        udp.recv_buffer_bytes,
+        udp.multicast_group,
+        udp.sensor_address,
+    )?;
+    if let Some(warning) = warning {
+        eprintln!("lidarflow: {warning}");
+    }
+    Ok(input)
+}
+
+/// Sleeps until `due_ns` (monotonic) in naps short enough to notice SIGTERM; false
+/// when the node is stopping.
+pub(crate) fn sleep_until(stage: &mut Stage<'_>, due_ns: u64) -> bool {
+    loop {
+        let now = monotonic_ns();
+        stage.tick(now);
+        if stage.stopping() {
+            return false;
+        }
+        if now >= due_ns {
+            return true;
+        }
+        let nap = Duration::from_nanos(due_ns - now).min(WAKE_CHECK);
+        if !stage.nap(nap) {
+            return false;
+        }
+    }
+}
+
+pub(crate) fn pacer_speed(speed: Speed) -> anyhow::Result<lidarflow_pcap::Speed> {
+    Ok(match speed {
+        Speed::Max => lidarflow_pcap::Speed::MAX,
+        Speed::Factor(f) => lidarflow_pcap::Speed::factor(f)?,
+    })
+}
+
+/// A capture replayed at its recorded pace (or a multiple, or as fast as possible).
+pub(crate) struct PcapInput {
+    source: PcapSource,
+    /// Destination ports delivered; datagrams to other ports are skipped.
+    ports: Vec<u16>,
+    reader: Reader<BufReader<File>>,
+    pacer: Pacer,
+    start_ns: u64,
+}
+
+impl PcapInput {
+    /// Opens the capture; only datagrams to `ports` are delivered.
+    pub(crate) fn open(source: &PcapSource, ports: &[u16]) -> anyhow::Result<Self> {
+        Ok(Self {
+            source: source.clone(),
+            ports: ports.to_vec(),
+            reader: open_capture(&source.path)?,
+            pacer: Pacer::new(pacer_speed(source.speed)?),
+            start_ns: monotonic_ns(),
+        })
+    }
+
+    /// The next datagram to one of the ports, paced.
+    pub(crate) fn next(&mut self, buf: &mut [u8], stage: &mut Stage<'_>) -> anyhow::Result<Next> {
+        let filter = Filter::ANY;
+        let packet = match self.reader.next_udp(&filter) {
+            Some(Ok(packet)) => packet,
+            Some(Err(e)) => {
+                // Every packet before the damage was delivered; say where it is.
+                return Err(e).with_context(|| format!("capture {}", self.source.path.display()));
+            }
+            None if self.source.looping => {
+                self.reader = open_capture(&self.source.path)?;
+                self.pacer = Pacer::new(pacer_speed(self.source.speed)?);
+                self.start_ns = monotonic_ns();
+                return Ok(Next::Idle);
+            }
+            None => return Ok(Next::End),
+        };
+        let port = packet.dst.port();
+        if !self.ports.contains(&port) {
+            return Ok(Next::Idle);
+        }
+        let len = packet.payload.len().min(buf.len());
+        buf[..len].copy_from_slice(&packet.payload[..len]);
+        let host_time_ns = packet.timestamp_ns;
+        if let Some(due) = self.pacer.due_after(host_time_ns) {
+            if !sleep_until(stage, self.start_ns + due.as_nanos() as u64) {
+                return Ok(Next::Idle);
+            }
+        }
+        Ok(Next::Packet {
+            len,
+            host_time_ns,
+            port,
+        })
+    }
+}
+
+/// Opens a capture for reading, with a message that names the file.
+pub fn open_capture(path: &Path) -> anyhow::Result<Reader<BufReader<File>>> {
+    let file =
+        File::open(path).with_context(|| format!("cannot open the capture {}", path.display()))?;
+    Reader::new(BufReader::new(file)).with_context(|| format!("capture {}", path.display()))
+}

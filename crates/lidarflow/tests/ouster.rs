@@ -1,0 +1,371 @@
+//! The ouster node kind end to end: simulator / simulated capture / real captures ->
+//! recorder, compared with decoding the same packets in-process with lidarflow-ouster.
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
+use std::io::Read;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output, Stdio};
+use std::sync::Mutex;
+use std::time::{Duration, Instant};
+
+use lidarflow_cloud::Point;
+use lidarflow_ouster::{Decoder, DecoderConfig, FrameInfo, FrameSink, SensorInfo};
+
+static SERIAL: Mutex<()> = Mutex::new(());
+
+const LIDARFLOW: &str = env!("CARGO_BIN_EXE_lidarflow");
+
+/// Most a whole graph run may take here before the test calls it hung.
+const RUN_LIMIT: Duration = Duration::from_secs(120);
+
+fn scratch(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("lidarflow-otest-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    dir
+}
+
+/// Runs lidarflow with `args`, killing it after [`RUN_LIMIT`].
+fn lidarflow_raw(args: &[&str]) -> Output {
+    let mut child = Command::new(LIDARFLOW)
+        .args(args)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let started = Instant::now();
+    loop {
+        if child.try_wait().unwrap().is_some() {
+            break;
+        }
+        if started.elapsed() > RUN_LIMIT {
+            let _ = child.kill();
+            let _ = child.wait();
+            panic!("lidarflow {args:?} did not finish within {RUN_LIMIT:?}");
+        }
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    let status = child.wait().unwrap();
+    let (mut stdout, mut stderr) = (Vec::new(), Vec::new());
+    child
+        .stdout
+        .take()
+        .unwrap()
+        .read_to_end(&mut stdout)
+        .unwrap();
+    child
+        .stderr
+        .take()
+        .unwrap()
+        .read_to_end(&mut stderr)
+        .unwrap();
+    Output {
+        status,
+        stdout,
+        stderr,
+    }
+}
+
+fn lidarflow(args: &[&str]) -> Output {
+    let out = lidarflow_raw(args);
+    assert!(
+        out.status.success(),
+        "lidarflow {args:?} failed:\n{}{}",
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
+    out
+}
+
+/// Every frame's points, by frame, as the decoder emits them.
+#[derive(Default)]
+struct Collect {
+    frames: Vec<Vec<Point>>,
+    current: Vec<Point>,
+}
+
+impl FrameSink for Collect {
+    fn push(&mut self, point: Point) -> bool {
+        self.current.push(point);
+        true
+    }
+
+    fn finish(&mut self, _frame: &FrameInfo) {
+        self.frames.push(std::mem::take(&mut self.current));
+    }
+}
+
+/// Every recorded PCD in `dir`, by sequence: (sequence, points).
+fn recorded(dir: &Path) -> Vec<(u64, Vec<Point>)> {
+    let mut frames: Vec<(u64, Vec<Point>)> = std::fs::read_dir(dir)
+        .unwrap()
+        .map(|e| {
+            let bytes = std::fs::read(e.unwrap().path()).unwrap();
+            let cloud = lidarflow_cloud::pcd::decode(&bytes).unwrap();
+            (cloud.sequence.unwrap(), cloud.points)
+        })
+        .collect();
+    frames.sort_by_key(|f| f.0);
+    frames
+}
+
+/// A graph of one ouster node and a recorder writing into `frames/`.
+fn graph(dir: &Path, name: &str, node_lines: &str) -> PathBuf {
+    let text = format!(
+        r#"name = "{name}"
+
+[nodes.lidar]
+kind = "ouster"
+restart = "never"
+{node_lines}
+
+[nodes.rec]
+kind = "record"
+input = "lidar"
+dir = "frames"
+"#
+    );
+    let path = dir.join("graph.toml");
+    std::fs::write(&path, text).unwrap();
+    path
+}
+
+/// Decodes a capture's lidar-port packets in-process.
+fn decode_capture(capture: &Path, metadata: &Path) -> Vec<Vec<Point>> {
+    let info = SensorInfo::from_json(&std::fs::read_to_string(metadata).unwrap()).unwrap();
+    let mut decoder = Decoder::new(&info, DecoderConfig::default()).unwrap();
+    let file = std::fs::File::open(capture).unwrap();
+    let mut reader = lidarflow_pcap::Reader::new(std::io::BufReader::new(file)).unwrap();
+    let filter = lidarflow_pcap::Filter {
+        dst_port: Some(info.udp_port_lidar.unwrap_or(7502)),
+        src_addr: None,
+    };
+    let mut sink = Collect::default();
+    while let Some(packet) = reader.next_udp(&filter) {
+        let packet = packet.unwrap();
+        decoder.push_packet(packet.payload, packet.timestamp_ns, &mut sink);
+    }
+    decoder.flush(&mut sink);
+    sink.frames
+}
+
+fn run_graph(graph: &Path) -> Output {
+    lidarflow(&["run", graph.to_str().unwrap(), "--quiet"])
+}
+
+#[test]
+fn the_sim_source_publishes_exactly_what_the_decoder_makes_of_the_simulator() {
+    let _turn = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let dir = scratch("sim");
+    let name = format!("o-sim-{}", std::process::id());
+    let graph = graph(
+        &dir,
+        &name,
+        "source = \"sim://street\"\nspeed = \"max\"\nseconds = 1",
+    );
+    run_graph(&graph);
+    let got = recorded(&dir.join("frames"));
+
+    // The same simulator in-process (its points do not depend on its start time).
+    let mut simulator = lidarflow_sim::OusterSimulator::new(
+        lidarflow_sim::Scene::street(0),
+        lidarflow_sim::Trajectory::Street(lidarflow_sim::StreetDrive::default()),
+        lidarflow_sim::OusterConfig::default(),
+    )
+    .unwrap();
+    let info = SensorInfo::from_json(&simulator.metadata_json()).unwrap();
+    let mut decoder = Decoder::new(&info, DecoderConfig::default()).unwrap();
+    let mut packet = vec![0u8; simulator.packet_bytes()];
+    let mut truth = vec![lidarflow_sim::GroundTruth::default(); simulator.pixels_per_packet()];
+    let end_ns = simulator.config().start_epoch_ns + 1_000_000_000;
+    let mut sink = Collect::default();
+    loop {
+        let stamp = simulator.next_packet(&mut packet, &mut truth).unwrap();
+        if stamp.capture_ns > end_ns {
+            break;
+        }
+        decoder.push_packet(&packet, stamp.capture_ns, &mut sink);
+    }
+    decoder.flush(&mut sink);
+    let expected = sink.frames;
+
+    assert!(
+        expected.len() >= 10,
+        "1 s at 10 Hz: {} frames",
+        expected.len()
+    );
+    assert_eq!(got.len(), expected.len(), "frames recorded");
+    for (i, ((sequence, points), want)) in got.iter().zip(&expected).enumerate() {
+        assert_eq!(*sequence, i as u64);
+        // An OS1-64 frame has 65536 pixels; a street returns most of them.
+        assert!(want.len() > 30_000, "frame {i}: {} points", want.len());
+        assert_eq!(points.len(), want.len(), "frame {i} point count");
+        assert!(points == want, "frame {i}: points differ");
+    }
+}
+
+#[test]
+fn a_simulated_capture_replays_like_export() {
+    let _turn = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let dir = scratch("pcap");
+    let sim = dir.join("sim");
+    lidarflow(&[
+        "sim",
+        "--model",
+        "OS1-64",
+        "--seconds",
+        "1",
+        "--out",
+        sim.to_str().unwrap(),
+    ]);
+    let (capture, metadata) = (sim.join("capture.pcap"), sim.join("metadata.json"));
+    assert!(sim.join("trajectory.tum").is_file());
+    let export = dir.join("export");
+    lidarflow(&[
+        "export",
+        capture.to_str().unwrap(),
+        "--model",
+        "OS1-64",
+        "--metadata",
+        metadata.to_str().unwrap(),
+        "--out",
+        export.to_str().unwrap(),
+    ]);
+    let exported = recorded(&export);
+    assert!(exported.len() >= 10, "{} frames exported", exported.len());
+    assert_eq!(
+        exported.iter().map(|f| f.1.clone()).collect::<Vec<_>>(),
+        decode_capture(&capture, &metadata),
+        "export = in-process decode"
+    );
+
+    let name = format!("o-pcap-{}", std::process::id());
+    let graph = graph(
+        &dir,
+        &name,
+        &format!(
+            "source = \"pcap://{}\"\nmetadata = \"{}\"\nspeed = \"max\"",
+            capture.display(),
+            metadata.display()
+        ),
+    );
+    run_graph(&graph);
+    let got = recorded(&dir.join("frames"));
+    assert_eq!(got.len(), exported.len(), "frames");
+    for (g, e) in got.iter().zip(&exported) {
+        assert_eq!(g.0, e.0, "sequence");
+        assert!(g.1 == e.1, "frame {}: points differ from export", g.0);
+    }
+}
+
+/// The real captures with their metadata: (pcap, json) pairs.
+fn real_captures() -> Option<Vec<(PathBuf, PathBuf)>> {
+    let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data/ouster");
+    let Ok(entries) = std::fs::read_dir(&dir) else {
+        eprintln!(
+            "SKIPPED: {} is absent (the real Ouster captures live beside the checkout in CI)",
+            dir.display()
+        );
+        return None;
+    };
+    let mut pairs: Vec<(PathBuf, PathBuf)> = entries
+        .map(|e| e.unwrap().path())
+        .filter(|p| p.extension().is_some_and(|e| e == "pcap"))
+        .map(|p| (p.clone(), p.with_extension("json")))
+        .filter(|(_, json)| json.is_file())
+        .collect();
+    pairs.sort();
+    Some(pairs)
+}
+
+#[test]
+fn real_captures_replay_into_the_frames_the_decoder_makes_of_them() {
+    let _turn = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let Some(pairs) = real_captures() else {
+        return;
+    };
+    assert!(pairs.len() >= 4, "{pairs:?}");
+    for (n, (capture, metadata)) in pairs.iter().enumerate() {
+        let dir = scratch(&format!("real{n}"));
+        let expected = decode_capture(capture, metadata);
+        assert!(!expected.is_empty(), "{}", capture.display());
+        let name = format!("o-real{n}-{}", std::process::id());
+        let graph = graph(
+            &dir,
+            &name,
+            &format!(
+                "source = \"pcap://{}\"\nmetadata = \"{}\"\nspeed = \"max\"",
+                capture.display(),
+                metadata.display()
+            ),
+        );
+        let out = run_graph(&graph);
+        let got = recorded(&dir.join("frames"));
+        assert_eq!(
+            got.len(),
+            expected.len(),
+            "{}: frames\n{}{}",
+            capture.display(),
+            String::from_utf8_lossy(&out.stdout),
+            String::from_utf8_lossy(&out.stderr)
+        );
+        let total = |frames: &mut dyn Iterator<Item = usize>| frames.sum::<usize>();
+        assert_eq!(
+            total(&mut got.iter().map(|f| f.1.len())),
+            total(&mut expected.iter().map(Vec::len)),
+            "{}: points",
+            capture.display()
+        );
+        assert!(
+            got.iter().map(|f| &f.1).eq(expected.iter()),
+            "{}: points differ",
+            capture.display()
+        );
+    }
+}
+
+#[test]
+fn another_sensors_metadata_is_reported_not_decoded() {
+    let _turn = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let Some(pairs) = real_captures() else {
+        return;
+    };
+    let find = |needle: &str| {
+        pairs
+            .iter()
+            .find(|(p, _)| p.to_string_lossy().contains(needle))
+    };
+    let (Some((capture, _)), Some((_, wrong))) = (find("os2-128_single"), find("os0-32_dual"))
+    else {
+        eprintln!("SKIPPED: the os2-128 / os0-32 captures are not in {pairs:?}");
+        return;
+    };
+    let dir = scratch("wrong");
+    let name = format!("o-wrong-{}", std::process::id());
+    let graph = graph(
+        &dir,
+        &name,
+        &format!(
+            "source = \"pcap://{}\"\nmetadata = \"{}\"\nspeed = \"max\"",
+            capture.display(),
+            wrong.display()
+        ),
+    );
+    let out = lidarflow_raw(&["run", graph.to_str().unwrap(), "--quiet"]);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    // Nothing decodes, and the node says why instead of publishing nothing silently.
+    assert!(
+        !out.status.success(),
+        "a source that decoded nothing must not succeed:\n{stderr}"
+    );
+    assert!(stderr.contains("64 refused (64 wrong length"), "{stderr}");
+    assert!(
+        stderr.contains("the metadata does not match this sensor's packets"),
+        "{stderr}"
+    );
+    assert!(
+        stderr.contains("none of the 64 packets fit the metadata"),
+        "{stderr}"
+    );
+    assert!(!stderr.contains("panicked"), "{stderr}");
+}
