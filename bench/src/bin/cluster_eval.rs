@@ -2,7 +2,9 @@
 //!
 //! Simulates the street drive (genuine VLP-16 packets), decodes them, pairs every
 //! decoded point with the simulator's ground truth, and labels ground from the truth
-//! (road, sidewalk, curb = ground), so the score is the clusterer's alone. Then:
+//! (road, sidewalk, curb = ground), so the score is the clusterer's alone; with
+//! `--ground zones` also through the full chain of `graphs/vlp16.toml` (its filter
+//! steps, then the zone ground segmenter, then the clusterer). Then:
 //!
 //! - accuracy: on every `--eval-every`-th frame, clusters (DBSCAN and Euclidean, a few
 //!   settings) are matched to the ground-truth cars and pedestrians within
@@ -26,7 +28,7 @@ use clap::Parser;
 use lidarflow_cloud::{label, ClusterBox, Point};
 use lidarflow_cluster::{
     cluster, estimate_normals, BoxFit, ClusterResult, DbscanParams, EuclideanParams, Method,
-    NormalWorkspace, Workspace,
+    NormalWorkspace, RingBridgingParams, Workspace,
 };
 use lidarflow_sim::{Class, Echo, GroundTruth, PacketSimulator, Scene, Trajectory, Vlp16Config};
 use lidarflow_velodyne::{Decoder, DecoderConfig, FrameInfo, FrameSink, Model};
@@ -77,14 +79,21 @@ struct Args {
     /// Runs of each operation on each timed frame.
     #[arg(long, default_value_t = 10)]
     repeats: usize,
-    /// Settings scored for accuracy: `dbscan:EPS:MIN_POINTS` or
-    /// `euclidean:TOLERANCE:MIN_POINTS:MAX_POINTS`, comma separated.
+    /// Settings scored for accuracy: `dbscan:EPS:MIN_POINTS`,
+    /// `euclidean:TOLERANCE:MIN_POINTS:MAX_POINTS` or
+    /// `bridging:TOLERANCE:RING_GAPS:MIN_POINTS:MAX_POINTS` (ring spacing 2°, the
+    /// VLP-16's), comma separated.
     #[arg(
         long,
         value_delimiter = ',',
-        default_value = "dbscan:0.3:3,dbscan:0.4:3,dbscan:0.5:3,dbscan:0.5:5,euclidean:0.4:3:20000,euclidean:0.6:3:20000"
+        default_value = "dbscan:0.3:3,dbscan:0.4:3,dbscan:0.5:3,euclidean:0.4:3:20000,euclidean:0.5:10:20000,euclidean:0.6:3:20000,bridging:0.4:1.5:3:20000,bridging:0.5:1.5:3:20000,bridging:0.5:1.5:10:20000"
     )]
     settings: Vec<String>,
+    /// Where the ground labels come from, comma separated: `truth` (road, sidewalk,
+    /// curb), or `zones` (the chain of graphs/vlp16.toml: remove_invalid, the body crop
+    /// box, crop range 0.5-60 m, then the zone segmenter with sensor height 1.73 m).
+    #[arg(long, value_delimiter = ',', default_value = "truth,zones")]
+    ground: Vec<String>,
     /// Write the timed frames, our labels and normals here (for compare.py).
     #[arg(long)]
     write: Option<PathBuf>,
@@ -242,6 +251,54 @@ fn dense_frames(
     dense
 }
 
+/// The frame through the filter and ground nodes of `graphs/vlp16.toml`, with each
+/// kept point's truth (the filter keeps points in order and unchanged, so the k-th
+/// output point is the next equal input point).
+fn zones_frame(
+    frame: &Frame,
+    filter_ws: &mut lidarflow_filter::Workspace,
+    ground_ws: &mut lidarflow_segment::Workspace,
+) -> anyhow::Result<Frame> {
+    let steps = [
+        lidarflow_filter::Step::RemoveInvalid,
+        lidarflow_filter::Step::CropBox {
+            min_m: [-1.0, -0.6, -2.0],
+            max_m: [1.0, 0.6, 0.5],
+            keep_inside: false,
+        },
+        lidarflow_filter::Step::CropRange {
+            min_m: 0.5,
+            max_m: 60.0,
+        },
+    ];
+    let ground = lidarflow_segment::Method::Zones(lidarflow_segment::ZoneParams {
+        sensor_height_m: 1.73,
+        ..lidarflow_segment::ZoneParams::default()
+    });
+    let mut filtered = vec![Point::default(); frame.points.len()];
+    let n = lidarflow_filter::apply(&steps, &frame.points, &mut filtered, filter_ws)?;
+    filtered.truncate(n);
+    let mut truth = Vec::with_capacity(n);
+    let mut at = 0;
+    for p in &filtered {
+        while at < frame.points.len() && frame.points[at] != *p {
+            at += 1;
+        }
+        let Some(&t) = frame.truth.get(at) else {
+            bail!("a filtered point is not in its frame");
+        };
+        truth.push(t);
+        at += 1;
+    }
+    let mut points = vec![Point::default(); n];
+    lidarflow_segment::segment(&ground, &filtered, &mut points, ground_ws)?;
+    Ok(Frame {
+        points,
+        truth,
+        first_point_ns: frame.first_point_ns,
+    })
+}
+
 /// Recall / precision counts of one class.
 #[derive(Clone, Copy, Default, serde::Serialize)]
 struct ClassScore {
@@ -290,6 +347,8 @@ fn ratio(a: u64, b: u64) -> f64 {
 #[derive(Default, serde::Serialize)]
 struct Accuracy {
     setting: String,
+    /// Where the ground labels came from (`truth` or `zones`).
+    ground: String,
     frames: usize,
     car: ClassScore,
     pedestrian: ClassScore,
@@ -457,7 +516,16 @@ fn parse_setting(text: &str) -> anyhow::Result<Method> {
             min_points: min.parse()?,
             max_points: max.parse()?,
         }),
-        _ => bail!("setting {text:?} is not dbscan:EPS:MIN or euclidean:TOL:MIN:MAX"),
+        ["bridging", tol, gaps, min, max] => Method::RingBridging(RingBridgingParams {
+            tolerance_m: tol.parse()?,
+            ring_gaps: gaps.parse()?,
+            min_points: min.parse()?,
+            max_points: max.parse()?,
+            ..RingBridgingParams::default()
+        }),
+        _ => bail!(
+            "setting {text:?} is not dbscan:EPS:MIN, euclidean:TOL:MIN:MAX or bridging:TOL:GAPS:MIN:MAX"
+        ),
     };
     lidarflow_cluster::validate(&method)?;
     Ok(method)
@@ -470,6 +538,10 @@ fn method_name(m: &Method) -> String {
             p.tolerance_m, p.min_points, p.max_points
         ),
         Method::Dbscan(p) => format!("dbscan eps {} m, min_points {}", p.eps_m, p.min_points),
+        Method::RingBridging(p) => format!(
+            "bridging tol {} m, {} ring gaps, size {}..={}",
+            p.tolerance_m, p.ring_gaps, p.min_points, p.max_points
+        ),
     }
 }
 
@@ -477,6 +549,7 @@ fn min_points_of(m: &Method) -> u32 {
     match m {
         Method::Euclidean(p) => p.min_points,
         Method::Dbscan(p) => p.min_points,
+        Method::RingBridging(p) => p.min_points,
     }
 }
 
@@ -627,46 +700,73 @@ fn main() -> anyhow::Result<()> {
     let mut out = vec![Point::default(); frames.iter().map(|f| f.points.len()).max().unwrap_or(0)];
     let mut boxes = vec![ClusterBox::default(); usize::from(u16::MAX)];
     let mut accuracy = Vec::new();
-    for method in &settings {
-        let mut acc = Accuracy {
-            setting: method_name(method),
-            ..Accuracy::default()
-        };
-        let mut total_ms = 0.0;
-        for frame in frames.iter().step_by(args.eval_every.max(1)) {
-            let start = Instant::now();
-            let r = cluster(
-                method,
-                BoxFit::LShape,
-                &frame.points,
-                &mut out,
-                &mut boxes,
-                &mut ws,
-            )?;
-            total_ms += start.elapsed().as_secs_f64() * 1e3;
-            let n = frame.points.len();
-            score_frame(
-                frame,
-                &out[..n],
-                &boxes[..r.clusters],
-                min_points_of(method),
-                &args,
-                &mut acc,
-            );
-            acc.frames += 1;
+    let scored: Vec<&Frame> = frames.iter().step_by(args.eval_every.max(1)).collect();
+    let mut sources: Vec<(String, Vec<Frame>)> = Vec::new();
+    let (mut filter_ws, mut ground_ws) = (
+        lidarflow_filter::Workspace::new(),
+        lidarflow_segment::Workspace::new(),
+    );
+    for source in &args.ground {
+        match source.as_str() {
+            "truth" => sources.push((source.clone(), Vec::new())),
+            "zones" => {
+                let chained = scored
+                    .iter()
+                    .map(|f| zones_frame(f, &mut filter_ws, &mut ground_ws))
+                    .collect::<anyhow::Result<Vec<Frame>>>()?;
+                sources.push((source.clone(), chained));
+            }
+            other => bail!("--ground {other:?}: expected truth or zones"),
         }
-        acc.mean_ms = total_ms / acc.frames.max(1) as f64;
-        accuracy.push(acc);
+    }
+    for (source, chained) in &sources {
+        let set: Vec<&Frame> = if source == "truth" {
+            scored.clone()
+        } else {
+            chained.iter().collect()
+        };
+        for method in &settings {
+            let mut acc = Accuracy {
+                setting: method_name(method),
+                ground: source.clone(),
+                ..Accuracy::default()
+            };
+            let mut total_ms = 0.0;
+            for frame in &set {
+                let start = Instant::now();
+                let r = cluster(
+                    method,
+                    BoxFit::LShape,
+                    &frame.points,
+                    &mut out,
+                    &mut boxes,
+                    &mut ws,
+                )?;
+                total_ms += start.elapsed().as_secs_f64() * 1e3;
+                let n = frame.points.len();
+                score_frame(
+                    frame,
+                    &out[..n],
+                    &boxes[..r.clusters],
+                    min_points_of(method),
+                    &args,
+                    &mut acc,
+                );
+                acc.frames += 1;
+            }
+            acc.mean_ms = total_ms / acc.frames.max(1) as f64;
+            accuracy.push(acc);
+        }
     }
     println!(
-        "\naccuracy: {} frames (every {}th), ground from the truth, objects within {} m, match within {} m (x, y)",
+        "\naccuracy: {} frames (every {}th), objects within {} m, match within {} m (x, y); ground from the truth or from the chain filter -> zones",
         accuracy.first().map_or(0, |a| a.frames),
         args.eval_every,
         args.max_range_m,
         args.match_m
     );
-    println!("| setting | car recall (all) | car recall (>= min pts) | car precision | ped recall (all) | ped recall (>= min pts) | ped precision | clusters <= range (other) | ms/frame |");
-    println!("|---|---:|---:|---:|---:|---:|---:|---:|---:|");
+    println!("| ground | setting | car recall (all) | car recall (>= min pts) | car precision | ped recall (all) | ped recall (>= min pts) | ped precision | clusters <= range (other) | ms/frame |");
+    println!("|---|---|---:|---:|---:|---:|---:|---:|---:|---:|");
     let mut diagnostics = Vec::new();
     for a in &accuracy {
         let why = |c: &ClassScore| {
@@ -682,13 +782,15 @@ fn main() -> anyhow::Result<()> {
             )
         };
         diagnostics.push(format!(
-            "{}: car {} | ped {}",
+            "{} / {}: car {} | ped {}",
+            a.ground,
             a.setting,
             why(&a.car),
             why(&a.pedestrian)
         ));
         println!(
-            "| {} | {:.3} ({}/{}) | {:.3} ({}/{}) | {:.3} ({}/{}) | {:.3} ({}/{}) | {:.3} ({}/{}) | {:.3} ({}/{}) | {} ({}) | {:.2} |",
+            "| {} | {} | {:.3} ({}/{}) | {:.3} ({}/{}) | {:.3} ({}/{}) | {:.3} ({}/{}) | {:.3} ({}/{}) | {:.3} ({}/{}) | {} ({}) | {:.2} |",
+            a.ground,
             a.setting,
             a.car.recall(), a.car.found, a.car.objects,
             a.car.recall_dense(), a.car.found_dense, a.car.objects_dense,

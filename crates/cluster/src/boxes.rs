@@ -21,19 +21,22 @@ pub enum BoxFit {
 }
 
 /// Steps of the L-shape heading search, degrees, coarse to fine: 5° over [0°, 90°),
-/// then 1° within ± one coarse step of the best, then 0.2° within ± 1°: 38
-/// evaluations instead of the 90 of the paper's plain 1° scan, ending at 0.1°
+/// then 1° within ± half a coarse step (rounded up: ±3°) of the best, then 0.2° within
+/// ±0.6°: 30 evaluations instead of the 90 of the paper's plain 1° scan, ending at 0.1°
 /// quantisation. The variance criterion of a rectangle's outline is smooth at the 5°
-/// scale (the tests pin headings of noisy L-shapes to 2°).
+/// scale, so its optimum lies within half a step of the best coarse heading (the tests
+/// pin headings of noisy L-shapes to 2°).
 pub const LSHAPE_STEPS_DEG: [f64; 3] = [5.0, 1.0, 0.2];
 /// Most points the L-shape heading search scores per candidate heading; bigger
 /// clusters are sampled with an even stride (the box extent still uses every point).
-/// 128 points outline a car's two sides densely (a 4 cm spacing along 6 m) while a
-/// 5 000-point facade costs no more than a car.
-pub const LSHAPE_MAX_FIT_POINTS: usize = 128;
+/// 64 points outline a car's two sides at a 10 cm spacing along 6 m, finer than the
+/// 1.5-3 cm range noise lets the criterion resolve a heading from, while a 5 000-point
+/// facade costs no more than a car. (128 cost twice as much: the search was a fifth of
+/// the whole filter, ground and cluster chain on a street frame, `bench/chain`.)
+pub const LSHAPE_MAX_FIT_POINTS: usize = 64;
 
 /// Clusters with fewer points get the PCA heading even under [`BoxFit::LShape`]: a
-/// handful of returns does not outline two sides, and the search's fixed cost (38
+/// handful of returns does not outline two sides, and the search's fixed cost (30
 /// headings) would dominate a frame of many small clusters.
 pub const LSHAPE_MIN_POINTS: usize = 10;
 
@@ -168,7 +171,8 @@ fn lshape_heading(x: &[f32], y: &[f32]) -> f64 {
     for pair in LSHAPE_STEPS_DEG.windows(2) {
         let (span, step) = (pair[0], pair[1]);
         let center = best.1;
-        let steps = (span / step).round() as i32;
+        // Half the previous step each side, rounded up to whole steps.
+        let steps = (span / step / 2.0).ceil() as i32;
         let (step_s, step_c) = step.to_radians().sin_cos();
         let (mut s, mut c) = (center - f64::from(steps) * step.to_radians()).sin_cos();
         for k in -steps..=steps {
@@ -260,8 +264,10 @@ fn variance(n: f64, sum: f64, sum_sq: f64) -> f64 {
     if n < 0.5 {
         return 0.0;
     }
-    let mean = sum / n;
-    (sum_sq / n - mean * mean).max(0.0)
+    // One division: this runs twice per candidate heading of every cluster.
+    let inv = 1.0 / n;
+    let mean = sum * inv;
+    (sum_sq * inv - mean * mean).max(0.0)
 }
 
 /// Direction of the major axis of the covariance of centred `x`, `y`:

@@ -9,10 +9,10 @@
 //! their points is, so most work is per cell, not per point pair. Cells that can hold
 //! neighbours of each other are at most two cells apart along each axis.
 //!
-//! Built without comparison sorts of points: cells get a packed key, are found through
-//! an open-addressing hash table, sorted by key (x fastest) so that a row of cells
-//! (same y, z) is contiguous, and neighbour pairs come from sweeping each row against
-//! the 12 rows ahead of it (one hash lookup per row pair, not per cell pair).
+//! Built without comparison sorts: points get a packed cell key and are radix-sorted by
+//! it (x fastest) so that a cell's points, and a row of cells (same y, z), are
+//! contiguous, and neighbour pairs come from sweeping each row against the 12 rows
+//! ahead of it (found by cursors that only move forward, not per cell pair).
 
 /// Bits per axis of a packed cell key (three axes fit a u64).
 const AXIS_BITS: u32 = 21;
@@ -26,26 +26,15 @@ const AXIS_MAX: i64 = (1 << AXIS_BITS) - 1;
 const CELL_SHRINK: f64 = 1e-6;
 /// Marks an empty hash slot.
 const EMPTY: u32 = u32::MAX;
-/// Rows ahead of a row, as (dy, dz), whose cells may neighbour its cells (|d| <= 2);
-/// with the row itself (cells ahead in x) each unordered cell pair is visited once.
-const ROWS_AHEAD: [(i64, i64); 12] = [
-    (1, 0),
-    (2, 0),
-    (-2, 1),
-    (-1, 1),
-    (0, 1),
-    (1, 1),
-    (2, 1),
-    (-2, 2),
-    (-1, 2),
-    (0, 2),
-    (1, 2),
-    (2, 2),
-];
+/// Bits of the cell key sorted per radix pass: a 2048-entry histogram stays in L1,
+/// and a frame's keys (about 25 bits for a street scan) take three passes.
+const RADIX_BITS: u32 = 11;
 
 /// Points sorted into clique cells, with each cell's neighbour cells.
 #[derive(Debug, Default, Clone)]
 pub(crate) struct CellGrid {
+    /// Columns ([`CellGrid::build_columns`]): the z axis is not cut into cells.
+    flat: bool,
     inv_cell: f64,
     origin: [f64; 3],
     /// Per stored point (cell order, source order inside a cell): coordinates.
@@ -69,14 +58,14 @@ pub(crate) struct CellGrid {
     /// Per cell: its neighbour cells (both directions), `adj_start` indexes `adj`.
     adj_start: Vec<u32>,
     adj: Vec<u32>,
-    /// Scratch of the build.
+    /// Scratch of the build: per point its packed cell key, its key packed to the
+    /// frame's extent, and the radix sort's order.
     point_key: Vec<u64>,
-    point_cell: Vec<u32>,
-    table: Vec<u32>,
-    table_shift: u32,
-    unsorted_key: Vec<u64>,
-    unsorted_count: Vec<u32>,
+    sort_key: Vec<u64>,
+    key_tmp: Vec<u64>,
     order: Vec<u32>,
+    order_tmp: Vec<u32>,
+    /// Write cursors of the adjacency.
     rank: Vec<u32>,
     rows: Vec<(u64, u32, u32)>,
     row_table: Vec<u32>,
@@ -87,8 +76,11 @@ pub(crate) struct CellGrid {
 impl CellGrid {
     /// Sorts `xyz` (finite coordinates, fewer than `u32::MAX` points) into clique
     /// cells of side just below `radius_m / √3` (`radius_m` finite, > 0), with cell
-    /// bounds and neighbour pairs.
-    pub(crate) fn build(&mut self, xyz: &[[f32; 3]], radius_m: f32) {
+    /// bounds and rows; with `pairs`, also the neighbour pairs and the adjacency
+    /// ([`CellGrid::pairs`], [`CellGrid::neighbours`]); without, visit the pairs with
+    /// [`CellGrid::for_each_pair`].
+    pub(crate) fn build(&mut self, xyz: &[[f32; 3]], radius_m: f32, pairs: bool) {
+        self.flat = false;
         self.build_cells(xyz, f64::from(radius_m) / 3f64.sqrt() * (1.0 - CELL_SHRINK));
         let cells = self.cell_key.len();
         self.bounds.clear();
@@ -104,12 +96,19 @@ impl CellGrid {
             self.bounds.push(b);
         }
         self.build_rows();
-        self.build_pairs();
+        if pairs {
+            self.build_pairs();
+        } else {
+            self.pairs.clear();
+            self.adj.clear();
+            self.adj_start.clear();
+        }
     }
 
     /// Sorts `xyz` into cells of side at least `cell_m` (finite, > 0) and finds the
     /// rows; no bounds or pairs (for the normals' searches).
     pub(crate) fn build_plain(&mut self, xyz: &[[f32; 3]], cell_m: f32) {
+        self.flat = false;
         self.build_cells(xyz, f64::from(cell_m) * (1.0 + CELL_SHRINK));
         self.bounds.clear();
         self.build_rows();
@@ -118,8 +117,26 @@ impl CellGrid {
         self.adj_start.clear();
     }
 
-    /// Hashes the points into cells of side `cell` (metres), sorts the cells by key
-    /// and stores the points cell by cell.
+    /// Sorts `xyz` into vertical columns: cells of side at least `cell_m` (finite and
+    /// positive) in x and y, unbounded in z (every cell is in z cell 0, so the rows are
+    /// the y lines and [`CellGrid::for_each_pair`] visits the columns up to two apart in
+    /// x and y). A column keeps its points in source order. No bounds or pair list.
+    pub(crate) fn build_columns(&mut self, xyz: &[[f32; 3]], cell_m: f32) {
+        self.flat = true;
+        self.build_cells(xyz, f64::from(cell_m) * (1.0 + CELL_SHRINK));
+        self.bounds.clear();
+        self.build_rows();
+        self.pairs.clear();
+        self.adj.clear();
+        self.adj_start.clear();
+    }
+
+    /// Sorts the points into cells of side `cell` (metres), the cells by key, and
+    /// stores the points cell by cell.
+    ///
+    /// One least-significant-digit radix sort of the points by their cell key, packed
+    /// to the bits the frame's extent needs (Knuth, TAOCP vol. 3, §5.2.5): stable, so
+    /// a cell keeps its points in source order, and no hash table or comparison sort.
     fn build_cells(&mut self, xyz: &[[f32; 3]], cell: f64) {
         let n = xyz.len();
         self.inv_cell = 1.0 / cell;
@@ -131,57 +148,63 @@ impl CellGrid {
         }
         self.origin = if n == 0 { [0.0; 3] } else { origin };
 
-        // Cells through the hash table, in order of first appearance.
-        let slots = (2 * n).next_power_of_two().max(16);
-        self.table.clear();
-        self.table.resize(slots, EMPTY);
-        self.table_shift = 64 - slots.trailing_zeros();
-        self.unsorted_key.clear();
-        self.unsorted_count.clear();
-        self.point_cell.clear();
+        // Cell coordinates, and the bits each axis needs in this frame.
         self.point_key.clear();
+        let mut top = 0u64;
+        let mut top_axis = [0u64; 3];
         for p in xyz {
             let key = self.key_of(p);
+            top |= key;
             self.point_key.push(key);
-            let cell = match find_slot(&self.table, self.table_shift, &self.unsorted_key, key) {
-                Ok(cell) => cell,
-                Err(slot) => {
-                    let cell = self.unsorted_key.len() as u32;
-                    self.table[slot] = cell;
-                    self.unsorted_key.push(key);
-                    self.unsorted_count.push(0);
-                    cell
-                }
-            };
-            self.unsorted_count[cell as usize] += 1;
-            self.point_cell.push(cell);
         }
-        let cells = self.unsorted_key.len();
+        let m = AXIS_MAX as u64;
+        for (axis, t) in top_axis.iter_mut().enumerate() {
+            *t = (top >> (axis as u32 * AXIS_BITS)) & m;
+        }
+        let bits = top_axis.map(|t| u64::BITS - t.leading_zeros());
+        let (shift_y, shift_z) = (bits[0], bits[0] + bits[1]);
+        self.sort_key.clear();
+        self.sort_key.extend(self.point_key.iter().map(|&k| {
+            let (x, y, z) = unpack(k);
+            (x as u64) | ((y as u64) << shift_y) | ((z as u64) << shift_z)
+        }));
+        let total_bits = bits[0] + bits[1] + bits[2];
 
-        // Cells sorted by key: rows (same y, z) become contiguous, x ascending.
+        // LSD radix sort of the indices by `sort_key`, RADIX_BITS per pass; the keys
+        // move with the indices, so every pass reads both arrays in order.
         self.order.clear();
-        self.order.extend(0..cells as u32);
-        let keys = &self.unsorted_key;
-        self.order.sort_unstable_by_key(|&c| keys[c as usize]);
-        self.rank.clear();
-        self.rank.resize(cells, 0);
-        self.cell_key.clear();
-        self.cell_start.clear();
-        self.clique.clear();
-        let mut running = 0u32;
-        for (r, &c) in self.order.iter().enumerate() {
-            self.rank[c as usize] = r as u32;
-            let key = self.unsorted_key[c as usize];
-            self.cell_key.push(key);
-            self.cell_start.push(running);
-            running += self.unsorted_count[c as usize];
-            let (x, y, z) = unpack(key);
-            self.clique
-                .push(x != AXIS_MAX && y != AXIS_MAX && z != AXIS_MAX);
+        self.order.extend(0..n as u32);
+        self.order_tmp.clear();
+        self.order_tmp.resize(n, 0);
+        self.key_tmp.clear();
+        self.key_tmp.resize(n, 0);
+        let mut shift = 0;
+        while shift < total_bits {
+            let mut count = [0u32; 1 << RADIX_BITS];
+            let digit = |k: u64| ((k >> shift) & ((1 << RADIX_BITS) - 1)) as usize;
+            for &k in &self.sort_key {
+                count[digit(k)] += 1;
+            }
+            if count.iter().any(|&c| c as usize == n) {
+                shift += RADIX_BITS;
+                continue; // one digit value: the pass would not move anything
+            }
+            let mut running = 0;
+            for c in count.iter_mut() {
+                (*c, running) = (running, running + *c);
+            }
+            for (&i, &k) in self.order.iter().zip(&self.sort_key) {
+                let at = &mut count[digit(k)];
+                self.order_tmp[*at as usize] = i;
+                self.key_tmp[*at as usize] = k;
+                *at += 1;
+            }
+            std::mem::swap(&mut self.order, &mut self.order_tmp);
+            std::mem::swap(&mut self.sort_key, &mut self.key_tmp);
+            shift += RADIX_BITS;
         }
-        self.cell_start.push(running);
 
-        // Scatter the points (stable: source order inside a cell).
+        // Cells are the runs of equal keys; store the points in sorted order.
         for v in [&mut self.xs, &mut self.ys, &mut self.zs] {
             v.clear();
             v.resize(n, 0.0);
@@ -190,21 +213,30 @@ impl CellGrid {
             v.clear();
             v.resize(n, 0);
         }
-        // `unsorted_count` becomes the write cursor of each (sorted) cell.
-        for (r, &start) in self.cell_start[..cells].iter().enumerate() {
-            self.unsorted_count[r] = start;
-        }
-        for (i, p) in xyz.iter().enumerate() {
-            let cell = self.rank[self.point_cell[i] as usize] as usize;
-            let at = self.unsorted_count[cell] as usize;
-            self.unsorted_count[cell] += 1;
+        self.cell_key.clear();
+        self.cell_start.clear();
+        self.clique.clear();
+        let mut previous = None;
+        for (at, &i) in self.order.iter().enumerate() {
+            let i = i as usize;
+            let key = self.point_key[i];
+            if previous != Some(key) {
+                previous = Some(key);
+                self.cell_key.push(key);
+                self.cell_start.push(at as u32);
+                let (x, y, z) = unpack(key);
+                self.clique
+                    .push(x != AXIS_MAX && y != AXIS_MAX && z != AXIS_MAX);
+            }
+            let p = xyz[i];
             self.xs[at] = p[0];
             self.ys[at] = p[1];
             self.zs[at] = p[2];
             self.source[at] = i as u32;
             self.stored_of[i] = at as u32;
-            self.cell_of[at] = cell as u32;
+            self.cell_of[at] = self.cell_key.len() as u32 - 1;
         }
+        self.cell_start.push(n as u32);
     }
 
     /// Squared distance from stored point `s` to the bounding box of cell `c` (f32;
@@ -258,11 +290,14 @@ impl CellGrid {
         }
     }
 
-    /// The neighbouring cell pairs by sweeping rows, then the adjacency.
-    fn build_pairs(&mut self) {
-        let cells = self.cell_key.len();
-        self.pairs.clear();
+    /// Calls `visit(a, b)` once for each unordered pair of cells that may hold
+    /// neighbours of each other (a < b), row by row: the cells up to two ahead in x in
+    /// the same row, then the 12 rows ahead ((dy, dz) = (1, 0), (2, 0), then dy in
+    /// -2..=2 for dz = 1 and 2: with the row itself, each unordered pair once), swept
+    /// with two pointers.
+    pub(crate) fn for_each_pair(&self, mut visit: impl FnMut(u32, u32)) {
         let x_of = |key: u64| (key & AXIS_MAX as u64) as i64;
+        let mut cursors = [0usize; 3];
         for r in 0..self.rows.len() {
             let (row, first, end) = self.rows[r];
             // Along the row itself: cells up to two ahead in x.
@@ -272,35 +307,56 @@ impl CellGrid {
                     if x_of(self.cell_key[b as usize]) > xa + 2 {
                         break;
                     }
-                    self.pairs.push((a, b));
+                    visit(a, b);
                 }
             }
+            // The 12 rows ahead, in the order above: for each dz, the rows
+            // (y + dy_lo ..= y + 2, z + dz) are contiguous in the sorted rows, and where
+            // they start only moves forward from one row to the next, so one cursor per
+            // dz finds them (no hash lookups).
             let (y, z) = ((row & AXIS_MAX as u64) as i64, (row >> AXIS_BITS) as i64);
-            for &(dy, dz) in &ROWS_AHEAD {
-                let (y2, z2) = (y + dy, z + dz);
-                if !(0..=AXIS_MAX).contains(&y2) || !(0..=AXIS_MAX).contains(&z2) {
-                    continue;
+            for dz in 0..3 {
+                let z2 = z + dz;
+                if z2 > AXIS_MAX {
+                    break;
                 }
-                let Some(other) = self.row(y2 as u64 | ((z2 as u64) << AXIS_BITS)) else {
-                    continue;
-                };
-                let (_, first2, end2) = self.rows[other];
-                // Two-pointer sweep: cells of the other row with |x2 - x| <= 2.
-                let mut lo = first2;
-                for a in first..end {
-                    let xa = x_of(self.cell_key[a as usize]);
-                    while lo < end2 && x_of(self.cell_key[lo as usize]) < xa - 2 {
-                        lo += 1;
+                let dy_lo = if dz == 0 { 1 } else { -2 };
+                let row_key = |y: i64| (y.clamp(0, AXIS_MAX) as u64) | ((z2 as u64) << AXIS_BITS);
+                let (lo_key, hi_key) = (row_key(y + dy_lo), row_key(y + 2));
+                let cursor = &mut cursors[dz as usize];
+                while *cursor < self.rows.len() && self.rows[*cursor].0 < lo_key {
+                    *cursor += 1;
+                }
+                for &(other_row, first2, end2) in &self.rows[*cursor..] {
+                    if other_row > hi_key {
+                        break;
                     }
-                    for b in lo..end2 {
-                        if x_of(self.cell_key[b as usize]) > xa + 2 {
-                            break;
+                    // Two-pointer sweep: cells of the other row with |x2 - x| <= 2.
+                    let mut lo = first2;
+                    for a in first..end {
+                        let xa = x_of(self.cell_key[a as usize]);
+                        while lo < end2 && x_of(self.cell_key[lo as usize]) < xa - 2 {
+                            lo += 1;
                         }
-                        self.pairs.push((a, b));
+                        for b in lo..end2 {
+                            if x_of(self.cell_key[b as usize]) > xa + 2 {
+                                break;
+                            }
+                            visit(a, b);
+                        }
                     }
                 }
             }
         }
+    }
+
+    /// The neighbouring cell pairs by sweeping rows, then the adjacency.
+    fn build_pairs(&mut self) {
+        let cells = self.cell_key.len();
+        let mut pairs = std::mem::take(&mut self.pairs);
+        pairs.clear();
+        self.for_each_pair(|a, b| pairs.push((a, b)));
+        self.pairs = pairs;
 
         // Adjacency in both directions (CSR).
         self.adj_start.clear();
@@ -430,7 +486,8 @@ impl CellGrid {
             let c = (f64::from(p[a]) - self.origin[a]) * self.inv_cell;
             (c as i64).clamp(0, AXIS_MAX)
         };
-        pack(axis(0), axis(1), axis(2))
+        let z = if self.flat { 0 } else { axis(2) };
+        pack(axis(0), axis(1), z)
     }
 }
 
@@ -438,23 +495,6 @@ impl CellGrid {
 #[inline]
 fn hash(key: u64, shift: u32) -> usize {
     (key.wrapping_mul(0x9E37_79B9_7F4A_7C15) >> shift) as usize
-}
-
-/// `Ok(cell)` if `key` is in `table`, else `Err(empty slot)` where it would go.
-#[inline]
-fn find_slot(table: &[u32], shift: u32, keys: &[u64], key: u64) -> Result<u32, usize> {
-    let mask = table.len() - 1;
-    let mut slot = hash(key, shift);
-    loop {
-        let cell = table[slot];
-        if cell == EMPTY {
-            return Err(slot);
-        }
-        if keys[cell as usize] == key {
-            return Ok(cell);
-        }
-        slot = (slot + 1) & mask;
-    }
 }
 
 #[inline]
@@ -491,7 +531,7 @@ mod tests {
         let pts = cloud();
         let radius = 0.6f32;
         let mut grid = CellGrid::default();
-        grid.build(&pts, radius);
+        grid.build(&pts, radius, true);
         let n = pts.len();
         let cell_of = |s: usize| grid.cell_of[s] as usize;
         for s in 0..n {
@@ -526,7 +566,7 @@ mod tests {
     fn far_apart_coordinates_clamp_into_non_clique_cells() {
         let pts = [[0.0, 0.0, 0.0], [1e30, -1e30, 3e38], [-1e30, 1e30, 3e38]];
         let mut grid = CellGrid::default();
-        grid.build(&pts, 1e-3);
+        grid.build(&pts, 1e-3, true);
         let total: usize = (0..grid.cells()).map(|c| grid.range(c).len()).sum();
         assert_eq!(total, 3);
         assert!(grid.clique.iter().any(|&c| !c));

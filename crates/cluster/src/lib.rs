@@ -14,9 +14,18 @@
 //!   of eps could be decided differently (e.g. by a build of Open3D that fuses
 //!   multiply-adds).
 //!
-//! Neighbours are found with a uniform hash grid of cells whose diagonal is just below
-//! the radius (exact, and a cell's points are all neighbours of each other, so most
-//! work is per cell; see the `cells` module for the grid-DBSCAN papers it follows).
+//! - [`Method::RingBridging`]: Euclidean clustering whose vertical tolerance grows
+//!   with range to bridge the gap between adjacent scan rings
+//!   ([`RingBridgingParams`]), filtered by size like Euclidean clustering. On the
+//!   simulated VLP-16 street at 0.4 m it splits far cars less (car precision 0.34 ->
+//!   0.54, recall 0.867 -> 0.889; pedestrian precision 0.71 -> 1.0, recall 0.884 ->
+//!   0.853; `bench/cluster/README.md`).
+//!
+//! Neighbours are found with a grid of cells whose diagonal is just below the radius,
+//! built by one radix sort of the points by cell (exact, and a cell's points are all
+//! neighbours of each other, so most work is per cell; see the `cells` module for the
+//! grid-DBSCAN papers it follows). Ring bridging uses vertical columns of the same
+//! grid, each sorted by z.
 //! "Closer than r" is `d < r` with d computed in f64, as Open3D (nanoflann) decides it.
 //! All buffers live in a [`Workspace`]: after the first frames no call allocates.
 //!
@@ -77,6 +86,15 @@ pub const DEFAULT_MIN_CLUSTER_POINTS: u32 = 3;
 pub const DEFAULT_MAX_CLUSTER_POINTS: u32 = 20_000;
 /// Default DBSCAN radius, metres (the same reasoning as [`DEFAULT_TOLERANCE_M`]).
 pub const DEFAULT_EPS_M: f32 = 0.4;
+/// Default angle between adjacent scan rings of [`RingBridgingParams`], radians: the
+/// VLP-16's 2°, the sparsest of the common spinning sensors (HDL-32E 1.33°, OS1-64
+/// 0.35-0.7°): a denser sensor bridges less than it could, but never merges more
+/// than the sensor's own ring gaps explain.
+pub const DEFAULT_RING_SPACING_RAD: f32 = 2.0 * std::f32::consts::PI / 180.0;
+/// Default vertical gaps bridged by [`RingBridgingParams`], in ring spacings at the
+/// points' range: adjacent rings on a vertical surface are one spacing apart, on a
+/// sloped hood or windscreen up to about 1.5 (`bench/cluster`).
+pub const DEFAULT_RING_GAPS: f32 = 1.5;
 /// Default DBSCAN density, points within eps including the point itself: 3 keeps
 /// distant pedestrians and cars (5 lost 4-6 % of the cars in the street benchmark)
 /// while isolated returns stay noise.
@@ -97,6 +115,44 @@ impl Default for EuclideanParams {
     fn default() -> Self {
         Self {
             tolerance_m: DEFAULT_TOLERANCE_M,
+            min_points: DEFAULT_MIN_CLUSTER_POINTS,
+            max_points: DEFAULT_MAX_CLUSTER_POINTS,
+        }
+    }
+}
+
+/// Parameters of Euclidean clustering with a range-adaptive vertical tolerance.
+///
+/// Two points are neighbours when their horizontal distance is below `tolerance_m` and
+/// their height difference is below `max(tolerance_m, ring_gaps × ring_spacing_rad ×
+/// r)`, r the smaller of their horizontal ranges from the sensor: the gap between
+/// adjacent scan rings on a vertical surface at range r is about `ring_spacing_rad ×
+/// r` (0.7 m at 20 m on a VLP-16), so an object's rings stay one cluster however far
+/// it is, while the horizontal tolerance, which separates a pedestrian from the car
+/// beside them, stays fixed. (An anisotropic, range-scaled neighbourhood as in
+/// scan-line clustering, e.g. Zermas, Izzat and Papanikolopoulos, "Fast Segmentation
+/// of 3D Point Clouds", ICRA 2017, which links points across adjacent scan lines.)
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RingBridgingParams {
+    /// Horizontal tolerance, and the least vertical one, metres.
+    pub tolerance_m: f32,
+    /// Angle between adjacent scan rings, radians; >= 0.
+    pub ring_spacing_rad: f32,
+    /// Vertical gaps of up to this many ring spacings (at the points' range) are
+    /// bridged; >= 0 (0: a vertical cylinder of `tolerance_m`).
+    pub ring_gaps: f32,
+    /// Clusters with fewer points are dropped (their points get cluster 0).
+    pub min_points: u32,
+    /// Clusters with more points are dropped (their points get cluster 0).
+    pub max_points: u32,
+}
+
+impl Default for RingBridgingParams {
+    fn default() -> Self {
+        Self {
+            tolerance_m: DEFAULT_TOLERANCE_M,
+            ring_spacing_rad: DEFAULT_RING_SPACING_RAD,
+            ring_gaps: DEFAULT_RING_GAPS,
             min_points: DEFAULT_MIN_CLUSTER_POINTS,
             max_points: DEFAULT_MAX_CLUSTER_POINTS,
         }
@@ -129,6 +185,9 @@ pub enum Method {
     Euclidean(EuclideanParams),
     /// Density-based clusters; points in no cluster are noise.
     Dbscan(DbscanParams),
+    /// Connected components with a vertical tolerance that grows with range, filtered
+    /// by size: a far car's scan rings stay one cluster.
+    RingBridging(RingBridgingParams),
 }
 
 impl Default for Method {
@@ -165,6 +224,15 @@ pub enum ClusterError {
         /// Output length.
         got: usize,
     },
+    /// A ring-bridging angle or gap count is negative or not finite (or the vertical
+    /// tolerance they give is not finite).
+    #[error("ring bridging: {name} = {value} must be finite and >= 0")]
+    RingBridging {
+        /// Parameter name.
+        name: &'static str,
+        /// Value given.
+        value: f32,
+    },
     /// More points than a u32 index addresses.
     #[error("{len} points exceed the {} a frame may hold", u32::MAX - 1)]
     TooManyPoints {
@@ -186,6 +254,27 @@ pub fn validate(method: &Method) -> Result<(), ClusterError> {
             (p.tolerance_m, p.min_points)
         }
         Method::Dbscan(p) => (p.eps_m, p.min_points),
+        Method::RingBridging(p) => {
+            if p.max_points < p.min_points {
+                return Err(ClusterError::MaxPoints {
+                    min_points: p.min_points,
+                    max_points: p.max_points,
+                });
+            }
+            for (name, value) in [
+                ("ring_spacing_rad", p.ring_spacing_rad),
+                ("ring_gaps", p.ring_gaps),
+                (
+                    "ring_gaps * ring_spacing_rad",
+                    p.ring_gaps * p.ring_spacing_rad,
+                ),
+            ] {
+                if !(value.is_finite() && value >= 0.0) {
+                    return Err(ClusterError::RingBridging { name, value });
+                }
+            }
+            (p.tolerance_m, p.min_points)
+        }
     };
     if !(radius_m.is_finite() && radius_m > 0.0) {
         return Err(ClusterError::Radius { radius_m });
@@ -203,15 +292,15 @@ pub struct ClusterResult {
     pub clusters: usize,
     /// Points with a non-zero cluster id.
     pub clustered_points: usize,
-    /// Candidate points in no cluster of the method: DBSCAN noise, or Euclidean points
-    /// of components outside `[min_points, max_points]`.
+    /// Candidate points in no cluster of the method: DBSCAN noise, or Euclidean (and
+    /// ring-bridging) points of components outside `[min_points, max_points]`.
     pub noise_points: usize,
     /// Clusters the method found but that did not fit in `boxes` (or beyond the
     /// 65 535 ids of `Point::cluster`): the smallest are dropped, their points get 0.
     pub truncated_clusters: usize,
     /// Points of the truncated clusters.
     pub truncated_points: usize,
-    /// Euclidean components dropped for their size (0 for DBSCAN).
+    /// Euclidean (and ring-bridging) components dropped for their size (0 for DBSCAN).
     pub rejected_clusters: usize,
     /// Non-ground points taken into the clustering (finite coordinates).
     pub candidate_points: usize,
@@ -223,9 +312,17 @@ pub struct ClusterResult {
 /// least as large (with as many candidates and clusters).
 #[derive(Debug, Default, Clone)]
 pub struct Workspace {
-    /// Candidate coordinates and their input indices.
+    /// Candidate coordinates and their input indices (ring bridging: sorted by z).
     xyz: Vec<[f32; 3]>,
     input_index: Vec<u32>,
+    /// Ring bridging: the candidates' z keys, their z order, the stored points in
+    /// input order, and sort scratch.
+    z_key: Vec<u32>,
+    z_order: Vec<u32>,
+    by_input: Vec<u32>,
+    sort_scratch: (Vec<u32>, Vec<u32>),
+    moved_xyz: Vec<[f32; 3]>,
+    moved_index: Vec<u32>,
     grid: CellGrid,
     parts: PartitionBuffers,
     /// Per method label: the final id (0 = dropped).
@@ -293,15 +390,19 @@ pub fn cluster(
     }
     result.candidate_points = ws.xyz.len();
 
-    let radius_m = match *method {
-        Method::Euclidean(p) => p.tolerance_m,
-        Method::Dbscan(p) => p.eps_m,
-    };
-    ws.grid.build(&ws.xyz, radius_m);
-    let radius = Radius::new(radius_m);
     let found = match *method {
-        Method::Euclidean(_) => ws.parts.euclidean(&ws.grid, radius),
-        Method::Dbscan(p) => ws.parts.dbscan(&ws.grid, radius, p.min_points),
+        Method::Euclidean(p) => {
+            // Each pair is visited once, as the rows are swept: no adjacency needed.
+            ws.grid.build(&ws.xyz, p.tolerance_m, false);
+            ws.parts.euclidean(&ws.grid, Radius::new(p.tolerance_m))
+        }
+        Method::Dbscan(p) => {
+            // DBSCAN visits a cell's neighbours several times (counts, borders).
+            ws.grid.build(&ws.xyz, p.eps_m, true);
+            ws.parts
+                .dbscan(&ws.grid, Radius::new(p.eps_m), p.min_points)
+        }
+        Method::RingBridging(p) => ring_bridging_partition(&p, ws),
     } as usize;
 
     // Size filter (Euclidean), then truncation to the boxes there are.
@@ -313,6 +414,7 @@ pub fn cluster(
         let size = sizes[lab];
         let kept = match *method {
             Method::Euclidean(p) => (p.min_points..=p.max_points).contains(&size),
+            Method::RingBridging(p) => (p.min_points..=p.max_points).contains(&size),
             Method::Dbscan(_) => true,
         };
         if kept {
@@ -346,7 +448,9 @@ pub fn cluster(
     ws.member_start.clear();
     ws.member_start.resize(clusters + 2, 0);
     let grid = &ws.grid;
-    for (s, &lab) in ws.parts.label.iter().enumerate() {
+    // In candidate order, so that the writes into `out` run forward.
+    for (&stored, &input_i) in grid.stored_of.iter().zip(&ws.input_index) {
+        let lab = ws.parts.label[stored as usize];
         if lab == 0 {
             continue;
         }
@@ -354,8 +458,7 @@ pub fn cluster(
         if id == 0 {
             continue;
         }
-        let input_i = ws.input_index[grid.source[s] as usize] as usize;
-        out[input_i].cluster = id as u16;
+        out[input_i as usize].cluster = id as u16;
         ws.member_start[id as usize + 1] += 1;
     }
     result.noise_points += result.candidate_points
@@ -402,6 +505,97 @@ pub fn cluster(
         start = end;
     }
     Ok(result)
+}
+
+/// Sorts the candidates by z (stably), builds the columns and partitions them by
+/// [`PartitionBuffers::ring_bridged`]; `ws.xyz` and `ws.input_index` end up in z order.
+fn ring_bridging_partition(p: &RingBridgingParams, ws: &mut Workspace) -> u32 {
+    let n = ws.xyz.len();
+    ws.z_order.clear();
+    ws.z_order.extend(0..n as u32);
+    ws.z_key.clear();
+    ws.z_key.extend(ws.xyz.iter().map(|q| z_key(q[2])));
+    radix_sort_by_key(
+        &mut ws.z_order,
+        &mut ws.z_key,
+        &mut ws.sort_scratch.0,
+        &mut ws.sort_scratch.1,
+    );
+    ws.moved_xyz.clear();
+    ws.moved_index.clear();
+    for &k in &ws.z_order {
+        ws.moved_xyz.push(ws.xyz[k as usize]);
+        ws.moved_index.push(ws.input_index[k as usize]);
+    }
+    std::mem::swap(&mut ws.xyz, &mut ws.moved_xyz);
+    std::mem::swap(&mut ws.input_index, &mut ws.moved_index);
+    // Columns of side t / √2: two points in one column are horizontally closer than t.
+    ws.grid
+        .build_columns(&ws.xyz, p.tolerance_m / std::f32::consts::SQRT_2);
+    // Stored index of each candidate, in input order: z_order[pos] = candidate k.
+    ws.by_input.clear();
+    ws.by_input.resize(n, 0);
+    for (pos, &k) in ws.z_order.iter().enumerate() {
+        ws.by_input[k as usize] = ws.grid.stored_of[pos];
+    }
+    ws.parts.ring_bridged(
+        &ws.grid,
+        p.tolerance_m,
+        p.ring_gaps * p.ring_spacing_rad,
+        &ws.by_input,
+    )
+}
+
+/// Bits sorted per radix pass: a 2048-entry histogram stays in L1.
+const RADIX_BITS: u32 = 11;
+
+/// A u32 whose unsigned order is `f32::total_cmp`'s order of `z`.
+#[inline]
+fn z_key(z: f32) -> u32 {
+    let bits = z.to_bits();
+    if bits >> 31 == 1 {
+        !bits
+    } else {
+        bits | 0x8000_0000
+    }
+}
+
+/// Sorts `order` by `key` (moved along), stably: least-significant-digit radix sort
+/// (Knuth, TAOCP vol. 3, §5.2.5), skipping passes whose digit all keys share.
+fn radix_sort_by_key(
+    order: &mut Vec<u32>,
+    key: &mut Vec<u32>,
+    order_tmp: &mut Vec<u32>,
+    key_tmp: &mut Vec<u32>,
+) {
+    let n = order.len();
+    order_tmp.clear();
+    order_tmp.resize(n, 0);
+    key_tmp.clear();
+    key_tmp.resize(n, 0);
+    let mut shift = 0;
+    while shift < u32::BITS {
+        let digit = |k: u32| ((k >> shift) & ((1 << RADIX_BITS) - 1)) as usize;
+        let mut count = [0u32; 1 << RADIX_BITS];
+        for &k in key.iter() {
+            count[digit(k)] += 1;
+        }
+        if count.iter().all(|&c| (c as usize) < n) {
+            let mut running = 0;
+            for c in count.iter_mut() {
+                (*c, running) = (running, running + *c);
+            }
+            for (&i, &k) in order.iter().zip(key.iter()) {
+                let at = &mut count[digit(k)];
+                order_tmp[*at as usize] = i;
+                key_tmp[*at as usize] = k;
+                *at += 1;
+            }
+            std::mem::swap(order, order_tmp);
+            std::mem::swap(key, key_tmp);
+        }
+        shift += RADIX_BITS;
+    }
 }
 
 #[cfg(test)]

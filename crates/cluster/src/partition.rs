@@ -126,6 +126,11 @@ pub(crate) struct PartitionBuffers {
     pub(crate) label: Vec<u32>,
     /// Per label (index 0 unused): points.
     pub(crate) sizes: Vec<u32>,
+    /// Per stored point: horizontal range from the sensor, metres (ring bridging).
+    range_m: Vec<f32>,
+    /// Per column: the largest vertical tolerance of its points, and its x, y bounds
+    /// (min x, min y, max x, max y) (ring bridging).
+    reach: Vec<(f32, [f32; 4])>,
 }
 
 /// Union-find root with path halving.
@@ -230,35 +235,48 @@ impl PartitionBuffers {
         member: &impl Fn(usize) -> bool,
     ) {
         for &(a, b) in grid.pairs() {
-            let (a, b) = (a as usize, b as usize);
-            let (fa, fb) = (self.first_core[a], self.first_core[b]);
-            if fa == NONE || fb == NONE || radius.beyond(grid.gap_sq_between(a, b)) {
-                continue;
+            self.join_pair(grid, radius, member, a as usize, b as usize);
+        }
+    }
+
+    /// Joins the members of neighbouring cells `a` and `b` (see
+    /// [`PartitionBuffers::join_across_cells`]).
+    #[inline]
+    fn join_pair(
+        &mut self,
+        grid: &CellGrid,
+        radius: Radius,
+        member: &impl Fn(usize) -> bool,
+        a: usize,
+        b: usize,
+    ) {
+        let (fa, fb) = (self.first_core[a], self.first_core[b]);
+        if fa == NONE || fb == NONE || radius.beyond(grid.gap_sq_between(a, b)) {
+            return;
+        }
+        if grid.clique[a] && grid.clique[b] {
+            if find(&mut self.parent, fa) == find(&mut self.parent, fb) {
+                return;
             }
-            if grid.clique[a] && grid.clique[b] {
-                if find(&mut self.parent, fa) == find(&mut self.parent, fb) {
+            for i in grid.range(a) {
+                if !member(i) || radius.beyond(grid.gap_sq_to_cell(i, b)) {
                     continue;
                 }
-                'pairs: for i in grid.range(a) {
-                    if !member(i) || radius.beyond(grid.gap_sq_to_cell(i, b)) {
-                        continue;
-                    }
-                    for j in grid.range(b) {
-                        if member(j) && radius.within(grid, i, j) {
-                            union(&mut self.parent, fa, fb);
-                            break 'pairs;
-                        }
+                for j in grid.range(b) {
+                    if member(j) && radius.within(grid, i, j) {
+                        union(&mut self.parent, fa, fb);
+                        return;
                     }
                 }
-            } else {
-                for i in grid.range(a) {
-                    if !member(i) || radius.beyond(grid.gap_sq_to_cell(i, b)) {
-                        continue;
-                    }
-                    for j in grid.range(b) {
-                        if member(j) && radius.within(grid, i, j) {
-                            union(&mut self.parent, i as u32, j as u32);
-                        }
+            }
+        } else {
+            for i in grid.range(a) {
+                if !member(i) || radius.beyond(grid.gap_sq_to_cell(i, b)) {
+                    continue;
+                }
+                for j in grid.range(b) {
+                    if member(j) && radius.within(grid, i, j) {
+                        union(&mut self.parent, i as u32, j as u32);
                     }
                 }
             }
@@ -363,11 +381,158 @@ impl PartitionBuffers {
     /// `EuclideanClusterExtraction`): the connected components of "closer than the
     /// tolerance", numbered by their first point in source order. Returns the number
     /// of components (sizes are not filtered here).
+    /// The grid needs no pair list: the pairs are joined as the rows are swept.
     pub(crate) fn euclidean(&mut self, grid: &CellGrid, tolerance: Radius) -> u32 {
         self.reset(grid);
         let all = |_: usize| true;
         self.join_within_cells(grid, tolerance, &all);
-        self.join_across_cells(grid, tolerance, &all);
+        grid.for_each_pair(|a, b| self.join_pair(grid, tolerance, &all, a as usize, b as usize));
         self.number_components(grid, all)
+    }
+
+    /// Euclidean clustering with a vertical tolerance that grows with range
+    /// ([`crate::Method::RingBridging`]): the connected components of "p ~ q when
+    /// dx² + dy² < t² and |dz| < max(t, slope × min(r_p, r_q))", r the horizontal
+    /// range from the sensor, in f32. `grid` holds the points in columns
+    /// ([`CellGrid::build_columns`] with side t / √2, so neighbours are at most two
+    /// columns apart) with each column's points sorted by z; `by_input` lists the stored
+    /// points in input order, which numbers the components (by their first point).
+    /// Returns the number of components (sizes are not filtered here).
+    ///
+    /// Within a column and between two columns, points are visited in z order and a
+    /// pair is tested only inside the z window the column's largest tolerance allows;
+    /// two columns that are each one component stop at their first near pair.
+    pub(crate) fn ring_bridged(
+        &mut self,
+        grid: &CellGrid,
+        tolerance_m: f32,
+        slope: f32,
+        by_input: &[u32],
+    ) -> u32 {
+        self.reset(grid);
+        let (xs, ys, zs) = (&grid.xs, &grid.ys, &grid.zs);
+        self.range_m.clear();
+        self.range_m
+            .extend(xs.iter().zip(ys).map(|(&x, &y)| (x * x + y * y).sqrt()));
+        let t = tolerance_m;
+        let t_sq = t * t;
+        self.reach.clear();
+        for c in 0..grid.cells() {
+            let mut far = 0.0f32;
+            let mut b = [
+                f32::INFINITY,
+                f32::INFINITY,
+                f32::NEG_INFINITY,
+                f32::NEG_INFINITY,
+            ];
+            for s in grid.range(c) {
+                far = far.max(self.range_m[s]);
+                b = [
+                    b[0].min(xs[s]),
+                    b[1].min(ys[s]),
+                    b[2].max(xs[s]),
+                    b[3].max(ys[s]),
+                ];
+            }
+            self.reach.push((t.max(slope * far), b));
+        }
+        let range_m = &self.range_m;
+        let reach = &self.reach;
+        let parent = &mut self.parent;
+        let near = |i: usize, j: usize| {
+            let (dx, dy) = (xs[i] - xs[j], ys[i] - ys[j]);
+            let h = t.max(slope * range_m[i].min(range_m[j]));
+            (dx * dx + dy * dy < t_sq) & ((zs[j] - zs[i]).abs() < h)
+        };
+        // Within a column (z ascending): first the chains of consecutive near points
+        // (runs, already one component each); then each point against the points
+        // after its run, up to the first beyond the reach.
+        let run_end = &mut self.count;
+        run_end.clear();
+        run_end.resize(xs.len(), 0);
+        for c in 0..grid.cells() {
+            let own = grid.range(c);
+            let reach = reach[c].0;
+            let mut end = own.end as u32;
+            for a in own.clone().rev() {
+                if a + 1 < own.end && near(a, a + 1) {
+                    union(parent, a as u32, a as u32 + 1);
+                } else {
+                    end = a as u32 + 1;
+                }
+                run_end[a] = end;
+            }
+            for a in own.clone() {
+                for b in run_end[a] as usize..own.end {
+                    if zs[b] - zs[a] >= reach {
+                        break;
+                    }
+                    if near(a, b) {
+                        union(parent, a as u32, b as u32);
+                    }
+                }
+            }
+        }
+        // A column whose points are all one component after the pass above joins a
+        // column of the same kind at its first near pair, as clique cells do, and is
+        // skipped once they are joined (a facade's columns are mostly such).
+        self.first_core.clear();
+        for c in 0..grid.cells() {
+            let own = grid.range(c);
+            let root = find(parent, own.start as u32);
+            let whole = own.clone().all(|s| find(parent, s as u32) == root);
+            self.first_core
+                .push(if whole { own.start as u32 } else { NONE });
+        }
+        let whole = &self.first_core;
+        grid.for_each_pair(|a, b| {
+            let ((ra, ba), (rb, bb)) = (reach[a as usize], reach[b as usize]);
+            let gx = (ba[0] - bb[2]).max(bb[0] - ba[2]).max(0.0);
+            let gy = (ba[1] - bb[3]).max(bb[1] - ba[3]).max(0.0);
+            if gx * gx + gy * gy >= t_sq {
+                return;
+            }
+            let (wa, wb) = (whole[a as usize], whole[b as usize]);
+            let both_whole = wa != NONE && wb != NONE;
+            if both_whole && find(parent, wa) == find(parent, wb) {
+                return;
+            }
+            // max(t, slope * min(r_i, r_j)) is at most the smaller column's reach.
+            let window = ra.min(rb);
+            let other = grid.range(b as usize);
+            let mut lo = other.start;
+            for i in grid.range(a as usize) {
+                let zi = zs[i];
+                while lo < other.end && zi - zs[lo] >= window {
+                    lo += 1;
+                }
+                for j in lo..other.end {
+                    if zs[j] - zi >= window {
+                        break;
+                    }
+                    if near(i, j) {
+                        union(parent, i as u32, j as u32);
+                        if both_whole {
+                            return;
+                        }
+                    }
+                }
+            }
+        });
+        // Components numbered by their first point in input order.
+        let mut next = 0u32;
+        for &stored in by_input {
+            let s = stored as usize;
+            let root = find(&mut self.parent, stored) as usize;
+            if self.root_label[root] == 0 {
+                next += 1;
+                self.root_label[root] = next;
+                self.sizes.push(0);
+            }
+            let label = self.root_label[root];
+            self.label[s] = label;
+            self.sizes[label as usize] += 1;
+        }
+        next
     }
 }

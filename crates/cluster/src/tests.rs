@@ -20,6 +20,15 @@ fn dbscan(eps_m: f32, min_points: u32) -> Method {
     Method::Dbscan(DbscanParams { eps_m, min_points })
 }
 
+fn bridging(tolerance_m: f32, min_points: u32, max_points: u32) -> Method {
+    Method::RingBridging(RingBridgingParams {
+        tolerance_m,
+        min_points,
+        max_points,
+        ..RingBridgingParams::default()
+    })
+}
+
 /// Runs `cluster` with room for `max_boxes` boxes; returns (result, ids, boxes).
 fn run(
     method: Method,
@@ -53,7 +62,7 @@ fn run(
 
 #[test]
 fn empty_input_gives_nothing() {
-    for m in [euclid(0.5, 1, 10), dbscan(0.5, 1)] {
+    for m in [euclid(0.5, 1, 10), dbscan(0.5, 1), bridging(0.5, 1, 10)] {
         let (r, ids, boxes) = run(m, &[], 4);
         assert_eq!(r, ClusterResult::default());
         assert!(ids.is_empty() && boxes.is_empty());
@@ -74,12 +83,21 @@ fn one_point_is_one_cluster_or_noise() {
     assert_eq!(ids, [0]);
     let (r, _, _) = run(euclid(0.5, 2, 10), &input, 4);
     assert_eq!((r.clusters, r.rejected_clusters, r.noise_points), (0, 1, 1));
+    let (r, ids, boxes) = run(bridging(0.5, 1, 10), &input, 4);
+    assert_eq!((r.clusters, r.clustered_points, ids[0]), (1, 1, 1));
+    assert_eq!(boxes[0].centroid, [1.0, 2.0, 3.0]);
+    let (r, _, _) = run(bridging(0.5, 2, 10), &input, 4);
+    assert_eq!((r.clusters, r.rejected_clusters, r.noise_points), (0, 1, 1));
 }
 
 #[test]
 fn equal_points_are_one_cluster() {
     let input = vec![ng(4.0, -1.0, 0.5); 100];
-    for m in [euclid(0.1, 1, 1000), dbscan(0.1, 100)] {
+    for m in [
+        euclid(0.1, 1, 1000),
+        dbscan(0.1, 100),
+        bridging(0.1, 1, 1000),
+    ] {
         let (r, ids, boxes) = run(m, &input, 4);
         assert_eq!((r.clusters, r.clustered_points), (1, 100), "{m:?}");
         assert!(ids.iter().all(|&c| c == 1));
@@ -106,6 +124,13 @@ fn spread_points_are_each_their_own_cluster() {
     }
     let (r, _, _) = run(dbscan(0.9, 1), &input, 64);
     assert_eq!(r.clusters, 50);
+    let (r, ids, _) = run(bridging(0.9, 1, 10), &input, 64);
+    assert_eq!(r.clusters, 50);
+    assert_eq!(
+        ids,
+        (1..=50).collect::<Vec<u16>>(),
+        "ids follow input order"
+    );
     let (r, _, _) = run(dbscan(0.9, 2), &input, 64);
     assert_eq!((r.clusters, r.noise_points), (0, 50));
 }
@@ -120,7 +145,7 @@ fn only_finite_non_ground_points_are_clustered() {
     ground.label = label::GROUND;
     input.push(ground);
     input.push(Point::at(0.15, 0.0, 0.0)); // unlabelled
-    for m in [euclid(0.15, 1, 10), dbscan(0.15, 2)] {
+    for m in [euclid(0.15, 1, 10), dbscan(0.15, 2), bridging(0.15, 1, 10)] {
         let (r, ids, boxes) = run(m, &input, 4);
         assert_eq!(ids, [1, 1, 1, 0, 0, 0, 0, 0], "{m:?}");
         assert_eq!((r.candidate_points, r.invalid_points), (3, 3));
@@ -238,6 +263,37 @@ fn bad_parameters_and_short_output_are_refused() {
             max_points: 4
         })
     );
+    assert_eq!(
+        validate(&bridging(0.5, 5, 4)),
+        Err(ClusterError::MaxPoints {
+            min_points: 5,
+            max_points: 4
+        })
+    );
+    assert!(matches!(
+        validate(&bridging(-1.0, 1, 4)),
+        Err(ClusterError::Radius { .. })
+    ));
+    for (spacing, gaps) in [
+        (-0.1, 1.0),
+        (f32::NAN, 1.0),
+        (0.03, f32::INFINITY),
+        (1e30, 1e30),
+    ] {
+        let m = Method::RingBridging(RingBridgingParams {
+            ring_spacing_rad: spacing,
+            ring_gaps: gaps,
+            ..RingBridgingParams::default()
+        });
+        assert!(
+            matches!(validate(&m), Err(ClusterError::RingBridging { .. })),
+            "{spacing} {gaps}"
+        );
+    }
+    assert_eq!(
+        validate(&Method::RingBridging(RingBridgingParams::default())),
+        Ok(())
+    );
     assert_eq!(validate(&Method::default()), Ok(()));
     assert_eq!(validate(&Method::Dbscan(DbscanParams::default())), Ok(()));
     let input = [ng(0.0, 0.0, 0.0); 3];
@@ -264,12 +320,23 @@ fn huge_and_tiny_coordinates_do_not_panic() {
         ng(1e-30, 0.0, 0.0),
         ng(0.0, 0.0, 0.0),
     ];
-    for m in [euclid(1e-6, 1, 10), dbscan(1e30, 2), dbscan(1e-20, 2)] {
+    for m in [
+        euclid(1e-6, 1, 10),
+        dbscan(1e30, 2),
+        dbscan(1e-20, 2),
+        bridging(1e-6, 1, 10),
+        bridging(1e30, 1, 10),
+    ] {
         let (r, _, boxes) = run(m, &input, 8);
         assert_eq!(r.candidate_points, 5);
         assert!(boxes.iter().all(|b| b.centroid.iter().all(|v| !v.is_nan())));
     }
     let (r, ids, _) = run(euclid(1e-6, 1, 10), &input, 8);
+    assert_eq!(ids, [1, 1, 2, 3, 3]);
+    assert_eq!(r.clusters, 3);
+    // 3e38 m out, the vertical tolerance overflows to infinity: still no panic, and
+    // the far points are joined only horizontally.
+    let (r, ids, _) = run(bridging(1e-6, 1, 10), &input, 8);
     assert_eq!(ids, [1, 1, 2, 3, 3]);
     assert_eq!(r.clusters, 3);
 }

@@ -1,4 +1,4 @@
-//! After warm-up, clustering (both methods, both fits) and normal estimation allocate
+//! After warm-up, clustering (every method, both fits) and normal estimation allocate
 //! nothing per frame.
 #![allow(unsafe_code)]
 #![allow(clippy::unwrap_used)]
@@ -9,7 +9,7 @@ use std::cell::Cell;
 use lidarflow_cloud::{label, ClusterBox, Point};
 use lidarflow_cluster::{
     cluster, estimate_normals, BoxFit, DbscanParams, EuclideanParams, Method, NormalWorkspace,
-    Workspace,
+    RingBridgingParams, Workspace,
 };
 
 thread_local! {
@@ -85,6 +85,7 @@ fn no_allocation_per_frame_after_warm_up() {
             min_points: 3,
             max_points: 10_000,
         }),
+        Method::RingBridging(RingBridgingParams::default()),
     ];
     let frames: Vec<Vec<Point>> = (0..6).map(frame).collect();
     let mut out = vec![Point::default(); 10_000];

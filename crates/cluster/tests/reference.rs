@@ -1,10 +1,12 @@
-//! DBSCAN and Euclidean clustering against brute-force references on random clouds:
-//! the same labels exactly (numbering included), the same noise set.
+//! DBSCAN, Euclidean and ring-bridging clustering against brute-force references on
+//! random clouds: the same labels exactly (numbering included), the same noise set.
 #![allow(clippy::unwrap_used)]
 #![allow(clippy::needless_range_loop)]
 
 use lidarflow_cloud::{label, ClusterBox, Point};
-use lidarflow_cluster::{cluster, BoxFit, DbscanParams, EuclideanParams, Method, Workspace};
+use lidarflow_cluster::{
+    cluster, BoxFit, DbscanParams, EuclideanParams, Method, RingBridgingParams, Workspace,
+};
 
 /// SplitMix64, uniform in [0, 1).
 struct Rng(u64);
@@ -113,10 +115,34 @@ fn open3d_dbscan(points: &[[f32; 3]], eps: f32, min_points: usize) -> Vec<i32> {
 
 /// Connected components by BFS, numbered by first point, size-filtered (0 = none).
 fn components(points: &[[f32; 3]], tol: f32, min: usize, max: usize) -> Vec<u32> {
-    let nbs = neighbours(points, tol);
-    let mut comp = vec![usize::MAX; points.len()];
+    components_of(&neighbours(points, tol), min, max)
+}
+
+/// The ring-bridging relation, pair by pair, as its docs state it (f32).
+fn bridging_neighbours(points: &[[f32; 3]], p: &RingBridgingParams) -> Vec<Vec<usize>> {
+    let slope = p.ring_gaps * p.ring_spacing_rad;
+    let range = |q: &[f32; 3]| (q[0] * q[0] + q[1] * q[1]).sqrt();
+    points
+        .iter()
+        .map(|a| {
+            (0..points.len())
+                .filter(|&j| {
+                    let b = points[j];
+                    let (dx, dy) = (a[0] - b[0], a[1] - b[1]);
+                    let h = p.tolerance_m.max(slope * range(a).min(range(&b)));
+                    dx * dx + dy * dy < p.tolerance_m * p.tolerance_m && (b[2] - a[2]).abs() < h
+                })
+                .collect()
+        })
+        .collect()
+}
+
+/// Connected components of a neighbour graph by BFS, numbered by first point,
+/// size-filtered (0 = none).
+fn components_of(nbs: &[Vec<usize>], min: usize, max: usize) -> Vec<u32> {
+    let mut comp = vec![usize::MAX; nbs.len()];
     let mut members: Vec<Vec<usize>> = Vec::new();
-    for s in 0..points.len() {
+    for s in 0..nbs.len() {
         if comp[s] != usize::MAX {
             continue;
         }
@@ -230,6 +256,130 @@ fn euclidean_matches_connected_components_on_random_clouds() {
             assert_eq!(ids, reference, "seed {seed} tol {tol} [{min}, {max}]");
         }
     }
+}
+
+/// Tall thin objects (poles, people, car sides as stacked rings) at ranges from 1 to
+/// 60 m, rings 2° apart, plus clutter: vertical gaps around the range-scaled
+/// tolerance, so the bridging decides many pairs.
+fn ringed_cloud(seed: u64, n: usize) -> Vec<Point> {
+    let mut rng = Rng(seed);
+    let mut points = Vec::with_capacity(n);
+    while points.len() < n {
+        let (r, az) = (rng.range(1.0, 60.0), rng.range(-3.2, 3.2));
+        let (cx, cy) = (r * az.cos(), r * az.sin());
+        let rings = 2 + (rng.next() * 6.0) as usize;
+        for ring in 0..rings {
+            let z = -1.0 + r * (ring as f64 * 2f64.to_radians()) * rng.range(0.8, 1.6);
+            for _ in 0..(1 + (rng.next() * 5.0) as usize) {
+                let q = |v: f64| ((v * 100.0).round() / 100.0) as f32; // 1 cm lattice
+                let mut point = Point::at(
+                    q(cx + rng.range(-0.3, 0.3)),
+                    q(cy + rng.range(-0.3, 0.3)),
+                    q(z),
+                );
+                point.label = if rng.next() < 0.05 {
+                    label::GROUND
+                } else {
+                    label::NOT_GROUND
+                };
+                points.push(point);
+            }
+        }
+    }
+    points.truncate(n);
+    points
+}
+
+#[test]
+fn ring_bridging_matches_its_relation_on_random_clouds() {
+    let mut ws = Workspace::new();
+    let mut bridged = 0;
+    for seed in 40..46u64 {
+        for (i, input) in [random_cloud(seed, 1200), ringed_cloud(seed, 1500)]
+            .iter()
+            .enumerate()
+        {
+            for (tol, gaps, min, max) in [
+                (0.4f32, 1.5f32, 1u32, u32::MAX),
+                (0.5, 1.5, 5, 300),
+                (0.3, 3.0, 2, 40),
+                (0.2, 0.0, 1, u32::MAX),
+            ] {
+                let p = RingBridgingParams {
+                    tolerance_m: tol,
+                    ring_spacing_rad: 2f32.to_radians(),
+                    ring_gaps: gaps,
+                    min_points: min,
+                    max_points: max,
+                };
+                let (ids, xyz) = ours(Method::RingBridging(p), input, &mut ws);
+                let reference =
+                    components_of(&bridging_neighbours(&xyz, &p), min as usize, max as usize);
+                let ids: Vec<u32> = ids.iter().map(|&c| u32::from(c)).collect();
+                assert_eq!(ids, reference, "seed {seed} cloud {i} {p:?}");
+                // How many joined pairs a plain cylinder of the tolerance would not join.
+                let cylinder = bridging_neighbours(
+                    &xyz,
+                    &RingBridgingParams {
+                        ring_gaps: 0.0,
+                        ..p
+                    },
+                );
+                bridged += bridging_neighbours(&xyz, &p)
+                    .iter()
+                    .zip(&cylinder)
+                    .map(|(a, b)| a.len() - b.len())
+                    .sum::<usize>();
+            }
+        }
+    }
+    assert!(bridged > 1000, "only {bridged} pairs bridged");
+}
+
+#[test]
+fn ring_bridging_joins_a_far_objects_rings_that_euclidean_splits() {
+    // A car side at 25 m: three rings 2° (0.87 m) apart, 40 points each along 4 m.
+    let mut input = Vec::new();
+    for ring in 0..3 {
+        for i in 0..40 {
+            let mut p = Point::at(25.0, -2.0 + 0.1 * i as f32, -1.2 + 0.87 * ring as f32);
+            p.label = label::NOT_GROUND;
+            input.push(p);
+        }
+    }
+    // A pedestrian 1 m beside it: horizontally apart, stays apart.
+    for i in 0..8 {
+        let mut p = Point::at(25.0, 3.0, -1.5 + 0.2 * i as f32);
+        p.label = label::NOT_GROUND;
+        input.push(p);
+    }
+    let mut ws = Workspace::new();
+    let euclid = Method::Euclidean(EuclideanParams {
+        tolerance_m: 0.5,
+        min_points: 3,
+        max_points: 1000,
+    });
+    let bridging = Method::RingBridging(RingBridgingParams {
+        tolerance_m: 0.5,
+        min_points: 3,
+        max_points: 1000,
+        ..RingBridgingParams::default()
+    });
+    let count = |ids: &[u16]| {
+        let mut v: Vec<u16> = ids.to_vec();
+        v.sort_unstable();
+        v.dedup();
+        v.len()
+    };
+    let (e, _) = ours(euclid, &input, &mut ws);
+    let (b, _) = ours(bridging, &input, &mut ws);
+    assert_eq!(
+        count(&e),
+        4,
+        "euclidean: three ring slices and the pedestrian"
+    );
+    assert_eq!(count(&b), 2, "bridging: the car and the pedestrian");
+    assert!(b[..120].iter().all(|&c| c == b[0]) && b[120..].iter().all(|&c| c != b[0]));
 }
 
 #[test]

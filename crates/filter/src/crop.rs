@@ -2,6 +2,151 @@
 
 use lidarflow_cloud::Point;
 
+/// Most consecutive point tests [`retain_chain`] runs in one pass (a graph rarely
+/// lists more than three crops in a row; a longer run is split into passes).
+pub(crate) const MAX_CHAIN: usize = 8;
+
+/// A keep-or-drop test of one point: the crops and `RemoveInvalid`, with the
+/// predicates of the crate docs.
+#[derive(Debug, Clone, Copy)]
+pub(crate) enum Test {
+    /// Finite and not at the origin.
+    Valid,
+    /// Finite and `min <= range <= max`.
+    Range { min_m: f32, max_m: f32 },
+    /// Inside (or outside) the box; `bounded` when every bound is finite.
+    Box {
+        min_m: [f32; 3],
+        max_m: [f32; 3],
+        keep_inside: bool,
+        bounded: bool,
+    },
+    /// Finite and `min <= z <= max`.
+    Height { min_z_m: f32, max_z_m: f32 },
+}
+
+/// Bit j set when `keep(block[j])`.
+#[inline(always)]
+fn block_mask(block: &[Point], keep: impl Fn(&Point) -> bool) -> u64 {
+    let mut mask = 0u64;
+    for (j, p) in block.iter().enumerate() {
+        mask |= u64::from(keep(p)) << j;
+    }
+    mask
+}
+
+impl Test {
+    /// The test's bits over a block of at most 64 points.
+    ///
+    /// The predicates combine their comparisons with `&`, not `&&`: no branches, so
+    /// the loop runs at the same speed whatever the data.
+    #[inline]
+    fn mask(&self, block: &[Point]) -> u64 {
+        match *self {
+            Test::Valid => block_mask(block, |p| finite(p) & !at_origin(p)),
+            Test::Range { min_m, max_m } => block_mask(block, |p| {
+                let range = p.range_m();
+                finite(p) & (range >= min_m) & (range <= max_m)
+            }),
+            Test::Box {
+                min_m,
+                max_m,
+                keep_inside,
+                bounded,
+            } => {
+                let inside = move |p: &Point| {
+                    (p.x >= min_m[0])
+                        & (p.x <= max_m[0])
+                        & (p.y >= min_m[1])
+                        & (p.y <= max_m[1])
+                        & (p.z >= min_m[2])
+                        & (p.z <= max_m[2])
+                };
+                match (keep_inside, bounded) {
+                    // NaN fails every comparison and infinities lie outside finite
+                    // bounds, so the inside of a finite box holds only finite points.
+                    (true, true) => block_mask(block, inside),
+                    (true, false) => block_mask(block, |p| finite(p) & inside(p)),
+                    (false, _) => block_mask(block, |p| finite(p) & !inside(p)),
+                }
+            }
+            Test::Height { min_z_m, max_z_m } => {
+                block_mask(block, |p| finite(p) & (p.z >= min_z_m) & (p.z <= max_z_m))
+            }
+        }
+    }
+}
+
+/// All three coordinates are finite, branch-free: `0 * v` is 0 for finite v and NaN
+/// for NaN or infinity.
+#[inline]
+fn finite(p: &Point) -> bool {
+    p.x * 0.0 + p.y * 0.0 + p.z * 0.0 == 0.0
+}
+
+/// The point is exactly the sensor origin (a zero-range "no return").
+#[inline]
+fn at_origin(p: &Point) -> bool {
+    (p.x == 0.0) & (p.y == 0.0) & (p.z == 0.0)
+}
+
+/// Applies `tests` (at most [`MAX_CHAIN`]) one after the other in a single pass: copies
+/// the points of `src` that pass all of them into `dst`, in order, and returns how
+/// many; `passed[k]` gets the number that passed tests `0..=k` (the output of step k
+/// had the steps run one by one). `dst.len() >= src.len()`.
+///
+/// Per block of 64 points each test's bits are computed only while some point of the
+/// block is still in, then the block is written by `write_block`. One read and one
+/// write of the points instead of one per step.
+pub(crate) fn retain_chain(
+    src: &[Point],
+    dst: &mut [Point],
+    tests: &[Test],
+    passed: &mut [usize; MAX_CHAIN],
+) -> usize {
+    let dst = &mut dst[..src.len()];
+    *passed = [0; MAX_CHAIN];
+    let mut n = 0;
+    for block in src.chunks(BLOCK) {
+        let mut mask = u64::MAX >> (BLOCK - block.len());
+        let all = mask;
+        for (k, test) in tests.iter().enumerate().take(MAX_CHAIN) {
+            if mask == 0 {
+                break;
+            }
+            mask &= test.mask(block);
+            passed[k] += mask.count_ones() as usize;
+        }
+        n += write_block(block, &mut dst[n..], mask, all);
+    }
+    n
+}
+
+/// Writes the points of `block` whose bit is set in `mask` to the start of `dst`
+/// (`dst.len() >= block.len()`), in order; returns how many. `all` is the mask of a
+/// block kept whole.
+#[inline(always)]
+fn write_block(block: &[Point], dst: &mut [Point], mask: u64, all: u64) -> usize {
+    if mask == all {
+        if let Some(slots) = dst.get_mut(..block.len()) {
+            slots.copy_from_slice(block);
+        }
+        block.len()
+    } else if mask != 0 {
+        let mut n = 0;
+        for (j, p) in block.iter().enumerate() {
+            // n <= j < dst.len(): the slot exists.
+            if let Some(slot) = dst.get_mut(n) {
+                *slot = *p;
+            }
+            n += ((mask >> j) & 1) as usize;
+        }
+        n
+    } else {
+        0
+    }
+}
+
 /// Points tested together: a block whose points are all kept is copied in one go.
 const BLOCK: usize = 64;
 
@@ -13,30 +158,18 @@ const BLOCK: usize = 64;
 /// block dropped whole costs nothing more, and a mixed block is compacted without
 /// branches (every point is written to the next free slot, which advances only when
 /// the point is kept).
-#[inline]
+#[cfg(test)]
 pub(crate) fn retain(src: &[Point], dst: &mut [Point], keep: impl Fn(&Point) -> bool) -> usize {
     let dst = &mut dst[..src.len()];
     let mut n = 0;
     for block in src.chunks(BLOCK) {
-        let mut mask = 0u64;
-        for (j, p) in block.iter().enumerate() {
-            mask |= u64::from(keep(p)) << j;
-        }
-        let all = u64::MAX >> (BLOCK - block.len());
-        if mask == all {
-            if let Some(slots) = dst.get_mut(n..n + block.len()) {
-                slots.copy_from_slice(block);
-            }
-            n += block.len();
-        } else if mask != 0 {
-            for (j, p) in block.iter().enumerate() {
-                // n <= the index of p < dst.len(): the slot exists.
-                if let Some(slot) = dst.get_mut(n) {
-                    *slot = *p;
-                }
-                n += ((mask >> j) & 1) as usize;
-            }
-        }
+        let mask = block_mask(block, &keep);
+        n += write_block(
+            block,
+            &mut dst[n..],
+            mask,
+            u64::MAX >> (BLOCK - block.len()),
+        );
     }
     n
 }

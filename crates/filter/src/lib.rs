@@ -400,8 +400,20 @@ pub fn apply(
     }
     let mut len = input.len();
     let mut source = Source::Input;
-    for (index, step) in steps.iter().enumerate() {
-        let last = index == intermediate;
+    let mut index = 0;
+    while index < steps.len() {
+        // Consecutive point tests (the crops, `RemoveInvalid`) run as one pass.
+        let mut tests = [crop::Test::Valid; crop::MAX_CHAIN];
+        let mut run_len = 0;
+        while run_len < crop::MAX_CHAIN {
+            match steps.get(index + run_len).and_then(point_test) {
+                Some(test) => tests[run_len] = test,
+                None => break,
+            }
+            run_len += 1;
+        }
+        let end = index + run_len.max(1);
+        let last = end == steps.len();
         let (src, dst, next): (&[Point], &mut [Point], Source) = match (source, last) {
             (Source::Input, true) => (input, &mut *out, Source::Input),
             (Source::Input, false) => (input, &mut ping[..], Source::Ping),
@@ -416,53 +428,65 @@ pub fn apply(
                 capacity: dst.len(),
             });
         }
-        let written = run_step(step, src, &mut dst[..src.len()], scratch);
-        stats.push(StepStats {
-            input: src.len(),
-            output: written,
-        });
+        let dst = &mut dst[..src.len()];
+        let written = if run_len > 0 {
+            let mut passed = [0; crop::MAX_CHAIN];
+            let written = crop::retain_chain(src, dst, &tests[..run_len], &mut passed);
+            let mut received = src.len();
+            for &output in &passed[..run_len] {
+                stats.push(StepStats {
+                    input: received,
+                    output,
+                });
+                received = output;
+            }
+            written
+        } else {
+            let written = run_step(&steps[index], src, dst, scratch);
+            stats.push(StepStats {
+                input: src.len(),
+                output: written,
+            });
+            written
+        };
         len = written;
         source = next;
+        index = end;
     }
     Ok(len)
 }
 
-/// One validated step; `dst.len() == src.len()`.
-///
-/// The crop predicates combine their tests with `&`, not `&&`: no branches, so the
-/// loop runs at the same speed whatever the data.
-fn run_step(step: &Step, src: &[Point], dst: &mut [Point], scratch: &mut Scratch) -> usize {
+/// The step as a point test, if it is one (a crop or `RemoveInvalid`).
+fn point_test(step: &Step) -> Option<crop::Test> {
     match *step {
-        Step::RemoveInvalid => crop::retain(src, dst, |p| finite(p) & !at_origin(p)),
-        Step::CropRange { min_m, max_m } => crop::retain(src, dst, |p| {
-            let range = p.range_m();
-            finite(p) & (range >= min_m) & (range <= max_m)
-        }),
+        Step::RemoveInvalid => Some(crop::Test::Valid),
+        Step::CropRange { min_m, max_m } => Some(crop::Test::Range { min_m, max_m }),
         Step::CropBox {
             min_m,
             max_m,
             keep_inside,
-        } => {
-            let inside = move |p: &Point| {
-                (p.x >= min_m[0])
-                    & (p.x <= max_m[0])
-                    & (p.y >= min_m[1])
-                    & (p.y <= max_m[1])
-                    & (p.z >= min_m[2])
-                    & (p.z <= max_m[2])
-            };
-            let bounded = min_m.iter().chain(&max_m).all(|b| b.is_finite());
-            match (keep_inside, bounded) {
-                // NaN fails every comparison and infinities lie outside finite bounds,
-                // so the inside of a finite box holds only finite points.
-                (true, true) => crop::retain(src, dst, inside),
-                (true, false) => crop::retain(src, dst, |p| finite(p) & inside(p)),
-                (false, _) => crop::retain(src, dst, |p| finite(p) & !inside(p)),
-            }
-        }
-        Step::CropHeight { min_z_m, max_z_m } => crop::retain(src, dst, |p| {
-            finite(p) & (p.z >= min_z_m) & (p.z <= max_z_m)
+        } => Some(crop::Test::Box {
+            min_m,
+            max_m,
+            keep_inside,
+            bounded: min_m.iter().chain(&max_m).all(|b| b.is_finite()),
         }),
+        Step::CropHeight { min_z_m, max_z_m } => Some(crop::Test::Height { min_z_m, max_z_m }),
+        _ => None,
+    }
+}
+
+/// One validated step that is not a point test; `dst.len() == src.len()`.
+fn run_step(step: &Step, src: &[Point], dst: &mut [Point], scratch: &mut Scratch) -> usize {
+    match *step {
+        // Point tests run through `crop::retain_chain` (see `apply`).
+        Step::RemoveInvalid
+        | Step::CropRange { .. }
+        | Step::CropBox { .. }
+        | Step::CropHeight { .. } => match point_test(step) {
+            Some(test) => crop::retain_chain(src, dst, &[test], &mut [0; crop::MAX_CHAIN]),
+            None => 0,
+        },
         Step::Voxel { leaf_m } => voxel::voxel(src, dst, leaf_m, &mut scratch.voxel),
         Step::EveryK { k } => sample::every_k(src, dst, k),
         Step::Random {
@@ -479,23 +503,10 @@ fn run_step(step: &Step, src: &[Point], dst: &mut [Point], scratch: &mut Scratch
     }
 }
 
-/// All three coordinates are finite, branch-free: `0 * v` is 0 for finite v and NaN
-/// for NaN or infinity.
-#[inline]
-fn finite(p: &Point) -> bool {
-    p.x * 0.0 + p.y * 0.0 + p.z * 0.0 == 0.0
-}
-
 /// All three coordinates are finite.
 #[inline]
 pub(crate) fn is_finite(p: &Point) -> bool {
     p.x.is_finite() && p.y.is_finite() && p.z.is_finite()
-}
-
-/// The point is exactly the sensor origin (a zero-range "no return").
-#[inline]
-fn at_origin(p: &Point) -> bool {
-    (p.x == 0.0) & (p.y == 0.0) & (p.z == 0.0)
 }
 
 /// Minimum and maximum corner of the finite points, or `None` when there are none.
@@ -751,6 +762,82 @@ mod tests {
         assert_eq!(stats.last().unwrap().output, n);
         for pair in stats.windows(2) {
             assert_eq!(pair[0].output, pair[1].input);
+        }
+    }
+
+    #[test]
+    fn consecutive_crops_in_one_pass_equal_the_steps_one_by_one() {
+        // Points over several blocks of 64, with NaN, infinite and zero-range points.
+        let input: Vec<Point> = (0..1000)
+            .map(|i| {
+                let t = i as f32 * 0.37;
+                let mut p = Point {
+                    intensity: i as u16,
+                    ..Point::at(t.sin() * 8.0, t.cos() * 3.0, (t * 0.1).sin() * 2.0)
+                };
+                match i % 97 {
+                    0 => p.x = f32::NAN,
+                    1 => p.z = f32::INFINITY,
+                    2 => (p.x, p.y, p.z) = (0.0, 0.0, 0.0),
+                    _ => {}
+                }
+                p
+            })
+            .collect();
+        let crops = [
+            Step::RemoveInvalid,
+            Step::CropBox {
+                min_m: [-1.0, -0.6, -2.0],
+                max_m: [1.0, 0.6, 0.5],
+                keep_inside: false,
+            },
+            Step::CropRange {
+                min_m: 0.5,
+                max_m: 7.0,
+            },
+            Step::CropHeight {
+                min_z_m: -1.5,
+                max_z_m: 1.5,
+            },
+            Step::CropBox {
+                min_m: [-6.0, f32::NEG_INFINITY, -3.0],
+                max_m: [6.0, 2.5, 3.0],
+                keep_inside: true,
+            },
+        ];
+        // Runs of 1..=5 crops, alone, before and after another step, and longer
+        // than one pass holds.
+        let every_2 = Step::EveryK { k: 2 };
+        let mut chains: Vec<Vec<Step>> = Vec::new();
+        for len in 1..=crops.len() {
+            chains.push(crops[..len].to_vec());
+            chains.push([&crops[..len], &[every_2][..], &crops[..len]].concat());
+        }
+        chains.push(
+            crops
+                .iter()
+                .cycle()
+                .take(2 * crop::MAX_CHAIN + 3)
+                .copied()
+                .collect(),
+        );
+        for steps in &chains {
+            let mut expected = input.clone();
+            let mut expected_stats = Vec::new();
+            for step in steps {
+                let next = run(&[*step], &expected);
+                expected_stats.push(StepStats {
+                    input: expected.len(),
+                    output: next.len(),
+                });
+                expected = next;
+            }
+            let mut ws = Workspace::new();
+            let mut out = vec![Point::default(); input.len()];
+            let n = apply(steps, &input, &mut out, &mut ws).unwrap();
+            assert!(n < input.len(), "{steps:?} kept everything");
+            assert_eq!(&out[..n], &expected[..], "{steps:?}");
+            assert_eq!(ws.stats(), &expected_stats[..], "{steps:?}");
         }
     }
 

@@ -1,7 +1,7 @@
 //! Processing nodes: `filter`, `ground` and `cluster`, whose parameters are the
 //! algorithm crates' own types, checked by their own `validate` functions.
 
-use lidarflow_cluster::{BoxFit, DbscanParams, EuclideanParams};
+use lidarflow_cluster::{BoxFit, DbscanParams, EuclideanParams, RingBridgingParams};
 use lidarflow_filter::Step;
 use lidarflow_segment::{RansacParams, ZoneParams};
 use toml::de::DeValue;
@@ -71,6 +71,8 @@ pub(crate) const CLUSTER_KEYS: &[&str] = &[
     "max_cluster_points",
     "eps_m",
     "min_points",
+    "ring_spacing_deg",
+    "ring_gaps",
     "box_fit",
     "max_clusters",
 ];
@@ -208,59 +210,91 @@ impl Checker<'_> {
 
     /// A cluster node's method and box settings.
     pub(crate) fn cluster(&mut self, entries: &mut Entries<'_, '_>, at: &str) -> ClusterParams {
-        let method_name = self.choice(entries, "method", at, &["euclidean", "dbscan"], "euclidean");
+        let method_name = self.choice(
+            entries,
+            "method",
+            at,
+            &["euclidean", "dbscan", "bridging"],
+            "euclidean",
+        );
+        const SIZES: [&str; 3] = ["tolerance_m", "min_cluster_points", "max_cluster_points"];
         let (own, others): (&[&str], &[&str]) = match method_name.as_str() {
             "dbscan" => (
                 &["eps_m", "min_points"],
-                &["tolerance_m", "min_cluster_points", "max_cluster_points"],
+                &[
+                    "tolerance_m",
+                    "min_cluster_points",
+                    "max_cluster_points",
+                    "ring_spacing_deg",
+                    "ring_gaps",
+                ],
+            ),
+            "bridging" => (
+                &[
+                    "tolerance_m",
+                    "min_cluster_points",
+                    "max_cluster_points",
+                    "ring_spacing_deg",
+                    "ring_gaps",
+                ],
+                &["eps_m", "min_points"],
             ),
             _ => (
-                &["tolerance_m", "min_cluster_points", "max_cluster_points"],
-                &["eps_m", "min_points"],
+                &SIZES,
+                &["eps_m", "min_points", "ring_spacing_deg", "ring_gaps"],
             ),
         };
         self.foreign_keys(entries, others, &format!("method {method_name}"), at);
         let mut start = None;
-        let method = if method_name == "dbscan" {
-            let mut p = DbscanParams::default();
-            for key in own {
-                let Some((_, v)) = entries.take(key) else {
-                    continue;
-                };
-                start.get_or_insert(v.span().start);
-                let what = format!("`{key}` {at}");
-                if *key == "eps_m" {
-                    self.set_f32(v, &what, &mut p.eps_m);
-                } else if let Some(n) = self.integer(v, &what, 1..=i128::from(u32::MAX), "points") {
-                    p.min_points = n as u32;
-                }
-            }
-            lidarflow_cluster::Method::Dbscan(p)
-        } else {
-            let mut p = EuclideanParams::default();
-            for key in own {
-                let Some((_, v)) = entries.take(key) else {
-                    continue;
-                };
-                start.get_or_insert(v.span().start);
-                let what = format!("`{key}` {at}");
-                match *key {
-                    "tolerance_m" => self.set_f32(v, &what, &mut p.tolerance_m),
-                    "min_cluster_points" => {
-                        if let Some(n) = self.integer(v, &what, 1..=i128::from(u32::MAX), "points")
-                        {
-                            p.min_points = n as u32;
-                        }
-                    }
-                    _ => {
-                        if let Some(n) = self.integer(v, &what, 1..=i128::from(u32::MAX), "points")
-                        {
-                            p.max_points = n as u32;
-                        }
+        // tolerance, min points, max points, ring spacing (rad), ring gaps
+        let mut p = EuclideanParams::default();
+        let mut bridging = RingBridgingParams::default();
+        let mut eps = DbscanParams::default();
+        for key in own {
+            let Some((_, v)) = entries.take(key) else {
+                continue;
+            };
+            start.get_or_insert(v.span().start);
+            let what = format!("`{key}` {at}");
+            let count = |this: &mut Self| {
+                this.integer(v, &what, 1..=i128::from(u32::MAX), "points")
+                    .map(|n| n as u32)
+            };
+            match *key {
+                "eps_m" => self.set_f32(v, &what, &mut eps.eps_m),
+                "min_points" => {
+                    if let Some(n) = count(self) {
+                        eps.min_points = n;
                     }
                 }
+                "tolerance_m" => self.set_f32(v, &what, &mut p.tolerance_m),
+                "min_cluster_points" => {
+                    if let Some(n) = count(self) {
+                        p.min_points = n;
+                    }
+                }
+                "max_cluster_points" => {
+                    if let Some(n) = count(self) {
+                        p.max_points = n;
+                    }
+                }
+                "ring_spacing_deg" => {
+                    let mut deg = bridging.ring_spacing_rad.to_degrees();
+                    self.set_f32(v, &what, &mut deg);
+                    bridging.ring_spacing_rad = deg.to_radians();
+                }
+                _ => self.set_f32(v, &what, &mut bridging.ring_gaps),
             }
-            lidarflow_cluster::Method::Euclidean(p)
+        }
+        let method = match method_name.as_str() {
+            "dbscan" => lidarflow_cluster::Method::Dbscan(eps),
+            "bridging" => lidarflow_cluster::Method::RingBridging(RingBridgingParams {
+                tolerance_m: p.tolerance_m,
+                min_points: p.min_points,
+                max_points: p.max_points,
+                ..bridging
+            }),
+            _ => lidarflow_cluster::Method::Euclidean(p),
         };
         if let (Err(e), Some(at_value)) = (lidarflow_cluster::validate(&method), start) {
             self.error(at_value, format!("{at}: {e}"));

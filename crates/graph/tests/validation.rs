@@ -587,3 +587,71 @@ fn the_example_in_the_graphs_readme_is_valid() {
     let names: Vec<&str> = graph.nodes.iter().map(|n| n.name.as_str()).collect();
     assert_eq!(names, ["lidar", "relay", "rec"]);
 }
+
+fn inline(text: &str) -> Result<lidarflow_graph::Graph, lidarflow_graph::Diagnostics> {
+    lidarflow_graph::parse(text, std::path::Path::new("inline.toml"))
+}
+
+const SOURCE: &str = "name = \"g\"\n[nodes.lidar]\nkind = \"synthetic\"\n";
+
+#[test]
+fn the_bridging_cluster_method_reads_its_ring_keys_in_degrees() {
+    let g = inline(&format!(
+        "{SOURCE}[nodes.c]\nkind = \"cluster\"\ninput = \"lidar\"\nmethod = \"bridging\"\n\
+         tolerance_m = 0.3\nring_spacing_deg = 1.0\nring_gaps = 2.5\nmin_cluster_points = 4\n"
+    ))
+    .unwrap();
+    let lidarflow_graph::NodeKind::Cluster(p) = &g.node("c").unwrap().kind else {
+        panic!("not a cluster node");
+    };
+    let lidarflow_cluster::Method::RingBridging(b) = p.method else {
+        panic!("{:?}", p.method);
+    };
+    assert_eq!((b.tolerance_m, b.ring_gaps, b.min_points), (0.3, 2.5, 4));
+    assert!((b.ring_spacing_rad - 1f32.to_radians()).abs() < 1e-7);
+    let foreign = inline(&format!(
+        "{SOURCE}[nodes.c]\nkind = \"cluster\"\ninput = \"lidar\"\nmethod = \"bridging\"\neps_m = 0.3\n"
+    ))
+    .unwrap_err()
+    .to_string();
+    assert!(
+        foreign.contains("`eps_m`") && foreign.contains("does not apply"),
+        "{foreign}"
+    );
+}
+
+#[test]
+fn mapper_files_are_checked_before_anything_runs() {
+    let mapper = |keys: &str| {
+        inline(&format!(
+            "{SOURCE}[nodes.m]\nkind = \"mapper\"\ninput = \"lidar\"\n{keys}\n"
+        ))
+    };
+    let g = mapper("trajectory = \"t.txt\"\nformat = \"kitti\"\nmap = \"m.ply\"\nmax_range_m = 50")
+        .unwrap();
+    let lidarflow_graph::NodeKind::Mapper(p) = &g.node("m").unwrap().kind else {
+        panic!("not a mapper");
+    };
+    assert_eq!(
+        p.trajectory.as_ref().unwrap().format,
+        lidarflow_graph::TrajectoryFormat::Kitti
+    );
+    assert_eq!(
+        p.map.as_ref().unwrap().format,
+        lidarflow_graph::CloudFormat::Ply
+    );
+    assert_eq!(
+        (p.odometry.max_range_m, p.odometry.voxel_size_m),
+        (50.0, 0.5)
+    );
+    for (keys, phrase) in [
+        ("format = \"tum\"", "there is no `trajectory"),
+        ("map = \"map.las\"", "must end in .pcd or .ply"),
+        ("initial_map = \"no-such-map.pcd\"", "no file"),
+        ("metric = \"point_to_line\"", "point_to_plane"),
+        ("voxel_size_m = -1", "positive number of metres"),
+    ] {
+        let message = mapper(keys).unwrap_err().to_string();
+        assert!(message.contains(phrase), "{keys}: {message}");
+    }
+}

@@ -401,6 +401,12 @@ pub(crate) struct ZoneBuffers {
     cursors: Vec<u32>,
     /// Points grouped by patch, each patch sorted by z.
     sorted: Vec<PatchPoint>,
+    /// The binned points' input indices, sorted by z, and their z keys; scratch of the
+    /// radix sort.
+    order: Vec<u32>,
+    z_key: Vec<u32>,
+    order_tmp: Vec<u32>,
+    key_tmp: Vec<u32>,
     /// Whether `sorted[i]` was removed by R-VPF.
     vertical: Vec<bool>,
     /// The non-empty patches.
@@ -409,6 +415,8 @@ pub(crate) struct ZoneBuffers {
     ring_flatness: Vec<f64>,
     /// Lowest not-ground point per column (obstacle-foot test).
     columns: Columns,
+    /// The column slot of each ground point, in `sorted` order.
+    column_of: Vec<u32>,
     /// The ground of each decided patch, by patch id (continuity test).
     references: Vec<Option<Reference>>,
 }
@@ -421,8 +429,8 @@ struct Reference {
     gradient: [f32; 2],
 }
 
-/// An open-addressing hash table from a column (cell indices) to the lowest not-ground
-/// point in it. Entries of older calls are recognised by their generation and never
+/// An open-addressing hash table from a column (cell indices) of ground points to the
+/// lowest not-ground point in it. Entries of older calls are recognised by their generation and never
 /// cleared, so a call costs only the points it inserts.
 #[derive(Debug, Default)]
 struct Columns {
@@ -469,7 +477,9 @@ impl Columns {
         (key.wrapping_mul(0x9E37_79B9_7F4A_7C15) >> 32) as usize & self.mask
     }
 
-    fn insert(&mut self, x: f32, y: f32, z: f32) {
+    /// Adds the column of (x, y), with no point in it yet (lowest z +infinity), and
+    /// returns its slot.
+    fn insert(&mut self, x: f32, y: f32) -> u32 {
         let key = Self::key(x, y);
         let mut at = self.slot(key);
         loop {
@@ -478,8 +488,24 @@ impl Columns {
                 *slot = Column {
                     key,
                     generation: self.generation,
-                    lowest_z: z,
+                    lowest_z: f32::INFINITY,
                 };
+                return at as u32;
+            }
+            if slot.key == key {
+                return at as u32;
+            }
+            at = (at + 1) & self.mask;
+        }
+    }
+
+    /// Lowers the floor of the column of (x, y) to z, if the column is in the table.
+    fn lower(&mut self, x: f32, y: f32, z: f32) {
+        let key = Self::key(x, y);
+        let mut at = self.slot(key);
+        loop {
+            let slot = &mut self.slots[at];
+            if slot.generation != self.generation {
                 return;
             }
             if slot.key == key {
@@ -490,27 +516,21 @@ impl Columns {
         }
     }
 
-    fn lowest(&self, x: f32, y: f32) -> Option<f32> {
-        let key = Self::key(x, y);
-        let mut at = self.slot(key);
-        loop {
-            let slot = &self.slots[at];
-            if slot.generation != self.generation {
-                return None;
-            }
-            if slot.key == key {
-                return Some(slot.lowest_z);
-            }
-            at = (at + 1) & self.mask;
-        }
+    /// The lowest not-ground z of the column in `slot` (from [`Columns::insert`]), if
+    /// any point lowered it.
+    fn lowest(&self, slot: u32) -> Option<f32> {
+        let z = self.slots[slot as usize].lowest_z;
+        (z < f32::INFINITY).then_some(z)
     }
 }
 
 /// The zone layout of a parameter set.
 struct Layout {
     min_range: [f32; ZONES],
-    ring_width: [f32; ZONES],
     sector_width: [f32; ZONES],
+    /// Inverse ring and sector widths (binning multiplies).
+    inv_ring_width: [f32; ZONES],
+    inv_sector_width: [f32; ZONES],
     first_patch: [usize; ZONES + 1],
     first_ring: [usize; ZONES],
 }
@@ -542,8 +562,9 @@ impl Layout {
         }
         Self {
             min_range,
-            ring_width,
             sector_width,
+            inv_ring_width: ring_width.map(|w| 1.0 / w),
+            inv_sector_width: sector_width.map(|w| 1.0 / w),
             first_patch,
             first_ring,
         }
@@ -563,8 +584,8 @@ impl Layout {
         };
         let rings = usize::from(p.rings_per_zone[z]);
         let sectors = usize::from(p.sectors_per_zone[z]);
-        let ring = (((r - self.min_range[z]) / self.ring_width[z]) as usize).min(rings - 1);
-        let sector = ((theta / self.sector_width[z]) as usize).min(sectors - 1);
+        let ring = (((r - self.min_range[z]) * self.inv_ring_width[z]) as usize).min(rings - 1);
+        let sector = ((theta * self.inv_sector_width[z]) as usize).min(sectors - 1);
         self.first_patch[z] + ring * sectors + sector
     }
 }
@@ -594,6 +615,61 @@ fn azimuth(y: f32, x: f32) -> f32 {
         0.0
     } else {
         r
+    }
+}
+
+/// Bits sorted per radix pass: a 2048-entry histogram stays in L1; 32-bit keys take
+/// three passes.
+const RADIX_BITS: u32 = 11;
+
+/// A u32 whose unsigned order is `f32::total_cmp`'s order of `z` (flip the sign bit
+/// of positives, every bit of negatives).
+#[inline]
+fn z_key(z: f32) -> u32 {
+    let bits = z.to_bits();
+    if bits >> 31 == 1 {
+        !bits
+    } else {
+        bits | 0x8000_0000
+    }
+}
+
+/// Sorts `order` by `key` (same length, moved along), stably: least-significant-digit
+/// radix sort (Knuth, TAOCP vol. 3, §5.2.5); passes whose digit is the same for all
+/// keys are skipped.
+fn radix_sort_by_key(
+    order: &mut Vec<u32>,
+    key: &mut Vec<u32>,
+    order_tmp: &mut Vec<u32>,
+    key_tmp: &mut Vec<u32>,
+) {
+    let n = order.len();
+    order_tmp.clear();
+    order_tmp.resize(n, 0);
+    key_tmp.clear();
+    key_tmp.resize(n, 0);
+    let mut shift = 0;
+    while shift < u32::BITS {
+        let digit = |k: u32| ((k >> shift) & ((1 << RADIX_BITS) - 1)) as usize;
+        let mut count = [0u32; 1 << RADIX_BITS];
+        for &k in key.iter() {
+            count[digit(k)] += 1;
+        }
+        if count.iter().all(|&c| (c as usize) < n) {
+            let mut running = 0;
+            for c in count.iter_mut() {
+                (*c, running) = (running, running + *c);
+            }
+            for (&i, &k) in order.iter().zip(key.iter()) {
+                let at = &mut count[digit(k)];
+                order_tmp[*at as usize] = i;
+                key_tmp[*at as usize] = k;
+                *at += 1;
+            }
+            std::mem::swap(order, order_tmp);
+            std::mem::swap(key, key_tmp);
+        }
+        shift += RADIX_BITS;
     }
 }
 
@@ -636,19 +712,29 @@ pub(crate) fn segment(
     let binned = b.starts[total] as usize;
     b.cursors.clear();
     b.cursors.extend_from_slice(&b.starts[..total]);
-    b.sorted.clear();
-    b.sorted.resize(binned, PatchPoint::default());
+    // The binned points sorted by z (an LSD radix sort of their z keys, stable), then
+    // scattered by patch: each patch's points come out sorted by z, ties in input order.
+    b.order.clear();
+    b.z_key.clear();
     for (i, (&bin, pt)) in b.bins.iter().zip(input).enumerate() {
         if bin != u32::MAX {
-            let slot = &mut b.cursors[bin as usize];
-            b.sorted[*slot as usize] = PatchPoint {
-                x: pt.x,
-                y: pt.y,
-                z: pt.z,
-                index: i as u32,
-            };
-            *slot += 1;
+            b.order.push(i as u32);
+            b.z_key.push(z_key(pt.z));
         }
+    }
+    radix_sort_by_key(&mut b.order, &mut b.z_key, &mut b.order_tmp, &mut b.key_tmp);
+    b.sorted.clear();
+    b.sorted.resize(binned, PatchPoint::default());
+    for &i in &b.order {
+        let (bin, pt) = (b.bins[i as usize], &input[i as usize]);
+        let slot = &mut b.cursors[bin as usize];
+        b.sorted[*slot as usize] = PatchPoint {
+            x: pt.x,
+            y: pt.y,
+            z: pt.z,
+            index: i,
+        };
+        *slot += 1;
     }
     b.vertical.clear();
     b.vertical.resize(binned, false);
@@ -667,8 +753,7 @@ pub(crate) fn segment(
                 if start == end {
                     continue;
                 }
-                let points = &mut b.sorted[start..end];
-                points.sort_unstable_by(|a, c| a.z.total_cmp(&c.z));
+                let points = &b.sorted[start..end];
                 let slot = Slot {
                     zone,
                     ring,
@@ -739,17 +824,37 @@ pub(crate) fn segment(
         }
     }
 
-    // Obstacle feet.
+    // Obstacle feet. Only columns holding ground matter: they go into the table first
+    // (a few thousand, so it stays in cache), then each not-ground point lowers its
+    // column's floor if the column is there. Points at least the clearance above the
+    // highest ground point cannot be within it of any ground point; skipping them
+    // leaves every decision as it was (a column's lowest point still decides).
     if p.obstacle_clearance_m > 0.0 {
-        let obstacles = out.iter().filter(|o| o.label == label::NOT_GROUND).count();
-        b.columns.reset(obstacles);
-        for o in out.iter().filter(|o| o.label == label::NOT_GROUND) {
-            b.columns.insert(o.x, o.y, o.z);
+        let ground = b
+            .sorted
+            .iter()
+            .filter(|pt| out[pt.index as usize].label == label::GROUND);
+        b.columns.reset(ground.clone().count());
+        let mut top_z = f32::NEG_INFINITY;
+        b.column_of.clear();
+        for pt in ground {
+            b.column_of.push(b.columns.insert(pt.x, pt.y));
+            top_z = top_z.max(pt.z);
         }
+        for o in out.iter().filter(|o| o.label == label::NOT_GROUND) {
+            if o.z - top_z < p.obstacle_clearance_m {
+                b.columns.lower(o.x, o.y, o.z);
+            }
+        }
+        // The same ground points in the same order as they were inserted.
+        let mut column = b.column_of.iter();
         for pt in b.sorted.iter() {
             let o = &mut out[pt.index as usize];
             if o.label == label::GROUND {
-                if let Some(lowest) = b.columns.lowest(pt.x, pt.y) {
+                let Some(&slot) = column.next() else {
+                    break;
+                };
+                if let Some(lowest) = b.columns.lowest(slot) {
                     let gap = lowest - pt.z;
                     if gap > 0.0 && gap < p.obstacle_clearance_m {
                         o.label = label::NOT_GROUND;
@@ -1155,6 +1260,38 @@ fn raised_step(
 #[allow(clippy::unwrap_used)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn radix_sort_orders_z_as_total_cmp_and_keeps_ties_in_order() {
+        let mut rng = 12345u64;
+        let mut next = || {
+            rng = rng.wrapping_mul(6364136223846793005).wrapping_add(1);
+            (rng >> 33) as u32
+        };
+        let specials = [0.0, -0.0, 1e-30, -1e-30, 3.0e38, -3.0e38, 1.5, -1.5, 1.5];
+        let z: Vec<f32> = (0..5000)
+            .map(|i| match i % 7 {
+                0 => specials[(next() % 9) as usize],
+                1 => (next() % 16) as f32 * 0.25 - 2.0, // many ties
+                _ => (next() as f32 / u32::MAX as f32 - 0.5) * 80.0,
+            })
+            .collect();
+        let mut order: Vec<u32> = (0..z.len() as u32).collect();
+        let mut key: Vec<u32> = z.iter().map(|&v| z_key(v)).collect();
+        radix_sort_by_key(&mut order, &mut key, &mut Vec::new(), &mut Vec::new());
+        let mut want: Vec<u32> = (0..z.len() as u32).collect();
+        want.sort_by(|&a, &b| z[a as usize].total_cmp(&z[b as usize])); // stable
+        assert_eq!(order, want);
+        for (&i, &k) in order.iter().zip(&key) {
+            assert_eq!(k, z_key(z[i as usize]));
+        }
+        // Empty and one key.
+        for n in [0, 1] {
+            let (mut o, mut k) = (vec![0u32; n], vec![7u32; n]);
+            radix_sort_by_key(&mut o, &mut k, &mut Vec::new(), &mut Vec::new());
+            assert_eq!(o.len(), n);
+        }
+    }
 
     #[test]
     fn azimuth_matches_atan2_everywhere() {
