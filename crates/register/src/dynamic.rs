@@ -22,21 +22,11 @@ pub fn mark_dynamic(
     map_from_sensor: &Pose,
     threshold_m: f32,
 ) -> usize {
-    if !(threshold_m.is_finite() && threshold_m > 0.0) {
-        return 0;
-    }
-    let iso = map_from_sensor.to_isometry();
+    let is_new = new_point_test(map, map_from_sensor, threshold_m);
     let mut marked = 0;
     for p in points.iter_mut() {
-        let xyz = nalgebra::Point3::new(f64::from(p.x), f64::from(p.y), f64::from(p.z));
-        if !xyz.iter().all(|c| c.is_finite()) {
-            continue;
-        }
-        let q = iso * xyz;
-        if map
-            .distance_to_nearest_m([q.x, q.y, q.z], f64::from(threshold_m))
-            .is_none()
-        {
+        let xyz = [f64::from(p.x), f64::from(p.y), f64::from(p.z)];
+        if xyz.iter().all(|c| c.is_finite()) && is_new(xyz) {
             p.label = LABEL_DYNAMIC;
             marked += 1;
         }
@@ -54,25 +44,33 @@ pub(crate) fn mark_indexed(
     map_from_sensor: &Pose,
     threshold_m: f32,
 ) -> usize {
-    if !(threshold_m.is_finite() && threshold_m > 0.0) {
-        return 0;
-    }
-    let iso = map_from_sensor.to_isometry();
+    let is_new = new_point_test(map, map_from_sensor, threshold_m);
     let mut marked = 0;
     for (p, &i) in xyz.iter().zip(index) {
-        let q = iso * nalgebra::Point3::from(*p);
-        let Some(point) = points.get_mut(i as usize) else {
-            continue;
-        };
-        if map
-            .distance_to_nearest_m([q.x, q.y, q.z], f64::from(threshold_m))
-            .is_none()
-        {
+        if let Some(point) = points.get_mut(i as usize).filter(|_| is_new(*p)) {
             point.label = LABEL_DYNAMIC;
             marked += 1;
         }
     }
     marked
+}
+
+/// Whether a sensor-frame point has no map point within `threshold_m` once moved by
+/// `map_from_sensor`; always false for a non-positive or non-finite threshold.
+fn new_point_test<'m>(
+    map: &'m VoxelMap,
+    map_from_sensor: &Pose,
+    threshold_m: f32,
+) -> impl Fn([f64; 3]) -> bool + 'm {
+    let iso = map_from_sensor.to_isometry();
+    let valid = threshold_m.is_finite() && threshold_m > 0.0;
+    move |p| {
+        let q = iso * nalgebra::Point3::from(p);
+        valid
+            && map
+                .distance_to_nearest_m([q.x, q.y, q.z], f64::from(threshold_m))
+                .is_none()
+    }
 }
 
 #[cfg(test)]

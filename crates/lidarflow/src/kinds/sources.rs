@@ -11,6 +11,9 @@ use lidarflow_graph::{PcapSource, Speed, UdpSource};
 use lidarflow_pcap::{Filter, Pacer, Reader};
 use lidarflow_profile::clock::monotonic_ns;
 
+use lidarflow_bus::{FramePublisher, FrameWriter};
+use lidarflow_cloud::{frame_flags, FrameHeader, Point};
+
 use crate::node::{Stage, WAKE_CHECK};
 use crate::udp::UdpInput;
 
@@ -136,4 +139,105 @@ pub fn open_capture(path: &Path) -> anyhow::Result<Reader<BufReader<File>>> {
     let file =
         File::open(path).with_context(|| format!("cannot open the capture {}", path.display()))?;
     Reader::new(BufReader::new(file)).with_context(|| format!("capture {}", path.display()))
+}
+
+/// Writes a sensor driver's points straight into a loaned shared-memory frame; each
+/// sensor kind implements its driver's `FrameSink` on it.
+pub(crate) struct ShmSink<'a, 'g> {
+    pub stage: &'a mut Stage<'g>,
+    pub publisher: &'a FramePublisher,
+    pub writer: Option<FrameWriter<'a>>,
+    /// When the packet being decoded arrived (monotonic ns).
+    pub received_ns: u64,
+    /// A loan failed for the current frame (reported once per frame).
+    pub loan_failed: bool,
+}
+
+/// What a driver knows of a finished frame, in the terms of a [`FrameHeader`].
+pub(crate) struct FrameDone {
+    pub sequence: u64,
+    pub first_point_ns: u64,
+    pub last_point_ns: u64,
+    pub partial: bool,
+    pub overflow_points: u64,
+}
+
+impl<'a, 'g> ShmSink<'a, 'g> {
+    /// A sink publishing through `publisher`.
+    pub fn new(stage: &'a mut Stage<'g>, publisher: &'a FramePublisher) -> Self {
+        Self {
+            stage,
+            publisher,
+            writer: None,
+            received_ns: 0,
+            loan_failed: false,
+        }
+    }
+
+    /// Loans the frame being filled if none is; false (said once per frame) when the
+    /// topic has no free sample.
+    pub fn loan(&mut self) -> bool {
+        if self.writer.is_some() {
+            return true;
+        }
+        match self.publisher.loan_frame() {
+            Ok(writer) => {
+                self.writer = Some(writer);
+                true
+            }
+            Err(e) => {
+                if !self.loan_failed {
+                    self.stage.frame_failed(&e);
+                    self.loan_failed = true;
+                }
+                false
+            }
+        }
+    }
+
+    /// Appends one point; false when the frame is full or no sample could be loaned.
+    pub fn push(&mut self, point: Point) -> bool {
+        self.loan() && self.writer.as_mut().is_some_and(|w| w.push(point))
+    }
+
+    /// Sends the frame filled so far; `hint` says which settings size the topic.
+    pub fn send(&mut self, frame: &FrameDone, hint: &str) {
+        self.loan_failed = false;
+        if !self.loan() {
+            return;
+        }
+        let Some(writer) = self.writer.take() else {
+            return;
+        };
+        let complete_ns = monotonic_ns();
+        let header = FrameHeader {
+            sequence: frame.sequence,
+            first_point_ns: frame.first_point_ns,
+            last_point_ns: frame.last_point_ns,
+            source_complete_ns: complete_ns,
+            flags: if frame.partial {
+                frame_flags::PARTIAL
+            } else {
+                0
+            },
+            ..FrameHeader::default()
+        };
+        self.stage.recorder.frame_in();
+        match writer.send(&header, self.received_ns) {
+            Ok(sent) => {
+                let done = sent.last_stamp().map_or(complete_ns, |s| s.published_ns);
+                self.stage
+                    .frame_done(self.received_ns, done, self.received_ns);
+            }
+            Err(e) => self.stage.frame_failed(&e),
+        }
+        if frame.overflow_points > 0 {
+            self.stage.log_limited(&format_args!(
+                "frame {} had {} more points than the topic holds ({}); {hint}",
+                frame.sequence,
+                frame.overflow_points,
+                self.publisher.max_points()
+            ));
+        }
+    }
 }

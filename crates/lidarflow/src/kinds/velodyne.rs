@@ -4,8 +4,7 @@
 use std::path::Path;
 
 use anyhow::Context;
-use lidarflow_bus::{FramePublisher, FrameWriter};
-use lidarflow_cloud::{frame_flags, FrameHeader, Point};
+use lidarflow_cloud::Point;
 use lidarflow_graph::{SimScene, SimSource, Source, VelodyneParams};
 use lidarflow_pcap::Pacer;
 use lidarflow_profile::clock::{monotonic_ns, realtime_ns};
@@ -14,7 +13,9 @@ use lidarflow_velodyne::{
 };
 
 pub use super::sources::open_capture;
-use super::sources::{open_udp, pacer_speed, sleep_until, Next, PcapInput, DATAGRAM_BYTES};
+use super::sources::{
+    open_udp, pacer_speed, sleep_until, FrameDone, Next, PcapInput, ShmSink, DATAGRAM_BYTES,
+};
 use crate::node::Stage;
 use crate::udp::{Datagram, UdpInput};
 
@@ -30,13 +31,7 @@ pub fn run(stage: &mut Stage<'_>, params: &VelodyneParams) -> anyhow::Result<()>
         Decoder::new(decoder_config(params)?).context("the decoder refused its configuration")?;
     let mut input = Input::open(&params.source, params)?;
     let mut buf = vec![0u8; DATAGRAM_BYTES];
-    let mut sink = ShmSink {
-        stage,
-        publisher: &publisher,
-        writer: None,
-        received_ns: 0,
-        loan_failed: false,
-    };
+    let mut sink = ShmSink::new(stage, &publisher);
     let mut seen_rejects = 0;
     let mut reported_lost = 0;
     loop {
@@ -126,82 +121,23 @@ fn report(stage: &Stage<'_>, decoder: &Decoder) {
     );
 }
 
-/// Writes decoded points straight into a loaned shared-memory frame.
-struct ShmSink<'a, 'g> {
-    stage: &'a mut Stage<'g>,
-    publisher: &'a FramePublisher,
-    writer: Option<FrameWriter<'a>>,
-    /// When the packet being decoded arrived (monotonic ns).
-    received_ns: u64,
-    /// A loan failed for the current frame (reported once per frame).
-    loan_failed: bool,
-}
-
-impl ShmSink<'_, '_> {
-    fn loan(&mut self) -> bool {
-        if self.writer.is_some() {
-            return true;
-        }
-        match self.publisher.loan_frame() {
-            Ok(writer) => {
-                self.writer = Some(writer);
-                true
-            }
-            Err(e) => {
-                if !self.loan_failed {
-                    self.stage.frame_failed(&e);
-                    self.loan_failed = true;
-                }
-                false
-            }
-        }
-    }
-}
-
 impl FrameSink for ShmSink<'_, '_> {
     fn push(&mut self, point: Point) -> bool {
-        self.loan() && self.writer.as_mut().is_some_and(|w| w.push(point))
+        ShmSink::push(self, point)
     }
 
     fn finish(&mut self, frame: &FrameInfo) {
-        self.loan_failed = false;
-        if !self.loan() {
-            return;
-        }
-        let Some(writer) = self.writer.take() else {
-            return;
-        };
-        let complete_ns = monotonic_ns();
-        let header = FrameHeader {
+        let done = FrameDone {
             sequence: frame.index,
             first_point_ns: frame.first_point_ns,
             last_point_ns: frame.last_point_ns,
-            source_complete_ns: complete_ns,
-            flags: if frame.partial {
-                frame_flags::PARTIAL
-            } else {
-                0
-            },
-            ..FrameHeader::default()
+            partial: frame.partial,
+            overflow_points: frame.overflow_points as u64,
         };
-        self.stage.recorder.frame_in();
-        match writer.send(&header, self.received_ns) {
-            Ok(sent) => {
-                let done = sent.last_stamp().map_or(complete_ns, |s| s.published_ns);
-                self.stage
-                    .frame_done(self.received_ns, done, self.received_ns);
-            }
-            Err(e) => self.stage.frame_failed(&e),
-        }
-        if frame.overflow_points > 0 {
-            self.stage.log_limited(&format_args!(
-                "frame {} had {} more points than the topic holds ({}); set `max_points` higher \
-                 (or `rpm` / `return_mode` to what the sensor is set to)",
-                frame.index,
-                frame.overflow_points,
-                self.publisher.max_points()
-            ));
-        }
+        self.send(
+            &done,
+            "set `max_points` higher (or `rpm` / `return_mode` to what the sensor is set to)",
+        );
     }
 }
 
