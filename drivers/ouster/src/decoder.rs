@@ -445,56 +445,140 @@ impl Slot {
 }
 
 /// One column's non-zero returns as points into `out` (at least `2 × rows` long, or
-/// `rows` if not `DUAL`); returns how many. Branch-free compaction: every return is
-/// written, and the count only advances for a non-zero range.
+/// `rows` if not `DUAL`), decoded straight from the column's raw pixel bytes (`PB` bytes
+/// per pixel; `decode` gives range mm and reflectivity of the first and second return);
+/// returns how many. Branch-free compaction: every return is written, and the count only
+/// advances for a non-zero range.
+///
+/// Stores: a `Point` written field by field costs seven stores (perf: most of this
+/// loop's time). So the 4 bytes after `z` (intensity, ring, return index) are written as
+/// the pieces of one `u32`, and the last 8 (time offset, cluster, label, reserved) as the
+/// pieces of one `u64`; LLVM merges the stores of a word's pieces into one store (four
+/// per point). The words start from `row_words` (per row: `ring << 16`) and `tail_base`
+/// (0), values read at run time, so the compiler cannot fold the constant parts into
+/// separate stores again.
 #[inline(always)]
-fn column_points<const DUAL: bool>(
+fn column_points<const PB: usize, const DUAL: bool>(
     lut: &[LutEntry],
-    range: &[u32],
-    reflectivity: &[u8],
-    range2: &[u32],
-    reflectivity2: &[u8],
-    time_offset_ns: u32,
+    row_words: &[u32],
+    pixels: &[u8],
+    decode: impl Fn(&[u8]) -> (u32, u8, u32, u8),
+    tail: u64,
     out: &mut [Point],
 ) -> usize {
-    let rows = range.len();
     let mut n = 0usize;
-    let limit = out.len().saturating_sub(1 + usize::from(DUAL));
-    let template = Point {
-        time_offset_ns,
-        ..Point::default()
-    };
-    for (row, (e, (&r, &refl))) in lut.iter().zip(range.iter().zip(reflectivity)).enumerate() {
-        if n > limit {
-            break; // unreachable: `out` holds every return of a column
-        }
-        let ring = (rows - 1 - row) as u8;
+    let point = |e: &LutEntry, r: u32, word: u32| {
         let [x, y, z] = xyz_of(e, r);
-        out[n] = Point {
+        Point {
             x,
             y,
             z,
-            intensity: u16::from(refl),
-            ring,
-            ..template
+            intensity: word as u16,
+            ring: (word >> 16) as u8,
+            return_index: (word >> 24) as u8,
+            time_offset_ns: tail as u32,
+            cluster: (tail >> 32) as u16,
+            label: (tail >> 48) as u8,
+            reserved: (tail >> 56) as u8,
+        }
+    };
+    for ((e, &row_word), px) in lut.iter().zip(row_words).zip(pixels.chunks_exact(PB)) {
+        let (r, refl, r2, refl2) = decode(px);
+        let Some(slot) = out.get_mut(n) else {
+            break; // unreachable: `out` holds every return of a column
         };
+        *slot = point(e, r, row_word | u32::from(refl));
         n += usize::from(r != 0);
         if DUAL {
-            let r2 = range2.get(row).copied().unwrap_or(0);
-            let [x, y, z] = xyz_of(e, r2);
-            out[n] = Point {
-                x,
-                y,
-                z,
-                intensity: u16::from(reflectivity2.get(row).copied().unwrap_or(0)),
-                ring,
-                return_index: 1,
-                ..template
+            let Some(slot) = out.get_mut(n) else {
+                break;
             };
+            *slot = point(e, r2, row_word | (1 << 24) | u32::from(refl2));
             n += usize::from(r2 != 0);
         }
     }
     n
+}
+
+/// Little-endian u32 at byte `i` of a pixel (`px` is a whole pixel, so in bounds).
+#[inline(always)]
+fn word(px: &[u8], i: usize) -> u32 {
+    let mut w = [0u8; 4];
+    if let Some(b) = px.get(i..i + 4) {
+        w.copy_from_slice(b);
+    }
+    u32::from_le_bytes(w)
+}
+
+/// Points of column `col` of `fields` into `out` (see [`column_points`]).
+fn points_of_column(
+    fields: &FrameFields,
+    lut: &[LutEntry],
+    row_words: &[u32],
+    col: usize,
+    tail: u64,
+    out: &mut [Point],
+) -> usize {
+    let px = fields.column_pixels(col);
+    let t = tail;
+    let rng15 = |w: u32| ((w & 0x7FFF) << 3, (w >> 16) as u8);
+    match fields.profile() {
+        Profile::Legacy => column_points::<12, false>(
+            lut,
+            row_words,
+            px,
+            |p| (word(p, 0) & 0xF_FFFF, p[4], 0, 0),
+            t,
+            out,
+        ),
+        Profile::Rng19Rfl8Sig16Nir16 => column_points::<12, false>(
+            lut,
+            row_words,
+            px,
+            |p| (word(p, 0) & 0x7_FFFF, p[4], 0, 0),
+            t,
+            out,
+        ),
+        Profile::Rng19Rfl8Sig16Nir16Dual => column_points::<16, true>(
+            lut,
+            row_words,
+            px,
+            |p| {
+                let (w0, w1) = (word(p, 0), word(p, 4));
+                (
+                    w0 & 0x7_FFFF,
+                    (w0 >> 24) as u8,
+                    w1 & 0x7_FFFF,
+                    (w1 >> 24) as u8,
+                )
+            },
+            t,
+            out,
+        ),
+        Profile::Rng15Rfl8Nir8 => column_points::<4, false>(
+            lut,
+            row_words,
+            px,
+            |p| {
+                let (r, refl) = rng15(word(p, 0));
+                (r, refl, 0, 0)
+            },
+            t,
+            out,
+        ),
+        Profile::Rng15Rfl8Nir8Dual | Profile::FusaRng15Rfl8Nir8Dual => column_points::<8, true>(
+            lut,
+            row_words,
+            px,
+            |p| {
+                let (r, refl) = rng15(word(p, 0));
+                let (r2, refl2) = rng15(word(p, 4));
+                (r, refl, r2, refl2)
+            },
+            t,
+            out,
+        ),
+    }
 }
 
 /// Running totals of one close call.
@@ -526,6 +610,12 @@ pub struct Decoder {
     lut: XyzLut,
     /// One column's points, reused (2 returns × H).
     column_points: Vec<Point>,
+    /// Per row, a point's bytes 12..16 before the reflectivity is added: `ring << 16`
+    /// (see [`column_points`]).
+    row_words: Vec<u32>,
+    /// A point's bytes 16..24 before the time offset is added: cluster, label and
+    /// reserved, all 0 (kept as data, see [`column_points`]).
+    tail_base: u64,
     in_window: Vec<bool>,
     expected_packet: Vec<bool>,
     expected_packets: u32,
@@ -611,6 +701,11 @@ impl Decoder {
             metadata_init_id: info.init_id,
             lut: XyzLut::new(info),
             column_points: vec![Point::default(); 2 * usize::from(info.pixels_per_column)],
+            row_words: (0..u32::from(info.pixels_per_column))
+                .rev()
+                .map(|ring| (ring & 0xFF) << 16)
+                .collect(),
+            tail_base: 0,
             in_window,
             expected_packet,
             expected_packets,
@@ -997,6 +1092,8 @@ impl Decoder {
         let mut overflow = 0usize;
         let mut zero = 0u32;
         let lut = self.lut.entries();
+        let row_words = &self.row_words;
+        let tail_base = self.tail_base;
         let dual = fields.profile().is_dual();
         let buf = &mut self.column_points;
         let per_column = rows * (1 + usize::from(dual));
@@ -1006,21 +1103,10 @@ impl Decoder {
             }
             let time_offset_ns = u32::try_from(fields.timestamp_ns[col].saturating_sub(first_ns))
                 .unwrap_or(u32::MAX);
-            let span = col * rows..(col + 1) * rows;
-            let lut_col = &lut[span.clone()];
-            let range = &fields.range_mm[span.clone()];
-            let refl = &fields.reflectivity[span.clone()];
-            let (range2, refl2) = if dual {
-                (&fields.range2_mm[span.clone()], &fields.reflectivity2[span])
-            } else {
-                (range, &fields.reflectivity2[0..0])
-            };
+            let lut_col = &lut[col * rows..(col + 1) * rows];
             let write = |out: &mut [Point]| {
-                if dual {
-                    column_points::<true>(lut_col, range, refl, range2, refl2, time_offset_ns, out)
-                } else {
-                    column_points::<false>(lut_col, range, refl, range2, refl2, time_offset_ns, out)
-                }
+                let tail = u64::from(time_offset_ns) | tail_base;
+                points_of_column(fields, lut_col, row_words, col, tail, out)
             };
             let room = sink.spare();
             let n = if room.len() >= per_column {

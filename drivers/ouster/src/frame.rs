@@ -1,5 +1,5 @@
 //! Per-frame field images (RANGE, REFLECTIVITY, SIGNAL, NEAR_IR, …) and column headers,
-//! filled in place as packets arrive, in ouster-sdk's staggered layout.
+//! kept as the packets' pixel bytes as they arrive, read in ouster-sdk's staggered layout.
 
 use crate::format::Profile;
 use crate::metadata::SensorInfo;
@@ -79,7 +79,10 @@ impl Field {
 /// One frame's images: H × W staggered pixels and W column headers. Columns that never
 /// arrived (or arrived invalid) read as zero, as in ouster-sdk's `LidarFrame`.
 ///
-/// Stored column-major (`col * H + row`: one packet column is contiguous); the
+/// Pixels are kept as the packets' raw pixel bytes, column-major (`col * H + row`, one
+/// packet column is one contiguous copy) and decoded when read ([`Self::value`]): a
+/// column arrives as one `memcpy` instead of five scattered stores per pixel, and the
+/// points are decoded from the same bytes in one pass when the frame closes. The
 /// `write_*_row_major_le` methods produce ouster-sdk's row-major bytes.
 #[derive(Debug, Clone)]
 pub struct FrameFields {
@@ -87,28 +90,13 @@ pub struct FrameFields {
     columns: usize,
     profile: Profile,
     pixel_shift_by_row: Vec<i32>,
-    pub(crate) range_mm: Vec<u32>,
-    pub(crate) reflectivity: Vec<u8>,
-    pub(crate) signal: Vec<u16>,
-    pub(crate) near_ir: Vec<u16>,
-    pub(crate) flags: Vec<u8>,
-    pub(crate) range2_mm: Vec<u32>,
-    pub(crate) reflectivity2: Vec<u8>,
-    pub(crate) signal2: Vec<u16>,
-    pub(crate) flags2: Vec<u8>,
+    /// Raw pixel bytes, `(col * H + row) * pixel_bytes`.
+    pub(crate) pixels: Vec<u8>,
     pub(crate) timestamp_ns: Vec<u64>,
     pub(crate) measurement_id: Vec<u16>,
     pub(crate) status: Vec<u32>,
     /// Column holds a valid measurement of this frame.
     pub(crate) filled: Vec<bool>,
-}
-
-fn sized<T: Clone + Default>(present: bool, n: usize) -> Vec<T> {
-    if present {
-        vec![T::default(); n]
-    } else {
-        Vec::new()
-    }
 }
 
 impl FrameFields {
@@ -117,22 +105,12 @@ impl FrameFields {
         let rows = usize::from(info.pixels_per_column);
         let columns = usize::from(info.columns_per_frame);
         let profile = info.profile;
-        let n = rows * columns;
-        let has = |f: Field| f.in_profile(profile);
         FrameFields {
             rows,
             columns,
             profile,
             pixel_shift_by_row: info.pixel_shift_by_row.clone(),
-            range_mm: sized(true, n),
-            reflectivity: sized(true, n),
-            signal: sized(has(Field::Signal), n),
-            near_ir: sized(true, n),
-            flags: sized(true, n),
-            range2_mm: sized(has(Field::Range2), n),
-            reflectivity2: sized(has(Field::Reflectivity2), n),
-            signal2: sized(has(Field::Signal2), n),
-            flags2: sized(has(Field::Flags2), n),
+            pixels: vec![0; rows * columns * profile.pixel_bytes()],
             timestamp_ns: vec![0; columns],
             measurement_id: vec![0; columns],
             status: vec![0; columns],
@@ -163,23 +141,25 @@ impl FrameFields {
     /// Value of `field` at (`row`, `col`) of the staggered image; 0 if the profile lacks
     /// the field or the pixel is outside the image.
     pub fn value(&self, field: Field, row: usize, col: usize) -> u32 {
-        if row >= self.rows || col >= self.columns {
+        if row >= self.rows || col >= self.columns || !self.has(field) {
             return 0;
         }
-        let i = col * self.rows + row;
-        let get8 = |v: &Vec<u8>| v.get(i).map_or(0, |&x| u32::from(x));
-        let get16 = |v: &Vec<u16>| v.get(i).map_or(0, |&x| u32::from(x));
-        let get32 = |v: &Vec<u32>| v.get(i).copied().unwrap_or(0);
+        let size = self.profile.pixel_bytes();
+        let at = (col * self.rows + row) * size;
+        let Some(bytes) = self.pixels.get(at..at + size) else {
+            return 0;
+        };
+        let p = self.profile.decode_pixel(bytes);
         match field {
-            Field::Range => get32(&self.range_mm),
-            Field::Reflectivity => get8(&self.reflectivity),
-            Field::Signal => get16(&self.signal),
-            Field::NearIr => get16(&self.near_ir),
-            Field::Flags => get8(&self.flags),
-            Field::Range2 => get32(&self.range2_mm),
-            Field::Reflectivity2 => get8(&self.reflectivity2),
-            Field::Signal2 => get16(&self.signal2),
-            Field::Flags2 => get8(&self.flags2),
+            Field::Range => p.range_mm,
+            Field::Reflectivity => u32::from(p.reflectivity),
+            Field::Signal => u32::from(p.signal),
+            Field::NearIr => u32::from(p.near_ir),
+            Field::Flags => u32::from(p.flags),
+            Field::Range2 => p.range2_mm,
+            Field::Reflectivity2 => u32::from(p.reflectivity2),
+            Field::Signal2 => u32::from(p.signal2),
+            Field::Flags2 => u32::from(p.flags2),
         }
     }
 
@@ -252,7 +232,7 @@ impl FrameFields {
 
     /// Zero the pixels and headers of every column not filled (after the last packet).
     pub(crate) fn zero_unfilled(&mut self) {
-        let h = self.rows;
+        let column_bytes = self.rows * self.profile.pixel_bytes();
         for col in 0..self.columns {
             if self.filled[col] {
                 continue;
@@ -260,31 +240,24 @@ impl FrameFields {
             self.timestamp_ns[col] = 0;
             self.measurement_id[col] = 0;
             self.status[col] = 0;
-            let span = col * h..(col + 1) * h;
-            for v in [&mut self.range_mm, &mut self.range2_mm] {
-                if let Some(s) = v.get_mut(span.clone()) {
-                    s.fill(0);
-                }
-            }
-            for v in [&mut self.signal, &mut self.signal2, &mut self.near_ir] {
-                if let Some(s) = v.get_mut(span.clone()) {
-                    s.fill(0);
-                }
-            }
-            for v in [
-                &mut self.reflectivity,
-                &mut self.reflectivity2,
-                &mut self.flags,
-                &mut self.flags2,
-            ] {
-                if let Some(s) = v.get_mut(span.clone()) {
-                    s.fill(0);
-                }
+            if let Some(s) = self
+                .pixels
+                .get_mut(col * column_bytes..(col + 1) * column_bytes)
+            {
+                s.fill(0);
             }
         }
     }
 
-    /// Decode one valid column's pixel bytes into column `col` (`col < W`, `pixels`
+    /// One column's raw pixel bytes (H × pixel_bytes; empty for `col ≥ W`).
+    pub(crate) fn column_pixels(&self, col: usize) -> &[u8] {
+        let column_bytes = self.rows * self.profile.pixel_bytes();
+        self.pixels
+            .get(col * column_bytes..(col + 1) * column_bytes)
+            .unwrap_or(&[])
+    }
+
+    /// Store one valid column's pixel bytes as column `col` (`col < W`, `pixels`
     /// exactly H × pixel_bytes long: the caller checked both).
     pub(crate) fn write_column(
         &mut self,
@@ -293,100 +266,17 @@ impl FrameFields {
         status: u32,
         pixels: &[u8],
     ) {
-        let h = self.rows;
-        let span = col * h..(col + 1) * h;
+        let column_bytes = self.rows * self.profile.pixel_bytes();
         self.timestamp_ns[col] = timestamp_ns;
         self.measurement_id[col] = col as u16;
         self.status[col] = status;
         self.filled[col] = true;
-        let range = &mut self.range_mm[span.clone()];
-        let refl = &mut self.reflectivity[span.clone()];
-        let flags = &mut self.flags[span.clone()];
-        // Zipped iterators: no bounds checks in the per-pixel loops.
-        let first = range.iter_mut().zip(refl.iter_mut().zip(flags.iter_mut()));
-        match self.profile {
-            Profile::Legacy | Profile::Rng19Rfl8Sig16Nir16 => {
-                let (mask, flag_shift, flag_mask) = if self.profile == Profile::Legacy {
-                    (0xF_FFFF, 28, 0xF)
-                } else {
-                    (0x7_FFFF, 19, 0x1F)
-                };
-                let other = self.signal[span.clone()]
-                    .iter_mut()
-                    .zip(self.near_ir[span].iter_mut());
-                for ((px, (r, (rf, f))), (sig, nir)) in
-                    pixels.chunks_exact(12).zip(first).zip(other)
-                {
-                    let w0 = u32::from_le_bytes([px[0], px[1], px[2], px[3]]);
-                    *r = w0 & mask;
-                    *f = ((w0 >> flag_shift) & flag_mask) as u8;
-                    *rf = px[4];
-                    *sig = u16::from_le_bytes([px[6], px[7]]);
-                    *nir = u16::from_le_bytes([px[8], px[9]]);
-                }
-            }
-            Profile::Rng19Rfl8Sig16Nir16Dual => {
-                let second = self.range2_mm[span.clone()].iter_mut().zip(
-                    self.reflectivity2[span.clone()]
-                        .iter_mut()
-                        .zip(self.flags2[span.clone()].iter_mut()),
-                );
-                let other = self.signal[span.clone()].iter_mut().zip(
-                    self.signal2[span.clone()]
-                        .iter_mut()
-                        .zip(self.near_ir[span].iter_mut()),
-                );
-                for (((px, (r, (rf, f))), (r2, (rf2, f2))), (sig, (sig2, nir))) in
-                    pixels.chunks_exact(16).zip(first).zip(second).zip(other)
-                {
-                    let w0 = u32::from_le_bytes([px[0], px[1], px[2], px[3]]);
-                    let w1 = u32::from_le_bytes([px[4], px[5], px[6], px[7]]);
-                    *r = w0 & 0x7_FFFF;
-                    *f = ((w0 >> 19) & 0x1F) as u8;
-                    *rf = (w0 >> 24) as u8;
-                    *r2 = w1 & 0x7_FFFF;
-                    *f2 = ((w1 >> 19) & 0x1F) as u8;
-                    *rf2 = (w1 >> 24) as u8;
-                    *sig = u16::from_le_bytes([px[8], px[9]]);
-                    *sig2 = u16::from_le_bytes([px[10], px[11]]);
-                    *nir = u16::from_le_bytes([px[12], px[13]]);
-                }
-            }
-            Profile::Rng15Rfl8Nir8 => {
-                for ((px, (r, (rf, f))), nir) in pixels
-                    .chunks_exact(4)
-                    .zip(first)
-                    .zip(self.near_ir[span].iter_mut())
-                {
-                    let w0 = u32::from_le_bytes([px[0], px[1], px[2], px[3]]);
-                    *r = (w0 & 0x7FFF) << 3;
-                    *f = ((w0 >> 15) & 1) as u8;
-                    *rf = (w0 >> 16) as u8;
-                    *nir = u16::from(px[3]) << 4;
-                }
-            }
-            Profile::Rng15Rfl8Nir8Dual | Profile::FusaRng15Rfl8Nir8Dual => {
-                let second = self.range2_mm[span.clone()].iter_mut().zip(
-                    self.reflectivity2[span.clone()]
-                        .iter_mut()
-                        .zip(self.flags2[span.clone()].iter_mut()),
-                );
-                for (((px, (r, (rf, f))), (r2, (rf2, f2))), nir) in pixels
-                    .chunks_exact(8)
-                    .zip(first)
-                    .zip(second)
-                    .zip(self.near_ir[span].iter_mut())
-                {
-                    let w0 = u32::from_le_bytes([px[0], px[1], px[2], px[3]]);
-                    let w1 = u32::from_le_bytes([px[4], px[5], px[6], px[7]]);
-                    *r = (w0 & 0x7FFF) << 3;
-                    *f = ((w0 >> 15) & 1) as u8;
-                    *rf = (w0 >> 16) as u8;
-                    *nir = u16::from(px[3]) << 4;
-                    *r2 = (w1 & 0x7FFF) << 3;
-                    *f2 = ((w1 >> 15) & 1) as u8;
-                    *rf2 = (w1 >> 16) as u8;
-                }
+        if let Some(dst) = self
+            .pixels
+            .get_mut(col * column_bytes..(col + 1) * column_bytes)
+        {
+            if dst.len() == pixels.len() {
+                dst.copy_from_slice(pixels);
             }
         }
     }
