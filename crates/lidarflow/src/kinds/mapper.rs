@@ -152,7 +152,7 @@ impl Mapper {
                 "frame {} is partial; localising in the initial map from the first whole frame",
                 header.sequence
             ));
-            stage.frame_done(received_ns, received_ns, header.source_complete_ns);
+            self.forward_unregistered(stage, frame, received_ns);
             return;
         }
         if let Some(initial) = self.initial.take() {
