@@ -15,7 +15,7 @@ pub struct MapperParams {
     pub odometry: OdometryConfig,
     /// Where each frame's pose is appended, and in which format.
     pub trajectory: Option<TrajectoryFile>,
-    /// Where the map is written at shutdown and on `SIGUSR1`.
+    /// Where the map is written when the node stops.
     pub map: Option<MapFile>,
     /// Voxel size of the whole-drive `map`, metres (one point per voxel).
     pub map_voxel_m: f64,

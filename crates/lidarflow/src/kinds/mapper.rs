@@ -1,14 +1,12 @@
 //! `mapper`: LiDAR odometry and mapping. Per frame: register against the local map
 //! (`lidarflow-register`'s KISS-ICP-style [`Odometry`]), publish the points (dynamic
 //! ones labelled when change detection is on) and the pose, append the pose to the
-//! trajectory file; at shutdown, and on `SIGUSR1`, write the whole-drive map.
+//! trajectory file; when the node stops, write the whole-drive map.
 
 use std::collections::HashSet;
 use std::fs::File;
 use std::io::{BufWriter, Write as _};
 use std::path::Path;
-use std::sync::atomic::{AtomicBool, Ordering};
-use std::sync::Arc;
 
 use anyhow::Context;
 use lidarflow_bus::{Frame, FramePublisher, PosePublisher, TopicSpec};
@@ -44,7 +42,6 @@ pub struct Mapper {
     initial: Option<Vec<Point>>,
     /// The saved map as the static reference of change detection.
     static_map: Option<VoxelMap>,
-    write_map: Arc<AtomicBool>,
     /// Frames global registration has failed on so far.
     attempts: u32,
     scratch: Vec<Point>,
@@ -123,9 +120,6 @@ impl Mapper {
             }
             None => (None, None),
         };
-        let write_map = Arc::new(AtomicBool::new(false));
-        signal_hook::flag::register(signal_hook::consts::SIGUSR1, Arc::clone(&write_map))
-            .context("cannot install the SIGUSR1 handler")?;
         Ok(Self {
             odometry,
             params: params.clone(),
@@ -135,7 +129,6 @@ impl Mapper {
             drive_map,
             initial,
             static_map,
-            write_map,
             attempts: 0,
             scratch: Vec::new(),
             encoded: Vec::new(),
@@ -227,9 +220,6 @@ impl Mapper {
                 stage.frame_done(received_ns, done, sent.source_complete_ns);
             }
             Err(e) => stage.frame_failed(&e),
-        }
-        if self.write_map.swap(false, Ordering::Relaxed) {
-            self.save_map(stage);
         }
     }
 

@@ -69,6 +69,10 @@ pub fn run(stage: &mut Stage<'_>) -> anyhow::Result<()> {
     }
 }
 
+/// Consecutive failed waits on the input's event before a consumer gives up: one is a
+/// signal that interrupted the sleep, many are a broken event channel.
+const MAX_FAILED_WAITS: u32 = 3;
+
 /// The consumer loop: sleep on the input's event, drain every queued frame, hand each
 /// to `handle` (which records it as done or failed), send stats once a second.
 fn consume(
@@ -81,6 +85,7 @@ fn consume(
         .context("a consumer without input (the graph validator should have refused it)")?;
     let spec = TopicSpec::for_node(stage.graph, input);
     let mut subscriber = FrameSubscriber::create(&stage.bus, &spec, stage.node.buffer)?;
+    let mut failed_waits = 0;
     while !stage.stopping() {
         let now = monotonic_ns();
         stage.tick(now);
@@ -88,11 +93,18 @@ fn consume(
             .until_tick(now)
             .clamp(Duration::from_millis(1), WAKE_CHECK);
         if let Err(e) = subscriber.wait(nap) {
-            // A signal interrupts the wait: that is the way out, not a failure.
+            // A signal interrupts the wait: SIGTERM is the way out; any other caught
+            // signal just ends this nap (a SIGUSR1 used to kill the node here). Only a
+            // wait that keeps failing is a broken event channel.
             if stage.stopping() {
                 break;
             }
-            return Err(e.into());
+            failed_waits += 1;
+            if failed_waits > MAX_FAILED_WAITS {
+                return Err(e.into());
+            }
+        } else {
+            failed_waits = 0;
         }
         loop {
             let received = match subscriber.receive() {
