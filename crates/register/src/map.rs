@@ -315,7 +315,6 @@ impl VoxelMap {
         let qf = [q[0] as f32, q[1] as f32, q[2] as f32];
         let mut best2 = (max_distance_m * max_distance_m) as f32;
         let mut best: Option<Neighbor> = None;
-        let max = self.max_points_per_voxel;
         for d in &self.offsets {
             let mut bound2 = 0.0;
             for a in 0..3 {
@@ -332,21 +331,35 @@ impl VoxelMap {
             let Some(&slot) = self.index.get(&centre.offset(*d)) else {
                 continue;
             };
-            let s = slot as usize;
-            let count = usize::from(self.meta[s].count);
-            for p in &self.points[s * max..s * max + count] {
-                let d2 = dist2(p, &qf);
-                if d2 < best2 {
-                    best2 = d2;
-                    best = Some(Neighbor {
-                        point: *p,
-                        dist2: d2,
-                        slot,
-                    });
-                }
-            }
+            self.closer_in_voxel(slot, &qf, &mut best2, &mut best);
         }
         best
+    }
+
+    /// Replaces `best` with the point of voxel `slot` nearest to `qf`, if it is closer
+    /// than `best2` (which it then lowers): the inner scan of both nearest searches.
+    #[inline]
+    fn closer_in_voxel(
+        &self,
+        slot: u32,
+        qf: &[f32; 3],
+        best2: &mut f32,
+        best: &mut Option<Neighbor>,
+    ) {
+        let max = self.max_points_per_voxel;
+        let s = slot as usize;
+        let count = usize::from(self.meta[s].count);
+        for p in &self.points[s * max..s * max + count] {
+            let d2 = dist2(p, qf);
+            if d2 < *best2 {
+                *best2 = d2;
+                *best = Some(Neighbor {
+                    point: *p,
+                    dist2: d2,
+                    slot,
+                });
+            }
+        }
     }
 
     /// Like [`Self::nearest`] over the `(2 ring + 1)³` voxels around `q`.
@@ -364,7 +377,6 @@ impl VoxelMap {
         let qf = [q[0] as f32, q[1] as f32, q[2] as f32];
         let mut best2 = (max_distance_m * max_distance_m) as f32;
         let mut best = None;
-        let max = self.max_points_per_voxel;
         let gap = |a: usize, d: i32| -> f64 {
             match d.cmp(&0) {
                 std::cmp::Ordering::Less => lo[a] + f64::from(-d - 1) * v,
@@ -384,19 +396,7 @@ impl VoxelMap {
                     let Some(&slot) = self.index.get(&centre.offset([dx, dy, dz])) else {
                         continue;
                     };
-                    let s = slot as usize;
-                    let count = usize::from(self.meta[s].count);
-                    for p in &self.points[s * max..s * max + count] {
-                        let d2 = dist2(p, &qf);
-                        if d2 < best2 {
-                            best2 = d2;
-                            best = Some(Neighbor {
-                                point: *p,
-                                dist2: d2,
-                                slot,
-                            });
-                        }
-                    }
+                    self.closer_in_voxel(slot, &qf, &mut best2, &mut best);
                 }
             }
         }
