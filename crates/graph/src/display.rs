@@ -119,10 +119,13 @@ impl fmt::Display for Graph {
         for (node, row) in self.nodes.iter().zip(&rows) {
             let cells: Vec<&str> = row.iter().map(String::as_str).collect();
             line(f, &cells)?;
-            let parameters: Vec<String> = parameters(&node.kind)
+            let mut parameters: Vec<String> = parameters(&node.kind)
                 .into_iter()
                 .map(|(key, value)| format!("{key} = {value}"))
                 .collect();
+            if let Some(b) = node.end_to_end_budget {
+                parameters.push(format!("end_to_end_budget = {}", budget(Some(b))));
+            }
             writeln!(f, "{:indent$}{}", "", parameters.join(", "))?;
         }
         Ok(())

@@ -138,6 +138,18 @@ impl Graph {
         })
     }
 
+    /// The end-to-end budget checked at leaf `id`: its own, else the graph's; `None`
+    /// for a node that is not a leaf.
+    pub fn end_to_end_budget_of(&self, id: NodeId) -> Option<Duration> {
+        if !self.is_leaf(id) {
+            return None;
+        }
+        self.nodes
+            .get(usize::from(id))
+            .and_then(|n| n.end_to_end_budget)
+            .or(self.end_to_end_budget)
+    }
+
     /// True when no node consumes node `id`'s output.
     pub fn is_leaf(&self, id: NodeId) -> bool {
         self.consumers(id).next().is_none()
@@ -160,6 +172,9 @@ pub struct Node {
     pub input: Option<NodeId>,
     /// The node's own processing-time budget per frame.
     pub budget: Option<Duration>,
+    /// Leaves only: the end-to-end budget of the path ending here, overriding the
+    /// graph's (an obstacle path and a mapping path have different deadlines).
+    pub end_to_end_budget: Option<Duration>,
     /// What the launcher does when the node's process exits.
     pub restart: RestartPolicy,
     /// Subscriber buffer depth in frames (for a source, which subscribes to nothing,
@@ -307,9 +322,10 @@ pub const DEFAULT_RINGS: u32 = 16;
 pub const MAX_RINGS: u32 = 128;
 /// Default `columns`: a VLP-16 at 10 Hz fires about 1800 times per revolution (0.2°).
 pub const DEFAULT_COLUMNS: u32 = 1800;
-/// Upper bound of `columns`: 4096 firings per revolution is above any sensor's finest mode
-/// (Ouster 2048, Velodyne 3600 at 5 Hz).
-pub const MAX_COLUMNS: u32 = 4096;
+/// Upper bound of `columns`: 8192 firings per revolution, twice any sensor's finest mode
+/// (Ouster 2048, Velodyne 3600 at 5 Hz), so 128 rings reach a million points per frame
+/// for scaling tests (`bench/profile`) of sensors denser than today's.
+pub const MAX_COLUMNS: u32 = 8192;
 /// Default `range_noise_m`: 1 cm, about a real sensor's range noise (VLP-16: ±3 cm).
 pub const DEFAULT_RANGE_NOISE_M: f32 = 0.01;
 /// Default `seed`: a fixed seed, so two runs of the same graph give the same points.

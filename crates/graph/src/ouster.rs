@@ -33,6 +33,8 @@ pub struct OusterParams {
     pub info: Option<Box<SensorInfo>>,
     /// Points one frame may hold; `None` sizes it from the metadata.
     pub max_points: Option<usize>,
+    /// Stop after publishing this many frames; `None` runs until the source ends.
+    pub frames: Option<u64>,
 }
 
 impl OusterParams {
@@ -63,6 +65,7 @@ pub(crate) const OUSTER_KEYS: &[&str] = &[
     "seconds",
     "seed",
     "max_points",
+    "frames",
     "recv_buffer_bytes",
     "multicast_group",
     "sensor_address",
@@ -135,6 +138,7 @@ impl Checker<'_> {
             max_points = max.and_then(|m| usize::try_from(m).ok());
             max?;
         }
+        let frames = self.frame_limit(entries, &at);
         if !metadata_ok {
             return None;
         }
@@ -143,6 +147,7 @@ impl Checker<'_> {
             metadata,
             info,
             max_points,
+            frames,
         })
     }
 }
@@ -181,6 +186,9 @@ pub(crate) fn describe(p: &OusterParams) -> Vec<(&'static str, String)> {
     crate::sensor::describe_source(&p.source, &mut out);
     if let Some(m) = p.max_points {
         out.push(("max_points", m.to_string()));
+    }
+    if let Some(f) = p.frames {
+        out.push(("frames", f.to_string()));
     }
     out
 }

@@ -101,6 +101,8 @@ pub struct VelodyneParams {
     pub max_range_m: f32,
     /// Points one frame may hold; `None` sizes it from the model, rpm and return mode.
     pub max_points: Option<usize>,
+    /// Stop after publishing this many frames; `None` runs until the source ends.
+    pub frames: Option<u64>,
 }
 
 /// Default `rpm`: Velodyne's factory setting, 10 revolutions per second.
@@ -159,6 +161,7 @@ pub(crate) const VELODYNE_KEYS: &[&str] = &[
     "min_range_m",
     "max_range_m",
     "max_points",
+    "frames",
     "recv_buffer_bytes",
     "multicast_group",
     "sensor_address",
@@ -245,6 +248,7 @@ impl Checker<'_> {
             min_range_m: DEFAULT_MIN_RANGE_M,
             max_range_m: DEFAULT_MAX_RANGE_M,
             max_points: None,
+            frames: None,
         };
         if let Some((_, v)) = entries.take("rpm") {
             let rpm = self.integer(
@@ -335,10 +339,23 @@ impl Checker<'_> {
             );
             params.max_points = max.and_then(|m| usize::try_from(m).ok());
         }
+        params.frames = self.frame_limit(entries, &at);
         let (model, source) = (model?, source?);
         params.model = model;
         params.source = source;
         Some(params)
+    }
+
+    /// The optional `frames` key of a sensor node: stop after this many frames.
+    pub(crate) fn frame_limit(&mut self, entries: &mut Entries<'_, '_>, at: &str) -> Option<u64> {
+        let (_, v) = entries.take("frames")?;
+        self.integer(
+            v,
+            &format!("`frames` {at}"),
+            1..=i128::from(i64::MAX),
+            "frames",
+        )
+        .and_then(|f| u64::try_from(f).ok())
     }
 
     /// `source` and the keys that belong to its scheme. `port` is the kind's data port:
@@ -649,6 +666,9 @@ pub(crate) fn describe(p: &VelodyneParams) -> Vec<(&'static str, String)> {
     }
     out.push(("min_range_m", p.min_range_m.to_string()));
     out.push(("max_range_m", p.max_range_m.to_string()));
+    if let Some(f) = p.frames {
+        out.push(("frames", f.to_string()));
+    }
     out
 }
 

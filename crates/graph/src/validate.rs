@@ -23,9 +23,16 @@ type Key<'i> = Spanned<DeString<'i>>;
 pub(crate) type Value<'i> = Spanned<DeValue<'i>>;
 
 /// Keys valid at the top level of a graph file.
-const TOP_KEYS: &[&str] = &["name", "end_to_end_budget_ms", "nodes"];
+const TOP_KEYS: &[&str] = &["name", "end_to_end_budget_ms", "base_dir", "nodes"];
 /// Keys valid in every node table, whatever its kind.
-const COMMON_KEYS: &[&str] = &["kind", "input", "budget_ms", "restart", "buffer"];
+const COMMON_KEYS: &[&str] = &[
+    "kind",
+    "input",
+    "budget_ms",
+    "end_to_end_budget_ms",
+    "restart",
+    "buffer",
+];
 /// The node kinds, as spelt in a graph file.
 const KINDS: &[&str] = &[
     "synthetic",
@@ -101,6 +108,8 @@ struct RawNode {
     /// Index of the input in the list of raw nodes, once resolved.
     input_index: Option<usize>,
     budget: Option<Duration>,
+    /// The node's own `end_to_end_budget_ms`, and where it is written.
+    end_to_end_budget: Option<(Duration, usize)>,
     restart: RestartPolicy,
     buffer: usize,
 }
@@ -288,11 +297,31 @@ impl<'s> Checker<'s> {
 
     /// Checks the whole document; `None` when something was wrong (already reported).
     fn graph(&mut self, doc: &DeTable<'_>, duplicated: &[String], origin: &Path) -> Option<Graph> {
-        let base_dir = match origin.parent() {
+        let file_dir = match origin.parent() {
             Some(parent) if !parent.as_os_str().is_empty() => parent.to_path_buf(),
             _ => PathBuf::from("."),
         };
         let mut top = Entries::new(doc);
+        // `base_dir` moves where relative paths point (read before the nodes use it):
+        // `lidarflow profile` writes the graph it runs into its output folder and
+        // points it back at the original file's folder.
+        let base_dir = match top.take("base_dir") {
+            None => file_dir,
+            Some((_, value)) => match value.get_ref() {
+                DeValue::String(dir) if !dir.is_empty() => file_dir.join(dir.as_ref()),
+                _ => {
+                    let found = self.found(value);
+                    self.error(
+                        value.span().start,
+                        format!(
+                            "`base_dir` must be a folder path (relative paths in the file are \
+                             resolved against it), found {found}"
+                        ),
+                    );
+                    file_dir
+                }
+            },
+        };
 
         let name = match top.take("name") {
             None => {
@@ -359,6 +388,7 @@ impl<'s> Checker<'s> {
         }
 
         self.edges(&mut raw);
+        self.leaf_budgets(&raw);
         let name = name?;
         if !self.found.is_empty() {
             return None;
@@ -405,6 +435,7 @@ impl<'s> Checker<'s> {
             input: None,
             input_index: None,
             budget: None,
+            end_to_end_budget: None,
             restart: DEFAULT_RESTART,
             buffer: DEFAULT_BUFFER,
         };
@@ -480,6 +511,11 @@ impl<'s> Checker<'s> {
         }
         if let Some((_, value)) = entries.take("budget_ms") {
             node.budget = self.budget(value, &format!("`budget_ms` {at}"));
+        }
+        if let Some((_, value)) = entries.take("end_to_end_budget_ms") {
+            node.end_to_end_budget = self
+                .budget(value, &format!("`end_to_end_budget_ms` {at}"))
+                .map(|b| (b, value.span().start));
         }
         if let Some((_, value)) = entries.take("restart") {
             if let Some(restart) = self.restart(value, &at) {
@@ -817,6 +853,27 @@ impl<'s> Checker<'s> {
     // ---- edges --------------------------------------------------------------------------
 
     /// Resolves inputs, then checks cycles, chain depth, and the data along each edge.
+    /// A node's own `end_to_end_budget_ms` bounds the path that ends at it, so it is
+    /// refused on a node that feeds another (it would silently mean nothing there).
+    fn leaf_budgets(&mut self, raw: &[RawNode]) {
+        for (i, node) in raw.iter().enumerate() {
+            let Some((_, at)) = node.end_to_end_budget else {
+                continue;
+            };
+            if let Some(consumer) = raw.iter().find(|n| n.input_index == Some(i)) {
+                self.error(
+                    at,
+                    format!(
+                        "`end_to_end_budget_ms` in node `{}` bounds the path that ends at a leaf, but `{}` \
+                         reads this node; set it on the leaf, or set the graph's top-level \
+                         `end_to_end_budget_ms`",
+                        node.name, consumer.name
+                    ),
+                );
+            }
+        }
+    }
+
     fn edges(&mut self, raw: &mut [RawNode]) {
         let index: HashMap<String, usize> = raw
             .iter()
@@ -956,6 +1013,7 @@ fn build(
             kind,
             input,
             budget: node.budget,
+            end_to_end_budget: node.end_to_end_budget.map(|(b, _)| b),
             restart: node.restart,
             buffer: node.buffer,
             max_points,

@@ -360,8 +360,8 @@ fn diagnostics_display_as_file_line_column_message() {
     assert_eq!(
         error.to_string(),
         "graphs/x.toml:4:1: unknown key `bogus` in node `a` (kind synthetic); valid keys are \
-         `kind`, `budget_ms`, `restart`, `rate_hz`, `rings`, `columns`, `frames`, \
-         `range_noise_m`, `seed`"
+         `kind`, `budget_ms`, `end_to_end_budget_ms`, `restart`, `rate_hz`, `rings`, `columns`, \
+         `frames`, `range_noise_m`, `seed`"
     );
     let load_error = LoadError::Invalid(error.clone());
     assert_eq!(load_error.to_string(), error.to_string());
@@ -654,4 +654,66 @@ fn mapper_files_are_checked_before_anything_runs() {
         let message = mapper(keys).unwrap_err().to_string();
         assert!(message.contains(phrase), "{keys}: {message}");
     }
+}
+
+// ---- per-leaf end-to-end budgets, frame limits, base_dir ------------------------------
+
+#[test]
+fn a_leaf_budget_overrides_the_graphs_and_is_refused_on_a_node_that_feeds_another() {
+    let text = "name = \"b\"\nend_to_end_budget_ms = 30\n\
+                [nodes.a]\nkind = \"synthetic\"\n\
+                [nodes.fast]\nkind = \"passthrough\"\ninput = \"a\"\nend_to_end_budget_ms = 10\n\
+                [nodes.slow]\nkind = \"passthrough\"\ninput = \"a\"\n";
+    let graph = parse(text, Path::new("x.toml")).unwrap();
+    let id = |name: &str| graph.node(name).unwrap().id;
+    assert_eq!(
+        graph.end_to_end_budget_of(id("fast")),
+        Some(Duration::from_millis(10))
+    );
+    assert_eq!(
+        graph.end_to_end_budget_of(id("slow")),
+        Some(Duration::from_millis(30))
+    );
+    assert_eq!(graph.end_to_end_budget_of(id("a")), None, "not a leaf");
+
+    let text = "name = \"b\"\n[nodes.a]\nkind = \"synthetic\"\nend_to_end_budget_ms = 5\n\
+                [nodes.b]\nkind = \"passthrough\"\ninput = \"a\"\n";
+    let error = parse(text, Path::new("x.toml")).expect_err("a feeds b");
+    assert_eq!((error.items[0].line, error.items[0].column), (4, 24));
+    assert!(
+        error.items[0].message.contains("`b` reads this node"),
+        "{error}"
+    );
+}
+
+#[test]
+fn sensor_sources_take_a_frame_limit_and_base_dir_moves_relative_paths() {
+    let text = "name = \"f\"\nbase_dir = \"/data/captures\"\n\
+                [nodes.l]\nkind = \"velodyne\"\nmodel = \"VLP-16\"\n\
+                source = \"pcap://drive.pcap\"\nframes = 25\n";
+    let graph = parse(text, Path::new("graphs/x.toml")).unwrap();
+    assert_eq!(graph.base_dir, PathBuf::from("/data/captures"));
+    let NodeKind::Velodyne(p) = &graph.nodes[0].kind else {
+        panic!("velodyne")
+    };
+    assert_eq!(p.frames, Some(25));
+    match &p.source {
+        lidarflow_graph::Source::Pcap(c) => {
+            assert_eq!(c.path, PathBuf::from("/data/captures/drive.pcap"));
+        }
+        other => panic!("{other:?}"),
+    }
+    let text = "name = \"f\"\n[nodes.l]\nkind = \"velodyne\"\nmodel = \"VLP-16\"\n\
+                source = \"sim://street\"\nframes = 0\n";
+    let error = parse(text, Path::new("x.toml")).expect_err("0 frames");
+    assert!(
+        error.items[0].message.contains("`frames` in node `l`"),
+        "{error}"
+    );
+    let error = parse(
+        "name = \"f\"\nbase_dir = 3\n[nodes.a]\nkind = \"synthetic\"\n",
+        Path::new("x.toml"),
+    )
+    .expect_err("base_dir is a number");
+    assert_eq!((error.items[0].line, error.items[0].column), (2, 12));
 }

@@ -10,6 +10,7 @@ mod eval_traj;
 mod export;
 mod kinds;
 mod node;
+mod profile;
 mod run;
 mod simulate;
 mod udp;
@@ -42,6 +43,9 @@ enum Command {
     },
     /// Run a graph: one process per node, supervised, with a live latency table.
     Run(run::RunArgs),
+    /// Profile a graph's latency on a capture or the simulator: report.json, report.html,
+    /// exit 1 when a budget was missed (a CI gate); or compare two reports.
+    Profile(profile::ProfileArgs),
     /// Run one node of a graph in this process (what `run` spawns; also for systemd or a debugger).
     Node {
         /// The graph file (TOML).
@@ -68,6 +72,7 @@ fn main() -> ExitCode {
     let result = match cli.command {
         Command::Check { graph } => check::check(&graph),
         Command::Run(args) => run::run(&args),
+        Command::Profile(args) => profile::profile(&args),
         Command::Node { graph, name } => node::run_node(&graph, &name),
         Command::Record(args) => capture::record(&args),
         Command::Replay(args) => capture::replay(&args),

@@ -15,6 +15,7 @@ use lidarflow_bus::{open_node, termination_requested, FramePublisher, StatsPubli
 use lidarflow_graph::{Graph, Node};
 use lidarflow_profile::clock::monotonic_ns;
 use lidarflow_profile::{MissNotice, StageRecorder};
+use nix::sys::resource::{getrusage, UsageWho};
 
 use crate::kinds;
 use crate::ConfigError;
@@ -162,9 +163,10 @@ impl<'g> Stage<'g> {
         }
     }
 
-    /// Sends the stats interval if one is due; call on every wake-up.
+    /// Sends the stats interval if one is due (or its per-frame records are full);
+    /// call on every wake-up.
     pub fn tick(&mut self, now_ns: u64) {
-        if now_ns >= self.next_stats_ns {
+        if now_ns >= self.next_stats_ns || self.recorder.records_full() {
             self.send_stats(now_ns);
             self.next_stats_ns = now_ns + STATS_INTERVAL_NS;
         }
@@ -176,6 +178,15 @@ impl<'g> Stage<'g> {
     }
 
     fn send_stats(&mut self, now_ns: u64) {
+        if let Ok(usage) = getrusage(UsageWho::RUSAGE_SELF) {
+            let ns = |t: nix::sys::time::TimeVal| {
+                (t.tv_sec().max(0) as u64) * 1_000_000_000 + (t.tv_usec().max(0) as u64) * 1_000
+            };
+            let cpu_ns = ns(usage.user_time()) + ns(usage.system_time());
+            // Linux reports ru_maxrss in kilobytes.
+            self.recorder
+                .process_usage(cpu_ns, usage.max_rss().max(0) as u64);
+        }
         match self.recorder.take_interval(now_ns) {
             Ok((header, payload)) => {
                 if let Err(e) = self.stats.publish(&header, payload) {
@@ -236,8 +247,7 @@ pub fn run_node(path: &Path, name: &str) -> anyhow::Result<ExitCode> {
     let stats = StatsPublisher::create(&bus, &spec)?;
     let now = monotonic_ns();
     let end_to_end_budget_ns = graph
-        .end_to_end_budget
-        .filter(|_| graph.is_leaf(node.id))
+        .end_to_end_budget_of(node.id)
         .map(|d| d.as_nanos() as u64);
     let recorder = StageRecorder::new(
         u32::from(node.id),

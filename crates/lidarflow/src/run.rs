@@ -84,16 +84,85 @@ struct Supervised {
 
 /// Why the launcher stopped.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
-enum StopReason {
+pub enum StopReason {
+    /// SIGINT or SIGTERM.
     Signal,
+    /// `--duration` reached.
     Duration,
+    /// Every source ended and its frames passed the graph.
     SourcesFinished,
+    /// Every node ended and none is to be restarted.
     NothingRunning,
+}
+
+impl StopReason {
+    /// The reason in words, for the final line.
+    pub fn describe(self) -> &'static str {
+        match self {
+            StopReason::Signal => "signal",
+            StopReason::Duration => "--duration reached",
+            StopReason::SourcesFinished => "all sources finished",
+            StopReason::NothingRunning => "no node left running",
+        }
+    }
+}
+
+/// What a launch ended with.
+pub struct Outcome {
+    /// The graph that ran.
+    pub graph: Graph,
+    /// Per node, everything its stats said.
+    pub totals: Vec<StageTotals>,
+    /// The summary.
+    pub report: Report,
+    /// Why it stopped.
+    pub reason: StopReason,
+    /// Nodes that failed and were not restarted.
+    pub failed: Vec<String>,
 }
 
 /// Runs the graph until a signal, `--duration`, or the end of its finite sources.
 pub fn run(args: &RunArgs) -> anyhow::Result<ExitCode> {
-    let graph = crate::load_graph(&args.graph)?;
+    let live = !args.quiet;
+    let tty = std::io::stdout().is_terminal();
+    let mut show = |graph: &Graph, totals: &[StageTotals], elapsed_ns: u64| {
+        if live {
+            print_table(graph, totals, elapsed_ns, tty);
+        }
+    };
+    let outcome = launch(&args.graph, args.duration, 0, &mut show)?;
+    let report = &outcome.report;
+    println!(
+        "lidarflow: `{}` stopped ({}) after {:.1} s",
+        outcome.graph.name,
+        outcome.reason.describe(),
+        report.duration_s
+    );
+    print!("{}", render_table(report));
+    if let Some(path) = &args.report {
+        write_report(path, report)?;
+    }
+    if outcome.failed.is_empty() {
+        Ok(ExitCode::SUCCESS)
+    } else {
+        eprintln!(
+            "lidarflow: node(s) failed and were not restarted: {}",
+            outcome.failed.join(", ")
+        );
+        Ok(ExitCode::FAILURE)
+    }
+}
+
+/// Starts every node of the graph at `graph_path` and supervises them until a signal,
+/// `duration_s`, or the end of the finite sources. `keep_records` per-frame records are
+/// kept per node (0: none). `each_second` sees the totals once a second.
+pub fn launch(
+    graph_path: &Path,
+    duration_s: Option<f64>,
+    keep_records: usize,
+    each_second: &mut dyn FnMut(&Graph, &[StageTotals], u64),
+) -> anyhow::Result<Outcome> {
+    let graph = crate::load_graph(graph_path)?;
     let stale = remove_dead_nodes(&graph.name);
     if stale.removed > 0 {
         eprintln!(
@@ -109,15 +178,20 @@ pub fn run(args: &RunArgs) -> anyhow::Result<ExitCode> {
             &bus,
             &TopicSpec::for_node(&graph, node.id),
         )?);
-        totals.push(StageTotals::new(
+        let mut total = StageTotals::new(
             &node.name,
             node.kind.name(),
             node.budget.map(|d| d.as_secs_f64() * 1e3),
             graph.is_leaf(node.id),
-        ));
+        );
+        total.keep_records(keep_records);
+        total.end_to_end_budget_ms = graph
+            .end_to_end_budget_of(node.id)
+            .map(|d| d.as_secs_f64() * 1e3);
+        totals.push(total);
     }
     let exe = std::env::current_exe().context("cannot find the lidarflow executable")?;
-    let graph_path = std::fs::canonicalize(&args.graph).unwrap_or_else(|_| args.graph.clone());
+    let graph_path = std::fs::canonicalize(graph_path).unwrap_or_else(|_| graph_path.to_path_buf());
     let start_ns = monotonic_ns();
     let mut children: Vec<Supervised> = graph
         .nodes
@@ -134,11 +208,8 @@ pub fn run(args: &RunArgs) -> anyhow::Result<ExitCode> {
         })
         .collect();
 
-    let live = !args.quiet;
-    let tty = std::io::stdout().is_terminal();
-    let deadline_ns = args
-        .duration
-        .map(|s| start_ns + Duration::from_secs_f64(s.max(0.0)).as_nanos() as u64);
+    let deadline_ns =
+        duration_s.map(|s| start_ns + Duration::from_secs_f64(s.max(0.0)).as_nanos() as u64);
     let mut next_table_ns = start_ns + 1_000_000_000;
     let mut last_progress = (0u64, monotonic_ns());
     let reason = loop {
@@ -184,8 +255,8 @@ pub fn run(args: &RunArgs) -> anyhow::Result<ExitCode> {
                 break StopReason::SourcesFinished;
             }
         }
-        if live && now >= next_table_ns {
-            print_table(&graph, &totals, now - start_ns, tty);
+        if now >= next_table_ns {
+            each_second(&graph, &totals, now - start_ns);
             next_table_ns += 1_000_000_000;
         }
         // Sleeps, returning early on SIGINT/SIGTERM (checked at the top).
@@ -199,35 +270,18 @@ pub fn run(args: &RunArgs) -> anyhow::Result<ExitCode> {
     }
     drain_stats(&stats, &mut totals);
     let report = build_report(&graph, &totals, monotonic_ns() - start_ns);
-    println!(
-        "lidarflow: `{}` stopped ({}) after {:.1} s",
-        graph.name,
-        match reason {
-            StopReason::Signal => "signal",
-            StopReason::Duration => "--duration reached",
-            StopReason::SourcesFinished => "all sources finished",
-            StopReason::NothingRunning => "no node left running",
-        },
-        report.duration_s
-    );
-    print!("{}", render_table(&report));
-    if let Some(path) = &args.report {
-        write_report(path, &report)?;
-    }
-    let failed: Vec<_> = children
+    let failed = children
         .iter()
         .filter(|c| c.finished == Some(true))
-        .map(|c| c.name.as_str())
+        .map(|c| c.name.clone())
         .collect();
-    if failed.is_empty() {
-        Ok(ExitCode::SUCCESS)
-    } else {
-        eprintln!(
-            "lidarflow: node(s) failed and were not restarted: {}",
-            failed.join(", ")
-        );
-        Ok(ExitCode::FAILURE)
-    }
+    Ok(Outcome {
+        graph,
+        totals,
+        report,
+        reason,
+        failed,
+    })
 }
 
 /// Starts a node that is due, or handles the exit of one that has ended.
@@ -399,7 +453,8 @@ fn drain_stats(stats: &[StatsSubscriber], totals: &mut [StageTotals]) {
     }
 }
 
-fn build_report(graph: &Graph, totals: &[StageTotals], elapsed_ns: u64) -> Report {
+/// The summary of a run so far.
+pub fn build_report(graph: &Graph, totals: &[StageTotals], elapsed_ns: u64) -> Report {
     Report {
         graph: graph.name.clone(),
         version: env!("CARGO_PKG_VERSION").to_string(),
@@ -425,7 +480,8 @@ fn print_table(graph: &Graph, totals: &[StageTotals], elapsed_ns: u64, tty: bool
     }
 }
 
-fn write_report(path: &Path, report: &Report) -> anyhow::Result<()> {
+/// Writes the summary as pretty JSON.
+pub fn write_report(path: &Path, report: &Report) -> anyhow::Result<()> {
     let json = serde_json::to_string_pretty(report).context("cannot encode the report")?;
     std::fs::write(path, json)
         .with_context(|| format!("cannot write the report to {}", path.display()))

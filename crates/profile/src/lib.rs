@@ -4,13 +4,21 @@
 //! counts budget misses itself, and once a second hands out the interval's histograms
 //! (hdrhistogram's V2 encoding) with a [`StatsHeader`] of counters. The launcher merges
 //! those intervals into [`StageTotals`] per node, which survive node restarts, and
-//! renders them as the live table and the JSON [`Report`].
+//! renders them as the live table and the JSON [`Report`]. Each interval also carries
+//! one [`FrameRecord`] per frame (processing, queueing before the stage, age), from
+//! which [`profile`] builds `lidarflow profile`'s report (per stage and per path, the
+//! budget verdict, the noise-aware [`profile::compare`]) and [`html`] its page.
 
 pub mod clock;
+pub mod html;
+pub mod profile;
 mod recorder;
 mod report;
 
-pub use recorder::{stats_flags, MissNotice, StageRecorder, StatsError, StatsHeader};
+pub use recorder::{
+    stats_flags, FrameRecord, MissNotice, StageRecorder, StatsError, StatsHeader,
+    FRAME_RECORD_BYTES, MAX_RECORDS_PER_INTERVAL,
+};
 pub use report::{render_table, LatencySummary, Report, StageReport, StageTotals};
 
 /// Largest latency a histogram tracks, nanoseconds (60 s); longer values saturate.

@@ -3,10 +3,10 @@
 use std::fmt::Write;
 
 use hdrhistogram::Histogram;
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 use crate::new_histogram;
-use crate::recorder::{decode_histograms, StatsError, StatsHeader};
+use crate::recorder::{decode_payload, FrameRecord, StatsError, StatsHeader};
 
 /// Shortest stats interval a frame rate is computed over, seconds.
 const MIN_RATE_INTERVAL_S: f64 = 0.5;
@@ -21,6 +21,8 @@ pub struct StageTotals {
     pub budget_ms: Option<f64>,
     /// True when no node consumes this one's output: its end-to-end times count.
     pub is_leaf: bool,
+    /// Leaves: the end-to-end budget checked here (the node's own or the graph's), ms.
+    pub end_to_end_budget_ms: Option<f64>,
     /// Counters summed over every interval received.
     pub counters: StatsHeader,
     /// Times the launcher restarted the node.
@@ -29,6 +31,17 @@ pub struct StageTotals {
     pub rate_hz: f64,
     processing: Histogram<u64>,
     end_to_end: Histogram<u64>,
+    queue: Histogram<u64>,
+    /// Per-frame records kept (when [`Self::keep_records`] asked for them).
+    records: Vec<FrameRecord>,
+    /// Most records kept; 0 keeps none (a long-running `run` must not grow).
+    record_limit: usize,
+    /// Records beyond the limit, not kept.
+    records_skipped: u64,
+    /// Latest (pid, CPU ns, peak RSS kB) of the current incarnation.
+    usage: (u32, u64, u64),
+    /// CPU ns of earlier incarnations (restarts), and their largest peak RSS.
+    usage_before: (u64, u64),
 }
 
 impl StageTotals {
@@ -39,25 +52,84 @@ impl StageTotals {
             kind: kind.to_string(),
             budget_ms,
             is_leaf,
+            end_to_end_budget_ms: None,
             counters: StatsHeader::default(),
             restarts: 0,
             rate_hz: 0.0,
             processing: new_histogram(),
             end_to_end: new_histogram(),
+            queue: new_histogram(),
+            records: Vec::new(),
+            record_limit: 0,
+            records_skipped: 0,
+            usage: (0, 0, 0),
+            usage_before: (0, 0),
         }
+    }
+
+    /// Keeps up to `limit` per-frame records from now on (for `profile`'s timelines).
+    pub fn keep_records(&mut self, limit: usize) {
+        self.record_limit = limit;
+    }
+
+    /// The per-frame records kept, in arrival order.
+    pub fn records(&self) -> &[FrameRecord] {
+        &self.records
+    }
+
+    /// Records not kept because the limit was reached.
+    pub fn records_skipped(&self) -> u64 {
+        self.records_skipped
+    }
+
+    /// Processing time per frame, ns (received -> published).
+    pub fn processing(&self) -> &Histogram<u64> {
+        &self.processing
+    }
+
+    /// Queueing delay before the stage, ns (producer's publish -> this stage's receive).
+    pub fn queue(&self) -> &Histogram<u64> {
+        &self.queue
+    }
+
+    /// Age of frames when the stage finished them, ns.
+    pub fn end_to_end(&self) -> &Histogram<u64> {
+        &self.end_to_end
+    }
+
+    /// CPU seconds of all the node's incarnations, and its largest peak RSS in MB.
+    pub fn usage(&self) -> (f64, f64) {
+        let cpu_ns = self.usage_before.0 + self.usage.1;
+        let rss_kb = self.usage_before.1.max(self.usage.2);
+        (cpu_ns as f64 / 1e9, rss_kb as f64 / 1024.0)
     }
 
     /// Adds one interval a node sent.
     pub fn merge(&mut self, header: &StatsHeader, payload: &[u8]) -> Result<(), StatsError> {
-        let (processing, end_to_end) = decode_histograms(header, payload)?;
-        // Both histograms share lidarflow's bounds, so adding cannot fail; a foreign
+        let (limit, records) = (self.record_limit, &mut self.records);
+        let mut skipped = 0;
+        let decoded = decode_payload(header, payload, |r| {
+            if records.len() < limit {
+                records.push(r);
+            } else if limit > 0 {
+                skipped += 1;
+            }
+        })?;
+        self.records_skipped += skipped;
+        // The histograms share lidarflow's bounds, so adding cannot fail; a foreign
         // sender with other bounds is reported as malformed.
         let bad = |e| StatsError::Decode {
             node_id: header.node_id,
             reason: format!("{e:?}"),
         };
-        self.processing.add(&processing).map_err(bad)?;
-        self.end_to_end.add(&end_to_end).map_err(bad)?;
+        self.processing.add(&decoded.processing).map_err(bad)?;
+        self.end_to_end.add(&decoded.end_to_end).map_err(bad)?;
+        self.queue.add(&decoded.queue).map_err(bad)?;
+        if header.pid != self.usage.0 {
+            self.usage_before.0 += self.usage.1;
+            self.usage_before.1 = self.usage_before.1.max(self.usage.2);
+        }
+        self.usage = (header.pid, header.cpu_ns, header.max_rss_kb);
         let c = &mut self.counters;
         c.frames_in += header.frames_in;
         c.frames_out += header.frames_out;
@@ -79,6 +151,7 @@ impl StageTotals {
 
     /// The stage's report row.
     pub fn report(&self) -> StageReport {
+        let (cpu_s, max_rss_mb) = self.usage();
         StageReport {
             name: self.name.clone(),
             kind: self.kind.clone(),
@@ -93,14 +166,18 @@ impl StageTotals {
             budget_ms: self.budget_ms,
             misses: self.counters.misses,
             processing: LatencySummary::of(&self.processing),
+            queueing: (!self.queue.is_empty()).then(|| LatencySummary::of(&self.queue)),
             end_to_end: self.is_leaf.then(|| LatencySummary::of(&self.end_to_end)),
             end_to_end_misses: self.counters.end_to_end_misses,
+            end_to_end_budget_ms: self.end_to_end_budget_ms,
+            cpu_s,
+            max_rss_mb,
         }
     }
 }
 
 /// Percentiles of a latency distribution, milliseconds.
-#[derive(Debug, Clone, Serialize, PartialEq)]
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 pub struct LatencySummary {
     /// Samples recorded.
     pub count: u64,
@@ -163,10 +240,20 @@ pub struct StageReport {
     pub misses: u64,
     /// Processing time per frame (received -> published).
     pub processing: LatencySummary,
+    /// Consumers: how long frames waited between the producer's publish and this
+    /// stage's receive (scheduling, a busy machine, or the stage still on the last
+    /// frame); `None` for sources.
+    pub queueing: Option<LatencySummary>,
     /// Age of frames when this leaf finished them (source complete -> done).
     pub end_to_end: Option<LatencySummary>,
     /// Frames older than the end-to-end budget when this leaf finished them.
     pub end_to_end_misses: u64,
+    /// Leaves: the end-to-end budget checked here, ms.
+    pub end_to_end_budget_ms: Option<f64>,
+    /// CPU time (user + system) of the node's process(es), seconds.
+    pub cpu_s: f64,
+    /// Peak resident memory of the node's process, MB.
+    pub max_rss_mb: f64,
 }
 
 /// The whole run, as `--report FILE.json` writes it.
@@ -209,7 +296,7 @@ pub fn render_table(report: &Report) -> String {
     let mut out = String::new();
     let _ = writeln!(
         out,
-        "{:<14} {:<11} {:>8} {:>8} {:>6} {:>8} {:>8} {:>8} {:>7} {:>6} {:>5} {:>4}",
+        "{:<14} {:<11} {:>8} {:>8} {:>6} {:>8} {:>8} {:>8} {:>8} {:>7} {:>6} {:>5} {:>4}",
         "stage",
         "kind",
         "in",
@@ -218,6 +305,7 @@ pub fn render_table(report: &Report) -> String {
         "p50 ms",
         "p99 ms",
         "max ms",
+        "queue99",
         "budget",
         "miss",
         "drop",
@@ -227,7 +315,7 @@ pub fn render_table(report: &Report) -> String {
         let p = &s.processing;
         let have = p.count > 0;
         let line = format!(
-            "{:<14} {:<11} {:>8} {:>8} {:>6.1} {:>8} {:>8} {:>8} {:>7} {:>6} {:>5} {:>4}  {}",
+            "{:<14} {:<11} {:>8} {:>8} {:>6.1} {:>8} {:>8} {:>8} {:>8} {:>7} {:>6} {:>5} {:>4}  {}",
             s.name,
             s.kind,
             s.frames_in,
@@ -236,6 +324,7 @@ pub fn render_table(report: &Report) -> String {
             ms_cell(have.then_some(p.p50_ms)),
             ms_cell(have.then_some(p.p99_ms)),
             ms_cell(have.then_some(p.max_ms)),
+            ms_cell(s.queueing.as_ref().map(|q| q.p99_ms)),
             ms_cell(s.budget_ms),
             s.misses,
             s.dropped,
@@ -254,7 +343,7 @@ pub fn render_table(report: &Report) -> String {
             ms_cell(have.then_some(e.p50_ms)),
             ms_cell(have.then_some(e.p99_ms)),
             ms_cell(have.then_some(e.max_ms)),
-            ms_cell(report.end_to_end_budget_ms),
+            ms_cell(s.end_to_end_budget_ms.or(report.end_to_end_budget_ms)),
             s.end_to_end_misses,
         );
     }
@@ -280,7 +369,7 @@ mod tests {
         // First incarnation: 10 frames of 0.5 ms.
         let mut first = StageRecorder::new(1, 100, Some(MS), Some(100 * MS), 0);
         for i in 0..10 {
-            first.frame_in();
+            first.frame_received(i, MS / 4);
             first.frame_done(i * 100 * MS, i * 100 * MS + MS / 2, 5 * MS);
         }
         let (h, b) = interval(&mut first, 1_000 * MS);
@@ -288,7 +377,7 @@ mod tests {
         // Second incarnation: 10 frames of 2 ms, all misses.
         let mut second = StageRecorder::new(1, 101, Some(MS), Some(100 * MS), 0);
         for i in 0..10 {
-            second.frame_in();
+            second.frame_received(i, MS / 4);
             second.frame_done(i * 100 * MS, i * 100 * MS + 2 * MS, 5 * MS);
         }
         let (h, b) = interval(&mut second, 1_000 * MS);

@@ -116,7 +116,11 @@ fn consume(
                 }
             };
             let received_ns = monotonic_ns();
-            stage.recorder.frame_in();
+            let header = received.frame.header();
+            let published_ns = header.last_stamp().map_or(received_ns, |s| s.published_ns);
+            stage
+                .recorder
+                .frame_received(header.sequence, received_ns.saturating_sub(published_ns));
             stage.recorder.dropped(received.dropped);
             if received.producer_restarted {
                 eprintln!(

@@ -34,12 +34,12 @@ pub fn run(stage: &mut Stage<'_>, params: &OusterParams) -> anyhow::Result<()> {
         .context("the decoder refused the sensor metadata")?;
     let (lidar_port, imu_port) = ports(&info);
     let mut buf = vec![0u8; DATAGRAM_BYTES];
-    let mut sink = ShmSink::new(stage, &publisher);
+    let mut sink = ShmSink::new(stage, &publisher, params.frames);
     let mut imu_port_packets = 0u64;
     let mut reported_rejects = 0;
     let mut reported_lost = 0;
     loop {
-        if sink.stage.stopping() {
+        if sink.stage.stopping() || sink.limit_reached() {
             break;
         }
         sink.stage.tick(monotonic_ns());

@@ -151,6 +151,10 @@ pub(crate) struct ShmSink<'a, 'g> {
     pub received_ns: u64,
     /// A loan failed for the current frame (reported once per frame).
     pub loan_failed: bool,
+    /// The node's `frames`: stop after sending this many.
+    frame_limit: Option<u64>,
+    /// Frames sent so far.
+    frames_sent: u64,
 }
 
 /// What a driver knows of a finished frame, in the terms of a [`FrameHeader`].
@@ -163,15 +167,27 @@ pub(crate) struct FrameDone {
 }
 
 impl<'a, 'g> ShmSink<'a, 'g> {
-    /// A sink publishing through `publisher`.
-    pub fn new(stage: &'a mut Stage<'g>, publisher: &'a FramePublisher) -> Self {
+    /// A sink publishing through `publisher`, up to `frame_limit` frames.
+    pub fn new(
+        stage: &'a mut Stage<'g>,
+        publisher: &'a FramePublisher,
+        frame_limit: Option<u64>,
+    ) -> Self {
         Self {
             stage,
             publisher,
             writer: None,
             received_ns: 0,
             loan_failed: false,
+            frame_limit,
+            frames_sent: 0,
         }
+    }
+
+    /// True once the node's `frames` have been sent: the source has ended.
+    pub fn limit_reached(&self) -> bool {
+        self.frame_limit
+            .is_some_and(|limit| self.frames_sent >= limit)
     }
 
     /// Loans the frame being filled if none is; false (said once per frame) when the
@@ -209,6 +225,12 @@ impl<'a, 'g> ShmSink<'a, 'g> {
         let Some(writer) = self.writer.take() else {
             return;
         };
+        if self.limit_reached() {
+            // Frames the decoder flushes after the limit (the capture's last, partial
+            // one) are not sent.
+            return;
+        }
+        self.frames_sent += 1;
         let complete_ns = monotonic_ns();
         let header = FrameHeader {
             sequence: frame.sequence,
@@ -222,7 +244,7 @@ impl<'a, 'g> ShmSink<'a, 'g> {
             },
             ..FrameHeader::default()
         };
-        self.stage.recorder.frame_in();
+        self.stage.recorder.frame_in(frame.sequence);
         match writer.send(&header, self.received_ns) {
             Ok(sent) => {
                 let done = sent.last_stamp().map_or(complete_ns, |s| s.published_ns);

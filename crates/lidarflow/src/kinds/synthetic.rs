@@ -52,7 +52,7 @@ pub fn run(stage: &mut Stage<'_>, params: &SyntheticParams) -> anyhow::Result<()
             source_complete_ns: complete_ns,
             ..FrameHeader::default()
         };
-        stage.recorder.frame_in();
+        stage.recorder.frame_in(sequence);
         let sent = publisher.publish_fn(&header, complete_ns, base.len(), |i| {
             noisy(&base[i], params.seed, sequence, i, params.range_noise_m)
         });

@@ -31,11 +31,11 @@ pub fn run(stage: &mut Stage<'_>, params: &VelodyneParams) -> anyhow::Result<()>
         Decoder::new(decoder_config(params)?).context("the decoder refused its configuration")?;
     let mut input = Input::open(&params.source, params)?;
     let mut buf = vec![0u8; DATAGRAM_BYTES];
-    let mut sink = ShmSink::new(stage, &publisher);
+    let mut sink = ShmSink::new(stage, &publisher, params.frames);
     let mut seen_rejects = 0;
     let mut reported_lost = 0;
     loop {
-        if sink.stage.stopping() {
+        if sink.stage.stopping() || sink.limit_reached() {
             break;
         }
         sink.stage.tick(monotonic_ns());
