@@ -77,12 +77,14 @@ for n, r in sorted(rows, key=lambda x: x[0]):
 
 print("\n### Overhead: one process against the graph, the same frames\n")
 print("| round | frames | in process p50 / p99 ms | graph p50 / p99 ms | difference p50 / p99 ms | "
-      "graph / in process p50 | p99 |")
-print("|---|---:|---:|---:|---:|---:|---:|")
+      "graph / in process p50 | p99 | CPU ms/frame in process / graph |")
+print("|---|---:|---:|---:|---:|---:|---:|---:|")
 for path in sorted(glob.glob(os.path.join(work, "ipc-*.json"))):
     r = load(path)
     a, g, d = r["in_process_ms"], r["graph_ms"], r["difference_ms"]
     print(f"| {os.path.basename(path)[:-5]} | {r['frames']} | {a['p50']:.3f} / {a['p99']:.3f} | "
           f"{g['p50']:.3f} / {g['p99']:.3f} | {d['p50']:.3f} / {d['p99']:.3f} | "
           f"{r['ratio_p50']:.3f} ({(r['ratio_p50'] - 1) * 100:+.1f} %) | "
-          f"{r['ratio_p99']:.3f} ({(r['ratio_p99'] - 1) * 100:+.1f} %) |")
+          f"{r['ratio_p99']:.3f} ({(r['ratio_p99'] - 1) * 100:+.1f} %) | "
+          f"{r['in_process_cpu_ms_per_frame']:.3f} / {r['graph_cpu_ms_per_frame']:.3f} "
+          f"({(r['graph_cpu_ms_per_frame'] / r['in_process_cpu_ms_per_frame'] - 1) * 100:+.1f} %) |")

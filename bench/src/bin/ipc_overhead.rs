@@ -59,6 +59,16 @@ impl FrameSink for Collect {
     }
 }
 
+/// CPU time this thread has run, ns: the scheduler's `sum_exec_runtime`, brought up to
+/// date by the yield (as `chain_eval` reads it).
+fn thread_cpu_ns() -> u64 {
+    std::thread::yield_now();
+    std::fs::read_to_string("/proc/thread-self/schedstat")
+        .ok()
+        .and_then(|s| s.split_whitespace().next()?.parse().ok())
+        .unwrap_or(0)
+}
+
 fn percentile(values: &[f64], q: f64) -> f64 {
     let mut v = values.to_vec();
     v.sort_by(f64::total_cmp);
@@ -131,11 +141,13 @@ fn main() -> anyhow::Result<()> {
     let first_ns = frames.first().map_or(0, |f| f.1);
     let start = Instant::now();
     let mut in_process: HashMap<u64, f64> = HashMap::new();
+    let mut cpu_ns = 0u64;
     for (index, last_point_ns, points) in &frames {
         let due = Duration::from_nanos(last_point_ns.saturating_sub(first_ns));
         if let Some(wait) = due.checked_sub(start.elapsed()) {
             std::thread::sleep(wait);
         }
+        let cpu = thread_cpu_ns();
         let t = Instant::now();
         let n = lidarflow_filter::apply(&filter, points, &mut filtered, &mut fws)?;
         lidarflow_segment::segment(&ground, &filtered[..n], &mut grounded, &mut gws)?;
@@ -148,7 +160,30 @@ fn main() -> anyhow::Result<()> {
             &mut cws,
         )?;
         in_process.insert(*index, t.elapsed().as_secs_f64() * 1e3);
+        cpu_ns += thread_cpu_ns().saturating_sub(cpu);
     }
+    let in_process_cpu_ms = cpu_ns as f64 / 1e6 / frames.len().max(1) as f64;
+    // The graph's CPU per frame: every process of the chain but the source (the
+    // in-process run is handed decoded frames), from its report.
+    let report_path = args.profile.join("report.json");
+    let report: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(&report_path)
+            .with_context(|| format!("{}", report_path.display()))?,
+    )?;
+    let stages = report["stages"]
+        .as_array()
+        .context("report.json has no stages")?;
+    let chain_cpu_s: f64 = stages
+        .iter()
+        .filter(|s| s["input"].is_string())
+        .filter_map(|s| s["cpu_s"].as_f64())
+        .sum();
+    let graph_frames = stages
+        .iter()
+        .find(|s| s["name"] == args.leaf.as_str())
+        .and_then(|s| s["frames_out"].as_u64())
+        .unwrap_or(0);
+    let graph_cpu_ms = chain_cpu_s * 1e3 / graph_frames.max(1) as f64;
 
     // The graph's run: the leaf's age per frame.
     let csv_path = args.profile.join("frames.csv");
@@ -197,6 +232,12 @@ fn main() -> anyhow::Result<()> {
             percentile(v, 1.0)
         );
     }
+    println!(
+        "CPU per frame: in process {in_process_cpu_ms:.3} ms, graph {graph_cpu_ms:.3} ms (its {} consumer processes, idle wake-ups and stats included): {:.3} ({:+.1} %)",
+        stages.iter().filter(|s| s["input"].is_string()).count(),
+        graph_cpu_ms / in_process_cpu_ms,
+        (graph_cpu_ms / in_process_cpu_ms - 1.0) * 100.0
+    );
     let ratio = |q: f64| percentile(&g, q) / percentile(&a, q);
     println!(
         "graph / in process: p50 {:.3} ({:+.1} %), p99 {:.3} ({:+.1} %)",
@@ -213,6 +254,8 @@ fn main() -> anyhow::Result<()> {
             "difference_ms": {"p50": percentile(&d, 0.5), "p99": percentile(&d, 0.99), "max": percentile(&d, 1.0)},
             "ratio_p50": ratio(0.5),
             "ratio_p99": ratio(0.99),
+            "in_process_cpu_ms_per_frame": in_process_cpu_ms,
+            "graph_cpu_ms_per_frame": graph_cpu_ms,
             "pairs": pairs,
         });
         std::fs::write(path, serde_json::to_string_pretty(&json)?)?;

@@ -191,6 +191,14 @@ impl<T: Item> ItemPublisher<T> {
         self.max_points
     }
 
+    /// Sets up the shared-memory connections to every subscriber now, instead of at the
+    /// first send (a batch producer calls it once its consumers have subscribed).
+    pub fn connect(&self) {
+        use iceoryx2::port::update_connections::UpdateConnections;
+        // A failed connection is retried by every send, which reports it.
+        let _ = self.publisher.update_connections();
+    }
+
     /// Publishes a frame of `len` points written by `point(i)` straight into shared
     /// memory, with `header` plus this stage's stamp (received at `received_ns`,
     /// published now). Returns the header as sent.
@@ -380,6 +388,7 @@ pub struct ItemReceived<T: Item> {
 
 /// A node's input: wakes on the producer's event and reads frames in place.
 pub struct ItemSubscriber<T: Item> {
+    service: ItemsFactory<T>,
     subscriber: Subscriber<Service, [T], FrameHeader>,
     listener: Listener<Service>,
     last_output_index: Option<u32>,
@@ -401,10 +410,26 @@ impl<T: Item> ItemSubscriber<T> {
             .create()
             .map_err(|e| port_error("listener", &service)(format!("{e:?}")))?;
         Ok(Self {
+            service: pubsub,
             subscriber,
             listener,
             last_output_index: None,
         })
+    }
+
+    /// Publishers of the topic now (0 before the producer has started, 1 after).
+    pub fn publishers(&self) -> usize {
+        use iceoryx2::prelude::PortFactory;
+        self.service.dynamic_config().number_of_publishers()
+    }
+
+    /// Looks at the topic's publishers now, setting up the connection to a new one
+    /// (what a receive does first); see [`crate::ReadyNotifier`] for why a batch
+    /// consumer does this before its producer sends.
+    pub fn connect(&self) {
+        use iceoryx2::port::update_connections::UpdateConnections;
+        // A failed connection is retried by every receive, which reports it.
+        let _ = self.subscriber.update_connections();
     }
 
     /// The event listener, for attaching to a `WaitSet`.

@@ -22,6 +22,7 @@
 
 mod cleanup;
 mod frames;
+mod ready;
 mod stats;
 mod topic;
 
@@ -32,6 +33,7 @@ pub use frames::{
     PoseSubscriber, Received,
 };
 pub use iceoryx2::prelude::ipc::Service;
+pub use ready::{ReadyListener, ReadyNotifier};
 pub use stats::{StatsPublisher, StatsSample, StatsSubscriber};
 pub use topic::{TopicSpec, MONITOR_SLOTS, STATS_BUFFER, STATS_MAX_BYTES};
 

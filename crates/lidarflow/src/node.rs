@@ -11,7 +11,9 @@ use std::process::ExitCode;
 use std::time::Duration;
 
 use anyhow::{bail, Context};
-use lidarflow_bus::{open_node, termination_requested, FramePublisher, StatsPublisher, TopicSpec};
+use lidarflow_bus::{
+    open_node, termination_requested, FramePublisher, ReadyListener, StatsPublisher, TopicSpec,
+};
 use lidarflow_graph::{Graph, Node};
 use lidarflow_profile::clock::monotonic_ns;
 use lidarflow_profile::{MissNotice, StageRecorder};
@@ -25,10 +27,6 @@ pub const STATS_INTERVAL_NS: u64 = 1_000_000_000;
 
 /// Longest a node sleeps before checking for SIGTERM, so `run` stops within its 2 s.
 pub const WAKE_CHECK: Duration = Duration::from_millis(100);
-
-/// How long a batch producer waits after its consumers subscribed before it sends:
-/// see [`Stage::publisher`].
-pub const BATCH_CONNECT_SETTLE: Duration = Duration::from_millis(250);
 
 /// Environment variable through which `run` tells a child its launcher's pid, so the
 /// child can ask the kernel to stop it when the launcher dies.
@@ -55,32 +53,34 @@ impl<'g> Stage<'g> {
     /// The output publisher of this node (for kinds that produce data).
     ///
     /// In a batch replay (`speed = "max"`) every frame must reach every node, and a
-    /// frame sent before a consumer has subscribed reaches nobody: so the publisher is
-    /// returned only once all of the node's consumers are connected (the chain starts
-    /// from its sinks up, since each node subscribes after creating its own publisher).
+    /// frame sent before a consumer has connected reaches nobody: so the publisher is
+    /// returned only once each of the node's consumers has said it is connected (the
+    /// [`lidarflow_bus::ReadyListener`] handshake; the chain starts from its sinks up,
+    /// since each node subscribes after creating its own publisher).
     pub fn publisher(&self) -> anyhow::Result<FramePublisher> {
         let spec = TopicSpec::for_node(self.graph, self.node.id);
+        // The listener exists before the publisher, so a consumer that sees the
+        // publisher can always be heard.
+        let mut ready = if self.graph.is_batch() {
+            Some(ReadyListener::create(&self.bus, &spec)?)
+        } else {
+            None
+        };
         let publisher = FramePublisher::create(&self.bus, &spec, u32::from(self.node.id))?;
-        if self.graph.is_batch() {
+        if let Some(ready) = &mut ready {
             let consumers = self.graph.consumers(self.node.id).count();
             let since = monotonic_ns();
             let mut said = false;
-            while publisher.subscribers() < consumers && !self.stopping() {
+            while ready.wait(Duration::from_millis(5)) < consumers && !self.stopping() {
                 if !said && monotonic_ns() - since > 5_000_000_000 {
                     eprintln!(
-                        "[{}] waiting for its {consumers} consumer(s) to subscribe before replaying",
+                        "[{}] waiting for its {consumers} consumer(s) to connect before replaying",
                         self.node.name
                     );
                     said = true;
                 }
-                let _ = self.nap(Duration::from_millis(5));
             }
-            // iceoryx2 0.10: a subscriber whose first look at a new publisher comes after
-            // the publisher's first sample was delivered can miss that sample for good
-            // (seen with 30 MB Ouster topics: 1 run in 2 of a one-frame capture lost its
-            // only frame). Consumers poll at least every 100 ms (WAKE_CHECK), so waiting
-            // 250 ms lets each connect before data flows.
-            let _ = self.nap(BATCH_CONNECT_SETTLE);
+            publisher.connect();
         }
         Ok(publisher)
     }

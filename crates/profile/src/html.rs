@@ -204,7 +204,7 @@ fn nice_max(v: f64) -> f64 {
         return 1.0;
     }
     let p = 10f64.powf(v.log10().floor());
-    [1.0, 2.0, 5.0, 10.0]
+    [1.0, 2.0, 2.5, 5.0, 10.0]
         .iter()
         .map(|m| m * p)
         .find(|&m| m >= v)
@@ -251,8 +251,10 @@ fn timeline(stage: &StageProfile, records: &[FrameRecord], t0: u64, t1: u64) -> 
             trim(v)
         );
     }
-    for i in 0..=5 {
-        let t = span_s * f64::from(i) / 5.0;
+    // Round seconds on the time axis: about five ticks at 1, 2 or 5 times a power of ten.
+    let step = nice_max(span_s / 5.0);
+    let mut t = 0.0;
+    while t <= span_s + 1e-9 {
         let _ = write!(
             svg,
             "<text x=\"{:.1}\" y=\"{}\" text-anchor=\"middle\">{}</text>",
@@ -260,6 +262,7 @@ fn timeline(stage: &StageProfile, records: &[FrameRecord], t0: u64, t1: u64) -> 
             h - 12.0,
             trim(t)
         );
+        t += step;
     }
     let _ = write!(
         svg,
@@ -509,6 +512,7 @@ mod tests {
         assert_eq!(nice_max(0.0), 1.0);
         assert_eq!(nice_max(f64::NAN), 1.0);
         assert_eq!(nice_max(3.2), 5.0);
+        assert_eq!(nice_max(2.2), 2.5);
         assert_eq!(nice_max(12.0), 20.0);
         assert!((nice_max(0.07) - 0.1).abs() < 1e-12);
         assert_eq!(trim(2.500), "2.5");

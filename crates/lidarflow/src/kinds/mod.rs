@@ -13,7 +13,7 @@ pub mod velodyne;
 use std::time::Duration;
 
 use anyhow::Context;
-use lidarflow_bus::{Frame, FramePublisher, FrameSubscriber, TopicSpec};
+use lidarflow_bus::{Frame, FramePublisher, FrameSubscriber, ReadyNotifier, TopicSpec};
 use lidarflow_graph::NodeKind;
 use lidarflow_profile::clock::monotonic_ns;
 
@@ -85,6 +85,26 @@ fn consume(
         .context("a consumer without input (the graph validator should have refused it)")?;
     let spec = TopicSpec::for_node(stage.graph, input);
     let mut subscriber = FrameSubscriber::create(&stage.bus, &spec, stage.node.buffer)?;
+    // Batch replays: tell the producer once connected to it (and again whenever idle,
+    // so a restarted producer hears it too); see `lidarflow_bus::ReadyNotifier`.
+    let ready = if stage.graph.is_batch() {
+        Some(ReadyNotifier::create(
+            &stage.bus,
+            &spec,
+            usize::from(stage.node.id),
+        )?)
+    } else {
+        None
+    };
+    let say_ready = |subscriber: &FrameSubscriber| {
+        if let Some(ready) = &ready {
+            if subscriber.publishers() > 0 {
+                subscriber.connect();
+                ready.signal();
+            }
+        }
+    };
+    say_ready(&subscriber);
     let mut failed_waits = 0;
     while !stage.stopping() {
         let now = monotonic_ns();
@@ -106,10 +126,16 @@ fn consume(
         } else {
             failed_waits = 0;
         }
+        let mut frames = 0u32;
         loop {
             let received = match subscriber.receive() {
                 Ok(Some(received)) => received,
-                Ok(None) => break,
+                Ok(None) => {
+                    if frames == 0 {
+                        say_ready(&subscriber);
+                    }
+                    break;
+                }
                 Err(e) => {
                     stage.frame_failed(&e);
                     break;
@@ -130,6 +156,7 @@ fn consume(
                     received.frame.header().sequence
                 );
             }
+            frames += 1;
             handle(stage, &received.frame, received_ns);
         }
     }
