@@ -55,11 +55,15 @@ def main():
     o3d.utility.set_verbosity_level(o3d.utility.VerbosityLevel.Error)
     print(f"Open3D {o3d.__version__}, numpy {np.__version__}; {len(lens)} frames "
           f"(every {every}th timed), tolerance {tol} m, clusters of {size_lo}..{size_hi} points")
+    if rust.get("cluster", "").startswith("RingBridging"):
+        print("(the graph clusters by ring bridging, which Open3D does not have: its stand-in "
+              "is Euclidean clustering at the same tolerance and size filter)")
 
     names = ["filter", "ground", "cluster", "chain"]
     wall = {n: [] for n in names}
     cpu = {n: [] for n in names}
     counts = []
+    flat_boxes = 0
 
     def clock():
         return time.perf_counter(), time.process_time_ns()
@@ -91,8 +95,15 @@ def main():
         boxes = []
         for k in kept:
             member = obstacles.select_by_index(order[bounds[k]:bounds[k + 1]])
-            boxes.append((member.get_axis_aligned_bounding_box(),
-                          member.get_oriented_bounding_box()))
+            aabb = member.get_axis_aligned_bounding_box()
+            try:
+                obb = member.get_oriented_bounding_box()
+            except RuntimeError:
+                # qhull needs 4 points not in one plane (3-point clusters, flat
+                # slices): such a cluster gets its axis-aligned box only.
+                obb = None
+                flat_boxes += 1
+            boxes.append((aabb, obb))
         w2, c2 = since(t)
         for n, (w, c) in zip(names, [(w0, c0), (w1, c1), (w2, c2), (w0 + w1 + w2, c0 + c1 + c2)]):
             wall[n].append(w)
@@ -124,6 +135,8 @@ def main():
           f"ground {np.mean([c['ground'] for c in mine]):.0f} / {theirs[:, 1].mean():.0f} "
           f"(Open3D's plane is often a facade, see bench/segment); "
           f"clusters {np.mean([c['clusters'] for c in mine]):.1f} / {theirs[:, 2].mean():.1f}")
+    print(f"Open3D clusters without an oriented box (qhull refused: < 4 points or flat): "
+          f"{flat_boxes}")
     (out_dir / "compare.json").write_text(json.dumps({"stages": rows}, indent=2))
 
 

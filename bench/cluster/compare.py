@@ -83,7 +83,10 @@ def timed(fn, repeats):
 
 
 def main():
-    out_dir = Path(sys.argv[1] if len(sys.argv) > 1 else "bench/cluster/out")
+    # `--normals-only`: time and compare normal estimation alone (skips the clusterings).
+    normals_only = "--normals-only" in sys.argv[1:]
+    args = [a for a in sys.argv[1:] if a != "--normals-only"]
+    out_dir = Path(args[0] if args else "bench/cluster/out")
     rust = json.loads((out_dir / "rust.json").read_text())
     eps, min_points = rust["eps_m"], rust["min_points"]
     # lidarflow's parameters are f32: hand Open3D the same numbers.
@@ -107,13 +110,16 @@ def main():
         ng = np.load(out_dir / f"{name}_nonground.npy").astype(np.float64)
         allp = np.load(out_dir / f"{name}_all.npy").astype(np.float64)
         pc = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(ng))
-        ms, labels = timed(lambda: np.asarray(pc.cluster_dbscan(eps, min_points)), repeats)
-        keep("dbscan", kind, ms)
-        ms, labels1 = timed(lambda: np.asarray(pc.cluster_dbscan(tol, 1)), repeats)
-        keep("euclidean", kind, ms)
+        clusterings = ()
+        if not normals_only:
+            ms, labels = timed(lambda: np.asarray(pc.cluster_dbscan(eps, min_points)), repeats)
+            keep("dbscan", kind, ms)
+            ms, labels1 = timed(lambda: np.asarray(pc.cluster_dbscan(tol, 1)), repeats)
+            keep("euclidean", kind, ms)
+            clusterings = (("dbscan", labels, eps, min_points), ("euclidean", labels1, tol, 1))
 
         tree = o3d.geometry.KDTreeFlann(pc)
-        for tag, ref, r, mp in (("dbscan", labels, eps, min_points), ("euclidean", labels1, tol, 1)):
+        for tag, ref, r, mp in clusterings:
             ours = np.load(out_dir / f"{name}_{'dbscan' if tag == 'dbscan' else 'euclid'}.npy")
             differ = np.nonzero(ours != ref)[0]
             border = 0
@@ -151,7 +157,7 @@ def main():
     print("|---|---|---:|---:|---:|---:|---:|---:|---:|---:|")
     results = []
     for t in rust["timings"]:
-        if not t["ms"]:
+        if not t["ms"] or (normals_only and t["operation"] != "normals"):
             continue
         key = (dict(pairs)[t["operation"]], t["frame_kind"])
         theirs, theirs_cpu = o3d_ms.get(key, []), o3d_cpu.get(key, [])

@@ -97,17 +97,21 @@ OPS = {
 
 
 def time_op(fn, pc, coords, copy, min_reps, max_reps, budget_s):
-    times = []
+    times, cpu = [], []
     started = time.perf_counter()
     result = None
     for _ in range(2):  # warm-up
         result = fn(o3d.geometry.PointCloud(pc) if copy else pc, coords)
     while len(times) < max_reps and (len(times) < min_reps or time.perf_counter() - started < budget_s):
         arg = o3d.geometry.PointCloud(pc) if copy else pc
+        # Process CPU time: Open3D runs some of these in a TBB pool (pinned to the same
+        # CPU), so the calling thread's CPU time alone would miss the workers' share.
+        c = time.process_time_ns()
         t = time.perf_counter()
         result = fn(arg, coords)
         times.append(time.perf_counter() - t)
-    return result, np.array(times) * 1e6
+        cpu.append(time.process_time_ns() - c)
+    return result, np.array(times) * 1e6, np.array(cpu) / 1e3
 
 
 def kept_indices(points, out):
@@ -174,6 +178,7 @@ def main():
     ap.add_argument("--max-reps", type=int, default=1000)
     ap.add_argument("--budget-s", type=float, default=2.0)
     ap.add_argument("--json", help="also write all numbers here")
+    ap.add_argument("--ops", nargs="+", help="only these ops (default: all that filter_ops timed)")
     args = ap.parse_args()
 
     rust = {(r["frame"], r["op"]): r for r in json.load(open(os.path.join(args.work, "rust_timings.json")))}
@@ -181,30 +186,36 @@ def main():
     print(f"Open3D {o3d.__version__}, numpy {np.__version__}, pinned to CPU {CPU}, "
           f"OMP_NUM_THREADS={os.environ.get('OMP_NUM_THREADS', 'unset')}, load average {os.getloadavg()}")
     header = ("| frame | op | points in | Rust out | Open3D out | Rust p50 / p99 us | "
-              "Open3D p50 / p99 us | p50 ratio | agreement |")
+              "Open3D p50 / p99 us | p50 ratio | Rust / Open3D CPU p50 us | CPU p50 ratio | agreement |")
     print(header)
-    print("|" + "---|" * 9)
+    print("|" + "---|" * 11)
     for frame in args.frames:
         points = load(os.path.join(args.work, f"{frame}.bin"))
         coords = xyz(points)
         pc = cloud(coords)
         for op, (fn, copy, peer) in OPS.items():
+            if (frame, op) not in rust or (args.ops and op not in args.ops):
+                continue
             r = rust[(frame, op)]
             rust_times = np.array(r["times_ns"], dtype=np.float64) / 1e3
-            result, o3d_times = time_op(fn, pc, coords, copy, args.min_reps, args.max_reps, args.budget_s)
+            result, o3d_times, o3d_cpu = time_op(fn, pc, coords, copy, args.min_reps, args.max_reps, args.budget_s)
             rust_out = load(os.path.join(args.work, f"rust_{frame}_{op}.bin"))
             ok, detail = agreement(op, points, coords, rust_out, result)
             rp50, rp99 = np.percentile(rust_times, [50, 99])
             op50, op99 = np.percentile(o3d_times, [50, 99])
+            rust_cpu = np.array(r.get("cpu_ns") or [np.nan], dtype=np.float64) / 1e3
+            rc50, oc50 = np.percentile(rust_cpu, 50), np.percentile(o3d_cpu, 50)
             counts_equal = count(result) == len(rust_out)
             verdict = ("OK" if ok else "DIFFERS") if ok is not None else ("counts equal" if counts_equal else "counts differ")
             row = dict(frame=frame, op=op, peer=peer, points_in=len(points), rust_out=len(rust_out),
                        o3d_out=count(result), rust_p50_us=rp50, rust_p99_us=rp99, rust_max_us=rust_times.max(),
                        rust_reps=len(rust_times), o3d_p50_us=op50, o3d_p99_us=op99, o3d_max_us=o3d_times.max(),
-                       o3d_reps=len(o3d_times), ratio_p50=op50 / rp50, agreement=verdict, detail=detail)
+                       o3d_reps=len(o3d_times), ratio_p50=op50 / rp50, rust_cpu_p50_us=rc50,
+                       o3d_cpu_p50_us=oc50, ratio_cpu_p50=oc50 / rc50, agreement=verdict, detail=detail)
             rows.append(row)
             print(f"| {frame} | {op} | {len(points)} | {len(rust_out)} | {count(result)} | "
                   f"{rp50:.0f} / {rp99:.0f} | {op50:.0f} / {op99:.0f} | {op50 / rp50:.1f}x | "
+                  f"{rc50:.0f} / {oc50:.0f} | {oc50 / rc50:.1f}x | "
                   f"{verdict}: {detail} |", flush=True)
     print(f"load average after: {os.getloadavg()}")
     if args.json:

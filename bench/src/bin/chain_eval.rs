@@ -420,7 +420,12 @@ fn main() -> anyhow::Result<()> {
         }
         let (tolerance_m, min_cluster_points, max_cluster_points) = match chain.cluster {
             lidarflow_cluster::Method::Euclidean(p) => (p.tolerance_m, p.min_points, p.max_points),
-            _ => bail!("compare.py mirrors Euclidean clustering only"),
+            // Open3D has no ring bridging or object merge: its stand-in is Euclidean
+            // clustering at the same (horizontal) tolerance and size filter.
+            lidarflow_cluster::Method::RingBridging(p) => {
+                (p.tolerance_m, p.min_points, p.max_points)
+            }
+            _ => bail!("compare.py mirrors Euclidean clustering and ring bridging only"),
         };
         let report = Report {
             graph: args.graph.display().to_string(),

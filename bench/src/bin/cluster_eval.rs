@@ -28,7 +28,7 @@ use clap::Parser;
 use lidarflow_cloud::{label, ClusterBox, Point};
 use lidarflow_cluster::{
     cluster, estimate_normals, BoxFit, ClusterResult, DbscanParams, EuclideanParams, Method,
-    NormalWorkspace, RingBridgingParams, Workspace,
+    NormalWorkspace, ObjectMergeParams, RingBridgingParams, Workspace,
 };
 use lidarflow_sim::{Class, Echo, GroundTruth, PacketSimulator, Scene, Trajectory, Vlp16Config};
 use lidarflow_velodyne::{Decoder, DecoderConfig, FrameInfo, FrameSink, Model};
@@ -82,11 +82,12 @@ struct Args {
     /// Settings scored for accuracy: `dbscan:EPS:MIN_POINTS`,
     /// `euclidean:TOLERANCE:MIN_POINTS:MAX_POINTS` or
     /// `bridging:TOLERANCE:RING_GAPS:MIN_POINTS:MAX_POINTS` (ring spacing 2°, the
-    /// VLP-16's), comma separated.
+    /// VLP-16's) with an optional `:merge` (the default object merge) or
+    /// `:merge:GAP:PART_WIDTH:OVERLAP:LENGTH:WIDTH:HEIGHT:MIN_RANGE`, comma separated.
     #[arg(
         long,
         value_delimiter = ',',
-        default_value = "dbscan:0.3:3,dbscan:0.4:3,dbscan:0.5:3,euclidean:0.4:3:20000,euclidean:0.5:10:20000,euclidean:0.6:3:20000,bridging:0.4:1.5:3:20000,bridging:0.5:1.5:3:20000,bridging:0.5:1.5:10:20000"
+        default_value = "dbscan:0.3:3,dbscan:0.4:3,dbscan:0.5:3,euclidean:0.4:3:20000,euclidean:0.5:10:20000,euclidean:0.6:3:20000,bridging:0.4:1.5:3:20000,bridging:0.5:1.5:3:20000,bridging:0.5:1.5:10:20000,bridging:0.3:1.5:3:20000,bridging:0.34:1.5:3:20000,bridging:0.3:1.5:3:20000:merge,bridging:0.34:1.5:3:20000:merge,bridging:0.35:1.5:3:20000:merge"
     )]
     settings: Vec<String>,
     /// Where the ground labels come from, comma separated: `truth` (road, sidewalk,
@@ -100,6 +101,10 @@ struct Args {
     /// Write the results as JSON here.
     #[arg(long)]
     json: Option<PathBuf>,
+    /// Print one line per missed object (>= min points visible) to stderr: its range,
+    /// points, how many are ground-labelled, and the clusters its points are in.
+    #[arg(long)]
+    explain_misses: bool,
 }
 
 /// Truth of one returned point.
@@ -469,6 +474,9 @@ fn score_frame(
                     .iter()
                     .max_by_key(|(c, n)| (**n, std::cmp::Reverse(**c)))
                     .unwrap_or((&0, &0));
+                if args.explain_misses {
+                    explain_miss(frame, out, boxes, o.0, o.2, o.3, &spread[&o.0]);
+                }
                 if cluster == 0 {
                     score.missed_unclustered += 1;
                 } else if majority_object[usize::from(cluster) - 1] != o.0 {
@@ -503,6 +511,59 @@ fn score_frame(
     }
 }
 
+/// One line on stderr about a missed object (see `--explain-misses`).
+fn explain_miss(
+    frame: &Frame,
+    out: &[Point],
+    boxes: &[ClusterBox],
+    id: u32,
+    cx: f64,
+    cy: f64,
+    spread: &HashMap<u16, u64>,
+) {
+    let mut class = None;
+    let (mut n, mut ground, mut z) = (0, 0, (f32::INFINITY, f32::NEG_INFINITY));
+    for (p, t) in frame.points.iter().zip(&frame.truth) {
+        if t.object_id == id {
+            class = Some(t.class);
+            n += 1;
+            ground += usize::from(p.label == label::GROUND);
+            z = (z.0.min(p.z), z.1.max(p.z));
+        }
+    }
+    let mut parts: Vec<(u16, u64)> = spread.iter().map(|(&c, &k)| (c, k)).collect();
+    parts.sort_by_key(|&(c, k)| (std::cmp::Reverse(k), c));
+    let text: Vec<String> = parts
+        .iter()
+        .map(|&(c, k)| {
+            if c == 0 {
+                return format!("none:{k}");
+            }
+            let b = &boxes[usize::from(c) - 1];
+            let size = out.iter().filter(|p| p.cluster == c).count();
+            let d = (f64::from(b.centroid[0]) - cx).hypot(f64::from(b.centroid[1]) - cy);
+            format!(
+                "#{c}:{k}/{size} at {:.2} m, box {:.1}x{:.1}x{:.1} z {:.2}..{:.2}",
+                d,
+                b.obb_size[0],
+                b.obb_size[1],
+                b.obb_size[2],
+                b.centroid[2] - 0.5 * b.obb_size[2],
+                b.centroid[2] + 0.5 * b.obb_size[2]
+            )
+        })
+        .collect();
+    eprintln!(
+        "miss {:?} id {id} range {:.1} bearing {:.0} deg: {n} pts ({ground} ground) z {:.2}..{:.2}; {}",
+        class,
+        cx.hypot(cy),
+        cy.atan2(cx).to_degrees(),
+        z.0,
+        z.1,
+        text.join("; ")
+    );
+}
+
 /// `dbscan:EPS:MIN` or `euclidean:TOL:MIN:MAX`.
 fn parse_setting(text: &str) -> anyhow::Result<Method> {
     let parts: Vec<&str> = text.split(':').collect();
@@ -516,13 +577,32 @@ fn parse_setting(text: &str) -> anyhow::Result<Method> {
             min_points: min.parse()?,
             max_points: max.parse()?,
         }),
-        ["bridging", tol, gaps, min, max] => Method::RingBridging(RingBridgingParams {
-            tolerance_m: tol.parse()?,
-            ring_gaps: gaps.parse()?,
-            min_points: min.parse()?,
-            max_points: max.parse()?,
-            ..RingBridgingParams::default()
-        }),
+        ["bridging", tol, gaps, min, max, merge @ ..] => {
+            let object_merge = match merge {
+                [] => None,
+                ["merge"] => Some(ObjectMergeParams::default()),
+                ["merge", gap, part, overlap, length, width, height, min_range] => {
+                    Some(ObjectMergeParams {
+                        max_gap_m: gap.parse()?,
+                        min_part_width_m: part.parse()?,
+                        min_overlap: overlap.parse()?,
+                        max_length_m: length.parse()?,
+                        max_width_m: width.parse()?,
+                        max_height_m: height.parse()?,
+                        min_range_m: min_range.parse()?,
+                    })
+                }
+                _ => bail!("setting {text:?}: after MAX, expected nothing, `merge` or `merge:GAP:PART_WIDTH:OVERLAP:LENGTH:WIDTH:HEIGHT:MIN_RANGE`"),
+            };
+            Method::RingBridging(RingBridgingParams {
+                tolerance_m: tol.parse()?,
+                ring_gaps: gaps.parse()?,
+                min_points: min.parse()?,
+                max_points: max.parse()?,
+                object_merge,
+                ..RingBridgingParams::default()
+            })
+        }
         _ => bail!(
             "setting {text:?} is not dbscan:EPS:MIN, euclidean:TOL:MIN:MAX or bridging:TOL:GAPS:MIN:MAX"
         ),
@@ -538,10 +618,24 @@ fn method_name(m: &Method) -> String {
             p.tolerance_m, p.min_points, p.max_points
         ),
         Method::Dbscan(p) => format!("dbscan eps {} m, min_points {}", p.eps_m, p.min_points),
-        Method::RingBridging(p) => format!(
-            "bridging tol {} m, {} ring gaps, size {}..={}",
-            p.tolerance_m, p.ring_gaps, p.min_points, p.max_points
-        ),
+        Method::RingBridging(p) => {
+            let merge = p.object_merge.map_or(String::new(), |m| {
+                format!(
+                    ", merge gap {} part {} overlap {} fits {}x{}x{} from {} m",
+                    m.max_gap_m,
+                    m.min_part_width_m,
+                    m.min_overlap,
+                    m.max_length_m,
+                    m.max_width_m,
+                    m.max_height_m,
+                    m.min_range_m
+                )
+            });
+            format!(
+                "bridging tol {} m, {} ring gaps, size {}..={}{merge}",
+                p.tolerance_m, p.ring_gaps, p.min_points, p.max_points
+            )
+        }
     }
 }
 

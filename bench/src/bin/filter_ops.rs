@@ -43,6 +43,9 @@ struct Cli {
     /// Time spent per op at most once `min_reps` are done, seconds.
     #[arg(long, default_value_t = 1.0)]
     budget_s: f64,
+    /// Run only these ops (default: all).
+    #[arg(long, num_args = 1..)]
+    ops: Vec<String>,
 }
 
 /// The operations, with the parameters `compare.py` gives Open3D (same f32 values).
@@ -122,6 +125,21 @@ struct OpResult {
     points_in: usize,
     points_out: usize,
     times_ns: Vec<u64>,
+    /// Thread CPU time per call (empty where /proc/thread-self/schedstat is missing).
+    cpu_ns: Vec<u64>,
+}
+
+/// CPU time this thread has run, ns: the first field of /proc/thread-self/schedstat
+/// (the counter behind CLOCK_THREAD_CPUTIME_ID). The kernel brings it up to date only
+/// at ticks and scheduling points, so yield first.
+fn thread_cpu_ns() -> Option<u64> {
+    std::thread::yield_now();
+    std::fs::read_to_string("/proc/thread-self/schedstat")
+        .ok()?
+        .split_whitespace()
+        .next()?
+        .parse()
+        .ok()
 }
 
 fn read_points(path: &Path) -> Result<Vec<Point>> {
@@ -194,8 +212,8 @@ fn main() -> Result<()> {
     let budget = Duration::from_secs_f64(cli.budget_s);
     let mut results = Vec::new();
     println!(
-        "{:<8} {:<18} {:>8} {:>8} {:>6} {:>10} {:>10}",
-        "frame", "op", "in", "out", "reps", "p50 us", "p99 us"
+        "{:<8} {:<18} {:>8} {:>8} {:>6} {:>10} {:>10} {:>10} {:>10}",
+        "frame", "op", "in", "out", "reps", "p50 us", "p99 us", "CPU p50 us", "CPU min us"
     );
     for path in &cli.input {
         let frame = path
@@ -205,6 +223,9 @@ fn main() -> Result<()> {
         let input = read_points(path)?;
         let mut out = vec![Point::default(); input.len()];
         for (name, steps) in ops() {
+            if !cli.ops.is_empty() && !cli.ops.iter().any(|o| o == name) {
+                continue;
+            }
             // A fresh workspace per op, warmed up, as a node runs one chain.
             let mut ws = Workspace::new();
             let mut n = 0;
@@ -212,27 +233,36 @@ fn main() -> Result<()> {
                 n = apply(&steps, &input, &mut out, &mut ws)?;
             }
             let mut times_ns = Vec::new();
+            let mut cpu_ns = Vec::new();
             let started = Instant::now();
             while times_ns.len() < cli.max_reps
                 && (times_ns.len() < cli.min_reps || started.elapsed() < budget)
             {
+                let cpu = thread_cpu_ns();
                 let t = Instant::now();
                 n = apply(&steps, &input, &mut out, &mut ws)?;
                 times_ns.push(t.elapsed().as_nanos() as u64);
+                if let (Some(a), Some(b)) = (cpu, thread_cpu_ns()) {
+                    cpu_ns.push(b.saturating_sub(a));
+                }
                 std::hint::black_box(&out);
             }
             write_points(&cli.out.join(format!("rust_{frame}_{name}.bin")), &out[..n])?;
             let mut sorted = times_ns.clone();
             sorted.sort_unstable();
+            let mut cpu_sorted = cpu_ns.clone();
+            cpu_sorted.sort_unstable();
             println!(
-                "{:<8} {:<18} {:>8} {:>8} {:>6} {:>10.1} {:>10.1}",
+                "{:<8} {:<18} {:>8} {:>8} {:>6} {:>10.1} {:>10.1} {:>10.1} {:>10.1}",
                 frame,
                 name,
                 input.len(),
                 n,
                 sorted.len(),
                 percentile_us(&sorted, 0.5),
-                percentile_us(&sorted, 0.99)
+                percentile_us(&sorted, 0.99),
+                percentile_us(&cpu_sorted, 0.5),
+                percentile_us(&cpu_sorted, 0.0)
             );
             results.push(OpResult {
                 frame: frame.clone(),
@@ -240,6 +270,7 @@ fn main() -> Result<()> {
                 points_in: input.len(),
                 points_out: n,
                 times_ns,
+                cpu_ns,
             });
         }
     }

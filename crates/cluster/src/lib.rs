@@ -19,7 +19,12 @@
 //!   ([`RingBridgingParams`]), filtered by size like Euclidean clustering. On the
 //!   simulated VLP-16 street at 0.4 m it splits far cars less (car precision 0.34 ->
 //!   0.54, recall 0.867 -> 0.889; pedestrian precision 0.71 -> 1.0, recall 0.884 ->
-//!   0.853; `bench/cluster/README.md`).
+//!   0.853; `bench/cluster/README.md`). With [`RingBridgingParams::object_merge`]
+//!   ([`ObjectMergeParams`]) it then joins clusters that look like one car split
+//!   along the line of sight (an end-on car's body face and, behind the bonnet, its
+//!   cabin), never a pedestrian-sized one: at 0.34 m, through the full chain, car
+//!   recall 0.883 -> 0.902 and pedestrians 0.919 within 30 m on the benchmark's
+//!   street (on two other street layouts cars 0.896 and 0.882).
 //!
 //! Neighbours are found with a grid of cells whose diagonal is just below the radius,
 //! built by one radix sort of the points by cell (exact, and a cell's points are all
@@ -59,6 +64,7 @@
 
 mod boxes;
 mod cells;
+mod merge;
 mod normals;
 mod partition;
 
@@ -71,6 +77,7 @@ pub use normals::{
 };
 
 use cells::CellGrid;
+use merge::MergeBuffers;
 use partition::{PartitionBuffers, Radius};
 
 /// Default Euclidean tolerance, metres. On the simulated VLP-16 street
@@ -145,6 +152,9 @@ pub struct RingBridgingParams {
     pub min_points: u32,
     /// Clusters with more points are dropped (their points get cluster 0).
     pub max_points: u32,
+    /// Afterwards (before the size filter), join clusters that look like one car split
+    /// along the line of sight; `None`: no such pass.
+    pub object_merge: Option<ObjectMergeParams>,
 }
 
 impl Default for RingBridgingParams {
@@ -155,6 +165,88 @@ impl Default for RingBridgingParams {
             ring_gaps: DEFAULT_RING_GAPS,
             min_points: DEFAULT_MIN_CLUSTER_POINTS,
             max_points: DEFAULT_MAX_CLUSTER_POINTS,
+            object_merge: None,
+        }
+    }
+}
+
+/// Default [`ObjectMergeParams::max_gap_m`], metres: a car's cabin front stands 0.8 m
+/// (van) to 1.7 m (saloon) behind its body's front face.
+pub const DEFAULT_MERGE_MAX_GAP_M: f32 = 1.8;
+/// Default [`ObjectMergeParams::min_part_width_m`], metres: wider than a pedestrian
+/// (0.5 m) with margin, narrower than a car's face (1.7-1.9 m) partly hidden.
+pub const DEFAULT_MERGE_MIN_PART_WIDTH_M: f32 = 0.8;
+/// Default [`ObjectMergeParams::min_overlap`]: the two slices of an end-on car cover
+/// nearly the same bearings; half of the narrower one allows for a partly hidden face.
+pub const DEFAULT_MERGE_MIN_OVERLAP: f32 = 0.5;
+/// Default [`ObjectMergeParams::min_range_m`], metres: within 5 m adjacent VLP-16 rings
+/// are at most 0.17 m apart, so nothing there is split by its rings, and bearing
+/// intervals of objects that near are too wide for polar extents to describe
+/// (merging there lost cars beside the sensor in `bench/cluster`).
+pub const DEFAULT_MERGE_MIN_RANGE_M: f32 = 5.0;
+/// Default [`ObjectMergeParams::max_length_m`], metres: the longest car or van (4.9 m)
+/// plus the spread of its points.
+pub const DEFAULT_MERGE_MAX_LENGTH_M: f32 = 5.5;
+/// Default [`ObjectMergeParams::max_width_m`], metres: a car's width (1.9 m) plus the
+/// spread of its points.
+pub const DEFAULT_MERGE_MAX_WIDTH_M: f32 = 2.5;
+/// Default [`ObjectMergeParams::max_height_m`], metres: a van's roof (2.1 m) plus the
+/// spread of its points.
+pub const DEFAULT_MERGE_MAX_HEIGHT_M: f32 = 2.5;
+
+/// A shape-aware join of clusters after the partition ([`RingBridgingParams::object_merge`]).
+///
+/// A car seen end-on by a sparse sensor shows its body's front face in one scan ring
+/// and its cabin, behind the bonnet, in the next ring up: two clusters apart *along
+/// the line of sight*. A tolerance large enough to join them also joins a pedestrian
+/// to whatever stands a metre behind them (`bench/cluster/README.md`). Instead, two
+/// clusters are joined when, seen from the sensor (polar extents: bearing, horizontal
+/// range, height):
+///
+/// 1. they cover the same bearings: the overlap of their bearing intervals is at least
+///    `min_overlap` of the narrower one's;
+/// 2. the farther one begins at most `max_gap_m` beyond the nearer one's end, in range;
+/// 3. the nearer one's top is lower than the farther one's (a bonnet, then a cabin;
+///    a pedestrian in front of a car stands taller than it);
+/// 4. both are at least `min_part_width_m` wide across the line of sight (a
+///    pedestrian is never a part);
+/// 5. together they fit a car: footprint (range extent and width across, the longer
+///    of the two) within `max_length_m` × `max_width_m`, height within `max_height_m`
+///    (a wall or a row of cars behind is too big);
+/// 6. the nearer one begins at least `min_range_m` from the sensor.
+///
+/// Joined groups are tested again as one against the rest. Bearings are measured
+/// about the sensor's z axis, so the rule assumes a level sensor (as the boxes do).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ObjectMergeParams {
+    /// Largest gap in range between the nearer cluster's far end and the farther
+    /// one's near end, metres; >= 0.
+    pub max_gap_m: f32,
+    /// Least width across the line of sight of each joined cluster, metres; >= 0.
+    pub min_part_width_m: f32,
+    /// Least overlap of the bearing intervals, as a fraction of the narrower; in [0, 1].
+    pub min_overlap: f32,
+    /// Longest side of the joined footprint, metres; > 0.
+    pub max_length_m: f32,
+    /// Shortest side of the joined footprint, metres; > 0.
+    pub max_width_m: f32,
+    /// Height of the joined cluster, metres; > 0.
+    pub max_height_m: f32,
+    /// Clusters nearer than this (horizontal range of their nearest point) are not
+    /// joined, metres; >= 0.
+    pub min_range_m: f32,
+}
+
+impl Default for ObjectMergeParams {
+    fn default() -> Self {
+        Self {
+            max_gap_m: DEFAULT_MERGE_MAX_GAP_M,
+            min_part_width_m: DEFAULT_MERGE_MIN_PART_WIDTH_M,
+            min_overlap: DEFAULT_MERGE_MIN_OVERLAP,
+            max_length_m: DEFAULT_MERGE_MAX_LENGTH_M,
+            max_width_m: DEFAULT_MERGE_MAX_WIDTH_M,
+            max_height_m: DEFAULT_MERGE_MAX_HEIGHT_M,
+            min_range_m: DEFAULT_MERGE_MIN_RANGE_M,
         }
     }
 }
@@ -233,6 +325,14 @@ pub enum ClusterError {
         /// Value given.
         value: f32,
     },
+    /// An object-merge parameter is out of its range (see [`ObjectMergeParams`]).
+    #[error("object merge: {name} = {value} is out of range")]
+    ObjectMerge {
+        /// Parameter name.
+        name: &'static str,
+        /// Value given.
+        value: f32,
+    },
     /// More points than a u32 index addresses.
     #[error("{len} points exceed the {} a frame may hold", u32::MAX - 1)]
     TooManyPoints {
@@ -273,6 +373,9 @@ pub fn validate(method: &Method) -> Result<(), ClusterError> {
                     return Err(ClusterError::RingBridging { name, value });
                 }
             }
+            if let Some(m) = p.object_merge {
+                validate_merge(&m)?;
+            }
             (p.tolerance_m, p.min_points)
         }
     };
@@ -281,6 +384,33 @@ pub fn validate(method: &Method) -> Result<(), ClusterError> {
     }
     if min_points == 0 {
         return Err(ClusterError::MinPoints);
+    }
+    Ok(())
+}
+
+/// Checks an object merge's parameters.
+fn validate_merge(m: &ObjectMergeParams) -> Result<(), ClusterError> {
+    let checks: [(&'static str, f32, bool); 7] = [
+        ("max_gap_m", m.max_gap_m, m.max_gap_m >= 0.0),
+        (
+            "min_part_width_m",
+            m.min_part_width_m,
+            m.min_part_width_m >= 0.0,
+        ),
+        (
+            "min_overlap",
+            m.min_overlap,
+            (0.0..=1.0).contains(&m.min_overlap),
+        ),
+        ("max_length_m", m.max_length_m, m.max_length_m > 0.0),
+        ("max_width_m", m.max_width_m, m.max_width_m > 0.0),
+        ("max_height_m", m.max_height_m, m.max_height_m > 0.0),
+        ("min_range_m", m.min_range_m, m.min_range_m >= 0.0),
+    ];
+    for (name, value, ok) in checks {
+        if !(ok && value.is_finite()) {
+            return Err(ClusterError::ObjectMerge { name, value });
+        }
     }
     Ok(())
 }
@@ -325,6 +455,7 @@ pub struct Workspace {
     moved_index: Vec<u32>,
     grid: CellGrid,
     parts: PartitionBuffers,
+    merge: MergeBuffers,
     /// Per method label: the final id (0 = dropped).
     final_id: Vec<u32>,
     /// (size, label) of each cluster, for truncation.
@@ -402,7 +533,19 @@ pub fn cluster(
             ws.parts
                 .dbscan(&ws.grid, Radius::new(p.eps_m), p.min_points)
         }
-        Method::RingBridging(p) => ring_bridging_partition(&p, ws),
+        Method::RingBridging(p) => {
+            let found = ring_bridging_partition(&p, ws);
+            match p.object_merge {
+                Some(m) => ws.merge.merge(
+                    &ws.grid,
+                    &mut ws.parts.label,
+                    &mut ws.parts.sizes,
+                    found,
+                    &m,
+                ),
+                None => found,
+            }
+        }
     } as usize;
 
     // Size filter (Euclidean), then truncation to the boxes there are.

@@ -60,6 +60,11 @@ pub struct NormalResult {
 /// neighbour distance), whatever the density.
 pub const NORMAL_GRID_LEVELS: usize = 4;
 
+/// Square of the factor the previous query's k-th distance is widened by to guess the
+/// current one's selection limit: adjacent queries' k-th distances are mostly within
+/// 10 % of each other, and a miss only costs selecting among all inside candidates.
+const GUESS_WIDEN_SQ: f32 = 1.1 * 1.1;
+
 /// Reusable buffers of [`estimate_normals`]; no allocation once they have seen a
 /// frame at least as large.
 #[derive(Debug, Default, Clone)]
@@ -74,6 +79,8 @@ pub struct NormalWorkspace {
     /// Neighbours of one query: squared distance bits above the stored index (sorting
     /// the u64 sorts by distance, ties by index).
     near: Vec<u64>,
+    /// Squared k-th neighbour distance of the last query that had k neighbours.
+    last_kth_sq: f32,
 }
 
 impl NormalWorkspace {
@@ -127,6 +134,7 @@ pub fn estimate_normals(
     }
     ws.pending.clear();
     ws.pending.resize(ws.xyz.len(), true);
+    ws.last_kth_sq = f32::INFINITY;
     let radius_sq = radius_m * radius_m;
     let mut waiting = ws.xyz.len();
     for level in 0..NORMAL_GRID_LEVELS {
@@ -212,10 +220,16 @@ pub fn estimate_normals(
                         }
                         gap_sq <= bound_sq
                     };
+                    // The previous query's k-th distance, widened, as a tighter unproven
+                    // limit: when at least k candidates are inside both, the k smallest
+                    // keys are among them (every key within it sorts before every
+                    // key beyond it), so the selection runs on fewer keys.
+                    let try_sq = ws.last_kth_sq * GUESS_WIDEN_SQ;
                     // Pass 1 (vectorised): distances to the runs that reach within the
-                    // bound, and how many are inside it.
+                    // bound, how many are inside it, and how many also within `try_sq`.
                     let dist = &mut ws.dist;
-                    let (mut m, mut inside, mut reached) = (0usize, 0usize, 0u32);
+                    let (mut m, mut inside, mut within, mut reached) =
+                        (0usize, 0usize, 0usize, 0u32);
                     for (r, &(lo, hi, bmin, bmax)) in block[..runs].iter().enumerate() {
                         if !reaches(bmin, bmax) {
                             continue;
@@ -231,6 +245,7 @@ pub fn estimate_normals(
                             let d2 = dx * dx + dy * dy + dz * dz;
                             *d = d2;
                             inside += usize::from(is_inside(d2));
+                            within += usize::from(is_inside(d2) & (d2 <= try_sq));
                         }
                         m += hi - lo;
                     }
@@ -239,7 +254,9 @@ pub fn estimate_normals(
                     }
                     ws.pending[source] = false;
                     waiting -= 1;
-                    // Pass 2 (branch-free): the inside candidates as sortable keys.
+                    let limit_sq = if within >= k { try_sq } else { f32::INFINITY };
+                    let keep = |d2: f32| is_inside(d2) & (d2 <= limit_sq);
+                    // Pass 2 (branch-free): the kept candidates as sortable keys.
                     if ws.near.len() < m {
                         ws.near.resize(m, 0);
                     }
@@ -253,7 +270,7 @@ pub fn estimate_normals(
                         for (o, &d2) in dist[m..m + len].iter().enumerate() {
                             near[found] =
                                 (u64::from(d2.to_bits()) << 32) | (u64::from(lo) + o as u64);
-                            found += usize::from(is_inside(d2));
+                            found += usize::from(keep(d2));
                         }
                         m += len;
                     }
@@ -264,6 +281,10 @@ pub fn estimate_normals(
                     } else {
                         &near[..]
                     };
+                    if near.len() == k {
+                        let kth = near.iter().fold(0u64, |a, &b| a.max(b));
+                        ws.last_kth_sq = f32::from_bits((kth >> 32) as u32);
+                    }
                     let normal = if near.len() >= MIN_NORMAL_NEIGHBOURS {
                         plane_normal(grid, near, p)
                     } else {
@@ -563,6 +584,68 @@ mod tests {
             estimate_normals(&[], 10, 0.5, &mut [], &mut NormalWorkspace::new()).unwrap(),
             NormalResult::default()
         );
+    }
+
+    /// Normal from the brute-force hybrid search: the up to `k` nearest by (squared f32
+    /// distance, then input index) closer than `radius_m`, PCA as `plane_normal`.
+    fn brute_force_normal(pts: &[Point], i: usize, k: usize, radius_m: f32) -> [f32; 3] {
+        let p = [pts[i].x, pts[i].y, pts[i].z];
+        let mut near: Vec<(u32, usize)> = pts
+            .iter()
+            .enumerate()
+            .filter_map(|(j, q)| {
+                let (dx, dy, dz) = (q.x - p[0], q.y - p[1], q.z - p[2]);
+                let d2 = dx * dx + dy * dy + dz * dz;
+                (d2 < radius_m * radius_m).then_some((d2.to_bits(), j))
+            })
+            .collect();
+        near.sort_unstable();
+        near.truncate(k);
+        if near.len() < MIN_NORMAL_NEIGHBOURS {
+            return [0.0; 3];
+        }
+        let mut grid = CellGrid::default();
+        let xyz: Vec<[f32; 3]> = near
+            .iter()
+            .map(|&(_, j)| [pts[j].x, pts[j].y, pts[j].z])
+            .collect();
+        grid.build_plain(&xyz, radius_m);
+        let keys: Vec<u64> = (0..xyz.len() as u64).collect();
+        plane_normal(&grid, &keys, p).unwrap_or([0.0; 3])
+    }
+
+    #[test]
+    fn normals_equal_a_brute_force_search_on_uneven_density() {
+        // Flat blobs of very different densities plus sparse points: adjacent queries'
+        // k-th distances differ, so the guessed selection limit both holds and misses.
+        let mut seed = 5u64;
+        let mut pts = Vec::new();
+        for (centre, spread, count) in [
+            ([4.0f32, 1.0, -1.5], 0.3f32, 900),
+            ([6.0, -2.0, -1.0], 1.5, 600),
+            ([3.0, 3.0, 0.5], 0.08, 300),
+            ([0.0, 0.0, 0.0], 6.0, 200),
+        ] {
+            for _ in 0..count {
+                let (a, b, c) = (lcg(&mut seed), lcg(&mut seed), lcg(&mut seed));
+                pts.push(Point::at(
+                    centre[0] + a * spread,
+                    centre[1] + b * spread,
+                    centre[2] + c * spread * 0.1 + 0.2 * a * spread,
+                ));
+            }
+        }
+        let (k, radius_m) = (12, 0.8);
+        let mut normals = vec![[0.0; 3]; pts.len()];
+        estimate_normals(&pts, k, radius_m, &mut normals, &mut NormalWorkspace::new()).unwrap();
+        for (i, n) in normals.iter().enumerate() {
+            let want = brute_force_normal(&pts, i, k, radius_m);
+            let diff = n
+                .iter()
+                .zip(&want)
+                .fold(0.0f32, |m, (a, b)| m.max((a - b).abs()));
+            assert!(diff < 1e-5, "point {i}: {n:?} vs brute force {want:?}");
+        }
     }
 
     #[test]

@@ -340,3 +340,233 @@ fn huge_and_tiny_coordinates_do_not_panic() {
     assert_eq!(ids, [1, 1, 2, 3, 3]);
     assert_eq!(r.clusters, 3);
 }
+
+/// Ring bridging at `tolerance_m` with the default object merge (or none).
+fn merging(tolerance_m: f32, merge: bool) -> Method {
+    Method::RingBridging(RingBridgingParams {
+        tolerance_m,
+        object_merge: merge.then(ObjectMergeParams::default),
+        ..RingBridgingParams::default()
+    })
+}
+
+/// A horizontal scan-ring slice across the line of sight (the sensor's x axis): points
+/// every 5 cm at distance `x_m`, from `-half_width_m` to `+half_width_m` in y, height z.
+fn slice(x_m: f32, half_width_m: f32, z_m: f32) -> Vec<Point> {
+    let n = (2.0 * half_width_m / 0.05).round() as i32;
+    (0..=n)
+        .map(|k| ng(x_m, -half_width_m + 0.05 * k as f32, z_m))
+        .collect()
+}
+
+/// An end-on car 20 m ahead as a VLP-16 sees it (sensor 1.73 m up): the body's front
+/// face in two rings (0.4 and 0.7 m above the road) and, 1.5 m further back behind the
+/// bonnet, the cabin's front in the ring above (1.3 m up).
+fn end_on_car(front_x_m: f32) -> Vec<Point> {
+    let mut car = slice(front_x_m, 0.9, -1.33);
+    car.extend(slice(front_x_m, 0.9, -1.03));
+    car.extend(slice(front_x_m + 1.5, 0.8, -0.43));
+    car
+}
+
+/// A pedestrian (0.4 m wide, 1.7 m tall) at distance `x_m`, seen in three rings.
+fn pedestrian(x_m: f32) -> Vec<Point> {
+    let mut ped = Vec::new();
+    for z in [-1.43, -0.73, -0.13] {
+        ped.extend(slice(x_m, 0.2, z));
+    }
+    ped
+}
+
+fn distinct(ids: &[u16]) -> Vec<u16> {
+    let mut d = ids.to_vec();
+    d.sort_unstable();
+    d.dedup();
+    d
+}
+
+#[test]
+fn object_merge_joins_an_end_on_cars_body_and_cabin() {
+    let car = end_on_car(20.0);
+    let (r, ids, _) = run(merging(0.34, false), &car, 8);
+    assert_eq!(r.clusters, 2, "without the merge the cabin is apart");
+    let cabin_start = ids.len() - slice(21.5, 0.8, 0.0).len();
+    assert_ne!(ids[0], ids[cabin_start]);
+    let (r, ids, boxes) = run(merging(0.34, true), &car, 8);
+    assert_eq!(r.clusters, 1);
+    assert!(ids.iter().all(|&c| c == 1));
+    assert_eq!(boxes[0].point_count as usize, car.len());
+    // The merged centroid lies between the face and the cabin.
+    assert!(boxes[0].centroid[0] > 20.2 && boxes[0].centroid[0] < 21.3);
+}
+
+#[test]
+fn object_merge_keeps_a_pedestrian_in_front_of_a_car_apart() {
+    // 0.8 m in front of the car's face: the pedestrian is narrow and taller than it.
+    let mut input = pedestrian(19.2);
+    let ped_points = input.len();
+    input.extend(end_on_car(20.0));
+    let (r, ids, _) = run(merging(0.34, true), &input, 8);
+    assert_eq!(r.clusters, 2);
+    assert_eq!(distinct(&ids[..ped_points]), [1]);
+    assert_eq!(distinct(&ids[ped_points..]), [2], "the car is still one");
+}
+
+#[test]
+fn object_merge_keeps_a_pedestrian_in_front_of_a_wall_apart() {
+    let mut input = pedestrian(19.2);
+    let ped_points = input.len();
+    for z in [-1.43, -0.73, -0.03, 0.67, 1.37] {
+        input.extend(slice(20.0, 6.0, z));
+    }
+    let (r, ids, _) = run(merging(0.34, true), &input, 8);
+    assert_eq!(r.clusters, 2);
+    assert_eq!(distinct(&ids[..ped_points]), [1]);
+    assert_eq!(distinct(&ids[ped_points..]), [2]);
+    // A wall-wide slice in front of a car-sized one is not a car either.
+    let mut input = slice(20.0, 4.0, -1.03);
+    input.extend(slice(21.5, 0.8, -0.43));
+    assert_eq!(run(merging(0.34, true), &input, 8).0.clusters, 2);
+}
+
+#[test]
+fn object_merge_needs_the_nearer_part_lower_and_in_line() {
+    // The cabin-like slice is nearer than the body: not a car's order.
+    let mut input = slice(20.0, 0.8, -0.43);
+    input.extend(slice(21.5, 0.9, -1.03));
+    assert_eq!(run(merging(0.34, true), &input, 8).0.clusters, 2);
+    // Side by side (no common bearings).
+    let mut input = slice(20.0, 0.9, -1.03);
+    input.extend(
+        slice(21.5, 0.8, -0.43)
+            .into_iter()
+            .map(|p| ng(p.x, p.y + 2.5, p.z)),
+    );
+    assert_eq!(run(merging(0.34, true), &input, 8).0.clusters, 2);
+    // Too far apart in range.
+    let mut input = slice(20.0, 0.9, -1.03);
+    input.extend(slice(22.5, 0.8, -0.43));
+    assert_eq!(run(merging(0.34, true), &input, 8).0.clusters, 2);
+    // Within min_range_m of the sensor.
+    let near = end_on_car(3.0);
+    assert_eq!(run(merging(0.34, true), &near, 8).0.clusters, 2);
+}
+
+#[test]
+fn object_merge_does_not_chain_two_cars_in_a_row() {
+    // Two end-on cars, the second 1 m behind the first one's cabin: each car joins
+    // its own cabin, but the union of both is longer than a car.
+    let mut input = end_on_car(20.0);
+    let first = input.len();
+    input.extend(end_on_car(23.0));
+    let (r, ids, _) = run(merging(0.34, true), &input, 8);
+    assert_eq!(r.clusters, 2);
+    assert_eq!(distinct(&ids[..first]), [1]);
+    assert_eq!(distinct(&ids[first..]), [2]);
+}
+
+#[test]
+fn object_merge_behind_the_sensor_and_across_the_bearing_seam() {
+    // The same car straight behind (bearing ±180°: the slices straddle the seam).
+    let behind: Vec<Point> = end_on_car(20.0)
+        .into_iter()
+        .map(|p| ng(-p.x, p.y, p.z))
+        .collect();
+    let (r, ids, _) = run(merging(0.34, true), &behind, 8);
+    assert_eq!(r.clusters, 1);
+    assert!(ids.iter().all(|&c| c == 1));
+}
+
+#[test]
+fn object_merge_parameters_are_checked() {
+    let good = ObjectMergeParams::default();
+    for bad in [
+        ObjectMergeParams {
+            max_gap_m: -1.0,
+            ..good
+        },
+        ObjectMergeParams {
+            min_overlap: 1.5,
+            ..good
+        },
+        ObjectMergeParams {
+            max_length_m: 0.0,
+            ..good
+        },
+        ObjectMergeParams {
+            max_height_m: f32::NAN,
+            ..good
+        },
+        ObjectMergeParams {
+            min_range_m: f32::INFINITY,
+            ..good
+        },
+    ] {
+        let m = Method::RingBridging(RingBridgingParams {
+            object_merge: Some(bad),
+            ..RingBridgingParams::default()
+        });
+        assert!(
+            matches!(validate(&m), Err(ClusterError::ObjectMerge { .. })),
+            "{bad:?}"
+        );
+    }
+    assert_eq!(validate(&merging(0.3, true)), Ok(()));
+}
+
+#[test]
+fn object_merge_survives_degenerate_input() {
+    let input = [
+        ng(3e38, -3e38, 1e30),
+        ng(3e38, -3e38, 1e30),
+        ng(-3e38, 3e38, -1e30),
+        ng(0.0, 0.0, 0.0),
+        ng(0.0, 0.0, 0.0),
+        ng(f32::NAN, 0.0, 0.0),
+        ng(1e-30, 0.0, 0.0),
+    ];
+    for tol in [1e-6, 0.34, 1e30] {
+        let (r, _, boxes) = run(merging(tol, true), &input, 8);
+        assert_eq!(r.invalid_points, 1);
+        assert!(boxes.iter().all(|b| b.centroid.iter().all(|v| !v.is_nan())));
+    }
+    assert_eq!(run(merging(0.34, true), &[], 8).0.clusters, 0);
+}
+
+#[test]
+fn object_merge_keeps_a_pedestrian_in_front_of_a_van_apart() {
+    // A van's roof (2.1 m) is above the pedestrian's head, so only the pedestrian's
+    // width (0.4 m, below min_part_width_m) tells them apart.
+    let mut input = pedestrian(19.2);
+    let ped_points = input.len();
+    let mut van = slice(20.0, 0.9, -1.33);
+    van.extend(slice(20.0, 0.9, -1.03));
+    van.extend(slice(20.9, 0.8, -0.43));
+    van.extend(slice(20.9, 0.8, 0.27));
+    input.extend(van);
+    let (r, ids, _) = run(merging(0.34, true), &input, 8);
+    assert_eq!(r.clusters, 2);
+    assert_eq!(distinct(&ids[..ped_points]), [1]);
+    assert_eq!(distinct(&ids[ped_points..]), [2]);
+}
+
+#[test]
+fn object_merge_needs_enough_common_bearings() {
+    // The cabin-like slice shifted sideways so that only 0.3 m of its 1.6 m lies on
+    // the body's bearings: less than min_overlap (half the narrower).
+    let mut input = slice(20.0, 0.9, -1.03);
+    input.extend(
+        slice(21.5, 0.8, -0.43)
+            .into_iter()
+            .map(|p| ng(p.x, p.y + 1.5, p.z)),
+    );
+    assert_eq!(run(merging(0.34, true), &input, 8).0.clusters, 2);
+    // Shifted by 0.5 m, most of it is in line: one car.
+    let mut input = slice(20.0, 0.9, -1.03);
+    input.extend(
+        slice(21.5, 0.8, -0.43)
+            .into_iter()
+            .map(|p| ng(p.x, p.y + 0.5, p.z)),
+    );
+    assert_eq!(run(merging(0.34, true), &input, 8).0.clusters, 1);
+}

@@ -9,7 +9,7 @@ use std::cell::Cell;
 use lidarflow_cloud::{label, ClusterBox, Point};
 use lidarflow_cluster::{
     cluster, estimate_normals, BoxFit, DbscanParams, EuclideanParams, Method, NormalWorkspace,
-    RingBridgingParams, Workspace,
+    ObjectMergeParams, RingBridgingParams, Workspace,
 };
 
 thread_local! {
@@ -45,7 +45,7 @@ fn allocations() -> usize {
     ALLOCATIONS.with(Cell::get)
 }
 
-/// A frame: a few boxes and a wall of points, slightly different each time.
+/// A frame: a few boxes, end-on cars and a wall of points, slightly different each time.
 fn frame(seed: u32) -> Vec<Point> {
     let mut pts = Vec::new();
     for obj in 0..30u32 {
@@ -59,6 +59,17 @@ fn frame(seed: u32) -> Vec<Point> {
             );
             p.label = label::NOT_GROUND;
             pts.push(p);
+        }
+    }
+    // End-on cars 20-30 m out: a body face and, 1.5 m behind, a cabin slice.
+    for car in 0..(3 + seed % 3) {
+        let x = 20.0 + 3.0 * car as f32 + seed as f32 * 0.1;
+        for (dx, z, half) in [(0.0, -1.33, 0.9), (0.0, -1.03, 0.9), (1.5, -0.43, 0.8)] {
+            for k in 0..=(half * 40.0) as u32 {
+                let mut p = Point::at(x + dx, -half + 0.05 * k as f32, z);
+                p.label = label::NOT_GROUND;
+                pts.push(p);
+            }
         }
     }
     for k in 0..500u32 {
@@ -86,8 +97,32 @@ fn no_allocation_per_frame_after_warm_up() {
             max_points: 10_000,
         }),
         Method::RingBridging(RingBridgingParams::default()),
+        // With the object merge (the end-on cars of `frame` are joined by it).
+        Method::RingBridging(RingBridgingParams {
+            tolerance_m: 0.34,
+            object_merge: Some(ObjectMergeParams::default()),
+            ..RingBridgingParams::default()
+        }),
     ];
     let frames: Vec<Vec<Point>> = (0..6).map(frame).collect();
+    // The merge path is exercised: it joins clusters on these frames.
+    {
+        let (mut out, mut boxes) = (vec![Point::default(); 10_000], [ClusterBox::default(); 99]);
+        let mut ws = Workspace::new();
+        let mut count = |m: &Method| {
+            let r = cluster(m, BoxFit::Pca, &frames[0], &mut out, &mut boxes, &mut ws).unwrap();
+            r.clusters + r.truncated_clusters + r.rejected_clusters
+        };
+        let Method::RingBridging(merging) = methods[3] else {
+            unreachable!()
+        };
+        let plain = Method::RingBridging(RingBridgingParams {
+            object_merge: None,
+            ..merging
+        });
+        let (a, b) = (count(&methods[3]), count(&plain));
+        assert!(a < b, "{a} {b}");
+    }
     let mut out = vec![Point::default(); 10_000];
     let mut boxes = vec![ClusterBox::default(); 20];
     let mut normals = vec![[0.0f32; 3]; 10_000];

@@ -311,6 +311,7 @@ fn ring_bridging_matches_its_relation_on_random_clouds() {
                     ring_gaps: gaps,
                     min_points: min,
                     max_points: max,
+                    object_merge: None,
                 };
                 let (ids, xyz) = ours(Method::RingBridging(p), input, &mut ws);
                 let reference =

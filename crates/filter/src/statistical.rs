@@ -7,7 +7,10 @@
 //! with at least k points has its k nearest within the leaf's diagonal, so the leaves
 //! within a diagonal of its box hold them all. Each point then only looks at
 //! candidates closer than a bound from the triangle inequality: for an
-//! already-searched point q of the same leaf, `d_k(p) <= d_k(q) + |p - q|`.
+//! already-searched point q of the same leaf, `d_k(p) <= d_k(q) + |p - q|`. It first
+//! tries a tighter, unproven limit (the nearest such q's k-th distance, widened by
+//! 10 %): if at least k candidates lie within it, they hold the k nearest, which is
+//! exact; otherwise it searches again within the proven bound.
 //!
 //! Distances are computed in f32 (four at a time) and summed in f64. Open3D computes
 //! them in f64, so a point's mean distance may differ in the 7th significant digit;
@@ -23,6 +26,11 @@ const MIN_LEAF_POINTS: usize = 24;
 /// Relative slack on the search bounds, far above the rounding of f32 distances
 /// (a few 1e-7), so a bound is never below the distance it bounds.
 const BOUND_SLACK: f32 = 1e-5;
+
+/// Square of the factor a neighbour's k-th distance is widened by to guess a point's
+/// search limit: wide enough that the guess holds k points most of the time, narrow
+/// enough to keep few more (measured on the VLP-16 street frames).
+const GUESS_WIDEN2: f32 = 1.1 * 1.1;
 
 #[derive(Debug, Clone, Copy)]
 struct Entry {
@@ -62,6 +70,10 @@ pub(crate) struct StatisticalScratch {
     near: Vec<f32>,
     /// k-th nearest distance of each searched point of the current leaf.
     own_dk: Vec<f32>,
+    /// Squared distances from the current point to the points of its leaf.
+    own_d2: Vec<f32>,
+    /// k-th nearest distance of the point searched last (a guess for the next leaf).
+    last_dk: f32,
     /// Mean k-nearest distance per input point; -1 when not finite.
     mean_m: Vec<f64>,
 }
@@ -92,6 +104,7 @@ pub(crate) fn statistical(
     build(s, k);
     s.mean_m.clear();
     s.mean_m.resize(src.len(), -1.0);
+    s.last_dk = f32::INFINITY;
     for leaf in 0..s.nodes.len() {
         if s.nodes[leaf].left == 0 {
             search_leaf(s, leaf, k);
@@ -123,8 +136,8 @@ pub(crate) fn statistical(
     out
 }
 
-/// Median-split kd-tree over `s.entries` (reordered in place so each node is a range;
-/// each leaf sorted along its widest axis), then the coordinates copied out per axis.
+/// Median-split kd-tree over `s.entries` (reordered in place so each node is a range),
+/// then the coordinates copied out per axis.
 fn build(s: &mut StatisticalScratch, k: usize) {
     let leaf_points = MIN_LEAF_POINTS.max(2 * k);
     s.nodes.clear();
@@ -151,6 +164,11 @@ fn build(s: &mut StatisticalScratch, k: usize) {
         }
         s.nodes[id].min = min;
         s.nodes[id].max = max;
+        // Halves of more than 2k - 1 points keep at least k each. Leaves stay unsorted:
+        // sorting them along an axis (to search neighbours in turn) measured slower.
+        if points.len() <= leaf_points {
+            continue;
+        }
         let extent = [max[0] - min[0], max[1] - min[1], max[2] - min[2]];
         let axis = if extent[0] >= extent[1] && extent[0] >= extent[2] {
             0
@@ -159,13 +177,6 @@ fn build(s: &mut StatisticalScratch, k: usize) {
         } else {
             2
         };
-        // Halves of more than 2k - 1 points keep at least k each.
-        if points.len() <= leaf_points {
-            // Neighbours in the leaf's order are close, which keeps the chained bound
-            // of `search_leaf` tight.
-            points.sort_unstable_by(|a, b| a.p[axis].total_cmp(&b.p[axis]));
-            continue;
-        }
         let half = points.len() / 2;
         points.select_nth_unstable_by(half, |a, b| a.p[axis].total_cmp(&b.p[axis]));
         let left = s.nodes.len() as u32;
@@ -256,13 +267,13 @@ fn keep_near(d2: &[f32], bound2: f32, near: &mut [f32], found: &mut usize) {
 /// Moves the values at most `pivot` to the front of `values`; returns how many.
 #[inline]
 fn partition(values: &mut [f32], pivot: f32) -> usize {
+    // Branch-free Lomuto: always swap, advance only past a value at most the pivot
+    // (values[..low] <= pivot < values[low..i] holds throughout).
     let mut low = 0;
     for i in 0..values.len() {
         let v = values[i];
-        if v <= pivot {
-            values.swap(low, i);
-            low += 1;
-        }
+        values.swap(low, i);
+        low += usize::from(v <= pivot);
     }
     low
 }
@@ -300,6 +311,23 @@ fn smallest_first(values: &mut [f32], r: usize) {
     }
 }
 
+/// Sum of the square roots (in f64) of `values`, in four running sums (so the square
+/// roots overlap instead of waiting on one chain of additions).
+#[inline]
+fn sqrt_sum(values: &[f32]) -> f64 {
+    let mut acc = [0.0f64; 4];
+    let mut chunks = values.chunks_exact(4);
+    for c in &mut chunks {
+        for l in 0..4 {
+            acc[l] += f64::from(c[l]).sqrt();
+        }
+    }
+    for (l, &v) in chunks.remainder().iter().enumerate() {
+        acc[l] += f64::from(v).sqrt();
+    }
+    (acc[0] + acc[1]) + (acc[2] + acc[3])
+}
+
 /// Sum of the square roots of the k smallest of `values` (`values.len() >= k >= 1`)
 /// and the k-th smallest, reordering `values`. `guess` is a value likely near the k-th
 /// smallest, used as the first pivot.
@@ -312,9 +340,54 @@ fn k_smallest(values: &mut [f32], k: usize, guess: f32) -> (f64, f32) {
         smallest_first(&mut values[below..], k - below);
     }
     let nearest = &values[..k];
-    let sum = nearest.iter().map(|&d2| f64::from(d2).sqrt()).sum();
+    let sum = sqrt_sum(nearest);
     let kth = nearest.iter().fold(0.0f32, |a, &b| a.max(b));
     (sum, kth)
+}
+
+/// Puts the squared distances from `p` at most `limit2` into `s.near` (its own leaf's,
+/// `s.own_d2[..own]`, then the candidate leaves whose box is that near); returns how many.
+#[inline]
+fn gather(s: &mut StatisticalScratch, p: [f32; 3], own: usize, limit2: f32) -> usize {
+    let mut found = 0;
+    keep_near(&s.own_d2[..own], limit2, &mut s.near, &mut found);
+    for (&c, &box_d2) in s.candidates.iter().zip(&s.box_d2).skip(1) {
+        if box_d2 > limit2 {
+            continue;
+        }
+        let c = &s.nodes[c as usize];
+        let range = c.start as usize..c.end as usize;
+        let d2 = &mut s.leaf_d2[..range.len()];
+        distances2(
+            p,
+            &s.xs[range.clone()],
+            &s.ys[range.clone()],
+            &s.zs[range],
+            d2,
+        );
+        keep_near(d2, limit2, &mut s.near, &mut found);
+    }
+    found
+}
+
+/// Index and value of the first smallest of `d2` (no NaN), or `None` when empty: the
+/// minimum in independent lanes (vectorised), then its first position.
+#[inline]
+fn nearest_of(d2: &[f32]) -> Option<(usize, f32)> {
+    let mut acc = [f32::INFINITY; 8];
+    let mut chunks = d2.chunks_exact(8);
+    for c in &mut chunks {
+        for l in 0..8 {
+            acc[l] = if c[l] < acc[l] { c[l] } else { acc[l] };
+        }
+    }
+    for (l, &v) in chunks.remainder().iter().enumerate() {
+        acc[l] = if v < acc[l] { v } else { acc[l] };
+    }
+    let m = acc
+        .iter()
+        .fold(f32::INFINITY, |m, &v| if v < m { v } else { m });
+    d2.iter().position(|&v| v == m).map(|u| (u, m))
 }
 
 /// Mean k-nearest distances of the points of one leaf.
@@ -351,6 +424,7 @@ fn search_leaf(s: &mut StatisticalScratch, leaf: usize, k: usize) {
     let m = own.len();
     if s.own_dk.len() < m {
         s.own_dk.resize(m, 0.0);
+        s.own_d2.resize(m, 0.0);
     }
     let mut widest = 0;
     for b in &mut s.boxes {
@@ -372,7 +446,7 @@ fn search_leaf(s: &mut StatisticalScratch, leaf: usize, k: usize) {
     for t in 0..m {
         let j = own.start + t;
         let p = [s.xs[j], s.ys[j], s.zs[j]];
-        let own_d2 = &mut s.leaf_d2[..m];
+        let own_d2 = &mut s.own_d2[..m];
         distances2(
             p,
             &s.xs[own.clone()],
@@ -383,35 +457,22 @@ fn search_leaf(s: &mut StatisticalScratch, leaf: usize, k: usize) {
         // The nearest already-searched point q of the leaf bounds p's k-th distance;
         // q's own k-th distance is a good guess of p's.
         let mut bound2 = far_corner_distance2(p, &node);
-        let mut guess2 = bound2;
-        if let Some((u, d2)) = own_d2[..t]
-            .iter()
-            .enumerate()
-            .min_by(|a, b| a.1.total_cmp(b.1))
-        {
+        // Without one (the leaf's first point), the last point searched gives a guess.
+        let mut guess2 = bound2.min(s.last_dk * s.last_dk);
+        if let Some((u, d2)) = nearest_of(&own_d2[..t]) {
             let chained = s.own_dk[u] + d2.sqrt();
             bound2 = bound2.min(chained * chained);
             guess2 = s.own_dk[u] * s.own_dk[u];
         }
         let bound2 = bound2 * (1.0 + BOUND_SLACK) + f32::MIN_POSITIVE;
-        let mut found = 0;
-        keep_near(own_d2, bound2, &mut s.near, &mut found);
+        // First try a tighter, unproven limit: q's k-th distance widened a little. Every
+        // candidate within it is kept, so when at least k are, the k nearest are among
+        // them; otherwise search again within the proven bound.
+        let try2 = (guess2 * GUESS_WIDEN2).min(bound2);
         box_distances2(p, &s.boxes, &mut s.box_d2);
-        for (&c, &box_d2) in s.candidates.iter().zip(&s.box_d2).skip(1) {
-            if box_d2 > bound2 {
-                continue;
-            }
-            let c = &s.nodes[c as usize];
-            let range = c.start as usize..c.end as usize;
-            let d2 = &mut s.leaf_d2[..range.len()];
-            distances2(
-                p,
-                &s.xs[range.clone()],
-                &s.ys[range.clone()],
-                &s.zs[range],
-                d2,
-            );
-            keep_near(d2, bound2, &mut s.near, &mut found);
+        let mut found = gather(s, p, m, try2);
+        if found < k && try2 < bound2 {
+            found = gather(s, p, m, bound2);
         }
         if found < k {
             // Unreachable (the bound holds at least the leaf's own k points); stay exact
@@ -426,6 +487,7 @@ fn search_leaf(s: &mut StatisticalScratch, leaf: usize, k: usize) {
         // Open3D: the mean of the k distances (sqrt of each squared distance).
         s.mean_m[s.entries[j].src as usize] = sum / k as f64;
         s.own_dk[t] = kth2.sqrt();
+        s.last_dk = s.own_dk[t];
     }
 }
 
@@ -465,6 +527,57 @@ mod tests {
         // 1.6 * 1.436 = 3.67 keeps point 3 (mean 3.5), 1.375 + 1.6 * 1.244 = 3.36 would
         // drop it.
         assert_eq!(run(&src, 2, 1.6), src);
+    }
+
+    #[test]
+    fn mean_distances_equal_a_brute_force_search_on_uneven_density() {
+        // Blobs of very different densities and sparse points: a point's k-th distance
+        // often differs from its neighbour's, so the guessed limit both holds and
+        // misses (then the proven bound, or in the sparse points all points, decide).
+        let mut seed = 3u64;
+        let mut unit = || {
+            seed = seed
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (seed >> 40) as f32 / (1u64 << 24) as f32 * 2.0 - 1.0
+        };
+        let mut src = Vec::new();
+        for (centre, spread, count) in [
+            ([4.0f32, 1.0, -1.5], 0.3f32, 900),
+            ([6.0, -2.0, -1.0], 1.5, 600),
+            ([3.0, 3.0, 0.5], 0.05, 300),
+            ([0.0, 0.0, 0.0], 8.0, 150),
+        ] {
+            for _ in 0..count {
+                let (a, b, c) = (unit(), unit(), unit());
+                src.push(Point::at(
+                    centre[0] + a * spread,
+                    centre[1] + b * spread,
+                    centre[2] + c * spread * 0.2,
+                ));
+            }
+        }
+        for k in [1, 2, 7, 20, 45] {
+            let mut s = StatisticalScratch::default();
+            let mut dst = vec![Point::default(); src.len()];
+            statistical(&src, &mut dst, k, 2.0, &mut s);
+            for (i, p) in src.iter().enumerate() {
+                let mut d: Vec<f64> = src
+                    .iter()
+                    .map(|q| {
+                        let (dx, dy, dz) = (q.x - p.x, q.y - p.y, q.z - p.z);
+                        f64::from(dx * dx + dy * dy + dz * dz).sqrt()
+                    })
+                    .collect();
+                d.sort_unstable_by(f64::total_cmp);
+                let want = d[..k].iter().sum::<f64>() / k as f64;
+                let got = s.mean_m[i];
+                assert!(
+                    (got - want).abs() <= 1e-9 * want.max(1.0),
+                    "k {k} point {i}: {got} vs brute force {want}"
+                );
+            }
+        }
     }
 
     #[test]

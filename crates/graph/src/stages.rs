@@ -1,7 +1,9 @@
 //! Processing nodes: `filter`, `ground` and `cluster`, whose parameters are the
 //! algorithm crates' own types, checked by their own `validate` functions.
 
-use lidarflow_cluster::{BoxFit, DbscanParams, EuclideanParams, RingBridgingParams};
+use lidarflow_cluster::{
+    BoxFit, DbscanParams, EuclideanParams, ObjectMergeParams, RingBridgingParams,
+};
 use lidarflow_filter::Step;
 use lidarflow_segment::{RansacParams, ZoneParams};
 use toml::de::DeValue;
@@ -73,8 +75,28 @@ pub(crate) const CLUSTER_KEYS: &[&str] = &[
     "min_points",
     "ring_spacing_deg",
     "ring_gaps",
+    "object_merge",
+    "merge_max_gap_m",
+    "merge_min_part_width_m",
+    "merge_min_overlap",
+    "merge_max_length_m",
+    "merge_max_width_m",
+    "merge_max_height_m",
+    "merge_min_range_m",
     "box_fit",
     "max_clusters",
+];
+
+/// The object-merge keys of a `bridging` cluster node.
+const MERGE_KEYS: [&str; 8] = [
+    "object_merge",
+    "merge_max_gap_m",
+    "merge_min_part_width_m",
+    "merge_min_overlap",
+    "merge_max_length_m",
+    "merge_max_width_m",
+    "merge_max_height_m",
+    "merge_min_range_m",
 ];
 
 impl Checker<'_> {
@@ -218,31 +240,24 @@ impl Checker<'_> {
             "euclidean",
         );
         const SIZES: [&str; 3] = ["tolerance_m", "min_cluster_points", "max_cluster_points"];
+        const BRIDGING: [&str; 5] = [
+            "tolerance_m",
+            "min_cluster_points",
+            "max_cluster_points",
+            "ring_spacing_deg",
+            "ring_gaps",
+        ];
+        let bridging_keys: Vec<&str> = BRIDGING.iter().chain(&MERGE_KEYS).copied().collect();
+        let not_dbscan: Vec<&str> = bridging_keys.clone();
+        let not_euclidean: Vec<&str> = ["eps_m", "min_points", "ring_spacing_deg", "ring_gaps"]
+            .iter()
+            .chain(&MERGE_KEYS)
+            .copied()
+            .collect();
         let (own, others): (&[&str], &[&str]) = match method_name.as_str() {
-            "dbscan" => (
-                &["eps_m", "min_points"],
-                &[
-                    "tolerance_m",
-                    "min_cluster_points",
-                    "max_cluster_points",
-                    "ring_spacing_deg",
-                    "ring_gaps",
-                ],
-            ),
-            "bridging" => (
-                &[
-                    "tolerance_m",
-                    "min_cluster_points",
-                    "max_cluster_points",
-                    "ring_spacing_deg",
-                    "ring_gaps",
-                ],
-                &["eps_m", "min_points"],
-            ),
-            _ => (
-                &SIZES,
-                &["eps_m", "min_points", "ring_spacing_deg", "ring_gaps"],
-            ),
+            "dbscan" => (&["eps_m", "min_points"], &not_dbscan),
+            "bridging" => (&bridging_keys, &["eps_m", "min_points"]),
+            _ => (&SIZES, &not_euclidean),
         };
         self.foreign_keys(entries, others, &format!("method {method_name}"), at);
         let mut start = None;
@@ -250,11 +265,17 @@ impl Checker<'_> {
         let mut p = EuclideanParams::default();
         let mut bridging = RingBridgingParams::default();
         let mut eps = DbscanParams::default();
+        let mut merge = ObjectMergeParams::default();
+        let mut merge_on = false;
+        let mut merge_key_at = None;
         for key in own {
             let Some((_, v)) = entries.take(key) else {
                 continue;
             };
             start.get_or_insert(v.span().start);
+            if key.starts_with("merge_") {
+                merge_key_at.get_or_insert(v.span().start);
+            }
             let what = format!("`{key}` {at}");
             let count = |this: &mut Self| {
                 this.integer(v, &what, 1..=i128::from(u32::MAX), "points")
@@ -283,6 +304,17 @@ impl Checker<'_> {
                     self.set_f32(v, &what, &mut deg);
                     bridging.ring_spacing_rad = deg.to_radians();
                 }
+                "object_merge" => match v.get_ref() {
+                    DeValue::Boolean(on) => merge_on = *on,
+                    _ => self.expected(v, &what, "true or false"),
+                },
+                "merge_max_gap_m" => self.set_f32(v, &what, &mut merge.max_gap_m),
+                "merge_min_part_width_m" => self.set_f32(v, &what, &mut merge.min_part_width_m),
+                "merge_min_overlap" => self.set_f32(v, &what, &mut merge.min_overlap),
+                "merge_max_length_m" => self.set_f32(v, &what, &mut merge.max_length_m),
+                "merge_max_width_m" => self.set_f32(v, &what, &mut merge.max_width_m),
+                "merge_max_height_m" => self.set_f32(v, &what, &mut merge.max_height_m),
+                "merge_min_range_m" => self.set_f32(v, &what, &mut merge.min_range_m),
                 _ => self.set_f32(v, &what, &mut bridging.ring_gaps),
             }
         }
@@ -292,10 +324,17 @@ impl Checker<'_> {
                 tolerance_m: p.tolerance_m,
                 min_points: p.min_points,
                 max_points: p.max_points,
+                object_merge: merge_on.then_some(merge),
                 ..bridging
             }),
             _ => lidarflow_cluster::Method::Euclidean(p),
         };
+        if let (false, Some(at_value)) = (merge_on, merge_key_at) {
+            self.error(
+                at_value,
+                format!("{at}: merge_* keys take effect only with `object_merge = true`"),
+            );
+        }
         if let (Err(e), Some(at_value)) = (lidarflow_cluster::validate(&method), start) {
             self.error(at_value, format!("{at}: {e}"));
         }

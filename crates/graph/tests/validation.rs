@@ -94,7 +94,7 @@ fn unknown_key_lists_valid_keys_when_nothing_is_close() {
         9,
         1,
         "unknown key `voxel_size` in node `relay` (kind passthrough); valid keys are `kind`, \
-         `input`, `budget_ms`, `restart`, `buffer`, `work_ms`",
+         `input`, `budget_ms`, `end_to_end_budget_ms`, `restart`, `buffer`, `work_ms`",
     );
 }
 
@@ -618,6 +618,80 @@ fn the_bridging_cluster_method_reads_its_ring_keys_in_degrees() {
         foreign.contains("`eps_m`") && foreign.contains("does not apply"),
         "{foreign}"
     );
+}
+
+#[test]
+fn the_bridging_object_merge_reads_its_keys_and_refuses_them_elsewhere() {
+    let node = |keys: &str| {
+        inline(&format!(
+            "{SOURCE}[nodes.c]\nkind = \"cluster\"\ninput = \"lidar\"\n{keys}\n"
+        ))
+    };
+    let merge_of = |g: &lidarflow_graph::Graph| {
+        let lidarflow_graph::NodeKind::Cluster(p) = &g.node("c").unwrap().kind else {
+            panic!("not a cluster node");
+        };
+        let lidarflow_cluster::Method::RingBridging(b) = p.method else {
+            panic!("{:?}", p.method);
+        };
+        b.object_merge
+    };
+    let g = node("method = \"bridging\"").unwrap();
+    assert_eq!(merge_of(&g), None, "off unless asked for");
+    let g = node("method = \"bridging\"\nobject_merge = true").unwrap();
+    assert_eq!(
+        merge_of(&g),
+        Some(lidarflow_cluster::ObjectMergeParams::default())
+    );
+    let g = node(
+        "method = \"bridging\"\nobject_merge = true\nmerge_max_gap_m = 1.2\n\
+         merge_min_part_width_m = 0.9\nmerge_min_overlap = 0.6\nmerge_max_length_m = 5\n\
+         merge_max_width_m = 2.2\nmerge_max_height_m = 2.3\nmerge_min_range_m = 4",
+    )
+    .unwrap();
+    assert_eq!(
+        merge_of(&g),
+        Some(lidarflow_cluster::ObjectMergeParams {
+            max_gap_m: 1.2,
+            min_part_width_m: 0.9,
+            min_overlap: 0.6,
+            max_length_m: 5.0,
+            max_width_m: 2.2,
+            max_height_m: 2.3,
+            min_range_m: 4.0,
+        })
+    );
+    for (keys, phrase) in [
+        ("object_merge = true", "does not apply"),
+        ("method = \"dbscan\"\nmerge_max_gap_m = 1", "does not apply"),
+        ("method = \"bridging\"\nobject_merge = 1", "true or false"),
+        (
+            "method = \"bridging\"\nmerge_max_gap_m = 1",
+            "only with `object_merge = true`",
+        ),
+        (
+            "method = \"bridging\"\nobject_merge = true\nmerge_min_overlap = 2",
+            "min_overlap",
+        ),
+    ] {
+        let message = node(keys).unwrap_err().to_string();
+        assert!(message.contains(phrase), "{keys}: {message}");
+    }
+    // The shipped VLP-16 graphs run it.
+    for file in ["vlp16.toml", "replay-vlp16.toml"] {
+        let path = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+            .join("../../graphs")
+            .join(file);
+        let g = load(&path).unwrap();
+        let merge = g.nodes.iter().find_map(|n| match &n.kind {
+            lidarflow_graph::NodeKind::Cluster(p) => match p.method {
+                lidarflow_cluster::Method::RingBridging(b) => Some(b.object_merge),
+                _ => None,
+            },
+            _ => None,
+        });
+        assert!(matches!(merge, Some(Some(_))), "{file}");
+    }
 }
 
 #[test]
