@@ -182,8 +182,6 @@ pub fn profile(args: &ProfileArgs) -> anyhow::Result<ExitCode> {
         sensor_rate_hz: rate_hz,
         stopped: outcome.reason.describe().to_string(),
         failed_nodes: outcome.failed.clone(),
-        end_to_end_budget_ms: graph.end_to_end_budget.map(|d| d.as_secs_f64() * 1e3),
-        allow_miss: args.allow_miss,
     };
     let stages: Vec<StageInput<'_>> = outcome
         .totals
@@ -194,16 +192,21 @@ pub fn profile(args: &ProfileArgs) -> anyhow::Result<ExitCode> {
             input: node.input.map(usize::from),
         })
         .collect();
-    let report = profile::build(info, &stages);
+    let report = profile::build(
+        info,
+        &stages,
+        graph.end_to_end_budget.map(|d| d.as_secs_f64() * 1e3),
+        args.allow_miss,
+    );
     write_outputs(out, &report, &outcome.totals)?;
 
     println!(
         "lidarflow profile: `{}` ({}, speed {}) stopped ({}) after {:.1} s: {} frames, {:.1} frames/s{}",
         graph.name,
-        report.input,
-        report.speed,
-        report.stopped,
-        report.duration_s,
+        report.run.input,
+        report.run.speed,
+        report.run.stopped,
+        report.run.duration_s,
         report.source_frames,
         report.frames_per_second,
         report
@@ -229,10 +232,10 @@ pub fn profile(args: &ProfileArgs) -> anyhow::Result<ExitCode> {
         );
         return Ok(ExitCode::from(EXIT_ERROR));
     }
-    if !report.failed_nodes.is_empty() {
+    if !report.run.failed_nodes.is_empty() {
         eprintln!(
             "lidarflow: node(s) failed and were not restarted: {}",
-            report.failed_nodes.join(", ")
+            report.run.failed_nodes.join(", ")
         );
         return Ok(ExitCode::from(EXIT_ERROR));
     }
@@ -560,16 +563,21 @@ fn compare(a: &Path, b: &Path) -> anyhow::Result<ExitCode> {
         })
     };
     let (ra, rb) = (read(a)?, read(b)?);
-    if ra.graph != rb.graph {
+    if ra.run.graph != rb.run.graph {
         println!(
             "note: A profiled graph `{}`, B `{}`; comparing the stages with the same names",
-            ra.graph, rb.graph
+            ra.run.graph, rb.run.graph
         );
     }
-    if ra.machine.cpu_model != rb.machine.cpu_model || ra.machine.cores != rb.machine.cores {
+    if ra.run.machine.cpu_model != rb.run.machine.cpu_model
+        || ra.run.machine.cores != rb.run.machine.cores
+    {
         println!(
             "note: different machines (A: {} cores, {}; B: {} cores, {})",
-            ra.machine.cores, ra.machine.cpu_model, rb.machine.cores, rb.machine.cpu_model
+            ra.run.machine.cores,
+            ra.run.machine.cpu_model,
+            rb.run.machine.cores,
+            rb.run.machine.cpu_model
         );
     }
     let rows = profile::compare(&ra, &rb);
@@ -584,9 +592,9 @@ fn compare(a: &Path, b: &Path) -> anyhow::Result<ExitCode> {
     println!(
         "A = {} ({}), B = {} ({}); a change is called only when it exceeds {:.0} % and the runs' blocks differ by a rank test at 1 %",
         a.display(),
-        ra.input,
+        ra.run.input,
         b.display(),
-        rb.input,
+        rb.run.input,
         profile::MIN_CHANGE * 100.0
     );
     let slower: Vec<_> = rows

@@ -176,7 +176,8 @@ fn profile_writes_the_reports_and_its_exit_status_gates_on_budgets() {
     assert_eq!(allowed.status.code(), Some(0));
 
     // --compare: a report against itself is no change; against one whose ground stage
-    // took 50 % longer in every block, "SLOWER" and exit 1.
+    // took 50 % longer overall and longer than A's slowest block in every block (a
+    // shift no noise explains), "SLOWER" and exit 1.
     let a = out.join("report.json");
     let same = Command::new(LIDARFLOW)
         .args(["profile", "--compare"])
@@ -197,10 +198,14 @@ fn profile_writes_the_reports_and_its_exit_status_gates_on_budgets() {
         let v = ground["processing"][key].as_f64().unwrap();
         ground["processing"][key] = Value::from(v * 1.5);
     }
-    for block in ground["blocks"].as_array_mut().unwrap() {
-        for key in ["p50_ms", "p99_ms"] {
-            let v = block[key].as_f64().unwrap();
-            block[key] = Value::from(v * 1.5 + 1.0);
+    for key in ["p50_ms", "p99_ms"] {
+        let blocks = ground["blocks"].as_array_mut().unwrap();
+        let slowest = blocks
+            .iter()
+            .map(|b| b[key].as_f64().unwrap())
+            .fold(0.0, f64::max);
+        for (i, block) in blocks.iter_mut().enumerate() {
+            block[key] = Value::from(slowest * 1.5 + i as f64 * 0.01);
         }
     }
     let b = dir.join("slower.json");

@@ -32,7 +32,7 @@ pub struct Series<'a> {
 /// The whole page. `series` is parallel to `report.stages`.
 pub fn render(report: &ProfileReport, series: &[Series<'_>]) -> String {
     let mut out = String::with_capacity(256 * 1024);
-    let title = format!("lidarflow profile: {}", esc(&report.graph));
+    let title = format!("lidarflow profile: {}", esc(&report.run.graph));
     let _ = write!(
         out,
         "<!doctype html>\n<html lang=\"en\"><head><meta charset=\"utf-8\"><title>{title}</title>\n<style>{CSS}</style></head><body>\n<h1>{title}</h1>\n"
@@ -112,7 +112,7 @@ fn verdict(out: &mut String, r: &ProfileReport) {
 }
 
 fn run_info(out: &mut String, r: &ProfileReport) {
-    let m = &r.machine;
+    let m = &r.run.machine;
     let multiple = r
         .real_time_multiple
         .map_or(String::new(), |x| format!(" ({x:.1}x real time)"));
@@ -120,13 +120,13 @@ fn run_info(out: &mut String, r: &ProfileReport) {
         out,
         "<p>Graph <code>{}</code>, input <code>{}</code> at speed {}; {:.1} s, {} source frames, {:.1} frames/s{multiple}; stopped: {}.<br>\
          Machine: {} cores, {}, {} MB, kernel {}; load {:.2} / {:.2} / {:.2} at start, {:.2} / {:.2} / {:.2} at end. lidarflow {}.</p>",
-        esc(&r.graph_file),
-        esc(&r.input),
-        esc(&r.speed),
-        r.duration_s,
+        esc(&r.run.graph_file),
+        esc(&r.run.input),
+        esc(&r.run.speed),
+        r.run.duration_s,
         r.source_frames,
         r.frames_per_second,
-        esc(&r.stopped),
+        esc(&r.run.stopped),
         m.cores,
         esc(&m.cpu_model),
         m.memory_mb,
@@ -137,7 +137,7 @@ fn run_info(out: &mut String, r: &ProfileReport) {
         m.load_at_end[0],
         m.load_at_end[1],
         m.load_at_end[2],
-        esc(&r.version)
+        esc(&r.run.version)
     );
 }
 

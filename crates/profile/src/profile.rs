@@ -151,32 +151,15 @@ pub struct Verdict {
 /// Everything `lidarflow profile` writes to `report.json`.
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct ProfileReport {
-    /// lidarflow version.
-    pub version: String,
-    /// Graph name.
-    pub graph: String,
-    /// The graph file as given.
-    pub graph_file: String,
-    /// What fed the source (`pcap://...`, `sim://street`, or the graph's own source).
-    pub input: String,
-    /// Replay speed (`1`, `max`, ...).
-    pub speed: String,
-    /// The machine.
-    pub machine: Machine,
-    /// Wall seconds the graph ran.
-    pub duration_s: f64,
+    /// What ran, on what, and how it ended (flattened into the top level of the JSON).
+    #[serde(flatten)]
+    pub run: RunInfo,
     /// Frames the source(s) produced.
     pub source_frames: u64,
     /// Source frames per wall second, from the first frame to the last.
     pub frames_per_second: f64,
-    /// The sensor's frame rate, Hz (frames per second of recorded time).
-    pub sensor_rate_hz: Option<f64>,
     /// `frames_per_second / sensor_rate_hz`: how much faster than real time it ran.
     pub real_time_multiple: Option<f64>,
-    /// Why the run stopped.
-    pub stopped: String,
-    /// Nodes that failed and were not restarted.
-    pub failed_nodes: Vec<String>,
     /// Per stage, in graph order.
     pub stages: Vec<StageProfile>,
     /// Per source-to-leaf path.
@@ -195,36 +178,40 @@ pub struct StageInput<'a> {
     pub input: Option<usize>,
 }
 
-/// Fields of the report that come from the command line and the machine.
+/// The part of the report that comes from the command line, the machine and the
+/// launcher rather than from the stages' numbers.
+#[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct RunInfo {
     /// lidarflow version.
     pub version: String,
     /// Graph name.
     pub graph: String,
-    /// The graph file.
+    /// The graph file as given.
     pub graph_file: String,
-    /// What fed the source.
+    /// What fed the source (`pcap://...`, `sim://street`, or the graph's own source).
     pub input: String,
-    /// Replay speed.
+    /// Replay speed (`1`, `max`, ...).
     pub speed: String,
     /// The machine.
     pub machine: Machine,
-    /// Wall seconds.
+    /// Wall seconds the graph ran.
     pub duration_s: f64,
-    /// The sensor's frame rate, Hz.
+    /// The sensor's frame rate, Hz (frames per second of recorded time).
     pub sensor_rate_hz: Option<f64>,
     /// Why the run stopped.
     pub stopped: String,
-    /// Failed nodes.
+    /// Nodes that failed and were not restarted.
     pub failed_nodes: Vec<String>,
-    /// End-to-end budget, ms.
-    pub end_to_end_budget_ms: Option<f64>,
-    /// Largest miss fraction allowed.
-    pub allow_miss: f64,
 }
 
-/// Builds the report from the run's totals.
-pub fn build(info: RunInfo, stages: &[StageInput<'_>]) -> ProfileReport {
+/// Builds the report from the run's totals; paths whose leaf has no budget of its own
+/// use `end_to_end_budget_ms`, and the verdict allows `allow_miss` of the frames.
+pub fn build(
+    run: RunInfo,
+    stages: &[StageInput<'_>],
+    end_to_end_budget_ms: Option<f64>,
+    allow_miss: f64,
+) -> ProfileReport {
     let stage_profiles: Vec<StageProfile> =
         stages.iter().map(|s| stage_profile(s, stages)).collect();
     let source_frames: u64 = stages
@@ -236,33 +223,24 @@ pub fn build(info: RunInfo, stages: &[StageInput<'_>]) -> ProfileReport {
         .filter(|&i| stages[i].totals.is_leaf && stages[i].input.is_some())
         .map(|leaf| {
             let budget = stages[leaf].totals.end_to_end_budget_ms;
-            path_profile(leaf, stages, budget.or(info.end_to_end_budget_ms))
+            path_profile(leaf, stages, budget.or(end_to_end_budget_ms))
         })
         .collect();
     let records_skipped = stages.iter().map(|s| s.totals.records_skipped()).sum();
-    let frames_per_second = source_rate_hz(stages).unwrap_or(if info.duration_s > 0.0 {
-        source_frames as f64 / info.duration_s
+    let frames_per_second = source_rate_hz(stages).unwrap_or(if run.duration_s > 0.0 {
+        source_frames as f64 / run.duration_s
     } else {
         0.0
     });
-    let verdict = verdict(&stage_profiles, &paths, &info.failed_nodes, info.allow_miss);
+    let verdict = verdict(&stage_profiles, &paths, &run.failed_nodes, allow_miss);
     ProfileReport {
-        version: info.version,
-        graph: info.graph,
-        graph_file: info.graph_file,
-        input: info.input,
-        speed: info.speed,
-        machine: info.machine,
-        duration_s: info.duration_s,
-        source_frames,
-        frames_per_second,
-        sensor_rate_hz: info.sensor_rate_hz,
-        real_time_multiple: info
+        real_time_multiple: run
             .sensor_rate_hz
             .filter(|r| *r > 0.0)
             .map(|r| frames_per_second / r),
-        stopped: info.stopped,
-        failed_nodes: info.failed_nodes,
+        run,
+        source_frames,
+        frames_per_second,
         stages: stage_profiles,
         paths,
         records_skipped,
@@ -790,19 +768,21 @@ mod tests {
 
     fn report(stages: Vec<StageProfile>) -> ProfileReport {
         ProfileReport {
-            version: "0".into(),
-            graph: "g".into(),
-            graph_file: "g.toml".into(),
-            input: "sim://street".into(),
-            speed: "1".into(),
-            machine: Machine::default(),
-            duration_s: 1.0,
+            run: RunInfo {
+                version: "0".into(),
+                graph: "g".into(),
+                graph_file: "g.toml".into(),
+                input: "sim://street".into(),
+                speed: "1".into(),
+                machine: Machine::default(),
+                duration_s: 1.0,
+                sensor_rate_hz: Some(10.0),
+                stopped: "all sources finished".into(),
+                failed_nodes: vec![],
+            },
             source_frames: 100,
             frames_per_second: 100.0,
-            sensor_rate_hz: Some(10.0),
             real_time_multiple: Some(10.0),
-            stopped: "all sources finished".into(),
-            failed_nodes: vec![],
             stages,
             paths: vec![],
             records_skipped: 0,
