@@ -13,6 +13,7 @@
 //! `rust.json` (parameters, per-run times and per-frame counts) for
 //! `bench/chain/compare.py`, which runs Open3D's equivalent chain on the same points.
 
+use lidarflow_bench::{percentile, thread_cpu_ns};
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
@@ -150,18 +151,6 @@ fn load_chain(path: &Path) -> anyhow::Result<Chain> {
     })
 }
 
-/// CPU time this thread has run, ns (see `cluster_eval`): the scheduler's
-/// `sum_exec_runtime`, brought up to date by the yield.
-fn thread_cpu_ns() -> Option<u64> {
-    std::thread::yield_now();
-    std::fs::read_to_string("/proc/thread-self/schedstat")
-        .ok()?
-        .split_whitespace()
-        .next()?
-        .parse()
-        .ok()
-}
-
 /// Runs `f`: its result, wall ms, CPU ms (NaN when unmeasurable).
 fn measure<T>(f: impl FnOnce() -> T) -> (T, f64, f64) {
     let cpu = thread_cpu_ns();
@@ -173,16 +162,6 @@ fn measure<T>(f: impl FnOnce() -> T) -> (T, f64, f64) {
         _ => f64::NAN,
     };
     (r, wall, cpu_ms)
-}
-
-fn percentile(values: &[f64], q: f64) -> f64 {
-    let mut v: Vec<f64> = values.iter().copied().filter(|x| !x.is_nan()).collect();
-    if v.is_empty() {
-        return f64::NAN;
-    }
-    v.sort_by(f64::total_cmp);
-    let rank = ((q * v.len() as f64).ceil() as usize).clamp(1, v.len());
-    v[rank - 1]
 }
 
 /// Per-run times of one stage, ms.

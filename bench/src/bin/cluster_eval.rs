@@ -19,6 +19,7 @@
 //! With `--write DIR` it writes those timing frames and our labels and normals as
 //! `.npy` plus `rust.json`, for `bench/cluster/compare.py` (Open3D on the same points).
 
+use lidarflow_bench::{percentile, thread_cpu_ns};
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
@@ -661,20 +662,6 @@ struct Timing {
     clusters: Vec<usize>,
 }
 
-/// CPU time this thread has run, ns: the first field of /proc/thread-self/schedstat
-/// (the scheduler's `sum_exec_runtime`, the counter behind CLOCK_THREAD_CPUTIME_ID).
-/// The kernel brings it up to date only at ticks and scheduling points, so yield
-/// first (without it, readings here were quantised to the 4 ms tick).
-fn thread_cpu_ns() -> Option<u64> {
-    std::thread::yield_now();
-    std::fs::read_to_string("/proc/thread-self/schedstat")
-        .ok()?
-        .split_whitespace()
-        .next()?
-        .parse()
-        .ok()
-}
-
 /// Runs `f`, returning its result, wall ms and CPU ms (if measurable).
 fn measure<T>(f: impl FnOnce() -> T) -> (T, f64, Option<f64>) {
     let cpu = thread_cpu_ns();
@@ -686,16 +673,6 @@ fn measure<T>(f: impl FnOnce() -> T) -> (T, f64, Option<f64>) {
         _ => None,
     };
     (r, wall, cpu_ms)
-}
-
-fn percentile(values: &[f64], q: f64) -> f64 {
-    if values.is_empty() {
-        return f64::NAN;
-    }
-    let mut v = values.to_vec();
-    v.sort_by(f64::total_cmp);
-    let rank = ((q * v.len() as f64).ceil() as usize).clamp(1, v.len());
-    v[rank - 1]
 }
 
 /// The non-ground points of a frame, in order (what Open3D gets).

@@ -5,6 +5,7 @@
 //! Input: raw point files (`LFPT`, u64 count, 24-byte `Point`s), as written by
 //! `cargo run --release -p lidarflow-filter --example make_frames`.
 
+use lidarflow_bench::thread_cpu_ns;
 use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
@@ -127,19 +128,6 @@ struct OpResult {
     times_ns: Vec<u64>,
     /// Thread CPU time per call (empty where /proc/thread-self/schedstat is missing).
     cpu_ns: Vec<u64>,
-}
-
-/// CPU time this thread has run, ns: the first field of /proc/thread-self/schedstat
-/// (the counter behind CLOCK_THREAD_CPUTIME_ID). The kernel brings it up to date only
-/// at ticks and scheduling points, so yield first.
-fn thread_cpu_ns() -> Option<u64> {
-    std::thread::yield_now();
-    std::fs::read_to_string("/proc/thread-self/schedstat")
-        .ok()?
-        .split_whitespace()
-        .next()?
-        .parse()
-        .ok()
 }
 
 fn read_points(path: &Path) -> Result<Vec<Point>> {

@@ -8,6 +8,7 @@
 //! `--write-frames DIR` it also writes the frames as `.npy` for `bench/segment/compare.py`,
 //! and `--json FILE` writes everything it printed.
 
+use lidarflow_bench::percentile;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
@@ -303,16 +304,6 @@ struct MethodReport {
     dense_ms: Vec<f64>,
     /// Plane normal of each VLP-16 frame.
     normals: Vec<[f32; 4]>,
-}
-
-fn percentile(values: &[f64], q: f64) -> f64 {
-    if values.is_empty() {
-        return f64::NAN;
-    }
-    let mut v = values.to_vec();
-    v.sort_by(f64::total_cmp);
-    let rank = ((q * v.len() as f64).ceil() as usize).clamp(1, v.len());
-    v[rank - 1]
 }
 
 fn evaluate(

@@ -9,6 +9,7 @@
 //! frame the graph's end-to-end time (source complete -> cluster done) is set against
 //! the in-process sum of the three stages.
 
+use lidarflow_bench::{percentile, thread_cpu_ns};
 use std::collections::HashMap;
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
@@ -57,26 +58,6 @@ impl FrameSink for Collect {
         let points = std::mem::take(&mut self.points);
         self.frames.push((frame.index, frame.last_point_ns, points));
     }
-}
-
-/// CPU time this thread has run, ns: the scheduler's `sum_exec_runtime`, brought up to
-/// date by the yield (as `chain_eval` reads it).
-fn thread_cpu_ns() -> u64 {
-    std::thread::yield_now();
-    std::fs::read_to_string("/proc/thread-self/schedstat")
-        .ok()
-        .and_then(|s| s.split_whitespace().next()?.parse().ok())
-        .unwrap_or(0)
-}
-
-fn percentile(values: &[f64], q: f64) -> f64 {
-    let mut v = values.to_vec();
-    v.sort_by(f64::total_cmp);
-    if v.is_empty() {
-        return f64::NAN;
-    }
-    let rank = ((q * v.len() as f64).ceil() as usize).clamp(1, v.len());
-    v[rank - 1]
 }
 
 fn main() -> anyhow::Result<()> {
@@ -147,7 +128,7 @@ fn main() -> anyhow::Result<()> {
         if let Some(wait) = due.checked_sub(start.elapsed()) {
             std::thread::sleep(wait);
         }
-        let cpu = thread_cpu_ns();
+        let cpu = thread_cpu_ns().unwrap_or(0);
         let t = Instant::now();
         let n = lidarflow_filter::apply(&filter, points, &mut filtered, &mut fws)?;
         lidarflow_segment::segment(&ground, &filtered[..n], &mut grounded, &mut gws)?;
@@ -160,7 +141,7 @@ fn main() -> anyhow::Result<()> {
             &mut cws,
         )?;
         in_process.insert(*index, t.elapsed().as_secs_f64() * 1e3);
-        cpu_ns += thread_cpu_ns().saturating_sub(cpu);
+        cpu_ns += thread_cpu_ns().unwrap_or(0).saturating_sub(cpu);
     }
     let in_process_cpu_ms = cpu_ns as f64 / 1e6 / frames.len().max(1) as f64;
     // The graph's CPU per frame: every process of the chain but the source (the
