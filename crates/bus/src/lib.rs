@@ -13,6 +13,10 @@
 //! Overflow policy: a subscriber's buffer holds `buffer` frames; when it is full the
 //! oldest frame is overwritten (iceoryx2's safe overflow), so a slow consumer never
 //! blocks its producer. The consumer sees the gap in sequence numbers and counts it.
+//! Batch replays (`speed = "max"`) are lossless instead: the publisher retries until
+//! delivered, and it sends its first frame only after each consumer has said, through
+//! the [`ReadyListener`] / [`ReadyNotifier`] handshake, that it is connected (iceoryx2
+//! 0.10 can lose frames sent before a subscriber first looked at a new publisher).
 //!
 //! Waiting: a node with one input blocks on that input's event listener
 //! ([`FrameSubscriber::wait`]); there is no polling. iceoryx2's `WaitSet` (which the
