@@ -10,6 +10,15 @@ use socket2::{Domain, Protocol, Socket, Type};
 /// How long one receive waits before the caller checks for SIGTERM and sends stats.
 pub const RECV_TIMEOUT: Duration = Duration::from_millis(100);
 
+/// The start-up warning for a UDP source without `sensor_address`: it takes datagrams
+/// from any sender on `bind`. `example` is an address to suggest (a sensor's default).
+pub fn any_sender_warning(bind: SocketAddrV4, example: &str) -> String {
+    format!(
+        "no sensor_address set: accepting packets from any sender on {bind}; \
+         set sensor_address = \"{example}\" to drop others"
+    )
+}
+
 /// A bound UDP socket for one sensor.
 pub struct UdpInput {
     socket: UdpSocket,
@@ -160,6 +169,19 @@ mod tests {
             .unwrap();
         assert!(matches!(strict.recv(&mut buf).unwrap(), Datagram::Foreign));
         assert_eq!(strict.from_others, 1);
+    }
+
+    #[test]
+    fn the_any_sender_warning_names_the_socket_and_the_fix() {
+        let text = any_sender_warning(
+            SocketAddrV4::new(Ipv4Addr::UNSPECIFIED, 2368),
+            "192.168.1.201",
+        );
+        assert_eq!(
+            text,
+            "no sensor_address set: accepting packets from any sender on 0.0.0.0:2368; \
+             set sensor_address = \"192.168.1.201\" to drop others"
+        );
     }
 
     #[test]

@@ -260,3 +260,75 @@ fn check_explains_a_bad_source() {
         "{err}"
     );
 }
+
+/// Runs `graph` for a moment (sending `datagrams` from 127.0.0.1 to `port` once it
+/// listens), stops it, and returns its stderr and report.
+fn run_udp_briefly(dir: &Path, graph: &Path, port: u16, datagrams: usize) -> (String, Value) {
+    let report_path = dir.join("report.json");
+    let run = Command::new(LIDARFLOW)
+        .args(["run", graph.to_str().unwrap(), "--duration", "30"])
+        .args(["--report", report_path.to_str().unwrap()])
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    std::thread::sleep(Duration::from_millis(1500));
+    let sender = std::net::UdpSocket::bind("127.0.0.1:0").unwrap();
+    for _ in 0..datagrams {
+        sender.send_to(&[0u8; 1206], ("127.0.0.1", port)).unwrap();
+    }
+    std::thread::sleep(Duration::from_millis(500));
+    nix::sys::signal::kill(
+        nix::unistd::Pid::from_raw(run.id() as i32),
+        nix::sys::signal::Signal::SIGTERM,
+    )
+    .unwrap();
+    let out = run.wait_with_output().unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    (
+        String::from_utf8_lossy(&out.stderr).into_owned(),
+        report(&report_path),
+    )
+}
+
+fn free_udp_port() -> u16 {
+    let probe = std::net::UdpSocket::bind("127.0.0.1:0").unwrap();
+    probe.local_addr().unwrap().port()
+}
+
+#[test]
+fn a_udp_source_without_sensor_address_warns_once_at_start() {
+    let _turn = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let dir = scratch("anysender");
+    let port = free_udp_port();
+    let name = format!("v-any-{}", std::process::id());
+    let graph = graph(&dir, &name, &format!("source = \"udp://127.0.0.1:{port}\""));
+    let (stderr, _) = run_udp_briefly(&dir, &graph, port, 0);
+    let warning = format!(
+        "[lidar] no sensor_address set: accepting packets from any sender on 127.0.0.1:{port}; \
+         set sensor_address = \"192.168.1.201\" to drop others"
+    );
+    assert_eq!(stderr.matches(&warning).count(), 1, "{stderr}");
+}
+
+#[test]
+fn a_udp_source_with_sensor_address_drops_and_counts_other_senders() {
+    let _turn = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let dir = scratch("foreign");
+    let port = free_udp_port();
+    let name = format!("v-foreign-{}", std::process::id());
+    // 192.0.2.1 (TEST-NET-1) is never 127.0.0.1, where the datagrams come from.
+    let graph = graph(
+        &dir,
+        &name,
+        &format!("source = \"udp://127.0.0.1:{port}\"\nsensor_address = \"192.0.2.1\""),
+    );
+    let (stderr, report) = run_udp_briefly(&dir, &graph, port, 5);
+    assert!(!stderr.contains("no sensor_address set"), "{stderr}");
+    assert_eq!(stage(&report, "lidar")["bad_packets"], 5, "{report:#}");
+    assert_eq!(pcd_count(&dir.join("frames")), 0);
+}

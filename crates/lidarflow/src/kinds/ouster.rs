@@ -13,7 +13,7 @@ use super::sources::{
 };
 use super::velodyne::{scene_and_trajectory, StreetStart};
 use crate::node::Stage;
-use crate::udp::{Datagram, UdpInput};
+use crate::udp::{any_sender_warning, Datagram, UdpInput};
 
 /// UDP port Ouster sensors send lidar packets to, unless the metadata names another.
 pub const LIDAR_PORT: u16 = lidarflow_graph::OUSTER_LIDAR_PORT;
@@ -24,6 +24,13 @@ pub const IMU_PORT: u16 = lidarflow_graph::OUSTER_IMU_PORT;
 pub fn run(stage: &mut Stage<'_>, params: &OusterParams) -> anyhow::Result<()> {
     let publisher = stage.publisher()?;
     let mut input = Input::open(&params.source, params.info.as_deref())?;
+    if let Source::Udp(udp) = &params.source {
+        if udp.sensor_address.is_none() {
+            // Ouster sensors take their address from DHCP or link-local: no default to name.
+            let warning = any_sender_warning(udp.bind, "<the sensor's IPv4 address>");
+            eprintln!("[{}] {warning}", stage.node.name);
+        }
+    }
     let info = match (&params.info, &input) {
         (Some(info), _) => SensorInfo::clone(info),
         (None, Input::Sim(sim)) => SensorInfo::from_json(&sim.simulator.metadata_json())

@@ -17,10 +17,12 @@ use super::sources::{
     open_udp, pacer_speed, sleep_until, FrameDone, Next, PcapInput, ShmSink, DATAGRAM_BYTES,
 };
 use crate::node::Stage;
-use crate::udp::{Datagram, UdpInput};
+use crate::udp::{any_sender_warning, Datagram, UdpInput};
 
 /// UDP port Velodyne sensors send data packets to.
 pub const DATA_PORT: u16 = 2368;
+/// The address Velodyne sensors ship with, suggested when `sensor_address` is missing.
+const FACTORY_SENSOR_ADDRESS: &str = "192.168.1.201";
 /// UDP port Velodyne sensors send position (GPS/PPS) packets to.
 pub const POSITION_PORT: u16 = 8308;
 
@@ -30,6 +32,12 @@ pub fn run(stage: &mut Stage<'_>, params: &VelodyneParams) -> anyhow::Result<()>
     let mut decoder =
         Decoder::new(decoder_config(params)?).context("the decoder refused its configuration")?;
     let mut input = Input::open(&params.source, params)?;
+    if let Source::Udp(udp) = &params.source {
+        if udp.sensor_address.is_none() {
+            let warning = any_sender_warning(udp.bind, FACTORY_SENSOR_ADDRESS);
+            eprintln!("[{}] {warning}", stage.node.name);
+        }
+    }
     let mut buf = vec![0u8; DATAGRAM_BYTES];
     let mut sink = ShmSink::new(stage, &publisher, params.frames);
     let mut seen_rejects = 0;
