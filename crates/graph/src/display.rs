@@ -48,6 +48,7 @@ fn parameters(kind: &NodeKind) -> Vec<(&'static str, String)> {
 /// ```text
 /// graph demo (graphs/demo.toml)
 /// end-to-end budget: 40 ms
+/// hang timeout: 10000 ms
 ///
 /// id  name   kind         input  budget  restart     buffer  max_points
 ///  0  lidar  synthetic    -      2 ms    on-failure  -       28800
@@ -59,6 +60,7 @@ impl fmt::Display for Graph {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         writeln!(f, "graph {} ({})", self.name, self.file.display())?;
         writeln!(f, "end-to-end budget: {}", budget(self.end_to_end_budget))?;
+        writeln!(f, "hang timeout: {}", budget(Some(self.hang_timeout)))?;
         writeln!(f)?;
 
         let header = [
@@ -125,6 +127,12 @@ impl fmt::Display for Graph {
                 .collect();
             if let Some(b) = node.end_to_end_budget {
                 parameters.push(format!("end_to_end_budget = {}", budget(Some(b))));
+            }
+            if node.hang_timeout != self.hang_timeout {
+                parameters.push(format!(
+                    "hang_timeout = {}",
+                    budget(Some(node.hang_timeout))
+                ));
             }
             writeln!(f, "{:indent$}{}", "", parameters.join(", "))?;
         }

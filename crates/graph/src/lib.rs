@@ -52,6 +52,18 @@ pub const DEFAULT_BUFFER: usize = 4;
 /// larger value is a mistake (or a slow consumer being hidden), not a tuning.
 pub const MAX_BUFFER: usize = 64;
 
+/// How long a node may go without sending stats (or, with frames arriving, without
+/// finishing one) before the launcher declares it hung, unless the graph or the node sets
+/// `hang_timeout_ms`. Ten of the nodes' 1 s stats intervals: a mapper's global
+/// localisation of one frame in a large initial map sends no stats for several seconds on
+/// a busy 2-core machine (over 3 s in `tests/mapping.rs`), and a stuck stage still costs
+/// at most ~100 frames at 10 Hz.
+pub const DEFAULT_HANG_TIMEOUT: Duration = Duration::from_secs(10);
+
+/// The shortest `hang_timeout_ms`: above the 1 s stats interval (plus its jitter), or a
+/// healthy node would look hung between two intervals.
+pub const MIN_HANG_TIMEOUT_MS: f64 = 1500.0;
+
 /// The longest graph or node name: both go into shared-memory service names, whose length
 /// is limited.
 pub const MAX_NAME_LEN: usize = 32;
@@ -94,6 +106,9 @@ pub struct Graph {
     pub name: String,
     /// The budget from a frame's completion at the source to its arrival at every leaf.
     pub end_to_end_budget: Option<Duration>,
+    /// How long a node may go without stats, or without finishing a frame while frames
+    /// arrive, before the launcher kills and restarts it (`hang_timeout_ms`).
+    pub hang_timeout: Duration,
     /// The nodes in topological order (sources first, file order among ready nodes);
     /// `nodes[i].id == i`.
     pub nodes: Vec<Node>,
@@ -177,6 +192,8 @@ pub struct Node {
     pub end_to_end_budget: Option<Duration>,
     /// What the launcher does when the node's process exits.
     pub restart: RestartPolicy,
+    /// The node's hang timeout: its own `hang_timeout_ms`, else the graph's.
+    pub hang_timeout: Duration,
     /// Subscriber buffer depth in frames (for a source, which subscribes to nothing,
     /// [`DEFAULT_BUFFER`]).
     pub buffer: usize,

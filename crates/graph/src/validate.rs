@@ -15,15 +15,21 @@ use crate::diagnostics::{Diagnostic, Diagnostics, LineIndex};
 use crate::suggest::{closest, hint, list};
 use crate::{
     Graph, Node, NodeId, NodeKind, PassthroughParams, RecordParams, RestartPolicy, SyntheticParams,
-    DEFAULT_BUFFER, DEFAULT_RESTART, MAX_BUFFER, MAX_CHAIN_DEPTH, MAX_COLUMNS, MAX_NAME_LEN,
-    MAX_RATE_HZ, MAX_RINGS,
+    DEFAULT_BUFFER, DEFAULT_HANG_TIMEOUT, DEFAULT_RESTART, MAX_BUFFER, MAX_CHAIN_DEPTH,
+    MAX_COLUMNS, MAX_NAME_LEN, MAX_RATE_HZ, MAX_RINGS, MIN_HANG_TIMEOUT_MS,
 };
 
 type Key<'i> = Spanned<DeString<'i>>;
 pub(crate) type Value<'i> = Spanned<DeValue<'i>>;
 
 /// Keys valid at the top level of a graph file.
-const TOP_KEYS: &[&str] = &["name", "end_to_end_budget_ms", "base_dir", "nodes"];
+const TOP_KEYS: &[&str] = &[
+    "name",
+    "end_to_end_budget_ms",
+    "hang_timeout_ms",
+    "base_dir",
+    "nodes",
+];
 /// Keys valid in every node table, whatever its kind.
 const COMMON_KEYS: &[&str] = &[
     "kind",
@@ -31,6 +37,7 @@ const COMMON_KEYS: &[&str] = &[
     "budget_ms",
     "end_to_end_budget_ms",
     "restart",
+    "hang_timeout_ms",
     "buffer",
 ];
 /// The node kinds, as spelt in a graph file.
@@ -111,6 +118,8 @@ struct RawNode {
     /// The node's own `end_to_end_budget_ms`, and where it is written.
     end_to_end_budget: Option<(Duration, usize)>,
     restart: RestartPolicy,
+    /// The node's own `hang_timeout_ms`.
+    hang_timeout: Option<Duration>,
     buffer: usize,
 }
 
@@ -339,6 +348,10 @@ impl<'s> Checker<'s> {
             Some((_, value)) => self.budget(value, "`end_to_end_budget_ms`"),
             None => None,
         };
+        let hang_timeout = match top.take("hang_timeout_ms") {
+            Some((_, value)) => self.hang_timeout(value, "`hang_timeout_ms`"),
+            None => None,
+        };
         let nodes_entry = top.take("nodes");
         let unknown: Vec<_> = top.unread().collect();
         for (key, _) in unknown {
@@ -393,7 +406,15 @@ impl<'s> Checker<'s> {
         if !self.found.is_empty() {
             return None;
         }
-        Some(build(name, end_to_end_budget, raw, origin, base_dir))
+        let hang_timeout = hang_timeout.unwrap_or(DEFAULT_HANG_TIMEOUT);
+        Some(build(
+            name,
+            end_to_end_budget,
+            hang_timeout,
+            raw,
+            origin,
+            base_dir,
+        ))
     }
 
     fn graph_name(&mut self, value: &Value<'_>) -> Option<String> {
@@ -437,6 +458,7 @@ impl<'s> Checker<'s> {
             budget: None,
             end_to_end_budget: None,
             restart: DEFAULT_RESTART,
+            hang_timeout: None,
             buffer: DEFAULT_BUFFER,
         };
         if let Some(problem) = name_problem(&name) {
@@ -521,6 +543,9 @@ impl<'s> Checker<'s> {
             if let Some(restart) = self.restart(value, &at) {
                 node.restart = restart;
             }
+        }
+        if let Some((_, value)) = entries.take("hang_timeout_ms") {
+            node.hang_timeout = self.hang_timeout(value, &format!("`hang_timeout_ms` {at}"));
         }
         let buffer_entry = entries.take("buffer");
         if let Some((_, value)) = buffer_entry {
@@ -769,6 +794,24 @@ impl<'s> Checker<'s> {
         duration
     }
 
+    /// A hang timeout: milliseconds above the nodes' stats interval, at most an hour.
+    fn hang_timeout(&mut self, value: &Value<'_>, what: &str) -> Option<Duration> {
+        let duration = number_of(value.get_ref())
+            .filter(|ms| ms.is_finite() && *ms >= MIN_HANG_TIMEOUT_MS && *ms <= MAX_BUDGET_MS)
+            .and_then(|ms| Duration::try_from_secs_f64(ms / 1000.0).ok());
+        if duration.is_none() {
+            let found = self.found(value);
+            self.error(
+                value.span().start,
+                format!(
+                    "{what} must be a number of milliseconds from {MIN_HANG_TIMEOUT_MS} to \
+                     {MAX_BUDGET_MS} (longer than the nodes' 1 s stats interval), found {found}"
+                ),
+            );
+        }
+        duration
+    }
+
     /// A finite number (integer or float) for which `ok` holds.
     pub(crate) fn number(
         &mut self,
@@ -977,6 +1020,7 @@ impl<'s> Checker<'s> {
 fn build(
     name: String,
     end_to_end_budget: Option<Duration>,
+    hang_timeout: Duration,
     raw: Vec<RawNode>,
     origin: &Path,
     base_dir: PathBuf,
@@ -1015,6 +1059,7 @@ fn build(
             budget: node.budget,
             end_to_end_budget: node.end_to_end_budget.map(|(b, _)| b),
             restart: node.restart,
+            hang_timeout: node.hang_timeout.unwrap_or(hang_timeout),
             buffer: node.buffer,
             max_points,
         });
@@ -1022,6 +1067,7 @@ fn build(
     Graph {
         name,
         end_to_end_budget,
+        hang_timeout,
         nodes,
         file: origin.to_path_buf(),
         base_dir,

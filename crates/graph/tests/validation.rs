@@ -6,7 +6,8 @@ use std::path::{Path, PathBuf};
 use std::time::Duration;
 
 use lidarflow_graph::{
-    load, parse, Diagnostic, LoadError, NodeKind, RestartPolicy, DEFAULT_BUFFER, MAX_CHAIN_DEPTH,
+    load, parse, Diagnostic, LoadError, NodeKind, RestartPolicy, DEFAULT_BUFFER,
+    DEFAULT_HANG_TIMEOUT, MAX_CHAIN_DEPTH,
 };
 
 fn here() -> PathBuf {
@@ -94,7 +95,8 @@ fn unknown_key_lists_valid_keys_when_nothing_is_close() {
         9,
         1,
         "unknown key `voxel_size` in node `relay` (kind passthrough); valid keys are `kind`, \
-         `input`, `budget_ms`, `end_to_end_budget_ms`, `restart`, `buffer`, `work_ms`",
+         `input`, `budget_ms`, `end_to_end_budget_ms`, `restart`, `hang_timeout_ms`, `buffer`, \
+         `work_ms`",
     );
 }
 
@@ -360,8 +362,8 @@ fn diagnostics_display_as_file_line_column_message() {
     assert_eq!(
         error.to_string(),
         "graphs/x.toml:4:1: unknown key `bogus` in node `a` (kind synthetic); valid keys are \
-         `kind`, `budget_ms`, `end_to_end_budget_ms`, `restart`, `rate_hz`, `rings`, `columns`, \
-         `frames`, `range_noise_m`, `seed`"
+         `kind`, `budget_ms`, `end_to_end_budget_ms`, `restart`, `hang_timeout_ms`, `rate_hz`, \
+         `rings`, `columns`, `frames`, `range_noise_m`, `seed`"
     );
     let load_error = LoadError::Invalid(error.clone());
     assert_eq!(load_error.to_string(), error.to_string());
@@ -790,4 +792,71 @@ fn sensor_sources_take_a_frame_limit_and_base_dir_moves_relative_paths() {
     )
     .expect_err("base_dir is a number");
     assert_eq!((error.items[0].line, error.items[0].column), (2, 12));
+}
+
+// hang timeouts
+#[test]
+fn hang_timeout_defaults_and_a_node_overrides_the_graph() {
+    let origin = Path::new("graphs/h.toml");
+    let text = "name = \"h\"\n[nodes.a]\nkind = \"synthetic\"\n\
+                [nodes.b]\nkind = \"passthrough\"\ninput = \"a\"\n";
+    let graph = parse(text, origin).unwrap();
+    assert_eq!(graph.hang_timeout, DEFAULT_HANG_TIMEOUT);
+    assert!(graph
+        .nodes
+        .iter()
+        .all(|n| n.hang_timeout == DEFAULT_HANG_TIMEOUT));
+
+    let text = "name = \"h\"\nhang_timeout_ms = 5000\n[nodes.a]\nkind = \"synthetic\"\n\
+                [nodes.b]\nkind = \"passthrough\"\ninput = \"a\"\nhang_timeout_ms = 2500.5\n";
+    let graph = parse(text, origin).unwrap();
+    assert_eq!(graph.hang_timeout, Duration::from_secs(5));
+    assert_eq!(
+        graph.node("a").unwrap().hang_timeout,
+        Duration::from_secs(5)
+    );
+    assert_eq!(
+        graph.node("b").unwrap().hang_timeout,
+        Duration::from_micros(2_500_500)
+    );
+    let listing = graph.to_string();
+    assert!(listing.contains("hang timeout: 5000 ms"), "{listing}");
+    assert!(listing.contains("hang_timeout = 2500.5 ms"), "{listing}");
+}
+
+#[test]
+fn hang_timeout_at_or_below_the_stats_interval_is_refused_with_its_position() {
+    let origin = Path::new("graphs/h.toml");
+    let text = "name = \"h\"\nhang_timeout_ms = 1000\n[nodes.a]\nkind = \"synthetic\"\n\
+                hang_timeout_ms = \"3 s\"\n[nodes.b]\nkind = \"passthrough\"\ninput = \"a\"\n\
+                hang_timeout_ms = nan\n";
+    let error = parse(text, origin).expect_err("bad hang timeouts");
+    let items: Vec<_> = error
+        .items
+        .iter()
+        .map(|d| (d.line, d.column, d.message.clone()))
+        .collect();
+    assert_eq!(items.len(), 3, "{items:#?}");
+    assert_eq!((items[0].0, items[0].1), (2, 19), "{items:#?}");
+    assert_eq!(
+        items[0].2,
+        "`hang_timeout_ms` must be a number of milliseconds from 1500 to 3600000 (longer than \
+         the nodes' 1 s stats interval), found 1000"
+    );
+    assert_eq!((items[1].0, items[1].1), (5, 19), "{items:#?}");
+    assert!(
+        items[1]
+            .2
+            .starts_with("`hang_timeout_ms` in node `a` must be")
+            && items[1].2.ends_with("found the string \"3 s\""),
+        "{items:#?}"
+    );
+    assert_eq!((items[2].0, items[2].1), (9, 19), "{items:#?}");
+    assert!(
+        items[2]
+            .2
+            .starts_with("`hang_timeout_ms` in node `b` must be")
+            && items[2].2.ends_with("found nan"),
+        "{items:#?}"
+    );
 }

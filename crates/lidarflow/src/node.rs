@@ -130,11 +130,15 @@ impl<'g> Stage<'g> {
         if let Some(notice) = self.recorder.frame_done(received_ns, done_ns, age_ns) {
             self.log_miss(notice);
         }
+        // A consumer drains its queue in one go (in a batch replay, as long as its input
+        // keeps it full): send stats from here too, or the launcher would think it hung.
+        self.tick(done_ns);
     }
 
     /// Counts and logs (rate-limited) a frame the node could not handle.
     pub fn frame_failed(&mut self, what: &dyn std::fmt::Display) {
         self.recorder.error();
+        self.tick(monotonic_ns());
         if let Some(suppressed) = self.error_log.due(monotonic_ns()) {
             eprintln!(
                 "[{}] {what}{}",

@@ -49,6 +49,15 @@ pub const DRAIN_QUIET: Duration = Duration::from_millis(700);
 /// and says how many frames were not accounted for.
 pub const DRAIN_GIVE_UP: Duration = Duration::from_secs(10);
 
+/// In a batch replay, a consumer silent for this long (over one stats interval) may be
+/// what its producer is blocked on: the producer is not called hung while it is.
+const CONSUMER_SILENT: Duration = Duration::from_millis(1500);
+
+/// Until a node has finished its first frame, the silence it may keep (at least its
+/// own hang timeout): loading a map, a first global localisation, or a batch source's
+/// wait for its consumers to connect legitimately take seconds without stats.
+const STARTUP_HANG_TIMEOUT: Duration = Duration::from_secs(30);
+
 /// How often the launcher checks its children and reads stats.
 const POLL: Duration = Duration::from_millis(50);
 
@@ -80,6 +89,26 @@ struct Supervised {
     quick_failures: u32,
     /// The node ended and will not be restarted; `Some(true)` if it ended in failure.
     finished: Option<bool>,
+    /// The node's `hang_timeout_ms`, nanoseconds.
+    hang_timeout_ns: u64,
+    /// When the current process last sent stats (or was started), launcher clock.
+    heard_ns: u64,
+    /// Since when the node has received frames but finished none, and how many.
+    stalled: Option<Stalled>,
+    /// The launcher killed the current process because it hung.
+    killed_as_hung: bool,
+    /// The current process has finished (or failed) at least one frame.
+    started_work: bool,
+}
+
+/// A node receiving frames and finishing none (neither published nor failed).
+#[derive(Debug, Clone, Copy)]
+struct Stalled {
+    /// Start of the first stats interval without a finished frame, node clock
+    /// (`CLOCK_MONOTONIC`, shared by every process).
+    since_ns: u64,
+    /// Frames received since then.
+    frames_in: u64,
 }
 
 /// Why the launcher stopped.
@@ -205,6 +234,11 @@ pub fn launch(
             start_at_ns: Some(start_ns),
             quick_failures: 0,
             finished: None,
+            hang_timeout_ns: n.hang_timeout.as_nanos() as u64,
+            heard_ns: start_ns,
+            stalled: None,
+            killed_as_hung: false,
+            started_work: false,
         })
         .collect();
 
@@ -225,7 +259,8 @@ pub fn launch(
         for child in children.iter_mut().rev() {
             supervise(child, &graph, &exe, &graph_path, &mut totals, now)?;
         }
-        drain_stats(&stats, &mut totals);
+        drain_stats(&stats, &mut totals, &mut children, now);
+        find_hung(&graph, &mut children, &mut totals, now);
         if children.iter().all(|c| c.finished.is_some()) {
             break StopReason::NothingRunning;
         }
@@ -268,7 +303,7 @@ pub fn launch(
     for failure in &cleaned.failed {
         eprintln!("lidarflow: could not remove a dead node's shared memory: {failure}");
     }
-    drain_stats(&stats, &mut totals);
+    drain_stats(&stats, &mut totals, &mut children, monotonic_ns());
     let report = build_report(&graph, &totals, monotonic_ns() - start_ns);
     let failed = children
         .iter()
@@ -308,6 +343,11 @@ fn supervise(
                 child.process = Some(process);
                 child.started_ns = now;
                 child.start_at_ns = None;
+                // Not hung until a timeout after its start (it sends stats after 1 s).
+                child.heard_ns = now;
+                child.stalled = None;
+                child.killed_as_hung = false;
+                child.started_work = false;
                 if restarting {
                     if let Some(t) = totals.iter_mut().find(|t| t.name == child.name) {
                         t.restarts += 1;
@@ -328,7 +368,12 @@ fn supervise(
 fn on_exit(child: &mut Supervised, graph: &Graph, status: ExitStatus, now: u64) {
     let ok = status.success();
     if !ok {
-        eprintln!("lidarflow: node `{}` {}", child.name, describe(status));
+        let why = if child.killed_as_hung {
+            " (it hung)"
+        } else {
+            ""
+        };
+        eprintln!("lidarflow: node `{}` {}{why}", child.name, describe(status));
         // Its shared memory is stale now; free it so the restarted node (and its peers'
         // ports) can take the places again.
         remove_dead_nodes(&graph.name);
@@ -442,14 +487,113 @@ fn unaccounted(graph: &Graph, children: &[Supervised], totals: &[StageTotals]) -
         .sum()
 }
 
-/// Merges every queued stats interval into the totals.
-fn drain_stats(stats: &[StatsSubscriber], totals: &mut [StageTotals]) {
-    for (sub, total) in stats.iter().zip(totals.iter_mut()) {
+/// Merges every queued stats interval into the totals, and notes for the hang check
+/// that the sending process is alive and whether it finished frames.
+fn drain_stats(
+    stats: &[StatsSubscriber],
+    totals: &mut [StageTotals],
+    children: &mut [Supervised],
+    now: u64,
+) {
+    for ((sub, total), child) in stats.iter().zip(totals.iter_mut()).zip(children) {
         while let Ok(Some(sample)) = sub.receive() {
-            if let Err(e) = total.merge(sample.header(), sample.payload()) {
+            let header = sample.header();
+            if let Err(e) = total.merge(header, sample.payload()) {
                 eprintln!("lidarflow: {e}");
             }
+            // An interval of an earlier (killed) process says nothing about this one.
+            if child.process.as_ref().map(Child::id) == Some(header.pid) {
+                child.heard_ns = now;
+                note_progress(
+                    child,
+                    header.frames_in,
+                    header.frames_out + header.errors,
+                    header.since_ns,
+                );
+            }
         }
+    }
+}
+
+/// Tracks "frames in, none finished" across stats intervals.
+fn note_progress(child: &mut Supervised, frames_in: u64, finished: u64, since_ns: u64) {
+    child.started_work |= finished > 0;
+    child.stalled = if finished > 0 || frames_in == 0 {
+        // Progress, or nothing to do: idle, or (batch replay) blocked on a consumer,
+        // which is that consumer's hang if anyone's.
+        None
+    } else {
+        let mut stalled = child.stalled.unwrap_or(Stalled {
+            since_ns,
+            frames_in: 0,
+        });
+        stalled.frames_in += frames_in;
+        Some(stalled)
+    };
+}
+
+/// Why a running node counts as hung at `now`, if it does.
+fn hang_reason(graph: &Graph, children: &[Supervised], index: usize, now: u64) -> Option<String> {
+    let child = &children[index];
+    child.process.as_ref()?;
+    let timeout_ns = child.hang_timeout_ns;
+    let silence_ns = if child.started_work {
+        timeout_ns
+    } else {
+        timeout_ns.max(STARTUP_HANG_TIMEOUT.as_nanos() as u64)
+    };
+    let silent_ns = now.saturating_sub(child.heard_ns);
+    if silent_ns > silence_ns {
+        // A batch producer waits inside its send for a consumer with no room; while a
+        // consumer is itself silent (or down), the wait is the consumer's doing.
+        let waits_on_consumer = graph.is_batch()
+            && graph.consumers(graph.nodes[index].id).any(|c| {
+                let c = &children[usize::from(c.id)];
+                c.process.is_none()
+                    || now.saturating_sub(c.heard_ns) >= CONSUMER_SILENT.as_nanos() as u64
+            });
+        if !waits_on_consumer {
+            return Some(format!("no stats for {:.1} s", silent_ns as f64 / 1e9));
+        }
+    }
+    let stalled = child.stalled?;
+    let stalled_ns = now.saturating_sub(stalled.since_ns);
+    (stalled_ns > timeout_ns).then(|| {
+        format!(
+            "{} frames in, none out in {:.1} s",
+            stalled.frames_in,
+            stalled_ns as f64 / 1e9
+        )
+    })
+}
+
+/// SIGKILLs every running node that hung (see [`hang_reason`]); the next supervision
+/// round sees it die and restarts it per its policy.
+fn find_hung(graph: &Graph, children: &mut [Supervised], totals: &mut [StageTotals], now: u64) {
+    for index in 0..children.len() {
+        if children[index].killed_as_hung {
+            continue;
+        }
+        let Some(reason) = hang_reason(graph, children, index, now) else {
+            continue;
+        };
+        let child = &mut children[index];
+        let then = match child.restart {
+            RestartPolicy::Never => "killing it (restart = \"never\": it stays stopped)",
+            RestartPolicy::Always | RestartPolicy::OnFailure => "killing and restarting it",
+        };
+        eprintln!(
+            "lidarflow: node `{}` is hung ({reason}); {then}",
+            child.name
+        );
+        if let Some(process) = &mut child.process {
+            // SIGKILL ends a stopped (SIGSTOP) process too.
+            if let Err(e) = process.kill() {
+                eprintln!("lidarflow: cannot kill node `{}`: {e}", child.name);
+            }
+        }
+        child.killed_as_hung = true;
+        totals[index].hangs += 1;
     }
 }
 

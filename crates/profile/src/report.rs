@@ -27,6 +27,9 @@ pub struct StageTotals {
     pub counters: StatsHeader,
     /// Times the launcher restarted the node.
     pub restarts: u64,
+    /// Times the launcher found the node hung (no stats, or no frame finished while
+    /// frames arrived) and killed it.
+    pub hangs: u64,
     /// Frames per second over the last interval received.
     pub rate_hz: f64,
     processing: Histogram<u64>,
@@ -55,6 +58,7 @@ impl StageTotals {
             end_to_end_budget_ms: None,
             counters: StatsHeader::default(),
             restarts: 0,
+            hangs: 0,
             rate_hz: 0.0,
             processing: new_histogram(),
             end_to_end: new_histogram(),
@@ -163,6 +167,7 @@ impl StageTotals {
             lost_packets: self.counters.lost_packets,
             bad_packets: self.counters.bad_packets,
             restarts: self.restarts,
+            hangs: self.hangs,
             budget_ms: self.budget_ms,
             misses: self.counters.misses,
             processing: LatencySummary::of(&self.processing),
@@ -234,6 +239,8 @@ pub struct StageReport {
     pub bad_packets: u64,
     /// Restarts by the launcher.
     pub restarts: u64,
+    /// Times the launcher found the node hung and killed it.
+    pub hangs: u64,
     /// The node's budget, ms.
     pub budget_ms: Option<f64>,
     /// Frames over budget.
@@ -287,6 +294,9 @@ fn notes(s: &StageReport) -> String {
     }
     if s.errors > 0 {
         notes.push(format!("{} errors", s.errors));
+    }
+    if s.hangs > 0 {
+        notes.push(format!("{} hangs", s.hangs));
     }
     notes.join(", ")
 }

@@ -1,10 +1,15 @@
 //! `record`: write received frames as binary PCD files into a folder, and, when the
 //! input is a clusterer, its boxes as JSON lines (`boxes.jsonl`, one line per frame).
+//!
+//! Each PCD file is written under a hidden temporary name in the same folder
+//! (`.frame_....pcd.tmp`) and renamed when complete, so a recorder killed mid-write never
+//! leaves a truncated file that looks whole; a restarted recorder removes such leftovers.
+//! Each box line goes to the file in one `write` call, so a kill loses whole lines only.
 
 use std::fmt::Write as _;
 use std::fs::File;
-use std::io::{BufWriter, Write as _};
-use std::path::PathBuf;
+use std::io::Write as _;
+use std::path::{Path, PathBuf};
 
 use anyhow::Context;
 use lidarflow_bus::{BoxSubscriber, Frame, TopicSpec};
@@ -22,13 +27,22 @@ pub struct Record {
     encoded: Vec<u8>,
     file_name: String,
     path: PathBuf,
+    /// Where a frame is written before it is renamed to `path`.
+    temp_path: PathBuf,
     boxes: Option<BoxLog>,
 }
+
+/// Prefix of a frame being written (hidden, so `*.pcd` never matches it).
+const TEMP_PREFIX: &str = ".";
+
+/// Suffix of a frame being written.
+const TEMP_SUFFIX: &str = ".tmp";
 
 /// The boxes of a cluster input and where they are written.
 struct BoxLog {
     subscriber: BoxSubscriber,
-    out: BufWriter<File>,
+    /// Unbuffered: each line is one `write`.
+    out: File,
     line: String,
 }
 
@@ -38,6 +52,7 @@ impl Record {
     pub fn new(stage: &Stage<'_>, params: &RecordParams) -> anyhow::Result<Self> {
         std::fs::create_dir_all(&params.dir)
             .with_context(|| format!("cannot create the record folder {}", params.dir.display()))?;
+        remove_partial_frames(&params.dir);
         let input = stage
             .node
             .input
@@ -50,7 +65,7 @@ impl Record {
                     .with_context(|| format!("cannot create {}", path.display()))?;
                 Some(BoxLog {
                     subscriber: BoxSubscriber::create(&stage.bus, &spec, stage.node.buffer)?,
-                    out: BufWriter::new(file),
+                    out: file,
                     line: String::with_capacity(4096),
                 })
             }
@@ -64,6 +79,7 @@ impl Record {
             encoded: Vec::new(),
             file_name: String::with_capacity(64),
             path: PathBuf::with_capacity(params.dir.as_os_str().len() + 64),
+            temp_path: PathBuf::with_capacity(params.dir.as_os_str().len() + 64),
         })
     }
 
@@ -82,7 +98,13 @@ impl Record {
             self.path.clear();
             self.path.push(&self.dir);
             self.path.push(&self.file_name);
-            if let Err(e) = std::fs::write(&self.path, &self.encoded) {
+            self.temp_path.clear();
+            self.temp_path.push(&self.dir);
+            self.file_name.insert_str(0, TEMP_PREFIX);
+            self.file_name.push_str(TEMP_SUFFIX);
+            self.temp_path.push(&self.file_name);
+            if let Err(e) = write_whole(&self.temp_path, &self.path, &self.encoded) {
+                let _ = std::fs::remove_file(&self.temp_path);
                 stage.frame_failed(&format_args!("cannot write {}: {e}", self.path.display()));
                 return;
             }
@@ -93,6 +115,26 @@ impl Record {
             }
         }
         stage.frame_done(received_ns, monotonic_ns(), header.source_complete_ns);
+    }
+}
+
+/// Writes `bytes` to `temp`, then renames it to `path` (atomic within one folder).
+fn write_whole(temp: &Path, path: &Path, bytes: &[u8]) -> std::io::Result<()> {
+    std::fs::write(temp, bytes)?;
+    std::fs::rename(temp, path)
+}
+
+/// Removes frames a killed recorder left half-written in `dir` (best effort).
+fn remove_partial_frames(dir: &Path) {
+    let Ok(entries) = std::fs::read_dir(dir) else {
+        return;
+    };
+    for entry in entries.filter_map(Result::ok) {
+        let name = entry.file_name();
+        let name = name.to_string_lossy();
+        if name.starts_with(".frame_") && name.ends_with(TEMP_SUFFIX) {
+            let _ = std::fs::remove_file(entry.path());
+        }
     }
 }
 
@@ -134,7 +176,35 @@ impl BoxLog {
             );
         }
         self.line.push_str("]}\n");
-        self.out.write_all(self.line.as_bytes())?;
-        self.out.flush()
+        self.out.write_all(self.line.as_bytes())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used)]
+    use super::*;
+
+    #[test]
+    fn a_frame_appears_whole_under_its_name_and_leftovers_are_removed() {
+        let dir =
+            std::env::temp_dir().join(format!("lidarflow-record-unit-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(&dir).unwrap();
+        let (temp, path) = (dir.join(".frame_1.pcd.tmp"), dir.join("frame_1.pcd"));
+        write_whole(&temp, &path, b"0123456789").unwrap();
+        assert_eq!(std::fs::read(&path).unwrap(), b"0123456789");
+        assert!(!temp.exists(), "the temporary name is gone");
+
+        std::fs::write(dir.join(".frame_2.pcd.tmp"), b"01").unwrap();
+        std::fs::write(dir.join("notes.tmp"), b"kept").unwrap();
+        remove_partial_frames(&dir);
+        let mut left: Vec<_> = std::fs::read_dir(&dir)
+            .unwrap()
+            .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+            .collect();
+        left.sort();
+        assert_eq!(left, ["frame_1.pcd", "notes.tmp"]);
+        std::fs::remove_dir_all(&dir).unwrap();
     }
 }

@@ -1,0 +1,655 @@
+//! Faults under `lidarflow run`: a hung stage (SIGSTOP), a stage that crashes on start,
+//! `kill -9` of each stage in turn, and the recorder's whole-file writes.
+//!
+//! The tests share /dev/shm and count its files, so they take turns (one lock).
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
+use std::io::{BufRead, BufReader};
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::sync::{mpsc, Mutex};
+use std::time::{Duration, Instant};
+
+use lidarflow_bus::{open_node, FrameSubscriber, TopicSpec};
+use nix::sys::signal::{kill, Signal};
+use nix::unistd::Pid;
+use serde_json::Value;
+
+static SERIAL: Mutex<()> = Mutex::new(());
+
+const LIDARFLOW: &str = env!("CARGO_BIN_EXE_lidarflow");
+
+/// The synthetic source's rate in every test, Hz.
+const RATE_HZ: u64 = 20;
+
+/// A scratch folder for one test, removed first if a previous run left it.
+fn scratch(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("lidarflow-faults-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    dir
+}
+
+/// Writes `graph.toml` in `dir`: a 20 Hz synthetic source `lidar`, then `nodes`.
+fn write_graph(dir: &Path, name: &str, nodes: &str) -> PathBuf {
+    let text = format!(
+        "name = \"{name}\"\n\n[nodes.lidar]\nkind = \"synthetic\"\nrate_hz = {RATE_HZ}\n\
+         rings = 8\ncolumns = 360\n\n{nodes}"
+    );
+    let path = dir.join("graph.toml");
+    std::fs::write(&path, text).unwrap();
+    path
+}
+
+/// iceoryx2's files in /dev/shm and its temp folder, except its one global registry.
+fn iceoryx2_files() -> Vec<String> {
+    let mut files = Vec::new();
+    for dir in ["/dev/shm", "/tmp/iceoryx2"] {
+        let Ok(walk) = std::fs::read_dir(dir) else {
+            continue;
+        };
+        let mut stack: Vec<_> = walk.filter_map(|e| e.ok()).collect();
+        while let Some(entry) = stack.pop() {
+            let path = entry.path();
+            if path.is_dir() {
+                if let Ok(inner) = std::fs::read_dir(&path) {
+                    stack.extend(inner.filter_map(|e| e.ok()));
+                }
+                continue;
+            }
+            let name = path.display().to_string();
+            if name.contains("iox2") && !name.ends_with(".global_mgmt") {
+                files.push(name);
+            }
+        }
+    }
+    files.sort();
+    files
+}
+
+/// Fails if iceoryx2 files exist that did not before the test (other users of the
+/// machine may remove theirs meanwhile, so this is a subset check).
+fn assert_no_new_files(before: &[String]) {
+    let left: Vec<_> = iceoryx2_files()
+        .into_iter()
+        .filter(|f| !before.contains(f))
+        .collect();
+    assert!(left.is_empty(), "shared memory left behind: {left:?}");
+}
+
+/// A running `lidarflow run`, its stderr lines timestamped as they arrive.
+struct Run {
+    child: Child,
+    lines: mpsc::Receiver<(Instant, String)>,
+    seen: Vec<(Instant, String)>,
+}
+
+impl Run {
+    fn start(graph: &Path, report: &Path, extra: &[&str]) -> Self {
+        let mut child = Command::new(LIDARFLOW)
+            .arg("run")
+            .arg(graph)
+            .arg("--quiet")
+            .arg("--report")
+            .arg(report)
+            .args(extra)
+            .stdout(Stdio::null())
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap();
+        let stderr = child.stderr.take().unwrap();
+        let (send, lines) = mpsc::channel();
+        std::thread::Builder::new()
+            .name("stderr-reader".into())
+            .spawn(move || {
+                for line in BufReader::new(stderr).lines().map_while(Result::ok) {
+                    if send.send((Instant::now(), line)).is_err() {
+                        break;
+                    }
+                }
+            })
+            .unwrap();
+        Self {
+            child,
+            lines,
+            seen: Vec::new(),
+        }
+    }
+
+    /// Every stderr line so far.
+    fn lines(&mut self) -> &[(Instant, String)] {
+        while let Ok(line) = self.lines.try_recv() {
+            self.seen.push(line);
+        }
+        &self.seen
+    }
+
+    /// SIGTERM (unless it is ending by itself), then waits; the exit code and stderr.
+    fn finish(mut self, terminate: bool, limit: Duration) -> (i32, String) {
+        if terminate {
+            kill(Pid::from_raw(self.child.id() as i32), Signal::SIGTERM).unwrap();
+        }
+        let start = Instant::now();
+        let status = loop {
+            if let Some(status) = self.child.try_wait().unwrap() {
+                break status;
+            }
+            if start.elapsed() > limit {
+                let _ = self.child.kill();
+                panic!("lidarflow run did not finish within {limit:?}");
+            }
+            std::thread::sleep(Duration::from_millis(20));
+        };
+        // The reader ends at EOF, once the launcher (and its children) closed stderr.
+        let until = Instant::now() + Duration::from_secs(2);
+        while Instant::now() < until {
+            match self.lines.recv_timeout(Duration::from_millis(100)) {
+                Ok(line) => self.seen.push(line),
+                Err(mpsc::RecvTimeoutError::Disconnected) => break,
+                Err(mpsc::RecvTimeoutError::Timeout) => {}
+            }
+        }
+        let text: Vec<_> = self.seen.iter().map(|(_, l)| l.as_str()).collect();
+        (status.code().unwrap_or(-1), text.join("\n"))
+    }
+}
+
+fn stage<'a>(report: &'a Value, name: &str) -> &'a Value {
+    report["stages"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|s| s["name"] == name)
+        .unwrap_or_else(|| panic!("no stage {name} in {report}"))
+}
+
+fn count(report: &Value, name: &str, field: &str) -> u64 {
+    stage(report, name)[field]
+        .as_u64()
+        .unwrap_or_else(|| panic!("{name}.{field} in {report:#}"))
+}
+
+fn read_report(path: &Path) -> Value {
+    serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap()
+}
+
+/// Waits up to 10 s for node `name` of the graph to run; returns its pid.
+fn wait_for_node(graph: &Path, name: &str) -> i32 {
+    let deadline = Instant::now() + Duration::from_secs(10);
+    loop {
+        if let Some(pid) = node_pid(graph, name) {
+            return pid;
+        }
+        assert!(Instant::now() < deadline, "{name} never started");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+}
+
+/// The pid of `lidarflow node GRAPH --name NAME`, found in /proc (zombies excluded).
+fn node_pid(graph: &Path, name: &str) -> Option<i32> {
+    let graph = std::fs::canonicalize(graph).unwrap();
+    for entry in std::fs::read_dir("/proc").ok()?.filter_map(|e| e.ok()) {
+        let Ok(pid) = entry.file_name().to_string_lossy().parse::<i32>() else {
+            continue;
+        };
+        let Ok(cmdline) = std::fs::read(entry.path().join("cmdline")) else {
+            continue;
+        };
+        let args: Vec<_> = cmdline
+            .split(|&b| b == 0)
+            .map(|a| String::from_utf8_lossy(a).into_owned())
+            .collect();
+        if args.len() >= 5 && args[1] == "node" && Path::new(&args[2]) == graph && args[4] == name {
+            return Some(pid);
+        }
+    }
+    None
+}
+
+/// A subscriber on node `name`'s output, for watching frames flow.
+struct Monitor {
+    sub: FrameSubscriber,
+    _node: lidarflow_bus::Node,
+}
+
+impl Monitor {
+    fn new(graph: &Path, graph_name: &str, name: &str) -> Self {
+        let loaded = lidarflow_graph::load(graph).unwrap();
+        let id = loaded.node(name).unwrap().id;
+        let node = open_node(graph_name, &format!("monitor-{name}"), false).unwrap();
+        let sub = FrameSubscriber::create(&node, &TopicSpec::for_node(&loaded, id), 4).unwrap();
+        Self { sub, _node: node }
+    }
+
+    /// Frames that arrived within `wait`.
+    fn take(&mut self, wait: Duration) -> u64 {
+        let _ = self.sub.wait(wait);
+        let mut frames = 0;
+        while let Ok(Some(_)) = self.sub.receive() {
+            frames += 1;
+        }
+        frames
+    }
+
+    /// Waits up to `limit` for a frame; how long it took.
+    fn first_frame(&mut self, since: Instant, limit: Duration) -> Option<Duration> {
+        while since.elapsed() < limit {
+            if self.take(Duration::from_millis(10)) > 0 {
+                return Some(since.elapsed());
+            }
+        }
+        None
+    }
+}
+
+/// Checks that every `.pcd` file in `dir` is whole (its `POINTS` records are all there,
+/// and nothing follows them) and that no temporary file remains; returns the count.
+fn check_recorded_files(dir: &Path) -> usize {
+    let mut pcd = 0;
+    for entry in std::fs::read_dir(dir).unwrap() {
+        let name = entry.unwrap().file_name().to_string_lossy().into_owned();
+        assert!(
+            !name.ends_with(".tmp") && !name.starts_with('.'),
+            "a temporary file remains: {name}"
+        );
+        assert!(name.ends_with(".pcd"), "unexpected file {name}");
+        let bytes = std::fs::read(dir.join(&name)).unwrap();
+        let marker = b"DATA binary\n";
+        let data_at = bytes
+            .windows(marker.len())
+            .position(|w| w == marker)
+            .unwrap_or_else(|| panic!("{name}: no DATA line"))
+            + marker.len();
+        let header = std::str::from_utf8(&bytes[..data_at]).unwrap();
+        let field = |key: &str| -> Vec<usize> {
+            let line = header
+                .lines()
+                .find(|l| l.starts_with(key))
+                .unwrap_or_else(|| panic!("{name}: no {key}"));
+            line.split_whitespace()
+                .skip(1)
+                .map(|v| v.parse().unwrap())
+                .collect()
+        };
+        let record: usize = field("SIZE ")
+            .iter()
+            .zip(field("COUNT "))
+            .map(|(s, c)| s * c)
+            .sum();
+        let points = field("POINTS ")[0];
+        assert!(points > 1000, "{name}: a scan, not an empty frame");
+        assert_eq!(
+            bytes.len() - data_at,
+            points * record,
+            "{name}: POINTS {points} x {record} bytes"
+        );
+        let cloud = lidarflow_cloud::pcd::decode(&bytes).unwrap();
+        assert_eq!(cloud.points.len(), points);
+        pcd += 1;
+    }
+    pcd
+}
+
+#[test]
+fn a_stopped_stage_is_detected_as_hung_killed_and_restarted() {
+    let _turn = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let dir = scratch("hang");
+    let name = format!("t-hang-{}", std::process::id());
+    let timeout = Duration::from_millis(2000);
+    let graph = write_graph(
+        &dir,
+        &name,
+        &format!(
+            "[nodes.relay]\nkind = \"passthrough\"\ninput = \"lidar\"\nhang_timeout_ms = {}\n\n\
+             [nodes.rec]\nkind = \"record\"\ninput = \"relay\"\ndir = \"frames\"\n\n\
+             [nodes.side]\nkind = \"record\"\ninput = \"lidar\"\ndir = \"side\"\n",
+            timeout.as_millis()
+        ),
+    );
+    let report_path = dir.join("report.json");
+    let before = iceoryx2_files();
+    let mut relayed = Monitor::new(&graph, &name, "relay");
+    let mut run = Run::start(&graph, &report_path, &["--duration", "60"]);
+
+    let victim = wait_for_node(&graph, "relay");
+    let rec = wait_for_node(&graph, "rec");
+    assert!(
+        relayed
+            .first_frame(Instant::now(), Duration::from_secs(5))
+            .is_some(),
+        "frames flow before the stop"
+    );
+    std::thread::sleep(Duration::from_millis(1200));
+    // `side` records the source's frames beside the relay: it must not notice.
+    let side_files = || std::fs::read_dir(dir.join("side")).map_or(0, |d| d.count());
+    let side_before = side_files();
+    kill(Pid::from_raw(victim), Signal::SIGSTOP).unwrap();
+    let stopped = Instant::now();
+    relayed.take(Duration::from_millis(100)); // frames in flight at the stop
+
+    // The launcher sees the silence, kills the relay and starts a new one.
+    let mut relayed_at = Vec::new();
+    let restarted_after = loop {
+        if relayed.take(Duration::from_millis(20)) > 0 {
+            relayed_at.push(Instant::now());
+        }
+        if node_pid(&graph, "relay").is_some_and(|p| p != victim) {
+            break stopped.elapsed();
+        }
+        assert!(
+            stopped.elapsed() < timeout + Duration::from_millis(1500),
+            "relay not restarted within the timeout + 1.5 s"
+        );
+    };
+    let detected_at = run
+        .lines()
+        .iter()
+        .find(|(_, l)| l.contains("node `relay` is hung"))
+        .map(|(at, _)| *at)
+        .expect("the hang is reported");
+    let detected_after = detected_at.duration_since(stopped);
+    eprintln!(
+        "hang: detected {:.0} ms after SIGSTOP, new process {:.0} ms after",
+        detected_after.as_secs_f64() * 1e3,
+        restarted_after.as_secs_f64() * 1e3
+    );
+    // Its last stats came at most one interval (1 s) before the stop.
+    assert!(
+        detected_after + Duration::from_millis(1100) >= timeout,
+        "not before the timeout: {detected_after:?}"
+    );
+    assert!(
+        relayed_at.iter().all(|&at| at > detected_at),
+        "the stopped relay published nothing until its replacement started"
+    );
+    let during = side_files() - side_before;
+    let expected = restarted_after.as_secs_f64() * RATE_HZ as f64;
+    assert!(
+        during as f64 >= expected * 0.6,
+        "the source and its other consumer kept going while the relay hung: {during} of \
+         ~{expected:.0}"
+    );
+    assert!(
+        !Path::new(&format!("/proc/{victim}")).exists(),
+        "the hung process was killed and reaped"
+    );
+
+    // Frames flow through the new relay; the recorder never stopped.
+    let flowing = Instant::now();
+    let mut after = 0;
+    while after < 5 && flowing.elapsed() < Duration::from_secs(3) {
+        after += relayed.take(Duration::from_millis(50));
+    }
+    assert!(after >= 5, "frames flow through the restarted relay");
+    assert_eq!(
+        node_pid(&graph, "rec"),
+        Some(rec),
+        "the recorder never stopped"
+    );
+    drop(relayed);
+
+    let (code, output) = run.finish(true, Duration::from_secs(5));
+    assert_eq!(code, 0, "{output}");
+    let hung = output
+        .lines()
+        .find(|l| l.starts_with("lidarflow: node `relay` is hung (no stats for "))
+        .unwrap_or_else(|| panic!("{output}"));
+    assert!(hung.ends_with(" s); killing and restarting it"), "{hung}");
+    assert!(
+        output.contains("node `relay` was killed by signal 9 (SIGKILL) (it hung)"),
+        "{output}"
+    );
+    let report = read_report(&report_path);
+    assert_eq!(count(&report, "relay", "hangs"), 1, "{report:#}");
+    assert_eq!(count(&report, "relay", "restarts"), 1);
+    for other in ["lidar", "rec", "side"] {
+        assert_eq!(count(&report, other, "hangs"), 0, "{other}");
+        assert_eq!(count(&report, other, "restarts"), 0, "{other}");
+    }
+    assert!(count(&report, "rec", "frames_out") >= 20);
+    assert_no_new_files(&before);
+}
+
+#[test]
+fn a_stage_that_fails_at_start_backs_off_and_the_rest_keep_running() {
+    let _turn = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let dir = scratch("crashloop");
+    let name = format!("t-crashloop-{}", std::process::id());
+    // `blocker` is a file, so the recorder cannot create its folder and exits 1.
+    std::fs::write(dir.join("blocker"), "not a folder").unwrap();
+    let graph = write_graph(
+        &dir,
+        &name,
+        "[nodes.relay]\nkind = \"passthrough\"\ninput = \"lidar\"\n\n\
+         [nodes.bad]\nkind = \"record\"\ninput = \"lidar\"\ndir = \"blocker/frames\"\n",
+    );
+    let report_path = dir.join("report.json");
+    let run = Run::start(&graph, &report_path, &["--duration", "3.5"]);
+    let (code, output) = run_and_keep_lines(run, Duration::from_secs(10));
+    let (code, output, lines) = (code, output.0, output.1);
+    assert_eq!(code, 0, "the launcher stayed up to the end: {output}");
+
+    // Exits come ever further apart: 100 ms, 200 ms, 400 ms ... after the previous.
+    let exits: Vec<Instant> = lines
+        .iter()
+        .filter(|(_, l)| l.contains("node `bad` exited with status"))
+        .map(|(at, _)| *at)
+        .collect();
+    let report = read_report(&report_path);
+    let restarts = count(&report, "bad", "restarts");
+    assert!(
+        (4..=5).contains(&restarts),
+        "0.1 + 0.2 + 0.4 + 0.8 + 1.6 s of backoff fit 5 restarts in 3.5 s: {restarts}\n{output}"
+    );
+    assert!(exits.len() as u64 >= restarts, "{output}");
+    let gaps: Vec<f64> = exits
+        .windows(2)
+        .map(|w| w[1].duration_since(w[0]).as_secs_f64())
+        .collect();
+    eprintln!("crash loop: exits {:?} s apart", gaps);
+    for (n, gap) in gaps.iter().enumerate() {
+        let backoff = 0.1 * f64::from(1u32 << n);
+        assert!(
+            *gap >= backoff - 0.02 && *gap < backoff + 0.5,
+            "exit {} came {gap:.3} s after the previous; backoff {backoff} s\n{output}",
+            n + 2
+        );
+    }
+    // Reported as crash-looping from the third quick exit on, with the doubling delay.
+    let mut looping = Vec::new();
+    for (_, line) in &lines {
+        let Some(rest) = line.strip_prefix("lidarflow: node `bad` is crash-looping (") else {
+            continue;
+        };
+        let exits: u32 = rest.split(' ').next().unwrap().parse().unwrap();
+        let delay = rest.rsplit("next start in ").next().unwrap();
+        assert_eq!(
+            delay,
+            format!("{:.1} s", 0.1 * f64::from(1u32 << (exits - 1))),
+            "{line}"
+        );
+        looping.push(exits);
+    }
+    assert_eq!(looping.first(), Some(&3), "{output}");
+    assert!(looping.windows(2).all(|w| w[1] == w[0] + 1), "{looping:?}");
+    assert!(
+        !output.contains("is hung"),
+        "a crash is not a hang: {output}"
+    );
+
+    // The rest kept running.
+    for other in ["lidar", "relay"] {
+        assert_eq!(count(&report, other, "restarts"), 0, "{other}");
+    }
+    assert!(
+        count(&report, "relay", "frames_out") >= 40,
+        "the relay kept going: {report:#}"
+    );
+}
+
+/// Waits for a run that ends by itself; its exit code, stderr text and timed lines.
+fn run_and_keep_lines(run: Run, limit: Duration) -> (i32, (String, Vec<(Instant, String)>)) {
+    let mut run = run;
+    let start = Instant::now();
+    while run.child.try_wait().unwrap().is_none() {
+        assert!(start.elapsed() < limit, "lidarflow run did not finish");
+        run.lines();
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    run.lines();
+    let lines = run.seen.clone();
+    let (code, text) = run.finish(false, Duration::from_secs(2));
+    (code, (text, lines))
+}
+
+#[test]
+fn each_killed_stage_restarts_and_only_the_gap_is_lost() {
+    let _turn = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let dir = scratch("kill-each");
+    let name = format!("t-kill-each-{}", std::process::id());
+    let graph = write_graph(
+        &dir,
+        &name,
+        "[nodes.f1]\nkind = \"passthrough\"\ninput = \"lidar\"\n\n\
+         [nodes.f2]\nkind = \"passthrough\"\ninput = \"f1\"\n\n\
+         [nodes.rec]\nkind = \"record\"\ninput = \"f2\"\ndir = \"frames\"\n",
+    );
+    let frames_dir = dir.join("frames");
+    let report_path = dir.join("report.json");
+    let before = iceoryx2_files();
+    let mut monitors = [
+        Monitor::new(&graph, &name, "f1"),
+        Monitor::new(&graph, &name, "f2"),
+    ];
+    let run = Run::start(&graph, &report_path, &["--duration", "60"]);
+    for node in ["lidar", "f1", "f2", "rec"] {
+        wait_for_node(&graph, node);
+    }
+    std::thread::sleep(Duration::from_millis(1000));
+
+    let files = |dir: &Path| std::fs::read_dir(dir).map_or(0, |d| d.count());
+    let mut gaps = Vec::new();
+    for (i, victim_name) in ["f1", "f2", "rec"].into_iter().enumerate() {
+        let victim = node_pid(&graph, victim_name).unwrap();
+        for m in &mut monitors {
+            m.take(Duration::ZERO);
+        }
+        let recorded = files(&frames_dir);
+        kill(Pid::from_raw(victim), Signal::SIGKILL).unwrap();
+        let killed = Instant::now();
+        // Frames flow again within 1 s: out of the restarted stage (or into its files).
+        let flowing = if let Some(m) = monitors.get_mut(i) {
+            m.take(Duration::from_millis(30)); // in flight at the kill
+            m.first_frame(killed, Duration::from_secs(1))
+        } else {
+            let mut seen = None;
+            while killed.elapsed() < Duration::from_secs(1) {
+                if files(&frames_dir) > recorded + 1 {
+                    seen = Some(killed.elapsed());
+                    break;
+                }
+                std::thread::sleep(Duration::from_millis(5));
+            }
+            seen
+        };
+        let gap =
+            flowing.unwrap_or_else(|| panic!("nothing from {victim_name} 1 s after the kill"));
+        assert!(node_pid(&graph, victim_name).is_some_and(|p| p != victim));
+        eprintln!(
+            "kill -9 {victim_name}: frames again {:.0} ms later",
+            gap.as_secs_f64() * 1e3
+        );
+        gaps.push(gap);
+        std::thread::sleep(Duration::from_millis(700));
+    }
+    drop(monitors);
+
+    let (code, output) = run.finish(true, Duration::from_secs(5));
+    assert_eq!(code, 0, "{output}");
+    assert!(
+        !output.contains("is hung"),
+        "a restart is not a hang: {output}"
+    );
+    let report = read_report(&report_path);
+    for (node, restarts) in [("lidar", 0), ("f1", 1), ("f2", 1), ("rec", 1)] {
+        assert_eq!(count(&report, node, "restarts"), restarts, "{node}");
+        // `dropped` counts frames a live producer published that a live consumer's
+        // buffer lost (gaps in the producer's output index); a restarted producer
+        // counts from 0 again, so frames lost with a dead stage are not "dropped".
+        assert_eq!(count(&report, node, "dropped"), 0, "{node}: {report:#}");
+    }
+    // The leaf finished one file per frame. Its report count misses at most the one
+    // stats interval (1 s) the killed recorder had not sent yet.
+    let produced = count(&report, "lidar", "frames_out");
+    let reported = count(&report, "rec", "frames_out");
+    let finished = check_recorded_files(&frames_dir) as u64;
+    assert!(
+        finished >= reported && finished <= reported + RATE_HZ + 1,
+        "{finished} files, {reported} reported"
+    );
+    // The file names carry the source's sequence numbers. Between the first and the
+    // last frame recorded, frames are missing in exactly one run per kill (those
+    // published while that stage was down: at most gap x rate, plus one in its buffer
+    // and one in hand), and nowhere else. The rest of `produced - finished` came
+    // before the consumers first connected or after SIGTERM reached every node.
+    let mut sequences: Vec<u64> = std::fs::read_dir(&frames_dir)
+        .unwrap()
+        .map(|e| {
+            let name = e.unwrap().file_name().to_string_lossy().into_owned();
+            name["frame_".len()..]
+                .split('_')
+                .next()
+                .unwrap()
+                .parse()
+                .unwrap()
+        })
+        .collect();
+    sequences.sort_unstable();
+    let runs: Vec<u64> = sequences
+        .windows(2)
+        .map(|w| w[1] - w[0] - 1)
+        .filter(|&missing| missing > 0)
+        .collect();
+    let (first, last) = (sequences[0], *sequences.last().unwrap());
+    eprintln!(
+        "kill each: {produced} produced, {finished} recorded; missing runs {runs:?}, \
+         {first} before the first, {} after the last",
+        produced - 1 - last
+    );
+    assert_eq!(runs.len(), 3, "one run of lost frames per kill: {runs:?}");
+    for (missing, gap) in runs.iter().zip(&gaps) {
+        let most = gap.as_secs_f64() * RATE_HZ as f64 + 2.0;
+        assert!(*missing as f64 <= most, "{missing} lost in a {gap:?} gap");
+    }
+    assert_eq!(
+        produced - finished,
+        first + runs.iter().sum::<u64>() + (produced - 1 - last),
+        "every frame not recorded is accounted for"
+    );
+    assert_no_new_files(&before);
+}
+
+#[test]
+fn the_recorder_leaves_only_whole_files_after_a_normal_run() {
+    let _turn = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let dir = scratch("record");
+    let name = format!("t-record-{}", std::process::id());
+    let graph = write_graph(
+        &dir,
+        &name,
+        "frames = 15\n\n[nodes.rec]\nkind = \"record\"\ninput = \"lidar\"\ndir = \"frames\"\n",
+    );
+    // A half-written frame of an earlier, killed recorder is removed at start.
+    std::fs::create_dir_all(dir.join("frames")).unwrap();
+    std::fs::write(
+        dir.join("frames/.frame_00000099_1.pcd.tmp"),
+        "VERSION 0.7\n",
+    )
+    .unwrap();
+    let report_path = dir.join("report.json");
+    let run = Run::start(&graph, &report_path, &[]);
+    let (code, (output, _)) = run_and_keep_lines(run, Duration::from_secs(20));
+    assert_eq!(code, 0, "{output}");
+    assert_eq!(count(&read_report(&report_path), "rec", "frames_out"), 15);
+    assert_eq!(check_recorded_files(&dir.join("frames")), 15);
+}
