@@ -25,9 +25,23 @@ pub const MAP_MAX_POINTS: usize = 4 << 20;
 
 /// Whole frames global registration tries before the mapper gives up on the initial
 /// map: RANSAC over FPFH matches fails on some street scans (a frame facing a blank
-/// wall, or one whose features repeat) and succeeds on the next; five frames is half a
-/// second at 10 Hz.
-pub const LOCALISE_ATTEMPTS: u32 = 5;
+/// wall, or one whose features repeat) and succeeds on the next; and a place is taken
+/// only when two frames agree on it, so eight frames (0.8 s at 10 Hz) leave room for a
+/// few failures and one disagreement.
+pub const LOCALISE_ATTEMPTS: u32 = 8;
+
+/// How far two frames' global registrations may disagree and still be the same place:
+/// 1 m of registration error plus what the robot can move in between at 20 m/s. A
+/// street repeats itself (facades, poles, parked cars), and RANSAC now and then takes
+/// a look-alike spot 10-15 m along it with a good score; a second frame rarely takes
+/// the same wrong spot, so one agreement rules that out.
+pub const LOCALISE_AGREE_M: f64 = 1.0;
+/// Robot speed assumed between the two frames that must agree, m/s.
+pub const LOCALISE_MAX_SPEED_MPS: f64 = 20.0;
+/// Heading two agreeing frames may differ by, plus [`LOCALISE_MAX_YAW_RATE_RADPS`].
+pub const LOCALISE_AGREE_RAD: f64 = 0.1;
+/// Turn rate assumed between the two frames that must agree, rad/s (about 90 deg/s).
+pub const LOCALISE_MAX_YAW_RATE_RADPS: f64 = 1.6;
 
 /// A mapper node's state.
 pub struct Mapper {
@@ -42,8 +56,11 @@ pub struct Mapper {
     initial: Option<Vec<Point>>,
     /// The saved map as the static reference of change detection.
     static_map: Option<VoxelMap>,
-    /// Frames global registration has failed on so far.
+    /// Frames global registration has been tried on so far.
     attempts: u32,
+    /// The last frame's place in the initial map (and its sensor time), waiting for
+    /// the next frame to agree.
+    candidate: Option<(Pose, u64)>,
     scratch: Vec<Point>,
     encoded: Vec<u8>,
 }
@@ -130,6 +147,7 @@ impl Mapper {
             initial,
             static_map,
             attempts: 0,
+            candidate: None,
             scratch: Vec::new(),
             encoded: Vec::new(),
         })
@@ -149,16 +167,48 @@ impl Mapper {
             return;
         }
         if let Some(initial) = self.initial.take() {
-            if !self.localise(stage, frame.points(), &initial) {
-                self.attempts += 1;
+            self.attempts += 1;
+            let place = self.localise(stage, frame.points(), &initial);
+            let agreed = match (place, self.candidate) {
+                (Some(pose), Some((before, before_ns))) => {
+                    let dt_s = header.last_point_ns.saturating_sub(before_ns) as f64 / 1e9;
+                    let apart = before.inverse().compose(&pose);
+                    let [x, y, z] = apart.translation_m;
+                    let moved_m = (x * x + y * y + z * z).sqrt();
+                    let turned_rad = apart.rotation_angle_rad();
+                    let ok = moved_m <= LOCALISE_AGREE_M + LOCALISE_MAX_SPEED_MPS * dt_s
+                        && turned_rad <= LOCALISE_AGREE_RAD + LOCALISE_MAX_YAW_RATE_RADPS * dt_s;
+                    if !ok {
+                        eprintln!(
+                            "[{}] frame {} places the sensor {moved_m:.2} m / {:.1} deg from the previous frame's place in the initial map ({dt_s:.2} s apart): not the same place; trying again",
+                            stage.node.name,
+                            header.sequence,
+                            turned_rad.to_degrees()
+                        );
+                    }
+                    ok.then_some(pose)
+                }
+                _ => None,
+            };
+            if let Some(pose) = agreed {
+                let [x, y, z] = pose.translation_m;
+                eprintln!(
+                    "[{}] localised in the initial map at ({x:.2}, {y:.2}, {z:.2}) m, {:.1} deg: two frames agree",
+                    stage.node.name,
+                    pose.rotation_angle_rad().to_degrees()
+                );
+                self.odometry.start_in_map(&initial, &pose);
+            } else {
+                // A place found but not yet confirmed, or none: try the next frame; this
+                // one passes on without a pose.
+                self.candidate = place.map(|pose| (pose, header.last_point_ns));
                 if self.attempts < LOCALISE_ATTEMPTS {
-                    // Try again on the next frame; this one passes on without a pose.
                     self.initial = Some(initial);
                     self.forward_unregistered(stage, frame, received_ns);
                     return;
                 }
                 eprintln!(
-                    "[{}] no consensus in {LOCALISE_ATTEMPTS} frames; mapping from scratch in a new map frame",
+                    "[{}] no two of {LOCALISE_ATTEMPTS} frames agree on a place in the initial map; mapping from scratch in a new map frame",
                     stage.node.name
                 );
             }
@@ -237,35 +287,33 @@ impl Mapper {
         }
     }
 
-    /// Global registration of a frame in the saved map; on success the odometry starts
-    /// there. Returns whether it found its place.
-    fn localise(&mut self, stage: &mut Stage<'_>, scan: &[Point], initial: &[Point]) -> bool {
+    /// Global registration of a frame in the saved map: where the sensor is in it, if
+    /// RANSAC found a usable consensus.
+    fn localise(&self, stage: &Stage<'_>, scan: &[Point], initial: &[Point]) -> Option<Pose> {
         let config = GlobalConfig::for_voxel_size(self.params.global_voxel_m);
         match global_register(scan, initial, &config) {
             Ok(r) if r.quality.is_usable() => {
                 let [x, y, z] = r.pose.translation_m;
                 eprintln!(
-                    "[{}] localised in the initial map at ({x:.2}, {y:.2}, {z:.2}) m, {:.1} deg, {} inliers, rmse {:.3} m",
+                    "[{}] attempt {}: a place in the initial map at ({x:.2}, {y:.2}, {z:.2}) m, {:.1} deg, {} inliers, rmse {:.3} m",
                     stage.node.name,
+                    self.attempts,
                     r.pose.rotation_angle_rad().to_degrees(),
                     r.inliers,
                     r.rmse_m
                 );
-                self.odometry.start_in_map(initial, &r.pose);
-                true
+                Some(r.pose)
             }
             Ok(r) => {
                 eprintln!(
-                    "[{}] could not localise frame {} in the initial map ({:?})",
-                    stage.node.name,
-                    self.attempts + 1,
-                    r.quality
+                    "[{}] attempt {}: could not localise the frame in the initial map ({:?})",
+                    stage.node.name, self.attempts, r.quality
                 );
-                false
+                None
             }
             Err(e) => {
                 eprintln!("[{}] global registration failed: {e}", stage.node.name);
-                false
+                None
             }
         }
     }
