@@ -297,7 +297,9 @@ trajectory = "{name}.tum"
         .iter()
         .filter_map(|(t, e)| Some((*t, *e, at(&truth1, *t)?)))
         .collect();
-    assert!(est2.len() >= 25, "{} poses", est2.len());
+    // 30 frames in 3 s; the first few pass on unposed while two frames must agree on
+    // the place in the map (one partial, some with no consensus, then two agreeing).
+    assert!(est2.len() >= 20, "{} poses", est2.len());
     let mut compared = 0;
     for (t, pose) in &est2 {
         let Some(world2) = at(&truth2, *t) else {
@@ -327,7 +329,7 @@ trajectory = "{name}.tum"
             expected.translation_m
         );
     }
-    assert!(compared >= 25, "{compared}");
+    assert!(compared >= 20, "{compared}");
     // And it is 40 m (plus what it drove before it was localised) down the street from
     // drive 1's map origin, as the truth says.
     let (t2, first2) = est2[0];
