@@ -87,17 +87,10 @@ pub(crate) const CLUSTER_KEYS: &[&str] = &[
     "max_clusters",
 ];
 
-/// The object-merge keys of a `bridging` cluster node.
-const MERGE_KEYS: [&str; 8] = [
-    "object_merge",
-    "merge_max_gap_m",
-    "merge_min_part_width_m",
-    "merge_min_overlap",
-    "merge_max_length_m",
-    "merge_max_width_m",
-    "merge_max_height_m",
-    "merge_min_range_m",
-];
+/// The object-merge keys of a `bridging` cluster node: the eight of [`CLUSTER_KEYS`]
+/// from `object_merge` on (one list, so the two cannot drift apart; a test checks the
+/// slice holds exactly the merge keys).
+const MERGE_KEYS: &[&str] = CLUSTER_KEYS.split_at(8).1.split_at(8).0;
 
 impl Checker<'_> {
     /// The steps of a filter node, in file order.
@@ -247,11 +240,11 @@ impl Checker<'_> {
             "ring_spacing_deg",
             "ring_gaps",
         ];
-        let bridging_keys: Vec<&str> = BRIDGING.iter().chain(&MERGE_KEYS).copied().collect();
+        let bridging_keys: Vec<&str> = BRIDGING.iter().chain(MERGE_KEYS).copied().collect();
         let not_dbscan: Vec<&str> = bridging_keys.clone();
         let not_euclidean: Vec<&str> = ["eps_m", "min_points", "ring_spacing_deg", "ring_gaps"]
             .iter()
-            .chain(&MERGE_KEYS)
+            .chain(MERGE_KEYS)
             .copied()
             .collect();
         let (own, others): (&[&str], &[&str]) = match method_name.as_str() {
@@ -613,4 +606,18 @@ pub(crate) fn describe_cluster(p: &ClusterParams) -> Vec<(&'static str, String)>
         ("box_fit", format!("{:?}", p.box_fit)),
         ("max_clusters", p.max_clusters.to_string()),
     ]
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn merge_keys_are_exactly_the_merge_entries_of_the_cluster_keys() {
+        let is_merge = |k: &&str| *k == "object_merge" || k.starts_with("merge_");
+        assert_eq!(MERGE_KEYS.len(), 8);
+        assert!(MERGE_KEYS.iter().all(is_merge), "{MERGE_KEYS:?}");
+        let all: Vec<&str> = CLUSTER_KEYS.iter().copied().filter(is_merge).collect();
+        assert_eq!(all, MERGE_KEYS);
+    }
 }
