@@ -15,20 +15,13 @@ use nix::sys::signal::{kill, Signal};
 use nix::unistd::Pid;
 use serde_json::Value;
 
-static SERIAL: Mutex<()> = Mutex::new(());
+mod common;
+use common::{iceoryx2_files, node_pid, read_report, scratch, stage, wait_for_node, LIDARFLOW};
 
-const LIDARFLOW: &str = env!("CARGO_BIN_EXE_lidarflow");
+static SERIAL: Mutex<()> = Mutex::new(());
 
 /// The synthetic source's rate in every test, Hz.
 const RATE_HZ: u64 = 20;
-
-/// A scratch folder for one test, removed first if a previous run left it.
-fn scratch(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("lidarflow-faults-{name}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).unwrap();
-    dir
-}
 
 /// Writes `graph.toml` in `dir`: a 20 Hz synthetic source `lidar`, then `nodes`.
 fn write_graph(dir: &Path, name: &str, nodes: &str) -> PathBuf {
@@ -39,32 +32,6 @@ fn write_graph(dir: &Path, name: &str, nodes: &str) -> PathBuf {
     let path = dir.join("graph.toml");
     std::fs::write(&path, text).unwrap();
     path
-}
-
-/// iceoryx2's files in /dev/shm and its temp folder, except its one global registry.
-fn iceoryx2_files() -> Vec<String> {
-    let mut files = Vec::new();
-    for dir in ["/dev/shm", "/tmp/iceoryx2"] {
-        let Ok(walk) = std::fs::read_dir(dir) else {
-            continue;
-        };
-        let mut stack: Vec<_> = walk.filter_map(|e| e.ok()).collect();
-        while let Some(entry) = stack.pop() {
-            let path = entry.path();
-            if path.is_dir() {
-                if let Ok(inner) = std::fs::read_dir(&path) {
-                    stack.extend(inner.filter_map(|e| e.ok()));
-                }
-                continue;
-            }
-            let name = path.display().to_string();
-            if name.contains("iox2") && !name.ends_with(".global_mgmt") {
-                files.push(name);
-            }
-        }
-    }
-    files.sort();
-    files
 }
 
 /// Fails if iceoryx2 files exist that did not before the test (other users of the
@@ -154,56 +121,10 @@ impl Run {
     }
 }
 
-fn stage<'a>(report: &'a Value, name: &str) -> &'a Value {
-    report["stages"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .find(|s| s["name"] == name)
-        .unwrap_or_else(|| panic!("no stage {name} in {report}"))
-}
-
 fn count(report: &Value, name: &str, field: &str) -> u64 {
     stage(report, name)[field]
         .as_u64()
         .unwrap_or_else(|| panic!("{name}.{field} in {report:#}"))
-}
-
-fn read_report(path: &Path) -> Value {
-    serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap()
-}
-
-/// Waits up to 10 s for node `name` of the graph to run; returns its pid.
-fn wait_for_node(graph: &Path, name: &str) -> i32 {
-    let deadline = Instant::now() + Duration::from_secs(10);
-    loop {
-        if let Some(pid) = node_pid(graph, name) {
-            return pid;
-        }
-        assert!(Instant::now() < deadline, "{name} never started");
-        std::thread::sleep(Duration::from_millis(20));
-    }
-}
-
-/// The pid of `lidarflow node GRAPH --name NAME`, found in /proc (zombies excluded).
-fn node_pid(graph: &Path, name: &str) -> Option<i32> {
-    let graph = std::fs::canonicalize(graph).unwrap();
-    for entry in std::fs::read_dir("/proc").ok()?.filter_map(|e| e.ok()) {
-        let Ok(pid) = entry.file_name().to_string_lossy().parse::<i32>() else {
-            continue;
-        };
-        let Ok(cmdline) = std::fs::read(entry.path().join("cmdline")) else {
-            continue;
-        };
-        let args: Vec<_> = cmdline
-            .split(|&b| b == 0)
-            .map(|a| String::from_utf8_lossy(a).into_owned())
-            .collect();
-        if args.len() >= 5 && args[1] == "node" && Path::new(&args[2]) == graph && args[4] == name {
-            return Some(pid);
-        }
-    }
-    None
 }
 
 /// A subscriber on node `name`'s output, for watching frames flow.
@@ -293,7 +214,7 @@ fn check_recorded_files(dir: &Path) -> usize {
 #[test]
 fn a_stopped_stage_is_detected_as_hung_killed_and_restarted() {
     let _turn = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
-    let dir = scratch("hang");
+    let dir = scratch("faults-hang");
     let name = format!("t-hang-{}", std::process::id());
     let timeout = Duration::from_millis(2000);
     let graph = write_graph(
@@ -413,7 +334,7 @@ fn a_stopped_stage_is_detected_as_hung_killed_and_restarted() {
 #[test]
 fn a_stage_that_fails_at_start_backs_off_and_the_rest_keep_running() {
     let _turn = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
-    let dir = scratch("crashloop");
+    let dir = scratch("faults-crashloop");
     let name = format!("t-crashloop-{}", std::process::id());
     // `blocker` is a file, so the recorder cannot create its folder and exits 1.
     std::fs::write(dir.join("blocker"), "not a folder").unwrap();
@@ -505,7 +426,7 @@ fn run_and_keep_lines(run: Run, limit: Duration) -> (i32, (String, Vec<(Instant,
 #[test]
 fn each_killed_stage_restarts_and_only_the_gap_is_lost() {
     let _turn = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
-    let dir = scratch("kill-each");
+    let dir = scratch("faults-kill-each");
     let name = format!("t-kill-each-{}", std::process::id());
     let graph = write_graph(
         &dir,
@@ -632,7 +553,7 @@ fn each_killed_stage_restarts_and_only_the_gap_is_lost() {
 #[test]
 fn the_recorder_leaves_only_whole_files_after_a_normal_run() {
     let _turn = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
-    let dir = scratch("record");
+    let dir = scratch("faults-record");
     let name = format!("t-record-{}", std::process::id());
     let graph = write_graph(
         &dir,

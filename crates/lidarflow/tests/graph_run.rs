@@ -11,19 +11,11 @@ use std::time::{Duration, Instant};
 use lidarflow_bus::{open_node, FrameSubscriber, TopicSpec};
 use nix::sys::signal::{kill, Signal};
 use nix::unistd::Pid;
-use serde_json::Value;
+
+mod common;
+use common::{iceoryx2_files, node_pid, read_report, scratch, stage, wait_for_node, LIDARFLOW};
 
 static SERIAL: Mutex<()> = Mutex::new(());
-
-const LIDARFLOW: &str = env!("CARGO_BIN_EXE_lidarflow");
-
-/// A scratch folder for one test, removed first if a previous run left it.
-fn scratch(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("lidarflow-test-{name}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).unwrap();
-    dir
-}
 
 /// Source at `rate_hz` -> relay doing `work_ms` against a 1 ms budget -> recorder.
 fn three_node_graph(
@@ -73,32 +65,6 @@ dir = "frames"
     path
 }
 
-/// iceoryx2's files in /dev/shm and its temp folder, except its one global registry.
-fn iceoryx2_files() -> Vec<String> {
-    let mut files = Vec::new();
-    for dir in ["/dev/shm", "/tmp/iceoryx2"] {
-        let Ok(walk) = std::fs::read_dir(dir) else {
-            continue;
-        };
-        let mut stack: Vec<_> = walk.filter_map(|e| e.ok()).collect();
-        while let Some(entry) = stack.pop() {
-            let path = entry.path();
-            if path.is_dir() {
-                if let Ok(inner) = std::fs::read_dir(&path) {
-                    stack.extend(inner.filter_map(|e| e.ok()));
-                }
-                continue;
-            }
-            let name = path.display().to_string();
-            if name.contains("iox2") && !name.ends_with(".global_mgmt") {
-                files.push(name);
-            }
-        }
-    }
-    files.sort();
-    files
-}
-
 fn start_run(graph: &Path, report: &Path, extra: &[&str]) -> Child {
     Command::new(LIDARFLOW)
         .arg("run")
@@ -135,56 +101,10 @@ fn finish(child: Child, limit: Duration) -> (i32, String) {
     (out.status.code().unwrap_or(-1), text)
 }
 
-fn stage<'a>(report: &'a Value, name: &str) -> &'a Value {
-    report["stages"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .find(|s| s["name"] == name)
-        .unwrap_or_else(|| panic!("no stage {name} in {report}"))
-}
-
-fn read_report(path: &Path) -> Value {
-    serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap()
-}
-
-/// Waits up to 10 s for node `name` of the graph to run; returns its pid.
-fn wait_for_node(graph: &Path, name: &str) -> i32 {
-    let deadline = Instant::now() + Duration::from_secs(10);
-    loop {
-        if let Some(pid) = node_pid(graph, name) {
-            return pid;
-        }
-        assert!(Instant::now() < deadline, "{name} never started");
-        std::thread::sleep(Duration::from_millis(50));
-    }
-}
-
-/// The pid of `lidarflow node GRAPH --name NAME`, found in /proc.
-fn node_pid(graph: &Path, name: &str) -> Option<i32> {
-    let graph = std::fs::canonicalize(graph).unwrap();
-    for entry in std::fs::read_dir("/proc").ok()?.filter_map(|e| e.ok()) {
-        let Ok(pid) = entry.file_name().to_string_lossy().parse::<i32>() else {
-            continue;
-        };
-        let Ok(cmdline) = std::fs::read(entry.path().join("cmdline")) else {
-            continue;
-        };
-        let args: Vec<_> = cmdline
-            .split(|&b| b == 0)
-            .map(|a| String::from_utf8_lossy(a).into_owned())
-            .collect();
-        if args.len() >= 5 && args[1] == "node" && Path::new(&args[2]) == graph && args[4] == name {
-            return Some(pid);
-        }
-    }
-    None
-}
-
 #[test]
 fn a_finite_graph_runs_to_the_end_and_reports_budget_misses() {
     let _turn = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
-    let dir = scratch("finite");
+    let dir = scratch("test-finite");
     let name = format!("t-finite-{}", std::process::id());
     let graph = three_node_graph(&dir, &name, 20, Some(30), 3.0);
     let report_path = dir.join("report.json");
@@ -268,7 +188,7 @@ fn a_finite_graph_runs_to_the_end_and_reports_budget_misses() {
 #[test]
 fn a_killed_node_restarts_and_sigterm_stops_everything_cleanly() {
     let _turn = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
-    let dir = scratch("kill");
+    let dir = scratch("test-kill");
     let name = format!("t-kill-{}", std::process::id());
     let graph = three_node_graph(&dir, &name, 20, None, 0.0);
     let report_path = dir.join("report.json");
@@ -344,7 +264,7 @@ fn a_killed_node_restarts_and_sigterm_stops_everything_cleanly() {
 
 #[test]
 fn check_refuses_a_bad_graph_with_its_line_and_column() {
-    let dir = scratch("check");
+    let dir = scratch("test-check");
     let path = dir.join("bad.toml");
     std::fs::write(
         &path,
@@ -380,7 +300,7 @@ fn check_refuses_a_bad_graph_with_its_line_and_column() {
 #[test]
 fn the_launcher_cleans_up_after_a_dead_node_it_does_not_restart() {
     let _turn = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
-    let dir = scratch("never");
+    let dir = scratch("test-never");
     let name = format!("t-never-{}", std::process::id());
     let graph = with_relay_restart(&dir, &name, 20, None, 0.0, "never");
     let report_path = dir.join("report.json");
@@ -408,7 +328,7 @@ fn the_launcher_cleans_up_after_a_dead_node_it_does_not_restart() {
 #[test]
 fn children_die_with_a_killed_launcher_and_the_next_run_cleans_up() {
     let _turn = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
-    let dir = scratch("orphans");
+    let dir = scratch("test-orphans");
     let name = format!("t-orphans-{}", std::process::id());
     let graph = three_node_graph(&dir, &name, 20, None, 0.0);
     let report_path = dir.join("report.json");
@@ -450,7 +370,7 @@ fn children_die_with_a_killed_launcher_and_the_next_run_cleans_up() {
 #[test]
 fn a_slow_stage_drops_and_counts_frames_without_slowing_the_source() {
     let _turn = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
-    let dir = scratch("slow");
+    let dir = scratch("test-slow");
     let name = format!("t-slow-{}", std::process::id());
     // 40 frames at 40 Hz (25 ms apart) into a relay that needs 60 ms per frame.
     let graph = three_node_graph(&dir, &name, 40, Some(40), 60.0);

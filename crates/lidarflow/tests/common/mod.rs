@@ -1,0 +1,92 @@
+//! Helpers the launcher's integration tests share: the binary, scratch folders, the
+//! report, node processes found in /proc, iceoryx2's files.
+#![allow(dead_code, clippy::unwrap_used, clippy::expect_used)]
+
+use std::path::{Path, PathBuf};
+use std::time::{Duration, Instant};
+
+use serde_json::Value;
+
+/// The `lidarflow` binary Cargo built for these tests.
+pub const LIDARFLOW: &str = env!("CARGO_BIN_EXE_lidarflow");
+
+/// A scratch folder `lidarflow-TAG-PID` for one test, removed first if a previous run
+/// left it.
+pub fn scratch(tag: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("lidarflow-{tag}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    dir
+}
+
+/// iceoryx2's files in /dev/shm and its temp folder, except its one global registry.
+pub fn iceoryx2_files() -> Vec<String> {
+    let mut files = Vec::new();
+    for dir in ["/dev/shm", "/tmp/iceoryx2"] {
+        let Ok(walk) = std::fs::read_dir(dir) else {
+            continue;
+        };
+        let mut stack: Vec<_> = walk.filter_map(|e| e.ok()).collect();
+        while let Some(entry) = stack.pop() {
+            let path = entry.path();
+            if path.is_dir() {
+                if let Ok(inner) = std::fs::read_dir(&path) {
+                    stack.extend(inner.filter_map(|e| e.ok()));
+                }
+                continue;
+            }
+            let name = path.display().to_string();
+            if name.contains("iox2") && !name.ends_with(".global_mgmt") {
+                files.push(name);
+            }
+        }
+    }
+    files.sort();
+    files
+}
+
+pub fn stage<'a>(report: &'a Value, name: &str) -> &'a Value {
+    report["stages"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|s| s["name"] == name)
+        .unwrap_or_else(|| panic!("no stage {name} in {report}"))
+}
+
+pub fn read_report(path: &Path) -> Value {
+    serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap()
+}
+
+/// Waits up to 10 s for node `name` of the graph to run; returns its pid.
+pub fn wait_for_node(graph: &Path, name: &str) -> i32 {
+    let deadline = Instant::now() + Duration::from_secs(10);
+    loop {
+        if let Some(pid) = node_pid(graph, name) {
+            return pid;
+        }
+        assert!(Instant::now() < deadline, "{name} never started");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+}
+
+/// The pid of `lidarflow node GRAPH --name NAME`, found in /proc (zombies excluded).
+pub fn node_pid(graph: &Path, name: &str) -> Option<i32> {
+    let graph = std::fs::canonicalize(graph).unwrap();
+    for entry in std::fs::read_dir("/proc").ok()?.filter_map(|e| e.ok()) {
+        let Ok(pid) = entry.file_name().to_string_lossy().parse::<i32>() else {
+            continue;
+        };
+        let Ok(cmdline) = std::fs::read(entry.path().join("cmdline")) else {
+            continue;
+        };
+        let args: Vec<_> = cmdline
+            .split(|&b| b == 0)
+            .map(|a| String::from_utf8_lossy(a).into_owned())
+            .collect();
+        if args.len() >= 5 && args[1] == "node" && Path::new(&args[2]) == graph && args[4] == name {
+            return Some(pid);
+        }
+    }
+    None
+}
