@@ -420,10 +420,11 @@ mod tests {
         }
     }
 
-    /// Largest coordinate error a format has: LAS stores 0.1 mm steps.
+    /// Largest coordinate error a format has: LAS stores 0.1 mm steps (half a step of
+    /// rounding, plus the f32 rounding of the value read back).
     fn tolerance_m(format: Format) -> f32 {
         match format {
-            Format::Las | Format::Laz => 0.51e-4,
+            Format::Las | Format::Laz => 0.6e-4,
             _ => 0.0,
         }
     }

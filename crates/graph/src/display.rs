@@ -39,7 +39,9 @@ fn parameters(kind: &NodeKind) -> Vec<(&'static str, String)> {
         NodeKind::Record(p) => vec![
             ("dir", p.dir.display().to_string()),
             ("every", p.every.to_string()),
+            ("format", p.format.name().to_string()),
         ],
+        NodeKind::File(p) => crate::file_source::describe(p),
     }
 }
 

@@ -12,6 +12,7 @@ use std::time::Duration;
 
 mod diagnostics;
 mod display;
+mod file_source;
 mod mapping;
 mod ouster;
 mod sensor;
@@ -20,6 +21,7 @@ mod suggest;
 mod validate;
 
 pub use diagnostics::{Diagnostic, Diagnostics};
+pub use file_source::FileParams;
 pub use lidarflow_ouster::SensorInfo as OusterSensorInfo;
 pub use lidarflow_velodyne::{Model as VelodyneModel, ReturnMode};
 pub use mapping::{
@@ -149,6 +151,7 @@ impl Graph {
         self.nodes.iter().any(|n| match &n.kind {
             NodeKind::Velodyne(p) => replays_at_max(&p.source),
             NodeKind::Ouster(p) => replays_at_max(&p.source),
+            NodeKind::File(p) => p.speed == Speed::Max,
             _ => false,
         })
     }
@@ -265,6 +268,8 @@ pub enum NodeKind {
     Passthrough(PassthroughParams),
     /// `kind = "record"`: writes frames it reads to a folder; publishes nothing.
     Record(RecordParams),
+    /// `kind = "file"`: plays point cloud files (a file, a folder, a glob) as frames.
+    File(FileParams),
     /// `kind = "velodyne"`: decodes a Velodyne sensor's packets (live, pcap or simulated)
     /// into point frames.
     Velodyne(VelodyneParams),
@@ -290,6 +295,7 @@ impl NodeKind {
             NodeKind::Synthetic(_) => "synthetic",
             NodeKind::Passthrough(_) => "passthrough",
             NodeKind::Record(_) => "record",
+            NodeKind::File(_) => "file",
             NodeKind::Velodyne(_) => "velodyne",
             NodeKind::Ouster(_) => "ouster",
             NodeKind::Filter(_) => "filter",
@@ -302,7 +308,10 @@ impl NodeKind {
     /// The data the kind reads; `None` for a source.
     pub fn consumes(&self) -> Option<DataKind> {
         match self {
-            NodeKind::Synthetic(_) | NodeKind::Velodyne(_) | NodeKind::Ouster(_) => None,
+            NodeKind::Synthetic(_)
+            | NodeKind::Velodyne(_)
+            | NodeKind::Ouster(_)
+            | NodeKind::File(_) => None,
             NodeKind::Passthrough(_)
             | NodeKind::Record(_)
             | NodeKind::Filter(_)
@@ -316,6 +325,7 @@ impl NodeKind {
     pub fn produces(&self) -> Option<DataKind> {
         match self {
             NodeKind::Synthetic(_)
+            | NodeKind::File(_)
             | NodeKind::Passthrough(_)
             | NodeKind::Velodyne(_)
             | NodeKind::Ouster(_)
@@ -405,4 +415,10 @@ pub struct RecordParams {
     pub dir: PathBuf,
     /// Record every n-th frame (>= 1).
     pub every: u64,
+    /// The file format frames are written in ([`DEFAULT_RECORD_FORMAT`] unless set).
+    pub format: lidarflow_cloud::Format,
 }
+
+/// Default `format` of a `record` sink: binary PCD keeps every field of a point, is
+/// quick to write, and PCL, Open3D and CloudCompare open it.
+pub const DEFAULT_RECORD_FORMAT: lidarflow_cloud::Format = lidarflow_cloud::Format::Pcd;

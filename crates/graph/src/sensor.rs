@@ -567,7 +567,7 @@ impl Checker<'_> {
         }
     }
 
-    fn speed(&mut self, value: &Value<'_>, at: &str) -> Option<Speed> {
+    pub(crate) fn speed(&mut self, value: &Value<'_>, at: &str) -> Option<Speed> {
         match value.get_ref() {
             DeValue::String(s) if s.as_ref() == "max" => Some(Speed::Max),
             _ => self

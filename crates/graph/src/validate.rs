@@ -51,6 +51,7 @@ const KINDS: &[&str] = &[
     "ground",
     "cluster",
     "mapper",
+    "file",
 ];
 const SYNTHETIC_KEYS: &[&str] = &[
     "rate_hz",
@@ -61,7 +62,7 @@ const SYNTHETIC_KEYS: &[&str] = &[
     "seed",
 ];
 const PASSTHROUGH_KEYS: &[&str] = &["work_ms"];
-const RECORD_KEYS: &[&str] = &["dir", "every"];
+const RECORD_KEYS: &[&str] = &["dir", "every", "format"];
 const RESTART_VALUES: &[&str] = &["always", "on-failure", "never"];
 
 /// The message the toml crate gives for a key or table defined twice.
@@ -601,6 +602,11 @@ impl<'s> Checker<'s> {
                 Some(NodeKind::Cluster(self.cluster(&mut entries, &at))),
                 crate::stages::CLUSTER_KEYS,
             ),
+            Some("file") => (
+                self.file_source(&mut entries, &name, key.span(), base_dir)
+                    .map(NodeKind::File),
+                crate::file_source::FILE_KEYS,
+            ),
             Some("mapper") => (
                 Some(NodeKind::Mapper(self.mapper(&mut entries, &at, base_dir))),
                 crate::mapping::MAPPER_KEYS,
@@ -744,6 +750,7 @@ impl<'s> Checker<'s> {
         let mut params = RecordParams {
             dir: PathBuf::new(),
             every: crate::DEFAULT_EVERY,
+            format: crate::DEFAULT_RECORD_FORMAT,
         };
         match entries.take("dir") {
             None => self.error(
@@ -769,6 +776,11 @@ impl<'s> Checker<'s> {
             every.and_then(|(_, v)| self.integer(v, &format!("`every` {at}"), 1..=TOML_INT_MAX, ""))
         {
             params.every = u64::try_from(every).unwrap_or(params.every);
+        }
+        if let Some((_, value)) = entries.take("format") {
+            if let Some(format) = self.format(value, &at) {
+                params.format = format;
+            }
         }
         params
     }
@@ -1046,6 +1058,7 @@ fn build(
             (NodeKind::Synthetic(p), _) => p.rings as usize * p.columns as usize,
             (NodeKind::Velodyne(p), _) => p.frame_capacity(),
             (NodeKind::Ouster(p), _) => p.frame_capacity(),
+            (NodeKind::File(p), _) => p.max_points,
             (_, Some(input)) => nodes
                 .get(usize::from(input))
                 .map_or(0, |input| input.max_points),

@@ -1,11 +1,12 @@
-//! `lidarflow export`: decode a capture into one binary PCD file per frame.
+//! `lidarflow export`: decode a capture into one point cloud file per frame (binary PCD
+//! unless `--format` names another format).
 
 use std::path::PathBuf;
 use std::process::ExitCode;
 use std::time::Instant;
 
 use anyhow::Context;
-use lidarflow_cloud::{pcd, FrameHeader, Point};
+use lidarflow_cloud::{Encoder, Format, FrameHeader, Point};
 use lidarflow_pcap::Filter;
 use lidarflow_velodyne::{
     Decoder, DecoderConfig, FrameInfo, FrameSink, Model, PacketOutcome, ReturnMode,
@@ -14,13 +15,19 @@ use lidarflow_velodyne::{
 use crate::kinds::velodyne::{open_capture, read_calibration};
 use crate::ConfigError;
 
-/// What `export` writes per frame.
-#[derive(Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
-pub enum Format {
-    /// Binary PCD (x y z intensity time_ns ring return label cluster).
-    Pcd,
-    /// Nothing: decode and count only (for timing the decoder).
-    None,
+/// What `export` writes per frame: a point cloud format, or nothing (`none`: decode
+/// and count only, for timing the decoder).
+#[derive(Clone, Copy, PartialEq, Eq, Debug)]
+pub struct OutputFormat(pub Option<Format>);
+
+/// Parses `--format`: a point cloud format name or `none`.
+fn parse_output_format(s: &str) -> Result<OutputFormat, String> {
+    if s == "none" {
+        return Ok(OutputFormat(None));
+    }
+    s.parse::<Format>()
+        .map(|f| OutputFormat(Some(f)))
+        .map_err(|_| format!("expected one of {} or none", Format::names().join(", ")))
 }
 
 /// Arguments of `lidarflow export`.
@@ -35,12 +42,13 @@ pub struct ExportArgs {
     /// Ouster sensor metadata JSON (`curl http://<sensor>/api/v1/sensor/metadata`).
     #[arg(long)]
     pub metadata: Option<PathBuf>,
-    /// Folder for the frames (created if missing).
-    #[arg(long, required_if_eq("format", "pcd"))]
+    /// Folder for the frames (created if missing); needed unless `--format none`.
+    #[arg(long)]
     pub out: Option<PathBuf>,
-    /// What to write per frame.
-    #[arg(long, value_enum, default_value = "pcd")]
-    pub format: Format,
+    /// What to write per frame: pcd (binary), pcd-ascii, pcd-compressed, ply, ply-ascii,
+    /// xyz, csv, las, laz, kitti, or none (decode and count only).
+    #[arg(long, default_value = "pcd", value_parser = parse_output_format)]
+    pub format: OutputFormat,
     /// VeloView XML or ROS YAML calibration file.
     #[arg(long)]
     pub calibration: Option<PathBuf>,
@@ -63,7 +71,9 @@ pub struct ExportArgs {
 struct FileSink {
     points: Vec<Point>,
     encoded: Vec<u8>,
-    out: Option<PathBuf>,
+    encoder: Encoder,
+    /// Where and how frames are written; `None` counts only.
+    out: Option<(PathBuf, Format)>,
     frames: u64,
     partial: u64,
     written_points: u64,
@@ -113,7 +123,7 @@ impl FileSink {
         self.frames += 1;
         self.partial += u64::from(partial);
         self.written_points += self.points.len() as u64;
-        if let (Some(dir), None) = (&self.out, &self.error) {
+        if let (Some((dir, format)), None) = (&self.out, &self.error) {
             let header = FrameHeader {
                 sequence: index,
                 first_point_ns,
@@ -121,11 +131,17 @@ impl FileSink {
                 point_count: self.points.len() as u32,
                 ..FrameHeader::default()
             };
-            pcd::encode_binary(&header, &self.points, &mut self.encoded);
-            let path = dir.join(format!("frame_{index:06}_{first_point_ns}.pcd"));
-            if let Err(e) = std::fs::write(&path, &self.encoded) {
-                self.error =
-                    Some(anyhow::Error::new(e).context(format!("cannot write {}", path.display())));
+            let path = dir.join(format!(
+                "frame_{index:06}_{first_point_ns}.{}",
+                format.extension()
+            ));
+            let written = self
+                .encoder
+                .encode(*format, &header, &self.points, &mut self.encoded)
+                .map_err(anyhow::Error::new)
+                .and_then(|()| std::fs::write(&path, &self.encoded).map_err(anyhow::Error::new));
+            if let Err(e) = written {
+                self.error = Some(e.context(format!("cannot write {}", path.display())));
             }
         }
         self.points.clear();
@@ -168,15 +184,7 @@ pub fn export(args: &ExportArgs) -> anyhow::Result<ExitCode> {
         config.calibration = Some(read_calibration(path)?);
     }
     let mut decoder = Decoder::new(config).map_err(|e| ConfigError(e.to_string()))?;
-    let out = match (args.format, &args.out) {
-        (Format::Pcd, Some(dir)) => {
-            std::fs::create_dir_all(dir)
-                .with_context(|| format!("cannot create {}", dir.display()))?;
-            Some(dir.clone())
-        }
-        _ => None,
-    };
-    let mut sink = FileSink::new(out);
+    let mut sink = FileSink::new(out_dir(args)?);
     let mut reader = open_capture(&args.capture)?;
     let filter = Filter {
         dst_port: args.port,
@@ -244,10 +252,8 @@ pub fn export(args: &ExportArgs) -> anyhow::Result<ExitCode> {
             skipped_ports
         );
     }
-    if let Some(out) = &args.out {
-        if args.format == Format::Pcd {
-            println!("frames written to {}", out.display());
-        }
+    if let (Some(out), Some(format)) = (&args.out, args.format.0) {
+        println!("frames written to {} as {format}", out.display());
     }
     if let Some(e) = damage {
         // Every frame before the damage was exported; the error says where it is.
@@ -257,10 +263,11 @@ pub fn export(args: &ExportArgs) -> anyhow::Result<ExitCode> {
 }
 
 impl FileSink {
-    fn new(out: Option<PathBuf>) -> FileSink {
+    fn new(out: Option<(PathBuf, Format)>) -> FileSink {
         FileSink {
             points: Vec::with_capacity(120_000),
             encoded: Vec::new(),
+            encoder: Encoder::default(),
             out,
             frames: 0,
             partial: 0,
@@ -270,15 +277,22 @@ impl FileSink {
     }
 }
 
-/// The frames folder, created, when PCD output is asked for.
-fn out_dir(args: &ExportArgs) -> anyhow::Result<Option<PathBuf>> {
-    Ok(match (args.format, &args.out) {
-        (Format::Pcd, Some(dir)) => {
+/// The frames folder, created, and the format, when files are asked for.
+fn out_dir(args: &ExportArgs) -> anyhow::Result<Option<(PathBuf, Format)>> {
+    Ok(match (args.format.0, &args.out) {
+        (Some(format), Some(dir)) => {
             std::fs::create_dir_all(dir)
                 .with_context(|| format!("cannot create {}", dir.display()))?;
-            Some(dir.clone())
+            Some((dir.clone(), format))
         }
-        _ => None,
+        (Some(format), None) => {
+            return Err(ConfigError(format!(
+                "--format {format} writes one file per frame: name the folder with --out \
+                 (or pass --format none to decode and count only)"
+            ))
+            .into())
+        }
+        (None, _) => None,
     })
 }
 
@@ -375,8 +389,8 @@ fn export_ouster(args: &ExportArgs) -> anyhow::Result<ExitCode> {
             r.measurement_id_out_of_range
         );
     }
-    if let (Some(out), Format::Pcd) = (&args.out, args.format) {
-        println!("frames written to {}", out.display());
+    if let (Some(out), Some(format)) = (&args.out, args.format.0) {
+        println!("frames written to {} as {format}", out.display());
     }
     if let Some(e) = damage {
         return Err(anyhow::Error::new(e).context(format!("capture {}", args.capture.display())));

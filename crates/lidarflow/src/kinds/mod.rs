@@ -1,6 +1,7 @@
 //! Node kinds: one module per kind, one `match` arm here. A new kind adds its
 //! parameter struct to the graph crate, a module here, and an arm below.
 
+mod file;
 mod mapper;
 pub mod ouster;
 mod passthrough;
@@ -23,6 +24,7 @@ use crate::node::{Stage, WAKE_CHECK};
 pub fn run(stage: &mut Stage<'_>) -> anyhow::Result<()> {
     match &stage.node.kind {
         NodeKind::Synthetic(params) => synthetic::run(stage, params),
+        NodeKind::File(params) => file::run(stage, params),
         NodeKind::Passthrough(params) => {
             let publisher = stage.publisher()?;
             let mut handler = passthrough::Passthrough::new(params, publisher);

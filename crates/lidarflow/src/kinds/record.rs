@@ -1,8 +1,9 @@
-//! `record`: write received frames as binary PCD files into a folder, and, when the
-//! input is a clusterer, its boxes as JSON lines (`boxes.jsonl`, one line per frame).
+//! `record`: write received frames as point cloud files (binary PCD unless `format` says
+//! otherwise) into a folder, and, when the input is a clusterer, its boxes as JSON lines
+//! (`boxes.jsonl`, one line per frame).
 //!
-//! Each PCD file is written under a hidden temporary name in the same folder
-//! (`.frame_....pcd.tmp`) and renamed when complete, so a recorder killed mid-write never
+//! Each file, whatever its format, is written under a hidden temporary name in the same
+//! folder (`.frame_....pcd.tmp`) and renamed when complete, so a recorder killed mid-write never
 //! leaves a truncated file that looks whole; a restarted recorder removes such leftovers.
 //! Each box line goes to the file in one `write` call, so a kill loses whole lines only.
 
@@ -13,7 +14,7 @@ use std::path::{Path, PathBuf};
 
 use anyhow::Context;
 use lidarflow_bus::{BoxSubscriber, Frame, TopicSpec};
-use lidarflow_cloud::{pcd, ClusterBox, FrameHeader};
+use lidarflow_cloud::{ClusterBox, Encoder, Format, FrameHeader};
 use lidarflow_graph::{NodeKind, RecordParams};
 use lidarflow_profile::clock::monotonic_ns;
 
@@ -24,6 +25,8 @@ pub struct Record {
     dir: PathBuf,
     every: u64,
     seen: u64,
+    format: Format,
+    encoder: Encoder,
     encoded: Vec<u8>,
     file_name: String,
     path: PathBuf,
@@ -76,6 +79,8 @@ impl Record {
             dir: params.dir.clone(),
             every: params.every,
             seen: 0,
+            format: params.format,
+            encoder: Encoder::default(),
             encoded: Vec::new(),
             file_name: String::with_capacity(64),
             path: PathBuf::with_capacity(params.dir.as_os_str().len() + 64),
@@ -83,17 +88,29 @@ impl Record {
         })
     }
 
-    /// Writes every `every`-th frame to `frame_{sequence:08}_{first_point_ns}.pcd`.
+    /// Writes every `every`-th frame to `frame_{sequence:08}_{first_point_ns}.{ext}` (the
+    /// format's extension: pcd, ply, xyz, csv, las, laz, bin).
     pub fn handle(&mut self, stage: &mut Stage<'_>, frame: &Frame, received_ns: u64) {
         let header = frame.header();
         self.seen += 1;
         if (self.seen - 1).is_multiple_of(self.every) {
-            pcd::encode_binary(header, frame.points(), &mut self.encoded);
+            if let Err(e) =
+                self.encoder
+                    .encode(self.format, header, frame.points(), &mut self.encoded)
+            {
+                stage.frame_failed(&format_args!(
+                    "cannot encode frame {} as {}: {e}",
+                    header.sequence, self.format
+                ));
+                return;
+            }
             self.file_name.clear();
             let _ = write!(
                 self.file_name,
-                "frame_{:08}_{}.pcd",
-                header.sequence, header.first_point_ns
+                "frame_{:08}_{}.{}",
+                header.sequence,
+                header.first_point_ns,
+                self.format.extension()
             );
             self.path.clear();
             self.path.push(&self.dir);

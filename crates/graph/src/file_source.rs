@@ -1,0 +1,323 @@
+//! `file` sources: point cloud files (one file, a folder, or a glob) played as frames.
+//!
+//! The file list is resolved, and each file's point count read from its header, when the
+//! graph is loaded (as an `ouster` node reads its metadata then): the topic must be sized
+//! before the first frame, and a missing folder or an unreadable file is a graph error
+//! with its line and column rather than a node that dies later.
+
+use std::ops::Range;
+use std::path::{Path, PathBuf};
+
+use lidarflow_cloud::Format;
+use toml::de::DeValue;
+
+use crate::suggest::hint;
+use crate::validate::{Checker, Entries};
+use crate::{Speed, DEFAULT_RATE_HZ, MAX_RATE_HZ};
+
+/// Parameters of a `file` source.
+#[derive(Debug, Clone, PartialEq)]
+pub struct FileParams {
+    /// `path` as written, resolved against the graph file's folder: a file, a folder, or
+    /// a glob (`*` and `?` in the last component).
+    pub path: PathBuf,
+    /// The files played, in order (sorted by name), as found when the graph was loaded.
+    pub files: Vec<PathBuf>,
+    /// The format of every file; `None` takes each file's from its extension.
+    pub format: Option<Format>,
+    /// Frames per second of sensor time: file `i` is stamped `i / rate_hz` seconds.
+    pub rate_hz: f64,
+    /// Playback pace: a factor of `rate_hz`, or `max` (a batch run: as fast as the graph
+    /// takes the frames, none dropped).
+    pub speed: Speed,
+    /// Start again after the last file.
+    pub looping: bool,
+    /// Stop after publishing this many frames; `None` plays the files (once, or forever
+    /// with `loop`).
+    pub frames: Option<u64>,
+    /// Points one frame can hold: `max_points`, or the biggest file's point count.
+    pub max_points: usize,
+}
+
+/// Every key a `file` node may have besides the common ones.
+pub(crate) const FILE_KEYS: &[&str] = &[
+    "path",
+    "format",
+    "rate_hz",
+    "speed",
+    "loop",
+    "frames",
+    "max_points",
+];
+
+/// The most points `max_points` may ask for (a topic preallocates them per sample).
+const MAX_POINTS_LIMIT: i128 = 100_000_000;
+
+impl Checker<'_> {
+    /// Reads and checks a `file` node's parameters, listing its files and reading their
+    /// headers (None when a problem was reported).
+    pub(crate) fn file_source(
+        &mut self,
+        entries: &mut Entries<'_, '_>,
+        name: &str,
+        name_span: Range<usize>,
+        base_dir: &Path,
+    ) -> Option<FileParams> {
+        let at = format!("in node `{name}`");
+        let format = match entries.take("format") {
+            None => Some(None),
+            Some((_, value)) => self.format(value, &at).map(Some),
+        };
+        let mut rate_hz = Some(DEFAULT_RATE_HZ);
+        if let Some((_, value)) = entries.take("rate_hz") {
+            let expect = format!("a number of frames per second above 0 and at most {MAX_RATE_HZ}");
+            rate_hz = self.number(value, &format!("`rate_hz` {at}"), &expect, |hz| {
+                hz > 0.0 && hz <= MAX_RATE_HZ
+            });
+        }
+        let speed = match entries.take("speed") {
+            None => Some(Speed::Factor(1.0)),
+            Some((_, value)) => self.speed(value, &at),
+        };
+        let mut looping = Some(false);
+        if let Some((_, value)) = entries.take("loop") {
+            looping = match value.get_ref() {
+                DeValue::Boolean(b) => Some(*b),
+                _ => {
+                    let found = self.found(value);
+                    self.error(
+                        value.span().start,
+                        format!("`loop` {at} must be true or false, found {found}"),
+                    );
+                    None
+                }
+            };
+        }
+        let frames = self.frame_limit(entries, &at);
+        let mut max_points = Some(None);
+        if let Some((_, v)) = entries.take("max_points") {
+            max_points = self
+                .integer(
+                    v,
+                    &format!("`max_points` {at}"),
+                    1..=MAX_POINTS_LIMIT,
+                    "points per frame",
+                )
+                .and_then(|m| usize::try_from(m).ok())
+                .map(Some);
+        }
+        let path_entry = entries.take("path");
+        let Some((_, path_value)) = path_entry else {
+            self.error(
+                name_span.start,
+                format!(
+                    "node `{name}` (kind file) has no `path`; add `path = \"...\"`: a point \
+                     cloud file, a folder of them, or a glob such as \"scans/*.pcd\""
+                ),
+            );
+            return None;
+        };
+        let path = self.path(path_value, &format!("`path` {at}"), base_dir)?;
+        let (format, max_points) = (format?, max_points?);
+        let at_path = path_value.span().start;
+        let files = match list_files(&path, format) {
+            Ok(files) => files,
+            Err(problem) => {
+                self.error(at_path, format!("`path` {at}: {problem}"));
+                return None;
+            }
+        };
+        let max_points = match max_points {
+            Some(max) => max,
+            None => {
+                let mut most = 0;
+                for file in &files {
+                    match lidarflow_cloud::count_points(file, format) {
+                        Ok(n) => most = most.max(n),
+                        Err(e) => {
+                            self.error(
+                                at_path,
+                                format!(
+                                    "`path` {at}: {e} (while sizing the topic; set `max_points` \
+                                     to skip reading the headers)"
+                                ),
+                            );
+                            return None;
+                        }
+                    }
+                }
+                // An empty cloud still needs a topic of at least one point.
+                most.max(1)
+            }
+        };
+        Some(FileParams {
+            path,
+            files,
+            format,
+            rate_hz: rate_hz?,
+            speed: speed?,
+            looping: looping?,
+            frames,
+            max_points,
+        })
+    }
+
+    /// A `format` value: one of the point cloud format names.
+    pub(crate) fn format(
+        &mut self,
+        value: &crate::validate::Value<'_>,
+        at: &str,
+    ) -> Option<Format> {
+        let names = Format::names();
+        match value.get_ref() {
+            DeValue::String(s) => {
+                if let Some(format) = Format::from_name(s) {
+                    return Some(format);
+                }
+                let hint = hint(s, &names, "the formats are");
+                self.error(
+                    value.span().start,
+                    format!("unknown point cloud format `{s}` {at}{hint}"),
+                );
+            }
+            _ => {
+                let found = self.found(value);
+                self.error(
+                    value.span().start,
+                    format!(
+                        "`format` {at} must be a string naming a point cloud format ({}), found {found}",
+                        names.join(", ")
+                    ),
+                );
+            }
+        }
+        None
+    }
+}
+
+/// True when `name` matches `pattern` (`*` any run of characters, `?` any one).
+fn glob_match(pattern: &[char], name: &[char]) -> bool {
+    match (pattern.first(), name.first()) {
+        (None, None) => true,
+        (Some('*'), _) => {
+            glob_match(&pattern[1..], name) || (!name.is_empty() && glob_match(pattern, &name[1..]))
+        }
+        (Some('?'), Some(_)) => glob_match(&pattern[1..], &name[1..]),
+        (Some(p), Some(n)) if p == n => glob_match(&pattern[1..], &name[1..]),
+        _ => false,
+    }
+}
+
+/// The files `path` names, sorted by name: itself, the point cloud files of a folder
+/// (those of `format`'s extension, else any known extension; hidden files skipped), or
+/// the files a glob in the last component matches.
+fn list_files(path: &Path, format: Option<Format>) -> Result<Vec<PathBuf>, String> {
+    let name = path
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    let is_glob = name.contains(['*', '?']);
+    if !is_glob && path.is_file() {
+        return Ok(vec![path.to_path_buf()]);
+    }
+    let (dir, pattern) = if is_glob {
+        let dir = path.parent().unwrap_or(Path::new("."));
+        (dir, Some(name.chars().collect::<Vec<char>>()))
+    } else if path.is_dir() {
+        (path, None)
+    } else {
+        return Err(format!(
+            "{} is not a file, a folder, or a glob (`*`, `?` in the file name)",
+            path.display()
+        ));
+    };
+    let entries =
+        std::fs::read_dir(dir).map_err(|e| format!("cannot list {}: {e}", dir.display()))?;
+    let mut files: Vec<PathBuf> = entries
+        .filter_map(Result::ok)
+        .map(|e| e.path())
+        .filter(|p| p.is_file())
+        .filter(|p| {
+            let file_name = p
+                .file_name()
+                .map(|n| n.to_string_lossy().into_owned())
+                .unwrap_or_default();
+            if file_name.starts_with('.') {
+                return false;
+            }
+            match &pattern {
+                Some(pattern) => glob_match(pattern, &file_name.chars().collect::<Vec<_>>()),
+                None => match (format, Format::from_path(p)) {
+                    (Some(format), Some(found)) => found.extension() == format.extension(),
+                    (None, found) => found.is_some(),
+                    (Some(_), None) => false,
+                },
+            }
+        })
+        .collect();
+    files.sort();
+    if files.is_empty() {
+        let what = match (&pattern, format) {
+            (Some(_), _) => format!("no files match {}", path.display()),
+            (None, Some(format)) => format!(
+                "the folder {} holds no .{} files",
+                path.display(),
+                format.extension()
+            ),
+            (None, None) => format!(
+                "the folder {} holds no point cloud files (.pcd .ply .xyz .txt .csv .las .laz .bin)",
+                path.display()
+            ),
+        };
+        return Err(what);
+    }
+    Ok(files)
+}
+
+/// `key = value` pairs of a file node for `lidarflow check`.
+pub(crate) fn describe(p: &FileParams) -> Vec<(&'static str, String)> {
+    let mut out = vec![
+        ("path", p.path.display().to_string()),
+        ("files", p.files.len().to_string()),
+        (
+            "format",
+            p.format
+                .map_or_else(|| "by extension".to_string(), |f| f.name().to_string()),
+        ),
+        ("rate_hz", p.rate_hz.to_string()),
+        (
+            "speed",
+            match p.speed {
+                Speed::Max => "max".to_string(),
+                Speed::Factor(f) => f.to_string(),
+            },
+        ),
+        ("loop", p.looping.to_string()),
+    ];
+    if let Some(f) = p.frames {
+        out.push(("frames", f.to_string()));
+    }
+    out.push(("max_points", p.max_points.to_string()));
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn globs_match_names() {
+        let m = |p: &str, n: &str| {
+            glob_match(
+                &p.chars().collect::<Vec<_>>(),
+                &n.chars().collect::<Vec<_>>(),
+            )
+        };
+        assert!(m("*.pcd", "frame_1.pcd"));
+        assert!(!m("*.pcd", "frame_1.pcd.tmp"));
+        assert!(m("scan_??.bin", "scan_07.bin"));
+        assert!(!m("scan_??.bin", "scan_7.bin"));
+        assert!(m("*", ""));
+        assert!(m("a*b*c", "aXXbYc"));
+    }
+}
