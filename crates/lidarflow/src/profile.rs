@@ -403,6 +403,7 @@ fn sensor_rate_hz(graph: &Graph) -> Option<f64> {
                 .map_or(10.0, |m| f64::from(m.fps)),
         ),
         NodeKind::Synthetic(p) => Some(p.rate_hz),
+        NodeKind::File(p) => Some(p.rate_hz),
         _ => None,
     })
 }
