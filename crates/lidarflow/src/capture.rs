@@ -59,9 +59,12 @@ pub struct ReplayArgs {
     /// Send only packets recorded to this UDP port.
     #[arg(long, value_name = "PORT")]
     pub port: Option<u16>,
-    /// Start again at the end, until Ctrl-C.
+    /// Start again at the end, until Ctrl-C (or --duration).
     #[arg(long = "loop")]
     pub looping: bool,
+    /// Stop after this long (`60s`, `5m`), e.g. for a timed load test with --loop.
+    #[arg(long, value_parser = parse_duration, value_name = "TIME")]
+    pub duration: Option<Duration>,
     /// Allow a destination outside this machine (127.0.0.0/8). Off by default: a replay
     /// floods the network at sensor rate.
     #[arg(long)]
@@ -266,7 +269,8 @@ pub fn replay(args: &ReplayArgs) -> anyhow::Result<ExitCode> {
         let mut pacer = Pacer::new(args.speed);
         let pass_start = Instant::now();
         loop {
-            if stop.load(Ordering::Relaxed) {
+            if stop.load(Ordering::Relaxed) || args.duration.is_some_and(|d| started.elapsed() >= d)
+            {
                 break 'replay;
             }
             let packet = match reader.next_udp(&filter) {

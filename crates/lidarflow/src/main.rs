@@ -11,6 +11,7 @@ mod export;
 mod kinds;
 mod node;
 mod profile;
+mod resources;
 mod run;
 mod simulate;
 mod udp;

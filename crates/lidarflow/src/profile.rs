@@ -161,6 +161,7 @@ pub fn profile(args: &ProfileArgs) -> anyhow::Result<ExitCode> {
         &run_path,
         args.duration,
         MAX_RECORDS_PER_STAGE,
+        crate::resources::DEFAULT_SAMPLE_EVERY_S,
         &mut progress,
     )?;
     if tty && !quiet {

@@ -18,6 +18,7 @@ use lidarflow_bus::{
 };
 use lidarflow_graph::{Graph, RestartPolicy};
 use lidarflow_profile::clock::monotonic_ns;
+use lidarflow_profile::resources::ResourceLog;
 use lidarflow_profile::{render_table, stats_flags, Report, StageTotals};
 use nix::sys::signal::{kill, Signal};
 use nix::unistd::Pid;
@@ -61,6 +62,9 @@ const STARTUP_HANG_TIMEOUT: Duration = Duration::from_secs(30);
 /// How often the launcher checks its children and reads stats.
 const POLL: Duration = Duration::from_millis(50);
 
+/// The launcher's own row in the report's resource samples.
+const LAUNCHER: &str = "launcher";
+
 /// Arguments of `lidarflow run`.
 #[derive(clap::Args)]
 pub struct RunArgs {
@@ -75,6 +79,10 @@ pub struct RunArgs {
     /// Do not print the live table (the final summary is still printed).
     #[arg(long)]
     pub quiet: bool,
+    /// Seconds between samples of each process's memory and file descriptors and of
+    /// the graph's shared memory (the report's `resources` section).
+    #[arg(long, value_name = "SECONDS", default_value_t = crate::resources::DEFAULT_SAMPLE_EVERY_S)]
+    pub sample_every: f64,
 }
 
 /// One supervised node.
@@ -159,7 +167,17 @@ pub fn run(args: &RunArgs) -> anyhow::Result<ExitCode> {
             print_table(graph, totals, elapsed_ns, tty);
         }
     };
-    let outcome = launch(&args.graph, args.duration, 0, &mut show)?;
+    if !(args.sample_every.is_finite() && args.sample_every >= 0.1) {
+        return Err(crate::ConfigError(format!(
+            "--sample-every {}: expected at least 0.1 seconds",
+            args.sample_every
+        ))
+        .into());
+    }
+    let outcome = launch(&args.graph, args.duration, 0, args.sample_every, &mut show)?;
+    if let Some(resources) = &outcome.report.resources {
+        println!("resources: {}", resources.verdict);
+    }
     let report = &outcome.report;
     println!(
         "lidarflow: `{}` stopped ({}) after {:.1} s",
@@ -184,11 +202,13 @@ pub fn run(args: &RunArgs) -> anyhow::Result<ExitCode> {
 
 /// Starts every node of the graph at `graph_path` and supervises them until a signal,
 /// `duration_s`, or the end of the finite sources. `keep_records` per-frame records are
-/// kept per node (0: none). `each_second` sees the totals once a second.
+/// kept per node (0: none); every `sample_every_s` the processes' memory, descriptors
+/// and shared memory are sampled. `each_second` sees the totals once a second.
 pub fn launch(
     graph_path: &Path,
     duration_s: Option<f64>,
     keep_records: usize,
+    sample_every_s: f64,
     each_second: &mut dyn FnMut(&Graph, &[StageTotals], u64),
 ) -> anyhow::Result<Outcome> {
     let graph = crate::load_graph(graph_path)?;
@@ -245,6 +265,17 @@ pub fn launch(
     let deadline_ns =
         duration_s.map(|s| start_ns + Duration::from_secs_f64(s.max(0.0)).as_nanos() as u64);
     let mut next_table_ns = start_ns + 1_000_000_000;
+    let sample_every_ns = (sample_every_s * 1e9) as u64;
+    let mut next_sample_ns = start_ns + sample_every_ns;
+    let mut resources = ResourceLog::new(
+        graph
+            .nodes
+            .iter()
+            .map(|n| n.name.clone())
+            .chain(std::iter::once(LAUNCHER.to_string()))
+            .collect(),
+        sample_every_s,
+    );
     let mut last_progress = (0u64, monotonic_ns());
     let reason = loop {
         let now = monotonic_ns();
@@ -294,6 +325,18 @@ pub fn launch(
             each_second(&graph, &totals, now - start_ns);
             next_table_ns += 1_000_000_000;
         }
+        if now >= next_sample_ns {
+            let pids: Vec<Option<u32>> = children
+                .iter()
+                .map(|c| c.process.as_ref().map(Child::id))
+                .chain(std::iter::once(Some(std::process::id())))
+                .collect();
+            resources.push(crate::resources::sample(
+                (now - start_ns) as f64 / 1e9,
+                &pids,
+            ));
+            next_sample_ns += sample_every_ns;
+        }
         // Sleeps, returning early on SIGINT/SIGTERM (checked at the top).
         let _ = bus.wait(POLL);
     };
@@ -304,7 +347,8 @@ pub fn launch(
         eprintln!("lidarflow: could not remove a dead node's shared memory: {failure}");
     }
     drain_stats(&stats, &mut totals, &mut children, monotonic_ns());
-    let report = build_report(&graph, &totals, monotonic_ns() - start_ns);
+    let mut report = build_report(&graph, &totals, monotonic_ns() - start_ns);
+    report.resources = Some(resources.report());
     let failed = children
         .iter()
         .filter(|c| c.finished == Some(true))
@@ -605,6 +649,7 @@ pub fn build_report(graph: &Graph, totals: &[StageTotals], elapsed_ns: u64) -> R
         duration_s: elapsed_ns as f64 / 1e9,
         end_to_end_budget_ms: graph.end_to_end_budget.map(|d| d.as_secs_f64() * 1e3),
         stages: totals.iter().map(StageTotals::report).collect(),
+        resources: None,
     }
 }
 
@@ -633,7 +678,79 @@ pub fn write_report(path: &Path, report: &Report) -> anyhow::Result<()> {
 
 #[cfg(test)]
 mod tests {
+    #![allow(clippy::unwrap_used)]
     use super::*;
+
+    const S: u64 = 1_000_000_000;
+
+    /// A running node `slow` (a real child process, so it counts as running) of a
+    /// live graph, last heard at `heard_ns`.
+    fn running(graph: &Graph, heard_ns: u64) -> Vec<Supervised> {
+        graph
+            .nodes
+            .iter()
+            .map(|n| Supervised {
+                name: n.name.clone(),
+                restart: n.restart,
+                is_source: n.input.is_none(),
+                process: Some(Command::new("sleep").arg("30").spawn().unwrap()),
+                started_ns: 0,
+                start_at_ns: None,
+                quick_failures: 0,
+                finished: None,
+                hang_timeout_ns: n.hang_timeout.as_nanos() as u64,
+                heard_ns,
+                stalled: None,
+                killed_as_hung: false,
+                started_work: true,
+            })
+            .collect()
+    }
+
+    #[test]
+    fn a_stage_taking_frames_and_finishing_none_is_hung_after_its_timeout() {
+        let graph = lidarflow_graph::parse(
+            "name = \"h\"\nhang_timeout_ms = 2000\n\
+             [nodes.lidar]\nkind = \"synthetic\"\n\
+             [nodes.slow]\nkind = \"passthrough\"\ninput = \"lidar\"\n",
+            Path::new("h.toml"),
+        )
+        .unwrap();
+        let mut children = running(&graph, 0);
+        // Stats keep coming once a second (no silence), each with frames in, none out.
+        for second in 0..=3 {
+            let now = second * S;
+            children[1].heard_ns = now;
+            note_progress(&mut children[1], 10, 0, now);
+            let reason = hang_reason(&graph, &children, 1, now + S / 2);
+            if second < 2 {
+                assert_eq!(reason, None, "at {second} s");
+            } else {
+                assert_eq!(
+                    reason.as_deref(),
+                    Some(
+                        format!("{} frames in, none out in {second}.5 s", 10 * (second + 1))
+                            .as_str()
+                    )
+                );
+            }
+        }
+        // One finished frame is progress again; an idle stage (nothing in) is not hung.
+        note_progress(&mut children[1], 3, 1, 4 * S);
+        assert_eq!(hang_reason(&graph, &children, 1, 4 * S), None);
+        note_progress(&mut children[1], 0, 0, 5 * S);
+        children[1].heard_ns = 9 * S;
+        assert_eq!(hang_reason(&graph, &children, 1, 9 * S), None);
+        // Silence beyond the timeout is the other rule.
+        assert_eq!(
+            hang_reason(&graph, &children, 1, 11_500_000_000).as_deref(),
+            Some("no stats for 2.5 s")
+        );
+        for child in &mut children {
+            let _ = child.process.as_mut().unwrap().kill();
+            let _ = child.process.as_mut().unwrap().wait();
+        }
+    }
 
     #[test]
     fn backoff_doubles_from_100_ms_and_caps_at_5_s() {

@@ -12,7 +12,7 @@ use lidarflow_graph::SimScene;
 use lidarflow_pcap::Writer;
 use lidarflow_profile::clock::realtime_ns;
 
-use crate::kinds::ouster::new_ouster_simulator;
+use crate::kinds::ouster::{new_ouster_simulator, OusterSimLayout};
 use crate::kinds::velodyne::{new_simulator, StreetStart, DATA_PORT, POSITION_PORT};
 use crate::ConfigError;
 use lidarflow_graph::OUSTER_LIDAR_PORT;
@@ -25,9 +25,13 @@ const HOST_IP: Ipv4Addr = Ipv4Addr::new(255, 255, 255, 255);
 /// Arguments of `lidarflow sim`.
 #[derive(clap::Args)]
 pub struct SimArgs {
-    /// Sensor model to simulate: VLP-16, or OS1-64 (an Ouster OS1-64 in 1024x10).
+    /// Sensor model to simulate: VLP-16, or an Ouster OS0/OS1/OS2 with 16, 32, 64 or
+    /// 128 channels (OS1-64, OS2-128, ...; the metadata says OS-1-N whichever).
     #[arg(long, default_value = "VLP-16")]
     pub model: String,
+    /// Ouster lidar mode, COLUMNSxRATE: 512x10, 512x20, 1024x10, 1024x20 or 2048x10.
+    #[arg(long, default_value = "1024x10", value_name = "WxHZ")]
+    pub mode: String,
     /// Scene: street or room.
     #[arg(long, default_value = "street")]
     pub scene: String,
@@ -57,17 +61,20 @@ pub struct SimArgs {
 /// Simulates the drive and writes the capture and the ground truth.
 pub fn simulate(args: &SimArgs) -> anyhow::Result<ExitCode> {
     let model = args.model.to_ascii_uppercase().replace(['-', ' ', '_'], "");
-    let ouster = match model.as_str() {
-        "VLP16" => false,
-        "OS164" => true,
-        _ => {
-            return Err(ConfigError(format!(
-                "--model {}: the simulator encodes VLP-16 or OS1-64 packets",
-                args.model
+    let ouster = if model == "VLP16" {
+        None
+    } else {
+        Some(ouster_layout(&model, &args.mode).ok_or_else(|| {
+            ConfigError(format!(
+                "--model {} --mode {}: the simulator encodes VLP-16, or OS0/OS1/OS2-16/32/64/128 \
+                 in 512x10, 512x20, 1024x10, 1024x20 or 2048x10",
+                args.model, args.mode
             ))
-            .into())
-        }
+        })?)
     };
+    if ouster.is_none() && args.mode != "1024x10" {
+        return Err(ConfigError("--mode applies to the Ouster simulator only".to_string()).into());
+    }
     let scene = match args.scene.as_str() {
         "street" => SimScene::Street,
         "room" => SimScene::Room,
@@ -87,14 +94,14 @@ pub fn simulate(args: &SimArgs) -> anyhow::Result<ExitCode> {
         ))
         .into());
     }
-    if ouster {
+    if let Some(layout) = ouster {
         if args.from_rest || args.start_x_m != 0.0 || args.rpm != 600 {
             return Err(ConfigError(
                 "--from-rest, --start-x-m and --rpm apply to the VLP-16 simulator only".to_string(),
             )
             .into());
         }
-        return simulate_ouster(args, scene);
+        return simulate_ouster(args, scene, layout);
     }
     let mut simulator = new_simulator(
         scene,
@@ -178,8 +185,12 @@ const OUSTER_HOST_ADDR: SocketAddrV4 =
 /// `lidarflow sim --model OS1-64`: lidar packets to port 7502 (one pcap record per
 /// datagram: the writer and reader take up to 65507-byte payloads), the metadata that
 /// decodes them, and the true trajectory (one pose per packet).
-fn simulate_ouster(args: &SimArgs, scene: SimScene) -> anyhow::Result<ExitCode> {
-    let mut simulator = new_ouster_simulator(scene, args.seed, realtime_ns())
+fn simulate_ouster(
+    args: &SimArgs,
+    scene: SimScene,
+    layout: OusterSimLayout,
+) -> anyhow::Result<ExitCode> {
+    let mut simulator = new_ouster_simulator(scene, args.seed, realtime_ns(), layout)
         .map_err(|e| ConfigError(format!("{e:#}")))?;
     std::fs::create_dir_all(&args.out)
         .with_context(|| format!("cannot create {}", args.out.display()))?;
@@ -220,11 +231,66 @@ fn simulate_ouster(args: &SimArgs, scene: SimScene) -> anyhow::Result<ExitCode> 
     pcap.flush()?;
     tum.flush()?;
     println!(
-        "simulated {:.1} s of {} with an OS1-64 1024x10: {packets} lidar packets in {:.1} s -> {}/capture.pcap, metadata.json, trajectory.tum",
+        "simulated {:.1} s of {} with an {} {}: {packets} lidar packets in {:.1} s -> {}/capture.pcap, metadata.json, trajectory.tum",
         args.seconds,
         args.scene,
+        args.model,
+        args.mode,
         started.elapsed().as_secs_f64(),
         args.out.display()
     );
     Ok(ExitCode::SUCCESS)
+}
+
+/// The layout of an Ouster `model` (`OS1128`: upper case, separators removed) in
+/// lidar `mode` (`2048x10`), if the simulator encodes it.
+fn ouster_layout(model: &str, mode: &str) -> Option<OusterSimLayout> {
+    // "OS128" (OS-128) must not read as an OS1 with 28 channels.
+    let channels: u16 = ["OS0", "OS1", "OS2", "OS"]
+        .iter()
+        .filter_map(|p| model.strip_prefix(p)?.parse().ok())
+        .find(|n| matches!(n, 16 | 32 | 64 | 128))?;
+    let (columns, rate) = mode
+        .to_ascii_lowercase()
+        .split_once('x')
+        .map(|(c, r)| (c.trim().parse::<u16>().ok(), r.trim().parse::<u16>().ok()))?;
+    let layout = OusterSimLayout {
+        channels,
+        columns_per_frame: columns?,
+        frames_per_second: rate?,
+    };
+    let valid = matches!(
+        (layout.columns_per_frame, layout.frames_per_second),
+        (512 | 1024, 10 | 20) | (2048, 10)
+    );
+    valid.then_some(layout)
+}
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used)]
+    use super::*;
+
+    #[test]
+    fn ouster_models_and_modes_map_to_layouts() {
+        let layout = ouster_layout("OS2128", "2048x10").unwrap();
+        assert_eq!(
+            (
+                layout.channels,
+                layout.columns_per_frame,
+                layout.frames_per_second
+            ),
+            (128, 2048, 10)
+        );
+        assert_eq!(
+            ouster_layout("OS164", "1024x10"),
+            Some(OusterSimLayout::default())
+        );
+        assert_eq!(ouster_layout("OS032", "512X20").unwrap().channels, 32);
+        assert!(ouster_layout("OS1128", "2048x20").is_none());
+        assert!(ouster_layout("OS148", "1024x10").is_none());
+        assert_eq!(ouster_layout("OS128", "1024x10").unwrap().channels, 128);
+        assert!(ouster_layout("HDL32", "1024x10").is_none());
+        assert!(ouster_layout("OS164", "1024").is_none());
+    }
 }

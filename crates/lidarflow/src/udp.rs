@@ -1,7 +1,8 @@
 //! The live UDP input: one socket sized and filtered for a sensor's packet stream.
 
-use std::io::ErrorKind;
+use std::io::{ErrorKind, Read};
 use std::net::{Ipv4Addr, SocketAddr, SocketAddrV4, UdpSocket};
+use std::os::fd::AsRawFd;
 use std::time::Duration;
 
 use anyhow::Context;
@@ -19,12 +20,24 @@ pub fn any_sender_warning(bind: SocketAddrV4, example: &str) -> String {
     )
 }
 
+/// How often the kernel's drop count of the socket is read: it is for the once-a-second
+/// stats, and reading `/proc/net/udp` costs tens of microseconds.
+const KERNEL_DROPS_PERIOD_NS: u64 = 1_000_000_000;
+
 /// A bound UDP socket for one sensor.
 pub struct UdpInput {
     socket: UdpSocket,
     sensor: Option<Ipv4Addr>,
     /// Datagrams from addresses other than the configured sensor, dropped.
     pub from_others: u64,
+    /// The socket's inode, to find its line in `/proc/net/udp`.
+    inode: Option<u64>,
+    /// The kernel's drop count already returned by [`UdpInput::new_kernel_drops`].
+    kernel_drops_seen: u64,
+    /// When the drop count was last read, monotonic ns.
+    kernel_drops_read_ns: Option<u64>,
+    /// `/proc/net/udp`'s text, reused so the reads do not allocate.
+    proc_text: String,
 }
 
 /// What a receive found.
@@ -80,14 +93,50 @@ impl UdpInput {
         socket
             .set_read_timeout(Some(RECV_TIMEOUT))
             .context("cannot set the receive timeout")?;
+        let socket: UdpSocket = socket.into();
+        let inode = socket_inode(&socket);
         Ok((
             Self {
-                socket: socket.into(),
+                socket,
                 sensor,
                 from_others: 0,
+                inode,
+                kernel_drops_seen: 0,
+                kernel_drops_read_ns: None,
+                proc_text: String::with_capacity(64 << 10),
             },
             warning,
         ))
+    }
+
+    /// Datagrams the kernel dropped for this socket since the last call because its
+    /// receive buffer was full (the node fell behind); reads `/proc/net/udp` at most
+    /// once a second, so call it as often as convenient. 0 where it cannot be read.
+    pub fn new_kernel_drops(&mut self, now_ns: u64) -> u64 {
+        if self
+            .kernel_drops_read_ns
+            .is_some_and(|at| now_ns.saturating_sub(at) < KERNEL_DROPS_PERIOD_NS)
+        {
+            return 0;
+        }
+        self.kernel_drops_read_ns = Some(now_ns);
+        let Some(total) = self.kernel_drops() else {
+            return 0;
+        };
+        let new = total.saturating_sub(self.kernel_drops_seen);
+        self.kernel_drops_seen = total;
+        new
+    }
+
+    /// The kernel's total drop count of this socket, from `/proc/net/udp`.
+    fn kernel_drops(&mut self) -> Option<u64> {
+        let inode = self.inode?;
+        self.proc_text.clear();
+        std::fs::File::open("/proc/net/udp")
+            .ok()?
+            .read_to_string(&mut self.proc_text)
+            .ok()?;
+        drops_of_inode(&self.proc_text, inode)
     }
 
     /// Waits up to [`RECV_TIMEOUT`] for one datagram into `buf`.
@@ -130,6 +179,42 @@ impl UdpInput {
     pub fn local_addr(&self) -> Option<SocketAddr> {
         self.socket.local_addr().ok()
     }
+}
+
+/// Adds the datagrams the kernel dropped since the last look to the node's stats, and
+/// says so (rate-limited): the node or the machine could not keep up with the sensor.
+pub fn count_kernel_drops(udp: &mut UdpInput, stage: &mut crate::node::Stage<'_>, now_ns: u64) {
+    let dropped = udp.new_kernel_drops(now_ns);
+    if dropped > 0 {
+        stage.recorder.kernel_drops(dropped);
+        stage.log_limited(&format_args!(
+            "the kernel dropped {dropped} datagrams: the socket's receive buffer was full \
+             (the node fell behind; a bigger recv_buffer_bytes and net.core.rmem_max give it more slack)"
+        ));
+    }
+}
+
+/// The inode of `socket`, from its `/proc/self/fd` link (`socket:[12345]`).
+fn socket_inode(socket: &UdpSocket) -> Option<u64> {
+    let link = std::fs::read_link(format!("/proc/self/fd/{}", socket.as_raw_fd())).ok()?;
+    link.to_str()?
+        .strip_prefix("socket:[")?
+        .strip_suffix(']')?
+        .parse()
+        .ok()
+}
+
+/// The `drops` column of the `/proc/net/udp` line whose inode column is `inode`.
+fn drops_of_inode(text: &str, inode: u64) -> Option<u64> {
+    // Columns: sl local rem st tx:rx tr:when retrnsmt uid timeout inode ref pointer drops.
+    text.lines().skip(1).find_map(|line| {
+        let mut columns = line.split_ascii_whitespace();
+        let line_inode: u64 = columns.nth(9)?.parse().ok()?;
+        if line_inode != inode {
+            return None;
+        }
+        columns.nth(2)?.parse().ok()
+    })
 }
 
 #[cfg(test)]
@@ -195,5 +280,40 @@ mod tests {
         )
         .unwrap();
         assert!(warning.unwrap().contains("rmem_max"));
+    }
+
+    #[test]
+    fn datagrams_the_kernel_drops_for_a_full_buffer_are_counted() {
+        // The smallest buffer the kernel grants holds a few datagrams; send many more
+        // than that without reading.
+        let (mut input, _) =
+            UdpInput::open(SocketAddrV4::new(Ipv4Addr::LOCALHOST, 0), 4096, None, None).unwrap();
+        assert_eq!(input.new_kernel_drops(0), 0);
+        let to = input.local_addr().unwrap();
+        let sender = UdpSocket::bind("127.0.0.1:0").unwrap();
+        for _ in 0..200 {
+            sender.send_to(&[0u8; 1400], to).unwrap();
+        }
+        // Within the period since the last read: not read again.
+        assert_eq!(input.new_kernel_drops(1), 0);
+        let dropped = input.new_kernel_drops(KERNEL_DROPS_PERIOD_NS);
+        let mut buf = [0u8; 2048];
+        let mut received = 0u64;
+        while let Datagram::Packet { .. } = input.recv(&mut buf).unwrap() {
+            received += 1;
+        }
+        assert!(dropped > 0, "nothing dropped, {received} received");
+        assert_eq!(received + dropped, 200);
+        assert_eq!(input.new_kernel_drops(2 * KERNEL_DROPS_PERIOD_NS), 0);
+    }
+
+    #[test]
+    fn the_drops_column_is_found_by_inode() {
+        let text = "   sl  local_address rem_address   st tx_queue rx_queue tr tm->when retrnsmt   uid  timeout inode ref pointer drops\n\
+            1: 00000000:0940 00000000:0000 07 00000000:00000000 00:00000000 00000000     0        0 111 2 0000000000000000 5\n\
+            2: 0100007F:1D4E 00000000:0000 07 00000000:00030000 00:00000000 00000000     0        0 222 2 0000000000000000 17\n";
+        assert_eq!(drops_of_inode(text, 222), Some(17));
+        assert_eq!(drops_of_inode(text, 111), Some(5));
+        assert_eq!(drops_of_inode(text, 333), None);
     }
 }

@@ -423,9 +423,21 @@ fn run_and_keep_lines(run: Run, limit: Duration) -> (i32, (String, Vec<(Instant,
     (code, (text, lines))
 }
 
+/// Rounds of "kill -9 each stage in turn": 1 in CI; the long version is
+/// `LIDARFLOW_FAULT_ROUNDS=30 cargo test --release -p lidarflow --test faults each_killed`
+/// (a round takes 11 s, so each stage has run the 10 s that make it healthy again and
+/// restarts without backoff).
+fn fault_rounds() -> u64 {
+    std::env::var("LIDARFLOW_FAULT_ROUNDS").map_or(1, |s| s.parse().expect("a count"))
+}
+
+/// Time between rounds of kills: a restarted stage must run 10 s to count as healthy.
+const ROUND: Duration = Duration::from_secs(11);
+
 #[test]
 fn each_killed_stage_restarts_and_only_the_gap_is_lost() {
     let _turn = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let rounds = fault_rounds();
     let dir = scratch("faults-kill-each");
     let name = format!("t-kill-each-{}", std::process::id());
     let graph = write_graph(
@@ -442,7 +454,8 @@ fn each_killed_stage_restarts_and_only_the_gap_is_lost() {
         Monitor::new(&graph, &name, "f1"),
         Monitor::new(&graph, &name, "f2"),
     ];
-    let run = Run::start(&graph, &report_path, &["--duration", "60"]);
+    let duration_s = (60 + rounds * ROUND.as_secs()).to_string();
+    let run = Run::start(&graph, &report_path, &["--duration", &duration_s]);
     for node in ["lidar", "f1", "f2", "rec"] {
         wait_for_node(&graph, node);
     }
@@ -450,7 +463,18 @@ fn each_killed_stage_restarts_and_only_the_gap_is_lost() {
 
     let files = |dir: &Path| std::fs::read_dir(dir).map_or(0, |d| d.count());
     let mut gaps = Vec::new();
-    for (i, victim_name) in ["f1", "f2", "rec"].into_iter().enumerate() {
+    let kills = (0..rounds).flat_map(|round| {
+        ["f1", "f2", "rec"]
+            .into_iter()
+            .enumerate()
+            .map(move |(i, victim)| (round, i, victim))
+    });
+    let mut round_start = (0, Instant::now());
+    for (round, i, victim_name) in kills {
+        if round != round_start.0 {
+            std::thread::sleep(ROUND.saturating_sub(round_start.1.elapsed()));
+            round_start = (round, Instant::now());
+        }
         let victim = node_pid(&graph, victim_name).unwrap();
         for m in &mut monitors {
             m.take(Duration::ZERO);
@@ -477,7 +501,7 @@ fn each_killed_stage_restarts_and_only_the_gap_is_lost() {
             flowing.unwrap_or_else(|| panic!("nothing from {victim_name} 1 s after the kill"));
         assert!(node_pid(&graph, victim_name).is_some_and(|p| p != victim));
         eprintln!(
-            "kill -9 {victim_name}: frames again {:.0} ms later",
+            "round {round}: kill -9 {victim_name}: frames again {:.0} ms later",
             gap.as_secs_f64() * 1e3
         );
         gaps.push(gap);
@@ -492,7 +516,12 @@ fn each_killed_stage_restarts_and_only_the_gap_is_lost() {
         "a restart is not a hang: {output}"
     );
     let report = read_report(&report_path);
-    for (node, restarts) in [("lidar", 0), ("f1", 1), ("f2", 1), ("rec", 1)] {
+    for (node, restarts) in [
+        ("lidar", 0),
+        ("f1", rounds),
+        ("f2", rounds),
+        ("rec", rounds),
+    ] {
         assert_eq!(count(&report, node, "restarts"), restarts, "{node}");
         // `dropped` counts frames a live producer published that a live consumer's
         // buffer lost (gaps in the producer's output index); a restarted producer
@@ -500,12 +529,12 @@ fn each_killed_stage_restarts_and_only_the_gap_is_lost() {
         assert_eq!(count(&report, node, "dropped"), 0, "{node}: {report:#}");
     }
     // The leaf finished one file per frame. Its report count misses at most the one
-    // stats interval (1 s) the killed recorder had not sent yet.
+    // stats interval (1 s) each killed recorder had not sent yet.
     let produced = count(&report, "lidar", "frames_out");
     let reported = count(&report, "rec", "frames_out");
     let finished = check_recorded_files(&frames_dir) as u64;
     assert!(
-        finished >= reported && finished <= reported + RATE_HZ + 1,
+        finished >= reported && finished <= reported + rounds * (RATE_HZ + 1),
         "{finished} files, {reported} reported"
     );
     // The file names carry the source's sequence numbers. Between the first and the
@@ -537,7 +566,17 @@ fn each_killed_stage_restarts_and_only_the_gap_is_lost() {
          {first} before the first, {} after the last",
         produced - 1 - last
     );
-    assert_eq!(runs.len(), 3, "one run of lost frames per kill: {runs:?}");
+    assert_eq!(
+        runs.len() as u64,
+        3 * rounds,
+        "one run of lost frames per kill: {runs:?}"
+    );
+    let worst = gaps.iter().max().unwrap();
+    eprintln!(
+        "{} kills: frames again after at most {:.0} ms",
+        gaps.len(),
+        worst.as_secs_f64() * 1e3
+    );
     for (missing, gap) in runs.iter().zip(&gaps) {
         let most = gap.as_secs_f64() * RATE_HZ as f64 + 2.0;
         assert!(*missing as f64 <= most, "{missing} lost in a {gap:?} gap");

@@ -8,12 +8,15 @@
 //! one [`FrameRecord`] per frame (processing, queueing before the stage, age), from
 //! which [`profile`] builds `lidarflow profile`'s report (per stage and per path, the
 //! budget verdict, the noise-aware [`profile::compare`]) and [`html`] its page.
+//! [`resources`] keeps the launcher's samples of each process's memory, descriptors
+//! and shared memory over a run, and judges whether they stayed flat (soak tests).
 
 pub mod clock;
 pub mod html;
 pub mod profile;
 mod recorder;
 mod report;
+pub mod resources;
 
 pub use recorder::{
     stats_flags, FrameRecord, MissNotice, StageRecorder, StatsError, StatsHeader,

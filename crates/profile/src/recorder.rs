@@ -66,6 +66,9 @@ pub struct StatsHeader {
     pub cpu_ns: u64,
     /// Peak resident memory of the node's process so far, kilobytes.
     pub max_rss_kb: u64,
+    /// Live UDP sources: datagrams the kernel dropped because the socket's receive
+    /// buffer was full (the node fell behind the sensor); most also show as lost.
+    pub kernel_drops: u64,
 }
 
 /// One frame as one stage saw it: what the launcher needs for timelines and for
@@ -246,6 +249,11 @@ impl StageRecorder {
     /// Counts sensor packets that never arrived (a source's input loss).
     pub fn lost_packets(&mut self, packets: u64) {
         self.interval.lost_packets += packets;
+    }
+
+    /// Counts datagrams the kernel dropped for a full receive buffer.
+    pub fn kernel_drops(&mut self, datagrams: u64) {
+        self.interval.kernel_drops += datagrams;
     }
 
     /// Counts packets that were not valid data or came from the wrong sender.

@@ -7,6 +7,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::new_histogram;
 use crate::recorder::{decode_payload, FrameRecord, StatsError, StatsHeader};
+use crate::resources::ResourceReport;
 
 /// Shortest stats interval a frame rate is computed over, seconds.
 const MIN_RATE_INTERVAL_S: f64 = 0.5;
@@ -143,6 +144,7 @@ impl StageTotals {
         c.errors += header.errors;
         c.lost_packets += header.lost_packets;
         c.bad_packets += header.bad_packets;
+        c.kernel_drops += header.kernel_drops;
         c.flags |= header.flags;
         let seconds = header.until_ns.saturating_sub(header.since_ns) as f64 / 1e9;
         // A node's last interval ends when it stops and may be a few milliseconds
@@ -166,6 +168,7 @@ impl StageTotals {
             errors: self.counters.errors,
             lost_packets: self.counters.lost_packets,
             bad_packets: self.counters.bad_packets,
+            kernel_drops: self.counters.kernel_drops,
             restarts: self.restarts,
             hangs: self.hangs,
             budget_ms: self.budget_ms,
@@ -237,6 +240,8 @@ pub struct StageReport {
     pub lost_packets: u64,
     /// Sources: packets refused (not valid data, or from another sender).
     pub bad_packets: u64,
+    /// Live UDP sources: datagrams the kernel dropped for a full receive buffer.
+    pub kernel_drops: u64,
     /// Restarts by the launcher.
     pub restarts: u64,
     /// Times the launcher found the node hung and killed it.
@@ -276,6 +281,10 @@ pub struct Report {
     pub end_to_end_budget_ms: Option<f64>,
     /// One row per node, in graph order.
     pub stages: Vec<StageReport>,
+    /// Memory, file descriptors and shared memory sampled over the run, with the
+    /// verdict on whether they stayed flat (`lidarflow run` fills it).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub resources: Option<ResourceReport>,
 }
 
 /// Formats an optional millisecond value for the table.
@@ -291,6 +300,9 @@ fn notes(s: &StageReport) -> String {
     }
     if s.bad_packets > 0 {
         notes.push(format!("{} bad packets", s.bad_packets));
+    }
+    if s.kernel_drops > 0 {
+        notes.push(format!("{} dropped by the kernel", s.kernel_drops));
     }
     if s.errors > 0 {
         notes.push(format!("{} errors", s.errors));
@@ -412,6 +424,7 @@ mod tests {
             duration_s: 1.0,
             end_to_end_budget_ms: Some(40.0),
             stages: vec![src.report(), leaf.report()],
+            resources: None,
         };
         let table = render_table(&report);
         assert!(
@@ -441,14 +454,19 @@ mod notes_tests {
         let mut src = StageTotals::new("lidar", "velodyne", None, false);
         src.counters.lost_packets = 3;
         src.counters.bad_packets = 2;
+        src.counters.kernel_drops = 4;
         let report = Report {
             graph: "g".into(),
             version: "0".into(),
             duration_s: 1.0,
             end_to_end_budget_ms: None,
             stages: vec![src.report()],
+            resources: None,
         };
         let table = render_table(&report);
-        assert!(table.contains("3 packets lost, 2 bad packets"), "{table}");
+        assert!(
+            table.contains("3 packets lost, 2 bad packets, 4 dropped by the kernel"),
+            "{table}"
+        );
     }
 }

@@ -20,6 +20,10 @@ pub const DEFAULT_REORDER_WINDOW_PACKETS: u32 = 4;
 /// stream restarted (a replay looped, or the frame id jumped back without a new init id)
 /// and starts over instead of dropping everything that follows.
 pub const LATE_FRAMES_BEFORE_RESET: u32 = 2;
+/// A late packet whose columns are this much older than the newest column seen starts
+/// the stream over at once (a replay looped to its start): a packet reordered on the
+/// wire is at most a couple of frame periods (0.2 s at 10 Hz) old, never a second.
+pub const STREAM_RESTART_BACK_NS: u64 = 1_000_000_000;
 /// First firmware whose lidar packets carry a CRC-64 footer (spec §2.2: verified on
 /// FW 3.x; FW 2.x footers are not CRCs).
 pub const FIRST_CRC_FIRMWARE: FirmwareVersion = FirmwareVersion {
@@ -236,7 +240,8 @@ pub struct Counters {
     pub duplicate_packets: u64,
     /// Sensor re-initializations seen (init id changes).
     pub init_id_changes: u64,
-    /// Restarts after a long run of late packets (see [`LATE_FRAMES_BEFORE_RESET`]).
+    /// Restarts after a long run of late packets (see [`LATE_FRAMES_BEFORE_RESET`]), or
+    /// a late packet from long before (see [`STREAM_RESTART_BACK_NS`]).
     pub stream_resets: u64,
     /// Columns inside the window that arrived with the valid bit clear.
     pub invalid_columns: u64,
@@ -625,6 +630,8 @@ pub struct Decoder {
     last_init_id: Option<u32>,
     last_emitted_frame_id: Option<u32>,
     consecutive_late: u32,
+    /// The newest column timestamp of an accepted packet, ns (0: none yet).
+    newest_column_ns: u64,
     next_index: u64,
 
     counters: Counters,
@@ -717,6 +724,7 @@ impl Decoder {
             last_init_id: None,
             last_emitted_frame_id: None,
             consecutive_late: 0,
+            newest_column_ns: 0,
             next_index: 0,
             counters: Counters::default(),
             pending_warnings: [None; 6],
@@ -890,6 +898,7 @@ impl Decoder {
                 Some(previous) if previous != init => {
                     self.close_all(FrameEnd::InitIdChanged, sink, &mut emitted);
                     self.last_emitted_frame_id = None;
+                    self.newest_column_ns = 0;
                     self.counters.init_id_changes += 1;
                 }
                 Some(_) => {}
@@ -898,18 +907,27 @@ impl Decoder {
         }
 
         let frame_id = packet.frame_id();
+        // Invalid columns may carry no timestamp: the packet's newest one stands for it.
+        let column_ns = (0..self.columns_per_packet)
+            .filter_map(|c| packet.column(c))
+            .map(|c| c.timestamp_ns())
+            .max()
+            .unwrap_or(0);
         let slot = match self.route(frame_id, init_id, host_time_ns, sink, &mut emitted) {
             Some(slot) => slot,
             None => {
                 self.consecutive_late += 1;
                 let limit =
                     LATE_FRAMES_BEFORE_RESET.saturating_mul(self.slots[0].packet_seen.len() as u32);
-                if self.consecutive_late <= limit {
+                let went_back_in_time = column_ns != 0
+                    && self.newest_column_ns.saturating_sub(column_ns) > STREAM_RESTART_BACK_NS;
+                if self.consecutive_late <= limit && !went_back_in_time {
                     self.counters.late_packets += 1;
                     return PacketOutcome::Dropped(DropReason::LateFrame);
                 }
                 // The stream went back in time for good: start over from this packet.
                 self.counters.stream_resets += 1;
+                self.newest_column_ns = 0;
                 self.close_all(FrameEnd::NextFrame, sink, &mut emitted);
                 self.last_emitted_frame_id = None;
                 match self.route(frame_id, init_id, host_time_ns, sink, &mut emitted) {
@@ -919,6 +937,7 @@ impl Decoder {
             }
         };
         self.consecutive_late = 0;
+        self.newest_column_ns = self.newest_column_ns.max(column_ns);
 
         if !self.add_packet(slot, &packet, host_time_ns) {
             return if emitted.frames > 0 {

@@ -422,4 +422,38 @@ fn frames_across_boundaries_wrap_and_restarts() {
     let c = decoder.counters();
     assert_eq!((c.late_packets, c.stream_resets), (128, 1), "{c:?}");
     assert_eq!(sink.infos.len(), 2);
+
+    // A replay of a capture longer than a second loops: its first packets are far older
+    // than the last ones, so the decoder starts over at once and loses nothing.
+    let pass: Vec<Datagram> = frames_with_ids(&lidar, &(100..115).collect::<Vec<u16>>())
+        .into_iter()
+        .enumerate()
+        .flat_map(|(k, frame)| {
+            frame.into_iter().map(move |mut d| {
+                shift_column_times(&mut d, k as u64 * 100_000_000);
+                d
+            })
+        })
+        .collect();
+    let looped: Vec<Datagram> = pass.iter().chain(pass.iter()).cloned().collect();
+    let (decoder, sink, _) = run(&capture.info, DecoderConfig::default(), &looped);
+    let c = decoder.counters();
+    assert_eq!((c.late_packets, c.stream_resets), (0, 1), "{c:?}");
+    assert_eq!(c.lidar_packets, looped.len() as u64);
+    assert_eq!(sink.infos.len(), 30);
+    assert!(sink
+        .infos
+        .iter()
+        .all(|i| !i.partial && i.missing_packets == 0));
+}
+
+/// Adds `by_ns` to the timestamp of every column of a STANDARD-header lidar packet
+/// (32-byte header and footer, 16 columns).
+fn shift_column_times(d: &mut Datagram, by_ns: u64) {
+    let column_bytes = (d.payload.len() - 64) / 16;
+    for c in 0..16 {
+        let at = 32 + c * column_bytes;
+        let t = u64::from_le_bytes(d.payload[at..at + 8].try_into().unwrap());
+        d.payload[at..at + 8].copy_from_slice(&(t + by_ns).to_le_bytes());
+    }
 }

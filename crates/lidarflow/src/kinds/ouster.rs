@@ -49,7 +49,9 @@ pub fn run(stage: &mut Stage<'_>, params: &OusterParams) -> anyhow::Result<()> {
         if sink.stage.stopping() || sink.limit_reached() {
             break;
         }
-        sink.stage.tick(monotonic_ns());
+        let now_ns = monotonic_ns();
+        sink.stage.tick(now_ns);
+        input.count_kernel_drops(sink.stage, now_ns);
         let (len, host_time_ns) = match input.next(&mut buf, sink.stage)? {
             Next::Packet { port, .. } if port == imu_port && port != lidar_port => {
                 imu_port_packets += 1;
@@ -238,6 +240,13 @@ impl Input {
             _ => 0,
         }
     }
+
+    /// Live input: counts and reports what the kernel dropped for a full buffer.
+    fn count_kernel_drops(&mut self, stage: &mut Stage<'_>, now_ns: u64) {
+        if let Input::Udp(udp, _) = self {
+            crate::udp::count_kernel_drops(udp, stage, now_ns);
+        }
+    }
 }
 
 /// The simulator: an OS1-64 in lidar mode 1024x10 driving through its scene, encoding
@@ -253,7 +262,12 @@ struct SimInput {
 
 impl SimInput {
     fn open(sim: &SimSource) -> anyhow::Result<Self> {
-        let simulator = new_ouster_simulator(sim.scene, sim.seed, realtime_ns())?;
+        let simulator = new_ouster_simulator(
+            sim.scene,
+            sim.seed,
+            realtime_ns(),
+            OusterSimLayout::default(),
+        )?;
         let start_epoch_ns = simulator.config().start_epoch_ns;
         Ok(Self {
             truth: vec![lidarflow_sim::GroundTruth::default(); simulator.pixels_per_packet()],
@@ -288,16 +302,43 @@ impl SimInput {
     }
 }
 
-/// An OS1-64 1024x10 simulator in `scene`, its clock starting at `start_epoch_ns`.
+/// The simulated Ouster's beam and column layout: channels and lidar mode.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct OusterSimLayout {
+    /// Channels (rows): 16, 32, 64 or 128.
+    pub channels: u16,
+    /// Columns per rotation: 512, 1024 or 2048.
+    pub columns_per_frame: u16,
+    /// Rotations per second: 10 or 20 (2048 columns: 10).
+    pub frames_per_second: u16,
+}
+
+impl Default for OusterSimLayout {
+    /// An OS1-64 in 1024x10, the sensor the `sim://` source simulates.
+    fn default() -> Self {
+        let config = lidarflow_sim::OusterConfig::default();
+        Self {
+            channels: config.channels,
+            columns_per_frame: config.columns_per_frame,
+            frames_per_second: config.frames_per_second,
+        }
+    }
+}
+
+/// An Ouster simulator of `layout` in `scene`, its clock starting at `start_epoch_ns`.
 pub fn new_ouster_simulator(
     scene: SimScene,
     seed: u64,
     start_epoch_ns: u64,
+    layout: OusterSimLayout,
 ) -> anyhow::Result<lidarflow_sim::OusterSimulator> {
     let (scene, trajectory) = scene_and_trajectory(scene, seed, StreetStart::default());
     let config = lidarflow_sim::OusterConfig {
         seed,
         start_epoch_ns,
+        channels: layout.channels,
+        columns_per_frame: layout.columns_per_frame,
+        frames_per_second: layout.frames_per_second,
         ..lidarflow_sim::OusterConfig::default()
     };
     lidarflow_sim::OusterSimulator::new(scene, trajectory, config)

@@ -46,7 +46,9 @@ pub fn run(stage: &mut Stage<'_>, params: &VelodyneParams) -> anyhow::Result<()>
         if sink.stage.stopping() || sink.limit_reached() {
             break;
         }
-        sink.stage.tick(monotonic_ns());
+        let now_ns = monotonic_ns();
+        sink.stage.tick(now_ns);
+        input.count_kernel_drops(sink.stage, now_ns);
         let (len, host_time_ns) = match input.next(&mut buf, sink.stage)? {
             Next::Packet {
                 len, host_time_ns, ..
@@ -187,6 +189,13 @@ impl Input {
         match self {
             Input::Udp(udp) => udp.from_others,
             _ => 0,
+        }
+    }
+
+    /// Live input: counts and reports what the kernel dropped for a full buffer.
+    fn count_kernel_drops(&mut self, stage: &mut Stage<'_>, now_ns: u64) {
+        if let Input::Udp(udp) = self {
+            crate::udp::count_kernel_drops(udp, stage, now_ns);
         }
     }
 }
