@@ -40,3 +40,45 @@ pub fn remove_dead_nodes(graph: &str) -> CleanupReport {
     }
     report
 }
+
+/// A live iceoryx2 node of some lidarflow graph on this machine.
+#[derive(Debug, Clone, PartialEq, Eq, PartialOrd, Ord)]
+pub struct LiveNode {
+    /// The graph's name.
+    pub graph: String,
+    /// The node's name (`launcher` for a launcher, `monitor-...` for tools).
+    pub node: String,
+    /// The process, if iceoryx2 can tell.
+    pub pid: Option<u32>,
+}
+
+/// Every live iceoryx2 node named `lidarflow/{graph}/{node}`, sorted: what runs here,
+/// whether or not a launcher supervises it (a `lidarflow node` under systemd too).
+pub fn live_nodes() -> Vec<LiveNode> {
+    let mut nodes = Vec::new();
+    let _ = iceoryx2::node::Node::<Service>::list(Config::global_config(), |state| {
+        if let NodeState::Alive(view) = state {
+            let pid = view
+                .id()
+                .pid::<Service>()
+                .ok()
+                .and_then(|p| u32::try_from(p.value()).ok());
+            if let Some(details) = view.details() {
+                let name = details.name().as_str();
+                if let Some((graph, node)) = name
+                    .strip_prefix("lidarflow/")
+                    .and_then(|rest| rest.split_once('/'))
+                {
+                    nodes.push(LiveNode {
+                        graph: graph.to_string(),
+                        node: node.to_string(),
+                        pid,
+                    });
+                }
+            }
+        }
+        CallbackProgression::Continue
+    });
+    nodes.sort();
+    nodes
+}

@@ -30,7 +30,7 @@ mod ready;
 mod stats;
 mod topic;
 
-pub use cleanup::{remove_dead_nodes, CleanupReport};
+pub use cleanup::{live_nodes, remove_dead_nodes, CleanupReport, LiveNode};
 pub use frames::{
     BoxPublisher, BoxSubscriber, Frame, FrameError, FramePublisher, FrameSubscriber, FrameWriter,
     Item, ItemFrame, ItemPublisher, ItemReceived, ItemSubscriber, ItemWriter, PosePublisher,

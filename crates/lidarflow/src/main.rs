@@ -8,6 +8,7 @@ mod capture;
 mod check;
 mod eval_traj;
 mod export;
+mod introspect;
 mod kinds;
 mod node;
 mod profile;
@@ -65,6 +66,35 @@ enum Command {
     Sim(simulate::SimArgs),
     /// Score a trajectory against its ground truth: ATE (RMSE) and RPE (% over 10 m).
     EvalTraj(eval_traj::EvalTrajArgs),
+    /// List the running graphs: their nodes, pids, states, restarts, rates and topics.
+    List {
+        /// Print JSON instead of the table.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Print one line per frame a node publishes: sequence, points, age, sweep.
+    Echo {
+        /// A running graph's name, or its graph file.
+        graph: String,
+        /// The node whose output to watch.
+        node: String,
+        /// Stop after this many frames.
+        #[arg(long, value_name = "N")]
+        count: Option<u64>,
+    },
+    /// Print a node's output frame rate once a second (mean, min/max gap, jitter).
+    Hz {
+        /// A running graph's name, or its graph file.
+        graph: String,
+        /// The node whose output to measure.
+        node: String,
+        /// Frames in the sliding window.
+        #[arg(long, default_value_t = 50)]
+        window: usize,
+        /// Stop after this many seconds.
+        #[arg(long, value_name = "SECONDS")]
+        duration: Option<f64>,
+    },
 }
 
 fn main() -> ExitCode {
@@ -80,6 +110,14 @@ fn main() -> ExitCode {
         Command::Export(args) => export::export(&args),
         Command::Sim(args) => simulate::simulate(&args),
         Command::EvalTraj(args) => eval_traj::eval_traj(&args),
+        Command::List { json } => introspect::list(json),
+        Command::Echo { graph, node, count } => introspect::echo(&graph, &node, count),
+        Command::Hz {
+            graph,
+            node,
+            window,
+            duration,
+        } => introspect::hz(&graph, &node, window.max(2), duration),
     };
     match result {
         Ok(code) => code,

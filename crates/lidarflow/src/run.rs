@@ -23,6 +23,7 @@ use lidarflow_profile::{render_table, stats_flags, Report, StageTotals};
 use nix::sys::signal::{kill, Signal};
 use nix::unistd::Pid;
 
+use crate::introspect::{NodeStatus, StatusFile};
 use crate::node::PARENT_PID_ENV;
 
 /// First restart delay after a node dies (100 ms): quick enough that a one-off crash
@@ -62,8 +63,8 @@ const STARTUP_HANG_TIMEOUT: Duration = Duration::from_secs(30);
 /// How often the launcher checks its children and reads stats.
 const POLL: Duration = Duration::from_millis(50);
 
-/// The launcher's own row in the report's resource samples.
-const LAUNCHER: &str = "launcher";
+/// The launcher's iceoryx2 node name, and its own row in the report's resource samples.
+pub const LAUNCHER: &str = "launcher";
 
 /// Arguments of `lidarflow run`.
 #[derive(clap::Args)]
@@ -219,7 +220,7 @@ pub fn launch(
             stale.removed, graph.name
         );
     }
-    let bus = open_node(&graph.name, "launcher", true)?;
+    let bus = open_node(&graph.name, LAUNCHER, true)?;
     let mut stats = Vec::with_capacity(graph.nodes.len());
     let mut totals = Vec::with_capacity(graph.nodes.len());
     for node in &graph.nodes {
@@ -262,6 +263,7 @@ pub fn launch(
         })
         .collect();
 
+    let status_file = StatusFile::create(&graph);
     let deadline_ns =
         duration_s.map(|s| start_ns + Duration::from_secs_f64(s.max(0.0)).as_nanos() as u64);
     let mut next_table_ns = start_ns + 1_000_000_000;
@@ -322,6 +324,9 @@ pub fn launch(
             }
         }
         if now >= next_table_ns {
+            if let Some(file) = &status_file {
+                file.write(&graph, &graph_path, &node_statuses(&children, &totals));
+            }
             each_second(&graph, &totals, now - start_ns);
             next_table_ns += 1_000_000_000;
         }
@@ -342,6 +347,9 @@ pub fn launch(
     };
 
     stop_all(&mut children);
+    if let Some(file) = &status_file {
+        file.remove();
+    }
     let cleaned = remove_dead_nodes(&graph.name);
     for failure in &cleaned.failed {
         eprintln!("lidarflow: could not remove a dead node's shared memory: {failure}");
@@ -361,6 +369,25 @@ pub fn launch(
         reason,
         failed,
     })
+}
+
+/// Each node's line of the status file `lidarflow list` reads.
+fn node_statuses<'a>(children: &[Supervised], totals: &'a [StageTotals]) -> Vec<NodeStatus<'a>> {
+    children
+        .iter()
+        .zip(totals)
+        .map(|(child, totals)| NodeStatus {
+            pid: child.process.as_ref().map(Child::id),
+            state: match (&child.process, child.finished) {
+                (Some(_), _) => "running",
+                (None, Some(true)) => "failed",
+                (None, Some(false)) => "finished",
+                (None, None) if totals.restarts > 0 => "restarting",
+                (None, None) => "starting",
+            },
+            totals,
+        })
+        .collect()
 }
 
 /// Starts a node that is due, or handles the exit of one that has ended.

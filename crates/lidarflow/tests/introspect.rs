@@ -1,0 +1,205 @@
+//! `lidarflow list`, `echo` and `hz` against a running graph: what they print matches
+//! the graph's processes, its frames and its rate; a stopped or killed launcher shows.
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
+mod common;
+
+use std::path::Path;
+use std::process::{Child, Command, Output, Stdio};
+use std::time::{Duration, Instant};
+
+use common::{node_pid, scratch, wait_for_node, LIDARFLOW};
+use serde_json::Value;
+
+/// `lidarflow ARGS` with the test's runtime folder.
+fn lidarflow(runtime: &Path, args: &[&str]) -> Output {
+    Command::new(LIDARFLOW)
+        .env("LIDARFLOW_RUNTIME_DIR", runtime)
+        .args(args)
+        .output()
+        .unwrap()
+}
+
+fn stdout(out: &Output) -> String {
+    assert!(
+        out.status.success(),
+        "{}\n{}",
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
+    String::from_utf8_lossy(&out.stdout).into_owned()
+}
+
+/// `lidarflow list --json`'s entry for graph `name`, once the launcher has written it.
+fn listed(runtime: &Path, name: &str) -> Option<Value> {
+    let list: Value =
+        serde_json::from_str(&stdout(&lidarflow(runtime, &["list", "--json"]))).unwrap();
+    list["graphs"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|g| g["graph"] == name)
+        .cloned()
+}
+
+fn start(runtime: &Path, graph: &Path) -> Child {
+    Command::new(LIDARFLOW)
+        .env("LIDARFLOW_RUNTIME_DIR", runtime)
+        .arg("run")
+        .arg(graph)
+        .args(["--duration", "20", "--quiet"])
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap()
+}
+
+#[test]
+fn list_echo_and_hz_describe_a_running_graph() {
+    let dir = scratch("introspect");
+    let runtime = dir.join("run");
+    let name = format!("introspect-{}", std::process::id());
+    let graph = dir.join("graph.toml");
+    std::fs::write(
+        &graph,
+        format!(
+            "name = \"{name}\"\n[nodes.src]\nkind = \"synthetic\"\nrate_hz = 20\nrings = 16\ncolumns = 500\n\n\
+             [nodes.relay]\nkind = \"passthrough\"\ninput = \"src\"\n"
+        ),
+    )
+    .unwrap();
+    let mut launcher = start(&runtime, &graph);
+    let src_pid = wait_for_node(&graph, "src");
+    let relay_pid = wait_for_node(&graph, "relay");
+    let deadline = Instant::now() + Duration::from_secs(10);
+    let status = loop {
+        if let Some(status) =
+            listed(&runtime, &name).filter(|s| s["nodes"][0]["rate_hz"].as_f64() > Some(0.0))
+        {
+            break status;
+        }
+        assert!(
+            Instant::now() < deadline,
+            "the launcher never wrote its status"
+        );
+        std::thread::sleep(Duration::from_millis(200));
+    };
+    assert_eq!(status["launcher_pid"], launcher.id());
+    assert_eq!(status["launcher_alive"], true);
+    assert_eq!(
+        Path::new(status["graph_file"].as_str().unwrap()),
+        std::fs::canonicalize(&graph).unwrap()
+    );
+    let nodes = status["nodes"].as_array().unwrap();
+    assert_eq!(nodes.len(), 2);
+    for (node, pid, kind, input) in [
+        (&nodes[0], src_pid, "synthetic", Value::Null),
+        (&nodes[1], relay_pid, "passthrough", Value::from("src")),
+    ] {
+        assert_eq!(node["pid"], pid, "{node}");
+        assert_eq!(node["kind"], kind);
+        assert_eq!(node["input"], input);
+        assert_eq!(node["state"], "running");
+        assert_eq!(node["restarts"], 0);
+        let topic = format!("lidarflow/{name}/{}/points", node["name"].as_str().unwrap());
+        assert_eq!(node["topic"], topic.as_str());
+    }
+    // The table names the graph, every node and its pid.
+    let table = stdout(&lidarflow(&runtime, &["list"]));
+    assert!(
+        table.contains(&format!("graph {name}  launcher pid {}", launcher.id())),
+        "{table}"
+    );
+    assert!(
+        table
+            .lines()
+            .any(|l| l.contains("relay") && l.contains(&relay_pid.to_string())),
+        "{table}"
+    );
+
+    // echo, by graph name: consecutive frames of the synthetic sensor's size, young.
+    let echoed = stdout(&lidarflow(
+        &runtime,
+        &["echo", &name, "relay", "--count", "5"],
+    ));
+    let lines: Vec<&str> = echoed.lines().collect();
+    assert_eq!(lines.len(), 5, "{echoed}");
+    let field = |line: &str, key: &str| -> f64 {
+        let mut words = line.split_whitespace();
+        words.find(|w| *w == key).unwrap();
+        words.next().unwrap().parse().unwrap()
+    };
+    let sequences: Vec<f64> = lines.iter().map(|l| field(l, "seq")).collect();
+    assert!(sequences.windows(2).all(|w| w[1] == w[0] + 1.0), "{echoed}");
+    // The synthetic sensor casts the same room every frame.
+    let scanner = lidarflow_sim::Scanner {
+        rings: 16,
+        columns: 500,
+        min_elevation_deg: lidarflow_sim::VLP16_ELEVATION_DEG.0,
+        max_elevation_deg: lidarflow_sim::VLP16_ELEVATION_DEG.1,
+        period_ns: 50_000_000,
+    };
+    let mut cast = Vec::new();
+    scanner.cast(&lidarflow_sim::Room::default(), &mut cast);
+    assert!(!cast.is_empty());
+    assert!(
+        lines
+            .iter()
+            .all(|l| field(l, "points") == cast.len() as f64),
+        "{} points: {echoed}",
+        cast.len()
+    );
+    assert!(lines.iter().all(|l| field(l, "age") < 1000.0), "{echoed}");
+    assert!(lines.iter().all(|l| field(l, "stages") == 2.0), "{echoed}");
+
+    // hz, by graph file: the configured 20 Hz.
+    let rates = stdout(&lidarflow(
+        &runtime,
+        &["hz", graph.to_str().unwrap(), "src", "--duration", "3.5"],
+    ));
+    let last = rates.lines().last().unwrap();
+    let hz = field(last, "rate");
+    assert!((hz - 20.0).abs() < 2.0, "{rates}");
+
+    // Mistakes get one line and exit 2.
+    let wrong = lidarflow(&runtime, &["echo", &name, "nope"]);
+    assert_eq!(wrong.status.code(), Some(2));
+    assert!(
+        String::from_utf8_lossy(&wrong.stderr).contains("has no node `nope` (nodes: src, relay)")
+    );
+    let unknown = lidarflow(&runtime, &["hz", "no-such-graph", "src"]);
+    assert_eq!(unknown.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&unknown.stderr).contains(&format!("running: {name}")));
+
+    // A launcher killed with -9 leaves its status behind: shown as gone.
+    let _ = Command::new("kill")
+        .args(["-KILL", &launcher.id().to_string()])
+        .status();
+    launcher.wait().unwrap();
+    let gone = listed(&runtime, &name).unwrap();
+    assert_eq!(gone["launcher_alive"], false);
+    assert!(stdout(&lidarflow(&runtime, &["list"])).contains("launcher gone"));
+    // Its children follow it (parent-death signal); the next run replaces the status,
+    // and a clean stop removes it.
+    let deadline = Instant::now() + Duration::from_secs(5);
+    while node_pid(&graph, "src").is_some() || node_pid(&graph, "relay").is_some() {
+        assert!(Instant::now() < deadline, "children outlived the launcher");
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    let mut again = start(&runtime, &graph);
+    wait_for_node(&graph, "relay");
+    let deadline = Instant::now() + Duration::from_secs(10);
+    while listed(&runtime, &name).is_none_or(|s| s["launcher_pid"] != again.id()) {
+        assert!(
+            Instant::now() < deadline,
+            "the second launcher never wrote its status"
+        );
+        std::thread::sleep(Duration::from_millis(200));
+    }
+    let _ = Command::new("kill")
+        .args(["-TERM", &again.id().to_string()])
+        .status();
+    assert!(again.wait().unwrap().success());
+    assert!(listed(&runtime, &name).is_none());
+    let _ = std::fs::remove_dir_all(&dir);
+}
