@@ -73,7 +73,7 @@ impl<'g> Stage<'g> {
             let mut said = false;
             while ready.wait(Duration::from_millis(5)) < consumers && !self.stopping() {
                 if !said && monotonic_ns() - since > 5_000_000_000 {
-                    eprintln!(
+                    tracing::info!(
                         "[{}] waiting for its {consumers} consumer(s) to connect before replaying",
                         self.node.name
                     );
@@ -140,7 +140,7 @@ impl<'g> Stage<'g> {
         self.recorder.error();
         self.tick(monotonic_ns());
         if let Some(suppressed) = self.error_log.due(monotonic_ns()) {
-            eprintln!(
+            tracing::warn!(
                 "[{}] {what}{}",
                 self.node.name,
                 if suppressed > 0 {
@@ -157,12 +157,12 @@ impl<'g> Stage<'g> {
     pub fn log_limited(&mut self, what: &dyn std::fmt::Display) {
         if let Some(suppressed) = self.note_log.due(monotonic_ns()) {
             if suppressed > 0 {
-                eprintln!(
+                tracing::warn!(
                     "[{}] {what} (and {suppressed} more like it)",
                     self.node.name
                 );
             } else {
-                eprintln!("[{}] {what}", self.node.name);
+                tracing::warn!("[{}] {what}", self.node.name);
             }
         }
     }
@@ -194,17 +194,20 @@ impl<'g> Stage<'g> {
         match self.recorder.take_interval(now_ns) {
             Ok((header, payload)) => {
                 if let Err(e) = self.stats.publish(&header, payload) {
-                    eprintln!("[{}] cannot send stats: {e}", self.node.name);
+                    tracing::warn!("[{}] cannot send stats: {e}", self.node.name);
                 }
             }
-            Err(e) => eprintln!("[{}] {e}", self.node.name),
+            Err(e) => tracing::warn!("[{}] {e}", self.node.name),
         }
     }
 
     fn log_miss(&self, notice: MissNotice) {
-        eprintln!(
+        tracing::warn!(
             "[{}] {} frame(s) over the {:.2} ms budget (worst {:.2} ms)",
-            self.node.name, notice.misses, notice.budget_ms, notice.worst_ms
+            self.node.name,
+            notice.misses,
+            notice.budget_ms,
+            notice.worst_ms
         );
     }
 }

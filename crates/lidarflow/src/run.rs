@@ -18,7 +18,7 @@ use lidarflow_bus::{
 };
 use lidarflow_graph::{Graph, RestartPolicy};
 use lidarflow_profile::clock::monotonic_ns;
-use lidarflow_profile::resources::ResourceLog;
+use lidarflow_profile::resources::{ResourceLog, Trend};
 use lidarflow_profile::{render_table, stats_flags, Report, StageTotals};
 use nix::sys::signal::{kill, Signal};
 use nix::unistd::Pid;
@@ -176,8 +176,11 @@ pub fn run(args: &RunArgs) -> anyhow::Result<ExitCode> {
         .into());
     }
     let outcome = launch(&args.graph, args.duration, 0, args.sample_every, &mut show)?;
+    // A verdict needs a few samples; short runs say nothing.
     if let Some(resources) = &outcome.report.resources {
-        println!("resources: {}", resources.verdict);
+        if resources.samples.len() >= Trend::MIN_SAMPLES {
+            println!("resources: {}", resources.verdict);
+        }
     }
     let report = &outcome.report;
     println!(
@@ -193,7 +196,7 @@ pub fn run(args: &RunArgs) -> anyhow::Result<ExitCode> {
     if outcome.failed.is_empty() {
         Ok(ExitCode::SUCCESS)
     } else {
-        eprintln!(
+        tracing::error!(
             "lidarflow: node(s) failed and were not restarted: {}",
             outcome.failed.join(", ")
         );
@@ -215,9 +218,10 @@ pub fn launch(
     let graph = crate::load_graph(graph_path)?;
     let stale = remove_dead_nodes(&graph.name);
     if stale.removed > 0 {
-        eprintln!(
+        tracing::info!(
             "lidarflow: removed the shared memory of {} dead node(s) of a previous run of `{}`",
-            stale.removed, graph.name
+            stale.removed,
+            graph.name
         );
     }
     let bus = open_node(&graph.name, LAUNCHER, true)?;
@@ -315,7 +319,7 @@ pub fn launch(
                 break StopReason::SourcesFinished;
             }
             if quiet_ns >= DRAIN_GIVE_UP.as_nanos() as u64 {
-                eprintln!(
+                tracing::warn!(
                     "lidarflow: stopping with {missing} frame(s) not accounted for by the \
                      consumers after {} s without progress",
                     DRAIN_GIVE_UP.as_secs()
@@ -352,7 +356,7 @@ pub fn launch(
     }
     let cleaned = remove_dead_nodes(&graph.name);
     for failure in &cleaned.failed {
-        eprintln!("lidarflow: could not remove a dead node's shared memory: {failure}");
+        tracing::warn!("lidarflow: could not remove a dead node's shared memory: {failure}");
     }
     drain_stats(&stats, &mut totals, &mut children, monotonic_ns());
     let mut report = build_report(&graph, &totals, monotonic_ns() - start_ns);
@@ -426,7 +430,7 @@ fn supervise(
                 }
             }
             Err(e) => {
-                eprintln!("lidarflow: cannot start node `{}`: {e:#}", child.name);
+                tracing::error!("lidarflow: cannot start node `{}`: {e:#}", child.name);
                 child.finished = Some(true);
                 child.start_at_ns = None;
             }
@@ -444,7 +448,7 @@ fn on_exit(child: &mut Supervised, graph: &Graph, status: ExitStatus, now: u64) 
         } else {
             ""
         };
-        eprintln!("lidarflow: node `{}` {}{why}", child.name, describe(status));
+        tracing::warn!("lidarflow: node `{}` {}{why}", child.name, describe(status));
         // Its shared memory is stale now; free it so the restarted node (and its peers'
         // ports) can take the places again.
         remove_dead_nodes(&graph.name);
@@ -466,7 +470,7 @@ fn on_exit(child: &mut Supervised, graph: &Graph, status: ExitStatus, now: u64) 
     };
     let delay = backoff(child.quick_failures);
     if child.quick_failures >= CRASH_LOOP_AFTER {
-        eprintln!(
+        tracing::error!(
             "lidarflow: node `{}` is crash-looping ({} quick exits in a row); next start in {:.1} s",
             child.name,
             child.quick_failures,
@@ -533,7 +537,7 @@ fn stop_all(children: &mut [Supervised]) {
     }
     for child in children.iter_mut() {
         if let Some(mut p) = child.process.take() {
-            eprintln!(
+            tracing::warn!(
                 "lidarflow: node `{}` did not stop in time; killing it",
                 child.name
             );
@@ -570,7 +574,7 @@ fn drain_stats(
         while let Ok(Some(sample)) = sub.receive() {
             let header = sample.header();
             if let Err(e) = total.merge(header, sample.payload()) {
-                eprintln!("lidarflow: {e}");
+                tracing::warn!("lidarflow: {e}");
             }
             // An interval of an earlier (killed) process says nothing about this one.
             if child.process.as_ref().map(Child::id) == Some(header.pid) {
@@ -653,14 +657,14 @@ fn find_hung(graph: &Graph, children: &mut [Supervised], totals: &mut [StageTota
             RestartPolicy::Never => "killing it (restart = \"never\": it stays stopped)",
             RestartPolicy::Always | RestartPolicy::OnFailure => "killing and restarting it",
         };
-        eprintln!(
+        tracing::error!(
             "lidarflow: node `{}` is hung ({reason}); {then}",
             child.name
         );
         if let Some(process) = &mut child.process {
             // SIGKILL ends a stopped (SIGSTOP) process too.
             if let Err(e) = process.kill() {
-                eprintln!("lidarflow: cannot kill node `{}`: {e}", child.name);
+                tracing::error!("lidarflow: cannot kill node `{}`: {e}", child.name);
             }
         }
         child.killed_as_hung = true;

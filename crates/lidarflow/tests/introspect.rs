@@ -203,3 +203,107 @@ fn list_echo_and_hz_describe_a_running_graph() {
     assert!(listed(&runtime, &name).is_none());
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn logs_filter_by_level_and_come_as_json_on_request() {
+    let dir = scratch("logs");
+    let name = format!("logs-{}", std::process::id());
+    let graph = dir.join("graph.toml");
+    // A 0.001 ms budget: the relay warns about misses; the run's end is info.
+    std::fs::write(
+        &graph,
+        format!(
+            "name = \"{name}\"\n[nodes.src]\nkind = \"synthetic\"\nframes = 20\nrate_hz = 20\n\n\
+             [nodes.relay]\nkind = \"passthrough\"\ninput = \"src\"\nbudget_ms = 0.001\nwork_ms = 0.1\n"
+        ),
+    )
+    .unwrap();
+    let run = |env: &[(&str, &str)]| {
+        let out = Command::new(LIDARFLOW)
+            .envs(env.iter().copied())
+            .arg("run")
+            .arg(&graph)
+            .arg("--quiet")
+            .output()
+            .unwrap();
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        String::from_utf8_lossy(&out.stderr).into_owned()
+    };
+    let miss = "[relay] ";
+    let text = run(&[]);
+    assert!(
+        text.lines()
+            .any(|l| l.starts_with(miss) && l.contains("over the 0.00 ms budget")),
+        "{text}"
+    );
+
+    let json = run(&[("LIDARFLOW_LOG_FORMAT", "json")]);
+    let events: Vec<Value> = json
+        .lines()
+        .filter(|l| l.starts_with('{'))
+        .map(|l| serde_json::from_str(l).unwrap_or_else(|e| panic!("{e}: {l}")))
+        .collect();
+    let budget = events
+        .iter()
+        .find(|e| {
+            e["fields"]["message"]
+                .as_str()
+                .is_some_and(|m| m.starts_with(miss))
+        })
+        .unwrap_or_else(|| panic!("no budget warning in {json}"));
+    assert_eq!(budget["level"], "WARN");
+    assert!(budget["timestamp"]
+        .as_str()
+        .is_some_and(|t| t.starts_with("20")));
+    assert!(
+        !json.lines().any(|l| l.starts_with(miss)),
+        "a text line in JSON mode: {json}"
+    );
+
+    let quiet = run(&[("LIDARFLOW_LOG", "error")]);
+    assert!(
+        !quiet.contains(miss),
+        "warnings pass an error filter: {quiet}"
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn the_systemd_unit_uses_only_commands_and_options_that_exist() {
+    let unit = std::fs::read_to_string(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../../deploy/lidarflow@.service"
+    ))
+    .unwrap();
+    let mut checked = 0;
+    for line in unit.lines().filter(|l| l.starts_with("ExecStart")) {
+        let command = line.split_once('=').unwrap().1;
+        let mut words = command.split_whitespace();
+        assert_eq!(words.next(), Some("/usr/local/bin/lidarflow"), "{line}");
+        let sub = words.next().unwrap();
+        let help = Command::new(LIDARFLOW)
+            .args([sub, "--help"])
+            .output()
+            .unwrap();
+        assert!(
+            help.status.success(),
+            "`lidarflow {sub}` does not exist: {line}"
+        );
+        let help = String::from_utf8_lossy(&help.stdout);
+        for flag in words.filter(|w| w.starts_with("--")) {
+            assert!(
+                help.contains(flag),
+                "`lidarflow {sub}` has no {flag}: {line}"
+            );
+        }
+        checked += 1;
+    }
+    assert_eq!(checked, 2, "ExecStartPre (check) and ExecStart (run)");
+    for setting in ["RemoveIPC=no", "KillSignal=SIGTERM", "Restart=on-failure"] {
+        assert!(unit.lines().any(|l| l == setting), "{setting}");
+    }
+}

@@ -117,7 +117,7 @@ impl Mapper {
                     "initial_map {} holds no points",
                     file.path.display()
                 );
-                eprintln!(
+                tracing::info!(
                     "[{}] initial map {}: {} points; localising the first frame in it",
                     stage.node.name,
                     file.path.display(),
@@ -179,7 +179,7 @@ impl Mapper {
                     let ok = moved_m <= LOCALISE_AGREE_M + LOCALISE_MAX_SPEED_MPS * dt_s
                         && turned_rad <= LOCALISE_AGREE_RAD + LOCALISE_MAX_YAW_RATE_RADPS * dt_s;
                     if !ok {
-                        eprintln!(
+                        tracing::info!(
                             "[{}] frame {} places the sensor {moved_m:.2} m / {:.1} deg from the previous frame's place in the initial map ({dt_s:.2} s apart): not the same place; trying again",
                             stage.node.name,
                             header.sequence,
@@ -192,7 +192,7 @@ impl Mapper {
             };
             if let Some(pose) = agreed {
                 let [x, y, z] = pose.translation_m;
-                eprintln!(
+                tracing::info!(
                     "[{}] localised in the initial map at ({x:.2}, {y:.2}, {z:.2}) m, {:.1} deg: two frames agree",
                     stage.node.name,
                     pose.rotation_angle_rad().to_degrees()
@@ -207,7 +207,7 @@ impl Mapper {
                     self.forward_unregistered(stage, frame, received_ns);
                     return;
                 }
-                eprintln!(
+                tracing::warn!(
                     "[{}] no two of {LOCALISE_ATTEMPTS} frames agree on a place in the initial map; mapping from scratch in a new map frame",
                     stage.node.name
                 );
@@ -294,7 +294,7 @@ impl Mapper {
         match global_register(scan, initial, &config) {
             Ok(r) if r.quality.is_usable() => {
                 let [x, y, z] = r.pose.translation_m;
-                eprintln!(
+                tracing::info!(
                     "[{}] attempt {}: a place in the initial map at ({x:.2}, {y:.2}, {z:.2}) m, {:.1} deg, {} inliers, rmse {:.3} m",
                     stage.node.name,
                     self.attempts,
@@ -305,14 +305,16 @@ impl Mapper {
                 Some(r.pose)
             }
             Ok(r) => {
-                eprintln!(
+                tracing::info!(
                     "[{}] attempt {}: could not localise the frame in the initial map ({:?})",
-                    stage.node.name, self.attempts, r.quality
+                    stage.node.name,
+                    self.attempts,
+                    r.quality
                 );
                 None
             }
             Err(e) => {
-                eprintln!("[{}] global registration failed: {e}", stage.node.name);
+                tracing::warn!("[{}] global registration failed: {e}", stage.node.name);
                 None
             }
         }
@@ -341,7 +343,7 @@ impl Mapper {
         let written =
             std::fs::write(&tmp, &self.encoded).and_then(|()| std::fs::rename(&tmp, &file.path));
         match written {
-            Ok(()) => eprintln!(
+            Ok(()) => tracing::info!(
                 "[{}] map written: {} ({} points, {:.0} MB in memory{})",
                 stage.node.name,
                 file.path.display(),

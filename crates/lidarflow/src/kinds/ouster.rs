@@ -28,7 +28,7 @@ pub fn run(stage: &mut Stage<'_>, params: &OusterParams) -> anyhow::Result<()> {
         if udp.sensor_address.is_none() {
             // Ouster sensors take their address from DHCP or link-local: no default to name.
             let warning = any_sender_warning(udp.bind, "<the sensor's IPv4 address>");
-            eprintln!("[{}] {warning}", stage.node.name);
+            tracing::warn!("[{}] {warning}", stage.node.name);
         }
     }
     let info = match (&params.info, &input) {
@@ -71,7 +71,7 @@ pub fn run(stage: &mut Stage<'_>, params: &OusterParams) -> anyhow::Result<()> {
         // The decoder explains each kind of mismatch once; say it before the
         // (rate-limited) per-packet lines, which would otherwise hold it back.
         if let Some(warning) = decoder.take_warning() {
-            eprintln!("[{}] {warning}", sink.stage.node.name);
+            tracing::warn!("[{}] {warning}", sink.stage.node.name);
         }
         if let PacketOutcome::Rejected(reason) = outcome {
             sink.stage.log_limited(&format_args!(
@@ -137,7 +137,7 @@ fn describe_info(info: &SensorInfo) -> String {
 fn report(stage: &Stage<'_>, decoder: &Decoder, imu_port_packets: u64, foreign: u64) {
     let c = decoder.counters();
     let r = &c.rejected;
-    eprintln!(
+    tracing::info!(
         "[{}] {} lidar packets, {} IMU packets, {} refused ({} wrong length, {} wrong packet type, \
          {} CRC mismatch of {} checked, {} serial mismatch, {} measurement id out of range), \
          {} from other addresses, {} late, {} duplicate, {} lost packets, {} missing columns; \

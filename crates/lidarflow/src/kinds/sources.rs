@@ -44,7 +44,7 @@ pub(crate) fn open_udp(udp: &UdpSource) -> anyhow::Result<UdpInput> {
         udp.sensor_address,
     )?;
     if let Some(warning) = warning {
-        eprintln!("lidarflow: {warning}");
+        tracing::warn!("lidarflow: {warning}");
     }
     Ok(input)
 }

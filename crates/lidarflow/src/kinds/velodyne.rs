@@ -35,7 +35,7 @@ pub fn run(stage: &mut Stage<'_>, params: &VelodyneParams) -> anyhow::Result<()>
     if let Source::Udp(udp) = &params.source {
         if udp.sensor_address.is_none() {
             let warning = any_sender_warning(udp.bind, FACTORY_SENSOR_ADDRESS);
-            eprintln!("[{}] {warning}", stage.node.name);
+            tracing::warn!("[{}] {warning}", stage.node.name);
         }
     }
     let mut buf = vec![0u8; DATAGRAM_BYTES];
@@ -71,7 +71,7 @@ pub fn run(stage: &mut Stage<'_>, params: &VelodyneParams) -> anyhow::Result<()>
             }
         }
         if let Some(warning) = decoder.take_warning() {
-            eprintln!("[{}] {warning}", sink.stage.node.name);
+            tracing::warn!("[{}] {warning}", sink.stage.node.name);
         }
         let lost = decoder.counters().lost_packets;
         sink.stage.recorder.lost_packets(lost - reported_lost);
@@ -114,7 +114,7 @@ pub fn read_calibration(path: &Path) -> anyhow::Result<Calibration> {
 /// Prints the decoder's totals when the node stops (they explain every lost point).
 fn report(stage: &Stage<'_>, decoder: &Decoder) {
     let c = decoder.counters();
-    eprintln!(
+    tracing::info!(
         "[{}] {} data packets, {} position packets, {} refused, {} lost; {} frames ({} partial), \
          {} points ({} over max_points, {} outside the field of view, {} out of range)",
         stage.node.name,
