@@ -110,6 +110,27 @@ struct Supervised {
     started_work: bool,
 }
 
+impl Supervised {
+    /// Node `node`, due to start at `start_ns`.
+    fn new(node: &lidarflow_graph::Node, start_ns: u64) -> Self {
+        Self {
+            name: node.name.clone(),
+            restart: node.restart,
+            is_source: node.input.is_none(),
+            process: None,
+            started_ns: 0,
+            start_at_ns: Some(start_ns),
+            quick_failures: 0,
+            finished: None,
+            hang_timeout_ns: node.hang_timeout.as_nanos() as u64,
+            heard_ns: start_ns,
+            stalled: None,
+            killed_as_hung: false,
+            started_work: false,
+        }
+    }
+}
+
 /// A node receiving frames and finishing none (neither published nor failed).
 #[derive(Debug, Clone, Copy)]
 struct Stalled {
@@ -250,21 +271,7 @@ pub fn launch(
     let mut children: Vec<Supervised> = graph
         .nodes
         .iter()
-        .map(|n| Supervised {
-            name: n.name.clone(),
-            restart: n.restart,
-            is_source: n.input.is_none(),
-            process: None,
-            started_ns: 0,
-            start_at_ns: Some(start_ns),
-            quick_failures: 0,
-            finished: None,
-            hang_timeout_ns: n.hang_timeout.as_nanos() as u64,
-            heard_ns: start_ns,
-            stalled: None,
-            killed_as_hung: false,
-            started_work: false,
-        })
+        .map(|n| Supervised::new(n, start_ns))
         .collect();
 
     let status_file = StatusFile::create(&graph);
@@ -721,19 +728,10 @@ mod tests {
             .nodes
             .iter()
             .map(|n| Supervised {
-                name: n.name.clone(),
-                restart: n.restart,
-                is_source: n.input.is_none(),
                 process: Some(Command::new("sleep").arg("30").spawn().unwrap()),
-                started_ns: 0,
                 start_at_ns: None,
-                quick_failures: 0,
-                finished: None,
-                hang_timeout_ns: n.hang_timeout.as_nanos() as u64,
-                heard_ns,
-                stalled: None,
-                killed_as_hung: false,
                 started_work: true,
+                ..Supervised::new(n, heard_ns)
             })
             .collect()
     }
