@@ -36,6 +36,8 @@ fn parameters(kind: &NodeKind) -> Vec<(&'static str, String)> {
         NodeKind::Ground(p) => crate::stages::describe_ground(p),
         NodeKind::Cluster(p) => crate::stages::describe_cluster(p),
         NodeKind::Mapper(p) => crate::mapping::describe_mapper(p),
+        NodeKind::Foxglove(p) => crate::viewer::describe_foxglove(p),
+        NodeKind::Mcap(p) => crate::viewer::describe_mcap(p),
         NodeKind::Record(p) => vec![
             ("dir", p.dir.display().to_string()),
             ("every", p.every.to_string()),

@@ -18,6 +18,7 @@ mod sensor;
 mod stages;
 mod suggest;
 mod validate;
+mod viewer;
 
 pub use diagnostics::{Diagnostic, Diagnostics};
 pub use lidarflow_ouster::SensorInfo as OusterSensorInfo;
@@ -36,6 +37,10 @@ pub use sensor::{
     MIN_RPM,
 };
 pub use stages::{ClusterParams, FilterParams, GroundParams, DEFAULT_MAX_CLUSTERS};
+pub use viewer::{
+    FoxgloveParams, McapCompression, McapParams, ViewerOutput, DEFAULT_CHUNK_SIZE_BYTES,
+    DEFAULT_FRAME_ID, DEFAULT_LISTEN, DEFAULT_TRAJECTORY_POSES,
+};
 
 /// The most nodes a source -> ... -> sink chain may have: a frame's header has room for
 /// 16 stage stamps, one per node the frame passes.
@@ -281,6 +286,12 @@ pub enum NodeKind {
     /// `kind = "mapper"`: LiDAR odometry against a local map; publishes each frame's
     /// pose on a side topic and the points (dynamic ones labelled) on its own.
     Mapper(MapperParams),
+    /// `kind = "foxglove"`: serves its input's points (and the boxes and poses upstream)
+    /// to Foxglove over its WebSocket protocol; publishes nothing.
+    Foxglove(FoxgloveParams),
+    /// `kind = "mcap"`: records its input's points (and the boxes and poses upstream)
+    /// into an MCAP file; publishes nothing.
+    Mcap(McapParams),
 }
 
 impl NodeKind {
@@ -296,6 +307,8 @@ impl NodeKind {
             NodeKind::Ground(_) => "ground",
             NodeKind::Cluster(_) => "cluster",
             NodeKind::Mapper(_) => "mapper",
+            NodeKind::Foxglove(_) => "foxglove",
+            NodeKind::Mcap(_) => "mcap",
         }
     }
 
@@ -308,7 +321,9 @@ impl NodeKind {
             | NodeKind::Filter(_)
             | NodeKind::Ground(_)
             | NodeKind::Cluster(_)
-            | NodeKind::Mapper(_) => Some(DataKind::Points),
+            | NodeKind::Mapper(_)
+            | NodeKind::Foxglove(_)
+            | NodeKind::Mcap(_) => Some(DataKind::Points),
         }
     }
 
@@ -323,7 +338,7 @@ impl NodeKind {
             | NodeKind::Ground(_)
             | NodeKind::Cluster(_)
             | NodeKind::Mapper(_) => Some(DataKind::Points),
-            NodeKind::Record(_) => None,
+            NodeKind::Record(_) | NodeKind::Foxglove(_) | NodeKind::Mcap(_) => None,
         }
     }
 }

@@ -51,6 +51,8 @@ const KINDS: &[&str] = &[
     "ground",
     "cluster",
     "mapper",
+    "foxglove",
+    "mcap",
 ];
 const SYNTHETIC_KEYS: &[&str] = &[
     "rate_hz",
@@ -604,6 +606,19 @@ impl<'s> Checker<'s> {
             Some("mapper") => (
                 Some(NodeKind::Mapper(self.mapper(&mut entries, &at, base_dir))),
                 crate::mapping::MAPPER_KEYS,
+            ),
+            Some("foxglove") => (
+                Some(NodeKind::Foxglove(self.foxglove(&mut entries, &at))),
+                crate::viewer::FOXGLOVE_KEYS,
+            ),
+            Some("mcap") => (
+                Some(NodeKind::Mcap(self.mcap(
+                    &mut entries,
+                    &name,
+                    key.span().start,
+                    base_dir,
+                ))),
+                crate::viewer::MCAP_KEYS,
             ),
             _ => (None, &[][..]),
         };

@@ -1,7 +1,9 @@
 //! Node kinds: one module per kind, one `match` arm here. A new kind adds its
 //! parameter struct to the graph crate, a module here, and an arm below.
 
+mod foxglove;
 mod mapper;
+mod mcap;
 pub mod ouster;
 mod passthrough;
 mod record;
@@ -59,6 +61,21 @@ pub fn run(stage: &mut Stage<'_>) -> anyhow::Result<()> {
             })?;
             handler.save_map(stage);
             Ok(())
+        }
+        NodeKind::Foxglove(params) => {
+            let mut handler = foxglove::Foxglove::new(stage, params)?;
+            consume(stage, |stage, frame, received_ns| {
+                handler.handle(stage, frame, received_ns)
+            })
+        }
+        NodeKind::Mcap(params) => {
+            let mut handler = mcap::Mcap::new(stage, params)?;
+            let consumed = consume(stage, |stage, frame, received_ns| {
+                handler.handle(stage, frame, received_ns)
+            });
+            // Whatever ended the loop, what was recorded becomes a whole file.
+            handler.finish(stage);
+            consumed
         }
         NodeKind::Record(params) => {
             let mut handler = record::Record::new(stage, params)?;

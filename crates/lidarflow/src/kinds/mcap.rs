@@ -1,0 +1,248 @@
+//! `mcap`: records its input's points, the boxes of the nearest cluster node upstream
+//! and the poses of the nearest mapper upstream into an MCAP file, with the same
+//! topics and schemas the `foxglove` node serves, so Foxglove opens it as it would the
+//! live graph.
+//!
+//! The file is written as `.NAME.mcap.tmp` beside `NAME.mcap` and renamed when the node
+//! stops (SIGTERM, Ctrl-C, the end of a replay) with the summary written: a file under
+//! the final name is always complete. A recorder killed before that leaves the
+//! temporary file; the next start moves it to `NAME.mcap.partial` (`mcap recover` makes
+//! a readable file of its finished chunks) instead of overwriting it.
+//!
+//! Log and publish times are the frame's sensor time (`last_point_ns`), so a replayed
+//! capture plays back at the pace it was recorded at.
+
+use std::collections::BTreeMap;
+use std::fs::File;
+use std::io::BufWriter;
+use std::path::{Path, PathBuf};
+
+use ::mcap::records::MessageHeader;
+use anyhow::Context;
+use lidarflow_bus::Frame;
+use lidarflow_foxglove::{
+    boxes_topic, points_topic, trajectory_topic, BoxEncoder, MessageKind, PointCloudEncoder,
+    PoseEncoder, MESSAGE_ENCODING, TRANSFORMS_TOPIC,
+};
+use lidarflow_graph::{McapCompression, McapParams};
+use lidarflow_profile::clock::monotonic_ns;
+
+use super::foxglove::Upstream;
+use crate::node::Stage;
+
+/// Buffer between the MCAP writer and the file: chunks are written whole, so this only
+/// batches the small records between them.
+const FILE_BUFFER_BYTES: usize = 1024 * 1024;
+
+/// An MCAP channel: its id and its next sequence number.
+struct Channel {
+    id: u16,
+    sequence: u32,
+}
+
+impl Channel {
+    fn header(&mut self, stamp_ns: u64) -> MessageHeader {
+        self.sequence = self.sequence.wrapping_add(1);
+        MessageHeader {
+            channel_id: self.id,
+            sequence: self.sequence,
+            log_time: stamp_ns,
+            publish_time: stamp_ns,
+        }
+    }
+}
+
+/// The recorder: the open writer, its channels, encoders and one reused buffer.
+pub struct Mcap {
+    writer: Option<::mcap::Writer<BufWriter<File>>>,
+    path: PathBuf,
+    temp: PathBuf,
+    upstream: Upstream,
+    clouds: PointCloudEncoder,
+    boxes: BoxEncoder,
+    poses: PoseEncoder,
+    points_channel: Channel,
+    boxes_channel: Option<Channel>,
+    /// Transforms and trajectory channels, when a mapper is upstream.
+    pose_channels: Option<(Channel, Channel)>,
+    encoded: Vec<u8>,
+}
+
+/// The temporary name `NAME.mcap` is written under: `.NAME.mcap.tmp`, same folder.
+fn temp_path(path: &Path) -> PathBuf {
+    let name = path
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    path.with_file_name(format!(".{name}.tmp"))
+}
+
+impl Mcap {
+    /// Creates the folder and the temporary file, writes the header, schemas and
+    /// channels, subscribes upstream.
+    pub fn new(stage: &Stage<'_>, params: &McapParams) -> anyhow::Result<Self> {
+        let path = params.path.clone();
+        if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+            std::fs::create_dir_all(dir)
+                .with_context(|| format!("cannot create the folder of {}", path.display()))?;
+        }
+        let temp = temp_path(&path);
+        if temp.exists() {
+            let partial = path.with_extension("mcap.partial");
+            if std::fs::rename(&temp, &partial).is_ok() {
+                eprintln!(
+                    "[{}] an earlier recording of {} was cut short; kept as {} (`mcap recover` \
+                     reads it)",
+                    stage.node.name,
+                    path.display(),
+                    partial.display()
+                );
+            }
+        }
+        let file =
+            File::create(&temp).with_context(|| format!("cannot create {}", temp.display()))?;
+        let compression = match params.compression {
+            McapCompression::Zstd => Some(::mcap::Compression::Zstd),
+            McapCompression::Lz4 => Some(::mcap::Compression::Lz4),
+            McapCompression::None => None,
+        };
+        let options = ::mcap::WriteOptions::new()
+            .compression(compression)
+            .chunk_size(Some(params.chunk_size_bytes))
+            .profile("")
+            .library(concat!("lidarflow ", env!("CARGO_PKG_VERSION")));
+        let mut writer = options
+            .create(BufWriter::with_capacity(FILE_BUFFER_BYTES, file))
+            .with_context(|| format!("cannot start {}", temp.display()))?;
+        let upstream = Upstream::open(stage)?;
+        let input = stage
+            .node
+            .input
+            .map(|id| stage.graph.nodes[usize::from(id)].name.as_str())
+            .unwrap_or(stage.node.name.as_str());
+        let mut add = |kind: MessageKind, topic: &str| -> anyhow::Result<Channel> {
+            let schema = kind.schema();
+            let schema_id = writer.add_schema(&schema.name, &schema.encoding, &schema.data)?;
+            let id = writer.add_channel(schema_id, topic, MESSAGE_ENCODING, &BTreeMap::new())?;
+            Ok(Channel { id, sequence: 0 })
+        };
+        let points_channel = add(MessageKind::PointCloud, &points_topic(input))?;
+        let boxes_channel = match &upstream.boxes {
+            Some((name, _)) => Some(add(MessageKind::SceneUpdate, &boxes_topic(name))?),
+            None => None,
+        };
+        let pose_channels = match &upstream.poses {
+            Some((name, _)) => Some((
+                add(MessageKind::FrameTransform, TRANSFORMS_TOPIC)?,
+                add(MessageKind::PosesInFrame, &trajectory_topic(name))?,
+            )),
+            None => None,
+        };
+        let output = &params.output;
+        Ok(Self {
+            writer: Some(writer),
+            path,
+            temp,
+            upstream,
+            clouds: PointCloudEncoder::new(&output.frame_id),
+            boxes: BoxEncoder::new(&output.frame_id),
+            poses: PoseEncoder::new(&output.frame_id, output.trajectory_poses),
+            points_channel,
+            boxes_channel,
+            pose_channels,
+            encoded: Vec::new(),
+        })
+    }
+
+    /// Writes the frame's points, its boxes, and the poses that arrived since the last
+    /// frame.
+    pub fn handle(&mut self, stage: &mut Stage<'_>, frame: &Frame, received_ns: u64) {
+        let header = frame.header();
+        let stamp_ns = header.last_point_ns;
+        if let Err(e) = self.write_frame(frame, stamp_ns) {
+            stage.frame_failed(&format_args!("cannot write {}: {e}", self.temp.display()));
+            return;
+        }
+        stage.frame_done(received_ns, monotonic_ns(), header.source_complete_ns);
+    }
+
+    fn write_frame(&mut self, frame: &Frame, stamp_ns: u64) -> anyhow::Result<()> {
+        let Some(writer) = &mut self.writer else {
+            anyhow::bail!("the recording was already closed");
+        };
+        let header = frame.header();
+        self.clouds
+            .encode(header, frame.points(), &mut self.encoded);
+        writer.write_to_known_channel(&self.points_channel.header(stamp_ns), &self.encoded)?;
+        if let Some(channel) = &mut self.boxes_channel {
+            let (encoder, encoded) = (&mut self.boxes, &mut self.encoded);
+            let mut found = false;
+            self.upstream.boxes_of(header.sequence, |boxes| {
+                encoder.encode(stamp_ns, boxes, encoded);
+                found = true;
+            });
+            if found {
+                writer.write_to_known_channel(&channel.header(stamp_ns), &self.encoded)?;
+            }
+        }
+        if let Some((transforms, trajectory)) = &mut self.pose_channels {
+            let (encoder, encoded) = (&mut self.poses, &mut self.encoded);
+            let mut result = Ok(());
+            let mut last_ns = None;
+            self.upstream.new_poses(|pose| {
+                encoder.encode_transform(pose, encoded);
+                if result.is_ok() {
+                    result =
+                        writer.write_to_known_channel(&transforms.header(pose.stamp_ns), encoded);
+                }
+                last_ns = Some(pose.stamp_ns);
+            });
+            result?;
+            if let Some(pose_ns) = last_ns {
+                self.poses.encode_trajectory(&mut self.encoded);
+                writer.write_to_known_channel(&trajectory.header(pose_ns), &self.encoded)?;
+            }
+        }
+        Ok(())
+    }
+
+    /// Writes the summary and gives the file its final name; call once, when the node
+    /// stops.
+    pub fn finish(&mut self, stage: &Stage<'_>) {
+        let Some(mut writer) = self.writer.take() else {
+            return;
+        };
+        let finished = writer
+            .finish()
+            .map_err(anyhow::Error::from)
+            .and_then(|_| {
+                let mut file = writer.into_inner();
+                std::io::Write::flush(&mut file)?;
+                file.get_ref().sync_all()?;
+                Ok(())
+            })
+            .and_then(|()| Ok(std::fs::rename(&self.temp, &self.path)?));
+        match finished {
+            Ok(()) => eprintln!("[{}] wrote {}", stage.node.name, self.path.display()),
+            Err(e) => eprintln!(
+                "[{}] cannot finish {}: {e} (the partial recording is {})",
+                stage.node.name,
+                self.path.display(),
+                self.temp.display()
+            ),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_temporary_name_is_hidden_beside_the_file() {
+        assert_eq!(
+            temp_path(Path::new("out/drive.mcap")),
+            Path::new("out/.drive.mcap.tmp")
+        );
+    }
+}
