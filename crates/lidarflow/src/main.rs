@@ -8,9 +8,11 @@ mod capture;
 mod check;
 mod eval_traj;
 mod export;
+mod introspect;
 mod kinds;
 mod node;
 mod profile;
+mod resources;
 mod run;
 mod simulate;
 mod udp;
@@ -64,11 +66,41 @@ enum Command {
     Sim(simulate::SimArgs),
     /// Score a trajectory against its ground truth: ATE (RMSE) and RPE (% over 10 m).
     EvalTraj(eval_traj::EvalTrajArgs),
+    /// List the running graphs: their nodes, pids, states, restarts, rates and topics.
+    List {
+        /// Print JSON instead of the table.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Print one line per frame a node publishes: sequence, points, age, sweep.
+    Echo {
+        /// A running graph's name, or its graph file.
+        graph: String,
+        /// The node whose output to watch.
+        node: String,
+        /// Stop after this many frames.
+        #[arg(long, value_name = "N")]
+        count: Option<u64>,
+    },
+    /// Print a node's output frame rate once a second (mean, min/max gap, jitter).
+    Hz {
+        /// A running graph's name, or its graph file.
+        graph: String,
+        /// The node whose output to measure.
+        node: String,
+        /// Frames in the sliding window.
+        #[arg(long, default_value_t = 50)]
+        window: usize,
+        /// Stop after this many seconds.
+        #[arg(long, value_name = "SECONDS")]
+        duration: Option<f64>,
+    },
 }
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
     lidarflow_bus::init_logging();
+    init_tracing();
     let result = match cli.command {
         Command::Check { graph } => check::check(&graph),
         Command::Run(args) => run::run(&args),
@@ -79,6 +111,14 @@ fn main() -> ExitCode {
         Command::Export(args) => export::export(&args),
         Command::Sim(args) => simulate::simulate(&args),
         Command::EvalTraj(args) => eval_traj::eval_traj(&args),
+        Command::List { json } => introspect::list(json),
+        Command::Echo { graph, node, count } => introspect::echo(&graph, &node, count),
+        Command::Hz {
+            graph,
+            node,
+            window,
+            duration,
+        } => introspect::hz(&graph, &node, window.max(2), duration),
     };
     match result {
         Ok(code) => code,
@@ -86,6 +126,37 @@ fn main() -> ExitCode {
             eprintln!("lidarflow: {e:#}");
             ExitCode::from(e.downcast_ref::<ConfigError>().map_or(1, |_| EXIT_CONFIG))
         }
+    }
+}
+
+/// Routes the launcher's and the nodes' log lines: `LIDARFLOW_LOG` filters them
+/// (`warn`, `info`, `lidarflow=debug`; default `info`), `LIDARFLOW_LOG_FORMAT=json`
+/// writes one JSON object per line (time, level, message) for journald or a log
+/// shipper. Text lines are the bare messages (`[lidar] ...`, `lidarflow: ...`): a
+/// terminal or journald adds the time. Children inherit both settings.
+fn init_tracing() {
+    let filter = tracing_subscriber::EnvFilter::try_from_env("LIDARFLOW_LOG")
+        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info"));
+    let builder = tracing_subscriber::fmt()
+        .with_env_filter(filter)
+        .with_writer(std::io::stderr);
+    let json = std::env::var("LIDARFLOW_LOG_FORMAT").is_ok_and(|f| f.eq_ignore_ascii_case("json"));
+    let installed = if json {
+        builder
+            .json()
+            .with_current_span(false)
+            .with_span_list(false)
+            .try_init()
+    } else {
+        builder
+            .without_time()
+            .with_level(false)
+            .with_target(false)
+            .with_ansi(false)
+            .try_init()
+    };
+    if let Err(e) = installed {
+        eprintln!("lidarflow: logging is not set up ({e}); log lines are lost");
     }
 }
 

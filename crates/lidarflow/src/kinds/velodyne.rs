@@ -35,7 +35,7 @@ pub fn run(stage: &mut Stage<'_>, params: &VelodyneParams) -> anyhow::Result<()>
     if let Source::Udp(udp) = &params.source {
         if udp.sensor_address.is_none() {
             let warning = any_sender_warning(udp.bind, FACTORY_SENSOR_ADDRESS);
-            eprintln!("[{}] {warning}", stage.node.name);
+            tracing::warn!("[{}] {warning}", stage.node.name);
         }
     }
     let mut buf = vec![0u8; DATAGRAM_BYTES];
@@ -46,7 +46,9 @@ pub fn run(stage: &mut Stage<'_>, params: &VelodyneParams) -> anyhow::Result<()>
         if sink.stage.stopping() || sink.limit_reached() {
             break;
         }
-        sink.stage.tick(monotonic_ns());
+        let now_ns = monotonic_ns();
+        sink.stage.tick(now_ns);
+        input.count_kernel_drops(sink.stage, now_ns);
         let (len, host_time_ns) = match input.next(&mut buf, sink.stage)? {
             Next::Packet {
                 len, host_time_ns, ..
@@ -69,7 +71,7 @@ pub fn run(stage: &mut Stage<'_>, params: &VelodyneParams) -> anyhow::Result<()>
             }
         }
         if let Some(warning) = decoder.take_warning() {
-            eprintln!("[{}] {warning}", sink.stage.node.name);
+            tracing::warn!("[{}] {warning}", sink.stage.node.name);
         }
         let lost = decoder.counters().lost_packets;
         sink.stage.recorder.lost_packets(lost - reported_lost);
@@ -112,7 +114,7 @@ pub fn read_calibration(path: &Path) -> anyhow::Result<Calibration> {
 /// Prints the decoder's totals when the node stops (they explain every lost point).
 fn report(stage: &Stage<'_>, decoder: &Decoder) {
     let c = decoder.counters();
-    eprintln!(
+    tracing::info!(
         "[{}] {} data packets, {} position packets, {} refused, {} lost; {} frames ({} partial), \
          {} points ({} over max_points, {} outside the field of view, {} out of range)",
         stage.node.name,
@@ -187,6 +189,13 @@ impl Input {
         match self {
             Input::Udp(udp) => udp.from_others,
             _ => 0,
+        }
+    }
+
+    /// Live input: counts and reports what the kernel dropped for a full buffer.
+    fn count_kernel_drops(&mut self, stage: &mut Stage<'_>, now_ns: u64) {
+        if let Input::Udp(udp) = self {
+            crate::udp::count_kernel_drops(udp, stage, now_ns);
         }
     }
 }
