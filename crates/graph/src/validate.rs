@@ -1269,6 +1269,21 @@ fn topological_order(inputs: &[Option<usize>]) -> Vec<usize> {
 
 #[cfg(test)]
 mod tests {
+    #[test]
+    fn the_reference_lists_every_kind() {
+        let reference = include_str!("../../../graphs/README.md");
+        let row = reference
+            .lines()
+            .find(|l| l.starts_with("| `kind` |"))
+            .unwrap_or_default();
+        for kind in KINDS {
+            assert!(
+                row.contains(&format!("`{kind}`")),
+                "graphs/README.md's kind row lacks `{kind}`"
+            );
+        }
+    }
+
     use super::*;
 
     #[test]
