@@ -36,6 +36,9 @@ fn parameters(kind: &NodeKind) -> Vec<(&'static str, String)> {
         NodeKind::Ground(p) => crate::stages::describe_ground(p),
         NodeKind::Cluster(p) => crate::stages::describe_cluster(p),
         NodeKind::Mapper(p) => crate::mapping::describe_mapper(p),
+        NodeKind::Ros2(p) => crate::zenoh::describe_ros2(p),
+        NodeKind::BridgeOut(p) => crate::zenoh::describe_bridge_out(p),
+        NodeKind::BridgeIn(p) => crate::zenoh::describe_bridge_in(p),
         NodeKind::Record(p) => vec![
             ("dir", p.dir.display().to_string()),
             ("every", p.every.to_string()),

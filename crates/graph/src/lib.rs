@@ -18,6 +18,7 @@ mod sensor;
 mod stages;
 mod suggest;
 mod validate;
+mod zenoh;
 
 pub use diagnostics::{Diagnostic, Diagnostics};
 pub use lidarflow_ouster::SensorInfo as OusterSensorInfo;
@@ -36,6 +37,12 @@ pub use sensor::{
     MIN_RPM,
 };
 pub use stages::{ClusterParams, FilterParams, GroundParams, DEFAULT_MAX_CLUSTERS};
+pub use zenoh::{
+    bridge_key_expr, BridgeInParams, BridgeOutParams, LinkClock, Ros2Params, ZenohEndpoint,
+    ZenohMode, DEFAULT_BRIDGE_LISTEN, DEFAULT_DOMAIN_ID, DEFAULT_FRAME_ID, DEFAULT_MAP_FRAME_ID,
+    DEFAULT_ROS2_CONNECT, DEFAULT_ROS2_POSE_TOPIC, DEFAULT_ROS2_TOPIC, MAX_BRIDGE_POINTS,
+    MAX_DOMAIN_ID,
+};
 
 /// The most nodes a source -> ... -> sink chain may have: a frame's header has room for
 /// 16 stage stamps, one per node the frame passes.
@@ -281,6 +288,16 @@ pub enum NodeKind {
     /// `kind = "mapper"`: LiDAR odometry against a local map; publishes each frame's
     /// pose on a side topic and the points (dynamic ones labelled) on its own.
     Mapper(MapperParams),
+    /// `kind = "ros2"`: publishes frames as `sensor_msgs/msg/PointCloud2` (and a mapper
+    /// input's poses as `geometry_msgs/msg/PoseStamped`) where ROS 2 with rmw_zenoh
+    /// subscribes; publishes nothing in the graph.
+    Ros2(Ros2Params),
+    /// `kind = "bridge_out"`: sends its input's frames over Zenoh to another graph's
+    /// `bridge_in`, on another computer; publishes nothing in the graph.
+    BridgeOut(BridgeOutParams),
+    /// `kind = "bridge_in"`: receives another graph's frames from its `bridge_out` and
+    /// publishes them in this graph.
+    BridgeIn(BridgeInParams),
 }
 
 impl NodeKind {
@@ -296,15 +313,23 @@ impl NodeKind {
             NodeKind::Ground(_) => "ground",
             NodeKind::Cluster(_) => "cluster",
             NodeKind::Mapper(_) => "mapper",
+            NodeKind::Ros2(_) => "ros2",
+            NodeKind::BridgeOut(_) => "bridge_out",
+            NodeKind::BridgeIn(_) => "bridge_in",
         }
     }
 
     /// The data the kind reads; `None` for a source.
     pub fn consumes(&self) -> Option<DataKind> {
         match self {
-            NodeKind::Synthetic(_) | NodeKind::Velodyne(_) | NodeKind::Ouster(_) => None,
+            NodeKind::Synthetic(_)
+            | NodeKind::Velodyne(_)
+            | NodeKind::Ouster(_)
+            | NodeKind::BridgeIn(_) => None,
             NodeKind::Passthrough(_)
             | NodeKind::Record(_)
+            | NodeKind::Ros2(_)
+            | NodeKind::BridgeOut(_)
             | NodeKind::Filter(_)
             | NodeKind::Ground(_)
             | NodeKind::Cluster(_)
@@ -322,8 +347,9 @@ impl NodeKind {
             | NodeKind::Filter(_)
             | NodeKind::Ground(_)
             | NodeKind::Cluster(_)
-            | NodeKind::Mapper(_) => Some(DataKind::Points),
-            NodeKind::Record(_) => None,
+            | NodeKind::Mapper(_)
+            | NodeKind::BridgeIn(_) => Some(DataKind::Points),
+            NodeKind::Record(_) | NodeKind::Ros2(_) | NodeKind::BridgeOut(_) => None,
         }
     }
 }

@@ -51,6 +51,9 @@ const KINDS: &[&str] = &[
     "ground",
     "cluster",
     "mapper",
+    "ros2",
+    "bridge_out",
+    "bridge_in",
 ];
 const SYNTHETIC_KEYS: &[&str] = &[
     "rate_hz",
@@ -605,6 +608,23 @@ impl<'s> Checker<'s> {
                 Some(NodeKind::Mapper(self.mapper(&mut entries, &at, base_dir))),
                 crate::mapping::MAPPER_KEYS,
             ),
+            Some("ros2") => (
+                Some(NodeKind::Ros2(self.ros2(&mut entries, &name, key.span()))),
+                crate::zenoh::ROS2_KEYS,
+            ),
+            Some("bridge_out") => (
+                Some(NodeKind::BridgeOut(self.bridge_out(
+                    &mut entries,
+                    &name,
+                    key.span(),
+                ))),
+                crate::zenoh::BRIDGE_OUT_KEYS,
+            ),
+            Some("bridge_in") => (
+                self.bridge_in(&mut entries, &name, key.span())
+                    .map(NodeKind::BridgeIn),
+                crate::zenoh::BRIDGE_IN_KEYS,
+            ),
             _ => (None, &[][..]),
         };
 
@@ -1046,6 +1066,7 @@ fn build(
             (NodeKind::Synthetic(p), _) => p.rings as usize * p.columns as usize,
             (NodeKind::Velodyne(p), _) => p.frame_capacity(),
             (NodeKind::Ouster(p), _) => p.frame_capacity(),
+            (NodeKind::BridgeIn(p), _) => p.max_points,
             (_, Some(input)) => nodes
                 .get(usize::from(input))
                 .map_or(0, |input| input.max_points),
@@ -1075,7 +1096,7 @@ fn build(
 }
 
 /// Why `name` is not a valid graph or node name, if it is not.
-fn name_problem(name: &str) -> Option<String> {
+pub(crate) fn name_problem(name: &str) -> Option<String> {
     if name.is_empty() {
         Some("is empty".to_string())
     } else if !name

@@ -1,10 +1,12 @@
 //! Node kinds: one module per kind, one `match` arm here. A new kind adds its
 //! parameter struct to the graph crate, a module here, and an arm below.
 
+mod bridge;
 mod mapper;
 pub mod ouster;
 mod passthrough;
 mod record;
+mod ros2;
 mod sources;
 mod stages;
 mod synthetic;
@@ -66,6 +68,19 @@ pub fn run(stage: &mut Stage<'_>) -> anyhow::Result<()> {
                 handler.handle(stage, frame, received_ns)
             })
         }
+        NodeKind::Ros2(params) => {
+            let mut handler = ros2::Ros2::new(stage, params)?;
+            consume(stage, |stage, frame, received_ns| {
+                handler.handle(stage, frame, received_ns)
+            })
+        }
+        NodeKind::BridgeOut(params) => {
+            let mut handler = bridge::BridgeOut::new(stage, params)?;
+            consume(stage, |stage, frame, received_ns| {
+                handler.handle(stage, frame, received_ns)
+            })
+        }
+        NodeKind::BridgeIn(params) => bridge::run(stage, params),
     }
 }
 

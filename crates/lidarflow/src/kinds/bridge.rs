@@ -1,0 +1,403 @@
+//! `bridge_out` and `bridge_in`: a topic carried between two graphs on two computers over
+//! Zenoh (TCP), in `lidarflow-link`'s format.
+//!
+//! `bridge_out` puts each frame of its input on `lidarflow/<graph>/<input>/points`, and
+//! answers pings on that key's `/ping` with its realtime clock. `bridge_in` subscribes to
+//! the sending graph's key and writes each message's points once, straight into a loaned
+//! frame of its own topic. Frames lost on the link (gaps in the sender's message counter)
+//! are counted as the receiver's `dropped`; the link's one-way latency (the sender's send
+//! stamp to the arrival, on the realtime clocks) is recorded as the receiver's queueing
+//! time, so it shows in the report's `queueing` and the table's `queue99`. The two
+//! computers' clocks differ: with `clock = "synced"` (one computer, or NTP/PTP) the
+//! stamps are taken as they are; with `clock = "estimate"` they are corrected by the
+//! offset a ping once a second estimates (NTP's method). The round-trip time of those
+//! pings goes to the log every 10 s.
+//!
+//! Zenoh takes ownership of each message's bytes, so `bridge_out` allocates one buffer
+//! per frame (the sized `Vec` the frame is encoded into); `bridge_in` reads the message
+//! through Zenoh's reader into a small stack buffer and allocates nothing per frame.
+
+use std::io::Read as _;
+use std::sync::{Arc, Mutex};
+use std::time::Duration;
+
+use anyhow::{anyhow, Context};
+use lidarflow_bus::{Frame, FramePublisher};
+use lidarflow_cloud::{FrameHeader, Point};
+use lidarflow_graph::{bridge_key_expr, BridgeInParams, BridgeOutParams, LinkClock, ZenohEndpoint};
+use lidarflow_link::{
+    decode_points, encode_frame, one_way_ns, LinkGaps, LinkHeader, Ping, HEADER_BYTES, POINT_BYTES,
+};
+use lidarflow_profile::clock::{monotonic_ns, realtime_ns};
+use zenoh::handlers::RingChannel;
+use zenoh::qos::CongestionControl;
+use zenoh::sample::Sample;
+use zenoh::Wait;
+
+use crate::node::{Stage, WAKE_CHECK};
+
+/// Messages `bridge_in` queues between Zenoh's receive thread and the node: as the
+/// graph's [`lidarflow_graph::DEFAULT_BUFFER`], the oldest overwritten when full (and
+/// counted lost), so a stalled receiver holds at most this many frames.
+const RECEIVE_QUEUE: usize = 4;
+
+/// How often `bridge_in` pings the sender: once a second, like the stats.
+const PING_INTERVAL_NS: u64 = 1_000_000_000;
+
+/// How long a ping may take before it counts as unanswered.
+const PING_TIMEOUT: Duration = Duration::from_secs(1);
+
+/// How often the link's round trip is logged.
+const LINK_LOG_INTERVAL_NS: u64 = 10_000_000_000;
+
+/// When the link's round trip is first logged: after a few pings have had their chance.
+const FIRST_LINK_LOG_NS: u64 = 3_000_000_000;
+
+/// Points decoded per read from the message (12 kB of stack).
+const CHUNK_POINTS: usize = 512;
+
+/// Opens a Zenoh session with `endpoint`'s mode and locators; multicast scouting stays
+/// off, so sessions only meet the locators the graph names (two robots on one network do
+/// not find each other by accident).
+pub(crate) fn open_session(endpoint: &ZenohEndpoint) -> anyhow::Result<zenoh::Session> {
+    let mut config = zenoh::Config::default();
+    let json = |list: &[String]| serde_json::to_string(list).unwrap_or_else(|_| "[]".into());
+    let set = |config: &mut zenoh::Config, key: &str, value: &str| {
+        config
+            .insert_json5(key, value)
+            .map_err(|e| anyhow!("Zenoh configuration `{key} = {value}`: {e}"))
+    };
+    set(
+        &mut config,
+        "mode",
+        &format!("\"{}\"", endpoint.mode.as_str()),
+    )?;
+    set(&mut config, "scouting/multicast/enabled", "false")?;
+    if !endpoint.connect.is_empty() {
+        set(&mut config, "connect/endpoints", &json(&endpoint.connect))?;
+    }
+    if !endpoint.listen.is_empty() {
+        set(&mut config, "listen/endpoints", &json(&endpoint.listen))?;
+    }
+    zenoh::open(config).wait().map_err(|e| {
+        anyhow!(
+            "cannot open the Zenoh session (connect {:?}, listen {:?}): {e}",
+            endpoint.connect,
+            endpoint.listen
+        )
+    })
+}
+
+/// A `bridge_out` sink.
+pub struct BridgeOut {
+    _session: zenoh::Session,
+    publisher: zenoh::pubsub::Publisher<'static>,
+    _ping: zenoh::query::Queryable<()>,
+    link_sequence: u64,
+    /// Bytes of the last message, so the next buffer is allocated at its size at once.
+    last_len: usize,
+}
+
+impl BridgeOut {
+    /// Opens the session, the publisher of the input's key and the ping responder.
+    pub fn new(stage: &Stage<'_>, params: &BridgeOutParams) -> anyhow::Result<Self> {
+        let input = stage
+            .node
+            .input
+            .and_then(|id| stage.graph.nodes.get(usize::from(id)))
+            .context("bridge_out without an input")?;
+        let key = bridge_key_expr(&stage.graph.name, &input.name);
+        let session = open_session(&params.endpoint)?;
+        // Drop, not block: a slow link loses frames (counted by the receiver) instead of
+        // stalling this node and, behind it, its input's buffer.
+        let publisher = session
+            .declare_publisher(key.clone())
+            .congestion_control(CongestionControl::Drop)
+            .wait()
+            .map_err(|e| anyhow!("cannot publish on `{key}`: {e}"))?;
+        let ping_key = format!("{key}/ping");
+        let ping = session
+            .declare_queryable(ping_key.clone())
+            .callback(|query| {
+                let now = realtime_ns().to_le_bytes();
+                let _ = query.reply(query.key_expr().clone(), now.to_vec()).wait();
+            })
+            .wait()
+            .map_err(|e| anyhow!("cannot answer pings on `{ping_key}`: {e}"))?;
+        eprintln!(
+            "[{}] sending `{}` on `{key}` (listen {:?}, connect {:?})",
+            stage.node.name, input.name, params.endpoint.listen, params.endpoint.connect
+        );
+        Ok(Self {
+            _session: session,
+            publisher,
+            _ping: ping,
+            link_sequence: 0,
+            last_len: 0,
+        })
+    }
+
+    /// Sends one frame.
+    pub fn handle(&mut self, stage: &mut Stage<'_>, frame: &Frame, received_ns: u64) {
+        let header = frame.header();
+        let age_ns = monotonic_ns().saturating_sub(header.source_complete_ns);
+        let link = LinkHeader::of_frame(
+            header,
+            frame.points().len(),
+            self.link_sequence,
+            realtime_ns(),
+            age_ns,
+        );
+        let mut message = Vec::with_capacity(self.last_len.max(HEADER_BYTES));
+        encode_frame(&link, frame.points(), &mut message);
+        self.last_len = message.len();
+        self.link_sequence += 1;
+        if let Err(e) = self.publisher.put(message).wait() {
+            stage.frame_failed(&format_args!("frame {}: {e}", header.sequence));
+            return;
+        }
+        stage.frame_done(received_ns, monotonic_ns(), header.source_complete_ns);
+    }
+}
+
+/// The pings of a `bridge_in`: one a second, each answer timed in Zenoh's callback (not
+/// when the node next looks), the best recent estimate kept.
+struct Pinger {
+    key: String,
+    next_ns: u64,
+    /// Answers land here from Zenoh's thread.
+    answers: Arc<Mutex<Vec<Ping>>>,
+    /// The answered ping with the shortest round trip since the last log (the least
+    /// asymmetry, so the best clock estimate), and how many were answered.
+    best: Option<Ping>,
+    answered: u32,
+    /// The clock offset in use (from the best ping so far).
+    sender_clock_ahead_ns: i64,
+    best_round_trip_ns: u64,
+    next_log_ns: u64,
+}
+
+impl Pinger {
+    /// Sends a ping when one is due, and takes the answers that have come.
+    fn poll(&mut self, session: &zenoh::Session, now_ns: u64, node: &str) {
+        if let Ok(mut answers) = self.answers.lock() {
+            for ping in answers.drain(..) {
+                self.answered += 1;
+                if self
+                    .best
+                    .is_none_or(|b| ping.round_trip_ns() < b.round_trip_ns())
+                {
+                    self.best = Some(ping);
+                }
+                if ping.round_trip_ns() <= self.best_round_trip_ns {
+                    self.best_round_trip_ns = ping.round_trip_ns();
+                    self.sender_clock_ahead_ns = ping.sender_clock_ahead_ns();
+                }
+            }
+        }
+        if now_ns >= self.next_ns {
+            self.next_ns = now_ns + PING_INTERVAL_NS;
+            let answers = Arc::clone(&self.answers);
+            let sent_realtime_ns = realtime_ns();
+            // A ping that cannot go out is retried at the next interval.
+            let _ = session
+                .get(self.key.as_str())
+                .timeout(PING_TIMEOUT)
+                .callback(move |reply| {
+                    let received_realtime_ns = realtime_ns();
+                    let Ok(sample) = reply.result() else {
+                        return;
+                    };
+                    let bytes = sample.payload().to_bytes();
+                    let Ok(sender) = <[u8; 8]>::try_from(bytes.as_ref()) else {
+                        return;
+                    };
+                    if let Ok(mut answers) = answers.lock() {
+                        answers.push(Ping {
+                            sent_realtime_ns,
+                            received_realtime_ns,
+                            sender_realtime_ns: u64::from_le_bytes(sender),
+                        });
+                    }
+                })
+                .wait();
+        }
+        if now_ns >= self.next_log_ns {
+            self.next_log_ns = now_ns + LINK_LOG_INTERVAL_NS;
+            match self.best.take() {
+                Some(best) => eprintln!(
+                    "[{node}] link: round trip {:.3} ms (best of {} pings), sender clock ahead \
+                     by {:+.3} ms",
+                    best.round_trip_ns() as f64 / 1e6,
+                    self.answered,
+                    best.sender_clock_ahead_ns() as f64 / 1e6
+                ),
+                None => eprintln!("[{node}] link: no ping answered yet (is the sender running?)"),
+            }
+            self.answered = 0;
+        }
+    }
+}
+
+/// Runs a `bridge_in` source until the node is stopped.
+pub fn run(stage: &mut Stage<'_>, params: &BridgeInParams) -> anyhow::Result<()> {
+    let publisher = stage.publisher()?;
+    let session = open_session(&params.endpoint)?;
+    let key = bridge_key_expr(&params.graph, &params.node);
+    let subscriber = session
+        .declare_subscriber(key.clone())
+        .with(RingChannel::new(RECEIVE_QUEUE))
+        .wait()
+        .map_err(|e| anyhow!("cannot subscribe to `{key}`: {e}"))?;
+    eprintln!(
+        "[{}] receiving `{key}` (connect {:?}, listen {:?}, clock {})",
+        stage.node.name,
+        params.endpoint.connect,
+        params.endpoint.listen,
+        params.clock.as_str()
+    );
+    let now = monotonic_ns();
+    let mut pinger = Pinger {
+        key: format!("{key}/ping"),
+        next_ns: now,
+        answers: Arc::new(Mutex::new(Vec::with_capacity(4))),
+        best: None,
+        answered: 0,
+        sender_clock_ahead_ns: 0,
+        best_round_trip_ns: u64::MAX,
+        next_log_ns: now + FIRST_LINK_LOG_NS,
+    };
+    let mut receiver = Receiver {
+        publisher,
+        gaps: LinkGaps::default(),
+        chunk: [0u8; CHUNK_POINTS * POINT_BYTES],
+    };
+    let mut failed_receives = 0;
+    while !stage.stopping() {
+        let now = monotonic_ns();
+        stage.tick(now);
+        pinger.poll(&session, now, &stage.node.name);
+        // Wake for the next stats or ping, and often enough to notice SIGTERM.
+        let nap = stage
+            .until_tick(now)
+            .min(Duration::from_millis(50))
+            .clamp(Duration::from_millis(1), WAKE_CHECK);
+        match subscriber.recv_timeout(nap) {
+            Ok(Some(sample)) => {
+                failed_receives = 0;
+                let ahead = match params.clock {
+                    LinkClock::Synced => 0,
+                    LinkClock::Estimate => pinger.sender_clock_ahead_ns,
+                };
+                receiver.handle(stage, &sample, ahead);
+            }
+            Ok(None) => {}
+            Err(e) => {
+                failed_receives += 1;
+                if failed_receives > 3 {
+                    return Err(anyhow!("the Zenoh subscription to `{key}` broke: {e}"));
+                }
+            }
+        }
+    }
+    Ok(())
+}
+
+/// What `bridge_in` keeps between messages.
+struct Receiver {
+    publisher: FramePublisher,
+    gaps: LinkGaps,
+    chunk: [u8; CHUNK_POINTS * POINT_BYTES],
+}
+
+impl Receiver {
+    /// Republishes one message as a frame of this graph.
+    fn handle(&mut self, stage: &mut Stage<'_>, sample: &Sample, sender_clock_ahead_ns: i64) {
+        let arrival_realtime_ns = realtime_ns();
+        let received_ns = monotonic_ns();
+        let payload = sample.payload();
+        let mut reader = payload.reader();
+        let mut head = [0u8; HEADER_BYTES];
+        let link = match reader
+            .read_exact(&mut head)
+            .map_err(|_| lidarflow_link::LinkError::Short(payload.len()))
+            .and_then(|()| LinkHeader::decode(&head))
+            .and_then(|h| h.check_length(payload.len()).map(|()| h))
+        {
+            Ok(link) => link,
+            Err(e) => {
+                stage.recorder.bad_packets(1);
+                stage.log_limited(&format_args!("refused a message: {e}"));
+                return;
+            }
+        };
+        let gap = self.gaps.observe(link.link_sequence);
+        if gap.sender_restarted {
+            eprintln!(
+                "[{}] the sender restarted (resumed at frame {})",
+                stage.node.name, link.sequence
+            );
+        }
+        stage.recorder.dropped(gap.lost);
+        let link_ns = one_way_ns(
+            link.published_realtime_ns,
+            arrival_realtime_ns,
+            sender_clock_ahead_ns,
+        );
+        stage.recorder.frame_received(link.sequence, link_ns);
+        let points = link.point_count as usize;
+        if points > self.publisher.max_points() {
+            stage.frame_failed(&format_args!(
+                "frame {} has {points} points, more than this bridge_in's max_points ({}); \
+                 raise max_points",
+                link.sequence,
+                self.publisher.max_points()
+            ));
+            return;
+        }
+        let mut writer = match self.publisher.loan_frame() {
+            Ok(writer) => writer,
+            Err(e) => {
+                stage.frame_failed(&e);
+                return;
+            }
+        };
+        let mut left = points;
+        while left > 0 {
+            let n = left.min(CHUNK_POINTS);
+            let bytes = &mut self.chunk[..n * POINT_BYTES];
+            if reader.read_exact(bytes).is_err() {
+                stage.frame_failed(&format_args!(
+                    "frame {}: message ended early",
+                    link.sequence
+                ));
+                return;
+            }
+            let written = decode_points(bytes, writer.spare_mut());
+            writer.commit(written);
+            left -= n;
+        }
+        let header = FrameHeader {
+            sequence: link.sequence,
+            first_point_ns: link.first_point_ns,
+            last_point_ns: link.last_point_ns,
+            // The sender's age plus the link, counted back from the arrival: downstream
+            // end-to-end ages then span both computers (exactly so with synced clocks).
+            source_complete_ns: received_ns
+                .saturating_sub(link_ns.saturating_add(link.age_at_publish_ns)),
+            flags: link.flags,
+            ground_plane: link.ground_plane,
+            ..FrameHeader::default()
+        };
+        match writer.send(&header, received_ns) {
+            Ok(sent) => {
+                let done = sent.last_stamp().map_or(received_ns, |s| s.published_ns);
+                stage.frame_done(received_ns, done, sent.source_complete_ns);
+            }
+            Err(e) => stage.frame_failed(&e),
+        }
+    }
+}
+
+/// The size check that keeps `Point` and the wire format in step.
+const _: () = assert!(std::mem::size_of::<Point>() == POINT_BYTES);

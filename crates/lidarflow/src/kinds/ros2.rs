@@ -1,0 +1,205 @@
+//! `ros2`: publish each frame as a `sensor_msgs/msg/PointCloud2`, and a mapper input's
+//! poses as `geometry_msgs/msg/PoseStamped`, the way rmw_zenoh (ROS 2's Zenoh
+//! middleware) does: CDR payloads on `<domain>/<topic>/<type>/<hash>`, each with the
+//! attachment rmw_zenoh expects, and liveliness tokens for the node and its publishers so
+//! `ros2 topic list` sees them. No ROS installation is needed on this computer.
+//!
+//! Zenoh takes ownership of each message's bytes, so one buffer per message is allocated
+//! (encoded into directly, sized from the previous message).
+
+use anyhow::anyhow;
+use lidarflow_bus::{Frame, PoseSubscriber, TopicSpec};
+use lidarflow_graph::{NodeKind, Ros2Params};
+use lidarflow_profile::clock::{monotonic_ns, realtime_ns};
+use lidarflow_ros2msg::rmw_zenoh::{
+    gid_of, topic_key_expr, Attachment, MessageType, NodeIdentity, Qos, Reliability, POINT_CLOUD2,
+    POSE_STAMPED,
+};
+use lidarflow_ros2msg::{encode_point_cloud, encode_pose_stamped};
+use zenoh::qos::CongestionControl;
+use zenoh::Wait;
+
+use super::bridge::open_session;
+use crate::node::Stage;
+
+/// The history depth the publishers advertise: rclcpp's customary `QoS(10)`; with
+/// volatile durability nothing is kept for late subscribers either way.
+const HISTORY_DEPTH: u32 = 10;
+
+/// One ROS 2 publisher: its Zenoh publisher, token and attachment state.
+struct RosPublisher {
+    publisher: zenoh::pubsub::Publisher<'static>,
+    _token: zenoh::liveliness::LivelinessToken,
+    gid: [u8; 16],
+    /// Messages sent; rmw_zenoh's sequence numbers start at 1.
+    sent: i64,
+    last_len: usize,
+}
+
+impl RosPublisher {
+    fn declare(
+        session: &zenoh::Session,
+        identity: &NodeIdentity,
+        entity_id: u32,
+        topic: &str,
+        ty: &MessageType,
+    ) -> anyhow::Result<Self> {
+        let key = topic_key_expr(identity.domain_id, topic, ty);
+        let qos = Qos {
+            reliability: Reliability::Reliable,
+            depth: HISTORY_DEPTH,
+        };
+        let token_key = identity.publisher_token(entity_id, topic, ty, &qos);
+        // rmw_zenoh publishes reliable keep-last topics with congestion control Drop.
+        let publisher = session
+            .declare_publisher(key.clone())
+            .congestion_control(CongestionControl::Drop)
+            .wait()
+            .map_err(|e| anyhow!("cannot publish on `{key}`: {e}"))?;
+        let token = session
+            .liveliness()
+            .declare_token(token_key.clone())
+            .wait()
+            .map_err(|e| anyhow!("cannot declare the liveliness token `{token_key}`: {e}"))?;
+        Ok(Self {
+            publisher,
+            _token: token,
+            gid: gid_of(&token_key),
+            sent: 0,
+            last_len: 0,
+        })
+    }
+
+    /// Sends one message that `encode` writes into a fresh buffer.
+    fn send(&mut self, encode: impl FnOnce(&mut Vec<u8>)) -> zenoh::Result<()> {
+        let mut message = Vec::with_capacity(self.last_len);
+        encode(&mut message);
+        self.last_len = message.len();
+        self.sent += 1;
+        let attachment = Attachment {
+            sequence_number: self.sent,
+            source_timestamp_ns: i64::try_from(realtime_ns()).unwrap_or(i64::MAX),
+            source_gid: self.gid,
+        };
+        self.publisher
+            .put(message)
+            .attachment(attachment.encode().to_vec())
+            .wait()
+    }
+}
+
+/// A `ros2` sink.
+pub struct Ros2 {
+    _session: zenoh::Session,
+    _node_token: zenoh::liveliness::LivelinessToken,
+    points: RosPublisher,
+    poses: Option<(PoseSubscriber, RosPublisher)>,
+    frame_id: String,
+    map_frame_id: String,
+}
+
+impl Ros2 {
+    /// Opens the session, declares the node and its publishers (poses too when the
+    /// input is a mapper).
+    pub fn new(stage: &Stage<'_>, params: &Ros2Params) -> anyhow::Result<Self> {
+        let session = open_session(&params.endpoint)?;
+        let identity = NodeIdentity {
+            domain_id: params.domain_id,
+            zid: session.zid().to_string(),
+            node_id: 0,
+            namespace: params.namespace.clone(),
+            name: params.node_name.clone(),
+        };
+        let node_key = identity.node_token();
+        let node_token = session
+            .liveliness()
+            .declare_token(node_key.clone())
+            .wait()
+            .map_err(|e| anyhow!("cannot declare the liveliness token `{node_key}`: {e}"))?;
+        let points = RosPublisher::declare(&session, &identity, 1, &params.topic, &POINT_CLOUD2)?;
+        let mapper_input = stage.node.input.filter(|&id| {
+            stage
+                .graph
+                .nodes
+                .get(usize::from(id))
+                .is_some_and(|n| matches!(n.kind, NodeKind::Mapper(_)))
+        });
+        let poses = match mapper_input {
+            Some(id) => {
+                let spec = TopicSpec::poses_for_node(stage.graph, id);
+                let subscriber = PoseSubscriber::create(&stage.bus, &spec, spec.buffer)?;
+                let publisher = RosPublisher::declare(
+                    &session,
+                    &identity,
+                    2,
+                    &params.pose_topic,
+                    &POSE_STAMPED,
+                )?;
+                Some((subscriber, publisher))
+            }
+            None => None,
+        };
+        eprintln!(
+            "[{}] ROS 2 node {}{}{} (domain {}): {} as {}{}",
+            stage.node.name,
+            params.namespace,
+            if params.namespace.ends_with('/') {
+                ""
+            } else {
+                "/"
+            },
+            params.node_name,
+            params.domain_id,
+            params.topic,
+            POINT_CLOUD2.name,
+            if poses.is_some() {
+                format!(", {} as {}", params.pose_topic, POSE_STAMPED.name)
+            } else {
+                String::new()
+            }
+        );
+        Ok(Self {
+            _session: session,
+            _node_token: node_token,
+            points,
+            poses,
+            frame_id: params.frame_id.clone(),
+            map_frame_id: params.map_frame_id.clone(),
+        })
+    }
+
+    /// Publishes one frame (stamped with its first point's sensor time), then the poses
+    /// the mapper sent since the last frame.
+    pub fn handle(&mut self, stage: &mut Stage<'_>, frame: &Frame, received_ns: u64) {
+        let header = frame.header();
+        let (frame_id, points) = (&self.frame_id, frame.points());
+        let sent = self
+            .points
+            .send(|out| encode_point_cloud(header.first_point_ns, frame_id, points, out));
+        if let Err(e) = sent {
+            stage.frame_failed(&format_args!("frame {}: {e}", header.sequence));
+            return;
+        }
+        if let Some((subscriber, publisher)) = &mut self.poses {
+            // The mapper sends a frame's pose before its points: drain what has come.
+            while let Ok(Some(received)) = subscriber.receive() {
+                for pose in received.frame.points() {
+                    let map_frame_id = &self.map_frame_id;
+                    let sent = publisher.send(|out| {
+                        encode_pose_stamped(
+                            pose.stamp_ns,
+                            map_frame_id,
+                            pose.position_m,
+                            pose.orientation_xyzw,
+                            out,
+                        )
+                    });
+                    if let Err(e) = sent {
+                        stage.frame_failed(&format_args!("pose: {e}"));
+                    }
+                }
+            }
+        }
+        stage.frame_done(received_ns, monotonic_ns(), header.source_complete_ns);
+    }
+}

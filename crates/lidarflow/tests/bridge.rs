@@ -1,0 +1,300 @@
+//! Two graphs on two "computers": each in its own network namespace, joined by a veth
+//! pair, one sending a synthetic sensor's frames through `bridge_out`, the other
+//! receiving them with `bridge_in` and recording them. Checks that the frames cross
+//! whole, that the receiving graph's report counts them, their link latency and the
+//! frames lost on the way (a stalled receiver makes some), and that what was lost is
+//! exactly what the recording is missing.
+//!
+//! Without CAP_NET_ADMIN (or without `ip`), the two graphs run over loopback instead, and
+//! the test says so.
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
+use std::collections::BTreeMap;
+use std::path::Path;
+use std::process::{Child, Command, Output, Stdio};
+use std::time::{Duration, Instant};
+
+use nix::sys::signal::{kill, Signal};
+use nix::unistd::Pid;
+
+mod common;
+use common::{read_report, scratch, stage, wait_for_node, LIDARFLOW};
+
+/// Two network namespaces and the veth pair between them, removed on drop.
+struct Namespaces {
+    sender: String,
+    receiver: String,
+}
+
+const SENDER_IP: &str = "10.231.0.1";
+const RECEIVER_IP: &str = "10.231.0.2";
+
+fn ip(args: &[&str]) -> Result<(), String> {
+    let out: Output = Command::new("ip")
+        .args(args)
+        .output()
+        .map_err(|e| format!("cannot run `ip`: {e}"))?;
+    if out.status.success() {
+        Ok(())
+    } else {
+        Err(format!(
+            "`ip {}` failed: {}",
+            args.join(" "),
+            String::from_utf8_lossy(&out.stderr).trim()
+        ))
+    }
+}
+
+impl Namespaces {
+    fn create() -> Result<Self, String> {
+        let pid = std::process::id();
+        let ns = Self {
+            sender: format!("lf-send-{pid}"),
+            receiver: format!("lf-recv-{pid}"),
+        };
+        // Interface names are at most 15 characters.
+        let (a, b) = (
+            format!("lfs{}", pid % 100_000),
+            format!("lfr{}", pid % 100_000),
+        );
+        ip(&["netns", "add", &ns.sender])?;
+        ip(&["netns", "add", &ns.receiver])?;
+        ip(&["link", "add", &a, "type", "veth", "peer", "name", &b])?;
+        ip(&["link", "set", &a, "netns", &ns.sender])?;
+        ip(&["link", "set", &b, "netns", &ns.receiver])?;
+        for (space, dev, addr) in [(&ns.sender, &a, SENDER_IP), (&ns.receiver, &b, RECEIVER_IP)] {
+            ip(&[
+                "-n",
+                space,
+                "addr",
+                "add",
+                &format!("{addr}/30"),
+                "dev",
+                dev,
+            ])?;
+            ip(&["-n", space, "link", "set", dev, "up"])?;
+            ip(&["-n", space, "link", "set", "lo", "up"])?;
+        }
+        Ok(ns)
+    }
+}
+
+impl Drop for Namespaces {
+    fn drop(&mut self) {
+        // Deleting a namespace deletes the veth end inside it, and with it the pair.
+        let _ = ip(&["netns", "del", &self.sender]);
+        let _ = ip(&["netns", "del", &self.receiver]);
+    }
+}
+
+/// `lidarflow run GRAPH`, inside `netns` if given.
+fn run_in(netns: Option<&str>, graph: &Path, report: &Path) -> Child {
+    let mut command = match netns {
+        Some(ns) => {
+            let mut c = Command::new("ip");
+            c.args(["netns", "exec", ns, LIDARFLOW]);
+            c
+        }
+        None => Command::new(LIDARFLOW),
+    };
+    command
+        .arg("run")
+        .arg(graph)
+        .arg("--quiet")
+        .arg("--report")
+        .arg(report)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap()
+}
+
+const FRAMES: u64 = 60;
+
+#[test]
+fn frames_cross_between_two_graphs_in_two_network_namespaces() {
+    let dir = scratch("bridge");
+    let pid = std::process::id();
+    // LIDARFLOW_TEST_LOOPBACK=1 takes the path of a machine without CAP_NET_ADMIN.
+    let forced = std::env::var_os("LIDARFLOW_TEST_LOOPBACK").is_some();
+    let created = if forced {
+        Err("LIDARFLOW_TEST_LOOPBACK is set".to_string())
+    } else {
+        Namespaces::create()
+    };
+    let namespaces = match created {
+        Ok(ns) => Some(ns),
+        Err(why) => {
+            eprintln!(
+                "SKIPPED the network namespaces ({why}): running both graphs over loopback \
+                 on this host instead"
+            );
+            None
+        }
+    };
+    let (send_ip, recv_ip) = if namespaces.is_some() {
+        (SENDER_IP, RECEIVER_IP)
+    } else {
+        ("127.0.0.1", "127.0.0.1")
+    };
+    let port = 17_450 + (pid % 500) as u16;
+    // iceoryx2's shared memory is machine-wide: the graphs need different names.
+    let sender = format!("sensor-{pid}");
+    let receiver = format!("main-{pid}");
+    let send_graph = dir.join("send.toml");
+    std::fs::write(
+        &send_graph,
+        format!(
+            r#"name = "{sender}"
+
+[nodes.lidar]
+kind = "synthetic"
+rate_hz = 20
+rings = 16
+columns = 360
+frames = {FRAMES}
+
+[nodes.rec]
+kind = "record"
+input = "lidar"
+dir = "sent"
+
+[nodes.out]
+kind = "bridge_out"
+input = "lidar"
+listen = ["tcp/{send_ip}:0"]
+connect = ["tcp/{recv_ip}:{port}"]
+"#
+        ),
+    )
+    .unwrap();
+    let recv_graph = dir.join("recv.toml");
+    std::fs::write(
+        &recv_graph,
+        format!(
+            r#"name = "{receiver}"
+
+[nodes.in]
+kind = "bridge_in"
+from = "{sender}/lidar"
+listen = ["tcp/{recv_ip}:{port}"]
+max_points = 5760
+
+# Deep enough for the burst that follows the stall: the recorder itself loses nothing.
+[nodes.rec]
+kind = "record"
+input = "in"
+dir = "received"
+buffer = 64
+"#
+        ),
+    )
+    .unwrap();
+    let (send_report, recv_report) = (dir.join("send.json"), dir.join("recv.json"));
+    let ns = |f: fn(&Namespaces) -> &str| namespaces.as_ref().map(f);
+
+    // The receiver listens first; the sender connects at start.
+    let recv = run_in(ns(|n| &n.receiver), &recv_graph, &recv_report);
+    let in_pid = wait_for_node(&recv_graph, "in");
+    std::thread::sleep(Duration::from_millis(500));
+    let mut send = run_in(ns(|n| &n.sender), &send_graph, &send_report);
+
+    // Stall the receiver for 1.5 s (30 frames at 20 Hz) while frames flow: its 4-frame
+    // queue overflows, and the link must count what it lost.
+    std::thread::sleep(Duration::from_millis(1200));
+    kill(Pid::from_raw(in_pid), Signal::SIGSTOP).unwrap();
+    std::thread::sleep(Duration::from_millis(1500));
+    kill(Pid::from_raw(in_pid), Signal::SIGCONT).unwrap();
+
+    let deadline = Instant::now() + Duration::from_secs(60);
+    while send.try_wait().unwrap().is_none() {
+        assert!(
+            Instant::now() < deadline,
+            "the sending graph never finished"
+        );
+        std::thread::sleep(Duration::from_millis(100));
+    }
+    let sent_out = send.wait_with_output().unwrap();
+    assert!(
+        sent_out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&sent_out.stderr)
+    );
+    // Let the ping log come out, then stop the receiver as Ctrl-C would.
+    std::thread::sleep(Duration::from_millis(1500));
+    let mut recv = recv;
+    kill(Pid::from_raw(recv.id() as i32), Signal::SIGTERM).unwrap();
+    let deadline = Instant::now() + Duration::from_secs(15);
+    while recv.try_wait().unwrap().is_none() {
+        if Instant::now() > deadline {
+            let _ = recv.kill();
+            panic!("the receiving graph did not stop within 15 s of SIGTERM");
+        }
+        std::thread::sleep(Duration::from_millis(100));
+    }
+    let recv_out = recv.wait_with_output().unwrap();
+    let recv_log = String::from_utf8_lossy(&recv_out.stderr).into_owned();
+    assert!(recv_out.status.success(), "{recv_log}");
+    print!("{}", String::from_utf8_lossy(&recv_out.stdout));
+
+    let frames = |sub: &str| -> BTreeMap<u64, Vec<lidarflow_cloud::Point>> {
+        std::fs::read_dir(dir.join(sub))
+            .unwrap()
+            .map(|e| {
+                let c = lidarflow_cloud::pcd::decode(&std::fs::read(e.unwrap().path()).unwrap())
+                    .unwrap();
+                (c.sequence.unwrap(), c.points)
+            })
+            .collect()
+    };
+    let sent = frames("sent");
+    let received = frames("received");
+    assert_eq!(sent.len() as u64, FRAMES);
+    // Whatever crossed, crossed whole.
+    for (sequence, points) in &received {
+        assert_eq!(Some(points), sent.get(sequence), "frame {sequence}");
+    }
+
+    let report = read_report(&recv_report);
+    let link = stage(&report, "in");
+    let frames_in = link["frames_in"].as_u64().unwrap();
+    let dropped = link["dropped"].as_u64().unwrap();
+    assert_eq!(frames_in, received.len() as u64, "{link}");
+    assert!(
+        frames_in >= FRAMES / 3,
+        "only {frames_in} of {FRAMES} frames crossed"
+    );
+    // Lost on the link: exactly the gaps in what the receiver recorded, between its first
+    // and last frame (frames before the subscription reached the sender are not gaps).
+    let first = *received.keys().next().unwrap();
+    let last = *received.keys().last().unwrap();
+    let missing = (last - first + 1) - received.len() as u64;
+    assert_eq!(dropped, missing, "{link}");
+    assert!(dropped >= 10, "the 1.5 s stall lost only {dropped} frames");
+    // The link latency: one host's clock on both sides, so the one-way figure is exact.
+    let latency = &link["queueing"];
+    assert_eq!(latency["count"].as_u64().unwrap(), frames_in);
+    let p50 = latency["p50_ms"].as_f64().unwrap();
+    assert!(p50 > 0.0 && p50 < 1000.0, "link latency p50 {p50} ms");
+    // The recorder's end-to-end age spans both graphs: more than the link alone.
+    let e2e = stage(&report, "rec")["end_to_end"]["p50_ms"]
+        .as_f64()
+        .unwrap();
+    assert!(e2e >= p50, "end to end {e2e} ms < link {p50} ms");
+    assert!(
+        recv_log.contains("link: round trip"),
+        "no round trip logged:\n{recv_log}"
+    );
+    println!(
+        "{} of {FRAMES} frames crossed{}, {dropped} lost in the stall, link latency p50 \
+         {p50:.3} ms",
+        received.len(),
+        if namespaces.is_some() {
+            " between two network namespaces"
+        } else {
+            " over loopback (namespaces SKIPPED)"
+        }
+    );
+    drop(namespaces);
+    std::fs::remove_dir_all(&dir).unwrap();
+}

@@ -1,0 +1,296 @@
+//! The `ros2` node against a real peer from PyPI: Python `eclipse-zenoh` subscribes the way
+//! an rmw_zenoh node does, `rosbags` decodes each payload as `sensor_msgs/msg/PointCloud2`
+//! or `geometry_msgs/msg/PoseStamped` (and computes the types' RIHS01 hashes), zenoh-ext
+//! decodes the attachment; everything is compared with what the graph recorded itself
+//! (the PCD frames of a `record` node beside the `ros2` node, the mapper's trajectory).
+//!
+//! The peer runs from the venv `.ci/run` creates (`target/ci-venv`), or `LIDARFLOW_PYTHON`.
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
+use std::collections::HashMap;
+use std::path::PathBuf;
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
+
+use lidarflow_ros2msg::rmw_zenoh::{topic_key_expr, POINT_CLOUD2, POSE_STAMPED};
+use lidarflow_ros2msg::POINT_FIELDS;
+use serde_json::Value;
+
+mod common;
+use common::{read_report, scratch, stage, LIDARFLOW};
+
+/// The Python with eclipse-zenoh and rosbags, or `None` (the test then says it skipped).
+fn peer_python() -> Option<PathBuf> {
+    let python = std::env::var_os("LIDARFLOW_PYTHON").map_or_else(
+        || PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../target/ci-venv/bin/python"),
+        PathBuf::from,
+    );
+    let ok = Command::new(&python)
+        .args(["-c", "import zenoh, rosbags, numpy"])
+        .stderr(Stdio::null())
+        .status()
+        .is_ok_and(|s| s.success());
+    ok.then_some(python)
+}
+
+/// A TCP port free now on 127.0.0.1.
+fn free_port() -> u16 {
+    std::net::TcpListener::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port()
+}
+
+#[test]
+fn a_ros2_subscriber_decodes_the_clouds_and_poses_the_graph_recorded() {
+    let Some(python) = peer_python() else {
+        eprintln!(
+            "SKIPPED: no Python with eclipse-zenoh and rosbags (run .ci/run, which creates \
+             target/ci-venv, or set LIDARFLOW_PYTHON)"
+        );
+        return;
+    };
+    let dir = scratch("ros2");
+    let port = free_port();
+    let name = format!("ros2-{}", std::process::id());
+    let graph = dir.join("graph.toml");
+    std::fs::write(
+        &graph,
+        format!(
+            r#"name = "{name}"
+
+[nodes.lidar]
+kind = "velodyne"
+model = "VLP-16"
+source = "sim://street"
+seconds = 3
+
+[nodes.mapper]
+kind = "mapper"
+input = "lidar"
+trajectory = "trajectory.tum"
+
+[nodes.ros]
+kind = "ros2"
+input = "mapper"
+connect = ["tcp/127.0.0.1:{port}"]
+frame_id = "velodyne"
+
+[nodes.rec]
+kind = "record"
+input = "mapper"
+dir = "frames"
+"#
+        ),
+    )
+    .unwrap();
+
+    // The subscriber listens; the node connects to it, as a node connects to its router.
+    let out = dir.join("peer.json");
+    let script = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("tests/ros2_peer.py");
+    let mut peer = Command::new(&python)
+        .arg(&script)
+        .arg(format!("tcp/127.0.0.1:{port}"))
+        .arg(&out)
+        .arg("60")
+        .stdout(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let mut stdout = std::io::BufReader::new(peer.stdout.take().unwrap());
+    let mut line = String::new();
+    std::io::BufRead::read_line(&mut stdout, &mut line).unwrap();
+    assert_eq!(line.trim(), "ready", "the peer did not start");
+
+    let report = dir.join("report.json");
+    let status = Command::new(LIDARFLOW)
+        .args(["run", graph.to_str().unwrap(), "--quiet", "--report"])
+        .arg(&report)
+        .status()
+        .unwrap();
+    assert!(status.success());
+    let deadline = Instant::now() + Duration::from_secs(60);
+    while peer.try_wait().unwrap().is_none() {
+        assert!(Instant::now() < deadline, "the peer never finished");
+        std::thread::sleep(Duration::from_millis(100));
+    }
+    let seen: Value = serde_json::from_str(&std::fs::read_to_string(&out).unwrap()).unwrap();
+
+    // The type hashes are the ones ROS 2 (rosbags' RIHS01) computes.
+    assert_eq!(seen["hashes"][POINT_CLOUD2.name], POINT_CLOUD2.hash);
+    assert_eq!(seen["hashes"][POSE_STAMPED.name], POSE_STAMPED.hash);
+
+    // Every recorded frame, by its first point's time (the cloud's stamp).
+    let mut recorded: HashMap<u64, Vec<lidarflow_cloud::Point>> = HashMap::new();
+    for entry in std::fs::read_dir(dir.join("frames")).unwrap() {
+        let path = entry.unwrap().path();
+        let cloud = lidarflow_cloud::pcd::decode(&std::fs::read(&path).unwrap()).unwrap();
+        recorded.insert(cloud.first_point_ns.unwrap(), cloud.points);
+    }
+    let rep = read_report(&report);
+    let frames = stage(&rep, "ros")["frames_out"].as_u64().unwrap() as usize;
+    assert_eq!(recorded.len(), frames);
+
+    let clouds = seen["clouds"].as_array().unwrap();
+    // The node connects before its first frame; allow the first two to precede the
+    // subscription's arrival at the publisher.
+    assert!(
+        clouds.len() + 2 >= frames && clouds.len() >= 20,
+        "{} of {frames} clouds arrived",
+        clouds.len()
+    );
+    let key = topic_key_expr(0, "/lidarflow/points", &POINT_CLOUD2);
+    let fields: Vec<Value> = POINT_FIELDS
+        .iter()
+        .map(|f| serde_json::json!([f.name, f.offset, f.datatype, 1]))
+        .collect();
+    let gid = clouds[0]["attachment"]["gid"].clone();
+    let mut last_sequence = 0;
+    for (i, cloud) in clouds.iter().enumerate() {
+        assert_eq!(cloud["key"], key.as_str());
+        assert_eq!(cloud["frame_id"], "velodyne");
+        assert_eq!(cloud["fields"].as_array().unwrap(), &fields);
+        assert_eq!(cloud["point_step"], 28);
+        assert_eq!(cloud["height"], 1);
+        let attachment = &cloud["attachment"];
+        assert_eq!(attachment["gid_len"], 16);
+        assert_eq!(attachment["gid"], gid, "one publisher, one GID");
+        let sequence = attachment["sequence_number"].as_i64().unwrap();
+        assert!(sequence > last_sequence, "sequence numbers increase");
+        last_sequence = sequence;
+        let stamp = cloud["stamp_ns"].as_u64().unwrap();
+        assert!(attachment["source_timestamp_ns"].as_u64().unwrap() > stamp);
+        let points = recorded
+            .get(&stamp)
+            .unwrap_or_else(|| panic!("cloud {i} stamped {stamp} matches no recorded frame"));
+        assert_eq!(cloud["width"].as_u64().unwrap() as usize, points.len());
+        assert_eq!(
+            cloud["row_step"].as_u64().unwrap() as usize,
+            28 * points.len()
+        );
+        // Per-field sums of every cloud (numpy sums in another order: relative 1e-9).
+        let sums: [(&str, f64); 8] = [
+            ("x", points.iter().map(|p| f64::from(p.x)).sum()),
+            ("y", points.iter().map(|p| f64::from(p.y)).sum()),
+            ("z", points.iter().map(|p| f64::from(p.z)).sum()),
+            (
+                "intensity",
+                points.iter().map(|p| f64::from(p.intensity)).sum(),
+            ),
+            (
+                "t",
+                points.iter().map(|p| f64::from(p.time_offset_ns)).sum(),
+            ),
+            ("ring", points.iter().map(|p| f64::from(p.ring)).sum()),
+            ("cluster", points.iter().map(|p| f64::from(p.cluster)).sum()),
+            ("label", points.iter().map(|p| f64::from(p.label)).sum()),
+        ];
+        for (field, sum) in sums {
+            let got = cloud["sums"][field].as_f64().unwrap();
+            assert!(
+                (got - sum).abs() <= 1e-9 * sum.abs().max(1.0),
+                "cloud {i} field {field}: {got} vs {sum}"
+            );
+        }
+        // The first clouds value by value.
+        if let Some(values) = cloud["values"].as_object() {
+            let column = |name: &str| -> Vec<f64> {
+                values[name]
+                    .as_array()
+                    .unwrap()
+                    .iter()
+                    .map(|v| v.as_f64().unwrap())
+                    .collect()
+            };
+            let (x, y, z) = (column("x"), column("y"), column("z"));
+            let (intensity, t, ring) = (column("intensity"), column("t"), column("ring"));
+            let (cluster, label) = (column("cluster"), column("label"));
+            for (k, p) in points.iter().enumerate() {
+                // The floats as f32 (serde_json's f64 parse may be one f64 ulp off; the
+                // f32 each stands for is exact).
+                assert_eq!(
+                    [x[k] as f32, y[k] as f32, z[k] as f32],
+                    [p.x, p.y, p.z],
+                    "cloud {i} point {k}"
+                );
+                assert_eq!(
+                    [intensity[k], t[k], ring[k], cluster[k], label[k]],
+                    [
+                        f64::from(p.intensity),
+                        f64::from(p.time_offset_ns),
+                        f64::from(p.ring),
+                        f64::from(p.cluster),
+                        f64::from(p.label)
+                    ],
+                    "cloud {i} point {k}"
+                );
+            }
+        }
+    }
+    assert!(
+        clouds.iter().filter(|c| c["values"].is_object()).count() >= 3,
+        "three clouds compared value by value"
+    );
+
+    // Poses: against the mapper's trajectory (TUM: t x y z qx qy qz qw, 9 decimals).
+    let trajectory = std::fs::read_to_string(dir.join("trajectory.tum")).unwrap();
+    let truth: Vec<Vec<f64>> = trajectory
+        .lines()
+        .filter(|l| !l.starts_with('#'))
+        .map(|l| l.split_whitespace().map(|v| v.parse().unwrap()).collect())
+        .collect();
+    let poses = seen["poses"].as_array().unwrap();
+    assert!(
+        poses.len() + 2 >= truth.len() && poses.len() >= 20,
+        "{} poses",
+        poses.len()
+    );
+    let pose_key = topic_key_expr(0, "/lidarflow/pose", &POSE_STAMPED);
+    for pose in poses {
+        assert_eq!(pose["key"], pose_key.as_str());
+        assert_eq!(pose["frame_id"], "map");
+        let t = pose["stamp_ns"].as_u64().unwrap() as f64 / 1e9;
+        let row = truth
+            .iter()
+            .find(|r| (r[0] - t).abs() < 1e-6)
+            .unwrap_or_else(|| panic!("pose at {t} is not in the trajectory"));
+        let got: Vec<f64> = pose["position"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .chain(pose["orientation"].as_array().unwrap())
+            .map(|v| v.as_f64().unwrap())
+            .collect();
+        for (g, want) in got.iter().zip(&row[1..]) {
+            assert!((g - want).abs() < 1e-8, "pose at {t}: {got:?} vs {row:?}");
+        }
+    }
+    // The last pose moved down the street: the values are real, not zeros.
+    let last = poses.last().unwrap()["position"][0].as_f64().unwrap();
+    assert!(last > 1.0, "the drive moved {last} m");
+
+    // Discovery: the node's token and its two publishers' tokens, as rmw_zenoh writes them.
+    let tokens: Vec<&str> = seen["tokens"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|t| t.as_str().unwrap())
+        .collect();
+    let node = tokens
+        .iter()
+        .find(|t| t.ends_with("/NN/%/%/ros"))
+        .unwrap_or_else(|| panic!("no node token in {tokens:?}"));
+    let zid = node.split('/').nth(2).unwrap();
+    assert_eq!(*node, format!("@ros2_lv/0/{zid}/0/0/NN/%/%/ros"));
+    for (id, topic, ty) in [
+        (1, "%lidarflow%points", POINT_CLOUD2),
+        (2, "%lidarflow%pose", POSE_STAMPED),
+    ] {
+        let want = format!(
+            "@ros2_lv/0/{zid}/0/{id}/MP/%/%/ros/{topic}/{}/{}/::,10:,:,:,,",
+            ty.dds_name, ty.hash
+        );
+        assert!(tokens.contains(&want.as_str()), "{want} not in {tokens:?}");
+    }
+    std::fs::remove_dir_all(&dir).unwrap();
+}

@@ -1,0 +1,116 @@
+"""A ROS 2 subscriber without ROS, for tests/ros2.rs: Python `eclipse-zenoh` receives what
+a `ros2` node publishes, `rosbags` decodes the CDR as sensor_msgs/msg/PointCloud2 and
+geometry_msgs/msg/PoseStamped (and computes the types' RIHS01 hashes), zenoh-ext decodes
+the rmw_zenoh attachment. Writes one JSON document with everything it saw.
+
+usage: ros2_peer.py LISTEN_LOCATOR OUT.json SECONDS
+"""
+
+import json
+import sys
+import time
+
+import numpy as np
+import zenoh
+from rosbags.typesys import Stores, get_typestore
+from zenoh.ext import Int64, UInt8, z_deserialize
+
+CLOUD = "sensor_msgs/msg/PointCloud2"
+POSE = "geometry_msgs/msg/PoseStamped"
+# PointField datatype -> numpy type (sensor_msgs/msg/PointField constants).
+# Clouds written out value by value (the rest as per-field sums, to keep the file small).
+FULL_CLOUDS = 3
+NUMPY = {1: "i1", 2: "u1", 3: "<i2", 4: "<u2", 5: "<i4", 6: "<u4", 7: "<f4", 8: "<f8"}
+
+
+def main():
+    listen, out_path, seconds = sys.argv[1], sys.argv[2], float(sys.argv[3])
+    store = get_typestore(Stores.ROS2_JAZZY)
+    conf = zenoh.Config()
+    conf.insert_json5("mode", '"peer"')
+    conf.insert_json5("listen/endpoints", json.dumps([listen]))
+    conf.insert_json5("scouting/multicast/enabled", "false")
+    session = zenoh.open(conf)
+    clouds, poses, tokens = [], [], set()
+
+    def attachment(sample):
+        seq, stamp, gid = z_deserialize(tuple[Int64, Int64, list[UInt8]], sample.attachment)
+        return {"sequence_number": seq, "source_timestamp_ns": stamp, "gid_len": len(gid),
+                "gid": bytes(gid).hex()}
+
+    def on_sample(sample):
+        key = str(sample.key_expr)
+        payload = sample.payload.to_bytes()
+        parts = key.split("/")
+        if "sensor_msgs::msg::dds_::PointCloud2_" in parts:
+            msg = store.deserialize_cdr(payload, CLOUD)
+            dtype = np.dtype({
+                "names": [f.name for f in msg.fields],
+                "formats": [NUMPY[f.datatype] for f in msg.fields],
+                "offsets": [f.offset for f in msg.fields],
+                "itemsize": msg.point_step,
+            })
+            points = np.frombuffer(msg.data.tobytes(), dtype=dtype)
+            clouds.append({
+                "key": key,
+                "attachment": attachment(sample),
+                "stamp_ns": msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec,
+                "frame_id": msg.header.frame_id,
+                "height": msg.height,
+                "width": msg.width,
+                "point_step": msg.point_step,
+                "row_step": msg.row_step,
+                "is_dense": bool(msg.is_dense),
+                "fields": [[f.name, f.offset, f.datatype, f.count] for f in msg.fields],
+                # Every value of the first clouds; sums per field of every cloud.
+                "values": ({name: points[name].tolist() for name in points.dtype.names}
+                           if len(clouds) < FULL_CLOUDS else None),
+                "sums": {name: float(points[name].astype(np.float64).sum())
+                         for name in points.dtype.names},
+            })
+        elif "geometry_msgs::msg::dds_::PoseStamped_" in parts:
+            msg = store.deserialize_cdr(payload, POSE)
+            p, q = msg.pose.position, msg.pose.orientation
+            poses.append({
+                "key": key,
+                "attachment": attachment(sample),
+                "stamp_ns": msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec,
+                "frame_id": msg.header.frame_id,
+                "position": [p.x, p.y, p.z],
+                "orientation": [q.x, q.y, q.z, q.w],
+            })
+
+    last_message = [time.time()]
+
+    def on_any(sample):
+        last_message[0] = time.time()
+        on_sample(sample)
+
+    subscriber = session.declare_subscriber("*/**", on_any)
+    print("ready", flush=True)
+    deadline = time.time() + seconds
+    while time.time() < deadline:
+        time.sleep(0.2)
+        # Discovery as rmw_zenoh does it: the liveliness tokens alive now, asked once
+        # messages flow (the publisher is up).
+        if len(clouds) >= 3 and not tokens:
+            for reply in session.liveliness().get("@ros2_lv/**", timeout=1.0):
+                if reply.ok is not None:
+                    tokens.add(str(reply.ok.key_expr))
+        # The graph has finished: nothing new for 3 s.
+        if clouds and time.time() - last_message[0] > 3.0:
+            break
+    subscriber.undeclare()
+    session.close()
+    with open(out_path, "w") as out:
+        json.dump({
+            "hashes": {CLOUD: store.hash_rihs01(CLOUD), POSE: store.hash_rihs01(POSE)},
+            "clouds": clouds,
+            "poses": poses,
+            "tokens": sorted(tokens),
+        }, out)
+    print(f"{len(clouds)} clouds, {len(poses)} poses, {len(tokens)} tokens", flush=True)
+
+
+if __name__ == "__main__":
+    main()

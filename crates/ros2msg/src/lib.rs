@@ -1,0 +1,496 @@
+//! ROS 2 messages for lidarflow: PointCloud2 and PoseStamped as CDR, and rmw_zenoh's names and attachment (pure).
+//!
+//! [`encode_point_cloud`] writes a frame's points as a `sensor_msgs/msg/PointCloud2`
+//! ([`POINT_FIELDS`]: x, y, z, intensity as float32, `t` the time offset in ns, ring,
+//! cluster, label), [`encode_pose_stamped`] a pose as a `geometry_msgs/msg/PoseStamped`,
+//! both in little-endian CDR with its encapsulation header, which is what a ROS 2
+//! middleware puts on the wire. The decoders read any such message back (fields and all),
+//! for tests and tools. [`rmw_zenoh`] holds the names, liveliness tokens and attachment
+//! that rmw_zenoh (ROS 2's Zenoh middleware) expects around the payload. Nothing here
+//! touches a socket or a clock.
+
+pub mod cdr;
+pub mod rmw_zenoh;
+
+pub use cdr::{CdrError, CDR_LE_HEADER};
+use cdr::{Reader, Writer};
+use lidarflow_cloud::Point;
+
+/// `sensor_msgs/msg/PointField` datatype codes.
+pub mod datatype {
+    /// int8.
+    pub const INT8: u8 = 1;
+    /// uint8.
+    pub const UINT8: u8 = 2;
+    /// int16.
+    pub const INT16: u8 = 3;
+    /// uint16.
+    pub const UINT16: u8 = 4;
+    /// int32.
+    pub const INT32: u8 = 5;
+    /// uint32.
+    pub const UINT32: u8 = 6;
+    /// float32.
+    pub const FLOAT32: u8 = 7;
+    /// float64.
+    pub const FLOAT64: u8 = 8;
+}
+
+/// One field of a point as a PointCloud2 describes it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct FieldSpec {
+    /// The field's name.
+    pub name: &'static str,
+    /// Byte offset inside the point.
+    pub offset: u32,
+    /// One of [`datatype`].
+    pub datatype: u8,
+}
+
+/// The fields lidarflow publishes, in order. `intensity` is float32 (what rviz and the
+/// Velodyne driver use; lidarflow's u16 fits exactly), `t` is the point's time after the
+/// header stamp in nanoseconds (the Ouster driver's name and type, which deskewing
+/// odometries such as LIO-SAM read), `ring` uint16 as both drivers write it.
+pub const POINT_FIELDS: [FieldSpec; 8] = [
+    FieldSpec {
+        name: "x",
+        offset: 0,
+        datatype: datatype::FLOAT32,
+    },
+    FieldSpec {
+        name: "y",
+        offset: 4,
+        datatype: datatype::FLOAT32,
+    },
+    FieldSpec {
+        name: "z",
+        offset: 8,
+        datatype: datatype::FLOAT32,
+    },
+    FieldSpec {
+        name: "intensity",
+        offset: 12,
+        datatype: datatype::FLOAT32,
+    },
+    FieldSpec {
+        name: "t",
+        offset: 16,
+        datatype: datatype::UINT32,
+    },
+    FieldSpec {
+        name: "ring",
+        offset: 20,
+        datatype: datatype::UINT16,
+    },
+    FieldSpec {
+        name: "cluster",
+        offset: 22,
+        datatype: datatype::UINT16,
+    },
+    FieldSpec {
+        name: "label",
+        offset: 24,
+        datatype: datatype::UINT8,
+    },
+];
+
+/// Bytes per point in [`encode_point_cloud`]'s data: the fields' 25 bytes padded to a
+/// multiple of 4, so every float stays aligned in a subscriber's copy.
+pub const POINT_STEP: u32 = 28;
+
+/// A `builtin_interfaces/msg/Time`.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct Time {
+    /// Seconds since the Unix epoch.
+    pub sec: i32,
+    /// Nanoseconds within the second.
+    pub nanosec: u32,
+}
+
+impl Time {
+    /// The time `ns` nanoseconds after the Unix epoch (saturating at `i32::MAX` s, 2038).
+    pub fn from_ns(ns: u64) -> Self {
+        let sec = i32::try_from(ns / 1_000_000_000).unwrap_or(i32::MAX);
+        Self {
+            sec,
+            nanosec: (ns % 1_000_000_000) as u32,
+        }
+    }
+
+    /// Nanoseconds since the Unix epoch (0 for a time before it).
+    pub fn to_ns(self) -> u64 {
+        u64::try_from(self.sec).map_or(0, |s| s * 1_000_000_000 + u64::from(self.nanosec))
+    }
+}
+
+/// A `std_msgs/msg/Header`, as read back.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Header<'a> {
+    /// When the data was taken.
+    pub stamp: Time,
+    /// The coordinate frame of the data.
+    pub frame_id: &'a str,
+}
+
+/// A `sensor_msgs/msg/PointField`, as read back.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct PointField<'a> {
+    /// The field's name.
+    pub name: &'a str,
+    /// Byte offset inside the point.
+    pub offset: u32,
+    /// One of [`datatype`].
+    pub datatype: u8,
+    /// Elements in the field.
+    pub count: u32,
+}
+
+/// A `sensor_msgs/msg/PointCloud2`, as read back (the data borrowed from the payload).
+#[derive(Debug, Clone, PartialEq)]
+pub struct PointCloud2<'a> {
+    /// Stamp and frame.
+    pub header: Header<'a>,
+    /// Rows (1 for an unorganised cloud).
+    pub height: u32,
+    /// Points per row.
+    pub width: u32,
+    /// What each point holds.
+    pub fields: Vec<PointField<'a>>,
+    /// True when the data is big-endian.
+    pub is_bigendian: bool,
+    /// Bytes per point.
+    pub point_step: u32,
+    /// Bytes per row.
+    pub row_step: u32,
+    /// The points, `row_step * height` bytes.
+    pub data: &'a [u8],
+    /// True when no point is invalid (NaN or infinite).
+    pub is_dense: bool,
+}
+
+/// A `geometry_msgs/msg/PoseStamped`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PoseStamped<'a> {
+    /// Stamp and frame (the frame the pose is expressed in).
+    pub header: Header<'a>,
+    /// Position, metres.
+    pub position_m: [f64; 3],
+    /// Orientation as a unit quaternion `[x, y, z, w]`.
+    pub orientation_xyzw: [f64; 4],
+}
+
+/// Writes `points` as a `sensor_msgs/msg/PointCloud2` in CDR into `out` (cleared first;
+/// its capacity is reused): stamp `stamp_ns`, `frame_id`, one row of [`POINT_FIELDS`].
+pub fn encode_point_cloud(stamp_ns: u64, frame_id: &str, points: &[Point], out: &mut Vec<u8>) {
+    let mut w = Writer::new(out);
+    header(&mut w, stamp_ns, frame_id);
+    let width = u32::try_from(points.len()).unwrap_or(u32::MAX);
+    let points = &points[..width as usize];
+    w.u32(1); // height
+    w.u32(width);
+    w.u32(POINT_FIELDS.len() as u32);
+    for field in &POINT_FIELDS {
+        w.string(field.name);
+        w.u32(field.offset);
+        w.u8(field.datatype);
+        w.u32(1); // count
+    }
+    w.u8(0); // is_bigendian
+    w.u32(POINT_STEP);
+    let row_step = width.saturating_mul(POINT_STEP);
+    w.u32(row_step);
+    w.byte_sequence_len(row_step);
+    w.reserve(row_step as usize + 1);
+    let mut dense = true;
+    for p in points {
+        dense &= p.x.is_finite() && p.y.is_finite() && p.z.is_finite();
+        let mut bytes = [0u8; POINT_STEP as usize];
+        bytes[0..4].copy_from_slice(&p.x.to_le_bytes());
+        bytes[4..8].copy_from_slice(&p.y.to_le_bytes());
+        bytes[8..12].copy_from_slice(&p.z.to_le_bytes());
+        bytes[12..16].copy_from_slice(&f32::from(p.intensity).to_le_bytes());
+        bytes[16..20].copy_from_slice(&p.time_offset_ns.to_le_bytes());
+        bytes[20..22].copy_from_slice(&u16::from(p.ring).to_le_bytes());
+        bytes[22..24].copy_from_slice(&p.cluster.to_le_bytes());
+        bytes[24] = p.label;
+        w.raw(&bytes);
+    }
+    w.u8(u8::from(dense));
+}
+
+/// Reads a `sensor_msgs/msg/PointCloud2` from CDR.
+pub fn decode_point_cloud(bytes: &[u8]) -> Result<PointCloud2<'_>, CdrError> {
+    let mut r = Reader::new(bytes)?;
+    let header = read_header(&mut r)?;
+    let height = r.u32("height")?;
+    let width = r.u32("width")?;
+    // A field takes at least 13 bytes: name length (4) + NUL (1) + offset + datatype + count.
+    let n = r.sequence_len(13, "fields")?;
+    let mut fields = Vec::with_capacity(n);
+    for _ in 0..n {
+        fields.push(PointField {
+            name: r.string("field name")?,
+            offset: r.u32("field offset")?,
+            datatype: r.u8("field datatype")?,
+            count: r.u32("field count")?,
+        });
+    }
+    let is_bigendian = r.bool("is_bigendian")?;
+    let point_step = r.u32("point_step")?;
+    let row_step = r.u32("row_step")?;
+    let data = r.byte_sequence("data")?;
+    let is_dense = r.bool("is_dense")?;
+    Ok(PointCloud2 {
+        header,
+        height,
+        width,
+        fields,
+        is_bigendian,
+        point_step,
+        row_step,
+        data,
+        is_dense,
+    })
+}
+
+/// Why a PointCloud2 is not in lidarflow's layout.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum LayoutError {
+    /// The fields differ from [`POINT_FIELDS`] or the step from [`POINT_STEP`].
+    #[error(
+        "the cloud's fields are not lidarflow's (x y z intensity t ring cluster label, step 28)"
+    )]
+    Fields,
+    /// The data length is not `width * height * point_step`.
+    #[error("the cloud has {len} data bytes for {points} points of {step} bytes")]
+    Length {
+        /// Data bytes.
+        len: usize,
+        /// width * height.
+        points: u64,
+        /// point_step.
+        step: u32,
+    },
+}
+
+/// The points of a cloud that [`encode_point_cloud`] wrote (the return index, which the
+/// message does not carry, reads as 0; intensity rounds back to its u16).
+pub fn points_of(cloud: &PointCloud2<'_>) -> Result<Vec<Point>, LayoutError> {
+    let same = cloud.point_step == POINT_STEP
+        && !cloud.is_bigendian
+        && cloud.fields.len() == POINT_FIELDS.len()
+        && cloud.fields.iter().zip(&POINT_FIELDS).all(|(f, s)| {
+            f.name == s.name && f.offset == s.offset && f.datatype == s.datatype && f.count == 1
+        });
+    if !same {
+        return Err(LayoutError::Fields);
+    }
+    let points = u64::from(cloud.width) * u64::from(cloud.height);
+    if cloud.data.len() as u64 != points * u64::from(POINT_STEP) {
+        return Err(LayoutError::Length {
+            len: cloud.data.len(),
+            points,
+            step: cloud.point_step,
+        });
+    }
+    let f32_at = |b: &[u8], i: usize| f32::from_le_bytes([b[i], b[i + 1], b[i + 2], b[i + 3]]);
+    let u16_at = |b: &[u8], i: usize| u16::from_le_bytes([b[i], b[i + 1]]);
+    Ok(cloud
+        .data
+        .chunks_exact(POINT_STEP as usize)
+        .map(|b| Point {
+            x: f32_at(b, 0),
+            y: f32_at(b, 4),
+            z: f32_at(b, 8),
+            intensity: f32_at(b, 12).clamp(0.0, f32::from(u16::MAX)).round() as u16,
+            time_offset_ns: u32::from_le_bytes([b[16], b[17], b[18], b[19]]),
+            ring: u16_at(b, 20).min(u16::from(u8::MAX)) as u8,
+            cluster: u16_at(b, 22),
+            label: b[24],
+            return_index: 0,
+            reserved: 0,
+        })
+        .collect())
+}
+
+/// Writes a `geometry_msgs/msg/PoseStamped` in CDR into `out` (cleared first).
+pub fn encode_pose_stamped(
+    stamp_ns: u64,
+    frame_id: &str,
+    position_m: [f64; 3],
+    orientation_xyzw: [f64; 4],
+    out: &mut Vec<u8>,
+) {
+    let mut w = Writer::new(out);
+    header(&mut w, stamp_ns, frame_id);
+    for v in position_m.into_iter().chain(orientation_xyzw) {
+        w.f64(v);
+    }
+}
+
+/// Reads a `geometry_msgs/msg/PoseStamped` from CDR.
+pub fn decode_pose_stamped(bytes: &[u8]) -> Result<PoseStamped<'_>, CdrError> {
+    let mut r = Reader::new(bytes)?;
+    let header = read_header(&mut r)?;
+    let mut position_m = [0.0; 3];
+    for v in &mut position_m {
+        *v = r.f64("position")?;
+    }
+    let mut orientation_xyzw = [0.0; 4];
+    for v in &mut orientation_xyzw {
+        *v = r.f64("orientation")?;
+    }
+    Ok(PoseStamped {
+        header,
+        position_m,
+        orientation_xyzw,
+    })
+}
+
+fn header(w: &mut Writer<'_>, stamp_ns: u64, frame_id: &str) {
+    let stamp = Time::from_ns(stamp_ns);
+    w.i32(stamp.sec);
+    w.u32(stamp.nanosec);
+    w.string(frame_id);
+}
+
+fn read_header<'a>(r: &mut Reader<'a>) -> Result<Header<'a>, CdrError> {
+    let sec = r.i32("stamp.sec")?;
+    let nanosec = r.u32("stamp.nanosec")?;
+    let frame_id = r.string("frame_id")?;
+    Ok(Header {
+        stamp: Time { sec, nanosec },
+        frame_id,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used)]
+    use super::*;
+
+    fn sample_points() -> Vec<Point> {
+        (0..50u32)
+            .map(|i| Point {
+                x: i as f32 * 0.5 - 3.0,
+                y: -(i as f32) * 0.25,
+                z: 1.0 / (i as f32 + 1.0),
+                intensity: (i * 1000 % 65_536) as u16,
+                ring: (i % 128) as u8,
+                return_index: 0,
+                time_offset_ns: i * 55_296,
+                cluster: (i % 7) as u16,
+                label: (i % 4) as u8,
+                reserved: 0,
+            })
+            .collect()
+    }
+
+    #[test]
+    fn a_cloud_round_trips_with_its_header_and_fields() {
+        let points = sample_points();
+        let mut out = Vec::new();
+        let stamp_ns = 1_700_000_123_456_789_012;
+        encode_point_cloud(stamp_ns, "velodyne", &points, &mut out);
+        let cloud = decode_point_cloud(&out).unwrap();
+        assert_eq!(cloud.header.frame_id, "velodyne");
+        assert_eq!(cloud.header.stamp.to_ns(), stamp_ns);
+        assert_eq!(cloud.header.stamp.sec, 1_700_000_123);
+        assert_eq!((cloud.height, cloud.width), (1, 50));
+        assert_eq!(cloud.row_step, 50 * POINT_STEP);
+        assert!(cloud.is_dense && !cloud.is_bigendian);
+        let names: Vec<_> = cloud.fields.iter().map(|f| f.name).collect();
+        assert_eq!(
+            names,
+            ["x", "y", "z", "intensity", "t", "ring", "cluster", "label"]
+        );
+        assert_eq!(points_of(&cloud).unwrap(), points);
+        // The whole payload was consumed: nothing trails the last field.
+        let expected_len = out.len();
+        let mut again = Vec::new();
+        encode_point_cloud(stamp_ns, "velodyne", &points, &mut again);
+        assert_eq!(again.len(), expected_len);
+    }
+
+    #[test]
+    fn the_cloud_layout_matches_hand_computed_offsets() {
+        let mut out = Vec::new();
+        encode_point_cloud(2_500_000_000, "ab", &[Point::at(1.0, 2.0, 3.0)], &mut out);
+        // header: sec 2 @4, nanosec 5e8 @8, frame_id len 3 @12, "ab\0" @16..19.
+        assert_eq!(&out[4..8], &2i32.to_le_bytes());
+        assert_eq!(&out[8..12], &500_000_000u32.to_le_bytes());
+        assert_eq!(&out[12..16], &3u32.to_le_bytes());
+        assert_eq!(&out[16..19], b"ab\0");
+        // height aligned to 4 after the string: payload offset 16 -> byte 20.
+        assert_eq!(&out[20..24], &1u32.to_le_bytes());
+        assert_eq!(&out[24..28], &1u32.to_le_bytes());
+        assert_eq!(&out[28..32], &8u32.to_le_bytes());
+        // The data: last 1 + 28 bytes, then is_dense; x at the start of the point.
+        let data_start = out.len() - 1 - 28;
+        assert_eq!(&out[data_start..data_start + 4], &1.0f32.to_le_bytes());
+        assert_eq!(&out[data_start - 4..data_start], &28u32.to_le_bytes());
+        assert_eq!(out[out.len() - 1], 1);
+    }
+
+    #[test]
+    fn a_cloud_with_nan_is_not_dense_and_an_empty_one_decodes() {
+        let mut out = Vec::new();
+        encode_point_cloud(0, "lidar", &[Point::at(f32::NAN, 0.0, 0.0)], &mut out);
+        assert!(!decode_point_cloud(&out).unwrap().is_dense);
+        encode_point_cloud(0, "lidar", &[], &mut out);
+        let cloud = decode_point_cloud(&out).unwrap();
+        assert_eq!(cloud.width, 0);
+        assert!(points_of(&cloud).unwrap().is_empty());
+    }
+
+    #[test]
+    fn every_truncation_is_an_error_not_a_panic() {
+        let mut out = Vec::new();
+        encode_point_cloud(7, "lidar", &sample_points()[..3], &mut out);
+        for len in 0..out.len() {
+            assert!(decode_point_cloud(&out[..len]).is_err(), "length {len}");
+        }
+        encode_pose_stamped(7, "map", [1.0, 2.0, 3.0], [0.0, 0.0, 0.0, 1.0], &mut out);
+        for len in 0..out.len() {
+            assert!(decode_pose_stamped(&out[..len]).is_err(), "length {len}");
+        }
+    }
+
+    #[test]
+    fn a_pose_round_trips_with_eight_byte_alignment() {
+        let mut out = Vec::new();
+        let q = [0.0, 0.0, 0.382_683_43, 0.923_879_53];
+        encode_pose_stamped(1_000_000_001, "map", [1.5, -2.0, 0.25], q, &mut out);
+        // header ends at payload offset 16 ("map\0" at 12..16): x at payload 16 = byte 20.
+        assert_eq!(&out[20..28], &1.5f64.to_le_bytes());
+        assert_eq!(out.len(), 4 + 16 + 7 * 8);
+        let pose = decode_pose_stamped(&out).unwrap();
+        assert_eq!(pose.header.frame_id, "map");
+        assert_eq!(pose.header.stamp, Time { sec: 1, nanosec: 1 });
+        assert_eq!(pose.position_m, [1.5, -2.0, 0.25]);
+        assert_eq!(pose.orientation_xyzw, q);
+    }
+
+    #[test]
+    fn a_foreign_layout_is_refused() {
+        let mut out = Vec::new();
+        encode_point_cloud(0, "lidar", &sample_points(), &mut out);
+        let mut cloud = decode_point_cloud(&out).unwrap();
+        cloud.fields[3].datatype = datatype::UINT16;
+        assert_eq!(points_of(&cloud), Err(LayoutError::Fields));
+    }
+
+    #[test]
+    fn times_convert_both_ways() {
+        assert_eq!(Time::from_ns(3_000_000_007).to_ns(), 3_000_000_007);
+        assert_eq!(Time::from_ns(u64::MAX).sec, i32::MAX);
+        assert_eq!(
+            Time {
+                sec: -1,
+                nanosec: 0
+            }
+            .to_ns(),
+            0
+        );
+    }
+}

@@ -1,0 +1,305 @@
+//! rmw_zenoh's conventions (ROS 2 Jazzy, Kilted and Rolling; rmw_zenoh_cpp 0.2 and
+//! later): the key expression a topic's messages are put on, the liveliness tokens that
+//! make a node and its publishers visible to `ros2 topic list` / `ros2 node list`, and the
+//! attachment every message carries. Taken from rmw_zenoh's `docs/design.md`,
+//! `liveliness_utils.cpp`, `attachment_helpers.cpp` and `qos.cpp`.
+
+use std::fmt::Write as _;
+
+/// A message type as rmw_zenoh names it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct MessageType {
+    /// The ROS 2 name (`sensor_msgs/msg/PointCloud2`).
+    pub name: &'static str,
+    /// The name in key expressions and tokens (`sensor_msgs::msg::dds_::PointCloud2_`,
+    /// the DDS-mangled name rmw_zenoh keeps).
+    pub dds_name: &'static str,
+    /// The type's REP-2011 hash (`RIHS01_` and the SHA-256 of its type description), as
+    /// ROS 2 Jazzy's rosidl computes it; a subscriber only matches the same hash.
+    pub hash: &'static str,
+}
+
+/// `sensor_msgs/msg/PointCloud2` (hash of the Jazzy / Kilted definition; checked in
+/// `crates/lidarflow/tests/ros2.rs` against rosbags' `hash_rihs01`).
+pub const POINT_CLOUD2: MessageType = MessageType {
+    name: "sensor_msgs/msg/PointCloud2",
+    dds_name: "sensor_msgs::msg::dds_::PointCloud2_",
+    hash: "RIHS01_9198cabf7da3796ae6fe19c4cb3bdd3525492988c70522628af5daa124bae2b5",
+};
+
+/// `geometry_msgs/msg/PoseStamped` (hash as for [`POINT_CLOUD2`]).
+pub const POSE_STAMPED: MessageType = MessageType {
+    name: "geometry_msgs/msg/PoseStamped",
+    dds_name: "geometry_msgs::msg::dds_::PoseStamped_",
+    hash: "RIHS01_10f3786d7d40fd2b54367835614bff85d4ad3b5dab62bf8bca0cc232d73b4cd8",
+};
+
+/// The liveliness tokens' admin space.
+pub const ADMIN_SPACE: &str = "@ros2_lv";
+
+/// The key expression of a topic's messages: `<domain_id>/<topic>/<type>/<hash>`, the
+/// topic without its leading and trailing `/` (inner ones stay).
+pub fn topic_key_expr(domain_id: u32, topic: &str, ty: &MessageType) -> String {
+    let topic = topic.strip_prefix('/').unwrap_or(topic);
+    let topic = topic.strip_suffix('/').unwrap_or(topic);
+    format!("{domain_id}/{topic}/{}/{}", ty.dds_name, ty.hash)
+}
+
+/// A name inside a liveliness token: every `/` becomes `%` (an empty name is `%`).
+pub fn mangle(name: &str) -> String {
+    if name.is_empty() {
+        "%".to_string()
+    } else {
+        name.replace('/', "%")
+    }
+}
+
+/// Where an entity lives: what every one of its tokens starts with.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct NodeIdentity {
+    /// The ROS domain (`ROS_DOMAIN_ID`).
+    pub domain_id: u32,
+    /// The Zenoh session's id, as zenoh prints it (lowercase hex).
+    pub zid: String,
+    /// The node's id within the session (rmw_zenoh counts entities from 0).
+    pub node_id: u32,
+    /// The node's namespace (`/` for none).
+    pub namespace: String,
+    /// The node's name.
+    pub name: String,
+}
+
+impl NodeIdentity {
+    /// The node's token: `@ros2_lv/<domain>/<zid>/<nid>/<nid>/NN/<enclave>/<ns>/<name>`
+    /// (the enclave `%`: none).
+    pub fn node_token(&self) -> String {
+        self.token(self.node_id, "NN")
+    }
+
+    /// A publisher's token: the node's chunks with entity `MP`, then the topic, type,
+    /// hash and QoS.
+    pub fn publisher_token(
+        &self,
+        entity_id: u32,
+        topic: &str,
+        ty: &MessageType,
+        qos: &Qos,
+    ) -> String {
+        let mut token = self.token(entity_id, "MP");
+        let _ = write!(
+            token,
+            "/{}/{}/{}/{}",
+            mangle(topic),
+            ty.dds_name,
+            ty.hash,
+            qos.key()
+        );
+        token
+    }
+
+    fn token(&self, entity_id: u32, entity: &str) -> String {
+        format!(
+            "{ADMIN_SPACE}/{}/{}/{}/{entity_id}/{entity}/%/{}/{}",
+            self.domain_id,
+            self.zid,
+            self.node_id,
+            mangle(&self.namespace),
+            mangle(&self.name)
+        )
+    }
+}
+
+/// A publisher's reliability.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Reliability {
+    /// Retried until delivered (rmw_zenoh's default).
+    Reliable,
+    /// May be dropped.
+    BestEffort,
+}
+
+/// The QoS a token advertises: volatile, keep-last, no deadline, lifespan or lease.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Qos {
+    /// Reliable or best effort.
+    pub reliability: Reliability,
+    /// The keep-last history depth.
+    pub depth: u32,
+}
+
+/// rmw_zenoh's default history depth (`qos.cpp`); a token leaves it out.
+const DEFAULT_DEPTH: u32 = 42;
+
+impl Qos {
+    /// The token's QoS chunk:
+    /// `<reliability>:<durability>:<history>,<depth>:<deadline s>,<ns>:<lifespan s>,<ns>:<liveliness>,<lease s>,<ns>`,
+    /// each part empty where it equals rmw_zenoh's default (reliable, volatile, keep
+    /// last, depth 42, infinite durations, automatic liveliness); `rmw/types.h` numbers
+    /// best effort 2. A reliable depth-7 publisher: `::,7:,:,:,,`.
+    pub fn key(&self) -> String {
+        let reliability = match self.reliability {
+            Reliability::Reliable => "",
+            Reliability::BestEffort => "2",
+        };
+        let depth = if self.depth == DEFAULT_DEPTH {
+            String::new()
+        } else {
+            self.depth.to_string()
+        };
+        format!("{reliability}::,{depth}:,:,:,,")
+    }
+}
+
+/// Bytes of an attachment: two i64, the GID's length byte, the 16-byte GID.
+pub const ATTACHMENT_BYTES: usize = 33;
+
+/// The attachment rmw_zenoh puts on every message (`attachment_helpers.cpp`, zenoh-ext
+/// serialization: integers little-endian, the `std::array` GID as a sequence with a
+/// LEB128 length). rmw_zenoh drops a sample that has none.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Attachment {
+    /// The publisher's message count, from 1.
+    pub sequence_number: i64,
+    /// When the message was published, ns since the Unix epoch.
+    pub source_timestamp_ns: i64,
+    /// The publisher's 16-byte id.
+    pub source_gid: [u8; 16],
+}
+
+/// Why bytes are not an rmw_zenoh attachment.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
+#[error("not an rmw_zenoh attachment: {len} bytes, expected {ATTACHMENT_BYTES} with a GID of 16")]
+pub struct AttachmentError {
+    /// The length found.
+    pub len: usize,
+}
+
+impl Attachment {
+    /// The attachment's bytes.
+    pub fn encode(&self) -> [u8; ATTACHMENT_BYTES] {
+        let mut out = [0u8; ATTACHMENT_BYTES];
+        out[0..8].copy_from_slice(&self.sequence_number.to_le_bytes());
+        out[8..16].copy_from_slice(&self.source_timestamp_ns.to_le_bytes());
+        out[16] = 16;
+        out[17..].copy_from_slice(&self.source_gid);
+        out
+    }
+
+    /// Reads an attachment.
+    pub fn decode(bytes: &[u8]) -> Result<Self, AttachmentError> {
+        let fail = AttachmentError { len: bytes.len() };
+        if bytes.len() != ATTACHMENT_BYTES || bytes[16] != 16 {
+            return Err(fail);
+        }
+        let i64_at = |i: usize| {
+            let mut b = [0u8; 8];
+            b.copy_from_slice(&bytes[i..i + 8]);
+            i64::from_le_bytes(b)
+        };
+        let mut source_gid = [0u8; 16];
+        source_gid.copy_from_slice(&bytes[17..]);
+        Ok(Self {
+            sequence_number: i64_at(0),
+            source_timestamp_ns: i64_at(8),
+            source_gid,
+        })
+    }
+}
+
+/// A publisher's GID: the 128-bit FNV-1a hash of its liveliness token. rmw_zenoh hashes
+/// the token with XXH3-128; subscribers only compare GIDs with each other, so any hash
+/// that differs between publishers serves, and this one needs no dependency.
+pub fn gid_of(token: &str) -> [u8; 16] {
+    const OFFSET: u128 = 0x6c62_272e_07bb_0142_62b8_2175_6295_c58d;
+    const PRIME: u128 = 0x0000_0000_0100_0000_0000_0000_0000_013b;
+    let hash = token
+        .bytes()
+        .fold(OFFSET, |h, b| (h ^ u128::from(b)).wrapping_mul(PRIME));
+    hash.to_le_bytes()
+}
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used)]
+    use super::*;
+
+    const STRING: MessageType = MessageType {
+        name: "std_msgs/msg/String",
+        dds_name: "std_msgs::msg::dds_::String_",
+        hash: "RIHS01_df668c740482bbd48fb39d76a70dfd4bd59db1288021743503259e948f6b1a18",
+    };
+
+    #[test]
+    fn the_design_documents_examples_come_out_verbatim() {
+        // rmw_zenoh docs/design.md: the talker's topic and tokens.
+        assert_eq!(
+            topic_key_expr(0, "/chatter", &STRING),
+            "0/chatter/std_msgs::msg::dds_::String_/RIHS01_df668c740482bbd48fb39d76a70dfd4bd59db1288021743503259e948f6b1a18"
+        );
+        let talker = NodeIdentity {
+            domain_id: 0,
+            zid: "8b20917502ee955ac4476e0266340d5c".into(),
+            node_id: 0,
+            namespace: "/".into(),
+            name: "talker".into(),
+        };
+        let qos = Qos {
+            reliability: Reliability::Reliable,
+            depth: 7,
+        };
+        assert_eq!(
+            talker.publisher_token(10, "/chatter", &STRING, &qos),
+            "@ros2_lv/0/8b20917502ee955ac4476e0266340d5c/0/10/MP/%/%/talker/%chatter/std_msgs::msg::dds_::String_/RIHS01_df668c740482bbd48fb39d76a70dfd4bd59db1288021743503259e948f6b1a18/::,7:,:,:,,"
+        );
+        let listener = NodeIdentity {
+            zid: "aac3178e146ba6f1fc6e6a4085e77f21".into(),
+            name: "listener".into(),
+            ..talker
+        };
+        assert_eq!(
+            listener.node_token(),
+            "@ros2_lv/0/aac3178e146ba6f1fc6e6a4085e77f21/0/0/NN/%/%/listener"
+        );
+    }
+
+    #[test]
+    fn namespaces_and_nested_topics_are_mangled() {
+        assert_eq!(
+            topic_key_expr(3, "/robot1/points/", &POINT_CLOUD2),
+            format!(
+                "3/robot1/points/sensor_msgs::msg::dds_::PointCloud2_/{}",
+                POINT_CLOUD2.hash
+            )
+        );
+        assert_eq!(mangle("/robot1/points"), "%robot1%points");
+        assert_eq!(mangle(""), "%");
+        let qos = Qos {
+            reliability: Reliability::BestEffort,
+            depth: 42,
+        };
+        assert_eq!(qos.key(), "2::,:,:,:,,");
+    }
+
+    #[test]
+    fn the_attachment_is_33_bytes_and_round_trips() {
+        let a = Attachment {
+            sequence_number: 1,
+            source_timestamp_ns: 1_700_000_000_000_000_000,
+            source_gid: gid_of("token"),
+        };
+        let bytes = a.encode();
+        assert_eq!(&bytes[0..8], &[1, 0, 0, 0, 0, 0, 0, 0]);
+        assert_eq!(bytes[16], 16);
+        assert_eq!(Attachment::decode(&bytes), Ok(a));
+        assert!(Attachment::decode(&bytes[..32]).is_err());
+        let mut bad = bytes;
+        bad[16] = 15;
+        assert!(Attachment::decode(&bad).is_err());
+    }
+
+    #[test]
+    fn gids_differ_between_tokens() {
+        assert_ne!(gid_of("@ros2_lv/0/a/0/1/MP"), gid_of("@ros2_lv/0/a/0/2/MP"));
+        assert_eq!(gid_of("x"), gid_of("x"));
+    }
+}
