@@ -38,6 +38,9 @@ fn parameters(kind: &NodeKind) -> Vec<(&'static str, String)> {
         NodeKind::Mapper(p) => crate::mapping::describe_mapper(p),
         NodeKind::Foxglove(p) => crate::viewer::describe_foxglove(p),
         NodeKind::Mcap(p) => crate::viewer::describe_mcap(p),
+        NodeKind::Ros2(p) => crate::zenoh::describe_ros2(p),
+        NodeKind::BridgeOut(p) => crate::zenoh::describe_bridge_out(p),
+        NodeKind::BridgeIn(p) => crate::zenoh::describe_bridge_in(p),
         NodeKind::Record(p) => vec![
             ("dir", p.dir.display().to_string()),
             ("every", p.every.to_string()),

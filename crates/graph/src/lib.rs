@@ -20,6 +20,7 @@ mod stages;
 mod suggest;
 mod validate;
 mod viewer;
+mod zenoh;
 
 pub use diagnostics::{Diagnostic, Diagnostics};
 pub use file_source::FileParams;
@@ -42,6 +43,12 @@ pub use stages::{ClusterParams, FilterParams, GroundParams, DEFAULT_MAX_CLUSTERS
 pub use viewer::{
     FoxgloveParams, McapCompression, McapParams, ViewerOutput, DEFAULT_CHUNK_SIZE_BYTES,
     DEFAULT_FRAME_ID, DEFAULT_LISTEN, DEFAULT_TRAJECTORY_POSES,
+};
+pub use zenoh::{
+    bridge_key_expr, BridgeInParams, BridgeOutParams, LinkClock, Ros2Params, ZenohEndpoint,
+    ZenohMode, DEFAULT_BRIDGE_LISTEN, DEFAULT_DOMAIN_ID, DEFAULT_FRAME_ID as DEFAULT_ROS2_FRAME_ID,
+    DEFAULT_MAP_FRAME_ID, DEFAULT_ROS2_CONNECT, DEFAULT_ROS2_POSE_TOPIC, DEFAULT_ROS2_TOPIC,
+    MAX_BRIDGE_POINTS, MAX_DOMAIN_ID,
 };
 
 /// The most nodes a source -> ... -> sink chain may have: a frame's header has room for
@@ -297,6 +304,16 @@ pub enum NodeKind {
     /// `kind = "mcap"`: records its input's points (and the boxes and poses upstream)
     /// into an MCAP file; publishes nothing.
     Mcap(McapParams),
+    /// `kind = "ros2"`: publishes frames as `sensor_msgs/msg/PointCloud2` (and a mapper
+    /// input's poses as `geometry_msgs/msg/PoseStamped`) where ROS 2 with rmw_zenoh
+    /// subscribes; publishes nothing in the graph.
+    Ros2(Ros2Params),
+    /// `kind = "bridge_out"`: sends its input's frames over Zenoh to another graph's
+    /// `bridge_in`, on another computer; publishes nothing in the graph.
+    BridgeOut(BridgeOutParams),
+    /// `kind = "bridge_in"`: receives another graph's frames from its `bridge_out` and
+    /// publishes them in this graph.
+    BridgeIn(BridgeInParams),
 }
 
 impl NodeKind {
@@ -315,6 +332,9 @@ impl NodeKind {
             NodeKind::Mapper(_) => "mapper",
             NodeKind::Foxglove(_) => "foxglove",
             NodeKind::Mcap(_) => "mcap",
+            NodeKind::Ros2(_) => "ros2",
+            NodeKind::BridgeOut(_) => "bridge_out",
+            NodeKind::BridgeIn(_) => "bridge_in",
         }
     }
 
@@ -324,9 +344,12 @@ impl NodeKind {
             NodeKind::Synthetic(_)
             | NodeKind::Velodyne(_)
             | NodeKind::Ouster(_)
-            | NodeKind::File(_) => None,
+            | NodeKind::File(_)
+            | NodeKind::BridgeIn(_) => None,
             NodeKind::Passthrough(_)
             | NodeKind::Record(_)
+            | NodeKind::Ros2(_)
+            | NodeKind::BridgeOut(_)
             | NodeKind::Filter(_)
             | NodeKind::Ground(_)
             | NodeKind::Cluster(_)
@@ -347,8 +370,13 @@ impl NodeKind {
             | NodeKind::Filter(_)
             | NodeKind::Ground(_)
             | NodeKind::Cluster(_)
-            | NodeKind::Mapper(_) => Some(DataKind::Points),
-            NodeKind::Record(_) | NodeKind::Foxglove(_) | NodeKind::Mcap(_) => None,
+            | NodeKind::Mapper(_)
+            | NodeKind::BridgeIn(_) => Some(DataKind::Points),
+            NodeKind::Record(_)
+            | NodeKind::Foxglove(_)
+            | NodeKind::Mcap(_)
+            | NodeKind::Ros2(_)
+            | NodeKind::BridgeOut(_) => None,
         }
     }
 }
