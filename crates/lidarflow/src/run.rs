@@ -197,12 +197,6 @@ pub fn run(args: &RunArgs) -> anyhow::Result<ExitCode> {
         .into());
     }
     let outcome = launch(&args.graph, args.duration, 0, args.sample_every, &mut show)?;
-    // A verdict needs a few samples; short runs say nothing.
-    if let Some(resources) = &outcome.report.resources {
-        if resources.samples.len() >= Trend::MIN_SAMPLES {
-            println!("resources: {}", resources.verdict);
-        }
-    }
     let report = &outcome.report;
     println!(
         "lidarflow: `{}` stopped ({}) after {:.1} s",
@@ -211,6 +205,12 @@ pub fn run(args: &RunArgs) -> anyhow::Result<ExitCode> {
         report.duration_s
     );
     print!("{}", render_table(report));
+    // A verdict needs a few samples; short runs say nothing.
+    if let Some(resources) = &report.resources {
+        if resources.samples.len() >= Trend::MIN_SAMPLES {
+            println!("resources: {}", resources.verdict);
+        }
+    }
     if let Some(path) = &args.report {
         write_report(path, report)?;
     }
@@ -351,7 +351,8 @@ pub fn launch(
                 (now - start_ns) as f64 / 1e9,
                 &pids,
             ));
-            next_sample_ns += sample_every_ns;
+            // After a stall of the launcher, sample on from now rather than catch up.
+            next_sample_ns = (next_sample_ns + sample_every_ns).max(now + sample_every_ns / 2);
         }
         // Sleeps, returning early on SIGINT/SIGTERM (checked at the top).
         let _ = bus.wait(POLL);
