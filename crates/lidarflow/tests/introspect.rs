@@ -8,7 +8,7 @@ use std::path::Path;
 use std::process::{Child, Command, Output, Stdio};
 use std::time::{Duration, Instant};
 
-use common::{node_pid, scratch, wait_for_node, LIDARFLOW};
+use common::{graph_file, node_pid, scratch, wait_for_node, LIDARFLOW};
 use serde_json::Value;
 
 /// `lidarflow ARGS` with the test's runtime folder.
@@ -58,16 +58,12 @@ fn start(runtime: &Path, graph: &Path) -> Child {
 fn list_echo_and_hz_describe_a_running_graph() {
     let dir = scratch("introspect");
     let runtime = dir.join("run");
-    let name = format!("introspect-{}", std::process::id());
-    let graph = dir.join("graph.toml");
-    std::fs::write(
-        &graph,
-        format!(
-            "name = \"{name}\"\n[nodes.src]\nkind = \"synthetic\"\nrate_hz = 20\nrings = 16\ncolumns = 500\n\n\
-             [nodes.relay]\nkind = \"passthrough\"\ninput = \"src\"\n"
-        ),
-    )
-    .unwrap();
+    let (name, graph) = graph_file(
+        &dir,
+        "introspect",
+        "[nodes.src]\nkind = \"synthetic\"\nrate_hz = 20\nrings = 16\ncolumns = 500\n\n\
+         [nodes.relay]\nkind = \"passthrough\"\ninput = \"src\"\n",
+    );
     let mut launcher = start(&runtime, &graph);
     let src_pid = wait_for_node(&graph, "src");
     let relay_pid = wait_for_node(&graph, "relay");
@@ -207,17 +203,13 @@ fn list_echo_and_hz_describe_a_running_graph() {
 #[test]
 fn logs_filter_by_level_and_come_as_json_on_request() {
     let dir = scratch("logs");
-    let name = format!("logs-{}", std::process::id());
-    let graph = dir.join("graph.toml");
     // A 0.001 ms budget: the relay warns about misses; the run's end is info.
-    std::fs::write(
-        &graph,
-        format!(
-            "name = \"{name}\"\n[nodes.src]\nkind = \"synthetic\"\nframes = 20\nrate_hz = 20\n\n\
-             [nodes.relay]\nkind = \"passthrough\"\ninput = \"src\"\nbudget_ms = 0.001\nwork_ms = 0.1\n"
-        ),
-    )
-    .unwrap();
+    let (_, graph) = graph_file(
+        &dir,
+        "logs",
+        "[nodes.src]\nkind = \"synthetic\"\nframes = 20\nrate_hz = 20\n\n\
+         [nodes.relay]\nkind = \"passthrough\"\ninput = \"src\"\nbudget_ms = 0.001\nwork_ms = 0.1\n",
+    );
     let run = |env: &[(&str, &str)]| {
         let out = Command::new(LIDARFLOW)
             .envs(env.iter().copied())

@@ -13,7 +13,7 @@ use std::io::Read;
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
-use common::{read_report, scratch, stage, LIDARFLOW};
+use common::{graph_file, read_report, scratch, stage, LIDARFLOW};
 
 /// The receive buffer the graph asks for; the kernel grants at most `net.core.rmem_max`.
 const RECV_BUFFER_BYTES: u64 = 8 << 20;
@@ -103,13 +103,11 @@ fn twice_an_os128_2048x10_over_loopback_loses_no_packet_and_a_slow_consumer_drop
         .local_addr()
         .unwrap()
         .port();
-    let name = format!("overload-{}", std::process::id());
-    let graph = dir.join("graph.toml");
-    std::fs::write(
-        &graph,
-        format!(
-            r#"name = "{name}"
-[nodes.lidar]
+    let (_, graph) = graph_file(
+        &dir,
+        "overload",
+        &format!(
+            r#"[nodes.lidar]
 kind = "ouster"
 source = "udp://127.0.0.1:{port}"
 sensor_address = "127.0.0.1"
@@ -128,8 +126,7 @@ input = "lidar"
 work_ms = 80
 "#
         ),
-    )
-    .unwrap();
+    );
     let report_path = dir.join("report.json");
     let mut launcher = Command::new(LIDARFLOW)
         .arg("run")

@@ -11,7 +11,7 @@ mod common;
 
 use std::process::Command;
 
-use common::{read_report, scratch, stage, LIDARFLOW};
+use common::{graph_file, read_report, scratch, stage, LIDARFLOW};
 
 const NODES: [&str; 5] = ["lidar", "filter", "ground", "cluster", "mapper"];
 
@@ -33,13 +33,10 @@ fn a_looping_replay_through_the_full_graph_keeps_memory_descriptors_and_shm_flat
         "{}",
         String::from_utf8_lossy(&sim.stderr)
     );
-    let name = format!("soak-{}", std::process::id());
-    let graph = dir.join("graph.toml");
-    std::fs::write(
-        &graph,
-        format!(
-            r#"name = "{name}"
-[nodes.lidar]
+    let (_, graph) = graph_file(
+        &dir,
+        "soak",
+        r#"[nodes.lidar]
 kind = "velodyne"
 model = "VLP-16"
 source = "pcap://sim/capture.pcap"
@@ -62,10 +59,8 @@ input = "ground"
 [nodes.mapper]
 kind = "mapper"
 input = "filter"
-"#
-        ),
-    )
-    .unwrap();
+"#,
+    );
     let report_path = dir.join("report.json");
     let out = Command::new(LIDARFLOW)
         .arg("run")

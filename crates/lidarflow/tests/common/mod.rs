@@ -19,6 +19,15 @@ pub fn scratch(tag: &str) -> PathBuf {
     dir
 }
 
+/// Writes `dir/graph.toml`: `name = "TAG-PID"` (graph names are machine-wide, so each
+/// test process gets its own), then `body`. Returns the name and the file.
+pub fn graph_file(dir: &Path, tag: &str, body: &str) -> (String, PathBuf) {
+    let name = format!("{tag}-{}", std::process::id());
+    let path = dir.join("graph.toml");
+    std::fs::write(&path, format!("name = \"{name}\"\n{body}")).unwrap();
+    (name, path)
+}
+
 /// iceoryx2's files in /dev/shm and its temp folder, except its one global registry.
 pub fn iceoryx2_files() -> Vec<String> {
     let mut files = Vec::new();
