@@ -94,6 +94,16 @@ pub(crate) fn push_f32(out: &mut Vec<u8>, v: f32) {
     let _ = write!(out, "{v}");
 }
 
+/// Appends a point's `x`, `y` and `z` the way [`push_f32`] does, `separator` between
+/// them (the start of a text row in PCD ascii, XYZ and CSV).
+pub(crate) fn push_xyz(out: &mut Vec<u8>, p: &Point, separator: u8) {
+    push_f32(out, p.x);
+    out.push(separator);
+    push_f32(out, p.y);
+    out.push(separator);
+    push_f32(out, p.z);
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

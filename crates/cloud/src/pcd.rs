@@ -10,7 +10,7 @@
 
 use std::io::Write;
 
-use crate::fields::{is_finite, push_f32, set, slot_of, Slot};
+use crate::fields::{is_finite, push_xyz, set, slot_of, Slot};
 use crate::lzf;
 use crate::{FrameHeader, Point};
 
@@ -171,11 +171,7 @@ pub(crate) fn encode_with(
         }
         PcdEncoding::Ascii => {
             for p in points {
-                push_f32(out, p.x);
-                out.push(b' ');
-                push_f32(out, p.y);
-                out.push(b' ');
-                push_f32(out, p.z);
+                push_xyz(out, p, b' ');
                 let _ = writeln!(
                     out,
                     " {} {} {} {} {} {}",

@@ -69,11 +69,72 @@ impl Point {
     pub fn range_m(&self) -> f32 {
         (self.x * self.x + self.y * self.y + self.z * self.z).sqrt()
     }
+
+    /// The point as [`Point::WIRE_BYTES`] little-endian bytes in field order (x y z
+    /// f32, intensity u16, ring, return, time u32, cluster u16, label, reserved): the
+    /// in-memory layout on little-endian machines, spelt out for formats that cross
+    /// machines (the bridge, Foxglove clouds).
+    pub fn to_le_bytes(&self) -> [u8; Self::WIRE_BYTES] {
+        let mut b = [0u8; Self::WIRE_BYTES];
+        b[0..4].copy_from_slice(&self.x.to_le_bytes());
+        b[4..8].copy_from_slice(&self.y.to_le_bytes());
+        b[8..12].copy_from_slice(&self.z.to_le_bytes());
+        b[12..14].copy_from_slice(&self.intensity.to_le_bytes());
+        b[14] = self.ring;
+        b[15] = self.return_index;
+        b[16..20].copy_from_slice(&self.time_offset_ns.to_le_bytes());
+        b[20..22].copy_from_slice(&self.cluster.to_le_bytes());
+        b[22] = self.label;
+        b[23] = self.reserved;
+        b
+    }
+
+    /// The point [`Point::to_le_bytes`] wrote.
+    pub fn from_le_bytes(b: &[u8; Self::WIRE_BYTES]) -> Self {
+        let f32_at = |i: usize| f32::from_le_bytes([b[i], b[i + 1], b[i + 2], b[i + 3]]);
+        Self {
+            x: f32_at(0),
+            y: f32_at(4),
+            z: f32_at(8),
+            intensity: u16::from_le_bytes([b[12], b[13]]),
+            ring: b[14],
+            return_index: b[15],
+            time_offset_ns: u32::from_le_bytes([b[16], b[17], b[18], b[19]]),
+            cluster: u16::from_le_bytes([b[20], b[21]]),
+            label: b[22],
+            reserved: b[23],
+        }
+    }
+
+    /// Bytes of [`Point::to_le_bytes`].
+    pub const WIRE_BYTES: usize = 24;
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn wire_bytes_round_trip_in_field_order() {
+        let p = Point {
+            x: 1.5,
+            y: -2.25,
+            z: 3.0,
+            intensity: 0x1234,
+            ring: 7,
+            return_index: 1,
+            time_offset_ns: 0x0102_0304,
+            cluster: 0xabcd,
+            label: 2,
+            reserved: 9,
+        };
+        let b = p.to_le_bytes();
+        assert_eq!(&b[0..4], &1.5f32.to_le_bytes());
+        assert_eq!(&b[12..14], &[0x34, 0x12]);
+        assert_eq!(&b[16..20], &[0x04, 0x03, 0x02, 0x01]);
+        assert_eq!((b[14], b[15], b[22], b[23]), (7, 1, 2, 9));
+        assert_eq!(Point::from_le_bytes(&b), p);
+    }
 
     #[test]
     fn point_is_24_bytes_without_padding() {

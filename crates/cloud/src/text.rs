@@ -7,7 +7,7 @@
 
 use std::io::Write;
 
-use crate::fields::{is_finite, push_f32, set, slot_of, Slot};
+use crate::fields::{is_finite, push_xyz, set, slot_of, Slot};
 use crate::Point;
 
 /// The header [`encode_csv`] writes.
@@ -162,11 +162,7 @@ pub(crate) fn encode_xyz(points: &[Point], out: &mut Vec<u8>) {
     out.clear();
     out.reserve(points.len() * 32);
     for p in points {
-        push_f32(out, p.x);
-        out.push(b' ');
-        push_f32(out, p.y);
-        out.push(b' ');
-        push_f32(out, p.z);
+        push_xyz(out, p, b' ');
         // Writing to a Vec cannot fail.
         let _ = writeln!(out, " {}", p.intensity);
     }
@@ -180,11 +176,7 @@ pub(crate) fn encode_csv(points: &[Point], out: &mut Vec<u8>) {
     out.extend_from_slice(CSV_HEADER.as_bytes());
     out.push(b'\n');
     for p in points {
-        push_f32(out, p.x);
-        out.push(b',');
-        push_f32(out, p.y);
-        out.push(b',');
-        push_f32(out, p.z);
+        push_xyz(out, p, b',');
         let _ = writeln!(
             out,
             ",{},{},{},{},{},{}",

@@ -102,7 +102,7 @@ pub fn timestamp(ns: u64) -> Timestamp {
 }
 
 /// Bytes per point in a [`PointCloud`]'s data: a [`Point`], field for field.
-pub const POINT_STRIDE: usize = std::mem::size_of::<Point>();
+pub const POINT_STRIDE: usize = Point::WIRE_BYTES;
 
 /// The point fields a cloud carries: every field of [`Point`] but `reserved`, at the
 /// same offsets (little-endian), so Foxglove can colour by `intensity`, `label`,
@@ -148,22 +148,6 @@ pub fn point_fields() -> Vec<PackedElementField> {
             NumericType::Uint8,
         ),
     ]
-}
-
-/// One point as the cloud's data stores it (the layout of [`point_fields`]).
-fn point_bytes(p: &Point) -> [u8; POINT_STRIDE] {
-    let mut b = [0u8; POINT_STRIDE];
-    b[0..4].copy_from_slice(&p.x.to_le_bytes());
-    b[4..8].copy_from_slice(&p.y.to_le_bytes());
-    b[8..12].copy_from_slice(&p.z.to_le_bytes());
-    b[12..14].copy_from_slice(&p.intensity.to_le_bytes());
-    b[14] = p.ring;
-    b[15] = p.return_index;
-    b[16..20].copy_from_slice(&p.time_offset_ns.to_le_bytes());
-    b[20..22].copy_from_slice(&p.cluster.to_le_bytes());
-    b[22] = p.label;
-    b[23] = p.reserved;
-    b
 }
 
 /// Protobuf key of `PointCloud.data` (field 6, length-delimited).
@@ -214,7 +198,7 @@ impl PointCloudEncoder {
         out.push(POINT_CLOUD_DATA_KEY);
         put_varint(out, data_len as u64);
         for p in points {
-            out.extend_from_slice(&point_bytes(p));
+            out.extend_from_slice(&p.to_le_bytes());
         }
     }
 }

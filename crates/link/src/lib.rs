@@ -16,7 +16,7 @@ pub const MAGIC: [u8; 4] = *b"LFB1";
 pub const HEADER_BYTES: usize = 76;
 
 /// Bytes of one encoded point.
-pub const POINT_BYTES: usize = 24;
+pub const POINT_BYTES: usize = Point::WIRE_BYTES;
 
 /// Why bytes are not a bridge message.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
@@ -169,44 +169,18 @@ pub fn encode_frame(header: &LinkHeader, points: &[Point], out: &mut Vec<u8>) {
     out.reserve(HEADER_BYTES + header.points_bytes());
     out.extend_from_slice(&header.encode());
     for p in &points[..header.point_count as usize] {
-        out.extend_from_slice(&encode_point(p));
+        out.extend_from_slice(&p.to_le_bytes());
     }
-}
-
-/// One point's bytes.
-pub fn encode_point(p: &Point) -> [u8; POINT_BYTES] {
-    let mut b = [0u8; POINT_BYTES];
-    b[0..4].copy_from_slice(&p.x.to_le_bytes());
-    b[4..8].copy_from_slice(&p.y.to_le_bytes());
-    b[8..12].copy_from_slice(&p.z.to_le_bytes());
-    b[12..14].copy_from_slice(&p.intensity.to_le_bytes());
-    b[14] = p.ring;
-    b[15] = p.return_index;
-    b[16..20].copy_from_slice(&p.time_offset_ns.to_le_bytes());
-    b[20..22].copy_from_slice(&p.cluster.to_le_bytes());
-    b[22] = p.label;
-    b[23] = p.reserved;
-    b
 }
 
 /// Decodes whole points from `bytes` into `out`, as many as both hold; returns how many.
 pub fn decode_points(bytes: &[u8], out: &mut [Point]) -> usize {
     let mut n = 0;
     for (b, p) in bytes.chunks_exact(POINT_BYTES).zip(out.iter_mut()) {
-        let f32_at = |i: usize| f32::from_le_bytes([b[i], b[i + 1], b[i + 2], b[i + 3]]);
-        *p = Point {
-            x: f32_at(0),
-            y: f32_at(4),
-            z: f32_at(8),
-            intensity: u16::from_le_bytes([b[12], b[13]]),
-            ring: b[14],
-            return_index: b[15],
-            time_offset_ns: u32::from_le_bytes([b[16], b[17], b[18], b[19]]),
-            cluster: u16::from_le_bytes([b[20], b[21]]),
-            label: b[22],
-            reserved: b[23],
-        };
-        n += 1;
+        if let Ok(b) = b.try_into() {
+            *p = Point::from_le_bytes(b);
+            n += 1;
+        }
     }
     n
 }
