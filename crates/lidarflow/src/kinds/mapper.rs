@@ -42,6 +42,67 @@ pub const LOCALISE_MAX_SPEED_MPS: f64 = 20.0;
 pub const LOCALISE_AGREE_RAD: f64 = 0.1;
 /// Turn rate assumed between the two frames that must agree, rad/s (about 90 deg/s).
 pub const LOCALISE_MAX_YAW_RATE_RADPS: f64 = 1.6;
+/// How long a found place waits, in sensor time, for a later frame to agree with it.
+/// Frames that find no place in between do not void it: on a 2-core machine RANSAC
+/// alternated found / not found on a street drive, so consecutive-only agreement gave
+/// up on a place three frames had found. Past 0.5 s the allowance for motion
+/// (1 m + 20 m/s x 0.5 s = 11 m) would reach the 13 m look-alike spots seen on the
+/// street, so an older place is dropped instead.
+pub const LOCALISE_CANDIDATE_MAX_AGE_NS: u64 = 500_000_000;
+
+/// What one frame's place in the initial map does to the vote.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Vote {
+    /// It agrees with the last place found: the sensor is there.
+    Agreed(Pose),
+    /// It is too far from the last place found to be the same one; it replaces it.
+    Disagreed {
+        moved_m: f64,
+        turned_rad: f64,
+        apart_s: f64,
+    },
+    /// No place, or nothing fresh to compare with yet.
+    Pending,
+}
+
+/// Decides when global registration has found the sensor's place in the initial map:
+/// two frames' places must agree, up to what the robot can move between them.
+#[derive(Debug, Default)]
+pub struct PlaceVotes {
+    /// The last place found and its frame's sensor time.
+    last: Option<(Pose, u64)>,
+}
+
+impl PlaceVotes {
+    /// Takes one frame's place (`None` when registration found none) at `stamp_ns`.
+    pub fn offer(&mut self, place: Option<Pose>, stamp_ns: u64) -> Vote {
+        let Some(pose) = place else {
+            return Vote::Pending;
+        };
+        let last = self.last.replace((pose, stamp_ns));
+        let Some((before, before_ns)) =
+            last.filter(|&(_, t)| stamp_ns.saturating_sub(t) <= LOCALISE_CANDIDATE_MAX_AGE_NS)
+        else {
+            return Vote::Pending;
+        };
+        let apart_s = stamp_ns.saturating_sub(before_ns) as f64 / 1e9;
+        let apart = before.inverse().compose(&pose);
+        let [x, y, z] = apart.translation_m;
+        let moved_m = (x * x + y * y + z * z).sqrt();
+        let turned_rad = apart.rotation_angle_rad();
+        if moved_m <= LOCALISE_AGREE_M + LOCALISE_MAX_SPEED_MPS * apart_s
+            && turned_rad <= LOCALISE_AGREE_RAD + LOCALISE_MAX_YAW_RATE_RADPS * apart_s
+        {
+            Vote::Agreed(pose)
+        } else {
+            Vote::Disagreed {
+                moved_m,
+                turned_rad,
+                apart_s,
+            }
+        }
+    }
+}
 
 /// A mapper node's state.
 pub struct Mapper {
@@ -58,9 +119,8 @@ pub struct Mapper {
     static_map: Option<VoxelMap>,
     /// Frames global registration has been tried on so far.
     attempts: u32,
-    /// The last frame's place in the initial map (and its sensor time), waiting for
-    /// the next frame to agree.
-    candidate: Option<(Pose, u64)>,
+    /// The places found in the initial map so far, waiting for two to agree.
+    votes: PlaceVotes,
     scratch: Vec<Point>,
     encoded: Vec<u8>,
 }
@@ -147,7 +207,7 @@ impl Mapper {
             initial,
             static_map,
             attempts: 0,
-            candidate: None,
+            votes: PlaceVotes::default(),
             scratch: Vec::new(),
             encoded: Vec::new(),
         })
@@ -169,26 +229,22 @@ impl Mapper {
         if let Some(initial) = self.initial.take() {
             self.attempts += 1;
             let place = self.localise(stage, frame.points(), &initial);
-            let agreed = match (place, self.candidate) {
-                (Some(pose), Some((before, before_ns))) => {
-                    let dt_s = header.last_point_ns.saturating_sub(before_ns) as f64 / 1e9;
-                    let apart = before.inverse().compose(&pose);
-                    let [x, y, z] = apart.translation_m;
-                    let moved_m = (x * x + y * y + z * z).sqrt();
-                    let turned_rad = apart.rotation_angle_rad();
-                    let ok = moved_m <= LOCALISE_AGREE_M + LOCALISE_MAX_SPEED_MPS * dt_s
-                        && turned_rad <= LOCALISE_AGREE_RAD + LOCALISE_MAX_YAW_RATE_RADPS * dt_s;
-                    if !ok {
-                        tracing::info!(
-                            "[{}] frame {} places the sensor {moved_m:.2} m / {:.1} deg from the previous frame's place in the initial map ({dt_s:.2} s apart): not the same place; trying again",
-                            stage.node.name,
-                            header.sequence,
-                            turned_rad.to_degrees()
-                        );
-                    }
-                    ok.then_some(pose)
+            let agreed = match self.votes.offer(place, header.last_point_ns) {
+                Vote::Agreed(pose) => Some(pose),
+                Vote::Disagreed {
+                    moved_m,
+                    turned_rad,
+                    apart_s,
+                } => {
+                    tracing::info!(
+                        "[{}] frame {} places the sensor {moved_m:.2} m / {:.1} deg from the last place found in the initial map ({apart_s:.2} s apart): not the same place; trying again",
+                        stage.node.name,
+                        header.sequence,
+                        turned_rad.to_degrees()
+                    );
+                    None
                 }
-                _ => None,
+                Vote::Pending => None,
             };
             if let Some(pose) = agreed {
                 let [x, y, z] = pose.translation_m;
@@ -201,7 +257,6 @@ impl Mapper {
             } else {
                 // A place found but not yet confirmed, or none: try the next frame; this
                 // one passes on without a pose.
-                self.candidate = place.map(|pose| (pose, header.last_point_ns));
                 if self.attempts < LOCALISE_ATTEMPTS {
                     self.initial = Some(initial);
                     self.forward_unregistered(stage, frame, received_ns);
@@ -458,5 +513,75 @@ fn create_parent(path: &Path) -> anyhow::Result<()> {
         Some(dir) if !dir.as_os_str().is_empty() => std::fs::create_dir_all(dir)
             .with_context(|| format!("cannot create the folder {}", dir.display())),
         _ => Ok(()),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const FRAME_NS: u64 = 100_000_000;
+
+    fn at_x(x_m: f64) -> Pose {
+        let mut pose = Pose::IDENTITY;
+        pose.translation_m[0] = x_m;
+        pose
+    }
+
+    #[test]
+    fn two_nearby_places_agree_and_a_look_alike_does_not() {
+        let mut votes = PlaceVotes::default();
+        assert_eq!(votes.offer(Some(at_x(55.0)), 0), Vote::Pending);
+        // 13.5 m along in 0.1 s: a look-alike spot, not the same place.
+        assert!(matches!(
+            votes.offer(Some(at_x(41.5)), FRAME_NS),
+            Vote::Disagreed { moved_m, .. } if (moved_m - 13.5).abs() < 1e-9
+        ));
+        assert_eq!(
+            votes.offer(Some(at_x(42.0)), 2 * FRAME_NS),
+            Vote::Agreed(at_x(42.0))
+        );
+    }
+
+    #[test]
+    fn frames_with_no_place_do_not_void_the_last_place_found() {
+        // Found, not found, found, not found, found: what a 2-core CI run gave.
+        let mut votes = PlaceVotes::default();
+        assert_eq!(votes.offer(Some(at_x(41.9)), 0), Vote::Pending);
+        assert_eq!(votes.offer(None, FRAME_NS), Vote::Pending);
+        assert_eq!(
+            votes.offer(Some(at_x(42.9)), 2 * FRAME_NS),
+            Vote::Agreed(at_x(42.9))
+        );
+    }
+
+    #[test]
+    fn a_place_older_than_half_a_second_is_not_compared() {
+        let mut votes = PlaceVotes::default();
+        assert_eq!(votes.offer(Some(at_x(41.9)), 0), Vote::Pending);
+        for i in 1..6 {
+            assert_eq!(votes.offer(None, i * FRAME_NS), Vote::Pending);
+        }
+        // 0.6 s later the allowance would be 13 m: too loose to tell a look-alike.
+        assert_eq!(votes.offer(Some(at_x(54.9)), 6 * FRAME_NS), Vote::Pending);
+        // But that place is now the one the next frame must agree with.
+        assert_eq!(
+            votes.offer(Some(at_x(55.4)), 7 * FRAME_NS),
+            Vote::Agreed(at_x(55.4))
+        );
+    }
+
+    #[test]
+    fn a_turn_beyond_the_yaw_rate_is_not_the_same_place() {
+        let mut votes = PlaceVotes::default();
+        votes.offer(Some(at_x(0.0)), 0);
+        let mut turned = Pose::IDENTITY;
+        // 45 deg about z in 0.1 s: beyond 0.1 rad + 1.6 rad/s x 0.1 s.
+        let half = std::f64::consts::FRAC_PI_8;
+        turned.rotation_xyzw = [0.0, 0.0, half.sin(), half.cos()];
+        assert!(matches!(
+            votes.offer(Some(turned), FRAME_NS),
+            Vote::Disagreed { .. }
+        ));
     }
 }
