@@ -29,7 +29,10 @@ fn parameters(kind: &NodeKind) -> Vec<(&'static str, String)> {
             ("range_noise_m", p.range_noise_m.to_string()),
             ("seed", p.seed.to_string()),
         ],
-        NodeKind::Passthrough(p) => vec![("work_ms", p.work_ms.to_string())],
+        NodeKind::Passthrough(p) => vec![
+            ("work_ms", p.work_ms.to_string()),
+            ("sleep_ms", p.sleep_ms.to_string()),
+        ],
         NodeKind::Velodyne(p) => crate::sensor::describe(p),
         NodeKind::Ouster(p) => crate::ouster::describe(p),
         NodeKind::Filter(p) => crate::stages::describe_filter(p),
@@ -61,7 +64,7 @@ fn parameters(kind: &NodeKind) -> Vec<(&'static str, String)> {
 ///  0  lidar  synthetic    -      2 ms    on-failure  -       28800
 ///     rate_hz = 10, rings = 16, columns = 1800, frames = unlimited, range_noise_m = 0.01, seed = 0
 ///  1  relay  passthrough  lidar  5 ms    on-failure  4       28800
-///     work_ms = 0
+///     work_ms = 0, sleep_ms = 0
 /// ```
 impl fmt::Display for Graph {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {

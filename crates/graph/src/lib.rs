@@ -441,12 +441,16 @@ pub struct PassthroughParams {
     /// Busy-wait this long per frame, milliseconds (>= 0): a stand-in for real work, used
     /// by tests and demos to provoke budget misses.
     pub work_ms: f64,
+    /// Then sleep this long per frame, milliseconds (>= 0): a slow stage that leaves the
+    /// CPU free, like one waiting on a GPU or a disk.
+    pub sleep_ms: f64,
 }
 
 impl Default for PassthroughParams {
     fn default() -> Self {
         PassthroughParams {
             work_ms: DEFAULT_WORK_MS,
+            sleep_ms: 0.0,
         }
     }
 }

@@ -66,7 +66,7 @@ const SYNTHETIC_KEYS: &[&str] = &[
     "range_noise_m",
     "seed",
 ];
-const PASSTHROUGH_KEYS: &[&str] = &["work_ms"];
+const PASSTHROUGH_KEYS: &[&str] = &["work_ms", "sleep_ms"];
 const RECORD_KEYS: &[&str] = &["dir", "every", "format"];
 const RESTART_VALUES: &[&str] = &["always", "on-failure", "never"];
 
@@ -769,6 +769,17 @@ impl<'s> Checker<'s> {
             );
             if let Some(work) = work {
                 params.work_ms = work;
+            }
+        }
+        if let Some((_, value)) = entries.take("sleep_ms") {
+            let sleep = self.number(
+                value,
+                &format!("`sleep_ms` {at}"),
+                "a number of milliseconds, 0 or more",
+                |ms| ms >= 0.0,
+            );
+            if let Some(sleep) = sleep {
+                params.sleep_ms = sleep;
             }
         }
         params

@@ -96,7 +96,7 @@ fn unknown_key_lists_valid_keys_when_nothing_is_close() {
         1,
         "unknown key `voxel_size` in node `relay` (kind passthrough); valid keys are `kind`, \
          `input`, `budget_ms`, `end_to_end_budget_ms`, `restart`, `hang_timeout_ms`, `buffer`, \
-         `work_ms`",
+         `work_ms`, `sleep_ms`",
     );
 }
 
@@ -508,6 +508,7 @@ fn every_key_is_read() {
         panic!("{:?}", relay.kind)
     };
     assert_eq!(p.work_ms, 1.5);
+    assert_eq!(p.sleep_ms, 2.0);
 
     let rec_a = graph.node("rec_a").unwrap();
     assert_eq!(rec_a.input, Some(relay.id));
@@ -532,7 +533,7 @@ fn every_key_is_read() {
         "0.25 ms",
         "on-failure",
         "rate_hz = 20, rings = 32, columns = 1024, frames = 100, range_noise_m = 0, seed = 7",
-        "work_ms = 1.5",
+        "work_ms = 1.5, sleep_ms = 2",
         "dir = /tmp/lidarflow-frames, every = 5",
         "32768",
     ] {

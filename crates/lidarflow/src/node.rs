@@ -28,6 +28,15 @@ pub const STATS_INTERVAL_NS: u64 = 1_000_000_000;
 /// Longest a node sleeps before checking for SIGTERM, so `run` stops within its 2 s.
 pub const WAKE_CHECK: Duration = Duration::from_millis(100);
 
+/// How long a producer in a live graph waits at start for its consumers to connect
+/// before it sends anyway. Without the wait the first frames of a run could be lost to
+/// consumers still starting (a recording beginning at frame 1 or 2 on a loaded
+/// machine); a restarted producer hears its idle consumers within [`WAKE_CHECK`]. A
+/// consumer that never comes up (one crash-looping at start) costs the others this
+/// much of the sensor's first data, so it is kept to 1 s: consumers start in tens of
+/// milliseconds, a few hundred on a loaded 2-core machine.
+pub const LIVE_START_WAIT: Duration = Duration::from_secs(1);
+
 /// Environment variable through which `run` tells a child its launcher's pid, so the
 /// child can ask the kernel to stop it when the launcher dies.
 pub const PARENT_PID_ENV: &str = "LIDARFLOW_PARENT_PID";
@@ -52,36 +61,43 @@ pub struct Stage<'g> {
 impl<'g> Stage<'g> {
     /// The output publisher of this node (for kinds that produce data).
     ///
-    /// In a batch replay (`speed = "max"`) every frame must reach every node, and a
-    /// frame sent before a consumer has connected reaches nobody: so the publisher is
+    /// A frame sent before a consumer has connected reaches nobody: so the publisher is
     /// returned only once each of the node's consumers has said it is connected (the
     /// [`lidarflow_bus::ReadyListener`] handshake; the chain starts from its sinks up,
-    /// since each node subscribes after creating its own publisher).
+    /// since each node subscribes after creating its own publisher). In a batch replay
+    /// (`speed = "max"`) every frame must reach every node, so it waits as long as it
+    /// takes; a live graph waits at most [`LIVE_START_WAIT`], so a consumer that never
+    /// comes up cannot hold the sensor's data back.
     pub fn publisher(&self) -> anyhow::Result<FramePublisher> {
         let spec = TopicSpec::for_node(self.graph, self.node.id);
         // The listener exists before the publisher, so a consumer that sees the
         // publisher can always be heard.
-        let mut ready = if self.graph.is_batch() {
-            Some(ReadyListener::create(&self.bus, &spec)?)
-        } else {
-            None
-        };
+        let mut ready = ReadyListener::create(&self.bus, &spec)?;
         let publisher = FramePublisher::create(&self.bus, &spec, u32::from(self.node.id))?;
-        if let Some(ready) = &mut ready {
-            let consumers = self.graph.consumers(self.node.id).count();
-            let since = monotonic_ns();
-            let mut said = false;
-            while ready.wait(Duration::from_millis(5)) < consumers && !self.stopping() {
-                if !said && monotonic_ns() - since > 5_000_000_000 {
-                    tracing::info!(
-                        "[{}] waiting for its {consumers} consumer(s) to connect before replaying",
-                        self.node.name
-                    );
-                    said = true;
-                }
+        let consumers = self.graph.consumers(self.node.id).count();
+        let batch = self.graph.is_batch();
+        let since = monotonic_ns();
+        let mut said = false;
+        while ready.wait(Duration::from_millis(5)) < consumers && !self.stopping() {
+            let waited = Duration::from_nanos(monotonic_ns() - since);
+            if !batch && waited >= LIVE_START_WAIT {
+                tracing::warn!(
+                    "[{}] starting with {} of its {consumers} consumer(s) connected after {} ms: frames sent before the others connect reach only the connected ones",
+                    self.node.name,
+                    ready.wait(Duration::ZERO),
+                    waited.as_millis()
+                );
+                break;
             }
-            publisher.connect();
+            if batch && !said && waited > Duration::from_secs(5) {
+                tracing::info!(
+                    "[{}] waiting for its {consumers} consumer(s) to connect before replaying",
+                    self.node.name
+                );
+                said = true;
+            }
         }
+        publisher.connect();
         Ok(publisher)
     }
 

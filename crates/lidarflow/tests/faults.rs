@@ -368,10 +368,13 @@ fn a_stage_that_fails_at_start_backs_off_and_the_rest_keep_running() {
         .map(|w| w[1].duration_since(w[0]).as_secs_f64())
         .collect();
     eprintln!("crash loop: exits {:?} s apart", gaps);
+    // The times are when this test's reader thread got each line, so a late read of one
+    // line shortens the next gap: 50 ms of slack for a loaded machine (a launcher with no
+    // backoff would still fail from the second gap on).
     for (n, gap) in gaps.iter().enumerate() {
         let backoff = 0.1 * f64::from(1u32 << n);
         assert!(
-            *gap >= backoff - 0.02 && *gap < backoff + 0.5,
+            *gap >= backoff - 0.05 && *gap < backoff + 0.5,
             "exit {} came {gap:.3} s after the previous; backoff {backoff} s\n{output}",
             n + 2
         );

@@ -13,7 +13,7 @@ use std::io::Read;
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
-use common::{graph_file, read_report, scratch, stage, LIDARFLOW};
+use common::{graph_file, read_report, scratch, stage, udp_receive_queue, LIDARFLOW};
 
 /// The receive buffer the graph asks for; the kernel grants at most `net.core.rmem_max`.
 const RECV_BUFFER_BYTES: u64 = 8 << 20;
@@ -27,20 +27,6 @@ fn udp_counter(name: &str) -> u64 {
     let (names, values) = (udp.next().unwrap(), udp.next().unwrap());
     let at = names.split_whitespace().position(|n| n == name).unwrap();
     values.split_whitespace().nth(at).unwrap().parse().unwrap()
-}
-
-/// Whether a UDP socket is bound to `port` (its line in `/proc/net/udp`).
-fn udp_port_bound(port: u16) -> bool {
-    let needle = format!(":{port:04X} ");
-    std::fs::read_to_string("/proc/net/udp")
-        .unwrap()
-        .lines()
-        .skip(1)
-        .any(|l| {
-            l.split_whitespace()
-                .nth(1)
-                .is_some_and(|a| format!("{a} ").ends_with(&needle))
-        })
 }
 
 /// The number before `what` in the node's summary line (`[lidar] 29728 lidar packets, ...`).
@@ -119,11 +105,13 @@ kind = "filter"
 input = "lidar"
 crop_range_m = [0.5, 50.0]
 
-# Slower than the sensor's 50 ms period at twice its rate.
+# Slower than the sensor's 50 ms period at twice its rate. It sleeps rather than
+# spins: a busy one would hold one of a 2-core machine's cores, and the test would
+# then measure the CPU left to the decoder, not the queue between them.
 [nodes.slow]
 kind = "passthrough"
 input = "lidar"
-work_ms = 80
+sleep_ms = 80
 "#
         ),
     );
@@ -138,7 +126,7 @@ work_ms = 80
         .spawn()
         .unwrap();
     let deadline = Instant::now() + Duration::from_secs(20);
-    while !udp_port_bound(port) {
+    while udp_receive_queue(port).is_none() {
         assert!(
             Instant::now() < deadline,
             "the ouster node never bound udp port {port}"
@@ -169,8 +157,12 @@ work_ms = 80
             .unwrap(),
         "packets (",
     );
-    // The decoder has had time to take the last datagrams off the socket.
-    std::thread::sleep(Duration::from_millis(500));
+    // Let the decoder take the last datagrams off the socket, however busy the machine.
+    let deadline = Instant::now() + Duration::from_secs(30);
+    while udp_receive_queue(port).is_some_and(|bytes| bytes > 0) && Instant::now() < deadline {
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    std::thread::sleep(Duration::from_millis(200));
     let kernel_buffer_errors = udp_counter("RcvbufErrors") - buffer_errors;
     let kernel_in_errors = udp_counter("InErrors") - in_errors;
     let _ = Command::new("kill")
@@ -196,11 +188,9 @@ work_ms = 80
         sent >= seconds * 2 * 1280 * 9 / 10,
         "the replay sent only {sent} packets in {seconds} s: {replay_log}"
     );
-    assert_eq!(
-        kernel_buffer_errors, 0,
-        "the kernel dropped datagrams\n{log}"
-    );
-    assert_eq!(kernel_in_errors, 0, "the kernel refused datagrams\n{log}");
+    // No datagram was lost: the socket's own drop count (/proc/net/udp, exact) is 0 and
+    // the decoder counted every datagram sent (below). The machine-wide /proc/net/snmp
+    // counters above are printed, not asserted: any other UDP user moves them.
     let lidar = stage(&report, "lidar");
     assert_eq!(lidar["kernel_drops"], 0, "{report:#}");
     assert_eq!(lidar["lost_packets"], 0, "{report:#}");

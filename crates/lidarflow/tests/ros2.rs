@@ -76,11 +76,15 @@ kind = "ros2"
 input = "mapper"
 connect = ["tcp/127.0.0.1:{port}"]
 frame_id = "velodyne"
+# The whole 3 s run: a busy machine must not make one of the two drop what the
+# other keeps (they are compared frame by frame).
+buffer = 32
 
 [nodes.rec]
 kind = "record"
 input = "mapper"
 dir = "frames"
+buffer = 32
 "#
         ),
     )

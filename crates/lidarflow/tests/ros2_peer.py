@@ -33,14 +33,12 @@ def main():
     session = zenoh.open(conf)
     clouds, poses, tokens = [], [], set()
 
-    def attachment(sample):
-        seq, stamp, gid = z_deserialize(tuple[Int64, Int64, list[UInt8]], sample.attachment)
+    def attachment(raw):
+        seq, stamp, gid = z_deserialize(tuple[Int64, Int64, list[UInt8]], zenoh.ZBytes(raw))
         return {"sequence_number": seq, "source_timestamp_ns": stamp, "gid_len": len(gid),
                 "gid": bytes(gid).hex()}
 
-    def on_sample(sample):
-        key = str(sample.key_expr)
-        payload = sample.payload.to_bytes()
+    def decode(key, payload, raw_attachment):
         parts = key.split("/")
         if "sensor_msgs::msg::dds_::PointCloud2_" in parts:
             msg = store.deserialize_cdr(payload, CLOUD)
@@ -53,7 +51,7 @@ def main():
             points = np.frombuffer(msg.data.tobytes(), dtype=dtype)
             clouds.append({
                 "key": key,
-                "attachment": attachment(sample),
+                "attachment": attachment(raw_attachment),
                 "stamp_ns": msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec,
                 "frame_id": msg.header.frame_id,
                 "height": msg.height,
@@ -73,7 +71,7 @@ def main():
             p, q = msg.pose.position, msg.pose.orientation
             poses.append({
                 "key": key,
-                "attachment": attachment(sample),
+                "attachment": attachment(raw_attachment),
                 "stamp_ns": msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec,
                 "frame_id": msg.header.frame_id,
                 "position": [p.x, p.y, p.z],
@@ -81,27 +79,35 @@ def main():
             })
 
     last_message = [time.time()]
+    received = []
 
+    # The callback only keeps the bytes: decoding in it would make a slow peer, and
+    # Zenoh drops what a slow subscriber cannot take.
     def on_any(sample):
         last_message[0] = time.time()
-        on_sample(sample)
+        attached = sample.attachment.to_bytes() if sample.attachment is not None else b""
+        received.append((str(sample.key_expr), sample.payload.to_bytes(), attached))
 
+    # Discovery as rmw_zenoh does it: liveliness tokens, those alive at declaration
+    # (history) and those that appear later.
+    def on_token(sample):
+        if sample.kind == zenoh.SampleKind.PUT:
+            tokens.add(str(sample.key_expr))
+
+    liveliness = session.liveliness().declare_subscriber("@ros2_lv/**", on_token, history=True)
     subscriber = session.declare_subscriber("*/**", on_any)
     print("ready", flush=True)
     deadline = time.time() + seconds
     while time.time() < deadline:
         time.sleep(0.2)
-        # Discovery as rmw_zenoh does it: the liveliness tokens alive now, asked once
-        # messages flow (the publisher is up).
-        if len(clouds) >= 3 and not tokens:
-            for reply in session.liveliness().get("@ros2_lv/**", timeout=1.0):
-                if reply.ok is not None:
-                    tokens.add(str(reply.ok.key_expr))
         # The graph has finished: nothing new for 3 s.
-        if clouds and time.time() - last_message[0] > 3.0:
+        if received and time.time() - last_message[0] > 3.0:
             break
     subscriber.undeclare()
+    liveliness.undeclare()
     session.close()
+    for key, payload, raw_attachment in received:
+        decode(key, payload, raw_attachment)
     with open(out_path, "w") as out:
         json.dump({
             "hashes": {CLOUD: store.hash_rihs01(CLOUD), POSE: store.hash_rihs01(POSE)},

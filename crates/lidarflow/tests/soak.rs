@@ -125,14 +125,25 @@ input = "filter"
         produced as f64 >= seconds * 10.0 * 0.9,
         "{produced} frames in {seconds} s"
     );
+    // Every frame a stage's input sent reached it or was counted as dropped there (a
+    // busy machine may make a stage drop; it may not make a frame vanish), up to the
+    // few still queued when the graph stopped.
     for name in NODES {
         let s = stage(&report, name);
         assert_eq!(s["restarts"], 0, "{name}: {s}");
         assert_eq!(s["errors"], 0, "{name}: {s}");
-        if name != "lidar" {
-            let seen = s["frames_in"].as_u64().unwrap() + s["dropped"].as_u64().unwrap();
-            assert!(seen + 5 >= produced, "{name}: {seen} of {produced} frames");
-        }
+        let input = match name {
+            "lidar" => continue,
+            "filter" => "lidar",
+            "ground" | "mapper" => "filter",
+            _ => "ground",
+        };
+        let sent = stage(&report, input)["frames_out"].as_u64().unwrap();
+        let seen = s["frames_in"].as_u64().unwrap() + s["dropped"].as_u64().unwrap();
+        assert!(
+            seen + 5 >= sent && seen <= sent,
+            "{name}: {seen} of the {sent} frames {input} sent"
+        );
     }
     let _ = std::fs::remove_dir_all(&dir);
 }

@@ -2,11 +2,14 @@
 //! recorder, compared with `lidarflow export` of the same packets.
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
+mod common;
+
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output, Stdio};
 use std::sync::Mutex;
 use std::time::{Duration, Instant};
 
+use common::wait_for_udp_port;
 use serde_json::Value;
 
 static SERIAL: Mutex<()> = Mutex::new(());
@@ -171,7 +174,7 @@ fn the_live_udp_path_receives_every_frame_of_a_replay() {
         .stderr(Stdio::piped())
         .spawn()
         .unwrap();
-    std::thread::sleep(Duration::from_millis(1500));
+    wait_for_udp_port(port);
     lidarflow(&[
         "replay",
         capture.to_str().unwrap(),
@@ -272,7 +275,7 @@ fn run_udp_briefly(dir: &Path, graph: &Path, port: u16, datagrams: usize) -> (St
         .stderr(Stdio::piped())
         .spawn()
         .unwrap();
-    std::thread::sleep(Duration::from_millis(1500));
+    wait_for_udp_port(port);
     let sender = std::net::UdpSocket::bind("127.0.0.1:0").unwrap();
     for _ in 0..datagrams {
         sender.send_to(&[0u8; 1206], ("127.0.0.1", port)).unwrap();

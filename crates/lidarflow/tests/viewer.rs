@@ -265,9 +265,9 @@ fn free_port() -> u16 {
         .port()
 }
 
-/// Writes a real-pace graph: simulated street -> ground -> cluster -> foxglove on
+/// Writes a real-pace graph: `seconds` of simulated street -> ground -> cluster -> foxglove on
 /// `port`, and a recorder of every frame beside it.
-fn live_graph(dir: &Path, tag: &str, port: u16) -> PathBuf {
+fn live_graph(dir: &Path, tag: &str, port: u16, seconds: u32) -> PathBuf {
     let graph = dir.join("graph.toml");
     std::fs::write(
         &graph,
@@ -278,6 +278,7 @@ fn live_graph(dir: &Path, tag: &str, port: u16) -> PathBuf {
 kind = "velodyne"
 model = "VLP-16"
 source = "sim://street"
+seconds = {seconds}
 
 [nodes.ground]
 kind = "ground"
@@ -334,7 +335,7 @@ fn the_foxglove_server_speaks_the_protocol_to_foxgloves_own_client() {
     }
     let dir = scratch("viewer-ws");
     let port = free_port();
-    let graph = live_graph(&dir, "ws", port);
+    let graph = live_graph(&dir, "ws", port, 8);
     let report = graph.with_file_name("report.json");
     let graph_run = Command::new(LIDARFLOW)
         .args([
@@ -342,7 +343,7 @@ fn the_foxglove_server_speaks_the_protocol_to_foxgloves_own_client() {
             graph.to_str().unwrap(),
             "--quiet",
             "--duration",
-            "8",
+            "40",
             "--report",
         ])
         .arg(&report)
@@ -461,7 +462,7 @@ fn the_foxglove_server_speaks_the_protocol_to_foxgloves_own_client() {
 fn a_client_that_stops_reading_loses_frames_at_the_server_not_the_graph() {
     let dir = scratch("viewer-slow");
     let port = free_port();
-    let graph = live_graph(&dir, "slow", port);
+    let graph = live_graph(&dir, "slow", port, 7);
     let report = graph.with_file_name("report.json");
     let graph_run = Command::new(LIDARFLOW)
         .args([
@@ -469,7 +470,7 @@ fn a_client_that_stops_reading_loses_frames_at_the_server_not_the_graph() {
             graph.to_str().unwrap(),
             "--quiet",
             "--duration",
-            "7",
+            "40",
             "--report",
         ])
         .arg(&report)

@@ -286,7 +286,9 @@ pub fn points_of(cloud: &PointCloud2<'_>) -> Result<Vec<Point>, LayoutError> {
         return Err(LayoutError::Fields);
     }
     let points = u64::from(cloud.width) * u64::from(cloud.height);
-    if cloud.data.len() as u64 != points * u64::from(POINT_STEP) {
+    // Checked: width and height are the sender's to claim (the fuzzer found 2^32 x 2^32
+    // points overflowing the byte count).
+    if points.checked_mul(u64::from(POINT_STEP)) != Some(cloud.data.len() as u64) {
         return Err(LayoutError::Length {
             len: cloud.data.len(),
             points,
@@ -441,6 +443,19 @@ mod tests {
         let cloud = decode_point_cloud(&out).unwrap();
         assert_eq!(cloud.width, 0);
         assert!(points_of(&cloud).unwrap().is_empty());
+    }
+
+    #[test]
+    fn a_cloud_claiming_more_points_than_bytes_can_count_is_an_error() {
+        // The fuzzer's find: width x height x point_step overflowed u64.
+        let mut out = Vec::new();
+        encode_point_cloud(7, "lidar", &sample_points()[..2], &mut out);
+        let mut cloud = decode_point_cloud(&out).unwrap();
+        (cloud.width, cloud.height) = (u32::MAX, u32::MAX);
+        assert!(matches!(
+            points_of(&cloud),
+            Err(LayoutError::Length { points, .. }) if points == u64::from(u32::MAX).pow(2)
+        ));
     }
 
     #[test]

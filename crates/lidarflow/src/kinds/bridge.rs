@@ -174,6 +174,8 @@ struct Pinger {
     /// The clock offset in use (from the best ping so far).
     sender_clock_ahead_ns: i64,
     best_round_trip_ns: u64,
+    /// Pings answered over the whole run.
+    answered_total: u64,
     next_log_ns: u64,
 }
 
@@ -183,6 +185,7 @@ impl Pinger {
         if let Ok(mut answers) = self.answers.lock() {
             for ping in answers.drain(..) {
                 self.answered += 1;
+                self.answered_total += 1;
                 if self
                     .best
                     .is_none_or(|b| ping.round_trip_ns() < b.round_trip_ns())
@@ -237,6 +240,22 @@ impl Pinger {
             self.answered = 0;
         }
     }
+
+    /// The run's best round trip, for the log when the node stops (a short run may end
+    /// before the first periodic line).
+    fn log_summary(&self, node: &str) {
+        if self.answered_total == 0 {
+            eprintln!("[{node}] link: no ping answered in the whole run");
+        } else {
+            eprintln!(
+                "[{node}] link: round trip {:.3} ms at best over the run ({} pings answered), \
+                 sender clock ahead by {:+.3} ms",
+                self.best_round_trip_ns as f64 / 1e6,
+                self.answered_total,
+                self.sender_clock_ahead_ns as f64 / 1e6
+            );
+        }
+    }
 }
 
 /// Runs a `bridge_in` source until the node is stopped.
@@ -265,6 +284,7 @@ pub fn run(stage: &mut Stage<'_>, params: &BridgeInParams) -> anyhow::Result<()>
         answered: 0,
         sender_clock_ahead_ns: 0,
         best_round_trip_ns: u64::MAX,
+        answered_total: 0,
         next_log_ns: now + FIRST_LINK_LOG_NS,
     };
     let mut receiver = Receiver {
@@ -300,6 +320,7 @@ pub fn run(stage: &mut Stage<'_>, params: &BridgeInParams) -> anyhow::Result<()>
             }
         }
     }
+    pinger.log_summary(&stage.node.name);
     Ok(())
 }
 

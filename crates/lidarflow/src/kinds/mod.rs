@@ -119,23 +119,13 @@ fn consume(
         .context("a consumer without input (the graph validator should have refused it)")?;
     let spec = TopicSpec::for_node(stage.graph, input);
     let mut subscriber = FrameSubscriber::create(&stage.bus, &spec, stage.node.buffer)?;
-    // Batch replays: tell the producer once connected to it (and again whenever idle,
-    // so a restarted producer hears it too); see `lidarflow_bus::ReadyNotifier`.
-    let ready = if stage.graph.is_batch() {
-        Some(ReadyNotifier::create(
-            &stage.bus,
-            &spec,
-            usize::from(stage.node.id),
-        )?)
-    } else {
-        None
-    };
+    // Tell the producer once connected to it (and again whenever idle, so a restarted
+    // producer hears it too); see `lidarflow_bus::ReadyNotifier` and `Stage::publisher`.
+    let ready = ReadyNotifier::create(&stage.bus, &spec, usize::from(stage.node.id))?;
     let say_ready = |subscriber: &FrameSubscriber| {
-        if let Some(ready) = &ready {
-            if subscriber.publishers() > 0 {
-                subscriber.connect();
-                ready.signal();
-            }
+        if subscriber.publishers() > 0 {
+            subscriber.connect();
+            ready.signal();
         }
     };
     say_ready(&subscriber);

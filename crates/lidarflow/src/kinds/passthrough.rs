@@ -1,4 +1,5 @@
-//! `passthrough`: republish every frame, after optional busy work (a stand-in stage).
+//! `passthrough`: republish every frame, after optional busy work and sleep (a stand-in
+//! stage).
 
 use std::time::Duration;
 
@@ -11,24 +12,32 @@ use crate::node::Stage;
 /// A passthrough stage and its output.
 pub struct Passthrough {
     work_ns: u64,
+    sleep: Duration,
     publisher: FramePublisher,
 }
 
 impl Passthrough {
-    /// A passthrough doing `params.work_ms` of busy work per frame.
+    /// A passthrough doing `params.work_ms` of busy work, then `params.sleep_ms` of
+    /// sleep, per frame.
     pub fn new(params: &PassthroughParams, publisher: FramePublisher) -> Self {
         Self {
             work_ns: Duration::from_secs_f64(params.work_ms / 1e3).as_nanos() as u64,
+            sleep: Duration::from_secs_f64(params.sleep_ms / 1e3),
             publisher,
         }
     }
 
-    /// Spins for the configured work, then forwards the frame.
+    /// Spins for the configured work, sleeps, then forwards the frame.
     pub fn handle(&mut self, stage: &mut Stage<'_>, frame: &Frame, received_ns: u64) {
         // Busy work on purpose: a sleeping stage would not load the CPU the way a real
         // algorithm does, and budget tests want the time spent, not waited.
         while monotonic_ns().saturating_sub(received_ns) < self.work_ns {
             std::hint::spin_loop();
+        }
+        // A slow stage that is not busy (a GPU, a disk): the overload test's slow
+        // consumer, which must not take a core from the stages it is slower than.
+        if !self.sleep.is_zero() {
+            std::thread::sleep(self.sleep);
         }
         super::forward(stage, &self.publisher, frame, received_ns);
     }

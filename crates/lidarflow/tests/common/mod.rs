@@ -99,3 +99,32 @@ pub fn node_pid(graph: &Path, name: &str) -> Option<i32> {
     }
     None
 }
+
+/// The receive queue in bytes of the UDP socket bound to `port` (its line in
+/// `/proc/net/udp`: `tx_queue:rx_queue` in hex), or `None` while none is bound.
+pub fn udp_receive_queue(port: u16) -> Option<u64> {
+    let needle = format!(":{port:04X}");
+    std::fs::read_to_string("/proc/net/udp")
+        .unwrap()
+        .lines()
+        .skip(1)
+        .find_map(|l| {
+            let mut fields = l.split_whitespace();
+            let local = fields.nth(1)?;
+            let queues = fields.nth(2)?;
+            local.ends_with(&needle).then(|| {
+                let rx = queues.split(':').nth(1).unwrap();
+                u64::from_str_radix(rx, 16).unwrap()
+            })
+        })
+}
+
+/// Waits up to 20 s for a UDP socket on `port` (a live source binds after its
+/// consumers have connected, so datagrams sent from then on reach a frame).
+pub fn wait_for_udp_port(port: u16) {
+    let deadline = Instant::now() + Duration::from_secs(20);
+    while udp_receive_queue(port).is_none() {
+        assert!(Instant::now() < deadline, "nothing bound udp port {port}");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+}
