@@ -401,6 +401,11 @@ fn a_stage_that_fails_at_start_backs_off_and_the_rest_keep_running() {
         "a crash is not a hang: {output}"
     );
 
+    // The source waited for its consumers, at most 1 s, then started without `bad`.
+    assert!(
+        output.contains("[lidar] starting with 1 of its 2 consumer(s) connected after"),
+        "{output}"
+    );
     // The rest kept running.
     for other in ["lidar", "relay"] {
         assert_eq!(count(&report, other, "restarts"), 0, "{other}");
