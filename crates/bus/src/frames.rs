@@ -191,6 +191,14 @@ impl<T: Item> ItemPublisher<T> {
         self.max_points
     }
 
+    /// Wakes every subscriber without sending a frame: a new (or restarted) producer
+    /// does this so idle consumers look at it, and say they are connected, at once
+    /// rather than at their next timed wake-up.
+    pub fn wake_subscribers(&self) {
+        // A failed notification only leaves the consumers to their next wake-up.
+        let _ = self.notifier.notify();
+    }
+
     /// Sets up the shared-memory connections to every subscriber now, instead of at the
     /// first send (a batch producer calls it once its consumers have subscribed).
     pub fn connect(&self) {

@@ -78,7 +78,14 @@ impl<'g> Stage<'g> {
         let batch = self.graph.is_batch();
         let since = monotonic_ns();
         let mut said = false;
+        let mut next_wake_ns = since;
         while ready.wait(Duration::from_millis(5)) < consumers && !self.stopping() {
+            // Consumers already waiting (this producer restarted) look when woken; ones
+            // still starting look by themselves once subscribed.
+            if monotonic_ns() >= next_wake_ns {
+                publisher.wake_subscribers();
+                next_wake_ns = monotonic_ns() + 50_000_000;
+            }
             let waited = Duration::from_nanos(monotonic_ns() - since);
             if !batch && waited >= LIVE_START_WAIT {
                 tracing::warn!(

@@ -65,17 +65,41 @@ mod tests {
     #![allow(clippy::unwrap_used)]
     use super::*;
 
-    #[test]
-    fn this_process_is_sampled_and_a_new_descriptor_shows() {
-        let me = std::process::id();
-        let before = sample_process(me).unwrap();
-        assert!(before.rss_kb > 0);
-        let held: Vec<std::fs::File> = (0..5)
-            .map(|_| std::fs::File::open("/proc/self/status").unwrap())
+    /// A `sleep` holding `extra` descriptors beyond 0-2, sampled once it runs.
+    fn sleeper_sample(extra: usize) -> ProcessSample {
+        let redirects: String = (3..3 + extra)
+            .map(|fd| format!(" {fd}</dev/null"))
             .collect();
-        let after = sample_process(me).unwrap();
-        assert!(after.fds >= before.fds + 5, "{before:?} -> {after:?}");
-        drop(held);
+        let mut child = std::process::Command::new("sh")
+            .arg("-c")
+            .arg(format!("exec sleep 10{redirects}"))
+            .stdin(std::process::Stdio::null())
+            .stdout(std::process::Stdio::null())
+            .stderr(std::process::Stdio::null())
+            .spawn()
+            .unwrap();
+        let comm = format!("/proc/{}/comm", child.id());
+        let deadline = std::time::Instant::now() + std::time::Duration::from_secs(10);
+        while std::fs::read_to_string(&comm).unwrap_or_default().trim() != "sleep" {
+            assert!(std::time::Instant::now() < deadline, "sleep never ran");
+            std::thread::sleep(std::time::Duration::from_millis(5));
+        }
+        let sample = sample_process(child.id()).unwrap();
+        let _ = child.kill();
+        let _ = child.wait();
+        sample
+    }
+
+    #[test]
+    fn a_process_is_sampled_and_its_descriptors_counted() {
+        // Other processes, not this one: the test harness's other threads open and
+        // close descriptors of their own while this runs.
+        let plain = sleeper_sample(0);
+        let holding = sleeper_sample(5);
+        assert!(plain.rss_kb > 0, "{plain:?}");
+        // 0-2, plus any descriptor the harness left inheritable (cargo's jobserver).
+        assert!(plain.fds >= 3, "{plain:?}");
+        assert_eq!(holding.fds, plain.fds + 5, "{plain:?} -> {holding:?}");
         assert!(sample_process(u32::MAX).is_none());
     }
 
