@@ -760,26 +760,20 @@ impl<'s> Checker<'s> {
 
     fn passthrough(&mut self, entries: &mut Entries<'_, '_>, at: &str) -> PassthroughParams {
         let mut params = PassthroughParams::default();
-        if let Some((_, value)) = entries.take("work_ms") {
-            let work = self.number(
-                value,
-                &format!("`work_ms` {at}"),
-                "a number of milliseconds, 0 or more",
-                |ms| ms >= 0.0,
-            );
-            if let Some(work) = work {
-                params.work_ms = work;
-            }
-        }
-        if let Some((_, value)) = entries.take("sleep_ms") {
-            let sleep = self.number(
-                value,
-                &format!("`sleep_ms` {at}"),
-                "a number of milliseconds, 0 or more",
-                |ms| ms >= 0.0,
-            );
-            if let Some(sleep) = sleep {
-                params.sleep_ms = sleep;
+        for (key, field) in [
+            ("work_ms", &mut params.work_ms),
+            ("sleep_ms", &mut params.sleep_ms),
+        ] {
+            if let Some((_, value)) = entries.take(key) {
+                let ms = self.number(
+                    value,
+                    &format!("`{key}` {at}"),
+                    "a number of milliseconds, 0 or more",
+                    |ms| ms >= 0.0,
+                );
+                if let Some(ms) = ms {
+                    *field = ms;
+                }
             }
         }
         params

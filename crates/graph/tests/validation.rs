@@ -419,6 +419,26 @@ fn a_duplicated_node_does_not_hide_other_problems() {
     assert!(error.items[1].message.contains("`work_ms` in node `c`"));
 }
 
+#[test]
+fn a_negative_sleep_is_refused_with_its_key() {
+    let text = "name = \"s\"\n\
+                [nodes.a]\nkind = \"synthetic\"\n\
+                [nodes.b]\nkind = \"passthrough\"\ninput = \"a\"\nsleep_ms = -2\n";
+    let error = parse(text, Path::new("x.toml")).expect_err("a negative sleep");
+    assert_eq!(error.items.len(), 1, "{error}");
+    assert_eq!(
+        (error.items[0].line, error.items[0].column),
+        (7, 12),
+        "{error}"
+    );
+    assert!(
+        error.items[0]
+            .message
+            .contains("`sleep_ms` in node `b` must be a number of milliseconds, 0 or more"),
+        "{error}"
+    );
+}
+
 // ---- good files ---------------------------------------------------------------------
 
 #[test]
