@@ -31,7 +31,7 @@ pub const WAKE_CHECK: Duration = Duration::from_millis(100);
 /// How long a producer in a live graph waits at start for its consumers to connect
 /// before it sends anyway. Without the wait the first frames of a run could be lost to
 /// consumers still starting (a recording beginning at frame 1 or 2 on a loaded
-/// machine); a restarted producer hears its idle consumers within [`WAKE_CHECK`]. A
+/// machine); a restarted producer wakes its idle consumers, which answer at once. A
 /// consumer that never comes up (one crash-looping at start) costs the others this
 /// much of the sensor's first data, so it is kept to 1 s: consumers start in tens of
 /// milliseconds, a few hundred on a loaded 2-core machine.
