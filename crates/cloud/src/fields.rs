@@ -104,9 +104,46 @@ pub(crate) fn push_xyz(out: &mut Vec<u8>, p: &Point, separator: u8) {
     push_f32(out, p.z);
 }
 
+/// Appends a whole text row of every field, `separator` between them, then a newline:
+/// x y z intensity t ring return_index label cluster (PCD ascii's and CSV's order).
+pub(crate) fn push_row(out: &mut Vec<u8>, p: &Point, separator: u8) {
+    use std::io::Write as _;
+    push_xyz(out, p, separator);
+    let s = char::from(separator);
+    // Writing to a Vec cannot fail.
+    let _ = writeln!(
+        out,
+        "{s}{}{s}{}{s}{}{s}{}{s}{}{s}{}",
+        p.intensity, p.time_offset_ns, p.ring, p.return_index, p.label, p.cluster
+    );
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_text_row_holds_every_field_in_order() {
+        let p = Point {
+            x: 1.5,
+            y: -2.0,
+            z: 0.25,
+            intensity: 7,
+            time_offset_ns: 1000,
+            ring: 3,
+            return_index: 1,
+            label: 2,
+            cluster: 9,
+            reserved: 0,
+        };
+        let mut out = Vec::new();
+        push_row(&mut out, &p, b' ');
+        push_row(&mut out, &p, b',');
+        assert_eq!(
+            out,
+            b"1.5 -2 0.25 7 1000 3 1 2 9\n1.5,-2,0.25,7,1000,3,1,2,9\n"
+        );
+    }
 
     #[test]
     fn names_and_aliases_map_to_slots() {

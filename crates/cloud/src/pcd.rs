@@ -10,7 +10,7 @@
 
 use std::io::Write;
 
-use crate::fields::{is_finite, push_xyz, set, slot_of, Slot};
+use crate::fields::{is_finite, push_row, set, slot_of, Slot};
 use crate::lzf;
 use crate::{FrameHeader, Point};
 
@@ -171,12 +171,7 @@ pub(crate) fn encode_with(
         }
         PcdEncoding::Ascii => {
             for p in points {
-                push_xyz(out, p, b' ');
-                let _ = writeln!(
-                    out,
-                    " {} {} {} {} {} {}",
-                    p.intensity, p.time_offset_ns, p.ring, p.return_index, p.label, p.cluster
-                );
+                push_row(out, p, b' ');
             }
         }
         PcdEncoding::BinaryCompressed => {

@@ -7,7 +7,7 @@
 
 use std::io::Write;
 
-use crate::fields::{is_finite, push_xyz, set, slot_of, Slot};
+use crate::fields::{is_finite, push_row, push_xyz, set, slot_of, Slot};
 use crate::Point;
 
 /// The header [`encode_csv`] writes.
@@ -176,12 +176,7 @@ pub(crate) fn encode_csv(points: &[Point], out: &mut Vec<u8>) {
     out.extend_from_slice(CSV_HEADER.as_bytes());
     out.push(b'\n');
     for p in points {
-        push_xyz(out, p, b',');
-        let _ = writeln!(
-            out,
-            ",{},{},{},{},{},{}",
-            p.intensity, p.time_offset_ns, p.ring, p.return_index, p.label, p.cluster
-        );
+        push_row(out, p, b',');
     }
 }
 

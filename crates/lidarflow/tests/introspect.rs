@@ -8,7 +8,7 @@ use std::path::Path;
 use std::process::{Child, Command, Output, Stdio};
 use std::time::{Duration, Instant};
 
-use common::{graph_file, node_pid, scratch, wait_for_node, LIDARFLOW};
+use common::{graph_file, node_pid, scratch, succeed, wait_for_node, LIDARFLOW};
 use serde_json::Value;
 
 /// `lidarflow ARGS` with the test's runtime folder.
@@ -211,17 +211,12 @@ fn logs_filter_by_level_and_come_as_json_on_request() {
          [nodes.relay]\nkind = \"passthrough\"\ninput = \"src\"\nbudget_ms = 0.001\nwork_ms = 0.1\n",
     );
     let run = |env: &[(&str, &str)]| {
-        let out = Command::new(LIDARFLOW)
-            .envs(env.iter().copied())
-            .arg("run")
-            .arg(&graph)
-            .arg("--quiet")
-            .output()
-            .unwrap();
-        assert!(
-            out.status.success(),
-            "{}",
-            String::from_utf8_lossy(&out.stderr)
+        let out = succeed(
+            Command::new(LIDARFLOW)
+                .envs(env.iter().copied())
+                .arg("run")
+                .arg(&graph)
+                .arg("--quiet"),
         );
         String::from_utf8_lossy(&out.stderr).into_owned()
     };

@@ -13,7 +13,7 @@ use std::io::Read;
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
-use common::{graph_file, read_report, scratch, stage, udp_receive_queue, LIDARFLOW};
+use common::{graph_file, read_report, scratch, stage, succeed, udp_receive_queue, LIDARFLOW};
 
 /// The receive buffer the graph asks for; the kernel grants at most `net.core.rmem_max`.
 const RECV_BUFFER_BYTES: u64 = 8 << 20;
@@ -64,24 +64,19 @@ fn twice_an_os128_2048x10_over_loopback_loses_no_packet_and_a_slow_consumer_drop
             .expect("LIDARFLOW_OVERLOAD_SECONDS: whole seconds")
     });
     let dir = scratch("overload");
-    let sim = Command::new(LIDARFLOW)
-        .args([
-            "sim",
-            "--model",
-            "OS2-128",
-            "--mode",
-            "2048x10",
-            "--seconds",
-            "3",
-        ])
-        .arg("--out")
-        .arg(dir.join("os128"))
-        .output()
-        .unwrap();
-    assert!(
-        sim.status.success(),
-        "{}",
-        String::from_utf8_lossy(&sim.stderr)
+    succeed(
+        Command::new(LIDARFLOW)
+            .args([
+                "sim",
+                "--model",
+                "OS2-128",
+                "--mode",
+                "2048x10",
+                "--seconds",
+                "3",
+            ])
+            .arg("--out")
+            .arg(dir.join("os128")),
     );
 
     let port = std::net::UdpSocket::bind("127.0.0.1:0")

@@ -11,7 +11,7 @@ mod common;
 
 use std::process::Command;
 
-use common::{graph_file, read_report, scratch, stage, LIDARFLOW};
+use common::{graph_file, read_report, scratch, stage, succeed, LIDARFLOW};
 
 const NODES: [&str; 5] = ["lidar", "filter", "ground", "cluster", "mapper"];
 
@@ -23,15 +23,10 @@ fn a_looping_replay_through_the_full_graph_keeps_memory_descriptors_and_shm_flat
     let sample_every_s = if seconds > 600.0 { 5.0 } else { 1.0 };
     let dir = scratch("soak");
     // 12 s of street: the replay loops five times a minute.
-    let sim = Command::new(LIDARFLOW)
-        .args(["sim", "--seconds", "12", "--out"])
-        .arg(dir.join("sim"))
-        .output()
-        .unwrap();
-    assert!(
-        sim.status.success(),
-        "{}",
-        String::from_utf8_lossy(&sim.stderr)
+    succeed(
+        Command::new(LIDARFLOW)
+            .args(["sim", "--seconds", "12", "--out"])
+            .arg(dir.join("sim")),
     );
     let (_, graph) = graph_file(
         &dir,

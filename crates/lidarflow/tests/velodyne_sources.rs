@@ -5,11 +5,11 @@
 mod common;
 
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output, Stdio};
+use std::process::{Command, Stdio};
 use std::sync::Mutex;
 use std::time::{Duration, Instant};
 
-use common::wait_for_udp_port;
+use common::{lidarflow, wait_for_udp_port};
 use serde_json::Value;
 
 static SERIAL: Mutex<()> = Mutex::new(());
@@ -21,17 +21,6 @@ fn scratch(name: &str) -> PathBuf {
     let _ = std::fs::remove_dir_all(&dir);
     std::fs::create_dir_all(&dir).unwrap();
     dir
-}
-
-fn lidarflow(args: &[&str]) -> Output {
-    let out = Command::new(LIDARFLOW).args(args).output().unwrap();
-    assert!(
-        out.status.success(),
-        "lidarflow {args:?} failed:\n{}{}",
-        String::from_utf8_lossy(&out.stdout),
-        String::from_utf8_lossy(&out.stderr)
-    );
-    out
 }
 
 /// A 3-second simulated street drive, written once per test.

@@ -14,7 +14,7 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
-use common::{read_report, scratch, stage, LIDARFLOW};
+use common::{read_report, scratch, stage, succeed, LIDARFLOW};
 use foxglove::messages::{FrameTransform, PointCloud, PosesInFrame, SceneUpdate};
 use foxglove::Decode;
 use lidarflow_cloud::Point;
@@ -72,16 +72,11 @@ fn cloud_points(cloud: &PointCloud) -> Vec<Point> {
 
 fn run(graph: &Path, extra: &[&str]) -> Value {
     let report = graph.with_file_name("report.json");
-    let out = Command::new(LIDARFLOW)
-        .args(["run", graph.to_str().unwrap(), "--quiet", "--report"])
-        .arg(&report)
-        .args(extra)
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
+    succeed(
+        Command::new(LIDARFLOW)
+            .args(["run", graph.to_str().unwrap(), "--quiet", "--report"])
+            .arg(&report)
+            .args(extra),
     );
     read_report(&report)
 }

@@ -3,12 +3,31 @@
 #![allow(dead_code, clippy::unwrap_used, clippy::expect_used)]
 
 use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
 use std::time::{Duration, Instant};
 
 use serde_json::Value;
 
 /// The `lidarflow` binary Cargo built for these tests.
 pub const LIDARFLOW: &str = env!("CARGO_BIN_EXE_lidarflow");
+
+/// Runs `command` to the end; a failure fails the test with the command, its stdout
+/// and its stderr.
+pub fn succeed(command: &mut Command) -> Output {
+    let out = command.output().unwrap();
+    assert!(
+        out.status.success(),
+        "{command:?} failed:\n{}{}",
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
+    out
+}
+
+/// Runs `lidarflow ARGS` to the end, which must succeed.
+pub fn lidarflow(args: &[&str]) -> Output {
+    succeed(Command::new(LIDARFLOW).args(args))
+}
 
 /// A scratch folder `lidarflow-TAG-PID` for one test, removed first if a previous run
 /// left it.
