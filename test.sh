@@ -61,5 +61,9 @@ if ! "$venv/bin/python" -c "import zenoh, rosbags, numpy" 2>/dev/null; then
         say "WARNING: the venv could not be made: the ROS 2 test will fail"
 fi
 
+# The example stage is a program the `exec` tests run (tests/exec.rs): `cargo test`
+# builds only a package's test harness, so build the program itself first.
+say "cargo build --release -p rust-stage"
+cargo build --release -p rust-stage
 say "cargo test --workspace --release $*"
 exec cargo test --workspace --release "$@"

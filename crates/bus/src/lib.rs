@@ -42,7 +42,7 @@ pub use frames::{
 pub use iceoryx2::prelude::ipc::Service;
 pub use ready::{ReadyListener, ReadyNotifier};
 pub use stats::{StatsPublisher, StatsSample, StatsSubscriber};
-pub use topic::{TopicSpec, MONITOR_SLOTS, STATS_BUFFER, STATS_MAX_BYTES};
+pub use topic::{TopicSpec, MAX_NODE_IDS, MONITOR_SLOTS, STATS_BUFFER, STATS_MAX_BYTES};
 
 use iceoryx2::prelude::{NodeBuilder, NodeName, SignalHandlingMode};
 

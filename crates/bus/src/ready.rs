@@ -37,8 +37,8 @@ fn open(node: &Node, spec: &TopicSpec) -> Result<(ReadyFactory, String), OpenErr
         .max_notifiers(spec.max_subscribers())
         .max_listeners(1)
         .max_nodes(spec.max_nodes())
-        // Consumers signal with their node id (below MAX_NODES).
-        .event_id_max_value(lidarflow_graph::MAX_NODES)
+        // Consumers signal with their node id (below MAX_NODE_IDS).
+        .event_id_max_value(crate::MAX_NODE_IDS)
         .open_or_create()
         .map_err(|e| fail(format!("{e:?}")))?;
     Ok((factory, service))

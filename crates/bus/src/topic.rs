@@ -3,7 +3,6 @@
 use lidarflow_cloud::{FrameHeader, Point};
 
 use crate::Item;
-use lidarflow_graph::{Graph, NodeId, DEFAULT_BUFFER};
 
 /// Subscriber places a points topic keeps beyond its consumers, for monitors
 /// (`lidarflow echo`, `profile`, a test) that attach to a running graph.
@@ -23,9 +22,13 @@ pub const STATS_BUFFER: usize = 8;
 /// far below this (run-length encoded; ~200 bytes each for typical distributions).
 pub const STATS_MAX_BYTES: usize = 64 * 1024;
 
+/// The most node ids a graph's ready handshake carries: consumers signal with their id,
+/// so every id stays below this (the graph crate's `MAX_NODES` must not exceed it).
+pub const MAX_NODE_IDS: usize = 256;
+
 /// Everything that sizes one node's output topic; every process of a graph computes the
-/// same spec from the same graph file.
-#[derive(Debug, Clone, PartialEq, Eq)]
+/// same spec from the same graph file (`lidarflow_node::spec` builds it from a graph).
+#[derive(Debug, Clone, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 pub struct TopicSpec {
     /// Graph name.
     pub graph: String,
@@ -43,53 +46,6 @@ pub struct TopicSpec {
 }
 
 impl TopicSpec {
-    /// The spec of node `id`'s output topic (and stats topic), as every process of the
-    /// graph computes it: consumers counted from the graph, the deepest consumer buffer.
-    pub fn for_node(graph: &Graph, id: NodeId) -> Self {
-        let node = &graph.nodes[usize::from(id)];
-        let mut consumers = 0;
-        let mut buffer = 0;
-        for consumer in graph.consumers(id) {
-            consumers += 1;
-            buffer = buffer.max(consumer.buffer);
-        }
-        Self {
-            graph: graph.name.clone(),
-            node: node.name.clone(),
-            max_points: node.max_points,
-            consumers,
-            buffer: if consumers == 0 {
-                DEFAULT_BUFFER
-            } else {
-                buffer
-            },
-            lossless: graph.is_batch(),
-        }
-    }
-
-    /// The spec of a cluster node's box topic: like its points topic, sized for
-    /// `max_clusters` boxes per frame.
-    pub fn boxes_for_node(graph: &Graph, id: NodeId) -> Self {
-        let mut spec = Self::for_node(graph, id);
-        spec.max_points = match &graph.nodes[usize::from(id)].kind {
-            lidarflow_graph::NodeKind::Cluster(p) => p.max_clusters,
-            _ => 0,
-        };
-        spec
-    }
-
-    /// The spec of a mapper's pose topic: one pose per frame, for subscribers outside
-    /// the graph (a robot's planner, a test). Poses are 80 bytes, so the topic keeps
-    /// [`lidarflow_graph::MAX_BUFFER`] of them per subscriber, and it is never lossless:
-    /// a listener that stops reading must not stall the mapper.
-    pub fn poses_for_node(graph: &Graph, id: NodeId) -> Self {
-        let mut spec = Self::for_node(graph, id);
-        spec.max_points = 1;
-        spec.buffer = lidarflow_graph::MAX_BUFFER;
-        spec.lossless = false;
-        spec
-    }
-
     /// The points service name: `lidarflow/{graph}/{node}/points`.
     pub fn points_service(&self) -> String {
         self.service::<Point>()

@@ -44,6 +44,7 @@ fn parameters(kind: &NodeKind) -> Vec<(&'static str, String)> {
         NodeKind::Ros2(p) => crate::zenoh::describe_ros2(p),
         NodeKind::BridgeOut(p) => crate::zenoh::describe_bridge_out(p),
         NodeKind::BridgeIn(p) => crate::zenoh::describe_bridge_in(p),
+        NodeKind::Exec(p) => crate::exec::describe(p),
         NodeKind::Record(p) => vec![
             ("dir", p.dir.display().to_string()),
             ("every", p.every.to_string()),

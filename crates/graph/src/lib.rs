@@ -12,9 +12,11 @@ use std::time::Duration;
 
 mod diagnostics;
 mod display;
+mod exec;
 mod file_source;
 mod mapping;
 mod ouster;
+mod params;
 mod sensor;
 mod stages;
 mod suggest;
@@ -23,6 +25,7 @@ mod viewer;
 mod zenoh;
 
 pub use diagnostics::{Diagnostic, Diagnostics};
+pub use exec::{ExecParams, EXEC_KEYS, MAX_EXEC_POINTS};
 pub use file_source::FileParams;
 pub use lidarflow_ouster::SensorInfo as OusterSensorInfo;
 pub use lidarflow_velodyne::{Model as VelodyneModel, ReturnMode};
@@ -34,6 +37,7 @@ pub use ouster::{
     OusterParams, METADATA_HOWTO, OUSTER_IMU_PORT, OUSTER_LIDAR_PORT, SIM_CHANNELS,
     SIM_COLUMNS_PER_FRAME,
 };
+pub use params::{node_params, read_node_params, COMMON_KEYS};
 pub use sensor::{
     PcapSource, SimScene, SimSource, Source, Speed, UdpSource, VelodyneParams, DEFAULT_MAX_RANGE_M,
     DEFAULT_MIN_RANGE_M, DEFAULT_RECV_BUFFER_BYTES, DEFAULT_RPM, FRAME_SIZE_MARGIN, MAX_RPM,
@@ -337,6 +341,9 @@ pub enum NodeKind {
     /// `kind = "bridge_in"`: receives another graph's frames from its `bridge_out` and
     /// publishes them in this graph.
     BridgeIn(BridgeInParams),
+    /// `kind = "exec"`: a program of the user's own, built on the node SDK
+    /// (`lidarflow-node`), supervised like any node; it reads the rest of its table.
+    Exec(ExecParams),
 }
 
 impl NodeKind {
@@ -358,6 +365,7 @@ impl NodeKind {
             NodeKind::Ros2(_) => "ros2",
             NodeKind::BridgeOut(_) => "bridge_out",
             NodeKind::BridgeIn(_) => "bridge_in",
+            NodeKind::Exec(_) => "exec",
         }
     }
 
@@ -379,6 +387,7 @@ impl NodeKind {
             | NodeKind::Mapper(_)
             | NodeKind::Foxglove(_)
             | NodeKind::Mcap(_) => Some(DataKind::Points),
+            NodeKind::Exec(p) => p.reads.then_some(DataKind::Points),
         }
     }
 
@@ -400,6 +409,7 @@ impl NodeKind {
             | NodeKind::Mcap(_)
             | NodeKind::Ros2(_)
             | NodeKind::BridgeOut(_) => None,
+            NodeKind::Exec(p) => p.publishes,
         }
     }
 }

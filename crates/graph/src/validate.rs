@@ -14,10 +14,10 @@ use toml::Spanned;
 use crate::diagnostics::{Diagnostic, Diagnostics, LineIndex};
 use crate::suggest::{closest, hint, list};
 use crate::{
-    Graph, Node, NodeId, NodeKind, PassthroughParams, RecordParams, RestartPolicy, SyntheticParams,
-    DEFAULT_BUFFER, DEFAULT_HANG_TIMEOUT, DEFAULT_RESTART, MAX_BUFFER, MAX_CHAIN_DEPTH,
-    MAX_COLUMNS, MAX_CONSUMERS, MAX_NAME_LEN, MAX_NODES, MAX_RATE_HZ, MAX_RINGS,
-    MAX_STAGE_DELAY_MS, MIN_HANG_TIMEOUT_MS, MIN_RATE_HZ,
+    ExecParams, Graph, Node, NodeId, NodeKind, PassthroughParams, RecordParams, RestartPolicy,
+    SyntheticParams, COMMON_KEYS, DEFAULT_BUFFER, DEFAULT_HANG_TIMEOUT, DEFAULT_RESTART,
+    MAX_BUFFER, MAX_CHAIN_DEPTH, MAX_COLUMNS, MAX_CONSUMERS, MAX_NAME_LEN, MAX_NODES, MAX_RATE_HZ,
+    MAX_RINGS, MAX_STAGE_DELAY_MS, MIN_HANG_TIMEOUT_MS, MIN_RATE_HZ,
 };
 
 type Key<'i> = Spanned<DeString<'i>>;
@@ -30,16 +30,6 @@ const TOP_KEYS: &[&str] = &[
     "hang_timeout_ms",
     "base_dir",
     "nodes",
-];
-/// Keys valid in every node table, whatever its kind.
-const COMMON_KEYS: &[&str] = &[
-    "kind",
-    "input",
-    "budget_ms",
-    "end_to_end_budget_ms",
-    "restart",
-    "hang_timeout_ms",
-    "buffer",
 ];
 /// The node kinds, as spelt in a graph file.
 const KINDS: &[&str] = &[
@@ -58,6 +48,7 @@ const KINDS: &[&str] = &[
     "ros2",
     "bridge_out",
     "bridge_in",
+    "exec",
 ];
 const SYNTHETIC_KEYS: &[&str] = &[
     "rate_hz",
@@ -665,6 +656,19 @@ impl<'s> Checker<'s> {
                     .map(NodeKind::BridgeIn),
                 crate::zenoh::BRIDGE_IN_KEYS,
             ),
+            Some("exec") => {
+                let reads = input_entry.is_some();
+                let exec = self.exec(&mut entries, &name, key.span().start, reads, base_dir);
+                // The rest of the table is the program's: it checks its keys itself.
+                let program_keys: Vec<String> = entries
+                    .unread()
+                    .map(|(k, _)| k.get_ref().to_string())
+                    .collect();
+                for key in &program_keys {
+                    entries.take(key);
+                }
+                (exec.map(NodeKind::Exec), crate::exec::EXEC_KEYS)
+            }
             _ => (None, &[][..]),
         };
 
@@ -1179,6 +1183,13 @@ fn build(
             (NodeKind::Ouster(p), _) => p.frame_capacity(),
             (NodeKind::File(p), _) => p.max_points,
             (NodeKind::BridgeIn(p), _) => p.max_points,
+            (
+                NodeKind::Exec(ExecParams {
+                    max_points: Some(n),
+                    ..
+                }),
+                _,
+            ) => *n,
             (_, Some(input)) => nodes
                 .get(usize::from(input))
                 .map_or(0, |input| input.max_points),

@@ -3,7 +3,7 @@
 use std::path::Path;
 use std::process::ExitCode;
 
-use lidarflow_bus::{Domain, TopicSpec, SHM_DIR};
+use lidarflow_bus::{Domain, SHM_DIR};
 use lidarflow_graph::Graph;
 
 use crate::ConfigError;
@@ -14,7 +14,7 @@ pub fn check(path: &Path) -> anyhow::Result<ExitCode> {
     print!("{graph}");
     println!("shared memory per topic:");
     for node in graph.nodes.iter().filter(|n| n.kind.produces().is_some()) {
-        let spec = TopicSpec::for_node(&graph, node.id);
+        let spec = lidarflow_node::spec::points(&graph, node.id);
         println!(
             "  {:<16} {:>8} points x {} samples = {:.1} MB",
             node.name,
@@ -45,7 +45,7 @@ pub fn shared_memory_fits(graph: &Graph) -> anyhow::Result<u64> {
         .nodes
         .iter()
         .filter(|n| n.kind.produces().is_some())
-        .map(|n| TopicSpec::for_node(graph, n.id).shared_memory_bytes() as u64)
+        .map(|n| lidarflow_node::spec::points(graph, n.id).shared_memory_bytes() as u64)
         .sum();
     let Ok(fs) = nix::sys::statvfs::statvfs(SHM_DIR) else {
         return Ok(need);

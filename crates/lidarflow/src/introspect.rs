@@ -15,7 +15,6 @@ use std::time::{Duration, Instant};
 use anyhow::Context;
 use lidarflow_bus::{
     create_private_dir, live_nodes, open_node, runtime_dir, termination_requested, FrameSubscriber,
-    TopicSpec,
 };
 use lidarflow_graph::Graph;
 use lidarflow_profile::clock::{monotonic_ns, realtime_ns};
@@ -85,7 +84,7 @@ impl StatusFile {
                 "frames_out": s.totals.counters.frames_out,
                 "dropped": s.totals.counters.dropped,
                 "rate_hz": s.totals.rate_hz,
-                "topic": node.kind.produces().map(|_| TopicSpec::for_node(graph, node.id).points_service()),
+                "topic": node.kind.produces().map(|_| lidarflow_node::spec::points(graph, node.id).points_service()),
             })).collect::<Vec<_>>(),
         });
         let written = std::fs::write(&self.temp, status.to_string())
@@ -327,7 +326,7 @@ fn subscribe(
         &format!("monitor-{tool}-{}", std::process::id()),
         true,
     )?;
-    let spec = TopicSpec::for_node(graph, node.id);
+    let spec = lidarflow_node::spec::points(graph, node.id);
     let sub = FrameSubscriber::create(&bus, &spec, spec.buffer).with_context(|| {
         format!("cannot subscribe to `{node_name}` (is the graph running? `lidarflow list`)")
     })?;

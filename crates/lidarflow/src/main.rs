@@ -15,7 +15,6 @@ mod profile;
 mod resources;
 mod run;
 mod simulate;
-mod stop;
 mod udp;
 
 use std::path::PathBuf;
@@ -106,13 +105,12 @@ fn main() -> ExitCode {
         cli.command,
         Command::Run(_) | Command::Profile(_) | Command::Node { .. }
     ) {
-        if let Err(e) = stop::install() {
+        if let Err(e) = lidarflow_node::stop::install() {
             eprintln!("lidarflow: cannot set up signal handling: {e}");
             return ExitCode::FAILURE;
         }
     }
-    lidarflow_bus::init_logging();
-    init_tracing();
+    lidarflow_node::init_logging();
     let result = match cli.command {
         Command::Check { graph } => check::check(&graph),
         Command::Run(args) => run::run(&args),
@@ -138,37 +136,6 @@ fn main() -> ExitCode {
             eprintln!("lidarflow: {e:#}");
             ExitCode::from(e.downcast_ref::<ConfigError>().map_or(1, |_| EXIT_CONFIG))
         }
-    }
-}
-
-/// Routes the launcher's and the nodes' log lines: `LIDARFLOW_LOG` filters them
-/// (`warn`, `info`, `lidarflow=debug`; default `info`), `LIDARFLOW_LOG_FORMAT=json`
-/// writes one JSON object per line (time, level, message) for journald or a log
-/// shipper. Text lines are the bare messages (`[lidar] ...`, `lidarflow: ...`): a
-/// terminal or journald adds the time. Children inherit both settings.
-fn init_tracing() {
-    let filter = tracing_subscriber::EnvFilter::try_from_env("LIDARFLOW_LOG")
-        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info"));
-    let builder = tracing_subscriber::fmt()
-        .with_env_filter(filter)
-        .with_writer(std::io::stderr);
-    let json = std::env::var("LIDARFLOW_LOG_FORMAT").is_ok_and(|f| f.eq_ignore_ascii_case("json"));
-    let installed = if json {
-        builder
-            .json()
-            .with_current_span(false)
-            .with_span_list(false)
-            .try_init()
-    } else {
-        builder
-            .without_time()
-            .with_level(false)
-            .with_target(false)
-            .with_ansi(false)
-            .try_init()
-    };
-    if let Err(e) = installed {
-        eprintln!("lidarflow: logging is not set up ({e}); log lines are lost");
     }
 }
 

@@ -1,262 +1,51 @@
 //! `lidarflow node`: one node of a graph in this process.
 //!
-//! The node opens its ports, then runs its kind's loop: a source produces frames on
-//! its own clock; a consumer sleeps on its input's event, drains every queued frame on
-//! each wake-up, and hands each to its kind. Either way the [`Stage`] records the
-//! frame's processing time and age, counts budget misses, and sends the launcher its
-//! stats once a second.
+//! The node opens its ports, then runs its kind's loop on the node SDK
+//! (`lidarflow_node`): a source produces frames on its own clock; a consumer sleeps on
+//! its input's event, drains every queued frame on each wake-up, and hands each to its
+//! kind. Either way the SDK's [`Context`] records the frame's processing time and age,
+//! counts budget misses, and sends the launcher its stats once a second.
 
+use std::ops::{Deref, DerefMut};
 use std::path::Path;
 use std::process::ExitCode;
-use std::time::Duration;
 
-use anyhow::{bail, Context};
-use lidarflow_bus::{open_node, FramePublisher, ReadyListener, StatsPublisher, TopicSpec};
-use lidarflow_graph::{Graph, Node};
+use anyhow::{bail, Context as _};
+use lidarflow_graph::{ExecParams, Graph, Node, NodeKind};
+use lidarflow_node::{Context, NodeSpec, PARENT_PID_ENV};
 use lidarflow_profile::clock::monotonic_ns;
-use lidarflow_profile::{MissNotice, StageRecorder};
-use nix::sys::resource::{getrusage, UsageWho};
 
 use crate::kinds;
 use crate::ConfigError;
 
-/// How often a node sends its stats (the launcher's table refreshes at this pace).
-pub const STATS_INTERVAL_NS: u64 = 1_000_000_000;
+pub use lidarflow_node::WAKE_CHECK;
 
-/// Longest a node sleeps before checking for SIGTERM, so `run` stops within its 2 s.
-pub const WAKE_CHECK: Duration = Duration::from_millis(100);
-
-/// How long a producer in a live graph waits at start for its consumers to connect
-/// before it sends anyway. Without the wait the first frames of a run could be lost to
-/// consumers still starting (a recording beginning at frame 1 or 2 on a loaded
-/// machine); a restarted producer wakes its idle consumers, which answer at once. A
-/// consumer that never comes up (one crash-looping at start) costs the others this
-/// much of the sensor's first data, so it is kept to 1 s: consumers start in tens of
-/// milliseconds, a few hundred on a loaded 2-core machine.
-pub const LIVE_START_WAIT: Duration = Duration::from_secs(1);
-
-/// Environment variable through which `run` tells a child its launcher's pid, so the
-/// child can ask the kernel to stop it when the launcher dies.
-pub const PARENT_PID_ENV: &str = "LIDARFLOW_PARENT_PID";
-
-/// The running node: its graph, its iceoryx2 node, its stats.
+/// A built-in node at work: the SDK's [`Context`] plus the whole graph, which the
+/// built-in kinds read their parameters (and their neighbours') from.
 pub struct Stage<'g> {
     /// The validated graph.
     pub graph: &'g Graph,
     /// This node.
     pub node: &'g Node,
-    /// The iceoryx2 node all ports hang from.
-    pub bus: lidarflow_bus::Node,
-    /// Latency and counters of this node.
-    pub recorder: StageRecorder,
-    stats: StatsPublisher,
-    next_stats_ns: u64,
-    error_log: RateLimit,
-    /// One limiter per call site of [`Self::log_limited`], so "N more like it" counts
-    /// only lines of the same kind (one shared limiter once said "261830 more" of
-    /// kernel drops that were refused packets).
-    note_logs: Vec<(&'static std::panic::Location<'static>, RateLimit)>,
+    ctx: Context,
 }
 
-impl<'g> Stage<'g> {
-    /// The output publisher of this node (for kinds that produce data).
-    ///
-    /// A frame sent before a consumer has connected reaches nobody: so the publisher is
-    /// returned only once each of the node's consumers has said it is connected (the
-    /// [`lidarflow_bus::ReadyListener`] handshake; the chain starts from its sinks up,
-    /// since each node subscribes after creating its own publisher). In a batch replay
-    /// (`speed = "max"`) every frame must reach every node, so it waits as long as it
-    /// takes; a live graph waits at most [`LIVE_START_WAIT`], so a consumer that never
-    /// comes up cannot hold the sensor's data back.
-    pub fn publisher(&self) -> anyhow::Result<FramePublisher> {
-        let spec = TopicSpec::for_node(self.graph, self.node.id);
-        // The listener exists before the publisher, so a consumer that sees the
-        // publisher can always be heard.
-        let mut ready = ReadyListener::create(&self.bus, &spec)?;
-        let publisher = FramePublisher::create(&self.bus, &spec, u32::from(self.node.id))?;
-        let consumers = self.graph.consumers(self.node.id).count();
-        let batch = self.graph.is_batch();
-        let since = monotonic_ns();
-        let mut said = false;
-        let mut next_wake_ns = since;
-        while ready.wait(Duration::from_millis(5)) < consumers && !self.stopping() {
-            // Consumers already waiting (this producer restarted) look when woken; ones
-            // still starting look by themselves once subscribed.
-            if monotonic_ns() >= next_wake_ns {
-                publisher.wake_subscribers();
-                next_wake_ns = monotonic_ns() + 50_000_000;
-            }
-            let waited = Duration::from_nanos(monotonic_ns() - since);
-            if !batch && waited >= LIVE_START_WAIT {
-                tracing::warn!(
-                    "[{}] starting with {} of its {consumers} consumer(s) connected after {} ms: frames sent before the others connect reach only the connected ones",
-                    self.node.name,
-                    ready.wait(Duration::ZERO),
-                    waited.as_millis()
-                );
-                break;
-            }
-            if batch && !said && waited > Duration::from_secs(5) {
-                tracing::info!(
-                    "[{}] waiting for its {consumers} consumer(s) to connect before replaying",
-                    self.node.name
-                );
-                said = true;
-            }
-        }
-        publisher.connect();
-        Ok(publisher)
-    }
-
-    /// True once SIGINT or SIGTERM has arrived (see [`crate::stop`]).
-    pub fn stopping(&self) -> bool {
-        crate::stop::requested()
-    }
-
-    /// A source under `run` whose input has ended stays up until the launcher stops
-    /// the graph: its consumers map a publisher's shared memory when they first read
-    /// from it, so a source that exited right after its last (or only) frame could take
-    /// that frame with it. The stats say it ended, which is what the launcher waits for.
-    fn linger(&mut self) {
-        self.recorder.source_ended();
-        self.send_stats(monotonic_ns());
-        self.next_stats_ns = monotonic_ns() + STATS_INTERVAL_NS;
-        while !self.stopping() {
-            let now = monotonic_ns();
-            self.tick(now);
-            let nap = self
-                .until_tick(now)
-                .clamp(Duration::from_millis(1), WAKE_CHECK);
-            if !self.nap(nap) {
-                break;
-            }
-        }
-    }
-
-    /// Sleeps up to `duration`; false when a stop request ended (or precedes) the sleep.
-    pub fn nap(&self, duration: Duration) -> bool {
-        !crate::stop::wait(duration)
-    }
-
-    /// Records a finished frame and logs (rate-limited) when it missed the budget.
-    pub fn frame_done(&mut self, received_ns: u64, done_ns: u64, source_complete_ns: u64) {
-        let age_ns = done_ns.saturating_sub(source_complete_ns);
-        if let Some(notice) = self.recorder.frame_done(received_ns, done_ns, age_ns) {
-            self.log_miss(notice);
-        }
-        // A consumer drains its queue in one go (in a batch replay, as long as its input
-        // keeps it full): send stats from here too, or the launcher would think it hung.
-        self.tick(done_ns);
-    }
-
-    /// Counts and logs (rate-limited) a frame the node could not handle.
-    pub fn frame_failed(&mut self, what: &dyn std::fmt::Display) {
-        self.recorder.error();
-        self.tick(monotonic_ns());
-        if let Some(suppressed) = self.error_log.due(monotonic_ns()) {
-            tracing::warn!(
-                "[{}] {what}{}",
-                self.node.name,
-                if suppressed > 0 {
-                    format!(" ({suppressed} more errors since the last report)")
-                } else {
-                    String::new()
-                }
-            );
-        }
-    }
-
-    /// Logs a line about the input (refused packets, oversized frames), at most one per
-    /// 5 s per call site, saying how many lines of that site were held back.
-    #[track_caller]
-    pub fn log_limited(&mut self, what: &dyn std::fmt::Display) {
-        let site = std::panic::Location::caller();
-        let index = match self.note_logs.iter().position(|(s, _)| *s == site) {
-            Some(index) => index,
-            None => {
-                self.note_logs.push((site, RateLimit::default()));
-                self.note_logs.len() - 1
-            }
-        };
-        if let Some(suppressed) = self.note_logs[index].1.due(monotonic_ns()) {
-            if suppressed > 0 {
-                tracing::warn!(
-                    "[{}] {what} (and {suppressed} more like it since the last such line)",
-                    self.node.name
-                );
-            } else {
-                tracing::warn!("[{}] {what}", self.node.name);
-            }
-        }
-    }
-
-    /// Sends the stats interval if one is due (or its per-frame records are full);
-    /// call on every wake-up.
-    pub fn tick(&mut self, now_ns: u64) {
-        if now_ns >= self.next_stats_ns || self.recorder.records_full() {
-            self.send_stats(now_ns);
-            self.next_stats_ns = now_ns + STATS_INTERVAL_NS;
-        }
-    }
-
-    /// Nanoseconds until the next stats interval is due.
-    pub fn until_tick(&self, now_ns: u64) -> Duration {
-        Duration::from_nanos(self.next_stats_ns.saturating_sub(now_ns))
-    }
-
-    fn send_stats(&mut self, now_ns: u64) {
-        if let Ok(usage) = getrusage(UsageWho::RUSAGE_SELF) {
-            let ns = |t: nix::sys::time::TimeVal| {
-                (t.tv_sec().max(0) as u64) * 1_000_000_000 + (t.tv_usec().max(0) as u64) * 1_000
-            };
-            let cpu_ns = ns(usage.user_time()) + ns(usage.system_time());
-            // Linux reports ru_maxrss in kilobytes.
-            self.recorder
-                .process_usage(cpu_ns, usage.max_rss().max(0) as u64);
-        }
-        match self.recorder.take_interval(now_ns) {
-            Ok((header, payload)) => {
-                if let Err(e) = self.stats.publish(&header, payload) {
-                    tracing::warn!("[{}] cannot send stats: {e}", self.node.name);
-                }
-            }
-            Err(e) => tracing::warn!("[{}] {e}", self.node.name),
-        }
-    }
-
-    fn log_miss(&self, notice: MissNotice) {
-        tracing::warn!(
-            "[{}] {} frame(s) over the {:.2} ms budget (worst {:.2} ms)",
-            self.node.name,
-            notice.misses,
-            notice.budget_ms,
-            notice.worst_ms
-        );
+impl Deref for Stage<'_> {
+    type Target = Context;
+    fn deref(&self) -> &Context {
+        &self.ctx
     }
 }
 
-/// A log limiter: lets one line through per interval and counts the rest.
-#[derive(Default)]
-struct RateLimit {
-    last_ns: Option<u64>,
-    suppressed: u64,
+impl DerefMut for Stage<'_> {
+    fn deref_mut(&mut self) -> &mut Context {
+        &mut self.ctx
+    }
 }
 
-impl RateLimit {
-    /// At most one line per this many nanoseconds (5 s).
-    const INTERVAL_NS: u64 = 5_000_000_000;
-
-    /// Some(lines suppressed since the last one) when a line may be written now.
-    fn due(&mut self, now_ns: u64) -> Option<u64> {
-        if self
-            .last_ns
-            .is_some_and(|last| now_ns.saturating_sub(last) < Self::INTERVAL_NS)
-        {
-            self.suppressed += 1;
-            return None;
-        }
-        self.last_ns = Some(now_ns);
-        Some(std::mem::take(&mut self.suppressed))
+impl AsMut<Context> for Stage<'_> {
+    fn as_mut(&mut self) -> &mut Context {
+        &mut self.ctx
     }
 }
 
@@ -271,30 +60,15 @@ pub fn run_node(path: &Path, name: &str) -> anyhow::Result<ExitCode> {
             names.join(", ")
         )));
     };
-    die_with_launcher()?;
-    let bus = open_node(&graph.name, &node.name, true)?;
-    let spec = TopicSpec::for_node(&graph, node.id);
-    let stats = StatsPublisher::create(&bus, &spec)?;
-    let now = monotonic_ns();
-    let end_to_end_budget_ns = graph
-        .end_to_end_budget_of(node.id)
-        .map(|d| d.as_nanos() as u64);
-    let recorder = StageRecorder::new(
-        u32::from(node.id),
-        std::process::id(),
-        node.budget.map(|d| d.as_nanos() as u64),
-        end_to_end_budget_ns,
-        now,
-    );
+    lidarflow_node::die_with_launcher().map_err(anyhow::Error::msg)?;
+    if let NodeKind::Exec(exec) = &node.kind {
+        return Err(exec_program(&graph, node, exec));
+    }
+    let ctx = Context::open(NodeSpec::of(&graph, node.id))?;
     let mut stage = Stage {
         graph: &graph,
         node,
-        bus,
-        recorder,
-        stats,
-        next_stats_ns: now + STATS_INTERVAL_NS,
-        error_log: RateLimit::default(),
-        note_logs: Vec::new(),
+        ctx,
     };
     let result = kinds::run(&mut stage).with_context(|| format!("node `{name}`"));
     if result.is_ok()
@@ -309,16 +83,17 @@ pub fn run_node(path: &Path, name: &str) -> anyhow::Result<ExitCode> {
     result.map(|()| ExitCode::SUCCESS)
 }
 
-/// When `run` started this process, asks the kernel to send SIGTERM when the launcher
-/// dies (so no node outlives it), and exits at once if it is already gone.
-fn die_with_launcher() -> anyhow::Result<()> {
-    let Ok(parent) = std::env::var(PARENT_PID_ENV) else {
-        return Ok(());
-    };
-    nix::sys::prctl::set_pdeathsig(nix::sys::signal::Signal::SIGTERM)
-        .context("cannot set the parent-death signal")?;
-    if parent.parse::<i32>().ok() != Some(nix::unistd::getppid().as_raw()) {
-        bail!("the launcher (pid {parent}) is gone; not starting");
-    }
-    Ok(())
+/// Replaces this process with an `exec` node's program, its spec in the environment;
+/// returns only when that fails. The pid, the process group, the parent-death signal
+/// and the launcher's pid stay the same, so the launcher supervises the program as the
+/// node it started (and SIGINT/SIGTERM, blocked here, are unblocked for it by `exec`).
+fn exec_program(graph: &Graph, node: &Node, exec: &ExecParams) -> anyhow::Error {
+    use std::os::unix::process::CommandExt;
+    let spec = NodeSpec::of(graph, node.id);
+    let program = &exec.command[0];
+    let error = std::process::Command::new(program)
+        .args(&exec.command[1..])
+        .env(lidarflow_node::SPEC_ENV, spec.to_json())
+        .exec();
+    anyhow::anyhow!("node `{}`: cannot run `{program}`: {error}", node.name)
 }

@@ -13,7 +13,7 @@ use std::process::{Child, Command, ExitCode, ExitStatus, Stdio};
 use std::time::Duration;
 
 use anyhow::Context;
-use lidarflow_bus::{open_node, Domain, StatsSubscriber, TopicSpec};
+use lidarflow_bus::{open_node, Domain, StatsSubscriber};
 use lidarflow_graph::{Graph, RestartPolicy};
 use lidarflow_profile::clock::monotonic_ns;
 use lidarflow_profile::resources::{ResourceLog, Trend};
@@ -22,7 +22,7 @@ use nix::sys::signal::{kill, Signal};
 use nix::unistd::Pid;
 
 use crate::introspect::{NodeStatus, StatusFile};
-use crate::node::PARENT_PID_ENV;
+use lidarflow_node::PARENT_PID_ENV;
 
 /// First restart delay after a node dies (100 ms): quick enough that a one-off crash
 /// costs about one frame at 10 Hz.
@@ -112,6 +112,9 @@ struct Supervised {
     started_work: bool,
     /// Frames the current process has received and not yet finished (its stats so far).
     in_hand: u64,
+    /// The node exited with status 2: it refused its configuration (its table in the
+    /// graph file), which no restart can fix.
+    refused_config: bool,
 }
 
 impl Supervised {
@@ -132,6 +135,7 @@ impl Supervised {
             killed_as_hung: false,
             started_work: false,
             in_hand: 0,
+            refused_config: false,
         }
     }
 }
@@ -157,6 +161,8 @@ pub enum StopReason {
     SourcesFinished,
     /// Every node ended and none is to be restarted.
     NothingRunning,
+    /// A node refused its configuration (exit status 2).
+    ConfigRefused,
 }
 
 impl StopReason {
@@ -167,6 +173,7 @@ impl StopReason {
             StopReason::Duration => "--duration reached",
             StopReason::SourcesFinished => "all sources finished",
             StopReason::NothingRunning => "no node left running",
+            StopReason::ConfigRefused => "a node refused its configuration",
         }
     }
 }
@@ -230,6 +237,9 @@ pub fn run(args: &RunArgs) -> anyhow::Result<ExitCode> {
     if let Some(path) = &args.report {
         write_report(path, report)?;
     }
+    if outcome.reason == StopReason::ConfigRefused {
+        return Ok(ExitCode::from(crate::EXIT_CONFIG));
+    }
     for (node, why) in &outcome.lost {
         tracing::error!("lidarflow: node `{node}` {why}");
     }
@@ -268,7 +278,7 @@ pub fn launch(
     for node in &graph.nodes {
         stats.push(StatsSubscriber::create(
             &bus,
-            &TopicSpec::for_node(&graph, node.id),
+            &lidarflow_node::spec::points(&graph, node.id),
         )?);
         let mut total = StageTotals::new(
             &node.name,
@@ -309,7 +319,7 @@ pub fn launch(
     let mut last_progress = (0u64, monotonic_ns());
     let reason = loop {
         let now = monotonic_ns();
-        if crate::stop::requested() {
+        if lidarflow_node::stop::requested() {
             break StopReason::Signal;
         }
         if deadline_ns.is_some_and(|d| now >= d) {
@@ -322,6 +332,9 @@ pub fn launch(
         }
         drain_stats(&stats, &mut totals, &mut children, now);
         find_hung(&graph, &mut children, &mut totals, now);
+        if children.iter().any(|c| c.refused_config) {
+            break StopReason::ConfigRefused;
+        }
         if children.iter().all(|c| c.finished.is_some()) {
             break StopReason::NothingRunning;
         }
@@ -372,7 +385,7 @@ pub fn launch(
             next_sample_ns = (next_sample_ns + sample_every_ns).max(now + sample_every_ns / 2);
         }
         // Sleeps, returning at once on SIGINT/SIGTERM (checked at the top).
-        crate::stop::wait(POLL);
+        lidarflow_node::stop::wait(POLL);
     };
 
     stop_all(&mut children);
@@ -588,6 +601,17 @@ fn on_exit(child: &mut Supervised, graph: &Graph, status: ExitStatus, now: u64) 
                 );
             }
         }
+    }
+    if status.code() == Some(i32::from(crate::EXIT_CONFIG)) {
+        tracing::error!(
+            "lidarflow: node `{}` refused its configuration (exit status {}; its message is \
+             above): fix its table in the graph file; restarting cannot help",
+            child.name,
+            crate::EXIT_CONFIG
+        );
+        child.refused_config = true;
+        child.finished = Some(true);
+        return;
     }
     let restart = match child.restart {
         RestartPolicy::Always => true,

@@ -10,7 +10,7 @@ use std::process::Child;
 use std::sync::{mpsc, Mutex};
 use std::time::{Duration, Instant};
 
-use lidarflow_bus::{open_node, FrameSubscriber, TopicSpec};
+use lidarflow_bus::{open_node, FrameSubscriber};
 use nix::sys::signal::{kill, Signal};
 use nix::unistd::Pid;
 use serde_json::Value;
@@ -128,7 +128,8 @@ impl Monitor {
         let loaded = lidarflow_graph::load(graph).unwrap();
         let id = loaded.node(name).unwrap().id;
         let node = open_node(graph_name, &format!("monitor-{name}"), false).unwrap();
-        let sub = FrameSubscriber::create(&node, &TopicSpec::for_node(&loaded, id), 4).unwrap();
+        let sub =
+            FrameSubscriber::create(&node, &lidarflow_node::spec::points(&loaded, id), 4).unwrap();
         Self { sub, _node: node }
     }
 

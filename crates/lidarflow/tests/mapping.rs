@@ -8,7 +8,7 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::time::{Duration, Instant};
 
-use lidarflow_bus::{open_node, PoseSubscriber, TopicSpec};
+use lidarflow_bus::{open_node, PoseSubscriber};
 use lidarflow_cloud::{label, pcd, ply, pose_quality};
 use lidarflow_register::{traj, Pose};
 use serde_json::Value;
@@ -198,7 +198,8 @@ trajectory = "trajectory.tum"
     let mapper = loaded.node("mapper").unwrap().id;
     let monitor = open_node(&name, "monitor", false).unwrap();
     let mut sub =
-        PoseSubscriber::create(&monitor, &TopicSpec::poses_for_node(&loaded, mapper), 64).unwrap();
+        PoseSubscriber::create(&monitor, &lidarflow_node::spec::poses(&loaded, mapper), 64)
+            .unwrap();
     let mut run = Command::new(LIDARFLOW)
         .args(["run", graph.to_str().unwrap(), "--quiet"])
         .spawn()

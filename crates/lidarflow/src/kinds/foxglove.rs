@@ -21,7 +21,7 @@ use std::time::Duration;
 
 use anyhow::Context;
 use bytes::BytesMut;
-use lidarflow_bus::{BoxSubscriber, Frame, PoseSubscriber, TopicSpec};
+use lidarflow_bus::{BoxSubscriber, Frame, PoseSubscriber};
 use lidarflow_cloud::{ClusterBox, FramePose};
 use lidarflow_foxglove::ws::{self, ClientMessage, StatusLevel};
 use lidarflow_foxglove::{
@@ -84,7 +84,7 @@ impl Upstream {
         };
         let boxes = match nearest(|k| matches!(k, NodeKind::Cluster(_))) {
             Some(id) => {
-                let spec = TopicSpec::boxes_for_node(graph, id);
+                let spec = lidarflow_node::spec::boxes(graph, id);
                 let buffer = stage.node.buffer.min(spec.buffer);
                 Some((
                     graph.nodes[usize::from(id)].name.clone(),
@@ -95,7 +95,7 @@ impl Upstream {
         };
         let poses = match nearest(|k| matches!(k, NodeKind::Mapper(_))) {
             Some(id) => {
-                let spec = TopicSpec::poses_for_node(graph, id);
+                let spec = lidarflow_node::spec::poses(graph, id);
                 Some((
                     graph.nodes[usize::from(id)].name.clone(),
                     PoseSubscriber::create(&stage.bus, &spec, spec.buffer)?,

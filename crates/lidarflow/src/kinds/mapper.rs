@@ -18,7 +18,7 @@ use std::sync::mpsc;
 use std::time::{Duration, Instant};
 
 use anyhow::Context;
-use lidarflow_bus::{Frame, FramePublisher, PosePublisher, TopicSpec};
+use lidarflow_bus::{Frame, FramePublisher, PosePublisher};
 use lidarflow_cloud::{pcd, ply, pose_quality, FrameHeader, FramePose, Point};
 use lidarflow_graph::{CloudFormat, MapFile, MapperParams, TrajectoryFile, TrajectoryFormat};
 use lidarflow_profile::clock::monotonic_ns;
@@ -288,7 +288,7 @@ impl Mapper {
         publisher: FramePublisher,
     ) -> anyhow::Result<Self> {
         let odometry = Odometry::new(params.odometry)?;
-        let spec = TopicSpec::poses_for_node(stage.graph, stage.node.id);
+        let spec = lidarflow_node::spec::poses(stage.graph, stage.node.id);
         let poses = PosePublisher::create(&stage.bus, &spec, u32::from(stage.node.id))?;
         let name = &stage.node.name;
         let marker = drive_marker(params);

@@ -15,14 +15,10 @@ mod stages;
 mod synthetic;
 pub mod velodyne;
 
-use std::time::Duration;
-
-use anyhow::Context;
-use lidarflow_bus::{Frame, FramePublisher, FrameSubscriber, ReadyNotifier, TopicSpec};
+use lidarflow_bus::{Frame, FramePublisher};
 use lidarflow_graph::NodeKind;
-use lidarflow_profile::clock::monotonic_ns;
 
-use crate::node::{Stage, WAKE_CHECK};
+use crate::node::Stage;
 
 /// Runs the node's kind until it ends or a signal stops it.
 pub fn run(stage: &mut Stage<'_>) -> anyhow::Result<()> {
@@ -100,91 +96,17 @@ pub fn run(stage: &mut Stage<'_>) -> anyhow::Result<()> {
             })
         }
         NodeKind::BridgeIn(params) => bridge::run(stage, params),
+        // `node::run_node` replaces the process with the program before this.
+        NodeKind::Exec(_) => anyhow::bail!("an `exec` node runs its own program"),
     }
 }
 
-/// Consecutive failed waits on the input's event before a consumer gives up: one is a
-/// signal that interrupted the sleep, many are a broken event channel.
-const MAX_FAILED_WAITS: u32 = 3;
-
-/// The consumer loop: sleep on the input's event, drain every queued frame, hand each
-/// to `handle` (which records it as done or failed), send stats once a second.
+/// The SDK's consumer loop, for a built-in stage.
 fn consume(
     stage: &mut Stage<'_>,
-    mut handle: impl FnMut(&mut Stage<'_>, &Frame, u64),
+    handle: impl FnMut(&mut Stage<'_>, &Frame, u64),
 ) -> anyhow::Result<()> {
-    let input = stage
-        .node
-        .input
-        .context("a consumer without input (the graph validator should have refused it)")?;
-    let spec = TopicSpec::for_node(stage.graph, input);
-    let mut subscriber = FrameSubscriber::create(&stage.bus, &spec, stage.node.buffer)?;
-    // Tell the producer once connected to it (and again whenever idle, so a restarted
-    // producer hears it too); see `lidarflow_bus::ReadyNotifier` and `Stage::publisher`.
-    let ready = ReadyNotifier::create(&stage.bus, &spec, usize::from(stage.node.id))?;
-    let say_ready = |subscriber: &FrameSubscriber| {
-        if subscriber.publishers() > 0 {
-            subscriber.connect();
-            ready.signal();
-        }
-    };
-    say_ready(&subscriber);
-    let mut failed_waits = 0;
-    while !stage.stopping() {
-        let now = monotonic_ns();
-        stage.tick(now);
-        let nap = stage
-            .until_tick(now)
-            .clamp(Duration::from_millis(1), WAKE_CHECK);
-        if let Err(e) = subscriber.wait(nap) {
-            // A signal interrupts the wait: SIGTERM is the way out; any other caught
-            // signal just ends this nap (a SIGUSR1 used to kill the node here). Only a
-            // wait that keeps failing is a broken event channel.
-            if stage.stopping() {
-                break;
-            }
-            failed_waits += 1;
-            if failed_waits > MAX_FAILED_WAITS {
-                return Err(e.into());
-            }
-        } else {
-            failed_waits = 0;
-        }
-        let mut frames = 0u32;
-        loop {
-            let received = match subscriber.receive() {
-                Ok(Some(received)) => received,
-                Ok(None) => {
-                    if frames == 0 {
-                        say_ready(&subscriber);
-                    }
-                    break;
-                }
-                Err(e) => {
-                    stage.frame_failed(&e);
-                    break;
-                }
-            };
-            let received_ns = monotonic_ns();
-            let header = received.frame.header();
-            let published_ns = header.last_stamp().map_or(received_ns, |s| s.published_ns);
-            stage
-                .recorder
-                .frame_received(header.sequence, received_ns.saturating_sub(published_ns));
-            stage.recorder.dropped(received.dropped);
-            if received.producer_restarted {
-                tracing::info!(
-                    "[{}] input `{}` restarted (resumed at frame {})",
-                    stage.node.name,
-                    spec.node,
-                    received.frame.header().sequence
-                );
-            }
-            frames += 1;
-            handle(stage, &received.frame, received_ns);
-        }
-    }
-    Ok(())
+    Ok(lidarflow_node::consume(stage, handle)?)
 }
 
 /// Publishes `frame`'s points unchanged through `publisher`, recording the outcome.

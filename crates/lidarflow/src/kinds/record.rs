@@ -15,7 +15,7 @@ use std::io::{Read as _, Seek as _, SeekFrom, Write as _};
 use std::path::{Path, PathBuf};
 
 use anyhow::Context;
-use lidarflow_bus::{BoxSubscriber, Frame, TopicSpec};
+use lidarflow_bus::{BoxSubscriber, Frame};
 use lidarflow_cloud::{ClusterBox, Encoder, Format, FrameHeader};
 use lidarflow_graph::{NodeKind, RecordFsync, RecordParams};
 use lidarflow_profile::clock::monotonic_ns;
@@ -71,7 +71,7 @@ impl Record {
             .map(|id| (id, &stage.graph.nodes[usize::from(id)]));
         let boxes = match input {
             Some((id, node)) if matches!(node.kind, NodeKind::Cluster(_)) => {
-                let spec = TopicSpec::boxes_for_node(stage.graph, id);
+                let spec = lidarflow_node::spec::boxes(stage.graph, id);
                 let path = params.dir.join("boxes.jsonl");
                 let file = open_line_log(&path, &stage.node.name)?;
                 Some(BoxLog {

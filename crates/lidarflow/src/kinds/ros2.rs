@@ -8,7 +8,7 @@
 //! (encoded into directly, sized from the previous message).
 
 use anyhow::anyhow;
-use lidarflow_bus::{Frame, PoseSubscriber, TopicSpec};
+use lidarflow_bus::{Frame, PoseSubscriber};
 use lidarflow_graph::{NodeKind, Ros2Params};
 use lidarflow_profile::clock::{monotonic_ns, realtime_ns};
 use lidarflow_ros2msg::rmw_zenoh::{
@@ -126,7 +126,7 @@ impl Ros2 {
         });
         let poses = match mapper_input {
             Some(id) => {
-                let spec = TopicSpec::poses_for_node(stage.graph, id);
+                let spec = lidarflow_node::spec::poses(stage.graph, id);
                 let subscriber = PoseSubscriber::create(&stage.bus, &spec, spec.buffer)?;
                 let publisher = RosPublisher::declare(
                     &session,

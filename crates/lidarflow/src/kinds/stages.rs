@@ -1,7 +1,7 @@
 //! `filter`, `ground` and `cluster`: the perception stages, each one algorithm crate
 //! called on the input frame and writing straight into the loaned output frame.
 
-use lidarflow_bus::{BoxPublisher, Frame, FramePublisher, TopicSpec};
+use lidarflow_bus::{BoxPublisher, Frame, FramePublisher};
 use lidarflow_cloud::{ClusterBox, FrameHeader, Point};
 use lidarflow_graph::{ClusterParams, FilterParams, GroundParams};
 
@@ -124,7 +124,7 @@ impl Cluster {
         params: &ClusterParams,
         publisher: FramePublisher,
     ) -> anyhow::Result<Self> {
-        let spec = TopicSpec::boxes_for_node(stage.graph, stage.node.id);
+        let spec = lidarflow_node::spec::boxes(stage.graph, stage.node.id);
         let box_publisher = BoxPublisher::create(&stage.bus, &spec, u32::from(stage.node.id))?;
         Ok(Self {
             method: params.method,

@@ -1,0 +1,371 @@
+//! The three shapes of a stage ([`Source`], [`Transform`], [`Sink`]) and [`run`], which
+//! turns one into a whole node process.
+
+use std::process::ExitCode;
+
+use lidarflow_bus::{Frame, FramePublisher, FrameWriter};
+use lidarflow_cloud::{FrameHeader, Point};
+use lidarflow_profile::clock::monotonic_ns;
+use serde::de::DeserializeOwned;
+
+use crate::{consume, Context, NodeSpec};
+
+/// A stage's own error: any error type, boxed (only on the failure path).
+pub type BoxError = Box<dyn std::error::Error + Send + Sync>;
+
+/// Exit status of a node whose parameters are wrong: the launcher stops the graph
+/// (exit status 2 too) instead of restarting the node, which would fail the same way.
+pub const EXIT_CONFIG: u8 = 2;
+
+/// A parameter value the stage refuses in [`Transform::new`] (or a source's or sink's):
+/// the node exits with status 2 and the launcher stops the graph, as for a mistyped key.
+/// `Err(ConfigError::new("min_z_m must be below max_z_m").into())`.
+#[derive(Debug, thiserror::Error)]
+#[error("{0}")]
+pub struct ConfigError(String);
+
+impl ConfigError {
+    /// The refusal, as a sentence naming the key and saying what would be right.
+    pub fn new(message: impl Into<String>) -> Self {
+        Self(message.into())
+    }
+}
+
+/// A stage that turns each input frame into one output frame, written once, in place,
+/// into shared memory (a filter, a detector that labels points, a transform).
+pub trait Transform: Sized {
+    /// The node's parameters: the keys of its table in the graph file besides the ones
+    /// every node has. Derive `serde::Deserialize` with `deny_unknown_fields`.
+    type Params: DeserializeOwned;
+
+    /// Builds the stage once, before the first frame: allocate here, not per frame.
+    fn new(params: Self::Params, ctx: &mut Context) -> Result<Self, BoxError>;
+
+    /// Writes the output of one input frame. `input` is the producer's shared-memory
+    /// sample, read in place; `output` is a loaned sample that starts empty, with the
+    /// input's header. An error drops the output and is counted as a failed frame.
+    fn process(
+        &mut self,
+        ctx: &mut Context,
+        input: &Frame,
+        output: &mut Output<'_>,
+    ) -> Result<(), BoxError>;
+}
+
+/// A stage that reads frames and publishes nothing in the graph (a recorder, a bridge
+/// to another system, a safety check that raises an alarm).
+pub trait Sink: Sized {
+    /// The node's parameters (see [`Transform::Params`]).
+    type Params: DeserializeOwned;
+
+    /// Builds the stage once, before the first frame.
+    fn new(params: Self::Params, ctx: &mut Context) -> Result<Self, BoxError>;
+
+    /// Handles one input frame, read in place in shared memory. An error is counted
+    /// as a failed frame.
+    fn consume(&mut self, ctx: &mut Context, input: &Frame) -> Result<(), BoxError>;
+
+    /// Called once when the node stops (flush files here).
+    fn finish(&mut self, _ctx: &mut Context) {}
+}
+
+/// What [`Source::produce`] did.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Produced {
+    /// `output` holds a frame to publish.
+    Frame,
+    /// Nothing this time (no data yet); the SDK sends stats and calls again.
+    Nothing,
+    /// The source has ended (a file played to its end).
+    End,
+}
+
+/// A stage that makes frames on its own clock (a driver, a file player, a simulator).
+pub trait Source: Sized {
+    /// The node's parameters (see [`Transform::Params`]).
+    type Params: DeserializeOwned;
+
+    /// Builds the stage once, before the first frame.
+    fn new(params: Self::Params, ctx: &mut Context) -> Result<Self, BoxError>;
+
+    /// Waits for (at most about [`crate::WAKE_CHECK`], so stops stay prompt) or makes
+    /// the next frame and writes it into `output`, a loaned sample with a fresh header
+    /// whose `sequence` the SDK numbers. Set the header's point times; the SDK sets
+    /// `source_complete_ns` when `produce` returns, unless the stage set it.
+    fn produce(&mut self, ctx: &mut Context, output: &mut Output<'_>)
+        -> Result<Produced, BoxError>;
+}
+
+/// The output frame a stage fills: a loaned shared-memory sample and its header.
+pub struct Output<'p> {
+    writer: FrameWriter<'p>,
+    header: FrameHeader,
+}
+
+impl Output<'_> {
+    /// Appends a point; false when the frame is full (the topic's `max_points`).
+    pub fn push(&mut self, point: Point) -> bool {
+        self.writer.push(point)
+    }
+
+    /// Points written so far.
+    pub fn len(&self) -> usize {
+        self.writer.len()
+    }
+
+    /// True before the first point.
+    pub fn is_empty(&self) -> bool {
+        self.writer.is_empty()
+    }
+
+    /// The points written so far, to change in place.
+    pub fn points_mut(&mut self) -> &mut [Point] {
+        self.writer.points_mut()
+    }
+
+    /// Every place of the sample after the written points, to write in bulk; then
+    /// [`Self::commit`] how many were written.
+    pub fn spare_mut(&mut self) -> &mut [Point] {
+        self.writer.spare_mut()
+    }
+
+    /// Marks `n` more places (written through [`Self::spare_mut`]) as points.
+    pub fn commit(&mut self, n: usize) {
+        self.writer.commit(n);
+    }
+
+    /// The frame's header (a transform's starts as its input's).
+    pub fn header_mut(&mut self) -> &mut FrameHeader {
+        &mut self.header
+    }
+}
+
+/// Runs a transform node on `ctx` until a stop request.
+pub fn run_transform<T: Transform>(ctx: &mut Context, mut stage: T) -> Result<(), crate::Error> {
+    let publisher = ctx.publisher()?;
+    consume(ctx, |ctx, frame, received_ns| {
+        transform_one(ctx, &publisher, &mut stage, frame, received_ns);
+    })
+}
+
+fn transform_one<T: Transform>(
+    ctx: &mut Context,
+    publisher: &FramePublisher,
+    stage: &mut T,
+    frame: &Frame,
+    received_ns: u64,
+) {
+    let writer = match publisher.loan_frame() {
+        Ok(writer) => writer,
+        Err(e) => return ctx.frame_failed(&e),
+    };
+    let mut output = Output {
+        writer,
+        header: *frame.header(),
+    };
+    if let Err(e) = stage.process(ctx, frame, &mut output) {
+        return ctx.frame_failed(&format_args!("frame {}: {e}", frame.header().sequence));
+    }
+    let Output { writer, header } = output;
+    match writer.send(&header, received_ns) {
+        Ok(sent) => {
+            let done = sent.last_stamp().map_or(received_ns, |s| s.published_ns);
+            ctx.frame_done(received_ns, done, sent.source_complete_ns);
+        }
+        Err(e) => ctx.frame_failed(&e),
+    }
+}
+
+/// Runs a sink node on `ctx` until a stop request, then [`Sink::finish`].
+pub fn run_sink<S: Sink>(ctx: &mut Context, mut stage: S) -> Result<(), crate::Error> {
+    let consumed = consume(ctx, |ctx, frame, received_ns| {
+        match stage.consume(ctx, frame) {
+            Ok(()) => ctx.frame_done(
+                received_ns,
+                monotonic_ns(),
+                frame.header().source_complete_ns,
+            ),
+            Err(e) => ctx.frame_failed(&format_args!("frame {}: {e}", frame.header().sequence)),
+        }
+    });
+    stage.finish(ctx);
+    consumed
+}
+
+/// Runs a source node on `ctx` until it ends or a stop request.
+pub fn run_source<S: Source>(ctx: &mut Context, mut stage: S) -> Result<(), crate::Error> {
+    let publisher = ctx.publisher()?;
+    let mut sequence = 0u64;
+    while !ctx.stopping() {
+        ctx.tick(monotonic_ns());
+        let writer = match publisher.loan_frame() {
+            Ok(writer) => writer,
+            Err(e) => {
+                ctx.frame_failed(&e);
+                ctx.nap(crate::WAKE_CHECK);
+                continue;
+            }
+        };
+        let mut output = Output {
+            writer,
+            header: FrameHeader {
+                sequence,
+                ..FrameHeader::default()
+            },
+        };
+        match stage.produce(ctx, &mut output) {
+            Ok(Produced::Frame) => {}
+            Ok(Produced::Nothing) => continue,
+            Ok(Produced::End) => break,
+            Err(e) => {
+                ctx.frame_failed(&format_args!("frame {sequence}: {e}"));
+                continue;
+            }
+        }
+        let Output { writer, mut header } = output;
+        let complete_ns = monotonic_ns();
+        if header.source_complete_ns == 0 {
+            header.source_complete_ns = complete_ns;
+        }
+        header.sequence = sequence;
+        ctx.recorder.frame_in(sequence);
+        sequence += 1;
+        match writer.send(&header, complete_ns) {
+            Ok(sent) => {
+                let done = sent.last_stamp().map_or(complete_ns, |s| s.published_ns);
+                ctx.frame_done(complete_ns, done, sent.source_complete_ns);
+            }
+            Err(e) => ctx.frame_failed(&e),
+        }
+    }
+    Ok(())
+}
+
+/// Which of the three a stage is, for [`run`].
+pub trait Stage: Sized {
+    /// The stage's parameters.
+    type Params: DeserializeOwned;
+    /// Builds it.
+    fn build(params: Self::Params, ctx: &mut Context) -> Result<Self, BoxError>;
+    /// Runs it until the end or a stop request.
+    fn run_on(self, ctx: &mut Context) -> Result<(), crate::Error>;
+}
+
+/// The `main` of a node program: reads the node's spec from the launcher, its
+/// parameters from the graph file (every problem reported as `file:line:column`, exit
+/// status 2), builds the stage, and runs it until the launcher stops it.
+///
+/// ```no_run
+/// # use lidarflow_node as node;
+/// # struct Band;
+/// # impl node::Transform for Band {
+/// #     type Params = ();
+/// #     fn new(_: (), _: &mut node::Context) -> Result<Self, node::BoxError> { Ok(Band) }
+/// #     fn process(&mut self, _: &mut node::Context, _: &node::Frame, _: &mut node::Output<'_>)
+/// #         -> Result<(), node::BoxError> { Ok(()) }
+/// # }
+/// fn main() -> std::process::ExitCode {
+///     node::run::<node::AsTransform<Band>>()
+/// }
+/// ```
+pub fn run<S: Stage>() -> ExitCode {
+    // Before any thread exists: stop requests are read from a descriptor.
+    if let Err(e) = crate::stop::install() {
+        eprintln!("lidarflow node: cannot set up signal handling: {e}");
+        return ExitCode::FAILURE;
+    }
+    crate::init_logging();
+    let spec = match NodeSpec::from_env() {
+        Ok(spec) => spec,
+        Err(e) => {
+            tracing::error!("{e}");
+            return ExitCode::from(EXIT_CONFIG);
+        }
+    };
+    let name = spec.name().to_string();
+    if let Err(e) = crate::die_with_launcher() {
+        tracing::error!("[{name}] {e}");
+        return ExitCode::FAILURE;
+    }
+    let params: S::Params = match lidarflow_graph::read_node_params(
+        &spec.graph_file,
+        &name,
+        lidarflow_graph::EXEC_KEYS,
+    ) {
+        Ok(params) => params,
+        Err(e) => {
+            for line in e.to_string().lines() {
+                tracing::error!("{line}");
+            }
+            return ExitCode::from(EXIT_CONFIG);
+        }
+    };
+    let mut ctx = match Context::open(spec) {
+        Ok(ctx) => ctx,
+        Err(e) => {
+            tracing::error!("[{name}] {e}");
+            return ExitCode::FAILURE;
+        }
+    };
+    let stage = match S::build(params, &mut ctx) {
+        Ok(stage) => stage,
+        Err(e) if e.is::<ConfigError>() => {
+            tracing::error!("{}: node `{name}`: {e}", ctx.spec.graph_file.display());
+            return ExitCode::from(EXIT_CONFIG);
+        }
+        Err(e) => {
+            tracing::error!("[{name}] cannot start: {e}");
+            return ExitCode::FAILURE;
+        }
+    };
+    let result = stage.run_on(&mut ctx);
+    if result.is_ok() && !ctx.stopping() && ctx.spec.input.is_none() {
+        ctx.linger();
+    }
+    // The last partial interval, so the launcher's summary counts every frame.
+    ctx.send_stats(monotonic_ns());
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            tracing::error!("[{name}] {e}");
+            ExitCode::FAILURE
+        }
+    }
+}
+
+/// Runs a [`Transform`] through [`run`].
+pub struct AsTransform<T>(T);
+/// Runs a [`Sink`] through [`run`].
+pub struct AsSink<T>(T);
+/// Runs a [`Source`] through [`run`].
+pub struct AsSource<T>(T);
+
+impl<T: Transform> Stage for AsTransform<T> {
+    type Params = T::Params;
+    fn build(params: T::Params, ctx: &mut Context) -> Result<Self, BoxError> {
+        T::new(params, ctx).map(AsTransform)
+    }
+    fn run_on(self, ctx: &mut Context) -> Result<(), crate::Error> {
+        run_transform(ctx, self.0)
+    }
+}
+
+impl<T: Sink> Stage for AsSink<T> {
+    type Params = T::Params;
+    fn build(params: T::Params, ctx: &mut Context) -> Result<Self, BoxError> {
+        T::new(params, ctx).map(AsSink)
+    }
+    fn run_on(self, ctx: &mut Context) -> Result<(), crate::Error> {
+        run_sink(ctx, self.0)
+    }
+}
+
+impl<T: Source> Stage for AsSource<T> {
+    type Params = T::Params;
+    fn build(params: T::Params, ctx: &mut Context) -> Result<Self, BoxError> {
+        T::new(params, ctx).map(AsSource)
+    }
+    fn run_on(self, ctx: &mut Context) -> Result<(), crate::Error> {
+        run_source(ctx, self.0)
+    }
+}
