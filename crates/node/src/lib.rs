@@ -14,6 +14,7 @@ mod context;
 pub mod spec;
 mod stage;
 pub mod stop;
+pub mod testing;
 
 pub use consume::consume;
 pub use context::{die_with_launcher, Context, LIVE_START_WAIT, STATS_INTERVAL_NS, WAKE_CHECK};

@@ -148,7 +148,8 @@ pub fn run_transform<T: Transform>(ctx: &mut Context, mut stage: T) -> Result<()
     })
 }
 
-fn transform_one<T: Transform>(
+/// One frame through a transform: loan, process, send, record (also the test harness's).
+pub(crate) fn transform_one<T: Transform>(
     ctx: &mut Context,
     publisher: &FramePublisher,
     stage: &mut T,
