@@ -4,7 +4,9 @@
 //! decoded point with the simulator's ground truth, and labels ground from the truth
 //! (road, sidewalk, curb = ground), so the score is the clusterer's alone; with
 //! `--ground zones` also through the full chain of `graphs/vlp16.toml` (its filter
-//! steps, then the zone ground segmenter, then the clusterer). Then:
+//! steps, then the zone ground segmenter, then the clusterer; read from the file).
+//! Decoding, the chain and the scoring are `lidarflow-simeval`'s, which the accuracy
+//! test of `lidarflow-cluster` (`crates/cluster/tests/recall.rs`) runs too. Then:
 //!
 //! - accuracy: on every `--eval-every`-th frame, clusters (DBSCAN and Euclidean, a few
 //!   settings) are matched to the ground-truth cars and pedestrians within
@@ -20,7 +22,6 @@
 //! `.npy` plus `rust.json`, for `bench/cluster/compare.py` (Open3D on the same points).
 
 use lidarflow_bench::{percentile, thread_cpu_ns};
-use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
@@ -31,8 +32,9 @@ use lidarflow_cluster::{
     cluster, estimate_normals, BoxFit, ClusterResult, DbscanParams, EuclideanParams, Method,
     NormalWorkspace, ObjectMergeParams, RingBridgingParams, Workspace,
 };
-use lidarflow_sim::{Class, Echo, GroundTruth, PacketSimulator, Scene, Trajectory, Vlp16Config};
-use lidarflow_velodyne::{Decoder, DecoderConfig, FrameInfo, FrameSink, Model};
+use lidarflow_sim::PacketSimulator;
+use lidarflow_simeval::objects::{ClassScore, Matching, ObjectScore};
+use lidarflow_simeval::{street_frames, Chain, Frame};
 
 #[derive(Parser)]
 #[command(about = "Obstacle clustering accuracy and speed on the simulated street")]
@@ -108,110 +110,6 @@ struct Args {
     explain_misses: bool,
 }
 
-/// Truth of one returned point.
-#[derive(Clone, Copy)]
-struct Truth {
-    class: Class,
-    object_id: u32,
-}
-
-/// One decoded frame with the truth of every point.
-struct Frame {
-    points: Vec<Point>,
-    truth: Vec<Truth>,
-    first_point_ns: u64,
-}
-
-/// Collects decoded points, pairing each with the next returned firing's truth.
-struct Collect {
-    returns: Vec<Truth>,
-    cursor: usize,
-    points: Vec<Point>,
-    truth: Vec<Truth>,
-    frames: Vec<Frame>,
-    unpaired: usize,
-}
-
-impl FrameSink for Collect {
-    fn push(&mut self, point: Point) -> bool {
-        match self.returns.get(self.cursor) {
-            Some(&t) => {
-                let mut p = point;
-                p.label = if t.class.is_ground() {
-                    label::GROUND
-                } else {
-                    label::NOT_GROUND
-                };
-                self.points.push(p);
-                self.truth.push(t);
-            }
-            None => self.unpaired += 1,
-        }
-        self.cursor += 1;
-        true
-    }
-
-    fn finish(&mut self, frame: &FrameInfo) {
-        let points = std::mem::take(&mut self.points);
-        let truth = std::mem::take(&mut self.truth);
-        if !frame.partial {
-            self.frames.push(Frame {
-                points,
-                truth,
-                first_point_ns: frame.first_point_ns,
-            });
-        }
-    }
-}
-
-/// Simulates and decodes `seconds` of the street; only whole revolutions are kept.
-fn street_frames(seconds: f64, scene_seed: u64) -> anyhow::Result<(Vec<Frame>, PacketSimulator)> {
-    let mut sim = PacketSimulator::new(
-        Scene::street(scene_seed),
-        Trajectory::street(),
-        Vlp16Config::default(),
-    )
-    .map_err(|e| anyhow::anyhow!("simulator: {e}"))?;
-    let mut decoder = Decoder::new(DecoderConfig::new(Model::Vlp16))?;
-    let mut sink = Collect {
-        returns: Vec::with_capacity(384),
-        cursor: 0,
-        points: Vec::new(),
-        truth: Vec::new(),
-        frames: Vec::new(),
-        unpaired: 0,
-    };
-    let packets = (seconds * PacketSimulator::packets_per_second()).ceil() as u64;
-    let mut packet = [0u8; 1206];
-    let mut truth = [GroundTruth::default(); 384];
-    for _ in 0..packets {
-        let stamp = sim.next_packet(&mut packet, &mut truth);
-        // The decoder emits the returned firings in (block, channel) order, skipping
-        // misses and dropouts (distance 0); the count is checked below.
-        sink.returns.clear();
-        sink.returns
-            .extend(truth.iter().filter(|t| t.echo == Echo::Hit).map(|t| Truth {
-                class: t.class,
-                object_id: t.object_id,
-            }));
-        sink.cursor = 0;
-        decoder.push_packet(&packet, stamp.capture_ns, &mut sink);
-        if sink.cursor != sink.returns.len() {
-            bail!(
-                "packet {}: decoded {} points but the truth has {} returns",
-                stamp.index,
-                sink.cursor,
-                sink.returns.len()
-            );
-        }
-    }
-    decoder.flush(&mut sink);
-    if sink.unpaired > 0 {
-        bail!("{} decoded points had no truth", sink.unpaired);
-    }
-    Ok((sink.frames, sim))
-}
-
 /// Consecutive frames merged into the first one's sensor frame (true trajectory, pose
 /// at each frame's first point) until `points` points.
 fn dense_frames(
@@ -228,6 +126,7 @@ fn dense_frames(
             points: Vec::with_capacity(points),
             truth: Vec::with_capacity(points),
             first_point_ns: frames[at].first_point_ns,
+            last_point_ns: frames[at].last_point_ns,
         };
         let mut next = at;
         while next < frames.len() && merged.points.len() < points {
@@ -257,312 +156,15 @@ fn dense_frames(
     dense
 }
 
-/// The frame through the filter and ground nodes of `graphs/vlp16.toml`, with each
-/// kept point's truth (the filter keeps points in order and unchanged, so the k-th
-/// output point is the next equal input point).
-fn zones_frame(
-    frame: &Frame,
-    filter_ws: &mut lidarflow_filter::Workspace,
-    ground_ws: &mut lidarflow_segment::Workspace,
-) -> anyhow::Result<Frame> {
-    let steps = [
-        lidarflow_filter::Step::RemoveInvalid,
-        lidarflow_filter::Step::CropBox {
-            min_m: [-1.0, -0.6, -2.0],
-            max_m: [1.0, 0.6, 0.5],
-            keep_inside: false,
-        },
-        lidarflow_filter::Step::CropRange {
-            min_m: 0.5,
-            max_m: 60.0,
-        },
-    ];
-    let ground = lidarflow_segment::Method::Zones(lidarflow_segment::ZoneParams {
-        sensor_height_m: 1.73,
-        ..lidarflow_segment::ZoneParams::default()
-    });
-    let mut filtered = vec![Point::default(); frame.points.len()];
-    let n = lidarflow_filter::apply(&steps, &frame.points, &mut filtered, filter_ws)?;
-    filtered.truncate(n);
-    let mut truth = Vec::with_capacity(n);
-    let mut at = 0;
-    for p in &filtered {
-        while at < frame.points.len() && frame.points[at] != *p {
-            at += 1;
-        }
-        let Some(&t) = frame.truth.get(at) else {
-            bail!("a filtered point is not in its frame");
-        };
-        truth.push(t);
-        at += 1;
-    }
-    let mut points = vec![Point::default(); n];
-    lidarflow_segment::segment(&ground, &filtered, &mut points, ground_ws)?;
-    Ok(Frame {
-        points,
-        truth,
-        first_point_ns: frame.first_point_ns,
-    })
-}
-
-/// Recall / precision counts of one class.
-#[derive(Clone, Copy, Default, serde::Serialize)]
-struct ClassScore {
-    /// Objects within range with at least one visible point.
-    objects: u64,
-    found: u64,
-    /// Objects within range with at least `min_points` visible points.
-    objects_dense: u64,
-    found_dense: u64,
-    /// Clusters within range whose points are mostly this class.
-    clusters: u64,
-    clusters_matched: u64,
-    /// Why objects (>= min_points visible) were missed: most of their points in no
-    /// cluster; in a cluster mostly of other objects (merged); in their own cluster
-    /// whose centroid is still off (split or offset).
-    missed_unclustered: u64,
-    missed_merged: u64,
-    missed_offset: u64,
-    /// Why mostly-this-class clusters matched nothing: their object was matched by
-    /// another cluster (split), or not.
-    unmatched_split: u64,
-    unmatched_other: u64,
-}
-
-impl ClassScore {
-    fn recall(&self) -> f64 {
-        ratio(self.found, self.objects)
-    }
-    fn recall_dense(&self) -> f64 {
-        ratio(self.found_dense, self.objects_dense)
-    }
-    fn precision(&self) -> f64 {
-        ratio(self.clusters_matched, self.clusters)
-    }
-}
-
-fn ratio(a: u64, b: u64) -> f64 {
-    if b == 0 {
-        f64::NAN
-    } else {
-        a as f64 / b as f64
-    }
-}
-
 /// Accuracy of one setting over the scored frames.
 #[derive(Default, serde::Serialize)]
 struct Accuracy {
     setting: String,
     /// Where the ground labels came from (`truth` or `zones`).
     ground: String,
-    frames: usize,
-    car: ClassScore,
-    pedestrian: ClassScore,
-    /// Clusters within range, and how many are mostly ground-truth "stuff" or other
-    /// things (buildings, poles, trees): real obstacles, not false positives.
-    clusters_in_range: u64,
-    clusters_other: u64,
+    #[serde(flatten)]
+    score: ObjectScore,
     mean_ms: f64,
-}
-
-const SCORED: [Class; 2] = [Class::Car, Class::Pedestrian];
-
-/// Scores one frame's clusters against its truth.
-fn score_frame(
-    frame: &Frame,
-    out: &[Point],
-    boxes: &[ClusterBox],
-    min_points: u32,
-    args: &Args,
-    acc: &mut Accuracy,
-) {
-    // Objects: centroid (x, y) of the visible points of each car / pedestrian.
-    let mut objects: HashMap<u32, (Class, f64, f64, u64)> = HashMap::new();
-    for (p, t) in frame.points.iter().zip(&frame.truth) {
-        if SCORED.contains(&t.class) && t.object_id != 0 {
-            let e = objects.entry(t.object_id).or_insert((t.class, 0.0, 0.0, 0));
-            e.1 += f64::from(p.x);
-            e.2 += f64::from(p.y);
-            e.3 += 1;
-        }
-    }
-    let objects: Vec<(u32, Class, f64, f64, u64)> = objects
-        .into_iter()
-        .map(|(id, (c, sx, sy, n))| (id, c, sx / n as f64, sy / n as f64, n))
-        .filter(|o| o.2.hypot(o.3) <= args.max_range_m)
-        .collect();
-    // Per object: its points per cluster id (0 = none); per cluster: its majority object.
-    let mut spread: HashMap<u32, HashMap<u16, u64>> = HashMap::new();
-    let mut members: Vec<HashMap<u32, u32>> = vec![HashMap::new(); boxes.len()];
-    for (o, t) in out.iter().zip(&frame.truth) {
-        if SCORED.contains(&t.class) && t.object_id != 0 {
-            *spread
-                .entry(t.object_id)
-                .or_default()
-                .entry(o.cluster)
-                .or_insert(0) += 1;
-        }
-        if o.cluster > 0 {
-            *members[usize::from(o.cluster) - 1]
-                .entry(t.object_id)
-                .or_insert(0) += 1;
-        }
-    }
-    let majority_object: Vec<u32> = members
-        .iter()
-        .map(|m| {
-            m.iter()
-                .max_by_key(|(id, n)| (**n, std::cmp::Reverse(**id)))
-                .map_or(0, |(id, _)| *id)
-        })
-        .collect();
-    // Each cluster's majority class.
-    let mut votes: Vec<HashMap<u8, u32>> = vec![HashMap::new(); boxes.len()];
-    for (o, t) in out.iter().zip(&frame.truth) {
-        if o.cluster > 0 {
-            *votes[usize::from(o.cluster) - 1]
-                .entry(t.class as u8)
-                .or_insert(0) += 1;
-        }
-    }
-    let majority: Vec<Option<Class>> = votes
-        .iter()
-        .map(|v| {
-            v.iter()
-                .max_by_key(|(c, n)| (**n, std::cmp::Reverse(**c)))
-                .and_then(|(c, _)| Class::from_u8(*c))
-        })
-        .collect();
-    let in_range: Vec<bool> = boxes
-        .iter()
-        .map(|b| f64::from(b.centroid[0]).hypot(f64::from(b.centroid[1])) <= args.max_range_m)
-        .collect();
-    // Greedy one-to-one matching, nearest pairs first.
-    let mut pairs = Vec::new();
-    for (oi, o) in objects.iter().enumerate() {
-        for (bi, b) in boxes.iter().enumerate() {
-            let d = (f64::from(b.centroid[0]) - o.2).hypot(f64::from(b.centroid[1]) - o.3);
-            if d <= args.match_m {
-                pairs.push((d, oi, bi));
-            }
-        }
-    }
-    pairs.sort_by(|a, b| a.0.total_cmp(&b.0));
-    let mut object_found = vec![false; objects.len()];
-    let mut box_used: Vec<Option<Class>> = vec![None; boxes.len()];
-    let mut found_ids = std::collections::HashSet::new();
-    for (_, oi, bi) in pairs {
-        if !object_found[oi] && box_used[bi].is_none() {
-            object_found[oi] = true;
-            box_used[bi] = Some(objects[oi].1);
-            found_ids.insert(objects[oi].0);
-        }
-    }
-    for (oi, o) in objects.iter().enumerate() {
-        let score = if o.1 == Class::Car {
-            &mut acc.car
-        } else {
-            &mut acc.pedestrian
-        };
-        score.objects += 1;
-        score.found += u64::from(object_found[oi]);
-        if o.4 >= u64::from(min_points) {
-            score.objects_dense += 1;
-            score.found_dense += u64::from(object_found[oi]);
-            if !object_found[oi] {
-                // Where did most of its points go?
-                let (&cluster, _) = spread[&o.0]
-                    .iter()
-                    .max_by_key(|(c, n)| (**n, std::cmp::Reverse(**c)))
-                    .unwrap_or((&0, &0));
-                if args.explain_misses {
-                    explain_miss(frame, out, boxes, o.0, o.2, o.3, &spread[&o.0]);
-                }
-                if cluster == 0 {
-                    score.missed_unclustered += 1;
-                } else if majority_object[usize::from(cluster) - 1] != o.0 {
-                    score.missed_merged += 1;
-                } else {
-                    score.missed_offset += 1;
-                }
-            }
-        }
-    }
-    for bi in 0..boxes.len() {
-        if !in_range[bi] {
-            continue;
-        }
-        acc.clusters_in_range += 1;
-        let score = match majority[bi] {
-            Some(Class::Car) => &mut acc.car,
-            Some(Class::Pedestrian) => &mut acc.pedestrian,
-            _ => {
-                acc.clusters_other += 1;
-                continue;
-            }
-        };
-        score.clusters += 1;
-        if box_used[bi] == majority[bi] {
-            score.clusters_matched += 1;
-        } else if found_ids.contains(&majority_object[bi]) {
-            score.unmatched_split += 1;
-        } else {
-            score.unmatched_other += 1;
-        }
-    }
-}
-
-/// One line on stderr about a missed object (see `--explain-misses`).
-fn explain_miss(
-    frame: &Frame,
-    out: &[Point],
-    boxes: &[ClusterBox],
-    id: u32,
-    cx: f64,
-    cy: f64,
-    spread: &HashMap<u16, u64>,
-) {
-    let mut class = None;
-    let (mut n, mut ground, mut z) = (0, 0, (f32::INFINITY, f32::NEG_INFINITY));
-    for (p, t) in frame.points.iter().zip(&frame.truth) {
-        if t.object_id == id {
-            class = Some(t.class);
-            n += 1;
-            ground += usize::from(p.label == label::GROUND);
-            z = (z.0.min(p.z), z.1.max(p.z));
-        }
-    }
-    let mut parts: Vec<(u16, u64)> = spread.iter().map(|(&c, &k)| (c, k)).collect();
-    parts.sort_by_key(|&(c, k)| (std::cmp::Reverse(k), c));
-    let text: Vec<String> = parts
-        .iter()
-        .map(|&(c, k)| {
-            if c == 0 {
-                return format!("none:{k}");
-            }
-            let b = &boxes[usize::from(c) - 1];
-            let size = out.iter().filter(|p| p.cluster == c).count();
-            let d = (f64::from(b.centroid[0]) - cx).hypot(f64::from(b.centroid[1]) - cy);
-            format!(
-                "#{c}:{k}/{size} at {:.2} m, box {:.1}x{:.1}x{:.1} z {:.2}..{:.2}",
-                d,
-                b.obb_size[0],
-                b.obb_size[1],
-                b.obb_size[2],
-                b.centroid[2] - 0.5 * b.obb_size[2],
-                b.centroid[2] + 0.5 * b.obb_size[2]
-            )
-        })
-        .collect();
-    eprintln!(
-        "miss {:?} id {id} range {:.1} bearing {:.0} deg: {n} pts ({ground} ground) z {:.2}..{:.2}; {}",
-        class,
-        cx.hypot(cy),
-        cy.atan2(cx).to_degrees(),
-        z.0,
-        z.1,
-        text.join("; ")
-    );
 }
 
 /// `dbscan:EPS:MIN` or `euclidean:TOL:MIN:MAX`.
@@ -637,14 +239,6 @@ fn method_name(m: &Method) -> String {
                 p.tolerance_m, p.ring_gaps, p.min_points, p.max_points
             )
         }
-    }
-}
-
-fn min_points_of(m: &Method) -> u32 {
-    match m {
-        Method::Euclidean(p) => p.min_points,
-        Method::Dbscan(p) => p.min_points,
-        Method::RingBridging(p) => p.min_points,
     }
 }
 
@@ -771,19 +365,22 @@ fn main() -> anyhow::Result<()> {
     let mut out = vec![Point::default(); frames.iter().map(|f| f.points.len()).max().unwrap_or(0)];
     let mut boxes = vec![ClusterBox::default(); usize::from(u16::MAX)];
     let mut accuracy = Vec::new();
+    let matching = Matching {
+        max_range_m: args.max_range_m,
+        match_m: args.match_m,
+        explain_misses: args.explain_misses,
+    };
     let scored: Vec<&Frame> = frames.iter().step_by(args.eval_every.max(1)).collect();
     let mut sources: Vec<(String, Vec<Frame>)> = Vec::new();
-    let (mut filter_ws, mut ground_ws) = (
-        lidarflow_filter::Workspace::new(),
-        lidarflow_segment::Workspace::new(),
-    );
+    let mut chain =
+        Chain::from_graph(&Path::new(env!("CARGO_MANIFEST_DIR")).join("../graphs/vlp16.toml"))?;
     for source in &args.ground {
         match source.as_str() {
             "truth" => sources.push((source.clone(), Vec::new())),
             "zones" => {
                 let chained = scored
                     .iter()
-                    .map(|f| zones_frame(f, &mut filter_ws, &mut ground_ws))
+                    .map(|f| chain.ground(f))
                     .collect::<anyhow::Result<Vec<Frame>>>()?;
                 sources.push((source.clone(), chained));
             }
@@ -815,23 +412,21 @@ fn main() -> anyhow::Result<()> {
                 )?;
                 total_ms += start.elapsed().as_secs_f64() * 1e3;
                 let n = frame.points.len();
-                score_frame(
+                acc.score.add_frame(
                     frame,
                     &out[..n],
                     &boxes[..r.clusters],
-                    min_points_of(method),
-                    &args,
-                    &mut acc,
+                    method.min_points(),
+                    &matching,
                 );
-                acc.frames += 1;
             }
-            acc.mean_ms = total_ms / acc.frames.max(1) as f64;
+            acc.mean_ms = total_ms / acc.score.frames.max(1) as f64;
             accuracy.push(acc);
         }
     }
     println!(
         "\naccuracy: {} frames (every {}th), objects within {} m, match within {} m (x, y); ground from the truth or from the chain filter -> zones",
-        accuracy.first().map_or(0, |a| a.frames),
+        accuracy.first().map_or(0, |a| a.score.frames),
         args.eval_every,
         args.max_range_m,
         args.match_m
@@ -839,7 +434,13 @@ fn main() -> anyhow::Result<()> {
     println!("| ground | setting | car recall (all) | car recall (>= min pts) | car precision | ped recall (all) | ped recall (>= min pts) | ped precision | clusters <= range (other) | ms/frame |");
     println!("|---|---|---:|---:|---:|---:|---:|---:|---:|---:|");
     let mut diagnostics = Vec::new();
-    for a in &accuracy {
+    for Accuracy {
+        setting,
+        ground,
+        score: a,
+        mean_ms,
+    } in &accuracy
+    {
         let why = |c: &ClassScore| {
             format!(
                 "missed {}: {} unclustered, {} merged, {} split/offset; unmatched clusters {}: {} split, {} other",
@@ -853,23 +454,19 @@ fn main() -> anyhow::Result<()> {
             )
         };
         diagnostics.push(format!(
-            "{} / {}: car {} | ped {}",
-            a.ground,
-            a.setting,
+            "{ground} / {setting}: car {} | ped {}",
             why(&a.car),
             why(&a.pedestrian)
         ));
         println!(
-            "| {} | {} | {:.3} ({}/{}) | {:.3} ({}/{}) | {:.3} ({}/{}) | {:.3} ({}/{}) | {:.3} ({}/{}) | {:.3} ({}/{}) | {} ({}) | {:.2} |",
-            a.ground,
-            a.setting,
+            "| {ground} | {setting} | {:.3} ({}/{}) | {:.3} ({}/{}) | {:.3} ({}/{}) | {:.3} ({}/{}) | {:.3} ({}/{}) | {:.3} ({}/{}) | {} ({}) | {mean_ms:.2} |",
             a.car.recall(), a.car.found, a.car.objects,
             a.car.recall_dense(), a.car.found_dense, a.car.objects_dense,
             a.car.precision(), a.car.clusters_matched, a.car.clusters,
             a.pedestrian.recall(), a.pedestrian.found, a.pedestrian.objects,
             a.pedestrian.recall_dense(), a.pedestrian.found_dense, a.pedestrian.objects_dense,
             a.pedestrian.precision(), a.pedestrian.clusters_matched, a.pedestrian.clusters,
-            a.clusters_in_range, a.clusters_other, a.mean_ms
+            a.clusters_in_range, a.clusters_other
         );
     }
 

@@ -288,6 +288,18 @@ impl Default for Method {
     }
 }
 
+impl Method {
+    /// The fewest points a cluster of this method has (Euclidean and ring bridging:
+    /// the size floor; DBSCAN: `min_points`, a core point's neighbourhood).
+    pub fn min_points(&self) -> u32 {
+        match self {
+            Method::Euclidean(p) => p.min_points,
+            Method::Dbscan(p) => p.min_points,
+            Method::RingBridging(p) => p.min_points,
+        }
+    }
+}
+
 /// Why [`cluster`] or [`validate`] refused.
 #[derive(Debug, Clone, Copy, PartialEq, thiserror::Error)]
 pub enum ClusterError {

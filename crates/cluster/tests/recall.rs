@@ -1,0 +1,112 @@
+//! Object recall of the obstacle chain the README describes, as `graphs/vlp16.toml`
+//! ships it (its filter, zone ground and clustering, read from the file), on simulated
+//! VLP-16 street drives whose every point knows which car or pedestrian it hit: the
+//! README's figures ("cars 0.902, pedestrians 0.919 within 30 m on 60 s of simulated
+//! street; on two other street layouts cars 0.896 and 0.882, pedestrians 0.926") are
+//! `bench/cluster`'s, and this runs the same scoring (`lidarflow-simeval`) on the same
+//! frames of the same three streets.
+#![allow(clippy::unwrap_used)]
+
+use std::path::Path;
+
+use lidarflow_simeval::objects::{Matching, ObjectScore};
+use lidarflow_simeval::{street_frames_every, Chain};
+
+/// The scores of the chain of `graphs/vlp16.toml` on every 5th frame of `seconds` of
+/// the street of `seed` (bench/cluster's frames: 120 of 60 s).
+fn chain_scores(seed: u64, seconds: f64) -> ObjectScore {
+    let graph = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../graphs/vlp16.toml");
+    let mut chain = Chain::from_graph(&graph).unwrap();
+    let min_points = chain.cluster.method.min_points();
+    let mut score = ObjectScore::default();
+    for frame in street_frames_every(seconds, seed, 5).unwrap() {
+        let (grounded, out, boxes) = chain.run(&frame).unwrap();
+        score.add_frame(&grounded, out, boxes, min_points, &Matching::default());
+    }
+    score
+}
+
+#[test]
+fn the_vlp16_chain_finds_cars_and_pedestrians_on_three_streets_as_the_readme_says() {
+    // Seed 7 is the README's street; 8 and 11 its "two other street layouts".
+    let seeds = [7u64, 8, 11];
+    let scores: Vec<ObjectScore> = seeds.iter().map(|&s| chain_scores(s, 60.0)).collect();
+    for (seed, s) in seeds.iter().zip(&scores) {
+        println!(
+            "seed {seed}: {} frames; cars recall {:.3} ({}/{}) precision {:.3}; pedestrians \
+             recall {:.3} ({}/{}) precision {:.3}; clusters within 30 m {} ({} mostly true \
+             ground)",
+            s.frames,
+            s.car.recall(),
+            s.car.found,
+            s.car.objects,
+            s.car.precision(),
+            s.pedestrian.recall(),
+            s.pedestrian.found,
+            s.pedestrian.objects,
+            s.pedestrian.precision(),
+            s.clusters_in_range,
+            s.clusters_ground,
+        );
+    }
+    // Measured (this code, these frames; the bench's figures exactly): cars 0.902 /
+    // 0.896 / 0.882, pedestrians 0.919 / 0.926 / 0.926; car precision 0.622-0.634 (the
+    // unmatched car clusters are mostly second pieces of cars that were found),
+    // pedestrian precision 0.992-1.000; 5.2-5.7 clusters per frame mostly of true ground
+    // (curb and sidewalk pieces the zone segmenter left). The bounds are those less a
+    // margin: the README's 0.9 holds for cars on seed 7 only, narrowly, so the per-street
+    // bound is what all three streets hold. Without the object merge (cars 0.883 on seed
+    // 7, 0.02-0.025 less elsewhere) or with Euclidean 0.4 m (0.863) the pooled car bound
+    // fails.
+    for (seed, s) in seeds.iter().zip(&scores) {
+        // Enough of both to make a recall mean something.
+        assert_eq!(s.frames, 120, "seed {seed}");
+        assert!(
+            s.car.objects > 1000 && s.pedestrian.objects > 200,
+            "seed {seed}: {s:?}"
+        );
+        assert!(
+            s.car.recall() >= 0.87,
+            "seed {seed}: car recall {:.3}",
+            s.car.recall()
+        );
+        assert!(
+            s.pedestrian.recall() >= 0.9,
+            "seed {seed}: pedestrian recall {:.3}",
+            s.pedestrian.recall()
+        );
+        // False positives: a pedestrian-like cluster is a pedestrian; car-like clusters
+        // are cars, found or split; few clusters stand on bare ground.
+        assert!(
+            s.pedestrian.precision() >= 0.97,
+            "seed {seed}: pedestrian precision {:.3}",
+            s.pedestrian.precision()
+        );
+        assert!(
+            s.car.precision() >= 0.55,
+            "seed {seed}: car precision {:.3}",
+            s.car.precision()
+        );
+        let ground_per_frame = s.clusters_ground as f64 / s.frames as f64;
+        assert!(
+            ground_per_frame <= 7.0,
+            "seed {seed}: {ground_per_frame:.1} clusters per frame on bare ground"
+        );
+    }
+    let pooled = |f: fn(&ObjectScore) -> (u64, u64)| {
+        let (found, objects) = scores
+            .iter()
+            .map(f)
+            .fold((0, 0), |a, b| (a.0 + b.0, a.1 + b.1));
+        found as f64 / objects as f64
+    };
+    let cars = pooled(|s| (s.car.found, s.car.objects));
+    let pedestrians = pooled(|s| (s.pedestrian.found, s.pedestrian.objects));
+    println!("three streets: cars {cars:.3}, pedestrians {pedestrians:.3}");
+    // Measured 0.894 and 0.924.
+    assert!(cars >= 0.88, "cars {cars:.3} over the three streets");
+    assert!(
+        pedestrians >= 0.91,
+        "pedestrians {pedestrians:.3} over the three streets"
+    );
+}
