@@ -528,3 +528,178 @@ fn map_memory_stays_flat_on_a_long_drive() {
     assert!(max_voxels < min_voxels * 3 / 2, "{memory:?}");
     assert!(settled.iter().all(|m| m.1 == settled[0].1), "{memory:?}");
 }
+
+/// Returns by what they hit (a moving or a parked car, a walking pedestrian, anything
+/// else), and how many of each carry [`LABEL_DYNAMIC`].
+#[derive(Debug, Default, Clone, Copy)]
+struct Motion {
+    moving_car: (usize, usize),
+    pedestrian: (usize, usize),
+    parked_car: (usize, usize),
+    other: (usize, usize),
+}
+
+impl Motion {
+    /// Adds the points of `scan` nearer than `max_range_m`; `truth[i]` is `scan[i]`'s.
+    /// Which objects move, the simulator's scene says (every pedestrian walks).
+    fn add(
+        &mut self,
+        drive: &common::Drive,
+        scan: &[Point],
+        truth: &[lidarflow_sim::GroundTruth],
+        max_range_m: f32,
+    ) {
+        let scene = drive.sim.scene();
+        for (p, t) in scan.iter().zip(truth) {
+            if p.range_m() >= max_range_m {
+                continue;
+            }
+            let moving = scene
+                .object_velocity_mps(t.object_id)
+                .is_some_and(|v| v != [0.0; 3]);
+            let tally = match (t.class, moving) {
+                (Class::Car, true) => &mut self.moving_car,
+                (Class::Pedestrian, true) => &mut self.pedestrian,
+                (Class::Car, false) => &mut self.parked_car,
+                _ => &mut self.other,
+            };
+            tally.0 += 1;
+            tally.1 += usize::from(p.label == LABEL_DYNAMIC);
+        }
+    }
+
+    /// Of the points labelled dynamic, the fraction on moving things.
+    fn precision(&self) -> f64 {
+        let on_moving = self.moving_car.1 + self.pedestrian.1;
+        on_moving as f64 / (on_moving + self.parked_car.1 + self.other.1) as f64
+    }
+}
+
+/// Labelled over all, of one kind of return.
+fn rate((all, labelled): (usize, usize)) -> f64 {
+    labelled as f64 / all as f64
+}
+
+/// Whether `t` is a return from something the scene moves.
+fn is_moving(drive: &common::Drive, t: &lidarflow_sim::GroundTruth) -> bool {
+    drive
+        .sim
+        .scene()
+        .object_velocity_mps(t.object_id)
+        .is_some_and(|v| v != [0.0; 3])
+}
+
+#[test]
+fn dynamic_labels_land_on_the_moving_cars_and_pedestrians_of_three_streets() {
+    // Change detection (`mark_dynamic`, what the mapper runs against an `initial_map`)
+    // against a static map of the same stretch of street: the 20 frames around the
+    // scored one (not the frame itself), with whatever moves taken out by the truth.
+    // Parked cars stay in the map, so marking every car (as a class-based rule would)
+    // fails the precision; a label on the wrong point, or a threshold test that does not
+    // hold, fails the recall.
+    for seed in [7u64, 8, 11] {
+        let drive = common::street_of(seed, 6.0);
+        let worlds: Vec<Vec<Point>> = (0..drive.frames.len()).map(|j| drive.world(j)).collect();
+        let mut m = Motion::default();
+        for k in (10..drive.frames.len() - 10).step_by(4) {
+            let mut map = VoxelMap::new(0.5, 20, 1 << 20).unwrap();
+            for j in (k - 10..=k + 10).filter(|&j| j != k) {
+                let keep: Vec<Point> = worlds[j]
+                    .iter()
+                    .zip(&drive.frames[j].truth)
+                    .filter(|(_, t)| !is_moving(&drive, t))
+                    .map(|(p, _)| *p)
+                    .collect();
+                map.insert_points(&keep);
+            }
+            let mut scan = drive.deskewed(k);
+            mark_dynamic(&map, &mut scan, &drive.truth(drive.frames[k].end_ns), 0.5);
+            m.add(&drive, &scan, &drive.frames[k].truth, 40.0);
+        }
+        println!(
+            "seed {seed}: labelled dynamic within 40 m: moving cars {:.3} of {}, pedestrians \
+             {:.3} of {}, parked cars {:.4} of {}, the rest {:.4} of {}; precision {:.3}",
+            rate(m.moving_car),
+            m.moving_car.0,
+            rate(m.pedestrian),
+            m.pedestrian.0,
+            rate(m.parked_car),
+            m.parked_car.0,
+            rate(m.other),
+            m.other.0,
+            m.precision()
+        );
+        // Measured: precision 0.963-0.969; moving cars 0.930-0.941, pedestrians
+        // 0.683-0.882 (feet and legs within 0.5 m of the sidewalk), parked cars < 0.001,
+        // the rest 0.0007-0.0009 (surfaces only the scored frame saw).
+        assert!(
+            m.moving_car.0 > 3000 && m.pedestrian.0 > 200,
+            "seed {seed}: {m:?}"
+        );
+        assert!(
+            m.precision() >= 0.9,
+            "seed {seed}: precision {:.3}",
+            m.precision()
+        );
+        assert!(rate(m.moving_car) >= 0.85, "seed {seed}: {m:?}");
+        assert!(rate(m.pedestrian) >= 0.6, "seed {seed}: {m:?}");
+        assert!(rate(m.parked_car) < 0.005, "seed {seed}: {m:?}");
+    }
+}
+
+#[test]
+fn the_mappers_local_map_marks_moving_cars_far_more_than_anything_still() {
+    // The mapper without an `initial_map`: each frame against the odometry's local map
+    // of the earlier frames, moving things included (graphs/README.md: it "catches cars
+    // moving more than the threshold per frame; a slow walker blends into its own
+    // past"). Measured on 8 s (frames 3-79) of each street: moving cars 0.249-0.304
+    // marked, pedestrians 0.014-0.040, parked cars 0.0013-0.0015, the rest 0.0116-0.0121
+    // -- which is still most of what is marked: precision 0.22-0.25. The false labels
+    // are road returns (three quarters), then facades and sidewalk, within 20 m and at
+    // 30-40 m: a ring's road returns ahead move on 0.5 m a frame at 5 m/s, as far as the
+    // 0.5 m threshold, from where the same ring hit the road a frame earlier. So only the
+    // contrast is asserted here, not that the labels are mostly on moving things.
+    for seed in [7u64, 8, 11] {
+        let drive = common::street_of(seed, 8.0);
+        let mut odometry = Odometry::new(OdometryConfig::default()).unwrap();
+        let mut m = Motion::default();
+        for (k, frame) in drive.frames.iter().enumerate() {
+            let mut scan = frame.points.clone();
+            let (r, marked) = odometry.register_frame_marking_dynamic(
+                &mut scan,
+                frame.start_ns,
+                frame.end_ns,
+                0.5,
+                None,
+            );
+            assert!(r.quality.is_usable(), "seed {seed}, frame {k}: {r:?}");
+            if k == 0 {
+                assert_eq!(marked, 0, "nothing earlier to compare the first frame with");
+            }
+            if k >= 3 {
+                m.add(&drive, &scan, &frame.truth, f32::INFINITY);
+            }
+        }
+        println!(
+            "seed {seed}: local map: moving cars {:.3} of {}, pedestrians {:.3} of {}, \
+             parked cars {:.4} of {}, the rest {:.4} of {}; precision {:.3}",
+            rate(m.moving_car),
+            m.moving_car.0,
+            rate(m.pedestrian),
+            m.pedestrian.0,
+            rate(m.parked_car),
+            m.parked_car.0,
+            rate(m.other),
+            m.other.0,
+            m.precision()
+        );
+        assert!(m.moving_car.0 > 10_000, "seed {seed}: {m:?}");
+        assert!(rate(m.moving_car) >= 0.18, "seed {seed}: {m:?}");
+        assert!(rate(m.parked_car) < 0.005, "seed {seed}: {m:?}");
+        assert!(rate(m.other) < 0.02, "seed {seed}: {m:?}");
+        assert!(
+            rate(m.moving_car) > 10.0 * rate(m.other),
+            "seed {seed}: {m:?}"
+        );
+    }
+}

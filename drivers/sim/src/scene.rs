@@ -583,6 +583,21 @@ impl Scene {
         self.tile_length_m
     }
 
+    /// The velocity of object instance `object_id` (a [`Hit::object_id`], any tile
+    /// copy: copies move alike), m/s in the world frame; `[0.0; 3]` for a static thing,
+    /// `None` for stuff (id 0) or an id the scene does not have. With the per-return
+    /// object ids this tells which returns came from something moving.
+    pub fn object_velocity_mps(&self, object_id: u32) -> Option<[f64; 3]> {
+        let base = object_id & 0xFFFF;
+        if base == 0 {
+            return None;
+        }
+        self.objects
+            .iter()
+            .find(|o| o.id == base)
+            .map(|o| o.velocity_mps)
+    }
+
     /// The first surface along the ray from `origin_m` in the unit direction
     /// `direction` at `time_s` seconds after the start (moving objects move), if one is
     /// nearer than `max_range_m`. Tests every object; the packet simulator culls first.
@@ -1402,6 +1417,18 @@ mod tests {
             3 + 16,
             "three cars and sixteen pedestrians per tile"
         );
+        // The public lookup agrees, for every tile copy of every object.
+        for o in scene.objects.iter().filter(|o| o.id != 0) {
+            for copy in [-1, 0, 2] {
+                assert_eq!(
+                    scene.object_velocity_mps(copy_id(o.id, copy)),
+                    Some(o.velocity_mps)
+                );
+            }
+        }
+        assert_eq!(scene.object_velocity_mps(0), None);
+        let unused = scene.objects.iter().map(|o| o.id).max().unwrap_or(0) + 1;
+        assert_eq!(scene.object_velocity_mps(unused), None);
         assert!(scene.objects.iter().all(|o| o.id < 0x1_0000));
         // Different seeds, different streets.
         assert_ne!(Scene::street(42), Scene::street(43));

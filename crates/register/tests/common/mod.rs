@@ -93,19 +93,25 @@ impl Drive {
 
 /// `seconds` of the default street drive (seed 7), only whole revolutions.
 pub fn street(seconds: f64) -> Drive {
+    street_of(7, seconds)
+}
+
+/// `seconds` of the default street drive in the street of `seed` (the sensor's noise
+/// and dropouts drawn from the same seed), only whole revolutions.
+pub fn street_of(seed: u64, seconds: f64) -> Drive {
     drive(
         seconds,
         Trajectory::street(),
         Vlp16Config {
-            seed: 7,
+            seed,
             ..Vlp16Config::default()
         },
     )
 }
 
-/// `seconds` along `trajectory` in the street of seed 7.
+/// `seconds` along `trajectory` in the street whose layout seed is `config.seed`.
 pub fn drive(seconds: f64, trajectory: Trajectory, config: Vlp16Config) -> Drive {
-    let mut sim = PacketSimulator::new(Scene::street(7), trajectory, config).unwrap();
+    let mut sim = PacketSimulator::new(Scene::street(config.seed), trajectory, config).unwrap();
     let mut decoder = Decoder::new(DecoderConfig::new(Model::Vlp16)).unwrap();
     let mut sink = Collect {
         current: Vec::new(),
