@@ -173,13 +173,20 @@ fn drive_odometry(
 fn street_drive_follows_the_ground_truth() {
     // 4 s, 20 m: short enough for a debug build. The simulator's drive starts at
     // 5 m/s, so the first two frames are registered without deskew (no velocity yet).
-    let drive = common::street(4.0);
-    let (ate, rpe, verdicts) = drive_odometry(&drive, OdometryConfig::default());
-    println!("{ate:?} {rpe:?}");
-    assert!(verdicts.iter().all(|q| *q == Quality::Good), "{verdicts:?}");
-    // Measured: ATE 0.037 m, RPE 0.42 % (the 60 s drive below: 0.04 m, 0.14 %).
-    assert!(ate.rmse_m < 0.08, "{ate:?}");
-    assert!(rpe.translation_percent < 0.8, "{rpe:?}");
+    // Three street layouts (and sensor noise seeds), the same bounds on each.
+    for seed in [7u64, 8, 11] {
+        let drive = common::street_of(seed, 4.0);
+        let (ate, rpe, verdicts) = drive_odometry(&drive, OdometryConfig::default());
+        println!("seed {seed}: {ate:?} {rpe:?}");
+        assert!(
+            verdicts.iter().all(|q| *q == Quality::Good),
+            "seed {seed}: {verdicts:?}"
+        );
+        // Measured: ATE 0.037 / 0.047 / 0.055 m, RPE 0.42 / 0.50 / 0.57 % (the 60 s
+        // drive below, seed 7: 0.04 m, 0.14 %).
+        assert!(ate.rmse_m < 0.08, "seed {seed}: {ate:?}");
+        assert!(rpe.translation_percent < 0.8, "seed {seed}: {rpe:?}");
+    }
 }
 
 #[test]
