@@ -3,7 +3,7 @@
 
 mod common;
 
-use common::{jitter, street_frames, surface, wall_y};
+use common::{jitter, street_frames_of, surface, wall_y};
 use lidarflow_cloud::{label, Point};
 use lidarflow_segment::{
     segment, validate, GroundModel, Method, PatchStatus, RansacParams, SegmentError, Workspace,
@@ -473,36 +473,49 @@ fn street_scores(method: &Method, frames: &[common::Frame]) -> (f64, f64, f64, f
 
 #[test]
 fn zones_beat_ransac_on_the_simulated_street() {
-    // 3 s of the drive: 29 revolutions, ~800 k points with per-point truth.
-    let frames = street_frames(3.0);
-    assert!(frames.len() >= 25, "{} frames", frames.len());
-    // The pairing of points and truth: road returns lie on the road plane.
-    let road_z: Vec<f32> = frames[0]
-        .points
-        .iter()
-        .zip(&frames[0].classes)
-        .filter(|(p, c)| **c == Class::Road && p.x.hypot(p.y) < 20.0)
-        .map(|(p, _)| p.z)
-        .collect();
-    assert!(road_z.len() > 1000);
-    assert!(
-        road_z.iter().all(|z| (z + H).abs() < 0.1),
-        "road points off the road plane"
-    );
+    // 3 s of the drive on each of three street layouts: 29 revolutions, ~800 k points
+    // with per-point truth, each.
+    for seed in [7u64, 8, 11] {
+        let frames = street_frames_of(seed, 3.0);
+        assert!(frames.len() >= 25, "seed {seed}: {} frames", frames.len());
+        // The pairing of points and truth: road returns lie on the road plane.
+        let road_z: Vec<f32> = frames[0]
+            .points
+            .iter()
+            .zip(&frames[0].classes)
+            .filter(|(p, c)| **c == Class::Road && p.x.hypot(p.y) < 20.0)
+            .map(|(p, _)| p.z)
+            .collect();
+        assert!(road_z.len() > 1000, "seed {seed}");
+        assert!(
+            road_z.iter().all(|z| (z + H).abs() < 0.1),
+            "seed {seed}: road points off the road plane"
+        );
 
-    let (zp, zr, zf1, zside) = street_scores(&zones(), &frames);
-    let (rp, rr, rf1, rside) = street_scores(&ransac(), &frames);
-    println!("zones:  precision {zp:.4} recall {zr:.4} F1 {zf1:.4} sidewalk recall {zside:.4}");
-    println!("ransac: precision {rp:.4} recall {rr:.4} F1 {rf1:.4} sidewalk recall {rside:.4}");
-    // Measured on these frames: zones F1 0.963 (precision 0.972, recall 0.954),
-    // sidewalk recall 0.934; RANSAC F1 0.838, sidewalk recall 0.754. The bounds are
-    // those minus a margin.
-    assert!(zf1 >= 0.95, "zones F1 {zf1}");
-    assert!(zp >= 0.95 && zr >= 0.93, "zones precision {zp} recall {zr}");
-    assert!(zside >= 0.9, "zones sidewalk recall {zside}");
-    assert!(
-        zside > rside + 0.1,
-        "zones {zside} vs RANSAC {rside} on sidewalks"
-    );
-    assert!(zf1 > rf1 + 0.05, "zones {zf1} vs RANSAC {rf1}");
+        let (zp, zr, zf1, zside) = street_scores(&zones(), &frames);
+        let (rp, rr, rf1, rside) = street_scores(&ransac(), &frames);
+        println!(
+            "seed {seed}: zones:  precision {zp:.4} recall {zr:.4} F1 {zf1:.4} sidewalk \
+             recall {zside:.4}"
+        );
+        println!(
+            "seed {seed}: ransac: precision {rp:.4} recall {rr:.4} F1 {rf1:.4} sidewalk \
+             recall {rside:.4}"
+        );
+        // Measured (seeds 7 / 8 / 11): zones F1 0.963 / 0.959 / 0.963 (precision
+        // 0.972 / 0.965 / 0.970, recall 0.954 / 0.953 / 0.955), sidewalk recall 0.934 /
+        // 0.920 / 0.941; RANSAC F1 0.838 / 0.873 / 0.860, sidewalk recall 0.754 / 0.098 /
+        // 0.639. The bounds are seed 7's minus a margin; the other streets hold them.
+        assert!(zf1 >= 0.95, "seed {seed}: zones F1 {zf1}");
+        assert!(
+            zp >= 0.95 && zr >= 0.93,
+            "seed {seed}: zones precision {zp} recall {zr}"
+        );
+        assert!(zside >= 0.9, "seed {seed}: zones sidewalk recall {zside}");
+        assert!(
+            zside > rside + 0.1,
+            "seed {seed}: zones {zside} vs RANSAC {rside} on sidewalks"
+        );
+        assert!(zf1 > rf1 + 0.05, "seed {seed}: zones {zf1} vs RANSAC {rf1}");
+    }
 }

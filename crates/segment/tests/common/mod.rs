@@ -47,8 +47,14 @@ impl FrameSink for Collect {
 
 /// The whole revolutions of `seconds` of the default street drive (scene seed 7).
 pub fn street_frames(seconds: f64) -> Vec<Frame> {
+    street_frames_of(7, seconds)
+}
+
+/// The whole revolutions of `seconds` of the default street drive in the street of
+/// `seed` (the sensor's own noise seed stays the default).
+pub fn street_frames_of(seed: u64, seconds: f64) -> Vec<Frame> {
     let mut sim = PacketSimulator::new(
-        Scene::street(7),
+        Scene::street(seed),
         Trajectory::street(),
         Vlp16Config::default(),
     )
