@@ -11,6 +11,14 @@ use common::reference::{kept_mask, radius_kept, statistical_kept};
 use lidarflow_cloud::Point;
 use lidarflow_filter::{apply, Step, Workspace};
 
+/// Three street layouts: the first is the one the other tests use.
+const SEEDS: [u64; 3] = [common::frames::STREET_SEED, 8, 11];
+
+/// The first whole revolution of the street drive in the street of `seed`.
+fn street_frame(seed: u64) -> Vec<Point> {
+    common::frames::street_frames_of(seed, 1).remove(0)
+}
+
 fn run(steps: &[Step], input: &[Point]) -> Vec<Point> {
     let mut out = vec![Point::default(); input.len()];
     let n = apply(steps, input, &mut out, &mut Workspace::new()).unwrap();
@@ -20,7 +28,12 @@ fn run(steps: &[Step], input: &[Point]) -> Vec<Point> {
 
 #[test]
 fn voxel_grid_equals_open3ds_definition() {
-    let frame = common::frames::street_frames(1).remove(0);
+    for seed in SEEDS {
+        voxel_grid_equals_open3ds_definition_on(&street_frame(seed));
+    }
+}
+
+fn voxel_grid_equals_open3ds_definition_on(frame: &[Point]) {
     for leaf_m in [0.05f32, 0.1, 0.3] {
         // Open3D's VoxelDownSample written plainly: f64, floor((p - (min - leaf/2)) / leaf).
         let leaf = f64::from(leaf_m);
@@ -46,7 +59,7 @@ fn voxel_grid_equals_open3ds_definition() {
         }
         let mut expected: Vec<_> = voxels.into_values().collect();
         expected.sort_by_key(|v| v.0);
-        let got = run(&[Step::Voxel { leaf_m }], &frame);
+        let got = run(&[Step::Voxel { leaf_m }], frame);
         assert_eq!(got.len(), expected.len(), "leaf {leaf_m}");
         for (g, (first, sum, intensity, count)) in got.iter().zip(&expected) {
             let n = *count as f64;
@@ -74,7 +87,12 @@ fn voxel_grid_equals_open3ds_definition() {
 
 #[test]
 fn outlier_filters_equal_brute_force_on_part_of_a_street_frame() {
-    let frame = common::frames::street_frames(1).remove(0);
+    for seed in SEEDS {
+        outlier_filters_equal_brute_force_on(&street_frame(seed));
+    }
+}
+
+fn outlier_filters_equal_brute_force_on(frame: &[Point]) {
     // Every 7th point of the frame's nearer half: about 2 k points of road, curb, cars
     // and facades, with the density falloff of a real scan.
     let part = run(
@@ -85,7 +103,7 @@ fn outlier_filters_equal_brute_force_on_part_of_a_street_frame() {
             },
             Step::EveryK { k: 7 },
         ],
-        &frame,
+        frame,
     );
     assert!(part.len() > 1_500, "{}", part.len());
     for (radius_m, min_neighbors) in [(0.5f32, 3usize), (0.3, 1), (1.0, 10)] {

@@ -7,7 +7,7 @@ use lidarflow_sim::{
 };
 use lidarflow_velodyne::{Decoder, DecoderConfig, FrameInfo, FrameSink, Model};
 
-/// Street layout seed used by every frame here.
+/// Street layout seed of [`street_frames`] and [`merged_street_cloud`].
 pub const STREET_SEED: u64 = 7;
 
 /// Packets simulated at most while looking for frames (about 13 s of scanning).
@@ -39,7 +39,12 @@ impl FrameSink for Collect {
 /// The first `count` complete revolutions of the default street drive (about 28 k
 /// points each), in the sensor frame of each revolution.
 pub fn street_frames(count: usize) -> Vec<Vec<Point>> {
-    simulate(count)
+    street_frames_of(STREET_SEED, count)
+}
+
+/// [`street_frames`] in the street of `seed`.
+pub fn street_frames_of(seed: u64, count: usize) -> Vec<Vec<Point>> {
+    simulate(seed, count)
         .map(|(_, frames)| frames.into_iter().map(|(points, _)| points).collect())
         .unwrap_or_default()
 }
@@ -49,7 +54,7 @@ pub fn street_frames(count: usize) -> Vec<Vec<Point>> {
 /// its firing time (so the merge is also free of motion skew): a denser cloud of the
 /// same street, as a map chunk or a many-beam sensor gives.
 pub fn merged_street_cloud(count: usize) -> Vec<Point> {
-    let Some((sim, frames)) = simulate(count) else {
+    let Some((sim, frames)) = simulate(STREET_SEED, count) else {
         return Vec::new();
     };
     let Some(&(_, reference_ns)) = frames.first() else {
@@ -77,10 +82,11 @@ pub fn merged_street_cloud(count: usize) -> Vec<Point> {
     merged
 }
 
-/// Simulates the street drive until `count` complete revolutions are decoded.
-fn simulate(count: usize) -> Option<(PacketSimulator, Vec<Frame>)> {
+/// Simulates the street drive in the street of `seed` until `count` complete
+/// revolutions are decoded.
+fn simulate(seed: u64, count: usize) -> Option<(PacketSimulator, Vec<Frame>)> {
     let mut sim = PacketSimulator::new(
-        Scene::street(STREET_SEED),
+        Scene::street(seed),
         Trajectory::street(),
         Vlp16Config::default(),
     )
