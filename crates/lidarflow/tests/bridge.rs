@@ -111,6 +111,73 @@ fn run_in(netns: Option<&str>, graph: &Path, report: &Path) -> Child {
 
 const FRAMES: u64 = 60;
 
+/// Polls `done` every 20 ms until it holds; fails the test after `limit` (generous: the
+/// waits are for states, so a loaded machine only makes them longer).
+fn wait_until(what: &str, limit: Duration, mut done: impl FnMut() -> bool) {
+    let deadline = Instant::now() + limit;
+    while !done() {
+        assert!(Instant::now() < deadline, "waited {limit:?} for {what}");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+}
+
+/// The TCP sockets on local port `port` in the network namespace of process `pid`
+/// (`/proc/PID/net/tcp` and `tcp6` show that process's namespace): state (hex, `0A`
+/// listening, `01` established) and receive queue bytes of each.
+fn tcp_sockets(pid: i32, port: u16) -> Vec<(String, u64)> {
+    let needle = format!(":{port:04X}");
+    let mut sockets = Vec::new();
+    for table in ["tcp", "tcp6"] {
+        let Ok(text) = std::fs::read_to_string(format!("/proc/{pid}/net/{table}")) else {
+            continue;
+        };
+        for line in text.lines().skip(1) {
+            let fields: Vec<&str> = line.split_whitespace().collect();
+            if fields.len() > 4 && fields[1].ends_with(&needle) {
+                let rx = fields[4].split(':').nth(1).unwrap_or("0");
+                sockets.push((
+                    fields[3].to_string(),
+                    u64::from_str_radix(rx, 16).unwrap_or(0),
+                ));
+            }
+        }
+    }
+    sockets
+}
+
+/// Frames a recorder has finished in `dir` (it writes `.frame_*.tmp` and renames).
+fn recorded(dir: &Path) -> u64 {
+    std::fs::read_dir(dir).map_or(0, |entries| {
+        entries
+            .filter_map(|e| e.ok())
+            .filter(|e| {
+                let name = e.file_name();
+                let name = name.to_string_lossy();
+                name.ends_with(".pcd") && !name.starts_with('.')
+            })
+            .count() as u64
+    })
+}
+
+/// The launcher's status of graph `graph` (`lidarflow list` reads the same file): when
+/// it was written, and each node's frames out.
+fn status(graph: &str) -> Option<(u64, BTreeMap<String, u64>)> {
+    let path = lidarflow_bus::runtime_dir().join(format!("{graph}.json"));
+    let status: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(path).ok()?).ok()?;
+    let frames = status["nodes"]
+        .as_array()?
+        .iter()
+        .map(|n| {
+            (
+                n["name"].as_str().unwrap_or("").to_string(),
+                n["frames_out"].as_u64().unwrap_or(0),
+            )
+        })
+        .collect();
+    Some((status["updated_unix_ns"].as_u64()?, frames))
+}
+
 #[test]
 fn frames_cross_between_two_graphs_in_two_network_namespaces() {
     let dir = scratch("bridge");
@@ -199,32 +266,78 @@ buffer = 64
     // The receiver listens first; the sender connects at start.
     let recv = run_in(ns(|n| &n.receiver), &recv_graph, &recv_report);
     let in_pid = wait_for_node(&recv_graph, "in");
-    std::thread::sleep(Duration::from_millis(500));
+    wait_until(
+        "bridge_in to listen on its port",
+        Duration::from_secs(30),
+        || {
+            tcp_sockets(in_pid, port)
+                .iter()
+                .any(|(state, _)| state == "0A")
+        },
+    );
     let mut send = run_in(ns(|n| &n.sender), &send_graph, &send_report);
 
-    // Stall the receiver for 1.5 s (30 frames at 20 Hz) while frames flow: its 4-frame
-    // queue overflows, and the link must count what it lost.
-    std::thread::sleep(Duration::from_millis(1200));
+    // Once frames flow, stall the receiver while the sender publishes 30 more (1.5 s at
+    // 20 Hz): its 4-frame queue overflows, and the link must count what it lost.
+    let (sent_dir, received_dir) = (dir.join("sent"), dir.join("received"));
+    wait_until("frames to cross the link", Duration::from_secs(30), || {
+        recorded(&received_dir) >= 3
+    });
     kill(Pid::from_raw(in_pid), Signal::SIGSTOP).unwrap();
-    std::thread::sleep(Duration::from_millis(1500));
+    let stalled_at = recorded(&sent_dir);
+    wait_until(
+        "the sender to publish 30 frames into the stall",
+        Duration::from_secs(30),
+        || recorded(&sent_dir) >= stalled_at + 30 || send.try_wait().unwrap().is_some(),
+    );
     kill(Pid::from_raw(in_pid), Signal::SIGCONT).unwrap();
 
-    let deadline = Instant::now() + Duration::from_secs(60);
-    while send.try_wait().unwrap().is_none() {
-        assert!(
-            Instant::now() < deadline,
-            "the sending graph never finished"
-        );
-        std::thread::sleep(Duration::from_millis(100));
-    }
+    wait_until(
+        "the sending graph to finish",
+        Duration::from_secs(60),
+        || send.try_wait().unwrap().is_some(),
+    );
     let sent_out = send.wait_with_output().unwrap();
     assert!(
         sent_out.status.success(),
         "{}",
         String::from_utf8_lossy(&sent_out.stderr)
     );
-    // Let the ping log come out, then stop the receiver as Ctrl-C would.
-    std::thread::sleep(Duration::from_millis(1500));
+    // Everything that crossed is recorded before the receiver stops: the sender is gone
+    // and the link's connection with it (no socket on the port but the listener, so no
+    // byte unread), then two status writes later (the nodes' counters are sent once a
+    // second, so the second is from after that) the recorder has written every frame
+    // bridge_in published.
+    wait_until(
+        "the connection from the sender to close",
+        Duration::from_secs(30),
+        || {
+            tcp_sockets(in_pid, port)
+                .iter()
+                .all(|(state, _)| state == "0A")
+        },
+    );
+    let mut last_ns = status(&receiver).map_or(0, |(at, _)| at);
+    let mut writes = 0;
+    wait_until(
+        "the receiver to record every frame that crossed",
+        Duration::from_secs(30),
+        || {
+            let Some((at, frames)) = status(&receiver) else {
+                return false;
+            };
+            if at > last_ns {
+                writes += 1;
+                last_ns = at;
+            }
+            let published = frames.get("in").copied().unwrap_or(0);
+            writes >= 2
+                && published > 0
+                && frames.get("rec") == Some(&published)
+                && recorded(&received_dir) == published
+        },
+    );
+    // Stop the receiver as Ctrl-C would.
     let mut recv = recv;
     kill(Pid::from_raw(recv.id() as i32), Signal::SIGTERM).unwrap();
     let deadline = Instant::now() + Duration::from_secs(15);
