@@ -582,6 +582,25 @@ impl Motion {
     }
 }
 
+impl std::fmt::Display for Motion {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "moving cars {:.3} of {}, pedestrians {:.3} of {}, parked cars {:.4} of {}, the \
+             rest {:.4} of {}; precision {:.3}",
+            rate(self.moving_car),
+            self.moving_car.0,
+            rate(self.pedestrian),
+            self.pedestrian.0,
+            rate(self.parked_car),
+            self.parked_car.0,
+            rate(self.other),
+            self.other.0,
+            self.precision()
+        )
+    }
+}
+
 /// Labelled over all, of one kind of return.
 fn rate((all, labelled): (usize, usize)) -> f64 {
     labelled as f64 / all as f64
@@ -623,19 +642,7 @@ fn dynamic_labels_land_on_the_moving_cars_and_pedestrians_of_three_streets() {
             mark_dynamic(&map, &mut scan, &drive.truth(drive.frames[k].end_ns), 0.5);
             m.add(&drive, &scan, &drive.frames[k].truth, 40.0);
         }
-        println!(
-            "seed {seed}: labelled dynamic within 40 m: moving cars {:.3} of {}, pedestrians \
-             {:.3} of {}, parked cars {:.4} of {}, the rest {:.4} of {}; precision {:.3}",
-            rate(m.moving_car),
-            m.moving_car.0,
-            rate(m.pedestrian),
-            m.pedestrian.0,
-            rate(m.parked_car),
-            m.parked_car.0,
-            rate(m.other),
-            m.other.0,
-            m.precision()
-        );
+        println!("seed {seed}: labelled dynamic within 40 m: {m}");
         // Measured: precision 0.963-0.969; moving cars 0.930-0.941, pedestrians
         // 0.683-0.882 (feet and legs within 0.5 m of the sidewalk), parked cars < 0.001,
         // the rest 0.0007-0.0009 (surfaces only the scored frame saw).
@@ -687,19 +694,7 @@ fn the_mappers_local_map_marks_moving_cars_far_more_than_anything_still() {
                 m.add(&drive, &scan, &frame.truth, f32::INFINITY);
             }
         }
-        println!(
-            "seed {seed}: local map: moving cars {:.3} of {}, pedestrians {:.3} of {}, \
-             parked cars {:.4} of {}, the rest {:.4} of {}; precision {:.3}",
-            rate(m.moving_car),
-            m.moving_car.0,
-            rate(m.pedestrian),
-            m.pedestrian.0,
-            rate(m.parked_car),
-            m.parked_car.0,
-            rate(m.other),
-            m.other.0,
-            m.precision()
-        );
+        println!("seed {seed}: local map: {m}");
         assert!(m.moving_car.0 > 10_000, "seed {seed}: {m:?}");
         assert!(rate(m.moving_car) >= 0.18, "seed {seed}: {m:?}");
         assert!(rate(m.parked_car) < 0.005, "seed {seed}: {m:?}");
