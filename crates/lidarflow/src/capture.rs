@@ -15,9 +15,9 @@ use lidarflow_pcap::{Filter, Pacer, Speed, Writer};
 use lidarflow_profile::clock::realtime_ns;
 use nix::poll::{poll, PollFd, PollFlags, PollTimeout};
 
-use crate::kinds::velodyne::open_capture;
-use crate::udp::{Datagram, UdpInput};
 use crate::ConfigError;
+use lidarflow_kinds::udp::{Datagram, UdpInput};
+use lidarflow_kinds::velodyne::open_capture;
 
 /// Arguments of `lidarflow record`.
 #[derive(clap::Args)]

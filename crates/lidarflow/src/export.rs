@@ -13,8 +13,8 @@ use lidarflow_velodyne::{
     Decoder, DecoderConfig, FrameInfo, FrameSink, Model, PacketOutcome, ReturnMode, DATA_PACKET_LEN,
 };
 
-use crate::kinds::velodyne::{open_capture, read_calibration};
 use crate::ConfigError;
+use lidarflow_kinds::velodyne::{open_capture, read_calibration};
 
 /// What `export` writes per frame: a point cloud format, or nothing (`none`: decode
 /// and count only, for timing the decoder).

@@ -9,13 +9,11 @@ mod check;
 mod eval_traj;
 mod export;
 mod introspect;
-mod kinds;
 mod node;
 mod profile;
 mod resources;
 mod run;
 mod simulate;
-mod udp;
 
 use std::path::PathBuf;
 use std::process::ExitCode;

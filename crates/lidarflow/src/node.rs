@@ -1,12 +1,11 @@
 //! `lidarflow node`: one node of a graph in this process.
 //!
-//! The node opens its ports, then runs its kind's loop on the node SDK
-//! (`lidarflow_node`): a source produces frames on its own clock; a consumer sleeps on
+//! The node opens its ports, then runs its kind (`lidarflow-kinds`) on the node SDK
+//! (`lidarflow-node`): a source produces frames on its own clock; a consumer sleeps on
 //! its input's event, drains every queued frame on each wake-up, and hands each to its
 //! kind. Either way the SDK's [`Context`] records the frame's processing time and age,
 //! counts budget misses, and sends the launcher its stats once a second.
 
-use std::ops::{Deref, DerefMut};
 use std::path::Path;
 use std::process::ExitCode;
 
@@ -15,39 +14,8 @@ use lidarflow_graph::{ExecParams, Graph, Node, NodeKind};
 use lidarflow_node::{Context, NodeSpec, PARENT_PID_ENV};
 use lidarflow_profile::clock::monotonic_ns;
 
-use crate::kinds;
 use crate::ConfigError;
-
-pub use lidarflow_node::WAKE_CHECK;
-
-/// A built-in node at work: the SDK's [`Context`] plus the whole graph, which the
-/// built-in kinds read their parameters (and their neighbours') from.
-pub struct Stage<'g> {
-    /// The validated graph.
-    pub graph: &'g Graph,
-    /// This node.
-    pub node: &'g Node,
-    ctx: Context,
-}
-
-impl Deref for Stage<'_> {
-    type Target = Context;
-    fn deref(&self) -> &Context {
-        &self.ctx
-    }
-}
-
-impl DerefMut for Stage<'_> {
-    fn deref_mut(&mut self) -> &mut Context {
-        &mut self.ctx
-    }
-}
-
-impl AsMut<Context> for Stage<'_> {
-    fn as_mut(&mut self) -> &mut Context {
-        &mut self.ctx
-    }
-}
+use lidarflow_kinds::Stage;
 
 /// Runs node `name` of the graph at `path` until its source ends or a signal stops it.
 pub fn run_node(path: &Path, name: &str) -> anyhow::Result<ExitCode> {
@@ -65,12 +33,8 @@ pub fn run_node(path: &Path, name: &str) -> anyhow::Result<ExitCode> {
         return Err(exec_program(&graph, node, exec));
     }
     let ctx = Context::open(NodeSpec::of(&graph, node.id))?;
-    let mut stage = Stage {
-        graph: &graph,
-        node,
-        ctx,
-    };
-    let result = kinds::run(&mut stage).with_context(|| format!("node `{name}`"));
+    let mut stage = Stage::new(&graph, node, ctx);
+    let result = lidarflow_kinds::run(&mut stage).with_context(|| format!("node `{name}`"));
     if result.is_ok()
         && !stage.stopping()
         && node.input.is_none()

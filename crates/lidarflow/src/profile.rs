@@ -456,7 +456,7 @@ fn speed_factor(source: &Source) -> Option<f64> {
 
 /// Seconds between a capture's first and last packet (read once, headers only matter).
 fn capture_span_s(path: &Path) -> Option<f64> {
-    let mut reader = crate::kinds::velodyne::open_capture(path).ok()?;
+    let mut reader = lidarflow_kinds::velodyne::open_capture(path).ok()?;
     let filter = lidarflow_pcap::Filter::ANY;
     let (mut first, mut last) = (None, 0u64);
     while let Some(Ok(p)) = reader.next_udp(&filter) {

@@ -12,10 +12,10 @@ use lidarflow_graph::SimScene;
 use lidarflow_pcap::Writer;
 use lidarflow_profile::clock::realtime_ns;
 
-use crate::kinds::ouster::{new_ouster_simulator, OusterSimLayout};
-use crate::kinds::velodyne::{new_simulator, StreetStart, DATA_PORT, POSITION_PORT};
 use crate::ConfigError;
 use lidarflow_graph::OUSTER_LIDAR_PORT;
+use lidarflow_kinds::ouster::{new_ouster_simulator, OusterSimLayout};
+use lidarflow_kinds::velodyne::{new_simulator, StreetStart, DATA_PORT, POSITION_PORT};
 
 /// Address the simulated sensor sends from (Velodyne's factory default).
 const SENSOR_ADDR: SocketAddrV4 = SocketAddrV4::new(Ipv4Addr::new(192, 168, 1, 201), 2368);

@@ -10,12 +10,12 @@ use lidarflow_ouster::{
 use lidarflow_pcap::Pacer;
 use lidarflow_profile::clock::{monotonic_ns, realtime_ns};
 
-use super::sources::{
+use crate::sources::{
     open_udp, pacer_speed, sleep_until, FrameDone, Next, PcapInput, ShmSink, DATAGRAM_BYTES,
 };
-use super::velodyne::{scene_and_trajectory, StreetStart};
-use crate::node::Stage;
 use crate::udp::{any_sender_warning, Datagram, UdpInput};
+use crate::velodyne::{scene_and_trajectory, StreetStart};
+use crate::Stage;
 
 /// UDP port Ouster sensors send lidar packets to, unless the metadata names another.
 pub const LIDAR_PORT: u16 = lidarflow_graph::OUSTER_LIDAR_PORT;

@@ -34,7 +34,8 @@ use zenoh::qos::CongestionControl;
 use zenoh::sample::Sample;
 use zenoh::Wait;
 
-use crate::node::{Stage, WAKE_CHECK};
+use crate::Stage;
+use lidarflow_node::WAKE_CHECK;
 
 /// Messages `bridge_in` queues between Zenoh's receive thread and the node: as the
 /// graph's [`lidarflow_graph::DEFAULT_BUFFER`], the oldest overwritten when full (and

@@ -20,7 +20,7 @@ use lidarflow_cloud::{ClusterBox, Encoder, Format, FrameHeader};
 use lidarflow_graph::{NodeKind, RecordFsync, RecordParams};
 use lidarflow_profile::clock::monotonic_ns;
 
-use crate::node::Stage;
+use crate::Stage;
 
 /// A recording sink with buffers reused for every frame.
 pub struct Record {

@@ -13,8 +13,8 @@ use lidarflow_cloud::{Decoder, FrameHeader, Point};
 use lidarflow_graph::{FileParams, Speed};
 use lidarflow_profile::clock::monotonic_ns;
 
-use super::sources::sleep_until;
-use crate::node::Stage;
+use crate::sources::sleep_until;
+use crate::Stage;
 
 /// Plays the files (once, `frames` of them, or forever with `loop`).
 pub fn run(stage: &mut Stage<'_>, params: &FileParams) -> anyhow::Result<()> {

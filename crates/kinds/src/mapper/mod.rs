@@ -27,7 +27,7 @@ use lidarflow_register::{
     Registration, VoxelMap,
 };
 
-use crate::node::Stage;
+use crate::Stage;
 
 /// Most points of the whole-drive map (one per voxel): 4 M points, about 100 MB
 /// (a robot computer's budget for one node); a drive that covers more keeps its first
@@ -946,7 +946,7 @@ fn append_to_trajectory(
         .write(true)
         .open(&t.path)
         .with_context(what)?;
-    let (kept, cut) = super::record::cut_to_last_line(&mut file).with_context(what)?;
+    let (kept, cut) = crate::record::cut_to_last_line(&mut file).with_context(what)?;
     if cut > 0 {
         tracing::warn!(
             "[{node}] {}: cut {cut} bytes of a half-written last line",

@@ -12,12 +12,12 @@ use lidarflow_velodyne::{
     Calibration, Decoder, DecoderConfig, FrameInfo, FrameSink, PacketOutcome,
 };
 
-pub use super::sources::open_capture;
-use super::sources::{
+pub use crate::sources::open_capture;
+use crate::sources::{
     open_udp, pacer_speed, sleep_until, FrameDone, Next, PcapInput, ShmSink, DATAGRAM_BYTES,
 };
-use crate::node::Stage;
 use crate::udp::{any_sender_warning, Datagram, UdpInput};
+use crate::Stage;
 
 /// UDP port Velodyne sensors send data packets to.
 pub const DATA_PORT: u16 = 2368;

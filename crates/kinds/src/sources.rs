@@ -14,8 +14,9 @@ use lidarflow_profile::clock::monotonic_ns;
 use lidarflow_bus::{FramePublisher, FrameWriter};
 use lidarflow_cloud::{frame_flags, FrameHeader, Point};
 
-use crate::node::{Stage, WAKE_CHECK};
 use crate::udp::UdpInput;
+use crate::Stage;
+use lidarflow_node::WAKE_CHECK;
 
 /// Room for any UDP datagram a sensor could send, so nothing is ever truncated.
 pub(crate) const DATAGRAM_BYTES: usize = 65_536;

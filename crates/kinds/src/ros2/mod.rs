@@ -19,8 +19,8 @@ use lidarflow_ros2msg::{encode_point_cloud, encode_pose_stamped};
 use zenoh::qos::CongestionControl;
 use zenoh::Wait;
 
-use super::bridge::open_session;
-use crate::node::Stage;
+use crate::bridge::open_session;
+use crate::Stage;
 
 /// The history depth the publishers advertise: rclcpp's customary `QoS(10)`; with
 /// volatile durability nothing is kept for late subscribers either way.

@@ -33,7 +33,7 @@ use lidarflow_profile::clock::monotonic_ns;
 use tungstenite::handshake::server::{ErrorResponse, Request, Response};
 use tungstenite::{Message, WebSocket};
 
-use crate::node::Stage;
+use crate::Stage;
 
 /// Channel indices (and ids: id = index + 1, since 0 reads as "unset" in some clients).
 const POINTS: usize = 0;

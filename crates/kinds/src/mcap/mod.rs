@@ -27,8 +27,8 @@ use lidarflow_foxglove::{
 use lidarflow_graph::{McapCompression, McapParams};
 use lidarflow_profile::clock::monotonic_ns;
 
-use super::foxglove::Upstream;
-use crate::node::Stage;
+use crate::foxglove::Upstream;
+use crate::Stage;
 
 /// Buffer between the MCAP writer and the file: chunks are written whole, so this only
 /// batches the small records between them.

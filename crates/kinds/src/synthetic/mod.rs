@@ -7,7 +7,8 @@ use lidarflow_graph::SyntheticParams;
 use lidarflow_profile::clock::{monotonic_ns, realtime_ns};
 use lidarflow_sim::{noisy, Room, Scanner, VLP16_ELEVATION_DEG};
 
-use crate::node::{Stage, WAKE_CHECK};
+use crate::Stage;
+use lidarflow_node::WAKE_CHECK;
 
 /// Publishes `params.frames` frames (or forever) at `params.rate_hz`.
 pub fn run(stage: &mut Stage<'_>, params: &SyntheticParams) -> anyhow::Result<()> {

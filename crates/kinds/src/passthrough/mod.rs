@@ -7,7 +7,7 @@ use lidarflow_bus::{Frame, FramePublisher};
 use lidarflow_graph::{duration_ns, ms_to_duration, PassthroughParams};
 use lidarflow_profile::clock::monotonic_ns;
 
-use crate::node::Stage;
+use crate::Stage;
 
 /// A passthrough stage and its output.
 pub struct Passthrough {
@@ -40,6 +40,6 @@ impl Passthrough {
         if !self.sleep.is_zero() {
             std::thread::sleep(self.sleep);
         }
-        super::forward(stage, &self.publisher, frame, received_ns);
+        crate::forward(stage, &self.publisher, frame, received_ns);
     }
 }

@@ -1,0 +1,41 @@
+//! `ground`: ground segmentation (`lidarflow-segment`), each point labelled in the
+//! loaned output frame and the plane put in its header.
+
+use lidarflow_bus::{Frame, FramePublisher};
+use lidarflow_graph::GroundParams;
+
+use crate::{publish_computed, Stage};
+
+/// A `ground` node.
+pub struct Ground {
+    method: lidarflow_segment::Method,
+    workspace: lidarflow_segment::Workspace,
+    publisher: FramePublisher,
+}
+
+impl Ground {
+    /// A ground segmenter running `params.method`.
+    pub fn new(params: &GroundParams, publisher: FramePublisher) -> Self {
+        Self {
+            method: params.method,
+            workspace: lidarflow_segment::Workspace::new(),
+            publisher,
+        }
+    }
+
+    /// Labels one frame's points and puts the ground plane into its header.
+    pub fn handle(&mut self, stage: &mut Stage<'_>, frame: &Frame, received_ns: u64) {
+        let (method, ws) = (&self.method, &mut self.workspace);
+        publish_computed(
+            stage,
+            &self.publisher,
+            frame,
+            received_ns,
+            |input, out, header| {
+                let model = lidarflow_segment::segment(method, input, out, ws)?;
+                header.ground_plane = model.plane;
+                Ok::<_, lidarflow_segment::SegmentError>(input.len())
+            },
+        );
+    }
+}
