@@ -1,12 +1,17 @@
 //! The boxes a clusterer publishes: one per cluster, on its own topic.
 
+#[cfg(feature = "shm")]
 use iceoryx2::prelude::ZeroCopySend;
 
 /// One cluster of a frame: its size, where it is, and the box around it, in the sensor
 /// frame (metres). 72 bytes.
 #[repr(C)]
-#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
-#[type_name("lidarflow::ClusterBox")]
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+#[cfg_attr(
+    feature = "shm",
+    derive(ZeroCopySend),
+    type_name("lidarflow::ClusterBox")
+)]
 pub struct ClusterBox {
     /// Cluster id, the same as the `cluster` field of its points (1-based; 0 is "none").
     pub id: u32,

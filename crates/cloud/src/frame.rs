@@ -1,5 +1,6 @@
 //! The frame header: a frame's identity and the history of every stage it passed.
 
+#[cfg(feature = "shm")]
 use iceoryx2::prelude::ZeroCopySend;
 
 /// How many stage stamps a header holds: the longest source-to-sink chain a graph may
@@ -8,8 +9,12 @@ pub const MAX_STAGES: usize = 16;
 
 /// When one stage had a frame: what it appends to the header before publishing.
 #[repr(C)]
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend)]
-#[type_name("lidarflow::StageStamp")]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+#[cfg_attr(
+    feature = "shm",
+    derive(ZeroCopySend),
+    type_name("lidarflow::StageStamp")
+)]
 pub struct StageStamp {
     /// The stage's node id (its index in the validated graph).
     pub node_id: u32,
@@ -38,8 +43,12 @@ impl StageStamp {
 /// processing time, the queueing delay between stages and the end-to-end age of the
 /// frame without a central collector.
 #[repr(C)]
-#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
-#[type_name("lidarflow::FrameHeader")]
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+#[cfg_attr(
+    feature = "shm",
+    derive(ZeroCopySend),
+    type_name("lidarflow::FrameHeader")
+)]
 pub struct FrameHeader {
     /// Frame sequence number given by the source, unique in the graph, counting from 0
     /// and incremented by one per frame: a gap seen downstream is a dropped frame.

@@ -1,5 +1,6 @@
 //! The point every stage reads and writes.
 
+#[cfg(feature = "shm")]
 use iceoryx2::prelude::ZeroCopySend;
 
 /// One LiDAR return, 24 bytes, in the sensor frame (x forward, y left, z up).
@@ -8,8 +9,8 @@ use iceoryx2::prelude::ZeroCopySend;
 /// touches every point. Fields that later stages write (`label`, `cluster`) are
 /// zero when a source emits the point.
 #[repr(C)]
-#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
-#[type_name("lidarflow::Point")]
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+#[cfg_attr(feature = "shm", derive(ZeroCopySend), type_name("lidarflow::Point"))]
 pub struct Point {
     /// Forward coordinate, metres.
     pub x: f32,

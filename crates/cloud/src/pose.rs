@@ -1,5 +1,6 @@
 //! The pose a mapper publishes per frame, on its own topic.
 
+#[cfg(feature = "shm")]
 use iceoryx2::prelude::ZeroCopySend;
 
 /// Values of [`FramePose::quality`]: how far to trust the pose.
@@ -19,8 +20,12 @@ pub mod pose_quality {
 
 /// `map_from_sensor` of one frame, at the sensor time of its last point. 80 bytes.
 #[repr(C)]
-#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
-#[type_name("lidarflow::FramePose")]
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+#[cfg_attr(
+    feature = "shm",
+    derive(ZeroCopySend),
+    type_name("lidarflow::FramePose")
+)]
 pub struct FramePose {
     /// Sensor time the pose refers to (the frame's last point), ns since the Unix epoch.
     pub stamp_ns: u64,

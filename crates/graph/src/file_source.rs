@@ -8,7 +8,7 @@
 use std::ops::Range;
 use std::path::{Path, PathBuf};
 
-use lidarflow_cloud::Format;
+use lidarflow_files::Format;
 use toml::de::DeValue;
 
 use crate::suggest::hint;
@@ -133,7 +133,7 @@ impl Checker<'_> {
             None => {
                 let mut most = 0;
                 for file in &files {
-                    match lidarflow_cloud::count_points(file, format) {
+                    match lidarflow_files::count_points(file, format) {
                         Ok(n) if n as i128 > MAX_POINTS_LIMIT => {
                             self.error(
                                 at_path,
@@ -146,7 +146,7 @@ impl Checker<'_> {
                             return None;
                         }
                         Ok(n) => most = most.max(n),
-                        Err(e @ lidarflow_cloud::FileError::TooManyPoints { .. }) => {
+                        Err(e @ lidarflow_files::FileError::TooManyPoints { .. }) => {
                             self.error(at_path, format!("`path` {at}: {e}"));
                             return None;
                         }

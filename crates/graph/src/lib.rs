@@ -541,7 +541,7 @@ pub struct RecordParams {
     /// Record every n-th frame (>= 1).
     pub every: u64,
     /// The file format frames are written in ([`DEFAULT_RECORD_FORMAT`] unless set).
-    pub format: lidarflow_cloud::Format,
+    pub format: lidarflow_files::Format,
     /// When what was written is pushed to the disk ([`DEFAULT_RECORD_FSYNC`] unless set).
     pub fsync: RecordFsync,
 }
@@ -573,4 +573,4 @@ pub const MAX_RECORD_FSYNC_FRAMES: u32 = 1000;
 
 /// Default `format` of a `record` sink: binary PCD keeps every field of a point, is
 /// quick to write, and PCL, Open3D and CloudCompare open it.
-pub const DEFAULT_RECORD_FORMAT: lidarflow_cloud::Format = lidarflow_cloud::Format::Pcd;
+pub const DEFAULT_RECORD_FORMAT: lidarflow_files::Format = lidarflow_files::Format::Pcd;

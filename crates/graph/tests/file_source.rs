@@ -4,7 +4,8 @@
 
 use std::path::{Path, PathBuf};
 
-use lidarflow_cloud::{write_file, Format, Point};
+use lidarflow_cloud::Point;
+use lidarflow_files::{write_file, Format};
 use lidarflow_graph::{parse, NodeKind, Speed, DEFAULT_RECORD_FORMAT};
 
 /// A fresh scratch folder for one test.

@@ -6,7 +6,8 @@ use std::process::ExitCode;
 use std::time::Instant;
 
 use anyhow::Context;
-use lidarflow_cloud::{Encoder, Format, FrameHeader, Point};
+use lidarflow_cloud::{FrameHeader, Point};
+use lidarflow_files::{Encoder, Format};
 use lidarflow_graph::{OUSTER_IMU_PORT, OUSTER_LIDAR_PORT};
 use lidarflow_pcap::Filter;
 use lidarflow_velodyne::{

@@ -14,6 +14,7 @@ mod profile;
 mod resources;
 mod run;
 mod simulate;
+mod status;
 
 use std::path::PathBuf;
 use std::process::ExitCode;

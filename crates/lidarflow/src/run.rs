@@ -21,7 +21,7 @@ use lidarflow_profile::{render_table, stats_flags, Report, StageTotals};
 use nix::sys::signal::{kill, Signal};
 use nix::unistd::Pid;
 
-use crate::introspect::{NodeStatus, StatusFile};
+use crate::status::{NodeStatus, StatusFile, LAUNCHER};
 use lidarflow_node::PARENT_PID_ENV;
 
 /// First restart delay after a node dies (100 ms): quick enough that a one-off crash
@@ -64,9 +64,6 @@ const POLL: Duration = Duration::from_millis(50);
 /// The longest `--duration`, seconds (a year): beyond it a run is "forever" anyway,
 /// and 1e308 used to panic converting to a `Duration`.
 pub const MAX_DURATION_S: f64 = 365.0 * 86_400.0;
-
-/// The launcher's iceoryx2 node name, and its own row in the report's resource samples.
-pub const LAUNCHER: &str = "launcher";
 
 /// Arguments of `lidarflow run`.
 #[derive(clap::Args)]
@@ -443,7 +440,7 @@ fn claim(domain: &Domain, graph: &Graph) -> anyhow::Result<std::fs::File> {
         }
         Err(std::fs::TryLockError::WouldBlock) => {
             let pid = std::fs::read_to_string(&path).unwrap_or_default();
-            let who = crate::introspect::launcher_of(&graph.name)
+            let who = crate::status::launcher_of(&graph.name)
                 .map_or(format!(" (launcher pid {})", pid.trim()), |(pid, file)| {
                     format!(" (launcher pid {pid}, {file})")
                 });

@@ -357,7 +357,7 @@ buffer = 64
         std::fs::read_dir(dir.join(sub))
             .unwrap()
             .map(|e| {
-                let c = lidarflow_cloud::pcd::decode(&std::fs::read(e.unwrap().path()).unwrap())
+                let c = lidarflow_files::pcd::decode(&std::fs::read(e.unwrap().path()).unwrap())
                     .unwrap();
                 (c.sequence.unwrap(), c.points)
             })

@@ -195,7 +195,7 @@ fn check_recorded_files(dir: &Path) -> usize {
             points * record,
             "{name}: POINTS {points} x {record} bytes"
         );
-        let cloud = lidarflow_cloud::pcd::decode(&bytes).unwrap();
+        let cloud = lidarflow_files::pcd::decode(&bytes).unwrap();
         assert_eq!(cloud.points.len(), points);
         pcd += 1;
     }

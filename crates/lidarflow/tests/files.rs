@@ -9,7 +9,8 @@ use std::process::{Command, Output};
 use std::sync::Mutex;
 
 use common::{read_report, scratch, stage, LIDARFLOW};
-use lidarflow_cloud::{read_file, write_file, Format, Point};
+use lidarflow_cloud::Point;
+use lidarflow_files::{read_file, write_file, Format};
 
 static SERIAL: Mutex<()> = Mutex::new(());
 
@@ -157,7 +158,7 @@ fn a_glob_loops_for_a_number_of_frames_with_stamps_from_the_rate() {
     let recorded = files_in(&dir.join("out"), "pcd");
     assert_eq!(recorded.len(), 8, "{recorded:?}");
     for (i, path) in recorded.iter().enumerate() {
-        let cloud = lidarflow_cloud::pcd::decode(&std::fs::read(path).unwrap()).unwrap();
+        let cloud = lidarflow_files::pcd::decode(&std::fs::read(path).unwrap()).unwrap();
         assert_eq!(cloud.sequence, Some(i as u64));
         assert_eq!(cloud.first_point_ns, Some(i as u64 * 50_000_000), "20 Hz");
         assert_eq!(cloud.points.len(), 50 + (i % 3) * 10, "file {} of 3", i % 3);

@@ -147,7 +147,7 @@ fn a_finite_graph_runs_to_the_end_and_reports_budget_misses() {
     files.sort();
     assert_eq!(files.len(), 30);
     let first = std::fs::read(dir.join("frames").join(&files[0])).unwrap();
-    let cloud = lidarflow_cloud::pcd::decode(&first).unwrap();
+    let cloud = lidarflow_files::pcd::decode(&first).unwrap();
     assert_eq!(cloud.sequence, Some(0));
     assert!(cloud.points.len() > 1000);
     assert_eq!(
@@ -395,7 +395,10 @@ fn every_early_sigint_stops_the_launcher() {
         // 0 to 285 ms in: before, during and after the nodes' start.
         std::thread::sleep(Duration::from_millis(round * 15));
         kill(Pid::from_raw(run.id() as i32), Signal::SIGINT).unwrap();
-        let (code, output) = finish(run, Duration::from_secs(5));
+        // A lost SIGINT runs to `--duration 60`; a stop takes the children's 2 s grace
+        // at most, plus the cleanup. 20 s tells the two apart even on a 2-core machine
+        // with two more builds running (5 s once did not, at a load average of 8).
+        let (code, output) = finish(run, Duration::from_secs(20));
         assert!(
             code == 0 || code == 130 || code == -1,
             "round {round}: exit {code}: {output}"
@@ -548,7 +551,7 @@ fn exceeds_max_number_of_nodes_no_more_24_consumers_and_a_monitor_all_get_every_
     let cloud: Vec<lidarflow_cloud::Point> = (0..50)
         .map(|i| lidarflow_cloud::Point::at(i as f32, 1.0, 0.5))
         .collect();
-    lidarflow_cloud::write_file(&dir.join("scan.pcd"), None, &cloud).unwrap();
+    lidarflow_files::write_file(&dir.join("scan.pcd"), None, &cloud).unwrap();
     const CONSUMERS: usize = 24;
     let mut text = format!(
         "name = \"{name}\"\n[nodes.src]\nkind = \"file\"\npath = \"scan.pcd\"\nspeed = \"max\"\n\

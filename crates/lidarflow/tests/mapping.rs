@@ -9,7 +9,8 @@ use std::process::Command;
 use std::time::{Duration, Instant};
 
 use lidarflow_bus::{open_node, PoseSubscriber};
-use lidarflow_cloud::{label, pcd, ply, pose_quality};
+use lidarflow_cloud::{label, pose_quality};
+use lidarflow_files::{pcd, ply};
 use lidarflow_register::{traj, Pose};
 use serde_json::Value;
 

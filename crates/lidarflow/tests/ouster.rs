@@ -101,7 +101,7 @@ fn recorded(dir: &Path) -> Vec<(u64, Vec<Point>)> {
         .unwrap()
         .map(|e| {
             let bytes = std::fs::read(e.unwrap().path()).unwrap();
-            let cloud = lidarflow_cloud::pcd::decode(&bytes).unwrap();
+            let cloud = lidarflow_files::pcd::decode(&bytes).unwrap();
             (cloud.sequence.unwrap(), cloud.points)
         })
         .collect();

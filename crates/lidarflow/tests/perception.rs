@@ -97,7 +97,7 @@ dir = "frames"
     assert_eq!(lines.len(), pcds.len(), "one box line per frame");
 
     for (path, line) in pcds.iter().zip(&lines) {
-        let cloud = lidarflow_cloud::pcd::decode(&std::fs::read(path).unwrap()).unwrap();
+        let cloud = lidarflow_files::pcd::decode(&std::fs::read(path).unwrap()).unwrap();
         assert_eq!(line["sequence"].as_u64(), cloud.sequence);
         assert_eq!(line["boxes_received"], true);
         let points = &cloud.points;

@@ -221,7 +221,7 @@ fn a_killed_mapper_resumes_its_drive_in_the_same_map_frame() {
     kill(Pid::from_raw(victim), Signal::SIGKILL).unwrap();
     let before = poses();
     // (a) The map is on disk, whole, before the graph stops.
-    let checkpoint = lidarflow_cloud::pcd::decode(&std::fs::read(&map).unwrap()).unwrap();
+    let checkpoint = lidarflow_files::pcd::decode(&std::fs::read(&map).unwrap()).unwrap();
     assert!(
         checkpoint.points.len() > 50_000,
         "{} points in the checkpoint",
@@ -293,7 +293,7 @@ fn a_killed_mapper_resumes_its_drive_in_the_same_map_frame() {
     );
     assert!(first_after.1.translation_m[0] > 20.0, "{:?}", first_after.1);
     // The final map holds the drive before and after the kill.
-    let final_map = lidarflow_cloud::pcd::decode(&std::fs::read(&map).unwrap()).unwrap();
+    let final_map = lidarflow_files::pcd::decode(&std::fs::read(&map).unwrap()).unwrap();
     let reach = final_map
         .points
         .iter()

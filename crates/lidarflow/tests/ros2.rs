@@ -119,7 +119,7 @@ buffer = 32
     let mut recorded: HashMap<u64, Vec<lidarflow_cloud::Point>> = HashMap::new();
     for entry in std::fs::read_dir(dir.join("frames")).unwrap() {
         let path = entry.unwrap().path();
-        let cloud = lidarflow_cloud::pcd::decode(&std::fs::read(&path).unwrap()).unwrap();
+        let cloud = lidarflow_files::pcd::decode(&std::fs::read(&path).unwrap()).unwrap();
         recorded.insert(cloud.first_point_ns.unwrap(), cloud.points);
     }
     let rep = read_report(&report);

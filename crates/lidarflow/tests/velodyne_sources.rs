@@ -58,7 +58,7 @@ fn pcd_frames(dir: &Path) -> Vec<(u64, usize)> {
         .unwrap()
         .map(|e| {
             let bytes = std::fs::read(e.unwrap().path()).unwrap();
-            let cloud = lidarflow_cloud::pcd::decode(&bytes).unwrap();
+            let cloud = lidarflow_files::pcd::decode(&bytes).unwrap();
             (cloud.sequence.unwrap(), cloud.points.len())
         })
         .collect();

@@ -21,7 +21,7 @@ use lidarflow_cloud::Point;
 use serde_json::Value;
 
 /// The record node's frames, sorted by sequence, and its box lines by sequence.
-fn recorded(dir: &Path) -> (Vec<lidarflow_cloud::pcd::PcdCloud>, HashMap<u64, Value>) {
+fn recorded(dir: &Path) -> (Vec<lidarflow_files::pcd::PcdCloud>, HashMap<u64, Value>) {
     let mut pcds: Vec<PathBuf> = std::fs::read_dir(dir)
         .unwrap()
         .map(|e| e.unwrap().path())
@@ -30,7 +30,7 @@ fn recorded(dir: &Path) -> (Vec<lidarflow_cloud::pcd::PcdCloud>, HashMap<u64, Va
     pcds.sort();
     let clouds = pcds
         .iter()
-        .map(|p| lidarflow_cloud::pcd::decode(&std::fs::read(p).unwrap()).unwrap())
+        .map(|p| lidarflow_files::pcd::decode(&std::fs::read(p).unwrap()).unwrap())
         .collect();
     let boxes = std::fs::read_to_string(dir.join("boxes.jsonl"))
         .unwrap()

@@ -9,7 +9,8 @@
 //! buffer are reused from file to file; each file is copied once, into its shared
 //! memory sample.
 
-use lidarflow_cloud::{Decoder, FrameHeader, Point};
+use lidarflow_cloud::{FrameHeader, Point};
+use lidarflow_files::Decoder;
 use lidarflow_graph::{FileParams, Speed};
 use lidarflow_profile::clock::monotonic_ns;
 

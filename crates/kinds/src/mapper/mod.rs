@@ -19,7 +19,8 @@ use std::time::{Duration, Instant};
 
 use anyhow::Context;
 use lidarflow_bus::{Frame, FramePublisher, PosePublisher};
-use lidarflow_cloud::{pcd, ply, pose_quality, FrameHeader, FramePose, Point};
+use lidarflow_cloud::{pose_quality, FrameHeader, FramePose, Point};
+use lidarflow_files::{pcd, ply};
 use lidarflow_graph::{CloudFormat, MapFile, MapperParams, TrajectoryFile, TrajectoryFormat};
 use lidarflow_profile::clock::monotonic_ns;
 use lidarflow_register::{

@@ -16,7 +16,8 @@ use std::path::{Path, PathBuf};
 
 use anyhow::Context;
 use lidarflow_bus::{BoxSubscriber, Frame};
-use lidarflow_cloud::{ClusterBox, Encoder, Format, FrameHeader};
+use lidarflow_cloud::{ClusterBox, FrameHeader};
+use lidarflow_files::{Encoder, Format};
 use lidarflow_graph::{NodeKind, RecordFsync, RecordParams};
 use lidarflow_profile::clock::monotonic_ns;
 

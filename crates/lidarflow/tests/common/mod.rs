@@ -199,7 +199,12 @@ pub fn finish(child: Child, limit: Duration) -> (i32, String) {
         }
         if start.elapsed() > limit {
             let _ = child.kill();
-            panic!("lidarflow run did not finish within {limit:?}");
+            let out = child.wait_with_output().unwrap();
+            panic!(
+                "lidarflow run did not finish within {limit:?}; its output:\n{}{}",
+                String::from_utf8_lossy(&out.stdout),
+                String::from_utf8_lossy(&out.stderr)
+            );
         }
         std::thread::sleep(Duration::from_millis(20));
     }

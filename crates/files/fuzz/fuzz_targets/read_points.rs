@@ -4,7 +4,7 @@
 #![no_main]
 
 use libfuzzer_sys::fuzz_target;
-use lidarflow_cloud::{read_points, write_points, Format};
+use lidarflow_files::{read_points, write_points, Format};
 
 fuzz_target!(|data: &[u8]| {
     let Some((&selector, file)) = data.split_first() else {
