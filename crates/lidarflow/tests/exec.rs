@@ -21,7 +21,12 @@ static SERIAL: Mutex<()> = Mutex::new(());
 /// The example stage, built beside `lidarflow` by `cargo test --workspace` (or
 /// `cargo build --release`).
 fn rust_stage() -> PathBuf {
-    let path = Path::new(common::LIDARFLOW).with_file_name("rust-stage");
+    example("rust-stage")
+}
+
+/// Program `name` of the example package (`rust-stage`, `ramp`, `band-check`).
+fn example(name: &str) -> PathBuf {
+    let path = Path::new(common::LIDARFLOW).with_file_name(name);
     assert!(
         path.exists(),
         "{} is not built: run `cargo build --release -p rust-stage` (the README's test \
@@ -314,4 +319,66 @@ fn check_refuses_an_exec_node_whose_program_is_missing() {
             && stderr.contains("not-built/stage`, does not exist"),
         "{stderr}"
     );
+}
+
+#[test]
+fn a_source_a_transform_and_a_sink_of_ones_own_make_a_graph() {
+    let _turn = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let dir = scratch("exec-chain");
+    let name = format!("t-exec-chain-{}", std::process::id());
+    let summary = dir.join("summary.txt");
+    let text = format!(
+        "name = \"{name}\"\n\n\
+         [nodes.ramp]\nkind = \"exec\"\ncommand = [\"{}\"]\npublishes = \"points\"\n\
+         max_points = 1000\npoints = 600\nrate_hz = 20\n\n\
+         [nodes.band]\nkind = \"exec\"\ncommand = [\"{}\"]\ninput = \"ramp\"\n\
+         publishes = \"points\"\nmin_z_m = -1.0\nmax_z_m = 1.5\n\n\
+         [nodes.check]\nkind = \"exec\"\ncommand = [\"{}\"]\ninput = \"band\"\n\
+         min_z_m = -1.0\nmax_z_m = 1.5\nsummary = \"{}\"\n",
+        example("ramp").display(),
+        rust_stage().display(),
+        example("band-check").display(),
+        summary.display()
+    );
+    let graph = dir.join("graph.toml");
+    std::fs::write(&graph, text).unwrap();
+    let before = iceoryx2_files(&name);
+    let report_path = dir.join("report.json");
+    let (code, output) = finish(
+        start_run(&graph, &report_path, &["--duration", "4"]),
+        Duration::from_secs(30),
+    );
+    assert_eq!(code, 0, "{output}");
+    let report = read_report(&report_path);
+    let (ramp, band, check) = (
+        stage(&report, "ramp"),
+        stage(&report, "band"),
+        stage(&report, "check"),
+    );
+    let sent = ramp["frames_out"].as_u64().unwrap();
+    assert!(sent >= 40, "a 20 Hz source for 4 s: {ramp:#}");
+    assert!(band["frames_out"].as_u64().unwrap() + 5 >= sent, "{band:#}");
+    assert_eq!(
+        check["errors"], 0,
+        "no point outside the band reached the sink: {check:#}"
+    );
+    // The sink's own count, written by `Sink::finish` at the stop: every frame it got,
+    // the points of the ramp's column (-3 m + i x 1 cm) within -1.0..=1.5 m, none outside.
+    let kept = (0..600)
+        .filter(|&i| (-1.0..=1.5).contains(&(-3.0 + i as f32 * (6.0 / 600.0))))
+        .count() as u64;
+    assert_eq!(kept, 251);
+    let summary = std::fs::read_to_string(&summary).unwrap();
+    let fields: Vec<u64> = summary
+        .split_whitespace()
+        .filter_map(|w| w.parse().ok())
+        .collect();
+    let [frames, points, outside] = fields[..] else {
+        panic!("{summary}");
+    };
+    assert_eq!(frames, check["frames_in"].as_u64().unwrap(), "{summary}");
+    assert!(frames + 5 >= sent, "{summary} of {sent}");
+    assert_eq!(points, frames * kept, "{summary}");
+    assert_eq!(outside, 0, "{summary}");
+    assert_eq!(iceoryx2_files(&name), before, "shared memory left behind");
 }

@@ -20,11 +20,17 @@ pub use consume::consume;
 pub use context::{die_with_launcher, Context, LIVE_START_WAIT, STATS_INTERVAL_NS, WAKE_CHECK};
 pub use lidarflow_bus::{Frame, FramePublisher, FrameWriter, OpenError};
 pub use lidarflow_cloud::{FrameHeader, Point};
+/// The clocks every lidarflow process stamps with (`CLOCK_MONOTONIC` for ages and
+/// latencies, shared by all processes; `CLOCK_REALTIME` for point times).
+pub use lidarflow_profile::clock;
 pub use spec::{NodeSpec, SpecError, PARENT_PID_ENV, SPEC_ENV};
 pub use stage::{
     run, run_sink, run_source, run_transform, AsSink, AsSource, AsTransform, BoxError, ConfigError,
     Output, Produced, Sink, Source, Stage, Transform, EXIT_CONFIG,
 };
+/// The logging a stage's messages go through (`node::tracing::warn!(...)`): the SDK
+/// routes it as the launcher does (`LIDARFLOW_LOG`, `LIDARFLOW_LOG_FORMAT=json`).
+pub use tracing;
 
 /// Why a node could not run.
 #[derive(Debug, thiserror::Error)]

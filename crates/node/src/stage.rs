@@ -320,7 +320,13 @@ pub fn run<S: Stage>() -> ExitCode {
         }
     };
     let result = stage.run_on(&mut ctx);
-    if result.is_ok() && !ctx.stopping() && ctx.spec.input.is_none() {
+    // A finished source stays up until `run` stops the graph (see `Context::linger`);
+    // one started by hand or by systemd just ends.
+    if result.is_ok()
+        && !ctx.stopping()
+        && ctx.spec.input.is_none()
+        && std::env::var_os(crate::PARENT_PID_ENV).is_some()
+    {
         ctx.linger();
     }
     // The last partial interval, so the launcher's summary counts every frame.
