@@ -398,6 +398,7 @@ fn every_early_sigint_stops_the_launcher() {
         // A lost SIGINT runs to `--duration 60`; a stop takes the children's 2 s grace
         // at most, plus the cleanup. 20 s tells the two apart even on a 2-core machine
         // with two more builds running (5 s once did not, at a load average of 8).
+        eprintln!("round {round}");
         let (code, output) = finish(run, Duration::from_secs(20));
         assert!(
             code == 0 || code == 130 || code == -1,

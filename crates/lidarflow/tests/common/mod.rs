@@ -198,10 +198,11 @@ pub fn finish(child: Child, limit: Duration) -> (i32, String) {
             break;
         }
         if start.elapsed() > limit {
+            let where_ = stacks(child.id());
             let _ = child.kill();
             let out = child.wait_with_output().unwrap();
             panic!(
-                "lidarflow run did not finish within {limit:?}; its output:\n{}{}",
+                "lidarflow run did not finish within {limit:?}; its output:\n{}{}\nits threads:\n{where_}",
                 String::from_utf8_lossy(&out.stdout),
                 String::from_utf8_lossy(&out.stderr)
             );
@@ -215,4 +216,36 @@ pub fn finish(child: Child, limit: Duration) -> (i32, String) {
         String::from_utf8_lossy(&out.stderr)
     );
     (out.status.code().unwrap_or(-1), text)
+}
+
+/// Where process `pid`'s threads are, for a test that gives up waiting on it: gdb's
+/// backtraces when gdb is installed, else each thread's kernel wait channel.
+pub fn stacks(pid: u32) -> String {
+    let gdb = Command::new("gdb")
+        .args([
+            "-p",
+            &pid.to_string(),
+            "-batch",
+            "-ex",
+            "thread apply all bt",
+        ])
+        .output();
+    if let Ok(out) = gdb {
+        if out.status.success() {
+            return String::from_utf8_lossy(&out.stdout).into_owned();
+        }
+    }
+    let mut text = String::new();
+    if let Ok(tasks) = std::fs::read_dir(format!("/proc/{pid}/task")) {
+        for task in tasks.filter_map(|t| t.ok()) {
+            let read = |f: &str| std::fs::read_to_string(task.path().join(f)).unwrap_or_default();
+            text.push_str(&format!(
+                "{} {} {}\n",
+                read("comm").trim(),
+                read("wchan"),
+                read("stat")
+            ));
+        }
+    }
+    text
 }
