@@ -159,6 +159,9 @@ impl Checker<'_> {
         };
         if program.contains('/') {
             let path = base_dir.join(&*program);
+            if !self.path_fits(value, &format!("the program of `command` {at}"), &path) {
+                return None;
+            }
             let problem = match std::fs::metadata(&path) {
                 Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
                     Some("does not exist".to_string())

@@ -48,6 +48,16 @@ impl<'g> Stage<'g> {
     pub fn new(graph: &'g Graph, node: &'g Node, ctx: Context) -> Self {
         Self { graph, node, ctx }
     }
+
+    /// The name of the node this one reads (its own name for a source): what a sink
+    /// names its topics after.
+    pub fn input_name(&self) -> &'g str {
+        let name = self
+            .node
+            .input
+            .map(|id| &self.graph.nodes[usize::from(id)].name);
+        name.unwrap_or(&self.node.name).as_str()
+    }
 }
 
 impl Deref for Stage<'_> {

@@ -14,7 +14,7 @@ use lidarflow_profile::clock::monotonic_ns;
 use lidarflow_bus::{FramePublisher, FrameWriter};
 use lidarflow_cloud::{frame_flags, FrameHeader, Point};
 
-use crate::udp::UdpInput;
+use crate::udp::{Datagram, UdpInput};
 use crate::Stage;
 use lidarflow_node::WAKE_CHECK;
 
@@ -49,6 +49,28 @@ pub(crate) fn open_udp(udp: &UdpSource) -> anyhow::Result<UdpInput> {
         tracing::warn!("lidarflow: {warning}");
     }
     Ok(input)
+}
+
+/// The next datagram of a live UDP source, stamped with its receive time, as a packet
+/// for `port`; one from another sender is counted, logged (rate-limited) and skipped.
+pub(crate) fn next_udp(
+    udp: &mut UdpInput,
+    port: u16,
+    buf: &mut [u8],
+    stage: &mut Stage<'_>,
+) -> anyhow::Result<Next> {
+    Ok(match udp.recv(buf)? {
+        Datagram::Packet { len, .. } => Next::Packet {
+            len,
+            host_time_ns: lidarflow_profile::clock::realtime_ns(),
+            port,
+        },
+        Datagram::Timeout => Next::Idle,
+        Datagram::Foreign { from } => {
+            crate::udp::refused_sender(udp, from, stage);
+            Next::Idle
+        }
+    })
 }
 
 /// Sleeps until `due_ns` (monotonic) in naps short enough to notice SIGTERM; false

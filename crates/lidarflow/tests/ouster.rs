@@ -337,8 +337,9 @@ fn another_sensors_metadata_is_reported_not_decoded() {
     };
     let (Some((capture, _)), Some((_, wrong))) = (find("os2-128_single"), find("os0-32_dual"))
     else {
-        eprintln!("SKIPPED: the os2-128 / os0-32 captures are not in {pairs:?}");
-        return;
+        // The data folder is there, so its captures must be: a partial copy is a failure,
+        // not a skip.
+        panic!("the os2-128 / os0-32 captures are not in {pairs:?}");
     };
     let dir = scratch("wrong");
     let name = format!("o-wrong-{}", std::process::id());

@@ -74,7 +74,8 @@ pub trait Sink: Sized {
 pub enum Produced {
     /// `output` holds a frame to publish.
     Frame,
-    /// Nothing this time (no data yet); the SDK sends stats and calls again.
+    /// Nothing this time (no data yet); the SDK sends stats and calls again with the
+    /// same `output`, as it was left (a frame can be filled over several calls).
     Nothing,
     /// The source has ended (a file played to its end).
     End,
@@ -193,32 +194,41 @@ pub fn run_sink<S: Sink>(ctx: &mut Context, mut stage: S) -> Result<(), crate::E
     consumed
 }
 
-/// Runs a source node on `ctx` until it ends or a stop request.
+/// Runs a source node on `ctx` until it ends or a stop request. One loaned frame is
+/// handed to [`Source::produce`] until it returns a frame to send: iceoryx2 allocates a
+/// little per loan, so an idle source (`Produced::Nothing`) does not loan again.
 pub fn run_source<S: Source>(ctx: &mut Context, mut stage: S) -> Result<(), crate::Error> {
     let publisher = ctx.publisher()?;
     let mut sequence = 0u64;
+    let mut pending: Option<Output<'_>> = None;
     while !ctx.stopping() {
         ctx.tick(monotonic_ns());
-        let writer = match publisher.loan_frame() {
-            Ok(writer) => writer,
-            Err(e) => {
-                ctx.frame_failed(&e);
-                ctx.nap(crate::WAKE_CHECK);
-                continue;
-            }
-        };
-        let mut output = Output {
-            writer,
-            header: FrameHeader {
-                sequence,
-                ..FrameHeader::default()
+        let mut output = match pending.take() {
+            Some(output) => output,
+            None => match publisher.loan_frame() {
+                Ok(writer) => Output {
+                    writer,
+                    header: FrameHeader {
+                        sequence,
+                        ..FrameHeader::default()
+                    },
+                },
+                Err(e) => {
+                    ctx.frame_failed(&e);
+                    ctx.nap(crate::WAKE_CHECK);
+                    continue;
+                }
             },
         };
         match stage.produce(ctx, &mut output) {
             Ok(Produced::Frame) => {}
-            Ok(Produced::Nothing) => continue,
+            Ok(Produced::Nothing) => {
+                pending = Some(output);
+                continue;
+            }
             Ok(Produced::End) => break,
             Err(e) => {
+                // The partial frame is dropped with its loan.
                 ctx.frame_failed(&format_args!("frame {sequence}: {e}"));
                 continue;
             }

@@ -199,11 +199,7 @@ impl Foxglove {
     /// Binds the listening socket, starts the accept thread, subscribes upstream.
     pub fn new(stage: &Stage<'_>, params: &FoxgloveParams) -> anyhow::Result<Self> {
         let upstream = Upstream::open(stage)?;
-        let input = stage
-            .node
-            .input
-            .map(|id| stage.graph.nodes[usize::from(id)].name.as_str())
-            .unwrap_or(stage.node.name.as_str());
+        let input = stage.input_name();
         let mut channels = vec![ws::Channel {
             id: channel_id(POINTS),
             topic: points_topic(input),

@@ -115,11 +115,7 @@ impl Mcap {
             .create(BufWriter::with_capacity(FILE_BUFFER_BYTES, file))
             .with_context(|| format!("cannot start {}", temp.display()))?;
         let upstream = Upstream::open(stage)?;
-        let input = stage
-            .node
-            .input
-            .map(|id| stage.graph.nodes[usize::from(id)].name.as_str())
-            .unwrap_or(stage.node.name.as_str());
+        let input = stage.input_name();
         let mut add = |kind: MessageKind, topic: &str| -> anyhow::Result<Channel> {
             let schema = kind.schema();
             let schema_id = writer.add_schema(&schema.name, &schema.encoding, &schema.data)?;

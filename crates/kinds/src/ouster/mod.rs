@@ -11,9 +11,10 @@ use lidarflow_pcap::Pacer;
 use lidarflow_profile::clock::{monotonic_ns, realtime_ns};
 
 use crate::sources::{
-    open_udp, pacer_speed, sleep_until, FrameDone, Next, PcapInput, ShmSink, DATAGRAM_BYTES,
+    next_udp, open_udp, pacer_speed, sleep_until, FrameDone, Next, PcapInput, ShmSink,
+    DATAGRAM_BYTES,
 };
-use crate::udp::{any_sender_warning, Datagram, UdpInput};
+use crate::udp::{any_sender_warning, UdpInput};
 use crate::velodyne::{scene_and_trajectory, StreetStart};
 use crate::Stage;
 
@@ -232,18 +233,7 @@ impl Input {
 
     fn next(&mut self, buf: &mut [u8], stage: &mut Stage<'_>) -> anyhow::Result<Next> {
         match self {
-            Input::Udp(udp, port) => Ok(match udp.recv(buf)? {
-                Datagram::Packet { len, .. } => Next::Packet {
-                    len,
-                    host_time_ns: realtime_ns(),
-                    port: *port,
-                },
-                Datagram::Timeout => Next::Idle,
-                Datagram::Foreign { from } => {
-                    crate::udp::refused_sender(udp, from, stage);
-                    Next::Idle
-                }
-            }),
+            Input::Udp(udp, port) => next_udp(udp, *port, buf, stage),
             Input::Pcap(pcap) => pcap.next(buf, stage),
             Input::Sim(sim) => sim.next(buf, stage),
         }

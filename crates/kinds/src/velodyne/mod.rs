@@ -14,9 +14,10 @@ use lidarflow_velodyne::{
 
 pub use crate::sources::open_capture;
 use crate::sources::{
-    open_udp, pacer_speed, sleep_until, FrameDone, Next, PcapInput, ShmSink, DATAGRAM_BYTES,
+    next_udp, open_udp, pacer_speed, sleep_until, FrameDone, Next, PcapInput, ShmSink,
+    DATAGRAM_BYTES,
 };
-use crate::udp::{any_sender_warning, Datagram, UdpInput};
+use crate::udp::{any_sender_warning, UdpInput};
 use crate::Stage;
 
 /// UDP port Velodyne sensors send data packets to.
@@ -171,18 +172,7 @@ impl Input {
 
     fn next(&mut self, buf: &mut [u8], stage: &mut Stage<'_>) -> anyhow::Result<Next> {
         match self {
-            Input::Udp(udp) => Ok(match udp.recv(buf)? {
-                Datagram::Packet { len, .. } => Next::Packet {
-                    len,
-                    host_time_ns: realtime_ns(),
-                    port: DATA_PORT,
-                },
-                Datagram::Timeout => Next::Idle,
-                Datagram::Foreign { from } => {
-                    crate::udp::refused_sender(udp, from, stage);
-                    Next::Idle
-                }
-            }),
+            Input::Udp(udp) => next_udp(udp, DATA_PORT, buf, stage),
             Input::Pcap(pcap) => pcap.next(buf, stage),
             Input::Sim(sim) => sim.next(buf, stage),
         }
