@@ -14,8 +14,8 @@ use nix::unistd::Pid;
 
 mod common;
 use common::{
-    finish, iceoryx2_files, node_pid, read_report, scratch, stage, start_run, wait_for_node,
-    LIDARFLOW,
+    finish, iceoryx2_files, node_pid, read_report, scratch, stage, start_run, start_run_sigint,
+    wait_for_node, LIDARFLOW,
 };
 
 static SERIAL: Mutex<()> = Mutex::new(());
@@ -410,6 +410,25 @@ fn every_early_sigint_stops_the_launcher() {
             "round {round}: left behind"
         );
     }
+}
+
+/// A launcher started with SIGINT ignored (a script's background job) still stops on
+/// a SIGINT once it runs: the signal is blocked and read from a descriptor, and the
+/// kernel queues a blocked signal whatever its disposition.
+#[test]
+fn a_launcher_started_with_sigint_ignored_still_stops_on_sigint() {
+    let _turn = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let dir = scratch("test-sigign");
+    let name = format!("t-sigign-{}", std::process::id());
+    let graph = three_node_graph(&dir, &name, 20, None, 0.0);
+    let report_path = dir.join("report.json");
+    let run = start_run_sigint(&graph, &report_path, &["--duration", "60"], true);
+    wait_for_node(&graph, "rec");
+    kill(Pid::from_raw(run.id() as i32), Signal::SIGINT).unwrap();
+    let (code, output) = finish(run, Duration::from_secs(20));
+    assert!(code == 0 || code == 130, "exit {code}: {output}");
+    assert!(output.contains("stopped (signal)"), "{output}");
+    assert_eq!(iceoryx2_files(&name), Vec::<String>::new(), "left behind");
 }
 
 /// Regression (two graphs with one name): the second launcher was not refused, and

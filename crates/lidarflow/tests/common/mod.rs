@@ -174,8 +174,27 @@ pub fn test_port() -> u16 {
 }
 
 /// `lidarflow run GRAPH --quiet --report REPORT EXTRA...`, its output piped.
+///
+/// Its SIGINT starts at the default action whatever this test inherited: a test run
+/// from a script's background job (no job control) inherits SIGINT ignored, and an
+/// ignored SIGINT that arrives before `lidarflow run` blocks it (its first
+/// milliseconds) is discarded by the kernel, so the run went on to its `--duration`
+/// (the rare early-SIGINT "hang" of the reliability issue's repeated suite runs).
 pub fn start_run(graph: &Path, report: &Path, extra: &[&str]) -> Child {
-    Command::new(LIDARFLOW)
+    start_run_sigint(graph, report, extra, false)
+}
+
+/// [`start_run`], with SIGINT ignored at the start when `sigint_ignored` (as a script's
+/// background job starts), else at its default action.
+pub fn start_run_sigint(
+    graph: &Path,
+    report: &Path,
+    extra: &[&str],
+    sigint_ignored: bool,
+) -> Child {
+    let mut command = Command::new(LIDARFLOW);
+    sigint_at_start(&mut command, sigint_ignored);
+    command
         .arg("run")
         .arg(graph)
         .arg("--quiet")
@@ -186,6 +205,27 @@ pub fn start_run(graph: &Path, report: &Path, extra: &[&str]) -> Child {
         .stderr(Stdio::piped())
         .spawn()
         .unwrap()
+}
+
+/// Makes `command`'s process start with SIGINT ignored or at its default action,
+/// whatever this test inherited (see [`start_run`]).
+#[allow(unsafe_code)]
+pub fn sigint_at_start(command: &mut Command, ignored: bool) {
+    use nix::sys::signal::{signal, SigHandler, Signal};
+    use std::os::unix::process::CommandExt;
+    let handler = if ignored {
+        SigHandler::SigIgn
+    } else {
+        SigHandler::SigDfl
+    };
+    // SAFETY: between fork and exec the closure only calls signal(2), which is
+    // async-signal-safe, and allocates nothing.
+    unsafe {
+        command.pre_exec(move || {
+            signal(Signal::SIGINT, handler).map_err(std::io::Error::from)?;
+            Ok(())
+        });
+    }
 }
 
 /// Waits up to `limit` for `child` to end (killing it and failing past that): its exit
