@@ -117,23 +117,16 @@ struct Chain {
 }
 
 /// The chain a graph file configures: its (first) `filter`, `ground` and `cluster`
-/// nodes, read through `lidarflow-graph`, so the benchmark runs exactly what
+/// nodes, read through `lidarflow-kinds`, so the benchmark runs exactly what
 /// `lidarflow run` would, defaults included.
 fn load_chain(path: &Path) -> anyhow::Result<Chain> {
-    let graph = lidarflow_graph::load(path).map_err(|e| anyhow::anyhow!("{e}"))?;
-    let (mut filter, mut ground, mut cluster) = (None, None, None);
-    for node in &graph.nodes {
-        match &node.kind {
-            lidarflow_graph::NodeKind::Filter(p) if filter.is_none() => {
-                filter = Some(p.steps.clone());
-            }
-            lidarflow_graph::NodeKind::Ground(p) if ground.is_none() => ground = Some(p.method),
-            lidarflow_graph::NodeKind::Cluster(p) if cluster.is_none() => {
-                cluster = Some((p.method, p.box_fit, p.max_clusters));
-            }
-            _ => {}
-        }
-    }
+    use lidarflow_kinds::{cluster::ClusterParams, filter::FilterParams, ground::GroundParams};
+    let graph = lidarflow_kinds::load(path).map_err(|e| anyhow::anyhow!("{e}"))?;
+    let filter = graph.first::<FilterParams>().map(|p| p.steps.clone());
+    let ground = graph.first::<GroundParams>().map(|p| p.method);
+    let cluster = graph
+        .first::<ClusterParams>()
+        .map(|p| (p.method, p.box_fit, p.max_clusters));
     let (Some(filter), Some(ground), Some((cluster, box_fit, max_clusters))) =
         (filter, ground, cluster)
     else {

@@ -1,7 +1,7 @@
 //! `ipc_overhead`: what lidarflow's processes and shared memory cost a frame.
 //!
 //! The same capture, the same chain (the graph's `filter`, `ground` and `cluster`
-//! nodes, read through `lidarflow-graph`), frame for frame: once called in one thread
+//! nodes, read through `lidarflow-kinds`), frame for frame: once called in one thread
 //! of one process at the recorded pace (no IPC; each stage into its own buffer, as each
 //! node writes its own loaned sample), and once as the graph ran under `lidarflow
 //! profile --speed 1` (four processes, iceoryx2), read from that run's `frames.csv`.
@@ -62,21 +62,17 @@ impl FrameSink for Collect {
 
 fn main() -> anyhow::Result<()> {
     let args = Args::parse();
-    let graph = lidarflow_graph::load(&args.graph).map_err(|e| anyhow::anyhow!("{e}"))?;
-    let (mut sensor, mut filter, mut ground, mut cluster) = (None, None, None, None);
-    for node in &graph.nodes {
-        match &node.kind {
-            lidarflow_graph::NodeKind::Velodyne(p) if sensor.is_none() => sensor = Some(p.clone()),
-            lidarflow_graph::NodeKind::Filter(p) if filter.is_none() => {
-                filter = Some(p.steps.clone())
-            }
-            lidarflow_graph::NodeKind::Ground(p) if ground.is_none() => ground = Some(p.method),
-            lidarflow_graph::NodeKind::Cluster(p) if cluster.is_none() => {
-                cluster = Some((p.method, p.box_fit, p.max_clusters));
-            }
-            _ => {}
-        }
-    }
+    use lidarflow_kinds::{
+        cluster::ClusterParams, filter::FilterParams, ground::GroundParams,
+        velodyne::VelodyneParams,
+    };
+    let graph = lidarflow_kinds::load(&args.graph).map_err(|e| anyhow::anyhow!("{e}"))?;
+    let sensor = graph.first::<VelodyneParams>().cloned();
+    let filter = graph.first::<FilterParams>().map(|p| p.steps.clone());
+    let ground = graph.first::<GroundParams>().map(|p| p.method);
+    let cluster = graph
+        .first::<ClusterParams>()
+        .map(|p| (p.method, p.box_fit, p.max_clusters));
     let (Some(sensor), Some(filter), Some(ground), Some((method, box_fit, max_clusters))) =
         (sensor, filter, ground, cluster)
     else {

@@ -3,7 +3,7 @@
 use std::fmt;
 use std::time::Duration;
 
-use crate::{Graph, NodeKind};
+use crate::Graph;
 
 /// Milliseconds, as short as exact: `2 ms`, `0.25 ms`.
 fn ms(duration: Duration) -> String {
@@ -12,54 +12,6 @@ fn ms(duration: Duration) -> String {
 
 fn budget(duration: Option<Duration>) -> String {
     duration.map_or_else(|| "-".to_string(), ms)
-}
-
-/// `key = value` pairs of a kind's parameters, in the order the README lists them.
-fn parameters(kind: &NodeKind) -> Vec<(&'static str, String)> {
-    match kind {
-        NodeKind::Synthetic(p) => vec![
-            ("rate_hz", p.rate_hz.to_string()),
-            ("rings", p.rings.to_string()),
-            ("columns", p.columns.to_string()),
-            (
-                "frames",
-                p.frames
-                    .map_or_else(|| "unlimited".to_string(), |n| n.to_string()),
-            ),
-            ("range_noise_m", p.range_noise_m.to_string()),
-            ("seed", p.seed.to_string()),
-        ],
-        NodeKind::Passthrough(p) => vec![
-            ("work_ms", p.work_ms.to_string()),
-            ("sleep_ms", p.sleep_ms.to_string()),
-        ],
-        NodeKind::Velodyne(p) => crate::sensor::describe(p),
-        NodeKind::Ouster(p) => crate::ouster::describe(p),
-        NodeKind::Filter(p) => crate::stages::describe_filter(p),
-        NodeKind::Ground(p) => crate::stages::describe_ground(p),
-        NodeKind::Cluster(p) => crate::stages::describe_cluster(p),
-        NodeKind::Mapper(p) => crate::mapping::describe_mapper(p),
-        NodeKind::Foxglove(p) => crate::viewer::describe_foxglove(p),
-        NodeKind::Mcap(p) => crate::viewer::describe_mcap(p),
-        NodeKind::Ros2(p) => crate::zenoh::describe_ros2(p),
-        NodeKind::BridgeOut(p) => crate::zenoh::describe_bridge_out(p),
-        NodeKind::BridgeIn(p) => crate::zenoh::describe_bridge_in(p),
-        NodeKind::Exec(p) => crate::exec::describe(p),
-        NodeKind::Record(p) => vec![
-            ("dir", p.dir.display().to_string()),
-            ("every", p.every.to_string()),
-            ("format", p.format.name().to_string()),
-            (
-                "fsync",
-                match p.fsync {
-                    crate::RecordFsync::Never => "never".to_string(),
-                    crate::RecordFsync::Frame => "frame".to_string(),
-                    crate::RecordFsync::EveryFrames(n) => n.to_string(),
-                },
-            ),
-        ],
-        NodeKind::File(p) => crate::file_source::describe(p),
-    }
 }
 
 /// For example:
@@ -140,7 +92,10 @@ impl fmt::Display for Graph {
         for (node, row) in self.nodes.iter().zip(&rows) {
             let cells: Vec<&str> = row.iter().map(String::as_str).collect();
             line(f, &cells)?;
-            let mut parameters: Vec<String> = parameters(&node.kind)
+            let mut parameters: Vec<String> = node
+                .kind
+                .params()
+                .describe()
                 .into_iter()
                 .map(|(key, value)| format!("{key} = {value}"))
                 .collect();

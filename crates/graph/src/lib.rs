@@ -1,6 +1,6 @@
 //! The graph file: TOML schema, validation with line/column errors, and the resolved graph.
 //!
-//! [`load`] reads a graph file and [`parse`] turns its text into a [`Graph`]: every node
+//! [`load_with`] reads a graph file and [`parse_with`] turns its text into a [`Graph`]: every node
 //! with its kind, its parameters (defaults filled in), its input resolved to a [`NodeId`],
 //! and its budgets as [`Duration`]s. A file with problems is refused with [`Diagnostics`]:
 //! every problem found, each with its 1-based line and column. The format is documented
@@ -12,48 +12,25 @@ use std::time::Duration;
 
 mod diagnostics;
 mod display;
-mod exec;
-mod file_source;
-mod mapping;
-mod ouster;
+mod kind;
 mod params;
-mod sensor;
-mod stages;
 mod suggest;
 mod validate;
-mod viewer;
-mod zenoh;
 
 pub use diagnostics::{Diagnostic, Diagnostics};
-pub use exec::{ExecParams, EXEC_KEYS, MAX_EXEC_POINTS};
-pub use file_source::FileParams;
-pub use lidarflow_ouster::SensorInfo as OusterSensorInfo;
-pub use lidarflow_velodyne::{Model as VelodyneModel, ReturnMode};
-pub use mapping::{
-    CloudFormat, MapFile, MapperParams, TrajectoryFile, TrajectoryFormat, DEFAULT_CHECKPOINT_S,
-    DEFAULT_GLOBAL_VOXEL_M, DEFAULT_MAP_VOXEL_M, MAX_CHECKPOINT_S,
-};
-pub use ouster::{
-    OusterParams, METADATA_HOWTO, OUSTER_IMU_PORT, OUSTER_LIDAR_PORT, SIM_CHANNELS,
-    SIM_COLUMNS_PER_FRAME,
-};
-pub use params::{node_params, read_node_params, COMMON_KEYS};
-pub use sensor::{
-    PcapSource, SimScene, SimSource, Source, Speed, UdpSource, VelodyneParams, DEFAULT_MAX_RANGE_M,
-    DEFAULT_MIN_RANGE_M, DEFAULT_RECV_BUFFER_BYTES, DEFAULT_RPM, FRAME_SIZE_MARGIN, MAX_RPM,
-    MIN_RPM,
-};
-pub use stages::{ClusterParams, FilterParams, GroundParams, DEFAULT_MAX_CLUSTERS};
-pub use viewer::{
-    FoxgloveParams, McapCompression, McapParams, ViewerOutput, DEFAULT_CHUNK_SIZE_BYTES,
-    DEFAULT_FRAME_ID, DEFAULT_LISTEN, DEFAULT_TRAJECTORY_POSES,
-};
-pub use zenoh::{
-    bridge_key_expr, BridgeInParams, BridgeOutParams, LinkClock, Ros2Params, ZenohEndpoint,
-    ZenohMode, DEFAULT_BRIDGE_LISTEN, DEFAULT_DOMAIN_ID, DEFAULT_FRAME_ID as DEFAULT_ROS2_FRAME_ID,
-    DEFAULT_MAP_FRAME_ID, DEFAULT_ROS2_CONNECT, DEFAULT_ROS2_POSE_TOPIC, DEFAULT_ROS2_TOPIC,
-    MAX_BRIDGE_POINTS, MAX_DOMAIN_ID,
-};
+pub use kind::{KindDef, KindParams, NodeKind, NodeTable, ReadParams};
+pub use params::{node_params, read_node_params, COMMON_KEYS, EXEC_KEYS};
+
+/// What a kind's reader uses: the checker that collects problems, a table's entries,
+/// the value helpers, and the "did you mean" hints.
+pub mod read {
+    pub use crate::kind::{KindDef, KindParams, NodeTable, ReadParams};
+    pub use crate::suggest::{closest, hint, list};
+    pub use crate::validate::{
+        name_problem, number_of, Checker, Entries, Key, Value, TOML_INT_MAX,
+    };
+    pub use crate::DataKind;
+}
 
 /// The most nodes a source -> ... -> sink chain may have: a frame's header has room for
 /// 16 stage stamps, one per node the frame passes.
@@ -100,8 +77,9 @@ pub const MIN_HANG_TIMEOUT_MS: f64 = 1500.0;
 /// is limited.
 pub const MAX_NAME_LEN: usize = 32;
 
-/// Reads the graph file at `path` and validates it (see [`parse`]).
-pub fn load(path: &Path) -> Result<Graph, LoadError> {
+/// Reads the graph file at `path` and validates it with the node kinds `kinds` (see
+/// [`parse_with`]).
+pub fn load_with(path: &Path, kinds: &[KindDef]) -> Result<Graph, LoadError> {
     let bytes = std::fs::read(path).map_err(|source| LoadError::Read {
         path: path.to_path_buf(),
         source,
@@ -115,22 +93,24 @@ pub fn load(path: &Path) -> Result<Graph, LoadError> {
             )))
         }
     };
-    parse(&text, path).map_err(LoadError::Invalid)
+    parse_with(&text, path, kinds).map_err(LoadError::Invalid)
 }
 
-/// Parses and validates the text of a graph file. `origin` is the file's path: it names
-/// the file in messages, and relative paths in the file are resolved against its folder.
-pub fn parse(text: &str, origin: &Path) -> Result<Graph, Diagnostics> {
-    validate::parse_and_validate(text, origin)
+/// Parses and validates the text of a graph file whose nodes are of the kinds `kinds`
+/// (`lidarflow_kinds::parse` passes the built-in ones). `origin` is the file's path: it
+/// names the file in messages, and relative paths in the file are resolved against its
+/// folder.
+pub fn parse_with(text: &str, origin: &Path, kinds: &[KindDef]) -> Result<Graph, Diagnostics> {
+    validate::parse_and_validate(text, origin, kinds)
 }
 
-/// Why [`load`] failed.
+/// Why [`load_with`] failed.
 #[derive(Debug, thiserror::Error)]
 pub enum LoadError {
     /// The file could not be read (missing, unreadable).
     #[error("cannot read graph file `{}`", path.display())]
     Read {
-        /// The path that was given to [`load`].
+        /// The path that was given to [`load_with`].
         path: PathBuf,
         /// What the operating system said.
         source: std::io::Error,
@@ -153,7 +133,7 @@ pub struct Graph {
     /// The nodes in topological order (sources first, file order among ready nodes);
     /// `nodes[i].id == i`.
     pub nodes: Vec<Node>,
-    /// The graph file's path, as given to [`load`] or [`parse`].
+    /// The graph file's path, as given to [`load_with`] or [`parse_with`].
     pub file: PathBuf,
     /// The folder of the graph file (`.` when the path has no folder); relative paths in
     /// the file are resolved against it.
@@ -166,6 +146,11 @@ impl Graph {
         self.nodes.iter().find(|node| node.name == name)
     }
 
+    /// The parameters of the first node (in topological order) whose kind's are a `T`.
+    pub fn first<T: KindParams>(&self) -> Option<&T> {
+        self.nodes.iter().find_map(|node| node.kind.get::<T>())
+    }
+
     /// The nodes that read the output of node `id`.
     pub fn consumers(&self, id: NodeId) -> impl Iterator<Item = &Node> {
         self.nodes.iter().filter(move |node| node.input == Some(id))
@@ -175,24 +160,7 @@ impl Graph {
     /// batch job, in which every frame must pass every node, so producers wait for
     /// their consumers instead of overwriting the oldest frame.
     pub fn is_batch(&self) -> bool {
-        let replays_at_max = |source: &Source| {
-            matches!(
-                source,
-                Source::Pcap(PcapSource {
-                    speed: Speed::Max,
-                    ..
-                }) | Source::Sim(SimSource {
-                    speed: Speed::Max,
-                    ..
-                })
-            )
-        };
-        self.nodes.iter().any(|n| match &n.kind {
-            NodeKind::Velodyne(p) => replays_at_max(&p.source),
-            NodeKind::Ouster(p) => replays_at_max(&p.source),
-            NodeKind::File(p) => p.speed == Speed::Max,
-            _ => false,
-        })
+        self.nodes.iter().any(|n| n.kind.params().replays_at_max())
     }
 
     /// The end-to-end budget checked at leaf `id`: its own, else the graph's; `None`
@@ -298,147 +266,6 @@ impl fmt::Display for DataKind {
     }
 }
 
-/// What a node does, with its parameters.
-#[derive(Debug, Clone)]
-pub enum NodeKind {
-    /// `kind = "synthetic"`: a simulated spinning LiDAR that publishes point frames.
-    Synthetic(SyntheticParams),
-    /// `kind = "passthrough"`: republishes every frame it reads, after optional busy work.
-    Passthrough(PassthroughParams),
-    /// `kind = "record"`: writes frames it reads to a folder; publishes nothing.
-    Record(RecordParams),
-    /// `kind = "file"`: plays point cloud files (a file, a folder, a glob) as frames.
-    File(FileParams),
-    /// `kind = "velodyne"`: decodes a Velodyne sensor's packets (live, pcap or simulated)
-    /// into point frames.
-    Velodyne(VelodyneParams),
-    /// `kind = "ouster"`: decodes an Ouster OS0/OS1/OS2's lidar packets (live, pcap or
-    /// simulated) into point frames, with the sensor's metadata JSON.
-    Ouster(OusterParams),
-    /// `kind = "filter"`: crops, downsamples and removes outliers, in the file's order.
-    Filter(FilterParams),
-    /// `kind = "ground"`: labels every point ground or not ground.
-    Ground(GroundParams),
-    /// `kind = "cluster"`: clusters the not-ground points, writes their cluster ids,
-    /// and publishes a box per cluster on a side topic.
-    Cluster(ClusterParams),
-    /// `kind = "mapper"`: LiDAR odometry against a local map; publishes each frame's
-    /// pose on a side topic and the points (dynamic ones labelled) on its own.
-    Mapper(MapperParams),
-    /// `kind = "foxglove"`: serves its input's points (and the boxes and poses upstream)
-    /// to Foxglove over its WebSocket protocol; publishes nothing.
-    Foxglove(FoxgloveParams),
-    /// `kind = "mcap"`: records its input's points (and the boxes and poses upstream)
-    /// into an MCAP file; publishes nothing.
-    Mcap(McapParams),
-    /// `kind = "ros2"`: publishes frames as `sensor_msgs/msg/PointCloud2` (and a mapper
-    /// input's poses as `geometry_msgs/msg/PoseStamped`) where ROS 2 with rmw_zenoh
-    /// subscribes; publishes nothing in the graph.
-    Ros2(Ros2Params),
-    /// `kind = "bridge_out"`: sends its input's frames over Zenoh to another graph's
-    /// `bridge_in`, on another computer; publishes nothing in the graph.
-    BridgeOut(BridgeOutParams),
-    /// `kind = "bridge_in"`: receives another graph's frames from its `bridge_out` and
-    /// publishes them in this graph.
-    BridgeIn(BridgeInParams),
-    /// `kind = "exec"`: a program of the user's own, built on the node SDK
-    /// (`lidarflow-node`), supervised like any node; it reads the rest of its table.
-    Exec(ExecParams),
-}
-
-impl NodeKind {
-    /// The kind's spelling in a graph file.
-    pub fn name(&self) -> &'static str {
-        match self {
-            NodeKind::Synthetic(_) => "synthetic",
-            NodeKind::Passthrough(_) => "passthrough",
-            NodeKind::Record(_) => "record",
-            NodeKind::File(_) => "file",
-            NodeKind::Velodyne(_) => "velodyne",
-            NodeKind::Ouster(_) => "ouster",
-            NodeKind::Filter(_) => "filter",
-            NodeKind::Ground(_) => "ground",
-            NodeKind::Cluster(_) => "cluster",
-            NodeKind::Mapper(_) => "mapper",
-            NodeKind::Foxglove(_) => "foxglove",
-            NodeKind::Mcap(_) => "mcap",
-            NodeKind::Ros2(_) => "ros2",
-            NodeKind::BridgeOut(_) => "bridge_out",
-            NodeKind::BridgeIn(_) => "bridge_in",
-            NodeKind::Exec(_) => "exec",
-        }
-    }
-
-    /// The data the kind reads; `None` for a source.
-    pub fn consumes(&self) -> Option<DataKind> {
-        match self {
-            NodeKind::Synthetic(_)
-            | NodeKind::Velodyne(_)
-            | NodeKind::Ouster(_)
-            | NodeKind::File(_)
-            | NodeKind::BridgeIn(_) => None,
-            NodeKind::Passthrough(_)
-            | NodeKind::Record(_)
-            | NodeKind::Ros2(_)
-            | NodeKind::BridgeOut(_)
-            | NodeKind::Filter(_)
-            | NodeKind::Ground(_)
-            | NodeKind::Cluster(_)
-            | NodeKind::Mapper(_)
-            | NodeKind::Foxglove(_)
-            | NodeKind::Mcap(_) => Some(DataKind::Points),
-            NodeKind::Exec(p) => p.reads.then_some(DataKind::Points),
-        }
-    }
-
-    /// The data the kind publishes; `None` for a sink.
-    pub fn produces(&self) -> Option<DataKind> {
-        match self {
-            NodeKind::Synthetic(_)
-            | NodeKind::File(_)
-            | NodeKind::Passthrough(_)
-            | NodeKind::Velodyne(_)
-            | NodeKind::Ouster(_)
-            | NodeKind::Filter(_)
-            | NodeKind::Ground(_)
-            | NodeKind::Cluster(_)
-            | NodeKind::Mapper(_)
-            | NodeKind::BridgeIn(_) => Some(DataKind::Points),
-            NodeKind::Record(_)
-            | NodeKind::Foxglove(_)
-            | NodeKind::Mcap(_)
-            | NodeKind::Ros2(_)
-            | NodeKind::BridgeOut(_) => None,
-            NodeKind::Exec(p) => p.publishes,
-        }
-    }
-}
-
-/// Default `rate_hz`: 10 Hz is the usual spin rate of Velodyne and Ouster sensors.
-pub const DEFAULT_RATE_HZ: f64 = 10.0;
-/// Upper bound of `rate_hz`: real sensors spin at 5-20 Hz; far above that the source is
-/// a busy loop, not a sensor.
-pub const MAX_RATE_HZ: f64 = 1000.0;
-/// Lower bound of a `synthetic` source's `rate_hz`: a revolution takes at most 4 s,
-/// since point time offsets are u32 nanoseconds (4.29 s).
-pub const MIN_RATE_HZ: f64 = 0.25;
-/// Lower bound of a `file` source's `rate_hz`: a frame every 1000 s at the slowest (a
-/// slide show); slower is a stalled source, and frame stamps `n / rate_hz` stay far
-/// inside u64 nanoseconds.
-pub const MIN_FILE_RATE_HZ: f64 = 0.001;
-/// Lower bound of a replay's `speed`: a thousandth of the recorded pace; slower is a
-/// pause, and `capture time / speed` stays far inside u64 nanoseconds.
-pub const MIN_SPEED: f64 = 0.001;
-/// Upper bound of a replay's `speed`: a thousand times the recorded pace; faster than
-/// that, `"max"` says what is meant.
-pub const MAX_SPEED: f64 = 1000.0;
-/// Upper bound of a passthrough's `work_ms` and `sleep_ms`: an hour, the longest budget
-/// and hang timeout; a longer stage is hung by any measure.
-pub const MAX_STAGE_DELAY_MS: f64 = 3_600_000.0;
-/// Upper bound of a simulator's `seconds`: a year of simulated capture, beyond any
-/// soak test, and far inside the u64 nanosecond clock it is added to.
-pub const MAX_SIM_SECONDS: f64 = 365.0 * 24.0 * 3600.0;
-
 /// `seconds` in nanoseconds, saturating: 0 for NaN or negative, `u64::MAX` beyond it.
 pub fn seconds_to_ns(seconds: f64) -> u64 {
     // `as` saturates and maps NaN to 0; it never panics.
@@ -464,113 +291,3 @@ pub fn duration_ns(duration: Duration) -> u64 {
 pub fn period_ns(rate_hz: f64) -> u64 {
     seconds_to_ns(1.0 / rate_hz)
 }
-/// Default `rings`: 16 lasers, like a VLP-16, the most common small LiDAR.
-pub const DEFAULT_RINGS: u32 = 16;
-/// Upper bound of `rings`: the largest sensors made (Ouster OS-128) have 128 lasers.
-pub const MAX_RINGS: u32 = 128;
-/// Default `columns`: a VLP-16 at 10 Hz fires about 1800 times per revolution (0.2°).
-pub const DEFAULT_COLUMNS: u32 = 1800;
-/// Upper bound of `columns`: 8192 firings per revolution, twice any sensor's finest mode
-/// (Ouster 2048, Velodyne 3600 at 5 Hz), so 128 rings reach a million points per frame
-/// for scaling tests (`bench/profile`) of sensors denser than today's.
-pub const MAX_COLUMNS: u32 = 8192;
-/// Default `range_noise_m`: 1 cm, about a real sensor's range noise (VLP-16: ±3 cm).
-pub const DEFAULT_RANGE_NOISE_M: f32 = 0.01;
-/// Default `seed`: a fixed seed, so two runs of the same graph give the same points.
-pub const DEFAULT_SEED: u64 = 0;
-/// Default `work_ms`: no busy work, so a passthrough only measures the transport.
-pub const DEFAULT_WORK_MS: f64 = 0.0;
-/// Default `every`: record every frame; a recording is meant to be complete.
-pub const DEFAULT_EVERY: u64 = 1;
-
-/// Parameters of a `synthetic` source: a simulated spinning LiDAR.
-#[derive(Debug, Clone, PartialEq)]
-pub struct SyntheticParams {
-    /// Revolutions (frames) per second; 0 < rate_hz <= [`MAX_RATE_HZ`].
-    pub rate_hz: f64,
-    /// Lasers (rings) per firing; 1..=[`MAX_RINGS`].
-    pub rings: u32,
-    /// Firings per ring per revolution; 1..=[`MAX_COLUMNS`].
-    pub columns: u32,
-    /// Stop after this many frames (>= 1); `None` runs forever.
-    pub frames: Option<u64>,
-    /// Range error of each point, uniform in ±range_noise_m, metres; >= 0.
-    pub range_noise_m: f32,
-    /// Seed of the noise generator.
-    pub seed: u64,
-}
-
-impl Default for SyntheticParams {
-    fn default() -> Self {
-        SyntheticParams {
-            rate_hz: DEFAULT_RATE_HZ,
-            rings: DEFAULT_RINGS,
-            columns: DEFAULT_COLUMNS,
-            frames: None,
-            range_noise_m: DEFAULT_RANGE_NOISE_M,
-            seed: DEFAULT_SEED,
-        }
-    }
-}
-
-/// Parameters of a `passthrough` node.
-#[derive(Debug, Clone, PartialEq)]
-pub struct PassthroughParams {
-    /// Busy-wait this long per frame, milliseconds (>= 0): a stand-in for real work, used
-    /// by tests and demos to provoke budget misses.
-    pub work_ms: f64,
-    /// Then sleep this long per frame, milliseconds (>= 0): a slow stage that leaves the
-    /// CPU free, like one waiting on a GPU or a disk.
-    pub sleep_ms: f64,
-}
-
-impl Default for PassthroughParams {
-    fn default() -> Self {
-        PassthroughParams {
-            work_ms: DEFAULT_WORK_MS,
-            sleep_ms: 0.0,
-        }
-    }
-}
-
-/// Parameters of a `record` sink.
-#[derive(Debug, Clone, PartialEq)]
-pub struct RecordParams {
-    /// The folder frames are written to, resolved against the graph file's folder.
-    pub dir: PathBuf,
-    /// Record every n-th frame (>= 1).
-    pub every: u64,
-    /// The file format frames are written in ([`DEFAULT_RECORD_FORMAT`] unless set).
-    pub format: lidarflow_files::Format,
-    /// When what was written is pushed to the disk ([`DEFAULT_RECORD_FSYNC`] unless set).
-    pub fsync: RecordFsync,
-}
-
-/// When a `record` sink asks the disk to persist what it wrote (`fsync` key). A crash of
-/// the recorder loses nothing it wrote either way (the kernel holds it); this is about
-/// power loss, which loses whatever the kernel had not yet written back (up to ~30 s).
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum RecordFsync {
-    /// `"never"`: the kernel writes back when it likes.
-    Never,
-    /// `"frame"`: each frame file before its rename, the folder after it, and each
-    /// `boxes.jsonl` line: a frame the recorder finished survives a power loss.
-    Frame,
-    /// `N` (an integer >= 1): every N-th frame, the frame files and `boxes.jsonl` lines
-    /// written since the last sync, then the folder: a power loss takes back at most the
-    /// last N frames (a frame file taken back may be left empty under its final name).
-    EveryFrames(u32),
-}
-
-/// Default `fsync` of a `record` sink: never. A sync costs a disk round trip per frame
-/// (see README, "Reliability"), and a recorder that is killed loses nothing without it;
-/// only a power loss does.
-pub const DEFAULT_RECORD_FSYNC: RecordFsync = RecordFsync::Never;
-
-/// Largest `fsync = N`: the recorder keeps the frame files it has not synced yet open,
-/// so N bounds its file descriptors (1000 is 100 s at 10 Hz).
-pub const MAX_RECORD_FSYNC_FRAMES: u32 = 1000;
-
-/// Default `format` of a `record` sink: binary PCD keeps every field of a point, is
-/// quick to write, and PCL, Open3D and CloudCompare open it.
-pub const DEFAULT_RECORD_FORMAT: lidarflow_files::Format = lidarflow_files::Format::Pcd;

@@ -17,6 +17,10 @@ use crate::diagnostics::{Diagnostic, Diagnostics, LineIndex};
 use crate::suggest::hint;
 use crate::LoadError;
 
+/// Keys of an `exec` node the graph reads (its kind is `lidarflow-kinds`'s `exec`); the
+/// others are the program's, which [`read_node_params`] leaves to it.
+pub const EXEC_KEYS: &[&str] = &["command", "publishes", "max_points"];
+
 /// Keys valid in every node table, whatever its kind: the launcher's, not the kind's.
 pub const COMMON_KEYS: &[&str] = &[
     "kind",

@@ -3,7 +3,7 @@
 /// The candidate closest to `word`, if one is close enough to be a likely typo: within
 /// two edits (Levenshtein, case-insensitive), or a Jaro-Winkler similarity of at least
 /// 0.85 (which catches shared prefixes such as `passthru` / `passthrough`).
-pub(crate) fn closest<'c>(word: &str, candidates: &[&'c str]) -> Option<&'c str> {
+pub fn closest<'c>(word: &str, candidates: &[&'c str]) -> Option<&'c str> {
     let word = word.to_lowercase();
     let mut best: Option<(&'c str, usize, f64)> = None;
     for &candidate in candidates {
@@ -30,7 +30,7 @@ pub(crate) fn closest<'c>(word: &str, candidates: &[&'c str]) -> Option<&'c str>
 
 /// `; did you mean `x`?` when a candidate is close, otherwise `; <list_intro> a, b, c`
 /// (nothing when there are no candidates).
-pub(crate) fn hint(word: &str, candidates: &[&str], list_intro: &str) -> String {
+pub fn hint(word: &str, candidates: &[&str], list_intro: &str) -> String {
     match closest(word, candidates) {
         Some(candidate) => format!("; did you mean `{candidate}`?"),
         None if candidates.is_empty() => String::new(),
@@ -39,7 +39,7 @@ pub(crate) fn hint(word: &str, candidates: &[&str], list_intro: &str) -> String 
 }
 
 /// `a`, `b`, `c`
-pub(crate) fn list(words: &[&str]) -> String {
+pub fn list(words: &[&str]) -> String {
     words
         .iter()
         .map(|word| format!("`{word}`"))

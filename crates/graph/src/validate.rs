@@ -12,16 +12,18 @@ use toml::de::{DeString, DeTable, DeValue};
 use toml::Spanned;
 
 use crate::diagnostics::{Diagnostic, Diagnostics, LineIndex};
+use crate::kind::{KindDef, NodeTable};
 use crate::suggest::{closest, hint, list};
 use crate::{
-    ExecParams, Graph, Node, NodeId, NodeKind, PassthroughParams, RecordParams, RestartPolicy,
-    SyntheticParams, COMMON_KEYS, DEFAULT_BUFFER, DEFAULT_HANG_TIMEOUT, DEFAULT_RESTART,
-    MAX_BUFFER, MAX_CHAIN_DEPTH, MAX_COLUMNS, MAX_CONSUMERS, MAX_NAME_LEN, MAX_NODES, MAX_RATE_HZ,
-    MAX_RINGS, MAX_STAGE_DELAY_MS, MIN_HANG_TIMEOUT_MS, MIN_RATE_HZ,
+    Graph, Node, NodeId, NodeKind, RestartPolicy, COMMON_KEYS, DEFAULT_BUFFER,
+    DEFAULT_HANG_TIMEOUT, DEFAULT_RESTART, MAX_BUFFER, MAX_CHAIN_DEPTH, MAX_CONSUMERS,
+    MAX_NAME_LEN, MAX_NODES, MIN_HANG_TIMEOUT_MS,
 };
 
-type Key<'i> = Spanned<DeString<'i>>;
-pub(crate) type Value<'i> = Spanned<DeValue<'i>>;
+/// A key of a table, with its span.
+pub type Key<'i> = Spanned<DeString<'i>>;
+/// A value of a table, with its span.
+pub type Value<'i> = Spanned<DeValue<'i>>;
 
 /// Keys valid at the top level of a graph file.
 const TOP_KEYS: &[&str] = &[
@@ -31,35 +33,6 @@ const TOP_KEYS: &[&str] = &[
     "base_dir",
     "nodes",
 ];
-/// The node kinds, as spelt in a graph file.
-const KINDS: &[&str] = &[
-    "synthetic",
-    "passthrough",
-    "record",
-    "velodyne",
-    "ouster",
-    "filter",
-    "ground",
-    "cluster",
-    "mapper",
-    "file",
-    "foxglove",
-    "mcap",
-    "ros2",
-    "bridge_out",
-    "bridge_in",
-    "exec",
-];
-const SYNTHETIC_KEYS: &[&str] = &[
-    "rate_hz",
-    "rings",
-    "columns",
-    "frames",
-    "range_noise_m",
-    "seed",
-];
-const PASSTHROUGH_KEYS: &[&str] = &["work_ms", "sleep_ms"];
-const RECORD_KEYS: &[&str] = &["dir", "every", "format", "fsync"];
 const RESTART_VALUES: &[&str] = &["always", "on-failure", "never"];
 
 /// The message the toml crate gives for a key or table defined twice.
@@ -69,12 +42,22 @@ const TOML_DUPLICATE_KEY: &str = "duplicate key";
 /// far larger values do not fit a `Duration`).
 const MAX_BUDGET_MS: f64 = 3_600_000.0;
 
-/// The largest integer a TOML file can hold.
-pub(crate) const TOML_INT_MAX: i128 = i64::MAX as i128;
+/// Linux's PATH_MAX: a path's bytes, with its terminating NUL.
+const MAX_PATH_BYTES: usize = 4096;
+/// Linux's NAME_MAX: the bytes of one name in a path.
+const MAX_PATH_COMPONENT_BYTES: usize = 255;
 
-pub(crate) fn parse_and_validate(text: &str, origin: &Path) -> Result<Graph, Diagnostics> {
+/// The largest integer a TOML file can hold.
+pub const TOML_INT_MAX: i128 = i64::MAX as i128;
+
+pub(crate) fn parse_and_validate<'s>(
+    text: &'s str,
+    origin: &Path,
+    kinds: &'s [KindDef],
+) -> Result<Graph, Diagnostics> {
     let mut checker = Checker {
         text,
+        kinds,
         lines: LineIndex::new(text),
         found: Vec::new(),
     };
@@ -96,9 +79,11 @@ pub(crate) fn parse_and_validate(text: &str, origin: &Path) -> Result<Graph, Dia
     }
 }
 
-/// Collects problems (at byte offsets) while walking one document.
-pub(crate) struct Checker<'s> {
+/// Collects problems (at byte offsets) while walking one document; a kind's reader
+/// reports its own through [`Checker::error`] and reads values with its helpers.
+pub struct Checker<'s> {
     text: &'s str,
+    kinds: &'s [KindDef],
     lines: LineIndex<'s>,
     found: Vec<(usize, String)>,
 }
@@ -121,13 +106,15 @@ struct RawNode {
     buffer: usize,
 }
 
-/// A table's entries in file order, each marked once it has been read.
-pub(crate) struct Entries<'a, 'i> {
+/// A table's entries in file order, each marked once it has been read; whatever a kind
+/// leaves unread is reported as an unknown key.
+pub struct Entries<'a, 'i> {
     items: Vec<(&'a Key<'i>, &'a Value<'i>, bool)>,
 }
 
 impl<'a, 'i> Entries<'a, 'i> {
-    pub(crate) fn new(table: &'a DeTable<'i>) -> Self {
+    /// The entries of `table`, none read yet.
+    pub fn new(table: &'a DeTable<'i>) -> Self {
         let mut items: Vec<_> = table.iter().map(|(k, v)| (k, v, false)).collect();
         // The map is ordered by key; messages and node order follow the file.
         items.sort_by_key(|(k, _, _)| k.span().start);
@@ -135,7 +122,7 @@ impl<'a, 'i> Entries<'a, 'i> {
     }
 
     /// The entry `key`, marked as read.
-    pub(crate) fn take(&mut self, key: &str) -> Option<(&'a Key<'i>, &'a Value<'i>)> {
+    pub fn take(&mut self, key: &str) -> Option<(&'a Key<'i>, &'a Value<'i>)> {
         let item = self
             .items
             .iter_mut()
@@ -145,7 +132,7 @@ impl<'a, 'i> Entries<'a, 'i> {
     }
 
     /// The entry `key` if not read yet, without marking it.
-    pub(crate) fn peek(&self, key: &str) -> Option<(&'a Key<'i>, &'a Value<'i>)> {
+    pub fn peek(&self, key: &str) -> Option<(&'a Key<'i>, &'a Value<'i>)> {
         self.items
             .iter()
             .find(|(k, _, used)| !*used && k.get_ref().as_ref() == key)
@@ -153,7 +140,7 @@ impl<'a, 'i> Entries<'a, 'i> {
     }
 
     /// The entries not read yet.
-    pub(crate) fn unread(&self) -> impl Iterator<Item = (&'a Key<'i>, &'a Value<'i>)> + '_ {
+    pub fn unread(&self) -> impl Iterator<Item = (&'a Key<'i>, &'a Value<'i>)> + '_ {
         self.items
             .iter()
             .filter(|(_, _, used)| !used)
@@ -162,7 +149,8 @@ impl<'a, 'i> Entries<'a, 'i> {
 }
 
 impl<'s> Checker<'s> {
-    pub(crate) fn error(&mut self, at: usize, message: String) {
+    /// Reports `message` at byte offset `at` of the file.
+    pub fn error(&mut self, at: usize, message: String) {
         self.found.push((at, message));
     }
 
@@ -199,7 +187,7 @@ impl<'s> Checker<'s> {
     }
 
     /// "found ..." wording for a value of the wrong type or range.
-    pub(crate) fn found(&self, value: &Value<'_>) -> String {
+    pub fn found(&self, value: &Value<'_>) -> String {
         let snippet = self.snippet(value.span());
         match value.get_ref() {
             DeValue::String(_) => format!("the string {snippet}"),
@@ -498,21 +486,22 @@ impl<'s> Checker<'s> {
         let mut entries = Entries::new(table);
 
         // kind
+        let kinds: Vec<&str> = self.kinds.iter().map(|d| d.name).collect();
         let mut kind_name = None;
         match entries.take("kind") {
             None => self.error(
                 key.span().start,
                 format!(
                     "node `{name}` has no `kind`; add `kind = \"...\"` with one of {}",
-                    list(KINDS)
+                    list(&kinds)
                 ),
             ),
             Some((_, value)) => match value.get_ref() {
-                DeValue::String(kind) if KINDS.contains(&kind.as_ref()) => {
-                    kind_name = KINDS.iter().copied().find(|k| *k == kind.as_ref());
+                DeValue::String(kind) if kinds.contains(&kind.as_ref()) => {
+                    kind_name = kinds.iter().copied().find(|k| *k == kind.as_ref());
                 }
                 DeValue::String(kind) => {
-                    let hint = hint(kind, KINDS, "known kinds are");
+                    let hint = hint(kind, &kinds, "known kinds are");
                     self.error(
                         value.span().start,
                         format!("unknown node kind `{kind}` {at}{hint}"),
@@ -524,7 +513,7 @@ impl<'s> Checker<'s> {
                         value.span().start,
                         format!(
                             "`kind` {at} must be a string naming the node kind ({}), found {found}",
-                            list(KINDS)
+                            list(&kinds)
                         ),
                     );
                 }
@@ -577,99 +566,20 @@ impl<'s> Checker<'s> {
         }
 
         // the kind's parameters
-        let (kind, kind_keys) = match kind_name {
-            Some("synthetic") => (
-                Some(NodeKind::Synthetic(self.synthetic(&mut entries, &at))),
-                SYNTHETIC_KEYS,
-            ),
-            Some("passthrough") => (
-                Some(NodeKind::Passthrough(self.passthrough(&mut entries, &at))),
-                PASSTHROUGH_KEYS,
-            ),
-            Some("record") => (
-                Some(NodeKind::Record(self.record(
-                    &mut entries,
-                    &name,
-                    key.span(),
+        let def = kind_name.and_then(|k| self.kinds.iter().find(|d| d.name == k));
+        let (kind, kind_keys) = match def {
+            Some(def) => {
+                let mut table = NodeTable {
+                    entries: &mut entries,
+                    name: &name,
+                    name_span: key.span(),
                     base_dir,
-                ))),
-                RECORD_KEYS,
-            ),
-            Some("velodyne") => (
-                self.velodyne(&mut entries, &name, key.span(), base_dir)
-                    .map(NodeKind::Velodyne),
-                crate::sensor::VELODYNE_KEYS,
-            ),
-            Some("ouster") => (
-                self.ouster(&mut entries, &name, key.span(), base_dir)
-                    .map(NodeKind::Ouster),
-                crate::ouster::OUSTER_KEYS,
-            ),
-            Some("filter") => (
-                Some(NodeKind::Filter(self.filter(&mut entries, &at))),
-                crate::stages::FILTER_KEYS,
-            ),
-            Some("ground") => (
-                Some(NodeKind::Ground(self.ground(&mut entries, &at))),
-                crate::stages::GROUND_KEYS,
-            ),
-            Some("cluster") => (
-                Some(NodeKind::Cluster(self.cluster(&mut entries, &at))),
-                crate::stages::CLUSTER_KEYS,
-            ),
-            Some("file") => (
-                self.file_source(&mut entries, &name, key.span(), base_dir)
-                    .map(NodeKind::File),
-                crate::file_source::FILE_KEYS,
-            ),
-            Some("mapper") => (
-                Some(NodeKind::Mapper(self.mapper(&mut entries, &at, base_dir))),
-                crate::mapping::MAPPER_KEYS,
-            ),
-            Some("foxglove") => (
-                Some(NodeKind::Foxglove(self.foxglove(&mut entries, &at))),
-                crate::viewer::FOXGLOVE_KEYS,
-            ),
-            Some("mcap") => (
-                Some(NodeKind::Mcap(self.mcap(
-                    &mut entries,
-                    &name,
-                    key.span().start,
-                    base_dir,
-                ))),
-                crate::viewer::MCAP_KEYS,
-            ),
-            Some("ros2") => (
-                Some(NodeKind::Ros2(self.ros2(&mut entries, &name, key.span()))),
-                crate::zenoh::ROS2_KEYS,
-            ),
-            Some("bridge_out") => (
-                Some(NodeKind::BridgeOut(self.bridge_out(
-                    &mut entries,
-                    &name,
-                    key.span(),
-                ))),
-                crate::zenoh::BRIDGE_OUT_KEYS,
-            ),
-            Some("bridge_in") => (
-                self.bridge_in(&mut entries, &name, key.span())
-                    .map(NodeKind::BridgeIn),
-                crate::zenoh::BRIDGE_IN_KEYS,
-            ),
-            Some("exec") => {
-                let reads = input_entry.is_some();
-                let exec = self.exec(&mut entries, &name, key.span().start, reads, base_dir);
-                // The rest of the table is the program's: it checks its keys itself.
-                let program_keys: Vec<String> = entries
-                    .unread()
-                    .map(|(k, _)| k.get_ref().to_string())
-                    .collect();
-                for key in &program_keys {
-                    entries.take(key);
-                }
-                (exec.map(NodeKind::Exec), crate::exec::EXEC_KEYS)
+                    reads: input_entry.is_some(),
+                };
+                let params = (def.read)(self, &mut table);
+                (params.map(|p| NodeKind::new(def.name, p)), def.keys)
             }
-            _ => (None, &[][..]),
+            None => (None, &[][..]),
         };
 
         if let Some(kind) = &kind {
@@ -727,165 +637,6 @@ impl<'s> Checker<'s> {
         node
     }
 
-    fn synthetic(&mut self, entries: &mut Entries<'_, '_>, at: &str) -> SyntheticParams {
-        let mut params = SyntheticParams::default();
-        if let Some((_, value)) = entries.take("rate_hz") {
-            let expect =
-                format!("a number of frames per second from {MIN_RATE_HZ} to {MAX_RATE_HZ}");
-            let rate = self.number(value, &format!("`rate_hz` {at}"), &expect, |hz| {
-                (MIN_RATE_HZ..=MAX_RATE_HZ).contains(&hz)
-            });
-            if let Some(rate) = rate {
-                params.rate_hz = rate;
-            }
-        }
-        let rings = entries.take("rings");
-        if let Some(rings) = rings.and_then(|(_, v)| {
-            self.integer(v, &format!("`rings` {at}"), 1..=i128::from(MAX_RINGS), "")
-        }) {
-            params.rings = u32::try_from(rings).unwrap_or(params.rings);
-        }
-        let columns = entries.take("columns");
-        if let Some(columns) = columns.and_then(|(_, v)| {
-            self.integer(
-                v,
-                &format!("`columns` {at}"),
-                1..=i128::from(MAX_COLUMNS),
-                "",
-            )
-        }) {
-            params.columns = u32::try_from(columns).unwrap_or(params.columns);
-        }
-        let frames = entries.take("frames");
-        if let Some(frames) = frames
-            .and_then(|(_, v)| self.integer(v, &format!("`frames` {at}"), 1..=TOML_INT_MAX, ""))
-        {
-            params.frames = u64::try_from(frames).ok();
-        }
-        if let Some((_, value)) = entries.take("range_noise_m") {
-            let noise = self.number(
-                value,
-                &format!("`range_noise_m` {at}"),
-                "a number of metres, 0 or more",
-                |m| m >= 0.0 && m <= f64::from(f32::MAX),
-            );
-            if let Some(noise) = noise {
-                params.range_noise_m = noise as f32;
-            }
-        }
-        let seed = entries.take("seed");
-        if let Some(seed) =
-            seed.and_then(|(_, v)| self.integer(v, &format!("`seed` {at}"), 0..=TOML_INT_MAX, ""))
-        {
-            params.seed = u64::try_from(seed).unwrap_or(params.seed);
-        }
-        params
-    }
-
-    fn passthrough(&mut self, entries: &mut Entries<'_, '_>, at: &str) -> PassthroughParams {
-        let mut params = PassthroughParams::default();
-        for (key, field) in [
-            ("work_ms", &mut params.work_ms),
-            ("sleep_ms", &mut params.sleep_ms),
-        ] {
-            if let Some((_, value)) = entries.take(key) {
-                let ms = self.number(
-                    value,
-                    &format!("`{key}` {at}"),
-                    &format!("a number of milliseconds from 0 to {MAX_STAGE_DELAY_MS} (an hour)"),
-                    |ms| (0.0..=MAX_STAGE_DELAY_MS).contains(&ms),
-                );
-                if let Some(ms) = ms {
-                    *field = ms;
-                }
-            }
-        }
-        params
-    }
-
-    fn record(
-        &mut self,
-        entries: &mut Entries<'_, '_>,
-        name: &str,
-        name_span: Range<usize>,
-        base_dir: &Path,
-    ) -> RecordParams {
-        let at = format!("in node `{name}`");
-        let mut params = RecordParams {
-            dir: PathBuf::new(),
-            every: crate::DEFAULT_EVERY,
-            format: crate::DEFAULT_RECORD_FORMAT,
-            fsync: crate::DEFAULT_RECORD_FSYNC,
-        };
-        match entries.take("dir") {
-            None => self.error(
-                name_span.start,
-                format!(
-                    "node `{name}` (kind record) has no `dir`; add `dir = \"...\"`, the folder \
-                     to write frames into"
-                ),
-            ),
-            Some((_, value)) => match value.get_ref() {
-                DeValue::String(dir) if !dir.is_empty() => {
-                    let dir = base_dir.join(dir.as_ref());
-                    if self.path_fits(value, &format!("`dir` {at}"), &dir) {
-                        params.dir = dir;
-                    }
-                }
-                _ => {
-                    let found = self.found(value);
-                    self.error(
-                        value.span().start,
-                        format!("`dir` {at} must be a non-empty string (a folder), found {found}"),
-                    );
-                }
-            },
-        }
-        let every = entries.take("every");
-        if let Some(every) =
-            every.and_then(|(_, v)| self.integer(v, &format!("`every` {at}"), 1..=TOML_INT_MAX, ""))
-        {
-            params.every = u64::try_from(every).unwrap_or(params.every);
-        }
-        if let Some((_, value)) = entries.take("format") {
-            if let Some(format) = self.format(value, &at) {
-                params.format = format;
-            }
-        }
-        if let Some((_, value)) = entries.take("fsync") {
-            if let Some(fsync) = self.record_fsync(value, &at) {
-                params.fsync = fsync;
-            }
-        }
-        params
-    }
-
-    /// A record sink's `fsync`: `"never"`, `"frame"`, or a number of frames.
-    fn record_fsync(&mut self, value: &Value<'_>, at: &str) -> Option<crate::RecordFsync> {
-        let max = crate::MAX_RECORD_FSYNC_FRAMES;
-        let fsync = match value.get_ref() {
-            DeValue::String(s) if s.as_ref() == "never" => Some(crate::RecordFsync::Never),
-            DeValue::String(s) if s.as_ref() == "frame" => Some(crate::RecordFsync::Frame),
-            DeValue::Integer(i) => i128::from_str_radix(i.as_str(), i.radix())
-                .ok()
-                .and_then(|n| u32::try_from(n).ok())
-                .filter(|n| (1..=max).contains(n))
-                .map(crate::RecordFsync::EveryFrames),
-            _ => None,
-        };
-        if fsync.is_none() {
-            let found = self.found(value);
-            self.error(
-                value.span().start,
-                format!(
-                    "`fsync` {at} must be \"never\", \"frame\" or a number of frames from 1 \
-                     to {max}, found {found}"
-                ),
-            );
-        }
-        fsync
-    }
-
     // ---- values -------------------------------------------------------------------------
 
     /// A positive, finite number of milliseconds, as a Duration.
@@ -926,7 +677,7 @@ impl<'s> Checker<'s> {
     }
 
     /// A finite number (integer or float) for which `ok` holds.
-    pub(crate) fn number(
+    pub fn number(
         &mut self,
         value: &Value<'_>,
         what: &str,
@@ -945,7 +696,7 @@ impl<'s> Checker<'s> {
     }
 
     /// An integer within `range`; `unit` (may be empty) is named in the message.
-    pub(crate) fn integer(
+    pub fn integer(
         &mut self,
         value: &Value<'_>,
         what: &str,
@@ -976,6 +727,90 @@ impl<'s> Checker<'s> {
             );
         }
         integer
+    }
+
+    /// A non-empty path string, resolved against `base_dir`, within Linux's limits.
+    pub fn path(&mut self, value: &Value<'_>, what: &str, base_dir: &Path) -> Option<PathBuf> {
+        match value.get_ref() {
+            DeValue::String(s) if !s.is_empty() => {
+                let path = base_dir.join(s.as_ref());
+                self.path_fits(value, what, &path).then_some(path)
+            }
+            _ => {
+                let found = self.found(value);
+                self.error(
+                    value.span().start,
+                    format!("{what} must be a file path, found {found}"),
+                );
+                None
+            }
+        }
+    }
+
+    /// True when `path` fits Linux's limits (PATH_MAX, NAME_MAX); else reports it at
+    /// `value` (a 5 MB `dir` once made a node fail, restart and repeat it, 30 MB of
+    /// messages in 6 s).
+    pub fn path_fits(&mut self, value: &Value<'_>, what: &str, path: &Path) -> bool {
+        let bytes = path.as_os_str().len();
+        let longest = path
+            .components()
+            .map(|c| c.as_os_str().len())
+            .max()
+            .unwrap_or(0);
+        if bytes < MAX_PATH_BYTES && longest <= MAX_PATH_COMPONENT_BYTES {
+            return true;
+        }
+        let found = self.found(value);
+        self.error(
+            value.span().start,
+            format!(
+                "{what} is {bytes} bytes long, with a {longest}-byte name in it; a path has \
+                 at most {} bytes and each name in it {MAX_PATH_COMPONENT_BYTES} (Linux's \
+                 PATH_MAX and NAME_MAX), found {found}",
+                MAX_PATH_BYTES - 1
+            ),
+        );
+        false
+    }
+
+    /// A string key with a fixed set of values (and a default when absent).
+    pub fn choice(
+        &mut self,
+        entries: &mut Entries<'_, '_>,
+        key: &str,
+        at: &str,
+        values: &[&str],
+        default: &str,
+    ) -> String {
+        let Some((_, v)) = entries.take(key) else {
+            return default.to_string();
+        };
+        match v.get_ref() {
+            DeValue::String(s) if values.contains(&s.as_ref()) => s.to_string(),
+            DeValue::String(s) => {
+                let hint = hint(s, values, "the choices are");
+                self.error(v.span().start, format!("unknown `{key}` `{s}` {at}{hint}"));
+                default.to_string()
+            }
+            _ => {
+                let choices = values
+                    .iter()
+                    .map(|c| format!("\"{c}\""))
+                    .collect::<Vec<_>>()
+                    .join(", ");
+                self.expected(v, &format!("`{key}` {at}"), &format!("one of {choices}"));
+                default.to_string()
+            }
+        }
+    }
+
+    /// Reports `what` as not `expect` (a value of the wrong type or shape).
+    pub fn expected(&mut self, value: &Value<'_>, what: &str, expect: &str) {
+        let found = self.found(value);
+        self.error(
+            value.span().start,
+            format!("{what} must be {expect}, found {found}"),
+        );
     }
 
     fn restart(&mut self, value: &Value<'_>, at: &str) -> Option<RestartPolicy> {
@@ -1177,23 +1012,12 @@ fn build(
             continue; // unreachable: a node without a kind was reported
         };
         let input = node.input_index.map(|j| id_of[j]);
-        let max_points = match (&kind, input) {
-            (NodeKind::Synthetic(p), _) => p.rings as usize * p.columns as usize,
-            (NodeKind::Velodyne(p), _) => p.frame_capacity(),
-            (NodeKind::Ouster(p), _) => p.frame_capacity(),
-            (NodeKind::File(p), _) => p.max_points,
-            (NodeKind::BridgeIn(p), _) => p.max_points,
-            (
-                NodeKind::Exec(ExecParams {
-                    max_points: Some(n),
-                    ..
-                }),
-                _,
-            ) => *n,
-            (_, Some(input)) => nodes
+        let max_points = match (kind.params().frame_capacity(), input) {
+            (Some(capacity), _) => capacity,
+            (None, Some(input)) => nodes
                 .get(usize::from(input))
                 .map_or(0, |input| input.max_points),
-            (_, None) => 0,
+            (None, None) => 0,
         };
         nodes.push(Node {
             id: id_of[i],
@@ -1219,7 +1043,7 @@ fn build(
 }
 
 /// Why `name` is not a valid graph or node name, if it is not.
-pub(crate) fn name_problem(name: &str) -> Option<String> {
+pub fn name_problem(name: &str) -> Option<String> {
     if name.is_empty() {
         Some("is empty".to_string())
     } else if !name
@@ -1238,7 +1062,7 @@ pub(crate) fn name_problem(name: &str) -> Option<String> {
 }
 
 /// An integer or float value as f64 (NaN and infinities included).
-pub(crate) fn number_of(value: &DeValue<'_>) -> Option<f64> {
+pub fn number_of(value: &DeValue<'_>) -> Option<f64> {
     match value {
         DeValue::Integer(integer) => i128::from_str_radix(integer.as_str(), integer.radix())
             .ok()
@@ -1385,21 +1209,6 @@ fn topological_order(inputs: &[Option<usize>]) -> Vec<usize> {
 
 #[cfg(test)]
 mod tests {
-    #[test]
-    fn the_reference_lists_every_kind() {
-        let reference = include_str!("../../../graphs/README.md");
-        let row = reference
-            .lines()
-            .find(|l| l.starts_with("| `kind` |"))
-            .unwrap_or_default();
-        for kind in KINDS {
-            assert!(
-                row.contains(&format!("`{kind}`")),
-                "graphs/README.md's kind row lacks `{kind}`"
-            );
-        }
-    }
-
     use super::*;
 
     #[test]

@@ -6,7 +6,9 @@ use std::path::{Path, PathBuf};
 
 use lidarflow_cloud::Point;
 use lidarflow_files::{write_file, Format};
-use lidarflow_graph::{parse, NodeKind, Speed, DEFAULT_RECORD_FORMAT};
+use lidarflow_kinds::parse;
+use lidarflow_kinds::record::DEFAULT_RECORD_FORMAT;
+use lidarflow_kinds::sources::Speed;
 
 /// A fresh scratch folder for one test.
 fn scratch(test: &str) -> PathBuf {
@@ -44,7 +46,7 @@ fn a_folder_is_played_sorted_and_sized_by_its_biggest_file() {
     std::fs::write(scans.join("notes.md"), "not a cloud").unwrap();
     std::fs::write(scans.join(".frame_9.pcd.tmp"), "half written").unwrap();
     let g = graph(&dir, "path = \"scans\"\nspeed = \"max\"").unwrap();
-    let NodeKind::File(p) = &g.nodes[0].kind else {
+    let Some(p) = g.nodes[0].kind.get::<lidarflow_kinds::file::FileParams>() else {
         panic!("{:?}", g.nodes[0].kind)
     };
     let names: Vec<_> = p
@@ -58,7 +60,10 @@ fn a_folder_is_played_sorted_and_sized_by_its_biggest_file() {
     assert_eq!(g.nodes[1].max_points, 70, "carried down the chain");
     assert_eq!((p.rate_hz, p.speed, p.looping), (10.0, Speed::Max, false));
     assert!(g.is_batch());
-    let NodeKind::Record(r) = &g.nodes[1].kind else {
+    let Some(r) = g.nodes[1]
+        .kind
+        .get::<lidarflow_kinds::record::RecordParams>()
+    else {
         panic!()
     };
     assert_eq!(r.format, Format::Laz);
@@ -70,7 +75,7 @@ fn a_folder_is_played_sorted_and_sized_by_its_biggest_file() {
         "path = \"scans/*.p?d\"\nformat = \"pcd\"\nrate_hz = 5\nloop = true\nmax_points = 1000",
     )
     .unwrap();
-    let NodeKind::File(p) = &g.nodes[0].kind else {
+    let Some(p) = g.nodes[0].kind.get::<lidarflow_kinds::file::FileParams>() else {
         panic!()
     };
     assert_eq!(p.files, [scans.join("a.pcd")]);

@@ -4,7 +4,8 @@
 
 use std::path::Path;
 
-use lidarflow_graph::{parse, NodeKind, RecordFsync, DEFAULT_RECORD_FSYNC};
+use lidarflow_kinds::parse;
+use lidarflow_kinds::record::{RecordFsync, DEFAULT_RECORD_FSYNC};
 
 /// A synthetic source and a recorder with `extra` lines (from line 7).
 fn record_graph(extra: &str) -> String {
@@ -16,7 +17,10 @@ fn record_graph(extra: &str) -> String {
 
 fn record_fsync(extra: &str) -> RecordFsync {
     let graph = parse(&record_graph(extra), Path::new("x.toml")).unwrap();
-    let NodeKind::Record(p) = &graph.nodes[1].kind else {
+    let Some(p) = graph.nodes[1]
+        .kind
+        .get::<lidarflow_kinds::record::RecordParams>()
+    else {
         panic!("not a recorder")
     };
     p.fsync
@@ -67,17 +71,26 @@ fn mapper_graph(extra: &str) -> String {
 #[test]
 fn mapper_checkpoint_s_defaults_to_10_and_needs_a_map() {
     let graph = parse(&mapper_graph("map = \"map.pcd\""), Path::new("x.toml")).unwrap();
-    let NodeKind::Mapper(p) = &graph.nodes[1].kind else {
+    let Some(p) = graph.nodes[1]
+        .kind
+        .get::<lidarflow_kinds::mapper::MapperParams>()
+    else {
         panic!("not a mapper")
     };
-    assert_eq!(p.checkpoint_s, lidarflow_graph::DEFAULT_CHECKPOINT_S);
+    assert_eq!(
+        p.checkpoint_s,
+        lidarflow_kinds::mapper::DEFAULT_CHECKPOINT_S
+    );
     assert_eq!(p.checkpoint_s, 10.0);
     let graph = parse(
         &mapper_graph("checkpoint_s = 0\nmap = \"map.pcd\""),
         Path::new("x.toml"),
     )
     .unwrap();
-    let NodeKind::Mapper(p) = &graph.nodes[1].kind else {
+    let Some(p) = graph.nodes[1]
+        .kind
+        .get::<lidarflow_kinds::mapper::MapperParams>()
+    else {
         panic!("not a mapper")
     };
     assert_eq!(p.checkpoint_s, 0.0);

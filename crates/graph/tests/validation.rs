@@ -6,9 +6,9 @@ use std::path::{Path, PathBuf};
 use std::time::Duration;
 
 use lidarflow_graph::{
-    load, parse, Diagnostic, LoadError, NodeKind, RestartPolicy, DEFAULT_BUFFER,
-    DEFAULT_HANG_TIMEOUT, MAX_CHAIN_DEPTH,
+    Diagnostic, LoadError, RestartPolicy, DEFAULT_BUFFER, DEFAULT_HANG_TIMEOUT, MAX_CHAIN_DEPTH,
 };
+use lidarflow_kinds::{load, parse};
 
 fn here() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("tests")
@@ -463,7 +463,10 @@ fn defaults_are_filled_in_and_nodes_come_source_first() {
     assert_eq!(graph.nodes[1].input, Some(0));
     assert_eq!(graph.nodes[2].input, Some(1));
 
-    let NodeKind::Synthetic(lidar) = &graph.nodes[0].kind else {
+    let Some(lidar) = graph.nodes[0]
+        .kind
+        .get::<lidarflow_kinds::synthetic::SyntheticParams>()
+    else {
         panic!("{:?}", graph.nodes[0].kind)
     };
     assert_eq!(lidar.rate_hz, 10.0);
@@ -472,11 +475,17 @@ fn defaults_are_filled_in_and_nodes_come_source_first() {
     assert_eq!(lidar.frames, None);
     assert_eq!(lidar.range_noise_m, 0.01);
     assert_eq!(lidar.seed, 0);
-    let NodeKind::Passthrough(relay) = &graph.nodes[1].kind else {
+    let Some(relay) = graph.nodes[1]
+        .kind
+        .get::<lidarflow_kinds::passthrough::PassthroughParams>()
+    else {
         panic!("{:?}", graph.nodes[1].kind)
     };
     assert_eq!(relay.work_ms, 0.0);
-    let NodeKind::Record(rec) = &graph.nodes[2].kind else {
+    let Some(rec) = graph.nodes[2]
+        .kind
+        .get::<lidarflow_kinds::record::RecordParams>()
+    else {
         panic!("{:?}", graph.nodes[2].kind)
     };
     assert_eq!(rec.dir, here().join("good").join("out/frames"));
@@ -504,7 +513,10 @@ fn every_key_is_read() {
     assert_eq!(lidar.budget, Some(Duration::from_millis(2)));
     assert_eq!(lidar.restart, RestartPolicy::Always);
     assert_eq!(lidar.max_points, 32 * 1024);
-    let NodeKind::Synthetic(p) = &lidar.kind else {
+    let Some(p) = lidar
+        .kind
+        .get::<lidarflow_kinds::synthetic::SyntheticParams>()
+    else {
         panic!("{:?}", lidar.kind)
     };
     assert_eq!(
@@ -524,7 +536,10 @@ fn every_key_is_read() {
     assert_eq!(relay.budget, Some(Duration::from_micros(250)));
     assert_eq!(relay.buffer, 8);
     assert_eq!(relay.max_points, 32 * 1024);
-    let NodeKind::Passthrough(p) = &relay.kind else {
+    let Some(p) = relay
+        .kind
+        .get::<lidarflow_kinds::passthrough::PassthroughParams>()
+    else {
         panic!("{:?}", relay.kind)
     };
     assert_eq!(p.work_ms, 1.5);
@@ -534,7 +549,7 @@ fn every_key_is_read() {
     assert_eq!(rec_a.input, Some(relay.id));
     assert_eq!(rec_a.restart, RestartPolicy::Never);
     assert_eq!(rec_a.max_points, 32 * 1024);
-    let NodeKind::Record(p) = &rec_a.kind else {
+    let Some(p) = rec_a.kind.get::<lidarflow_kinds::record::RecordParams>() else {
         panic!("{:?}", rec_a.kind)
     };
     assert_eq!(p.dir, PathBuf::from("/tmp/lidarflow-frames")); // absolute: kept as is
@@ -567,7 +582,10 @@ fn relative_dirs_resolve_against_the_given_path() {
                 [nodes.r]\nkind = \"record\"\ninput = \"a\"\ndir = \"out\"\n";
     let graph = parse(text, Path::new("graphs/x.toml")).unwrap();
     assert_eq!(graph.base_dir, PathBuf::from("graphs"));
-    let NodeKind::Record(p) = &graph.nodes[1].kind else {
+    let Some(p) = graph.nodes[1]
+        .kind
+        .get::<lidarflow_kinds::record::RecordParams>()
+    else {
         panic!()
     };
     assert_eq!(p.dir, PathBuf::from("graphs/out"));
@@ -612,7 +630,7 @@ fn the_example_in_the_graphs_readme_is_valid() {
 }
 
 fn inline(text: &str) -> Result<lidarflow_graph::Graph, lidarflow_graph::Diagnostics> {
-    lidarflow_graph::parse(text, std::path::Path::new("inline.toml"))
+    lidarflow_kinds::parse(text, std::path::Path::new("inline.toml"))
 }
 
 const SOURCE: &str = "name = \"g\"\n[nodes.lidar]\nkind = \"synthetic\"\n";
@@ -624,7 +642,12 @@ fn the_bridging_cluster_method_reads_its_ring_keys_in_degrees() {
          tolerance_m = 0.3\nring_spacing_deg = 1.0\nring_gaps = 2.5\nmin_cluster_points = 4\n"
     ))
     .unwrap();
-    let lidarflow_graph::NodeKind::Cluster(p) = &g.node("c").unwrap().kind else {
+    let Some(p) = g
+        .node("c")
+        .unwrap()
+        .kind
+        .get::<lidarflow_kinds::cluster::ClusterParams>()
+    else {
         panic!("not a cluster node");
     };
     let lidarflow_cluster::Method::RingBridging(b) = p.method else {
@@ -651,7 +674,12 @@ fn the_bridging_object_merge_reads_its_keys_and_refuses_them_elsewhere() {
         ))
     };
     let merge_of = |g: &lidarflow_graph::Graph| {
-        let lidarflow_graph::NodeKind::Cluster(p) = &g.node("c").unwrap().kind else {
+        let Some(p) = g
+            .node("c")
+            .unwrap()
+            .kind
+            .get::<lidarflow_kinds::cluster::ClusterParams>()
+        else {
             panic!("not a cluster node");
         };
         let lidarflow_cluster::Method::RingBridging(b) = p.method else {
@@ -706,13 +734,12 @@ fn the_bridging_object_merge_reads_its_keys_and_refuses_them_elsewhere() {
             .join("../../graphs")
             .join(file);
         let g = load(&path).unwrap();
-        let merge = g.nodes.iter().find_map(|n| match &n.kind {
-            lidarflow_graph::NodeKind::Cluster(p) => match p.method {
+        let merge = g
+            .first::<lidarflow_kinds::cluster::ClusterParams>()
+            .and_then(|p| match p.method {
                 lidarflow_cluster::Method::RingBridging(b) => Some(b.object_merge),
                 _ => None,
-            },
-            _ => None,
-        });
+            });
         assert!(matches!(merge, Some(Some(_))), "{file}");
     }
 }
@@ -726,16 +753,21 @@ fn mapper_files_are_checked_before_anything_runs() {
     };
     let g = mapper("trajectory = \"t.txt\"\nformat = \"kitti\"\nmap = \"m.ply\"\nmax_range_m = 50")
         .unwrap();
-    let lidarflow_graph::NodeKind::Mapper(p) = &g.node("m").unwrap().kind else {
+    let Some(p) = g
+        .node("m")
+        .unwrap()
+        .kind
+        .get::<lidarflow_kinds::mapper::MapperParams>()
+    else {
         panic!("not a mapper");
     };
     assert_eq!(
         p.trajectory.as_ref().unwrap().format,
-        lidarflow_graph::TrajectoryFormat::Kitti
+        lidarflow_kinds::mapper::TrajectoryFormat::Kitti
     );
     assert_eq!(
         p.map.as_ref().unwrap().format,
-        lidarflow_graph::CloudFormat::Ply
+        lidarflow_kinds::mapper::CloudFormat::Ply
     );
     assert_eq!(
         (p.odometry.max_range_m, p.odometry.voxel_size_m),
@@ -790,12 +822,15 @@ fn sensor_sources_take_a_frame_limit_and_base_dir_moves_relative_paths() {
                 source = \"pcap://drive.pcap\"\nframes = 25\n";
     let graph = parse(text, Path::new("graphs/x.toml")).unwrap();
     assert_eq!(graph.base_dir, PathBuf::from("/data/captures"));
-    let NodeKind::Velodyne(p) = &graph.nodes[0].kind else {
+    let Some(p) = graph.nodes[0]
+        .kind
+        .get::<lidarflow_kinds::velodyne::VelodyneParams>()
+    else {
         panic!("velodyne")
     };
     assert_eq!(p.frames, Some(25));
     match &p.source {
-        lidarflow_graph::Source::Pcap(c) => {
+        lidarflow_kinds::sources::Source::Pcap(c) => {
             assert_eq!(c.path, PathBuf::from("/data/captures/drive.pcap"));
         }
         other => panic!("{other:?}"),
@@ -893,12 +928,12 @@ fn sensor_address_may_name_the_port_the_sensor_sends_from() {
             Path::new("s.toml"),
         )
     };
-    let udp = |address: &str| match &graph(address).unwrap().nodes[0].kind {
-        NodeKind::Velodyne(p) => match &p.source {
-            lidarflow_graph::Source::Udp(u) => (u.sensor_address, u.sensor_port),
+    let udp = |address: &str| {
+        let g = graph(address).unwrap();
+        match lidarflow_kinds::sources::of(&g.nodes[0].kind) {
+            Some(lidarflow_kinds::sources::Source::Udp(u)) => (u.sensor_address, u.sensor_port),
             other => panic!("{other:?}"),
-        },
-        other => panic!("{other:?}"),
+        }
     };
     let ip = Some(std::net::Ipv4Addr::new(192, 168, 1, 201));
     assert_eq!(udp("192.168.1.201"), (ip, None));

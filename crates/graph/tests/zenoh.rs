@@ -4,7 +4,8 @@
 
 use std::path::Path;
 
-use lidarflow_graph::{parse, LinkClock, NodeKind, ZenohMode};
+use lidarflow_kinds::bridge::{LinkClock, ZenohMode};
+use lidarflow_kinds::parse;
 
 fn graph(text: &str) -> Result<lidarflow_graph::Graph, String> {
     parse(text, Path::new("inline.toml")).map_err(|e| e.to_string())
@@ -18,7 +19,12 @@ fn a_ros2_node_takes_rmw_zenohs_defaults() {
         "{SOURCE}[nodes.to-ros]\nkind = \"ros2\"\ninput = \"lidar\"\n"
     ))
     .unwrap();
-    let NodeKind::Ros2(p) = &g.node("to-ros").unwrap().kind else {
+    let Some(p) = g
+        .node("to-ros")
+        .unwrap()
+        .kind
+        .get::<lidarflow_kinds::ros2::Ros2Params>()
+    else {
         panic!()
     };
     assert_eq!(p.endpoint.mode, ZenohMode::Peer);
@@ -39,7 +45,12 @@ fn a_ros2_node_reads_every_key() {
          map_frame_id = \"odom\"\nnode_name = \"lidar_bridge\"\nnamespace = \"/robot1\"\n"
     ))
     .unwrap();
-    let NodeKind::Ros2(p) = &g.node("ros").unwrap().kind else {
+    let Some(p) = g
+        .node("ros")
+        .unwrap()
+        .kind
+        .get::<lidarflow_kinds::ros2::Ros2Params>()
+    else {
         panic!()
     };
     assert_eq!(p.endpoint.mode, ZenohMode::Client);
@@ -93,7 +104,12 @@ fn a_bridge_pair_reads_its_keys_and_sizes_the_receiving_topic() {
         "{SOURCE}[nodes.out]\nkind = \"bridge_out\"\ninput = \"lidar\"\n"
     ))
     .unwrap();
-    let NodeKind::BridgeOut(p) = &out.node("out").unwrap().kind else {
+    let Some(p) = out
+        .node("out")
+        .unwrap()
+        .kind
+        .get::<lidarflow_kinds::bridge::BridgeOutParams>()
+    else {
         panic!()
     };
     assert_eq!(p.endpoint.listen, ["tcp/0.0.0.0:7450"]);
@@ -104,7 +120,7 @@ fn a_bridge_pair_reads_its_keys_and_sizes_the_receiving_topic() {
     )
     .unwrap();
     let node = g.node("in").unwrap();
-    let NodeKind::BridgeIn(p) = &node.kind else {
+    let Some(p) = node.kind.get::<lidarflow_kinds::bridge::BridgeInParams>() else {
         panic!()
     };
     assert_eq!((p.graph.as_str(), p.node.as_str()), ("sensor", "lidar"));
@@ -112,7 +128,7 @@ fn a_bridge_pair_reads_its_keys_and_sizes_the_receiving_topic() {
     assert_eq!(node.max_points, 28_800);
     assert_eq!(g.node("rec").unwrap().max_points, 28_800);
     assert_eq!(
-        lidarflow_graph::bridge_key_expr(&p.graph, &p.node),
+        lidarflow_kinds::bridge::bridge_key_expr(&p.graph, &p.node),
         "lidarflow/sensor/lidar/points"
     );
 }

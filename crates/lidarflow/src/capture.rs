@@ -36,7 +36,7 @@ pub struct RecordArgs {
     #[arg(long, value_name = "ADDR")]
     pub sensor: Option<Ipv4Addr>,
     /// Kernel receive buffer per socket, bytes.
-    #[arg(long, default_value_t = lidarflow_graph::DEFAULT_RECV_BUFFER_BYTES)]
+    #[arg(long, default_value_t = lidarflow_kinds::sources::DEFAULT_RECV_BUFFER_BYTES)]
     pub recv_buffer_bytes: usize,
 }
 

@@ -8,7 +8,7 @@ use std::time::Instant;
 use anyhow::Context;
 use lidarflow_cloud::{FrameHeader, Point};
 use lidarflow_files::{Encoder, Format};
-use lidarflow_graph::{OUSTER_IMU_PORT, OUSTER_LIDAR_PORT};
+use lidarflow_kinds::ouster::{OUSTER_IMU_PORT, OUSTER_LIDAR_PORT};
 use lidarflow_pcap::Filter;
 use lidarflow_velodyne::{
     Decoder, DecoderConfig, FrameInfo, FrameSink, Model, PacketOutcome, ReturnMode, DATA_PACKET_LEN,
@@ -61,7 +61,7 @@ pub struct ExportArgs {
     #[arg(long, default_value_t = 0.0)]
     pub cut_angle_deg: f32,
     /// Drop points nearer than this, metres.
-    #[arg(long, default_value_t = lidarflow_graph::DEFAULT_MIN_RANGE_M)]
+    #[arg(long, default_value_t = lidarflow_kinds::velodyne::DEFAULT_MIN_RANGE_M)]
     pub min_range_m: f32,
     /// Decode only packets sent to this UDP port (default: 2368 data and 8308 position;
     /// Ouster: the metadata's lidar port, 7502).
@@ -385,7 +385,7 @@ fn export_ouster(args: &ExportArgs) -> anyhow::Result<ExitCode> {
         return Err(ConfigError(format!(
             "--model {}: an Ouster capture needs its --metadata JSON ({})",
             args.model.as_deref().unwrap_or("?"),
-            lidarflow_graph::METADATA_HOWTO
+            lidarflow_kinds::ouster::METADATA_HOWTO
         ))
         .into());
     };
@@ -405,7 +405,7 @@ fn export_ouster(args: &ExportArgs) -> anyhow::Result<ExitCode> {
     let lidar_port = args.port.unwrap_or_else(|| {
         info.udp_port_lidar
             .filter(|&p| p != 0)
-            .unwrap_or(lidarflow_graph::OUSTER_LIDAR_PORT)
+            .unwrap_or(OUSTER_LIDAR_PORT)
     });
     let mut sink = FileSink::new(out_dir(args)?);
     let mut reader = open_capture(&args.capture)?;

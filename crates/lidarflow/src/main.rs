@@ -152,7 +152,7 @@ impl std::error::Error for ConfigError {}
 
 /// Loads a graph file, turning every problem into a [`ConfigError`].
 fn load_graph(path: &std::path::Path) -> anyhow::Result<lidarflow_graph::Graph> {
-    lidarflow_graph::load(path).map_err(|e| {
+    lidarflow_kinds::load(path).map_err(|e| {
         let mut message = e.to_string();
         let mut source = std::error::Error::source(&e);
         while let Some(cause) = source {

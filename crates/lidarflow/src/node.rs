@@ -10,7 +10,8 @@ use std::path::Path;
 use std::process::ExitCode;
 
 use anyhow::{bail, Context as _};
-use lidarflow_graph::{ExecParams, Graph, Node, NodeKind};
+use lidarflow_graph::{Graph, Node};
+use lidarflow_kinds::exec::ExecParams;
 use lidarflow_node::{Context, NodeSpec, PARENT_PID_ENV};
 use lidarflow_profile::clock::monotonic_ns;
 
@@ -29,7 +30,7 @@ pub fn run_node(path: &Path, name: &str) -> anyhow::Result<ExitCode> {
         )));
     };
     lidarflow_node::die_with_launcher().map_err(anyhow::Error::msg)?;
-    if let NodeKind::Exec(exec) = &node.kind {
+    if let Some(exec) = node.kind.get::<ExecParams>() {
         return Err(exec_program(&graph, node, exec));
     }
     let ctx = Context::open(NodeSpec::of(&graph, node.id))?;

@@ -12,7 +12,9 @@ use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 use anyhow::{bail, Context};
-use lidarflow_graph::{Graph, NodeKind, Source};
+use lidarflow_graph::Graph;
+use lidarflow_kinds::sources::{self, Source, Speed};
+use lidarflow_kinds::synthetic::SyntheticParams;
 use lidarflow_profile::profile::{self, Machine, ProfileReport, RunInfo, StageInput};
 use lidarflow_profile::{html, render_table, StageTotals};
 
@@ -301,7 +303,7 @@ fn effective_graph(
     let sources: Vec<_> = graph.nodes.iter().filter(|n| n.input.is_none()).collect();
     let sensor: Vec<_> = sources
         .iter()
-        .filter(|n| matches!(n.kind, NodeKind::Velodyne(_) | NodeKind::Ouster(_)))
+        .filter(|n| sources::of(&n.kind).is_some())
         .collect();
     let wants_source = args.pcap.is_some() || args.sim.is_some();
     if wants_source && sensor.len() != 1 {
@@ -324,7 +326,7 @@ fn effective_graph(
         else {
             continue;
         };
-        let is_sensor = matches!(node.kind, NodeKind::Velodyne(_) | NodeKind::Ouster(_));
+        let is_sensor = sources::of(&node.kind).is_some();
         if is_sensor {
             const UDP_ONLY: [&str; 3] = ["recv_buffer_bytes", "multicast_group", "sensor_address"];
             if let Some(pcap) = &args.pcap {
@@ -403,18 +405,7 @@ fn effective_graph(
 
 /// Frames per second of recorded time the graph's first source produces.
 fn sensor_rate_hz(graph: &Graph) -> Option<f64> {
-    graph.nodes.iter().find_map(|n| match &n.kind {
-        NodeKind::Velodyne(p) => Some(f64::from(p.rpm) / 60.0),
-        NodeKind::Ouster(p) => Some(
-            p.info
-                .as_ref()
-                .and_then(|i| i.lidar_mode)
-                .map_or(10.0, |m| f64::from(m.fps)),
-        ),
-        NodeKind::Synthetic(p) => Some(p.rate_hz),
-        NodeKind::File(p) => Some(p.rate_hz),
-        _ => None,
-    })
+    graph.nodes.iter().find_map(|n| n.kind.params().rate_hz())
 }
 
 /// About how many frames the source will produce, for the progress line.
@@ -424,12 +415,10 @@ fn expected_frames(graph: &Graph, args: &ProfileArgs, rate_hz: Option<f64>) -> O
     }
     let rate = rate_hz?;
     let node = graph.nodes.iter().find(|n| n.input.is_none())?;
-    let source = match &node.kind {
-        NodeKind::Velodyne(p) => &p.source,
-        NodeKind::Ouster(p) => &p.source,
-        NodeKind::Synthetic(p) => return p.frames,
-        _ => return None,
-    };
+    if let Some(p) = node.kind.get::<SyntheticParams>() {
+        return p.frames;
+    }
+    let source = sources::of(&node.kind)?;
     let recorded_s = match source {
         Source::Pcap(p) if !p.looping => capture_span_s(&p.path)?,
         Source::Sim(s) => s.seconds?,
@@ -449,8 +438,8 @@ fn speed_factor(source: &Source) -> Option<f64> {
         Source::Udp(_) => return Some(1.0),
     };
     match speed {
-        lidarflow_graph::Speed::Factor(f) => Some(f),
-        lidarflow_graph::Speed::Max => None,
+        Speed::Factor(f) => Some(f),
+        Speed::Max => None,
     }
 }
 
@@ -470,11 +459,7 @@ fn speed_word(graph: &Graph) -> String {
     graph
         .nodes
         .iter()
-        .find_map(|n| match &n.kind {
-            NodeKind::Velodyne(p) => Some(&p.source),
-            NodeKind::Ouster(p) => Some(&p.source),
-            _ => None,
-        })
+        .find_map(|n| sources::of(&n.kind))
         .map_or("1".to_string(), |s| match s {
             Source::Udp(_) => "live".to_string(),
             Source::Pcap(p) => speed_text(p.speed),
@@ -482,10 +467,10 @@ fn speed_word(graph: &Graph) -> String {
         })
 }
 
-fn speed_text(speed: lidarflow_graph::Speed) -> String {
+fn speed_text(speed: Speed) -> String {
     match speed {
-        lidarflow_graph::Speed::Max => "max".to_string(),
-        lidarflow_graph::Speed::Factor(f) => format!("{f}"),
+        Speed::Max => "max".to_string(),
+        Speed::Factor(f) => format!("{f}"),
     }
 }
 

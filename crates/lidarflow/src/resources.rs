@@ -94,12 +94,25 @@ mod tests {
     fn a_process_is_sampled_and_its_descriptors_counted() {
         // Other processes, not this one: the test harness's other threads open and
         // close descriptors of their own while this runs.
-        let plain = sleeper_sample(0);
-        let holding = sleeper_sample(5);
-        assert!(plain.rss_kb > 0, "{plain:?}");
-        // 0-2, plus any descriptor the harness left inheritable (cargo's jobserver).
-        assert!(plain.fds >= 3, "{plain:?}");
-        assert_eq!(holding.fds, plain.fds + 5, "{plain:?} -> {holding:?}");
+        // A child also inherits whatever descriptor another test thread holds open
+        // without close-on-exec at the moment it forks (once 1 more in the second
+        // child than in the first), so the pair is sampled again, up to 5 times, until
+        // both inherited the same: a count that is wrong never differs by exactly 5.
+        let mut pairs = Vec::new();
+        for _ in 0..5 {
+            let plain = sleeper_sample(0);
+            let holding = sleeper_sample(5);
+            assert!(plain.rss_kb > 0, "{plain:?}");
+            // 0-2, plus any descriptor the harness left inheritable (cargo's jobserver).
+            assert!(plain.fds >= 3, "{plain:?}");
+            let exact = holding.fds == plain.fds + 5;
+            pairs.push((plain, holding));
+            if exact {
+                break;
+            }
+        }
+        let (plain, holding) = pairs.last().unwrap();
+        assert_eq!(holding.fds, plain.fds + 5, "plain -> holding: {pairs:?}");
         assert!(sample_process(u32::MAX).is_none());
     }
 

@@ -900,7 +900,7 @@ mod tests {
 
     #[test]
     fn a_stage_taking_frames_and_finishing_none_is_hung_after_its_timeout() {
-        let graph = lidarflow_graph::parse(
+        let graph = lidarflow_kinds::parse(
             "name = \"h\"\nhang_timeout_ms = 2000\n\
              [nodes.lidar]\nkind = \"synthetic\"\n\
              [nodes.slow]\nkind = \"passthrough\"\ninput = \"lidar\"\n",
@@ -942,7 +942,7 @@ mod tests {
 
     #[test]
     fn a_sink_that_failed_every_frame_or_was_crash_looping_lost_its_work() {
-        let graph = lidarflow_graph::parse(
+        let graph = lidarflow_kinds::parse(
             "name = \"l\"\n[nodes.lidar]\nkind = \"synthetic\"\n\
              [nodes.a]\nkind = \"passthrough\"\ninput = \"lidar\"\n\
              [nodes.b]\nkind = \"passthrough\"\ninput = \"lidar\"\n\
@@ -980,7 +980,7 @@ mod tests {
     #[test]
     fn a_node_that_ran_10_s_restarts_from_the_shortest_delay_again() {
         use std::os::unix::process::ExitStatusExt;
-        let graph = lidarflow_graph::parse(
+        let graph = lidarflow_kinds::parse(
             "name = \"b\"\n[nodes.lidar]\nkind = \"synthetic\"\n",
             Path::new("b.toml"),
         )
@@ -1010,7 +1010,7 @@ mod tests {
     /// (map loading, a first localisation), then its own hang timeout applies.
     #[test]
     fn a_node_gets_30_s_before_its_first_frame_then_its_own_timeout() {
-        let graph = lidarflow_graph::parse(
+        let graph = lidarflow_kinds::parse(
             "name = \"g\"\nhang_timeout_ms = 2000\n[nodes.lidar]\nkind = \"synthetic\"\n",
             Path::new("g.toml"),
         )
@@ -1044,7 +1044,7 @@ mod tests {
             )
         };
         for (speed, producer_blamed) in [("\"max\"", false), ("1", true)] {
-            let graph = lidarflow_graph::parse(&text(speed), Path::new("p.toml")).unwrap();
+            let graph = lidarflow_kinds::parse(&text(speed), Path::new("p.toml")).unwrap();
             assert_eq!(graph.is_batch(), !producer_blamed);
             let mut children = running(&graph, 0);
             // Both silent for 3 s: the consumer is hung; the batch producer only waits.

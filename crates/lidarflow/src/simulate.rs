@@ -8,12 +8,12 @@ use std::process::ExitCode;
 use std::time::Instant;
 
 use anyhow::Context;
-use lidarflow_graph::SimScene;
+use lidarflow_kinds::sources::SimScene;
 use lidarflow_pcap::Writer;
 use lidarflow_profile::clock::realtime_ns;
 
 use crate::ConfigError;
-use lidarflow_graph::OUSTER_LIDAR_PORT;
+use lidarflow_kinds::ouster::OUSTER_LIDAR_PORT;
 use lidarflow_kinds::ouster::{new_ouster_simulator, OusterSimLayout};
 use lidarflow_kinds::velodyne::{new_simulator, StreetStart, DATA_PORT, POSITION_PORT};
 

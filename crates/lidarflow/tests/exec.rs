@@ -105,7 +105,7 @@ struct Monitor {
 
 impl Monitor {
     fn new(graph: &Path, name: &str) -> Self {
-        let loaded = lidarflow_graph::load(graph).unwrap();
+        let loaded = lidarflow_kinds::load(graph).unwrap();
         let id = loaded.node("band").unwrap().id;
         let node = open_node(name, "monitor-band", false).unwrap();
         let spec = lidarflow_node::spec::points(&loaded, id);

@@ -125,7 +125,7 @@ struct Monitor {
 
 impl Monitor {
     fn new(graph: &Path, graph_name: &str, name: &str) -> Self {
-        let loaded = lidarflow_graph::load(graph).unwrap();
+        let loaded = lidarflow_kinds::load(graph).unwrap();
         let id = loaded.node(name).unwrap().id;
         let node = open_node(graph_name, &format!("monitor-{name}"), false).unwrap();
         let sub =

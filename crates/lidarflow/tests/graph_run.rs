@@ -78,7 +78,7 @@ fn a_finite_graph_runs_to_the_end_and_reports_budget_misses() {
     let before = iceoryx2_files(&name);
 
     // A monitor subscribes to the relay's output as soon as the topic exists.
-    let loaded = lidarflow_graph::load(&graph).unwrap();
+    let loaded = lidarflow_kinds::load(&graph).unwrap();
     let relay = loaded.node("relay").unwrap().id;
     let monitor = open_node(&name, "monitor", false).unwrap();
     let mut sub =
@@ -185,7 +185,7 @@ fn a_killed_node_restarts_and_sigterm_stops_everything_cleanly() {
         );
         std::thread::sleep(Duration::from_millis(20));
     };
-    let loaded = lidarflow_graph::load(&graph).unwrap();
+    let loaded = lidarflow_kinds::load(&graph).unwrap();
     let relay = loaded.node("relay").unwrap().id;
     let monitor = open_node(&name, "monitor", false).unwrap();
     let mut sub =
@@ -582,7 +582,7 @@ fn exceeds_max_number_of_nodes_no_more_24_consumers_and_a_monitor_all_get_every_
     }
     let graph = dir.join("graph.toml");
     std::fs::write(&graph, text).unwrap();
-    let loaded = lidarflow_graph::load(&graph).unwrap();
+    let loaded = lidarflow_kinds::load(&graph).unwrap();
     let src = loaded.node("src").unwrap().id;
     let monitor = open_node(&name, "monitor", false).unwrap();
     let mut sub =

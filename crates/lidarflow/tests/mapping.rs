@@ -195,7 +195,7 @@ trajectory = "trajectory.tum"
         ),
     )
     .unwrap();
-    let loaded = lidarflow_graph::load(&graph).unwrap();
+    let loaded = lidarflow_kinds::load(&graph).unwrap();
     let mapper = loaded.node("mapper").unwrap().id;
     let monitor = open_node(&name, "monitor", false).unwrap();
     let mut sub =

@@ -118,14 +118,15 @@ pub fn points(graph: &Graph, id: NodeId) -> TopicSpec {
     }
 }
 
-/// The spec of a cluster node's box topic: like its points topic, sized for
-/// `max_clusters` boxes per frame.
+/// The spec of a node's box topic (a `cluster` node's): like its points topic, sized for
+/// the kind's most boxes per frame.
 pub fn boxes(graph: &Graph, id: NodeId) -> TopicSpec {
     let mut spec = points(graph, id);
-    spec.max_points = match &graph.nodes[usize::from(id)].kind {
-        lidarflow_graph::NodeKind::Cluster(p) => p.max_clusters,
-        _ => 0,
-    };
+    spec.max_points = graph.nodes[usize::from(id)]
+        .kind
+        .params()
+        .max_boxes()
+        .unwrap_or(0);
     spec
 }
 

@@ -20,7 +20,9 @@ use std::path::Path;
 
 use anyhow::{bail, Context};
 use lidarflow_cloud::{label, ClusterBox, Point};
-use lidarflow_graph::{ClusterParams, NodeKind};
+use lidarflow_kinds::cluster::ClusterParams;
+use lidarflow_kinds::filter::FilterParams;
+use lidarflow_kinds::ground::GroundParams;
 use lidarflow_sim::{
     Echo, GroundTruth, PacketSimulator, Scene, Trajectory, Vlp16Config, DATA_PACKET_BYTES,
     RETURNS_PER_PACKET,
@@ -234,16 +236,10 @@ impl Chain {
     /// The first `filter`, `ground` and `cluster` nodes of the graph file at `path`
     /// (e.g. `graphs/vlp16.toml`).
     pub fn from_graph(path: &Path) -> anyhow::Result<Self> {
-        let graph = lidarflow_graph::load(path).with_context(|| format!("{}", path.display()))?;
-        let (mut steps, mut ground, mut cluster) = (None, None, None);
-        for node in &graph.nodes {
-            match &node.kind {
-                NodeKind::Filter(p) if steps.is_none() => steps = Some(p.steps.clone()),
-                NodeKind::Ground(p) if ground.is_none() => ground = Some(p.method),
-                NodeKind::Cluster(p) if cluster.is_none() => cluster = Some(p.clone()),
-                _ => {}
-            }
-        }
+        let graph = lidarflow_kinds::load(path).with_context(|| format!("{}", path.display()))?;
+        let steps = graph.first::<FilterParams>().map(|p| p.steps.clone());
+        let ground = graph.first::<GroundParams>().map(|p| p.method);
+        let cluster = graph.first::<ClusterParams>().cloned();
         let (Some(steps), Some(ground), Some(cluster)) = (steps, ground, cluster) else {
             bail!("{} lacks a filter, ground or cluster node", path.display());
         };

@@ -16,7 +16,7 @@ use libfuzzer_sys::fuzz_target;
 
 fuzz_target!(|data: &[u8]| {
     let text = String::from_utf8_lossy(data).replace(['/', '\\'], "_");
-    match lidarflow_graph::parse(&text, Path::new("fuzz.toml")) {
+    match lidarflow_kinds::parse(&text, Path::new("fuzz.toml")) {
         Ok(graph) => {
             let _ = graph.is_batch();
             for node in &graph.nodes {

@@ -17,6 +17,9 @@
 //! per frame (the sized `Vec` the frame is encoded into); `bridge_in` reads the message
 //! through Zenoh's reader into a small stack buffer and allocates nothing per frame.
 
+mod params;
+pub use params::*;
+
 use std::io::Read as _;
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
@@ -24,7 +27,6 @@ use std::time::Duration;
 use anyhow::{anyhow, Context};
 use lidarflow_bus::{Frame, FramePublisher};
 use lidarflow_cloud::{FrameHeader, Point};
-use lidarflow_graph::{bridge_key_expr, BridgeInParams, BridgeOutParams, LinkClock, ZenohEndpoint};
 use lidarflow_link::{
     decode_points, encode_frame, one_way_ns, LinkGaps, LinkHeader, Ping, HEADER_BYTES, POINT_BYTES,
 };
@@ -429,3 +431,18 @@ impl Receiver {
 
 /// The size check that keeps `Point` and the wire format in step.
 const _: () = assert!(std::mem::size_of::<Point>() == POINT_BYTES);
+
+/// Runs a `bridge_out` node (its registry entry).
+pub(crate) fn start_out(stage: &mut Stage<'_>) -> anyhow::Result<()> {
+    let params = stage.params::<BridgeOutParams>()?;
+    let mut handler = BridgeOut::new(stage, params)?;
+    crate::consume(stage, |stage, frame, received_ns| {
+        handler.handle(stage, frame, received_ns)
+    })
+}
+
+/// Runs a `bridge_in` node (its registry entry).
+pub(crate) fn start_in(stage: &mut Stage<'_>) -> anyhow::Result<()> {
+    let params = stage.params::<BridgeInParams>()?;
+    run(stage, params)
+}

@@ -1,9 +1,11 @@
 //! `cluster`: obstacle clusters (`lidarflow-cluster`): cluster ids written into the
 //! loaned output frame, a box per cluster on a side topic.
 
+mod params;
+pub use params::*;
+
 use lidarflow_bus::{BoxPublisher, Frame, FramePublisher};
 use lidarflow_cloud::ClusterBox;
-use lidarflow_graph::ClusterParams;
 
 use crate::Stage;
 
@@ -83,4 +85,14 @@ impl Cluster {
             Err(e) => stage.frame_failed(&e),
         }
     }
+}
+
+/// Runs a `cluster` node (its registry entry).
+pub(crate) fn start(stage: &mut Stage<'_>) -> anyhow::Result<()> {
+    let params = stage.params::<ClusterParams>()?;
+    let publisher = stage.publisher()?;
+    let mut handler = Cluster::new(stage, params, publisher)?;
+    crate::consume(stage, |stage, frame, received_ns| {
+        handler.handle(stage, frame, received_ns)
+    })
 }

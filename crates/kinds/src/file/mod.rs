@@ -9,9 +9,12 @@
 //! buffer are reused from file to file; each file is copied once, into its shared
 //! memory sample.
 
+mod params;
+pub use params::*;
+
+use crate::sources::Speed;
 use lidarflow_cloud::{FrameHeader, Point};
 use lidarflow_files::Decoder;
-use lidarflow_graph::{FileParams, Speed};
 use lidarflow_profile::clock::monotonic_ns;
 
 use crate::sources::sleep_until;
@@ -92,4 +95,10 @@ pub fn run(stage: &mut Stage<'_>, params: &FileParams) -> anyhow::Result<()> {
         params.files.len()
     );
     Ok(())
+}
+
+/// Runs a `file` node (its registry entry).
+pub(crate) fn start(stage: &mut Stage<'_>) -> anyhow::Result<()> {
+    let params = stage.params::<FileParams>()?;
+    run(stage, params)
 }

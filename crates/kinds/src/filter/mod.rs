@@ -1,8 +1,10 @@
 //! `filter`: crops, downsampling and outlier removal (`lidarflow-filter`) on the input
 //! frame, written straight into the loaned output frame.
 
+mod params;
+pub use params::*;
+
 use lidarflow_bus::{Frame, FramePublisher};
-use lidarflow_graph::FilterParams;
 
 use crate::{publish_computed, Stage};
 
@@ -34,4 +36,13 @@ impl Filter {
             |input, out, _| lidarflow_filter::apply(steps, input, out, ws),
         );
     }
+}
+
+/// Runs a `filter` node (its registry entry).
+pub(crate) fn start(stage: &mut Stage<'_>) -> anyhow::Result<()> {
+    let params = stage.params::<FilterParams>()?;
+    let mut handler = Filter::new(params, stage.publisher()?);
+    crate::consume(stage, |stage, frame, received_ns| {
+        handler.handle(stage, frame, received_ns)
+    })
 }

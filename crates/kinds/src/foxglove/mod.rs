@@ -14,6 +14,9 @@
 //! has a named thread that reads its subscriptions and writes its outbox. A slow client
 //! therefore only loses frames; it never slows the node, let alone its producer.
 
+mod params;
+pub use params::*;
+
 use std::net::{SocketAddr, TcpListener, TcpStream};
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::{Arc, Mutex, MutexGuard};
@@ -28,7 +31,7 @@ use lidarflow_foxglove::{
     boxes_topic, points_topic, trajectory_topic, BoxEncoder, MessageKind, PointCloudEncoder,
     PoseEncoder, TRANSFORMS_TOPIC,
 };
-use lidarflow_graph::{FoxgloveParams, NodeId, NodeKind};
+use lidarflow_graph::{NodeId, NodeKind};
 use lidarflow_profile::clock::monotonic_ns;
 use tungstenite::handshake::server::{ErrorResponse, Request, Response};
 use tungstenite::{Message, WebSocket};
@@ -82,7 +85,7 @@ impl Upstream {
             }
             None
         };
-        let boxes = match nearest(|k| matches!(k, NodeKind::Cluster(_))) {
+        let boxes = match nearest(|k| k.params().max_boxes().is_some()) {
             Some(id) => {
                 let spec = lidarflow_node::spec::boxes(graph, id);
                 let buffer = stage.node.buffer.min(spec.buffer);
@@ -93,7 +96,7 @@ impl Upstream {
             }
             None => None,
         };
-        let poses = match nearest(|k| matches!(k, NodeKind::Mapper(_))) {
+        let poses = match nearest(|k| k.params().publishes_poses()) {
             Some(id) => {
                 let spec = lidarflow_node::spec::poses(graph, id);
                 Some((
@@ -542,4 +545,13 @@ fn handle_text(
         socket.send(Message::text(reply))?;
     }
     Ok(())
+}
+
+/// Runs a `foxglove` node (its registry entry).
+pub(crate) fn start(stage: &mut Stage<'_>) -> anyhow::Result<()> {
+    let params = stage.params::<FoxgloveParams>()?;
+    let mut handler = Foxglove::new(stage, params)?;
+    crate::consume(stage, |stage, frame, received_ns| {
+        handler.handle(stage, frame, received_ns)
+    })
 }

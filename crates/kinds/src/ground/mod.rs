@@ -1,8 +1,10 @@
 //! `ground`: ground segmentation (`lidarflow-segment`), each point labelled in the
 //! loaned output frame and the plane put in its header.
 
+mod params;
+pub use params::*;
+
 use lidarflow_bus::{Frame, FramePublisher};
-use lidarflow_graph::GroundParams;
 
 use crate::{publish_computed, Stage};
 
@@ -38,4 +40,13 @@ impl Ground {
             },
         );
     }
+}
+
+/// Runs a `ground` node (its registry entry).
+pub(crate) fn start(stage: &mut Stage<'_>) -> anyhow::Result<()> {
+    let params = stage.params::<GroundParams>()?;
+    let mut handler = Ground::new(params, stage.publisher()?);
+    crate::consume(stage, |stage, frame, received_ns| {
+        handler.handle(stage, frame, received_ns)
+    })
 }

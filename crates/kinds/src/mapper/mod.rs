@@ -10,6 +10,9 @@
 //! the map checkpoint as in an `initial_map`, appends to the trajectory file after a
 //! `# gap:` comment line, and keeps building the same map.
 
+mod params;
+pub use params::*;
+
 use std::collections::HashSet;
 use std::fs::{File, OpenOptions};
 use std::io::{BufWriter, Read as _, Seek as _, SeekFrom, Write as _};
@@ -21,7 +24,6 @@ use anyhow::Context;
 use lidarflow_bus::{Frame, FramePublisher, PosePublisher};
 use lidarflow_cloud::{pose_quality, FrameHeader, FramePose, Point};
 use lidarflow_files::{pcd, ply};
-use lidarflow_graph::{CloudFormat, MapFile, MapperParams, TrajectoryFile, TrajectoryFormat};
 use lidarflow_profile::clock::monotonic_ns;
 use lidarflow_register::{
     global_register, register_pair, traj, GlobalConfig, Odometry, PairConfig, Pose, Quality,
@@ -146,8 +148,11 @@ pub enum Vote {
     Agreed(Pose),
     /// It is too far from the last place found to be the same one; it replaces it.
     Disagreed {
+        /// How far apart the two places are, metres.
         moved_m: f64,
+        /// How far their headings differ, radians.
         turned_rad: f64,
+        /// How far apart in time the two frames are, seconds.
         apart_s: f64,
     },
     /// No place, or nothing fresh to compare with yet.
@@ -1279,6 +1284,18 @@ fn create_parent(path: &Path) -> anyhow::Result<()> {
             .with_context(|| format!("cannot create the folder {}", dir.display())),
         _ => Ok(()),
     }
+}
+
+/// Runs a `mapper` node (its registry entry).
+pub(crate) fn start(stage: &mut Stage<'_>) -> anyhow::Result<()> {
+    let params = stage.params::<MapperParams>()?;
+    let publisher = stage.publisher()?;
+    let mut handler = Mapper::new(stage, params, publisher)?;
+    crate::consume(stage, |stage, frame, received_ns| {
+        handler.handle(stage, frame, received_ns)
+    })?;
+    handler.save_map(stage);
+    Ok(())
 }
 
 #[cfg(test)]

@@ -12,6 +12,9 @@
 //! Log and publish times are the frame's sensor time (`last_point_ns`), so a replayed
 //! capture plays back at the pace it was recorded at.
 
+mod params;
+pub use params::*;
+
 use std::collections::BTreeMap;
 use std::fs::File;
 use std::io::BufWriter;
@@ -24,7 +27,6 @@ use lidarflow_foxglove::{
     boxes_topic, points_topic, trajectory_topic, BoxEncoder, MessageKind, PointCloudEncoder,
     PoseEncoder, MESSAGE_ENCODING, TRANSFORMS_TOPIC,
 };
-use lidarflow_graph::{McapCompression, McapParams};
 use lidarflow_profile::clock::monotonic_ns;
 
 use crate::foxglove::Upstream;
@@ -228,6 +230,18 @@ impl Mcap {
             ),
         }
     }
+}
+
+/// Runs a `mcap` node (its registry entry).
+pub(crate) fn start(stage: &mut Stage<'_>) -> anyhow::Result<()> {
+    let params = stage.params::<McapParams>()?;
+    let mut handler = Mcap::new(stage, params)?;
+    let consumed = crate::consume(stage, |stage, frame, received_ns| {
+        handler.handle(stage, frame, received_ns)
+    });
+    // Whatever ended the loop, what was recorded becomes a whole file.
+    handler.finish(stage);
+    consumed
 }
 
 #[cfg(test)]

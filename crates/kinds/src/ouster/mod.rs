@@ -1,9 +1,12 @@
 //! `ouster`: decode an Ouster sensor's lidar packets, live, replayed or simulated, into
 //! point frames written into shared memory.
 
+mod params;
+pub use params::*;
+
+use crate::sources::{SimScene, SimSource, Source};
 use anyhow::Context;
 use lidarflow_cloud::Point;
-use lidarflow_graph::{OusterParams, SimScene, SimSource, Source};
 use lidarflow_ouster::{
     Decoder, DecoderConfig, DropReason, FrameInfo, FrameSink, PacketOutcome, SensorInfo,
 };
@@ -19,9 +22,9 @@ use crate::velodyne::{scene_and_trajectory, StreetStart};
 use crate::Stage;
 
 /// UDP port Ouster sensors send lidar packets to, unless the metadata names another.
-pub const LIDAR_PORT: u16 = lidarflow_graph::OUSTER_LIDAR_PORT;
+pub const LIDAR_PORT: u16 = OUSTER_LIDAR_PORT;
 /// UDP port Ouster sensors send IMU packets to, unless the metadata names another.
-pub const IMU_PORT: u16 = lidarflow_graph::OUSTER_IMU_PORT;
+pub const IMU_PORT: u16 = OUSTER_IMU_PORT;
 
 /// Runs the node: opens the source, decodes every packet, publishes every frame.
 pub fn run(stage: &mut Stage<'_>, params: &OusterParams) -> anyhow::Result<()> {
@@ -113,7 +116,7 @@ pub fn run(stage: &mut Stage<'_>, params: &OusterParams) -> anyhow::Result<()> {
              (get it from the sensor: {})",
             c.rejected.total(),
             describe_info(&info),
-            lidarflow_graph::METADATA_HOWTO
+            METADATA_HOWTO
         );
     }
     Ok(())
@@ -353,4 +356,10 @@ pub fn new_ouster_simulator(
     };
     lidarflow_sim::OusterSimulator::new(scene, trajectory, config)
         .context("Ouster simulator configuration")
+}
+
+/// Runs a `ouster` node (its registry entry).
+pub(crate) fn start(stage: &mut Stage<'_>) -> anyhow::Result<()> {
+    let params = stage.params::<OusterParams>()?;
+    run(stage, params)
 }

@@ -1,10 +1,13 @@
 //! `passthrough`: republish every frame, after optional busy work and sleep (a stand-in
 //! stage).
 
+mod params;
+pub use params::*;
+
 use std::time::Duration;
 
 use lidarflow_bus::{Frame, FramePublisher};
-use lidarflow_graph::{duration_ns, ms_to_duration, PassthroughParams};
+use lidarflow_graph::{duration_ns, ms_to_duration};
 use lidarflow_profile::clock::monotonic_ns;
 
 use crate::Stage;
@@ -42,4 +45,14 @@ impl Passthrough {
         }
         crate::forward(stage, &self.publisher, frame, received_ns);
     }
+}
+
+/// Runs a `passthrough` node (its registry entry).
+pub(crate) fn start(stage: &mut Stage<'_>) -> anyhow::Result<()> {
+    let params = stage.params::<PassthroughParams>()?;
+    let publisher = stage.publisher()?;
+    let mut handler = Passthrough::new(params, publisher);
+    crate::consume(stage, |stage, frame, received_ns| {
+        handler.handle(stage, frame, received_ns)
+    })
 }

@@ -9,6 +9,9 @@
 //! to `boxes.jsonl`, first cutting back a half line a kill mid-write could have left. With
 //! `fsync`, what was written is also pushed to the disk, against power loss.
 
+mod params;
+pub use params::*;
+
 use std::fmt::Write as _;
 use std::fs::{File, OpenOptions};
 use std::io::{Read as _, Seek as _, SeekFrom, Write as _};
@@ -18,7 +21,6 @@ use anyhow::Context;
 use lidarflow_bus::{BoxSubscriber, Frame};
 use lidarflow_cloud::{ClusterBox, FrameHeader};
 use lidarflow_files::{Encoder, Format};
-use lidarflow_graph::{NodeKind, RecordFsync, RecordParams};
 use lidarflow_profile::clock::monotonic_ns;
 
 use crate::Stage;
@@ -71,7 +73,7 @@ impl Record {
             .input
             .map(|id| (id, &stage.graph.nodes[usize::from(id)]));
         let boxes = match input {
-            Some((id, node)) if matches!(node.kind, NodeKind::Cluster(_)) => {
+            Some((id, node)) if node.kind.params().max_boxes().is_some() => {
                 let spec = lidarflow_node::spec::boxes(stage.graph, id);
                 let path = params.dir.join("boxes.jsonl");
                 let file = open_line_log(&path, &stage.node.name)?;
@@ -326,6 +328,15 @@ impl BoxLog {
         self.line.push_str("]}\n");
         self.out.write_all(self.line.as_bytes())
     }
+}
+
+/// Runs a `record` node (its registry entry).
+pub(crate) fn start(stage: &mut Stage<'_>) -> anyhow::Result<()> {
+    let params = stage.params::<RecordParams>()?;
+    let mut handler = Record::new(stage, params)?;
+    crate::consume(stage, |stage, frame, received_ns| {
+        handler.handle(stage, frame, received_ns)
+    })
 }
 
 #[cfg(test)]

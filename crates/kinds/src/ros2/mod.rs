@@ -7,9 +7,11 @@
 //! Zenoh takes ownership of each message's bytes, so one buffer per message is allocated
 //! (encoded into directly, sized from the previous message).
 
+mod params;
+pub use params::*;
+
 use anyhow::anyhow;
 use lidarflow_bus::{Frame, PoseSubscriber};
-use lidarflow_graph::{NodeKind, Ros2Params};
 use lidarflow_profile::clock::{monotonic_ns, realtime_ns};
 use lidarflow_ros2msg::rmw_zenoh::{
     gid_of, topic_key_expr, Attachment, MessageType, NodeIdentity, Qos, Reliability, POINT_CLOUD2,
@@ -122,7 +124,7 @@ impl Ros2 {
                 .graph
                 .nodes
                 .get(usize::from(id))
-                .is_some_and(|n| matches!(n.kind, NodeKind::Mapper(_)))
+                .is_some_and(|n| n.kind.params().publishes_poses())
         });
         let poses = match mapper_input {
             Some(id) => {
@@ -202,4 +204,13 @@ impl Ros2 {
         }
         stage.frame_done(received_ns, monotonic_ns(), header.source_complete_ns);
     }
+}
+
+/// Runs a `ros2` node (its registry entry).
+pub(crate) fn start(stage: &mut Stage<'_>) -> anyhow::Result<()> {
+    let params = stage.params::<Ros2Params>()?;
+    let mut handler = Ros2::new(stage, params)?;
+    crate::consume(stage, |stage, frame, received_ns| {
+        handler.handle(stage, frame, received_ns)
+    })
 }

@@ -1,9 +1,11 @@
 //! `synthetic`: a simulated spinning LiDAR in a room, publishing frames on its own clock.
 
+mod params;
+pub use params::*;
+
 use std::time::Duration;
 
 use lidarflow_cloud::FrameHeader;
-use lidarflow_graph::SyntheticParams;
 use lidarflow_profile::clock::{monotonic_ns, realtime_ns};
 use lidarflow_sim::{noisy, Room, Scanner, VLP16_ELEVATION_DEG};
 
@@ -69,4 +71,10 @@ pub fn run(stage: &mut Stage<'_>, params: &SyntheticParams) -> anyhow::Result<()
         next_ns = next_ns.saturating_add(period_ns).max(monotonic_ns());
     }
     Ok(())
+}
+
+/// Runs a `synthetic` node (its registry entry).
+pub(crate) fn start(stage: &mut Stage<'_>) -> anyhow::Result<()> {
+    let params = stage.params::<SyntheticParams>()?;
+    run(stage, params)
 }

@@ -1,11 +1,14 @@
 //! `velodyne`: decode a Velodyne sensor's packets, live, replayed or simulated, into
 //! point frames written straight into shared memory.
 
+mod params;
+pub use params::*;
+
 use std::path::Path;
 
+use crate::sources::{SimScene, SimSource, Source};
 use anyhow::Context;
 use lidarflow_cloud::Point;
-use lidarflow_graph::{SimScene, SimSource, Source, VelodyneParams};
 use lidarflow_pcap::Pacer;
 use lidarflow_profile::clock::{monotonic_ns, realtime_ns};
 use lidarflow_velodyne::{
@@ -313,4 +316,10 @@ pub fn scene_and_trajectory(
             )
         }
     }
+}
+
+/// Runs a `velodyne` node (its registry entry).
+pub(crate) fn start(stage: &mut Stage<'_>) -> anyhow::Result<()> {
+    let params = stage.params::<VelodyneParams>()?;
+    run(stage, params)
 }

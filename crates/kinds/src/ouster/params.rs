@@ -1,19 +1,24 @@
-//! `ouster` nodes: where packets come from, and the sensor metadata that decodes them.
+//! `kind = "ouster"`: where packets come from, and the sensor metadata that decodes them.
 
 use std::ops::Range;
 use std::path::{Path, PathBuf};
+use std::sync::Arc;
 
+use lidarflow_graph::read::{Checker, DataKind, Entries, KindDef, KindParams, NodeTable};
 use lidarflow_ouster::SensorInfo;
 
-use crate::sensor::{SensorPort, Source};
-use crate::validate::{Checker, Entries};
+use crate::read::Reader;
+use crate::sources::{SensorPort, Source};
 
 /// UDP port Ouster sensors send lidar packets to (factory setting).
 pub const OUSTER_LIDAR_PORT: u16 = 7502;
+
 /// UDP port Ouster sensors send IMU packets to (factory setting).
 pub const OUSTER_IMU_PORT: u16 = 7503;
+
 /// Columns per frame of `sim://`: the simulator is an OS1 in lidar mode 1024x10.
 pub const SIM_COLUMNS_PER_FRAME: usize = 1024;
+
 /// Channels of `sim://`: the simulator is an OS1-64.
 pub const SIM_CHANNELS: usize = 64;
 
@@ -57,7 +62,7 @@ impl OusterParams {
 }
 
 /// Every key an `ouster` node may have besides the common ones.
-pub(crate) const OUSTER_KEYS: &[&str] = &[
+pub const OUSTER_KEYS: &[&str] = &[
     "metadata",
     "source",
     "speed",
@@ -71,7 +76,7 @@ pub(crate) const OUSTER_KEYS: &[&str] = &[
     "sensor_address",
 ];
 
-impl Checker<'_> {
+impl Reader<'_, '_> {
     /// Reads and checks an `ouster` node's parameters, reading its metadata file (None
     /// when a required one is missing or wrong; every problem is reported).
     pub(crate) fn ouster(
@@ -153,7 +158,7 @@ impl Checker<'_> {
 }
 
 /// `key = value` pairs of an ouster node for `lidarflow check`.
-pub(crate) fn describe(p: &OusterParams) -> Vec<(&'static str, String)> {
+pub fn describe(p: &OusterParams) -> Vec<(&'static str, String)> {
     let mut out = Vec::new();
     out.push((
         "metadata",
@@ -183,7 +188,7 @@ pub(crate) fn describe(p: &OusterParams) -> Vec<(&'static str, String)> {
             ),
         ));
     }
-    crate::sensor::describe_source(&p.source, &mut out);
+    crate::sources::describe_source(&p.source, &mut out);
     if let Some(m) = p.max_points {
         out.push(("max_points", m.to_string()));
     }
@@ -191,4 +196,38 @@ pub(crate) fn describe(p: &OusterParams) -> Vec<(&'static str, String)> {
         out.push(("frames", f.to_string()));
     }
     out
+}
+
+/// The `ouster` kind, for the registry.
+pub const KIND: KindDef = KindDef {
+    name: "ouster",
+    keys: OUSTER_KEYS,
+    read,
+};
+
+fn read(c: &mut Checker<'_>, t: &mut NodeTable<'_, '_, '_>) -> Option<Arc<dyn KindParams>> {
+    let params = Reader(c).ouster(t.entries, t.name, t.name_span.clone(), t.base_dir)?;
+    Some(Arc::new(params))
+}
+
+impl KindParams for OusterParams {
+    fn consumes(&self) -> Option<DataKind> {
+        None
+    }
+    fn produces(&self) -> Option<DataKind> {
+        Some(DataKind::Points)
+    }
+    fn frame_capacity(&self) -> Option<usize> {
+        Some(OusterParams::frame_capacity(self))
+    }
+    fn replays_at_max(&self) -> bool {
+        self.source.replays_at_max()
+    }
+    fn rate_hz(&self) -> Option<f64> {
+        let mode = self.info.as_ref().and_then(|i| i.lidar_mode);
+        Some(mode.map_or(10.0, |m| f64::from(m.fps)))
+    }
+    fn describe(&self) -> Vec<(&'static str, String)> {
+        describe(self)
+    }
 }

@@ -1,13 +1,15 @@
-//! Nodes that talk Zenoh: `ros2` (frames and poses to ROS 2 through rmw_zenoh's
-//! conventions), `bridge_out` and `bridge_in` (a topic carried between two graphs on two
-//! computers).
+//! `kind = "bridge_out"` and `kind = "bridge_in"`: the Zenoh endpoint both ends (and
+//! `ros2`) open, the remote graph and node, the clock.
 
 use std::ops::Range;
+use std::sync::Arc;
 
+use lidarflow_graph::read::{
+    hint, Checker, DataKind, Entries, KindDef, KindParams, NodeTable, Value,
+};
 use toml::de::DeValue;
 
-use crate::suggest::hint;
-use crate::validate::{Checker, Entries, Value};
+use crate::read::Reader;
 
 /// How a node's Zenoh session reaches the others.
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -40,55 +42,9 @@ impl ZenohMode {
     }
 }
 
-/// Default `connect` of a `ros2` node: the Zenoh router a ROS 2 system with rmw_zenoh
-/// runs on each computer (`ros2 run rmw_zenoh_cpp rmw_zenohd`), where rmw_zenoh's own
-/// nodes connect by default.
-pub const DEFAULT_ROS2_CONNECT: &str = "tcp/localhost:7447";
-
 /// Default `listen` of a `bridge_out` node: every address, port 7450 (Zenoh's own
 /// default is 7447, which a ROS 2 router on the same computer already holds).
 pub const DEFAULT_BRIDGE_LISTEN: &str = "tcp/0.0.0.0:7450";
-
-/// Default `domain_id`: ROS 2's default domain.
-pub const DEFAULT_DOMAIN_ID: u32 = 0;
-
-/// The largest `domain_id` ROS 2 allows (DDS's port arithmetic; rmw_zenoh keeps the
-/// same range).
-pub const MAX_DOMAIN_ID: u32 = 232;
-
-/// Default `topic` of a `ros2` node.
-pub const DEFAULT_ROS2_TOPIC: &str = "/lidarflow/points";
-
-/// Default `pose_topic` of a `ros2` node.
-pub const DEFAULT_ROS2_POSE_TOPIC: &str = "/lidarflow/pose";
-
-/// Default `frame_id`: the sensor's frame, as ROS drivers call theirs (`velodyne`,
-/// `os_sensor`) only per driver; `lidar` is neutral.
-pub const DEFAULT_FRAME_ID: &str = "lidar";
-
-/// Default `map_frame_id`: REP-105's name for the fixed world frame.
-pub const DEFAULT_MAP_FRAME_ID: &str = "map";
-
-/// Parameters of a `ros2` sink.
-#[derive(Debug, Clone, PartialEq, Eq)]
-pub struct Ros2Params {
-    /// Where the Zenoh session connects and listens.
-    pub endpoint: ZenohEndpoint,
-    /// The ROS domain.
-    pub domain_id: u32,
-    /// The PointCloud2 topic (absolute ROS name).
-    pub topic: String,
-    /// The PoseStamped topic when the input is a mapper.
-    pub pose_topic: String,
-    /// The clouds' `header.frame_id`.
-    pub frame_id: String,
-    /// The poses' `header.frame_id`.
-    pub map_frame_id: String,
-    /// The ROS node name the topics appear under.
-    pub node_name: String,
-    /// The ROS namespace of that node (`/` for none).
-    pub namespace: String,
-}
 
 /// Parameters of a `bridge_out` sink.
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -143,81 +99,17 @@ pub fn bridge_key_expr(graph: &str, node: &str) -> String {
 /// any sensor's frame.
 pub const MAX_BRIDGE_POINTS: i128 = 4 * 1024 * 1024;
 
-pub(crate) const ROS2_KEYS: &[&str] = &[
-    "mode",
-    "connect",
-    "listen",
-    "domain_id",
-    "topic",
-    "pose_topic",
-    "frame_id",
-    "map_frame_id",
-    "node_name",
-    "namespace",
-];
-pub(crate) const BRIDGE_OUT_KEYS: &[&str] = &["mode", "connect", "listen"];
-pub(crate) const BRIDGE_IN_KEYS: &[&str] =
-    &["mode", "connect", "listen", "from", "max_points", "clock"];
+/// Every key a `bridge_out` node may have besides the common ones.
+pub const BRIDGE_OUT_KEYS: &[&str] = &["mode", "connect", "listen"];
+
+/// Every key a `bridge_in` node may have besides the common ones.
+pub const BRIDGE_IN_KEYS: &[&str] = &["mode", "connect", "listen", "from", "max_points", "clock"];
 
 const MODES: &[&str] = &["peer", "client"];
+
 const CLOCKS: &[&str] = &["synced", "estimate"];
 
-impl Checker<'_> {
-    /// A `ros2` node's parameters.
-    pub(crate) fn ros2(
-        &mut self,
-        entries: &mut Entries<'_, '_>,
-        name: &str,
-        name_span: Range<usize>,
-    ) -> Ros2Params {
-        let at = format!("in node `{name}`");
-        let endpoint = self.endpoint(entries, &at, name_span.start, &[DEFAULT_ROS2_CONNECT], &[]);
-        let mut params = Ros2Params {
-            endpoint,
-            domain_id: DEFAULT_DOMAIN_ID,
-            topic: DEFAULT_ROS2_TOPIC.to_string(),
-            pose_topic: DEFAULT_ROS2_POSE_TOPIC.to_string(),
-            frame_id: DEFAULT_FRAME_ID.to_string(),
-            map_frame_id: DEFAULT_MAP_FRAME_ID.to_string(),
-            node_name: name.replace('-', "_"),
-            namespace: "/".to_string(),
-        };
-        if let Some((_, v)) = entries.take("domain_id") {
-            let what = format!("`domain_id` {at}");
-            if let Some(d) = self.integer(v, &what, 0..=i128::from(MAX_DOMAIN_ID), "") {
-                params.domain_id = u32::try_from(d).unwrap_or(DEFAULT_DOMAIN_ID);
-            }
-        }
-        for key in ["topic", "pose_topic", "namespace"] {
-            let Some((_, v)) = entries.take(key) else {
-                continue;
-            };
-            let Some(text) = self.ros_name(v, &format!("`{key}` {at}"), key == "namespace") else {
-                continue;
-            };
-            match key {
-                "topic" => params.topic = text,
-                "pose_topic" => params.pose_topic = text,
-                _ => params.namespace = text,
-            }
-        }
-        for key in ["frame_id", "map_frame_id", "node_name"] {
-            let Some((_, v)) = entries.take(key) else {
-                continue;
-            };
-            let what = format!("`{key}` {at}");
-            let Some(text) = self.token_string(v, &what, key == "node_name") else {
-                continue;
-            };
-            match key {
-                "frame_id" => params.frame_id = text,
-                "map_frame_id" => params.map_frame_id = text,
-                _ => params.node_name = text,
-            }
-        }
-        params
-    }
-
+impl Reader<'_, '_> {
     /// A `bridge_out` node's parameters.
     pub(crate) fn bridge_out(
         &mut self,
@@ -315,7 +207,7 @@ impl Checker<'_> {
     }
 
     /// `mode`, `connect` and `listen`, with defaults.
-    fn endpoint(
+    pub(crate) fn endpoint(
         &mut self,
         entries: &mut Entries<'_, '_>,
         at: &str,
@@ -368,7 +260,12 @@ impl Checker<'_> {
     }
 
     /// An array of `tcp/HOST:PORT` locators (port 0 only where listening).
-    fn locators(&mut self, value: &Value<'_>, what: &str, listening: bool) -> Option<Vec<String>> {
+    pub(crate) fn locators(
+        &mut self,
+        value: &Value<'_>,
+        what: &str,
+        listening: bool,
+    ) -> Option<Vec<String>> {
         let DeValue::Array(items) = value.get_ref() else {
             let found = self.found(value);
             self.error(
@@ -396,40 +293,13 @@ impl Checker<'_> {
         ok.then_some(out)
     }
 
-    /// A ROS name: absolute (`/a/b`), letters, digits, `_` and `/`, no `//`, not ending
-    /// in `/` (a namespace may be just `/`).
-    fn ros_name(&mut self, value: &Value<'_>, what: &str, namespace: bool) -> Option<String> {
-        let text = match value.get_ref() {
-            DeValue::String(s) => s.to_string(),
-            _ => String::new(),
-        };
-        let valid = text.starts_with('/')
-            && (namespace && text == "/"
-                || !text.ends_with('/')
-                    && !text.contains("//")
-                    && text
-                        .split('/')
-                        .skip(1)
-                        .all(|part| part.chars().next().is_some_and(|c| !c.is_ascii_digit())))
-            && text
-                .chars()
-                .all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '/');
-        if !valid {
-            let found = self.found(value);
-            self.error(
-                value.span().start,
-                format!(
-                    "{what} must be an absolute ROS name like \"/lidar/points\" (letters, \
-                     digits and `_` between single `/`, no part starting with a digit), found {found}"
-                ),
-            );
-            return None;
-        }
-        Some(text)
-    }
-
     /// A frame id or ROS node name: letters, digits and `_` (a frame id also `/`).
-    fn token_string(&mut self, value: &Value<'_>, what: &str, node_name: bool) -> Option<String> {
+    pub(crate) fn token_string(
+        &mut self,
+        value: &Value<'_>,
+        what: &str,
+        node_name: bool,
+    ) -> Option<String> {
         let text = match value.get_ref() {
             DeValue::String(s) => s.to_string(),
             _ => String::new(),
@@ -457,7 +327,7 @@ impl Checker<'_> {
     }
 
     /// `"GRAPH/NODE"`, both valid names.
-    fn graph_node(&mut self, value: &Value<'_>, what: &str) -> Option<(String, String)> {
+    pub(crate) fn graph_node(&mut self, value: &Value<'_>, what: &str) -> Option<(String, String)> {
         let parts = match value.get_ref() {
             DeValue::String(s) => s
                 .split_once('/')
@@ -465,7 +335,8 @@ impl Checker<'_> {
             _ => None,
         };
         let valid = parts.as_ref().is_some_and(|(g, n)| {
-            crate::validate::name_problem(g).is_none() && crate::validate::name_problem(n).is_none()
+            lidarflow_graph::read::name_problem(g).is_none()
+                && lidarflow_graph::read::name_problem(n).is_none()
         });
         if !valid {
             let found = self.found(value);
@@ -514,7 +385,7 @@ fn locator_problem(locator: &str, listening: bool) -> Option<String> {
 }
 
 /// `key = value` pairs of a Zenoh endpoint, for `lidarflow check`.
-fn describe_endpoint(e: &ZenohEndpoint) -> Vec<(&'static str, String)> {
+pub fn describe_endpoint(e: &ZenohEndpoint) -> Vec<(&'static str, String)> {
     vec![
         ("mode", e.mode.as_str().to_string()),
         ("connect", format!("{:?}", e.connect)),
@@ -522,28 +393,13 @@ fn describe_endpoint(e: &ZenohEndpoint) -> Vec<(&'static str, String)> {
     ]
 }
 
-/// `key = value` pairs of a `ros2` node, for `lidarflow check`.
-pub(crate) fn describe_ros2(p: &Ros2Params) -> Vec<(&'static str, String)> {
-    let mut out = describe_endpoint(&p.endpoint);
-    out.extend([
-        ("domain_id", p.domain_id.to_string()),
-        ("topic", p.topic.clone()),
-        ("pose_topic", p.pose_topic.clone()),
-        ("frame_id", p.frame_id.clone()),
-        ("map_frame_id", p.map_frame_id.clone()),
-        ("node_name", p.node_name.clone()),
-        ("namespace", p.namespace.clone()),
-    ]);
-    out
-}
-
 /// `key = value` pairs of a `bridge_out` node.
-pub(crate) fn describe_bridge_out(p: &BridgeOutParams) -> Vec<(&'static str, String)> {
+pub fn describe_bridge_out(p: &BridgeOutParams) -> Vec<(&'static str, String)> {
     describe_endpoint(&p.endpoint)
 }
 
 /// `key = value` pairs of a `bridge_in` node.
-pub(crate) fn describe_bridge_in(p: &BridgeInParams) -> Vec<(&'static str, String)> {
+pub fn describe_bridge_in(p: &BridgeInParams) -> Vec<(&'static str, String)> {
     let mut out = describe_endpoint(&p.endpoint);
     out.extend([
         ("from", format!("{}/{}", p.graph, p.node)),
@@ -551,6 +407,60 @@ pub(crate) fn describe_bridge_in(p: &BridgeInParams) -> Vec<(&'static str, Strin
         ("clock", p.clock.as_str().to_string()),
     ]);
     out
+}
+
+/// The `bridge_out` kind, for the registry.
+pub const BRIDGE_OUT: KindDef = KindDef {
+    name: "bridge_out",
+    keys: BRIDGE_OUT_KEYS,
+    read: read_out,
+};
+
+/// The `bridge_in` kind, for the registry.
+pub const BRIDGE_IN: KindDef = KindDef {
+    name: "bridge_in",
+    keys: BRIDGE_IN_KEYS,
+    read: read_in,
+};
+
+fn read_out(c: &mut Checker<'_>, t: &mut NodeTable<'_, '_, '_>) -> Option<Arc<dyn KindParams>> {
+    Some(Arc::new(Reader(c).bridge_out(
+        t.entries,
+        t.name,
+        t.name_span.clone(),
+    )))
+}
+
+fn read_in(c: &mut Checker<'_>, t: &mut NodeTable<'_, '_, '_>) -> Option<Arc<dyn KindParams>> {
+    let params = Reader(c).bridge_in(t.entries, t.name, t.name_span.clone())?;
+    Some(Arc::new(params))
+}
+
+impl KindParams for BridgeOutParams {
+    fn consumes(&self) -> Option<DataKind> {
+        Some(DataKind::Points)
+    }
+    fn produces(&self) -> Option<DataKind> {
+        None
+    }
+    fn describe(&self) -> Vec<(&'static str, String)> {
+        describe_bridge_out(self)
+    }
+}
+
+impl KindParams for BridgeInParams {
+    fn consumes(&self) -> Option<DataKind> {
+        None
+    }
+    fn produces(&self) -> Option<DataKind> {
+        Some(DataKind::Points)
+    }
+    fn frame_capacity(&self) -> Option<usize> {
+        Some(self.max_points)
+    }
+    fn describe(&self) -> Vec<(&'static str, String)> {
+        describe_bridge_in(self)
+    }
 }
 
 #[cfg(test)]

@@ -3,18 +3,18 @@
 //! The graph checks what the launcher needs (the command, what the node publishes, how
 //! large its frames can be); every other key of the node's table is the program's own
 //! parameter, which the program reads and checks itself when it starts
-//! (`lidarflow_graph::node_params`), with the same line-and-column messages.
+//! (`lidarflow_node::NodeSpec::params`), with the same line-and-column messages.
 
 use std::os::unix::fs::PermissionsExt;
 use std::path::{Path, PathBuf};
+use std::sync::Arc;
 
+use lidarflow_graph::read::{Checker, DataKind, Entries, KindDef, KindParams, NodeTable, Value};
 use toml::de::DeValue;
 
-use crate::validate::{Checker, Entries, Value};
-use crate::DataKind;
+use crate::read::Reader;
 
-/// Keys of an `exec` node the graph reads; the others are the program's.
-pub const EXEC_KEYS: &[&str] = &["command", "publishes", "max_points"];
+pub use lidarflow_graph::EXEC_KEYS;
 
 /// The most points one frame of an `exec` source may carry (as a `file` source's
 /// frames): 2^26 points are 1.6 GB of shared memory per buffered frame.
@@ -35,7 +35,7 @@ pub struct ExecParams {
 }
 
 /// `key = value` pairs for `lidarflow check`.
-pub(crate) fn describe(p: &ExecParams) -> Vec<(&'static str, String)> {
+pub fn describe(p: &ExecParams) -> Vec<(&'static str, String)> {
     let mut out = vec![
         ("command", format!("{:?}", p.command)),
         (
@@ -50,7 +50,7 @@ pub(crate) fn describe(p: &ExecParams) -> Vec<(&'static str, String)> {
     out
 }
 
-impl Checker<'_> {
+impl Reader<'_, '_> {
     /// Reads an `exec` node's own keys; the rest of its table is left to the program.
     pub(crate) fn exec(
         &mut self,
@@ -127,7 +127,12 @@ impl Checker<'_> {
     }
 
     /// `command = ["program", "arg", ...]`, the program checked to be executable.
-    fn command(&mut self, value: &Value<'_>, at: &str, base_dir: &Path) -> Option<Vec<String>> {
+    pub(crate) fn command(
+        &mut self,
+        value: &Value<'_>,
+        at: &str,
+        base_dir: &Path,
+    ) -> Option<Vec<String>> {
         let DeValue::Array(items) = value.get_ref() else {
             let found = self.found(value);
             self.error(
@@ -216,4 +221,40 @@ fn which(name: &str) -> Option<PathBuf> {
         .find(|p| {
             std::fs::metadata(p).is_ok_and(|m| m.is_file() && m.permissions().mode() & 0o111 != 0)
         })
+}
+
+/// The `exec` kind, for the registry.
+pub const KIND: KindDef = KindDef {
+    name: "exec",
+    keys: EXEC_KEYS,
+    read,
+};
+
+fn read(c: &mut Checker<'_>, t: &mut NodeTable<'_, '_, '_>) -> Option<Arc<dyn KindParams>> {
+    let exec = Reader(c).exec(t.entries, t.name, t.name_span.start, t.reads, t.base_dir);
+    // The rest of the table is the program's: it checks its keys itself.
+    let program_keys: Vec<String> = t
+        .entries
+        .unread()
+        .map(|(k, _)| k.get_ref().to_string())
+        .collect();
+    for key in &program_keys {
+        t.entries.take(key);
+    }
+    Some(Arc::new(exec?))
+}
+
+impl KindParams for ExecParams {
+    fn consumes(&self) -> Option<DataKind> {
+        self.reads.then_some(DataKind::Points)
+    }
+    fn produces(&self) -> Option<DataKind> {
+        self.publishes
+    }
+    fn frame_capacity(&self) -> Option<usize> {
+        self.max_points
+    }
+    fn describe(&self) -> Vec<(&'static str, String)> {
+        describe(self)
+    }
 }

@@ -1,12 +1,13 @@
-//! The `mapper` node: LiDAR odometry and mapping, whose parameters are
-//! `lidarflow-register`'s own [`OdometryConfig`], checked by its `validate`.
+//! `kind = "mapper"`: odometry settings, the initial map, and what it saves.
 
 use std::path::{Path, PathBuf};
+use std::sync::Arc;
 
+use lidarflow_graph::read::{Checker, DataKind, Entries, KindDef, KindParams, NodeTable, Value};
 use lidarflow_register::{Metric, OdometryConfig};
 use toml::de::DeValue;
 
-use crate::validate::{Checker, Entries, Value};
+use crate::read::Reader;
 
 /// Parameters of a `mapper` node.
 #[derive(Debug, Clone, PartialEq)]
@@ -115,7 +116,7 @@ impl CloudFormat {
 }
 
 /// Mapper keys, in the spelling of graph files.
-pub(crate) const MAPPER_KEYS: &[&str] = &[
+pub const MAPPER_KEYS: &[&str] = &[
     "max_range_m",
     "min_range_m",
     "voxel_size_m",
@@ -133,7 +134,7 @@ pub(crate) const MAPPER_KEYS: &[&str] = &[
     "dynamic_threshold_m",
 ];
 
-impl Checker<'_> {
+impl Reader<'_, '_> {
     /// A mapper node's parameters.
     pub(crate) fn mapper(
         &mut self,
@@ -267,14 +268,14 @@ impl Checker<'_> {
     }
 
     /// A positive, finite number of metres (below 1e6: anything larger is a typo).
-    fn metres(&mut self, value: &Value<'_>, what: &str) -> Option<f64> {
+    pub(crate) fn metres(&mut self, value: &Value<'_>, what: &str) -> Option<f64> {
         self.number(value, what, "a positive number of metres", |m| {
             m > 0.0 && m < 1e6
         })
     }
 
     /// A `.pcd` or `.ply` path; `must_exist` for a file that is read.
-    fn cloud_file(
+    pub(crate) fn cloud_file(
         &mut self,
         value: &Value<'_>,
         what: &str,
@@ -305,7 +306,7 @@ impl Checker<'_> {
 }
 
 /// `key = value` pairs of a mapper node for `lidarflow check`.
-pub(crate) fn describe_mapper(p: &MapperParams) -> Vec<(&'static str, String)> {
+fn describe(p: &MapperParams) -> Vec<(&'static str, String)> {
     let o = &p.odometry;
     let file = |f: Option<&Path>| f.map_or_else(|| "none".to_string(), |p| p.display().to_string());
     vec![
@@ -333,4 +334,30 @@ pub(crate) fn describe_mapper(p: &MapperParams) -> Vec<(&'static str, String)> {
                 .map_or_else(|| "off".to_string(), |m| m.to_string()),
         ),
     ]
+}
+
+/// The `mapper` kind, for the registry.
+pub const KIND: KindDef = KindDef {
+    name: "mapper",
+    keys: MAPPER_KEYS,
+    read,
+};
+
+fn read(c: &mut Checker<'_>, t: &mut NodeTable<'_, '_, '_>) -> Option<Arc<dyn KindParams>> {
+    Some(Arc::new(Reader(c).mapper(t.entries, &t.at(), t.base_dir)))
+}
+
+impl KindParams for MapperParams {
+    fn consumes(&self) -> Option<DataKind> {
+        Some(DataKind::Points)
+    }
+    fn produces(&self) -> Option<DataKind> {
+        Some(DataKind::Points)
+    }
+    fn publishes_poses(&self) -> bool {
+        true
+    }
+    fn describe(&self) -> Vec<(&'static str, String)> {
+        describe(self)
+    }
 }

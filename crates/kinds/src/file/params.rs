@@ -1,4 +1,4 @@
-//! `file` sources: point cloud files (one file, a folder, or a glob) played as frames.
+//! `kind = "file"`: point cloud files (one file, a folder, or a glob) played as frames.
 //!
 //! The file list is resolved, and each file's point count read from its header, when the
 //! graph is loaded (as an `ouster` node reads its metadata then): the topic must be sized
@@ -7,13 +7,14 @@
 
 use std::ops::Range;
 use std::path::{Path, PathBuf};
+use std::sync::Arc;
 
 use lidarflow_files::Format;
+use lidarflow_graph::read::{Checker, DataKind, Entries, KindDef, KindParams, NodeTable};
 use toml::de::DeValue;
 
-use crate::suggest::hint;
-use crate::validate::{Checker, Entries};
-use crate::{Speed, DEFAULT_RATE_HZ, MAX_RATE_HZ, MIN_FILE_RATE_HZ};
+use crate::read::Reader;
+use crate::sources::{Speed, DEFAULT_RATE_HZ, MAX_RATE_HZ, MIN_FILE_RATE_HZ};
 
 /// Parameters of a `file` source.
 #[derive(Debug, Clone, PartialEq)]
@@ -40,7 +41,7 @@ pub struct FileParams {
 }
 
 /// Every key a `file` node may have besides the common ones.
-pub(crate) const FILE_KEYS: &[&str] = &[
+pub const FILE_KEYS: &[&str] = &[
     "path",
     "format",
     "rate_hz",
@@ -53,7 +54,7 @@ pub(crate) const FILE_KEYS: &[&str] = &[
 /// The most points `max_points` may ask for (a topic preallocates them per sample).
 const MAX_POINTS_LIMIT: i128 = 100_000_000;
 
-impl Checker<'_> {
+impl Reader<'_, '_> {
     /// Reads and checks a `file` node's parameters, listing its files and reading their
     /// headers (None when a problem was reported).
     pub(crate) fn file_source(
@@ -177,38 +178,6 @@ impl Checker<'_> {
             max_points,
         })
     }
-
-    /// A `format` value: one of the point cloud format names.
-    pub(crate) fn format(
-        &mut self,
-        value: &crate::validate::Value<'_>,
-        at: &str,
-    ) -> Option<Format> {
-        let names = Format::names();
-        match value.get_ref() {
-            DeValue::String(s) => {
-                if let Some(format) = Format::from_name(s) {
-                    return Some(format);
-                }
-                let hint = hint(s, &names, "the formats are");
-                self.error(
-                    value.span().start,
-                    format!("unknown point cloud format `{s}` {at}{hint}"),
-                );
-            }
-            _ => {
-                let found = self.found(value);
-                self.error(
-                    value.span().start,
-                    format!(
-                        "`format` {at} must be a string naming a point cloud format ({}), found {found}",
-                        names.join(", ")
-                    ),
-                );
-            }
-        }
-        None
-    }
 }
 
 /// True when `name` matches `pattern` (`*` any run of characters, `?` any one).
@@ -291,7 +260,7 @@ fn list_files(path: &Path, format: Option<Format>) -> Result<Vec<PathBuf>, Strin
 }
 
 /// `key = value` pairs of a file node for `lidarflow check`.
-pub(crate) fn describe(p: &FileParams) -> Vec<(&'static str, String)> {
+pub fn describe(p: &FileParams) -> Vec<(&'static str, String)> {
     let mut out = vec![
         ("path", p.path.display().to_string()),
         ("files", p.files.len().to_string()),
@@ -315,6 +284,39 @@ pub(crate) fn describe(p: &FileParams) -> Vec<(&'static str, String)> {
     }
     out.push(("max_points", p.max_points.to_string()));
     out
+}
+
+/// The `file` kind, for the registry.
+pub const KIND: KindDef = KindDef {
+    name: "file",
+    keys: FILE_KEYS,
+    read,
+};
+
+fn read(c: &mut Checker<'_>, t: &mut NodeTable<'_, '_, '_>) -> Option<Arc<dyn KindParams>> {
+    let params = Reader(c).file_source(t.entries, t.name, t.name_span.clone(), t.base_dir)?;
+    Some(Arc::new(params))
+}
+
+impl KindParams for FileParams {
+    fn consumes(&self) -> Option<DataKind> {
+        None
+    }
+    fn produces(&self) -> Option<DataKind> {
+        Some(DataKind::Points)
+    }
+    fn frame_capacity(&self) -> Option<usize> {
+        Some(self.max_points)
+    }
+    fn replays_at_max(&self) -> bool {
+        self.speed == Speed::Max
+    }
+    fn rate_hz(&self) -> Option<f64> {
+        Some(self.rate_hz)
+    }
+    fn describe(&self) -> Vec<(&'static str, String)> {
+        describe(self)
+    }
 }
 
 #[cfg(test)]

@@ -1,13 +1,15 @@
 //! Packet sources shared by the sensor kinds (`velodyne`, `ouster`): live UDP, a
 //! paced pcap replay, and the pacing helpers the simulators use.
 
+mod params;
+pub use params::*;
+
 use std::fs::File;
 use std::io::BufReader;
 use std::path::Path;
 use std::time::Duration;
 
 use anyhow::Context;
-use lidarflow_graph::{PcapSource, Speed, UdpSource};
 use lidarflow_pcap::{Filter, Pacer, Reader};
 use lidarflow_profile::clock::monotonic_ns;
 
@@ -289,4 +291,12 @@ impl<'a, 'g> ShmSink<'a, 'g> {
             ));
         }
     }
+}
+
+/// Where a sensor node (`velodyne`, `ouster`) gets its packets; `None` for other kinds.
+pub fn of(kind: &lidarflow_graph::NodeKind) -> Option<&Source> {
+    let velodyne = kind
+        .get::<crate::velodyne::VelodyneParams>()
+        .map(|p| &p.source);
+    velodyne.or_else(|| kind.get::<crate::ouster::OusterParams>().map(|p| &p.source))
 }

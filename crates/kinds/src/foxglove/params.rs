@@ -1,12 +1,15 @@
-//! The viewer sinks: `foxglove` (a live Foxglove WebSocket server) and `mcap` (an MCAP
-//! recording Foxglove opens).
+//! `kind = "foxglove"`: where the Foxglove WebSocket server listens, and what the
+//! viewer sinks (`foxglove`, `mcap`) share: frame ids and the trajectory's length.
 
 use std::net::SocketAddr;
-use std::path::{Path, PathBuf};
+use std::sync::Arc;
 
+use lidarflow_graph::read::{
+    Checker, DataKind, Entries, KindDef, KindParams, NodeTable, TOML_INT_MAX,
+};
 use toml::de::DeValue;
 
-use crate::validate::{Checker, Entries, TOML_INT_MAX};
+use crate::read::Reader;
 
 /// Default `listen`: this machine only, on the port Foxglove's "Open connection" dialog
 /// suggests. Not `0.0.0.0`: the protocol has no authentication, so any host that can
@@ -20,18 +23,6 @@ pub const DEFAULT_FRAME_ID: &str = "sensor";
 /// Default `trajectory_poses`: 1000 poses are 100 s at 10 Hz, about 75 kB per
 /// trajectory message (a tenth of a VLP-16 frame's points).
 pub const DEFAULT_TRAJECTORY_POSES: usize = 1000;
-
-/// Default `chunk_size_bytes`: 4 MiB holds about six VLP-16 frames; large enough for
-/// zstd to find the repetition across frames, small enough that Foxglove seeking
-/// decompresses little it does not show, and a killed recorder loses at most that much.
-pub const DEFAULT_CHUNK_SIZE_BYTES: u64 = 4 * 1024 * 1024;
-
-/// Smallest `chunk_size_bytes`: below 64 KiB a chunk holds less than one frame and its
-/// index records outweigh it.
-pub const MIN_CHUNK_SIZE_BYTES: u64 = 64 * 1024;
-
-/// Largest `chunk_size_bytes`: 1 GiB, beyond it the chunk held in memory is the problem.
-pub const MAX_CHUNK_SIZE_BYTES: u64 = 1024 * 1024 * 1024;
 
 /// Largest `trajectory_poses`: a million poses (over a day at 10 Hz) is 75 MB per
 /// message, already more than a viewer wants per frame.
@@ -64,54 +55,10 @@ pub struct FoxgloveParams {
     pub output: ViewerOutput,
 }
 
-/// Chunk compression of an MCAP file.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum McapCompression {
-    /// zstd (Foxglove's and the `mcap` CLI's default).
-    Zstd,
-    /// LZ4: faster, larger.
-    Lz4,
-    /// None.
-    None,
-}
-
-impl McapCompression {
-    /// The spelling in a graph file.
-    pub fn as_str(self) -> &'static str {
-        match self {
-            McapCompression::Zstd => "zstd",
-            McapCompression::Lz4 => "lz4",
-            McapCompression::None => "none",
-        }
-    }
-}
-
-/// Parameters of an `mcap` sink: records its input into an MCAP file.
-#[derive(Debug, Clone, PartialEq, Eq)]
-pub struct McapParams {
-    /// The file, resolved against the graph file's folder; ends in `.mcap`.
-    pub path: PathBuf,
-    /// Chunk compression.
-    pub compression: McapCompression,
-    /// Uncompressed bytes per chunk.
-    pub chunk_size_bytes: u64,
-    /// Frame ids and trajectory length.
-    pub output: ViewerOutput,
-}
-
 /// `foxglove` keys, in the spelling of graph files.
-pub(crate) const FOXGLOVE_KEYS: &[&str] = &["listen", "frame_id", "trajectory_poses"];
+pub const FOXGLOVE_KEYS: &[&str] = &["listen", "frame_id", "trajectory_poses"];
 
-/// `mcap` keys, in the spelling of graph files.
-pub(crate) const MCAP_KEYS: &[&str] = &[
-    "path",
-    "compression",
-    "chunk_size_bytes",
-    "frame_id",
-    "trajectory_poses",
-];
-
-impl Checker<'_> {
+impl Reader<'_, '_> {
     /// A `foxglove` node's parameters.
     pub(crate) fn foxglove(&mut self, entries: &mut Entries<'_, '_>, at: &str) -> FoxgloveParams {
         let mut listen: SocketAddr = DEFAULT_LISTEN
@@ -137,82 +84,17 @@ impl Checker<'_> {
         FoxgloveParams { listen, output }
     }
 
-    /// An `mcap` node's parameters.
-    pub(crate) fn mcap(
+    /// `frame_id` and `trajectory_poses`, shared by both viewer sinks.
+    pub(crate) fn viewer_output(
         &mut self,
         entries: &mut Entries<'_, '_>,
-        name: &str,
-        name_start: usize,
-        base_dir: &Path,
-    ) -> McapParams {
-        let at = format!("in node `{name}`");
-        let mut params = McapParams {
-            path: PathBuf::new(),
-            compression: McapCompression::Zstd,
-            chunk_size_bytes: DEFAULT_CHUNK_SIZE_BYTES,
-            output: ViewerOutput::default(),
-        };
-        match entries.take("path") {
-            None => self.error(
-                name_start,
-                format!(
-                    "node `{name}` (kind mcap) has no `path`; add `path = \"...\"`, the \
-                     .mcap file to write"
-                ),
-            ),
-            Some((_, v)) => {
-                if let Some(path) = self.path(v, &format!("`path` {at}"), base_dir) {
-                    let is_mcap = path
-                        .extension()
-                        .and_then(|e| e.to_str())
-                        .is_some_and(|e| e.eq_ignore_ascii_case("mcap"));
-                    if is_mcap {
-                        params.path = path;
-                    } else {
-                        self.error(
-                            v.span().start,
-                            format!(
-                                "`path` {at} `{}` must end in .mcap (Foxglove opens files by \
-                                 their extension)",
-                                path.display()
-                            ),
-                        );
-                    }
-                }
-            }
-        }
-        params.compression = match self
-            .choice(
-                entries,
-                "compression",
-                &at,
-                &["zstd", "lz4", "none"],
-                "zstd",
-            )
-            .as_str()
-        {
-            "lz4" => McapCompression::Lz4,
-            "none" => McapCompression::None,
-            _ => McapCompression::Zstd,
-        };
-        if let Some((_, v)) = entries.take("chunk_size_bytes") {
-            let range = i128::from(MIN_CHUNK_SIZE_BYTES)..=i128::from(MAX_CHUNK_SIZE_BYTES);
-            let what = format!("`chunk_size_bytes` {at}");
-            if let Some(n) = self.integer(v, &what, range, "bytes") {
-                params.chunk_size_bytes = u64::try_from(n).unwrap_or(DEFAULT_CHUNK_SIZE_BYTES);
-            }
-        }
-        params.output = self.viewer_output(entries, &at);
-        params
-    }
-
-    /// `frame_id` and `trajectory_poses`, shared by both viewer sinks.
-    fn viewer_output(&mut self, entries: &mut Entries<'_, '_>, at: &str) -> ViewerOutput {
+        at: &str,
+    ) -> ViewerOutput {
         let mut output = ViewerOutput::default();
         if let Some((_, v)) = entries.take("frame_id") {
             let valid = |s: &str| {
                 !s.is_empty()
-                    && s != crate::viewer::MAP_FRAME
+                    && s != MAP_FRAME
                     && s.chars()
                         .all(|c| c.is_ascii_alphanumeric() || matches!(c, '_' | '-' | '/' | '.'))
             };
@@ -242,10 +124,10 @@ impl Checker<'_> {
 }
 
 /// The frame the mapper's poses are in; a sensor `frame_id` may not take its name.
-pub(crate) const MAP_FRAME: &str = "map";
+pub const MAP_FRAME: &str = "map";
 
 /// `key = value` pairs of a `foxglove` node for `lidarflow check`.
-pub(crate) fn describe_foxglove(p: &FoxgloveParams) -> Vec<(&'static str, String)> {
+fn describe(p: &FoxgloveParams) -> Vec<(&'static str, String)> {
     vec![
         ("listen", p.listen.to_string()),
         ("frame_id", p.output.frame_id.clone()),
@@ -253,22 +135,38 @@ pub(crate) fn describe_foxglove(p: &FoxgloveParams) -> Vec<(&'static str, String
     ]
 }
 
-/// `key = value` pairs of an `mcap` node for `lidarflow check`.
-pub(crate) fn describe_mcap(p: &McapParams) -> Vec<(&'static str, String)> {
-    vec![
-        ("path", p.path.display().to_string()),
-        ("compression", p.compression.as_str().to_string()),
-        ("chunk_size_bytes", p.chunk_size_bytes.to_string()),
-        ("frame_id", p.output.frame_id.clone()),
-        ("trajectory_poses", p.output.trajectory_poses.to_string()),
-    ]
+/// The `foxglove` kind, for the registry.
+pub const KIND: KindDef = KindDef {
+    name: "foxglove",
+    keys: FOXGLOVE_KEYS,
+    read,
+};
+
+fn read(c: &mut Checker<'_>, t: &mut NodeTable<'_, '_, '_>) -> Option<Arc<dyn KindParams>> {
+    Some(Arc::new(Reader(c).foxglove(t.entries, &t.at())))
+}
+
+impl KindParams for FoxgloveParams {
+    fn consumes(&self) -> Option<DataKind> {
+        Some(DataKind::Points)
+    }
+    fn produces(&self) -> Option<DataKind> {
+        None
+    }
+    fn describe(&self) -> Vec<(&'static str, String)> {
+        describe(self)
+    }
 }
 
 #[cfg(test)]
 mod tests {
     #![allow(clippy::unwrap_used)]
-    use crate::{parse, NodeKind};
+    use crate::mcap::{McapCompression, McapParams, DEFAULT_CHUNK_SIZE_BYTES};
+    use crate::parse;
+    use lidarflow_graph::NodeKind;
     use std::path::Path;
+
+    use super::FoxgloveParams;
 
     const SOURCE: &str = "name = \"g\"\n[nodes.lidar]\nkind = \"synthetic\"\n";
 
@@ -281,19 +179,17 @@ mod tests {
 
     #[test]
     fn a_foxglove_node_listens_on_this_machine_unless_told_otherwise() {
-        let NodeKind::Foxglove(p) = node("kind = \"foxglove\"").unwrap() else {
-            panic!("not a foxglove node");
-        };
+        let kind = node("kind = \"foxglove\"").unwrap();
+        let p = kind.get::<FoxgloveParams>().unwrap();
         assert_eq!(p.listen.to_string(), super::DEFAULT_LISTEN);
         assert_eq!(p.output.frame_id, "sensor");
         assert_eq!(p.output.trajectory_poses, super::DEFAULT_TRAJECTORY_POSES);
-        let NodeKind::Foxglove(p) = node(
+        let kind = node(
             "kind = \"foxglove\"\nlisten = \"0.0.0.0:9000\"\nframe_id = \"velodyne\"\n\
              trajectory_poses = 5",
         )
-        .unwrap() else {
-            panic!("not a foxglove node");
-        };
+        .unwrap();
+        let p = kind.get::<FoxgloveParams>().unwrap();
         assert_eq!(p.listen.to_string(), "0.0.0.0:9000");
         assert_eq!(
             (p.output.frame_id.as_str(), p.output.trajectory_poses),
@@ -320,21 +216,19 @@ mod tests {
 
     #[test]
     fn an_mcap_node_needs_an_mcap_path_and_takes_compression_and_chunks() {
-        let NodeKind::Mcap(p) = node("kind = \"mcap\"\npath = \"out/a.mcap\"").unwrap() else {
-            panic!("not an mcap node");
-        };
+        let kind = node("kind = \"mcap\"\npath = \"out/a.mcap\"").unwrap();
+        let p = kind.get::<McapParams>().unwrap();
         assert_eq!(p.path, Path::new("dir/out/a.mcap"), "beside the graph file");
-        assert_eq!(p.compression, super::McapCompression::Zstd);
-        assert_eq!(p.chunk_size_bytes, super::DEFAULT_CHUNK_SIZE_BYTES);
-        let NodeKind::Mcap(p) = node(
+        assert_eq!(p.compression, McapCompression::Zstd);
+        assert_eq!(p.chunk_size_bytes, DEFAULT_CHUNK_SIZE_BYTES);
+        let kind = node(
             "kind = \"mcap\"\npath = \"a.MCAP\"\ncompression = \"lz4\"\nchunk_size_bytes = 65536",
         )
-        .unwrap() else {
-            panic!("not an mcap node");
-        };
+        .unwrap();
+        let p = kind.get::<McapParams>().unwrap();
         assert_eq!(
             (p.compression, p.chunk_size_bytes),
-            (super::McapCompression::Lz4, 65536)
+            (McapCompression::Lz4, 65536)
         );
 
         assert!(node("kind = \"mcap\"")

@@ -1,0 +1,82 @@
+//! Reading the built-in kinds' tables: the graph's [`Checker`] under a local name, so
+//! each kind adds its readers as methods, plus the value readers several kinds share.
+
+use std::ops::{Deref, DerefMut};
+
+use lidarflow_files::Format;
+use lidarflow_graph::read::{hint, Checker, Entries, Value};
+use toml::de::DeValue;
+
+/// The graph's checker while a built-in kind reads its node's table.
+pub(crate) struct Reader<'c, 's>(pub(crate) &'c mut Checker<'s>);
+
+impl<'s> Deref for Reader<'_, 's> {
+    type Target = Checker<'s>;
+    fn deref(&self) -> &Checker<'s> {
+        self.0
+    }
+}
+
+impl<'s> DerefMut for Reader<'_, 's> {
+    fn deref_mut(&mut self) -> &mut Checker<'s> {
+        self.0
+    }
+}
+
+impl Reader<'_, '_> {
+    /// Keys of the method not chosen: errors, so a setting never silently does nothing.
+    pub(crate) fn foreign_keys(
+        &mut self,
+        entries: &mut Entries<'_, '_>,
+        keys: &[&str],
+        chosen: &str,
+        at: &str,
+    ) {
+        for key in keys {
+            if let Some((k, _)) = entries.take(key) {
+                self.error(
+                    k.span().start,
+                    format!(
+                        "`{key}` {at} does not apply to {chosen}; remove it or change `method`"
+                    ),
+                );
+            }
+        }
+    }
+
+    pub(crate) fn set_f32(&mut self, value: &Value<'_>, what: &str, slot: &mut f32) {
+        if let Some(x) = self.number(value, what, "a finite number", |x| {
+            x.abs() <= f64::from(f32::MAX)
+        }) {
+            *slot = x as f32;
+        }
+    }
+
+    /// A `format` value: one of the point cloud format names.
+    pub(crate) fn format(&mut self, value: &Value<'_>, at: &str) -> Option<Format> {
+        let names = Format::names();
+        match value.get_ref() {
+            DeValue::String(s) => {
+                if let Some(format) = Format::from_name(s) {
+                    return Some(format);
+                }
+                let hint = hint(s, &names, "the formats are");
+                self.error(
+                    value.span().start,
+                    format!("unknown point cloud format `{s}` {at}{hint}"),
+                );
+            }
+            _ => {
+                let found = self.found(value);
+                self.error(
+                    value.span().start,
+                    format!(
+                        "`format` {at} must be a string naming a point cloud format ({}), found {found}",
+                        names.join(", ")
+                    ),
+                );
+            }
+        }
+        None
+    }
+}
