@@ -234,6 +234,11 @@ pub fn profile(args: &ProfileArgs) -> anyhow::Result<ExitCode> {
     if outcome.reason == StopReason::Signal {
         eprintln!("lidarflow: profile interrupted; the report covers the run until then");
     }
+    if outcome.reason == StopReason::ConfigRefused {
+        // As `run`: a node refused its configuration, which no restart can fix.
+        eprintln!("lidarflow: a node refused its configuration (see its log above)");
+        return Ok(ExitCode::from(EXIT_ERROR));
+    }
     if report.source_frames == 0 {
         eprintln!(
             "lidarflow: the source `{source}` produced no frame, so nothing was measured (see its log above)"

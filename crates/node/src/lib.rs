@@ -25,8 +25,8 @@ pub use lidarflow_cloud::{FrameHeader, Point};
 pub use lidarflow_profile::clock;
 pub use spec::{NodeSpec, SpecError, PARENT_PID_ENV, SPEC_ENV};
 pub use stage::{
-    run, run_sink, run_source, run_transform, AsSink, AsSource, AsTransform, BoxError, ConfigError,
-    Output, Produced, Sink, Source, Stage, Transform, EXIT_CONFIG,
+    run, run_sink, run_source, run_transform, AsSink, AsSource, AsTransform, BoxError, Build,
+    ConfigError, Output, Produced, Sink, Source, Stage, Transform, EXIT_CONFIG,
 };
 /// The logging a stage's messages go through (`node::tracing::warn!(...)`): the SDK
 /// routes it as the launcher does (`LIDARFLOW_LOG`, `LIDARFLOW_LOG_FORMAT=json`).

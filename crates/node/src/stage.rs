@@ -31,16 +31,22 @@ impl ConfigError {
     }
 }
 
-/// A stage that turns each input frame into one output frame, written once, in place,
-/// into shared memory (a filter, a detector that labels points, a transform).
-pub trait Transform: Sized {
+/// How a program's stage is built from its node's table, before the first frame.
+/// Separate from what the stage does ([`Transform`], [`Sink`], [`Source`]) because the
+/// built-in kinds (`lidarflow-kinds`) run on those same traits with parameters the
+/// graph has already read and checked.
+pub trait Build: Sized {
     /// The node's parameters: the keys of its table in the graph file besides the ones
     /// every node has. Derive `serde::Deserialize` with `deny_unknown_fields`.
     type Params: DeserializeOwned;
 
     /// Builds the stage once, before the first frame: allocate here, not per frame.
     fn new(params: Self::Params, ctx: &mut Context) -> Result<Self, BoxError>;
+}
 
+/// A stage that turns each input frame into one output frame, written once, in place,
+/// into shared memory (a filter, a detector that labels points, a transform).
+pub trait Transform {
     /// Writes the output of one input frame. `input` is the producer's shared-memory
     /// sample, read in place; `output` is a loaned sample that starts empty, with the
     /// input's header. An error drops the output and is counted as a failed frame.
@@ -54,13 +60,7 @@ pub trait Transform: Sized {
 
 /// A stage that reads frames and publishes nothing in the graph (a recorder, a bridge
 /// to another system, a safety check that raises an alarm).
-pub trait Sink: Sized {
-    /// The node's parameters (see [`Transform::Params`]).
-    type Params: DeserializeOwned;
-
-    /// Builds the stage once, before the first frame.
-    fn new(params: Self::Params, ctx: &mut Context) -> Result<Self, BoxError>;
-
+pub trait Sink {
     /// Handles one input frame, read in place in shared memory. An error is counted
     /// as a failed frame.
     fn consume(&mut self, ctx: &mut Context, input: &Frame) -> Result<(), BoxError>;
@@ -82,13 +82,7 @@ pub enum Produced {
 }
 
 /// A stage that makes frames on its own clock (a driver, a file player, a simulator).
-pub trait Source: Sized {
-    /// The node's parameters (see [`Transform::Params`]).
-    type Params: DeserializeOwned;
-
-    /// Builds the stage once, before the first frame.
-    fn new(params: Self::Params, ctx: &mut Context) -> Result<Self, BoxError>;
-
+pub trait Source {
     /// Waits for (at most about [`crate::WAKE_CHECK`], so stops stay prompt) or makes
     /// the next frame and writes it into `output`, a loaned sample with a fresh header
     /// whose `sequence` the SDK numbers. Set the header's point times; the SDK sets
@@ -269,9 +263,11 @@ pub trait Stage: Sized {
 /// ```no_run
 /// # use lidarflow_node as node;
 /// # struct Band;
-/// # impl node::Transform for Band {
+/// # impl node::Build for Band {
 /// #     type Params = ();
 /// #     fn new(_: (), _: &mut node::Context) -> Result<Self, node::BoxError> { Ok(Band) }
+/// # }
+/// # impl node::Transform for Band {
 /// #     fn process(&mut self, _: &mut node::Context, _: &node::Frame, _: &mut node::Output<'_>)
 /// #         -> Result<(), node::BoxError> { Ok(()) }
 /// # }
@@ -357,7 +353,7 @@ pub struct AsSink<T>(T);
 /// Runs a [`Source`] through [`run`].
 pub struct AsSource<T>(T);
 
-impl<T: Transform> Stage for AsTransform<T> {
+impl<T: Transform + Build> Stage for AsTransform<T> {
     type Params = T::Params;
     fn build(params: T::Params, ctx: &mut Context) -> Result<Self, BoxError> {
         T::new(params, ctx).map(AsTransform)
@@ -367,7 +363,7 @@ impl<T: Transform> Stage for AsTransform<T> {
     }
 }
 
-impl<T: Sink> Stage for AsSink<T> {
+impl<T: Sink + Build> Stage for AsSink<T> {
     type Params = T::Params;
     fn build(params: T::Params, ctx: &mut Context) -> Result<Self, BoxError> {
         T::new(params, ctx).map(AsSink)
@@ -377,7 +373,7 @@ impl<T: Sink> Stage for AsSink<T> {
     }
 }
 
-impl<T: Source> Stage for AsSource<T> {
+impl<T: Source + Build> Stage for AsSource<T> {
     type Params = T::Params;
     fn build(params: T::Params, ctx: &mut Context) -> Result<Self, BoxError> {
         T::new(params, ctx).map(AsSource)

@@ -6,7 +6,9 @@
 
 use std::process::ExitCode;
 
-use lidarflow_node::{self as node, BoxError, ConfigError, Context, Frame, Output, Transform};
+use lidarflow_node::{
+    self as node, BoxError, Build, ConfigError, Context, Frame, Output, Transform,
+};
 use serde::Deserialize;
 
 /// The node's parameters: the keys of its table in the graph file, besides the ones
@@ -26,7 +28,7 @@ struct HeightBand {
     max_z_m: f32,
 }
 
-impl Transform for HeightBand {
+impl Build for HeightBand {
     type Params = Params;
 
     fn new(params: Params, _ctx: &mut Context) -> Result<Self, BoxError> {
@@ -43,7 +45,9 @@ impl Transform for HeightBand {
             max_z_m: params.max_z_m,
         })
     }
+}
 
+impl Transform for HeightBand {
     fn process(
         &mut self,
         _ctx: &mut Context,
@@ -86,8 +90,9 @@ mod tests {
         output_at: *const u8,
     }
 
-    impl Transform for Probe {
+    impl Build for Probe {
         type Params = Params;
+
         fn new(params: Params, ctx: &mut Context) -> Result<Self, BoxError> {
             Ok(Self {
                 band: HeightBand::new(params, ctx)?,
@@ -96,6 +101,9 @@ mod tests {
                 output_at: std::ptr::null(),
             })
         }
+    }
+
+    impl Transform for Probe {
         fn process(
             &mut self,
             ctx: &mut Context,

@@ -4,45 +4,47 @@
 mod params;
 pub use params::*;
 
-use lidarflow_bus::{Frame, FramePublisher};
+use lidarflow_node::{BoxError, Context, Frame, Output, Transform};
 
-use crate::{publish_computed, Stage};
+use crate::Stage;
 
 /// A `filter` node: its steps and their scratch space.
 pub struct Filter {
     steps: Vec<lidarflow_filter::Step>,
     workspace: lidarflow_filter::Workspace,
-    publisher: FramePublisher,
 }
 
 impl Filter {
     /// A filter running `params.steps`.
-    pub fn new(params: &FilterParams, publisher: FramePublisher) -> Self {
+    pub fn new(params: &FilterParams) -> Self {
         Self {
             steps: params.steps.clone(),
             workspace: lidarflow_filter::Workspace::new(),
-            publisher,
         }
     }
+}
 
-    /// Filters one frame into shared memory.
-    pub fn handle(&mut self, stage: &mut Stage<'_>, frame: &Frame, received_ns: u64) {
-        let (steps, ws) = (&self.steps, &mut self.workspace);
-        publish_computed(
-            stage,
-            &self.publisher,
-            frame,
-            received_ns,
-            |input, out, _| lidarflow_filter::apply(steps, input, out, ws),
-        );
+impl Transform for Filter {
+    /// Filters one frame straight into the loaned output.
+    fn process(
+        &mut self,
+        _ctx: &mut Context,
+        input: &Frame,
+        output: &mut Output<'_>,
+    ) -> Result<(), BoxError> {
+        let n = lidarflow_filter::apply(
+            &self.steps,
+            input.points(),
+            output.spare_mut(),
+            &mut self.workspace,
+        )?;
+        output.commit(n);
+        Ok(())
     }
 }
 
 /// Runs a `filter` node (its registry entry).
 pub(crate) fn start(stage: &mut Stage<'_>) -> anyhow::Result<()> {
-    let params = stage.params::<FilterParams>()?;
-    let mut handler = Filter::new(params, stage.publisher()?);
-    crate::consume(stage, |stage, frame, received_ns| {
-        handler.handle(stage, frame, received_ns)
-    })
+    let filter = Filter::new(stage.params::<FilterParams>()?);
+    Ok(lidarflow_node::run_transform(stage.as_mut(), filter)?)
 }

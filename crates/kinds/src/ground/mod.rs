@@ -4,49 +4,50 @@
 mod params;
 pub use params::*;
 
-use lidarflow_bus::{Frame, FramePublisher};
+use lidarflow_node::{BoxError, Context, Frame, Output, Transform};
 
-use crate::{publish_computed, Stage};
+use crate::Stage;
 
 /// A `ground` node.
 pub struct Ground {
     method: lidarflow_segment::Method,
     workspace: lidarflow_segment::Workspace,
-    publisher: FramePublisher,
 }
 
 impl Ground {
     /// A ground segmenter running `params.method`.
-    pub fn new(params: &GroundParams, publisher: FramePublisher) -> Self {
+    pub fn new(params: &GroundParams) -> Self {
         Self {
             method: params.method,
             workspace: lidarflow_segment::Workspace::new(),
-            publisher,
         }
     }
+}
 
-    /// Labels one frame's points and puts the ground plane into its header.
-    pub fn handle(&mut self, stage: &mut Stage<'_>, frame: &Frame, received_ns: u64) {
-        let (method, ws) = (&self.method, &mut self.workspace);
-        publish_computed(
-            stage,
-            &self.publisher,
-            frame,
-            received_ns,
-            |input, out, header| {
-                let model = lidarflow_segment::segment(method, input, out, ws)?;
-                header.ground_plane = model.plane;
-                Ok::<_, lidarflow_segment::SegmentError>(input.len())
-            },
-        );
+impl Transform for Ground {
+    /// Labels one frame's points in the loaned output and puts the ground plane into
+    /// its header.
+    fn process(
+        &mut self,
+        _ctx: &mut Context,
+        input: &Frame,
+        output: &mut Output<'_>,
+    ) -> Result<(), BoxError> {
+        let points = input.points();
+        let model = lidarflow_segment::segment(
+            &self.method,
+            points,
+            output.spare_mut(),
+            &mut self.workspace,
+        )?;
+        output.commit(points.len());
+        output.header_mut().ground_plane = model.plane;
+        Ok(())
     }
 }
 
 /// Runs a `ground` node (its registry entry).
 pub(crate) fn start(stage: &mut Stage<'_>) -> anyhow::Result<()> {
-    let params = stage.params::<GroundParams>()?;
-    let mut handler = Ground::new(params, stage.publisher()?);
-    crate::consume(stage, |stage, frame, received_ns| {
-        handler.handle(stage, frame, received_ns)
-    })
+    let ground = Ground::new(stage.params::<GroundParams>()?);
+    Ok(lidarflow_node::run_transform(stage.as_mut(), ground)?)
 }

@@ -5,7 +5,7 @@
 use std::path::PathBuf;
 use std::process::ExitCode;
 
-use lidarflow_node::{self as node, BoxError, Context, Frame, Sink};
+use lidarflow_node::{self as node, BoxError, Build, Context, Frame, Sink};
 use serde::Deserialize;
 
 /// The node's parameters.
@@ -28,7 +28,7 @@ struct BandCheck {
     outside: u64,
 }
 
-impl Sink for BandCheck {
+impl Build for BandCheck {
     type Params = Params;
 
     fn new(params: Params, _ctx: &mut Context) -> Result<Self, BoxError> {
@@ -39,7 +39,9 @@ impl Sink for BandCheck {
             outside: 0,
         })
     }
+}
 
+impl Sink for BandCheck {
     fn consume(&mut self, _ctx: &mut Context, input: &Frame) -> Result<(), BoxError> {
         let band = self.params.min_z_m..=self.params.max_z_m;
         let outside = input

@@ -6,7 +6,7 @@ use std::time::Duration;
 
 use lidarflow_node::clock::{monotonic_ns, realtime_ns};
 use lidarflow_node::{
-    self as node, BoxError, ConfigError, Context, Output, Point, Produced, Source,
+    self as node, BoxError, Build, ConfigError, Context, Output, Point, Produced, Source,
 };
 use serde::Deserialize;
 
@@ -27,7 +27,7 @@ struct Ramp {
     next_ns: u64,
 }
 
-impl Source for Ramp {
+impl Build for Ramp {
     type Params = Params;
 
     fn new(params: Params, ctx: &mut Context) -> Result<Self, BoxError> {
@@ -53,7 +53,9 @@ impl Source for Ramp {
             next_ns: monotonic_ns() + period_ns,
         })
     }
+}
 
+impl Source for Ramp {
     fn produce(
         &mut self,
         ctx: &mut Context,
