@@ -32,8 +32,7 @@ pub mod velodyne;
 
 use std::ops::{Deref, DerefMut};
 
-use lidarflow_bus::{Frame, FramePublisher};
-use lidarflow_cloud::{FrameHeader, Point};
+use lidarflow_bus::Frame;
 use std::path::Path;
 use std::sync::LazyLock;
 
@@ -211,51 +210,6 @@ fn consume(
     handle: impl FnMut(&mut Stage<'_>, &Frame, u64),
 ) -> anyhow::Result<()> {
     Ok(lidarflow_node::consume(stage, handle)?)
-}
-
-/// Publishes `frame`'s points unchanged through `publisher`, recording the outcome.
-fn forward(stage: &mut Stage<'_>, publisher: &FramePublisher, frame: &Frame, received_ns: u64) {
-    match publisher.publish_slice(frame.header(), received_ns, frame.points()) {
-        Ok(sent) => {
-            let done = sent.last_stamp().map_or(received_ns, |s| s.published_ns);
-            stage.frame_done(received_ns, done, sent.source_complete_ns);
-        }
-        Err(e) => stage.frame_failed(&e),
-    }
-}
-
-/// Loans an output frame, lets `compute` write it from the input's points, and sends
-/// it with `header` (the input's, possibly amended by `compute`).
-pub(crate) fn publish_computed<E: std::fmt::Display>(
-    stage: &mut Stage<'_>,
-    publisher: &FramePublisher,
-    frame: &Frame,
-    received_ns: u64,
-    compute: impl FnOnce(&[Point], &mut [Point], &mut FrameHeader) -> Result<usize, E>,
-) -> Option<FrameHeader> {
-    let mut writer = match publisher.loan_frame() {
-        Ok(writer) => writer,
-        Err(e) => {
-            stage.frame_failed(&e);
-            return None;
-        }
-    };
-    let mut header = *frame.header();
-    if let Err(e) = writer.fill(|out| compute(frame.points(), out, &mut header)) {
-        stage.frame_failed(&format_args!("frame {}: {e}", header.sequence));
-        return None;
-    }
-    match writer.send(&header, received_ns) {
-        Ok(sent) => {
-            let done = sent.last_stamp().map_or(received_ns, |s| s.published_ns);
-            stage.frame_done(received_ns, done, sent.source_complete_ns);
-            Some(sent)
-        }
-        Err(e) => {
-            stage.frame_failed(&e);
-            None
-        }
-    }
 }
 
 #[cfg(test)]
