@@ -295,6 +295,22 @@ fn a_mistyped_key_is_reported_by_the_program_with_its_line_and_the_graph_exits_2
         output.contains("node `band`: `min_z_m` (1) must be below `max_z_m` (0)"),
         "{output}"
     );
+
+    // `profile` stops and exits 2 the same way, saying why.
+    let profiled = std::process::Command::new(common::LIDARFLOW)
+        .arg("profile")
+        .arg(&graph)
+        .args(["--duration", "60", "--quiet", "--out"])
+        .arg(dir.join("profile"))
+        .output()
+        .unwrap();
+    let text = format!(
+        "{}{}",
+        String::from_utf8_lossy(&profiled.stdout),
+        String::from_utf8_lossy(&profiled.stderr)
+    );
+    assert_eq!(profiled.status.code(), Some(2), "{text}");
+    assert!(text.contains("a node refused its configuration"), "{text}");
 }
 
 #[test]

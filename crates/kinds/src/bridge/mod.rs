@@ -24,7 +24,7 @@ use std::io::Read as _;
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
-use anyhow::{anyhow, Context};
+use anyhow::{anyhow, Context as _};
 use lidarflow_bus::{Frame, FramePublisher};
 use lidarflow_cloud::{FrameHeader, Point};
 use lidarflow_link::{
@@ -37,7 +37,7 @@ use zenoh::sample::Sample;
 use zenoh::Wait;
 
 use crate::Stage;
-use lidarflow_node::WAKE_CHECK;
+use lidarflow_node::{BoxError, Context, Sink, WAKE_CHECK};
 
 /// Messages `bridge_in` queues between Zenoh's receive thread and the node: as the
 /// graph's [`lidarflow_graph::DEFAULT_BUFFER`], the oldest overwritten when full (and
@@ -142,9 +142,11 @@ impl BridgeOut {
             last_len: 0,
         })
     }
+}
 
+impl Sink for BridgeOut {
     /// Sends one frame.
-    pub fn handle(&mut self, stage: &mut Stage<'_>, frame: &Frame, received_ns: u64) {
+    fn consume(&mut self, _ctx: &mut Context, frame: &Frame) -> Result<(), BoxError> {
         let header = frame.header();
         let age_ns = monotonic_ns().saturating_sub(header.source_complete_ns);
         let link = LinkHeader::of_frame(
@@ -158,11 +160,8 @@ impl BridgeOut {
         encode_frame(&link, frame.points(), &mut message);
         self.last_len = message.len();
         self.link_sequence += 1;
-        if let Err(e) = self.publisher.put(message).wait() {
-            stage.frame_failed(&format_args!("frame {}: {e}", header.sequence));
-            return;
-        }
-        stage.frame_done(received_ns, monotonic_ns(), header.source_complete_ns);
+        self.publisher.put(message).wait()?;
+        Ok(())
     }
 }
 
@@ -435,10 +434,8 @@ const _: () = assert!(std::mem::size_of::<Point>() == POINT_BYTES);
 /// Runs a `bridge_out` node (its registry entry).
 pub(crate) fn start_out(stage: &mut Stage<'_>) -> anyhow::Result<()> {
     let params = stage.params::<BridgeOutParams>()?;
-    let mut handler = BridgeOut::new(stage, params)?;
-    crate::consume(stage, |stage, frame, received_ns| {
-        handler.handle(stage, frame, received_ns)
-    })
+    let bridge = BridgeOut::new(stage, params)?;
+    Ok(lidarflow_node::run_sink(stage.as_mut(), bridge)?)
 }
 
 /// Runs a `bridge_in` node (its registry entry).

@@ -21,12 +21,13 @@ use std::io::BufWriter;
 use std::path::{Path, PathBuf};
 
 use ::mcap::records::MessageHeader;
-use anyhow::Context;
+use anyhow::Context as _;
 use lidarflow_bus::Frame;
 use lidarflow_foxglove::{
     boxes_topic, points_topic, trajectory_topic, BoxEncoder, MessageKind, PointCloudEncoder,
     PoseEncoder, MESSAGE_ENCODING, TRANSFORMS_TOPIC,
 };
+use lidarflow_node::{BoxError, Context, Sink};
 use lidarflow_profile::clock::monotonic_ns;
 
 use crate::foxglove::Upstream;
@@ -152,18 +153,6 @@ impl Mcap {
         })
     }
 
-    /// Writes the frame's points, its boxes, and the poses that arrived since the last
-    /// frame.
-    pub fn handle(&mut self, stage: &mut Stage<'_>, frame: &Frame, received_ns: u64) {
-        let header = frame.header();
-        let stamp_ns = header.last_point_ns;
-        if let Err(e) = self.write_frame(frame, stamp_ns) {
-            stage.frame_failed(&format_args!("cannot write {}: {e}", self.temp.display()));
-            return;
-        }
-        stage.frame_done(received_ns, monotonic_ns(), header.source_complete_ns);
-    }
-
     fn write_frame(&mut self, frame: &Frame, stamp_ns: u64) -> anyhow::Result<()> {
         let Some(writer) = &mut self.writer else {
             anyhow::bail!("the recording was already closed");
@@ -203,10 +192,20 @@ impl Mcap {
         }
         Ok(())
     }
+}
 
-    /// Writes the summary and gives the file its final name; call once, when the node
-    /// stops.
-    pub fn finish(&mut self, stage: &Stage<'_>) {
+impl Sink for Mcap {
+    /// Writes the frame's points, its boxes, and the poses that arrived since the last
+    /// frame.
+    fn consume(&mut self, _ctx: &mut Context, frame: &Frame) -> Result<(), BoxError> {
+        let stamp_ns = frame.header().last_point_ns;
+        self.write_frame(frame, stamp_ns)
+            .map_err(|e| format!("cannot write {}: {e}", self.temp.display()).into())
+    }
+
+    /// Writes the summary and gives the file its final name, once, when the node stops
+    /// (whatever stopped it).
+    fn finish(&mut self, ctx: &mut Context) {
         let Some(mut writer) = self.writer.take() else {
             return;
         };
@@ -221,10 +220,10 @@ impl Mcap {
             })
             .and_then(|()| Ok(std::fs::rename(&self.temp, &self.path)?));
         match finished {
-            Ok(()) => tracing::info!("[{}] wrote {}", stage.node.name, self.path.display()),
-            Err(e) => tracing::info!(
+            Ok(()) => tracing::info!("[{}] wrote {}", ctx.spec.name(), self.path.display()),
+            Err(e) => tracing::error!(
                 "[{}] cannot finish {}: {e} (the partial recording is {})",
-                stage.node.name,
+                ctx.spec.name(),
                 self.path.display(),
                 self.temp.display()
             ),
@@ -235,13 +234,8 @@ impl Mcap {
 /// Runs a `mcap` node (its registry entry).
 pub(crate) fn start(stage: &mut Stage<'_>) -> anyhow::Result<()> {
     let params = stage.params::<McapParams>()?;
-    let mut handler = Mcap::new(stage, params)?;
-    let consumed = crate::consume(stage, |stage, frame, received_ns| {
-        handler.handle(stage, frame, received_ns)
-    });
-    // Whatever ended the loop, what was recorded becomes a whole file.
-    handler.finish(stage);
-    consumed
+    let mcap = Mcap::new(stage, params)?;
+    Ok(lidarflow_node::run_sink(stage.as_mut(), mcap)?)
 }
 
 #[cfg(test)]
