@@ -28,7 +28,6 @@ use lidarflow_foxglove::{
     PoseEncoder, MESSAGE_ENCODING, TRANSFORMS_TOPIC,
 };
 use lidarflow_node::{BoxError, Context, Sink};
-use lidarflow_profile::clock::monotonic_ns;
 
 use crate::foxglove::Upstream;
 use crate::Stage;
