@@ -8,14 +8,15 @@ use std::process::ExitCode;
 use std::time::Instant;
 
 use anyhow::Context;
-use lidarflow_kinds::sources::SimScene;
 use lidarflow_pcap::Writer;
 use lidarflow_profile::clock::realtime_ns;
+use lidarflow_sim::SimScene;
 
 use crate::ConfigError;
 use lidarflow_kinds::ouster::OUSTER_LIDAR_PORT;
 use lidarflow_kinds::ouster::{new_ouster_simulator, OusterSimLayout};
-use lidarflow_kinds::velodyne::{new_simulator, StreetStart, DATA_PORT, POSITION_PORT};
+use lidarflow_kinds::velodyne::{DATA_PORT, POSITION_PORT};
+use lidarflow_sim::{vlp16_simulator, StreetStart};
 
 /// Address the simulated sensor sends from (Velodyne's factory default).
 const SENSOR_ADDR: SocketAddrV4 = SocketAddrV4::new(Ipv4Addr::new(192, 168, 1, 201), 2368);
@@ -103,7 +104,7 @@ pub fn simulate(args: &SimArgs) -> anyhow::Result<ExitCode> {
         }
         return simulate_ouster(args, scene, layout);
     }
-    let mut simulator = new_simulator(
+    let mut simulator = vlp16_simulator(
         scene,
         args.seed,
         args.rpm,
@@ -113,7 +114,7 @@ pub fn simulate(args: &SimArgs) -> anyhow::Result<ExitCode> {
             start_x_m: args.start_x_m,
         },
     )
-    .map_err(|e| ConfigError(format!("{e:#}")))?;
+    .map_err(|e| ConfigError(format!("simulator configuration: {e}")))?;
     std::fs::create_dir_all(&args.out)
         .with_context(|| format!("cannot create {}", args.out.display()))?;
     let create = |name: &str| -> anyhow::Result<BufWriter<File>> {

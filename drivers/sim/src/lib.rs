@@ -117,6 +117,7 @@ mod pose;
 mod rng;
 mod room;
 pub mod scene;
+mod setup;
 mod truth;
 pub mod vlp16;
 
@@ -136,6 +137,7 @@ pub use scene::{
     Class, Hit, RoadPlane, Scene, CURB_HEIGHT_M, ROAD_HALF_WIDTH_M, STREET_ROAD,
     STREET_TILE_LENGTH_M,
 };
+pub use setup::{scene_and_trajectory, vlp16_simulator, SimScene, StreetStart};
 pub use truth::{
     parse_tum_line, read_labels_header, read_labels_packet, write_labels_csv_packet,
     write_labels_header, write_labels_packet, write_tum_pose, TumParseError, TumPose,

@@ -12,12 +12,11 @@
 mod params;
 pub use params::*;
 
-use crate::sources::Speed;
 use lidarflow_cloud::{FrameHeader, Point};
 use lidarflow_files::Decoder;
 use lidarflow_profile::clock::monotonic_ns;
 
-use crate::sources::sleep_until;
+use crate::sources::{sleep_until, Speed};
 use crate::Stage;
 
 /// Plays the files (once, `frames` of them, or forever with `loop`).

@@ -4,7 +4,6 @@
 mod params;
 pub use params::*;
 
-use crate::sources::{SimScene, SimSource, Source};
 use anyhow::Context;
 use lidarflow_cloud::Point;
 use lidarflow_ouster::{
@@ -14,11 +13,10 @@ use lidarflow_pcap::Pacer;
 use lidarflow_profile::clock::{monotonic_ns, realtime_ns};
 
 use crate::sources::{
-    next_udp, open_udp, pacer_speed, sleep_until, FrameDone, Next, PcapInput, ShmSink,
-    DATAGRAM_BYTES,
+    next_udp, open_udp, pacer_speed, wait_until_due, FrameDone, Next, PcapInput, ShmSink, SimScene,
+    SimSource, Source, DATAGRAM_BYTES,
 };
 use crate::udp::{any_sender_warning, UdpInput};
-use crate::velodyne::{scene_and_trajectory, StreetStart};
 use crate::Stage;
 
 /// UDP port Ouster sensors send lidar packets to, unless the metadata names another.
@@ -299,13 +297,8 @@ impl SimInput {
         }
         let len = self.packet.len().min(buf.len());
         buf[..len].copy_from_slice(&self.packet[..len]);
-        if let Some(due) = self.pacer.due_after(stamp.capture_ns) {
-            let due_ns = self
-                .start_ns
-                .saturating_add(lidarflow_graph::duration_ns(due));
-            if !sleep_until(stage, due_ns) {
-                return Ok(Next::Idle);
-            }
+        if !wait_until_due(stage, &mut self.pacer, self.start_ns, stamp.capture_ns) {
+            return Ok(Next::Idle);
         }
         Ok(Next::Packet {
             len,
@@ -345,7 +338,8 @@ pub fn new_ouster_simulator(
     start_epoch_ns: u64,
     layout: OusterSimLayout,
 ) -> anyhow::Result<lidarflow_sim::OusterSimulator> {
-    let (scene, trajectory) = scene_and_trajectory(scene, seed, StreetStart::default());
+    let (scene, trajectory) =
+        lidarflow_sim::scene_and_trajectory(scene, seed, lidarflow_sim::StreetStart::default());
     let config = lidarflow_sim::OusterConfig {
         seed,
         start_epoch_ns,

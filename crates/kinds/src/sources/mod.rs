@@ -75,6 +75,23 @@ pub(crate) fn next_udp(
     })
 }
 
+/// Waits until the packet captured at `capture_ns` is due on a replay's clock (its
+/// `pacer`, started at monotonic `start_ns`); false when the node is stopping.
+pub(crate) fn wait_until_due(
+    stage: &mut Stage<'_>,
+    pacer: &mut Pacer,
+    start_ns: u64,
+    capture_ns: u64,
+) -> bool {
+    match pacer.due_after(capture_ns) {
+        Some(due) => sleep_until(
+            stage,
+            start_ns.saturating_add(lidarflow_graph::duration_ns(due)),
+        ),
+        None => true,
+    }
+}
+
 /// Sleeps until `due_ns` (monotonic) in naps short enough to notice SIGTERM; false
 /// when the node is stopping.
 pub(crate) fn sleep_until(stage: &mut Stage<'_>, due_ns: u64) -> bool {
@@ -147,13 +164,8 @@ impl PcapInput {
         let len = packet.payload.len().min(buf.len());
         buf[..len].copy_from_slice(&packet.payload[..len]);
         let host_time_ns = packet.timestamp_ns;
-        if let Some(due) = self.pacer.due_after(host_time_ns) {
-            let due_ns = self
-                .start_ns
-                .saturating_add(lidarflow_graph::duration_ns(due));
-            if !sleep_until(stage, due_ns) {
-                return Ok(Next::Idle);
-            }
+        if !wait_until_due(stage, &mut self.pacer, self.start_ns, host_time_ns) {
+            return Ok(Next::Idle);
         }
         Ok(Next::Packet {
             len,

@@ -58,14 +58,7 @@ pub struct PcapSource {
     pub looping: bool,
 }
 
-/// The built-in scenes of `sim://`.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum SimScene {
-    /// A street: road, sidewalks, facades, poles, trees, parked and moving cars, people.
-    Street,
-    /// The indoor room.
-    Room,
-}
+pub use lidarflow_sim::SimScene;
 
 /// A simulated sensor source.
 #[derive(Debug, Clone, PartialEq)]

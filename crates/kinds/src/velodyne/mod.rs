@@ -6,7 +6,6 @@ pub use params::*;
 
 use std::path::Path;
 
-use crate::sources::{SimScene, SimSource, Source};
 use anyhow::Context;
 use lidarflow_cloud::Point;
 use lidarflow_pcap::Pacer;
@@ -17,8 +16,8 @@ use lidarflow_velodyne::{
 
 pub use crate::sources::open_capture;
 use crate::sources::{
-    next_udp, open_udp, pacer_speed, sleep_until, FrameDone, Next, PcapInput, ShmSink,
-    DATAGRAM_BYTES,
+    next_udp, open_udp, pacer_speed, wait_until_due, FrameDone, Next, PcapInput, ShmSink,
+    SimSource, Source, DATAGRAM_BYTES,
 };
 use crate::udp::{any_sender_warning, UdpInput};
 use crate::Stage;
@@ -203,7 +202,6 @@ struct SimInput {
     packet: [u8; lidarflow_sim::DATA_PACKET_BYTES],
     pacer: Pacer,
     start_ns: u64,
-    start_epoch_ns: u64,
     end_epoch_ns: Option<u64>,
 }
 
@@ -213,13 +211,14 @@ impl SimInput {
             params.model == lidarflow_velodyne::Model::Vlp16,
             "sim:// simulates a VLP-16; set `model = \"VLP-16\"`"
         );
-        let simulator = new_simulator(
+        let simulator = lidarflow_sim::vlp16_simulator(
             sim.scene,
             sim.seed,
             params.rpm,
             realtime_ns(),
-            StreetStart::default(),
-        )?;
+            lidarflow_sim::StreetStart::default(),
+        )
+        .context("simulator configuration")?;
         let start_epoch_ns = simulator.config().start_epoch_ns;
         Ok(Self {
             simulator,
@@ -227,7 +226,6 @@ impl SimInput {
             packet: [0; lidarflow_sim::DATA_PACKET_BYTES],
             pacer: Pacer::new(pacer_speed(sim.speed)?),
             start_ns: monotonic_ns(),
-            start_epoch_ns,
             end_epoch_ns: sim
                 .seconds
                 .map(|s| start_epoch_ns.saturating_add(lidarflow_graph::seconds_to_ns(s))),
@@ -243,78 +241,14 @@ impl SimInput {
         }
         let len = self.packet.len();
         buf[..len].copy_from_slice(&self.packet);
-        if let Some(due) = self.pacer.due_after(stamp.capture_ns) {
-            let due_ns = self
-                .start_ns
-                .saturating_add(lidarflow_graph::duration_ns(due));
-            if !sleep_until(stage, due_ns) {
-                return Ok(Next::Idle);
-            }
+        if !wait_until_due(stage, &mut self.pacer, self.start_ns, stamp.capture_ns) {
+            return Ok(Next::Idle);
         }
-        let _ = self.start_epoch_ns;
         Ok(Next::Packet {
             len,
             host_time_ns: stamp.capture_ns,
             port: DATA_PORT,
         })
-    }
-}
-
-/// Where and how the simulated street drive starts.
-#[derive(Debug, Clone, Copy, Default)]
-pub struct StreetStart {
-    /// Start at rest and accelerate (instead of at 5 m/s from the first packet).
-    pub from_rest: bool,
-    /// World x of the start, metres along the street.
-    pub start_x_m: f64,
-}
-
-/// A VLP-16 simulator in `scene`, its clock starting at `start_epoch_ns`.
-pub fn new_simulator(
-    scene: SimScene,
-    seed: u64,
-    rpm: u32,
-    start_epoch_ns: u64,
-    start: StreetStart,
-) -> anyhow::Result<lidarflow_sim::PacketSimulator> {
-    let (scene, trajectory) = scene_and_trajectory(scene, seed, start);
-    let config = lidarflow_sim::Vlp16Config {
-        rpm,
-        seed,
-        start_epoch_ns,
-        ..lidarflow_sim::Vlp16Config::default()
-    };
-    lidarflow_sim::PacketSimulator::new(scene, trajectory, config)
-        .context("simulator configuration")
-}
-
-/// The simulator's scene and the sensor's path through it.
-pub fn scene_and_trajectory(
-    scene: SimScene,
-    seed: u64,
-    start: StreetStart,
-) -> (lidarflow_sim::Scene, lidarflow_sim::Trajectory) {
-    match scene {
-        SimScene::Street => {
-            let mut drive = lidarflow_sim::StreetDrive {
-                start_x_m: start.start_x_m,
-                ..lidarflow_sim::StreetDrive::default()
-            };
-            if start.from_rest {
-                drive.accel_mps2 = lidarflow_sim::DEFAULT_START_ACCEL_MPS2;
-            }
-            (
-                lidarflow_sim::Scene::street(seed),
-                lidarflow_sim::Trajectory::Street(drive),
-            )
-        }
-        SimScene::Room => {
-            let room = lidarflow_sim::Room::default();
-            (
-                lidarflow_sim::Scene::room(&room),
-                lidarflow_sim::Trajectory::room(&room),
-            )
-        }
     }
 }
 
