@@ -5,76 +5,95 @@ pub use params::*;
 
 use std::time::Duration;
 
-use lidarflow_cloud::FrameHeader;
+use lidarflow_cloud::Point;
+use lidarflow_node::{BoxError, Context, Output, Produced, Source, WAKE_CHECK};
 use lidarflow_profile::clock::{monotonic_ns, realtime_ns};
 use lidarflow_sim::{noisy, Room, Scanner, VLP16_ELEVATION_DEG};
 
 use crate::Stage;
-use lidarflow_node::WAKE_CHECK;
 
-/// Publishes `params.frames` frames (or forever) at `params.rate_hz`.
-pub fn run(stage: &mut Stage<'_>, params: &SyntheticParams) -> anyhow::Result<()> {
-    let publisher = stage.publisher()?;
-    let period_ns = lidarflow_graph::period_ns(params.rate_hz);
-    let scanner = Scanner {
-        rings: params.rings,
-        columns: params.columns,
-        min_elevation_deg: VLP16_ELEVATION_DEG.0,
-        max_elevation_deg: VLP16_ELEVATION_DEG.1,
-        period_ns,
-    };
-    // The room is static: cast it once, then perturb each frame's copy in place.
-    let mut base = Vec::with_capacity(scanner.max_points());
-    scanner.cast(&Room::default(), &mut base);
-    let last_offset_ns = base.last().map_or(0, |p| u64::from(p.time_offset_ns));
+/// A `synthetic` source: the room cast once, each frame a noisy copy of it.
+pub struct Synthetic {
+    base: Vec<Point>,
+    last_offset_ns: u64,
+    period_ns: u64,
+    next_ns: u64,
+    frames: Option<u64>,
+    produced: u64,
+    seed: u64,
+    range_noise_m: f32,
+}
 
-    let mut next_ns = monotonic_ns().saturating_add(period_ns);
-    let mut sequence = 0u64;
-    while params.frames.is_none_or(|n| sequence < n) {
-        // Sleep until the revolution completes, waking to check for SIGTERM.
-        loop {
-            let now = monotonic_ns();
-            stage.tick(now);
-            if now >= next_ns || stage.stopping() {
-                break;
-            }
-            let nap = Duration::from_nanos(next_ns - now).min(WAKE_CHECK);
-            if !stage.nap(nap) {
-                break;
-            }
-        }
-        if stage.stopping() {
-            break;
-        }
-        let complete_ns = monotonic_ns();
-        let first_point_ns = realtime_ns().saturating_sub(period_ns);
-        let header = FrameHeader {
-            sequence,
-            first_point_ns,
-            last_point_ns: first_point_ns + last_offset_ns,
-            source_complete_ns: complete_ns,
-            ..FrameHeader::default()
+impl Synthetic {
+    /// A scanner of `params.rings` x `params.columns` at `params.rate_hz`, its first
+    /// revolution complete one period from now.
+    pub fn new(params: &SyntheticParams) -> Self {
+        let period_ns = lidarflow_graph::period_ns(params.rate_hz);
+        let scanner = Scanner {
+            rings: params.rings,
+            columns: params.columns,
+            min_elevation_deg: VLP16_ELEVATION_DEG.0,
+            max_elevation_deg: VLP16_ELEVATION_DEG.1,
+            period_ns,
         };
-        stage.recorder.frame_in(sequence);
-        let sent = publisher.publish_fn(&header, complete_ns, base.len(), |i| {
-            noisy(&base[i], params.seed, sequence, i, params.range_noise_m)
-        });
-        match sent {
-            Ok(sent) => {
-                let done = sent.last_stamp().map_or(complete_ns, |s| s.published_ns);
-                stage.frame_done(complete_ns, done, complete_ns);
-            }
-            Err(e) => stage.frame_failed(&e),
+        // The room is static: cast it once, then perturb each frame's copy.
+        let mut base = Vec::with_capacity(scanner.max_points());
+        scanner.cast(&Room::default(), &mut base);
+        Self {
+            last_offset_ns: base.last().map_or(0, |p| u64::from(p.time_offset_ns)),
+            base,
+            period_ns,
+            next_ns: monotonic_ns().saturating_add(period_ns),
+            frames: params.frames,
+            produced: 0,
+            seed: params.seed,
+            range_noise_m: params.range_noise_m,
         }
-        sequence += 1;
-        // Keep the sensor's pace; after a stall, resume from now rather than burst.
-        next_ns = next_ns.saturating_add(period_ns).max(monotonic_ns());
     }
-    Ok(())
+}
+
+impl Source for Synthetic {
+    /// Waits (up to the SDK's wake-up check) for the revolution to complete, then
+    /// writes it into the loaned frame.
+    fn produce(
+        &mut self,
+        ctx: &mut Context,
+        output: &mut Output<'_>,
+    ) -> Result<Produced, BoxError> {
+        if self.frames.is_some_and(|n| self.produced >= n) {
+            return Ok(Produced::End);
+        }
+        let now = monotonic_ns();
+        if now < self.next_ns {
+            ctx.nap(Duration::from_nanos(self.next_ns - now).min(WAKE_CHECK));
+            return Ok(Produced::Nothing);
+        }
+        // The revolution is complete now: what follows is the source's own work.
+        let complete_ns = now;
+        let sequence = output.header_mut().sequence;
+        let spare = output.spare_mut();
+        let n = self.base.len().min(spare.len());
+        for (i, (out, point)) in spare.iter_mut().zip(&self.base).enumerate() {
+            *out = noisy(point, self.seed, sequence, i, self.range_noise_m);
+        }
+        output.commit(n);
+        let first_point_ns = realtime_ns().saturating_sub(self.period_ns);
+        let header = output.header_mut();
+        header.first_point_ns = first_point_ns;
+        header.last_point_ns = first_point_ns + self.last_offset_ns;
+        header.source_complete_ns = complete_ns;
+        self.produced += 1;
+        // Keep the sensor's pace; after a stall, resume from now rather than burst.
+        self.next_ns = self
+            .next_ns
+            .saturating_add(self.period_ns)
+            .max(monotonic_ns());
+        Ok(Produced::Frame)
+    }
 }
 
 /// Runs a `synthetic` node (its registry entry).
 pub(crate) fn start(stage: &mut Stage<'_>) -> anyhow::Result<()> {
-    let params = stage.params::<SyntheticParams>()?;
-    run(stage, params)
+    let synthetic = Synthetic::new(stage.params::<SyntheticParams>()?);
+    Ok(lidarflow_node::run_source(stage.as_mut(), synthetic)?)
 }
