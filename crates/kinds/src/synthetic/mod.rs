@@ -17,6 +17,7 @@ pub struct Synthetic {
     base: Vec<Point>,
     last_offset_ns: u64,
     period_ns: u64,
+    /// When the next revolution completes (monotonic ns); 0 before the first call.
     next_ns: u64,
     frames: Option<u64>,
     produced: u64,
@@ -25,8 +26,9 @@ pub struct Synthetic {
 }
 
 impl Synthetic {
-    /// A scanner of `params.rings` x `params.columns` at `params.rate_hz`, its first
-    /// revolution complete one period from now.
+    /// A scanner of `params.rings` x `params.columns` at `params.rate_hz`; its first
+    /// revolution completes one period after the first call (once its consumers are
+    /// ready).
     pub fn new(params: &SyntheticParams) -> Self {
         let period_ns = lidarflow_graph::period_ns(params.rate_hz);
         let scanner = Scanner {
@@ -43,7 +45,7 @@ impl Synthetic {
             last_offset_ns: base.last().map_or(0, |p| u64::from(p.time_offset_ns)),
             base,
             period_ns,
-            next_ns: monotonic_ns().saturating_add(period_ns),
+            next_ns: 0,
             frames: params.frames,
             produced: 0,
             seed: params.seed,
@@ -64,6 +66,9 @@ impl Source for Synthetic {
             return Ok(Produced::End);
         }
         let now = monotonic_ns();
+        if self.next_ns == 0 {
+            self.next_ns = now.saturating_add(self.period_ns);
+        }
         if now < self.next_ns {
             ctx.nap(Duration::from_nanos(self.next_ns - now).min(WAKE_CHECK));
             return Ok(Produced::Nothing);
