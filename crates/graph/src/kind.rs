@@ -79,9 +79,32 @@ pub struct KindDef {
     /// `kind = "NAME"`.
     pub name: &'static str,
     /// The kind's own keys (besides the common ones): for "did you mean" hints.
-    pub keys: &'static [&'static str],
+    pub keys: fn() -> Vec<&'static str>,
     /// Reads the node's table.
     pub read: ReadParams,
+}
+
+impl KindDef {
+    /// The registry entry of kind `K`, whose table is read with serde through
+    /// [`crate::read::Check`].
+    pub const fn of<K: crate::check::Kind>() -> KindDef {
+        KindDef {
+            name: K::NAME,
+            keys: K::keys,
+            read: read_kind::<K>,
+        }
+    }
+}
+
+/// [`KindDef::read`] of a [`crate::check::Kind`].
+fn read_kind<K: crate::check::Kind>(
+    checker: &mut Checker<'_>,
+    table: &mut NodeTable<'_, '_, '_>,
+) -> Option<Arc<dyn KindParams>> {
+    let mut check = crate::check::Check::new(checker, table);
+    let params = K::read(&mut check);
+    check.finish();
+    params.map(|p| Arc::new(p) as Arc<dyn KindParams>)
 }
 
 impl fmt::Debug for KindDef {

@@ -10,6 +10,7 @@ use std::fmt;
 use std::path::{Path, PathBuf};
 use std::time::Duration;
 
+mod check;
 mod diagnostics;
 mod display;
 mod kind;
@@ -24,6 +25,7 @@ pub use params::{node_params, read_node_params, COMMON_KEYS, EXEC_KEYS};
 /// What a kind's reader uses: the checker that collects problems, a table's entries,
 /// the value helpers, and the "did you mean" hints.
 pub mod read {
+    pub use crate::check::{fields, Check, Kind};
     pub use crate::kind::{KindDef, KindParams, NodeTable, ReadParams};
     pub use crate::suggest::{closest, hint, list};
     pub use crate::validate::{

@@ -93,7 +93,7 @@ pub fn node_params<T: DeserializeOwned>(
         })
         .map(|(k, v)| (k.clone(), v.clone()))
         .collect();
-    let fields = crate::params::fields::<T>();
+    let fields = crate::check::fields::<T>();
     let mut found = Vec::new();
     // Each round drops one key found wrong; a table has few keys.
     for _ in 0..=entries.len() {
@@ -165,48 +165,6 @@ fn overlaps(a: &Range<usize>, b: &Range<usize>) -> bool {
     a.start <= b.start && b.start < a.end.max(a.start + 1)
 }
 
-/// The field names a struct deserialises (what `deny_unknown_fields` accepts), read by
-/// asking `T` to deserialise from a deserializer that only notes them.
-pub(crate) fn fields<T: DeserializeOwned>() -> Vec<&'static str> {
-    struct Names(Vec<&'static str>);
-    #[derive(Debug)]
-    struct Stop;
-    impl std::fmt::Display for Stop {
-        fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-            f.write_str("stop")
-        }
-    }
-    impl std::error::Error for Stop {}
-    impl serde::de::Error for Stop {
-        fn custom<M: std::fmt::Display>(_: M) -> Self {
-            Stop
-        }
-    }
-    impl<'de> serde::Deserializer<'de> for &mut Names {
-        type Error = Stop;
-        fn deserialize_any<V: serde::de::Visitor<'de>>(self, _: V) -> Result<V::Value, Stop> {
-            Err(Stop)
-        }
-        fn deserialize_struct<V: serde::de::Visitor<'de>>(
-            self,
-            _: &'static str,
-            fields: &'static [&'static str],
-            _: V,
-        ) -> Result<V::Value, Stop> {
-            self.0.extend_from_slice(fields);
-            Err(Stop)
-        }
-        serde::forward_to_deserialize_any! {
-            bool i8 i16 i32 i64 i128 u8 u16 u32 u64 u128 f32 f64 char str string bytes
-            byte_buf option unit unit_struct newtype_struct seq tuple tuple_struct map
-            enum identifier ignored_any
-        }
-    }
-    let mut names = Names(Vec::new());
-    let _ = T::deserialize(&mut names);
-    names.0
-}
-
 #[cfg(test)]
 mod tests {
     #![allow(clippy::unwrap_used)]
@@ -272,6 +230,9 @@ mod tests {
 
     #[test]
     fn field_names_come_from_the_struct() {
-        assert_eq!(fields::<Band>(), ["min_z_m", "max_z_m", "label"]);
+        assert_eq!(
+            crate::check::fields::<Band>(),
+            ["min_z_m", "max_z_m", "label"]
+        );
     }
 }

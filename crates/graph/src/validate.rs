@@ -139,6 +139,11 @@ impl<'a, 'i> Entries<'a, 'i> {
             .map(|(k, v, _)| (*k, *v))
     }
 
+    /// Every entry, read or not, in file order.
+    pub fn all(&self) -> impl Iterator<Item = (&'a Key<'i>, &'a Value<'i>)> + '_ {
+        self.items.iter().map(|(k, v, _)| (*k, *v))
+    }
+
     /// The entries not read yet.
     pub fn unread(&self) -> impl Iterator<Item = (&'a Key<'i>, &'a Value<'i>)> + '_ {
         self.items
@@ -577,9 +582,9 @@ impl<'s> Checker<'s> {
                     reads: input_entry.is_some(),
                 };
                 let params = (def.read)(self, &mut table);
-                (params.map(|p| NodeKind::new(def.name, p)), def.keys)
+                (params.map(|p| NodeKind::new(def.name, p)), (def.keys)())
             }
-            None => (None, &[][..]),
+            None => (None, Vec::new()),
         };
 
         if let Some(kind) = &kind {
@@ -588,8 +593,8 @@ impl<'s> Checker<'s> {
             let valid: Vec<&str> = COMMON_KEYS
                 .iter()
                 .filter(|key| !(is_source && matches!(**key, "input" | "buffer")))
-                .chain(kind_keys)
                 .copied()
+                .chain(kind_keys.iter().copied())
                 .collect();
             let unknown: Vec<_> = entries.unread().collect();
             for (key, _) in unknown {

@@ -412,14 +412,14 @@ pub fn describe_bridge_in(p: &BridgeInParams) -> Vec<(&'static str, String)> {
 /// The `bridge_out` kind, for the registry.
 pub const BRIDGE_OUT: KindDef = KindDef {
     name: "bridge_out",
-    keys: BRIDGE_OUT_KEYS,
+    keys: || BRIDGE_OUT_KEYS.to_vec(),
     read: read_out,
 };
 
 /// The `bridge_in` kind, for the registry.
 pub const BRIDGE_IN: KindDef = KindDef {
     name: "bridge_in",
-    keys: BRIDGE_IN_KEYS,
+    keys: || BRIDGE_IN_KEYS.to_vec(),
     read: read_in,
 };
 

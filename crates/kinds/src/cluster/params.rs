@@ -201,7 +201,7 @@ fn describe(p: &ClusterParams) -> Vec<(&'static str, String)> {
 /// The `cluster` kind, for the registry.
 pub const KIND: KindDef = KindDef {
     name: "cluster",
-    keys: CLUSTER_KEYS,
+    keys: || CLUSTER_KEYS.to_vec(),
     read,
 };
 

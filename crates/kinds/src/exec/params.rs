@@ -226,7 +226,7 @@ fn which(name: &str) -> Option<PathBuf> {
 /// The `exec` kind, for the registry.
 pub const KIND: KindDef = KindDef {
     name: "exec",
-    keys: EXEC_KEYS,
+    keys: || EXEC_KEYS.to_vec(),
     read,
 };
 

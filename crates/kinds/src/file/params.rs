@@ -289,7 +289,7 @@ pub fn describe(p: &FileParams) -> Vec<(&'static str, String)> {
 /// The `file` kind, for the registry.
 pub const KIND: KindDef = KindDef {
     name: "file",
-    keys: FILE_KEYS,
+    keys: || FILE_KEYS.to_vec(),
     read,
 };
 

@@ -277,7 +277,7 @@ fn describe(p: &FilterParams) -> Vec<(&'static str, String)> {
 /// The `filter` kind, for the registry.
 pub const KIND: KindDef = KindDef {
     name: "filter",
-    keys: FILTER_KEYS,
+    keys: || FILTER_KEYS.to_vec(),
     read,
 };
 

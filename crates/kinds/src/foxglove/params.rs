@@ -138,7 +138,7 @@ fn describe(p: &FoxgloveParams) -> Vec<(&'static str, String)> {
 /// The `foxglove` kind, for the registry.
 pub const KIND: KindDef = KindDef {
     name: "foxglove",
-    keys: FOXGLOVE_KEYS,
+    keys: || FOXGLOVE_KEYS.to_vec(),
     read,
 };
 

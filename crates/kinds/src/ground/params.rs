@@ -121,7 +121,7 @@ fn describe(p: &GroundParams) -> Vec<(&'static str, String)> {
 /// The `ground` kind, for the registry.
 pub const KIND: KindDef = KindDef {
     name: "ground",
-    keys: GROUND_KEYS,
+    keys: || GROUND_KEYS.to_vec(),
     read,
 };
 

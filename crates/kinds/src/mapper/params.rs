@@ -339,7 +339,7 @@ fn describe(p: &MapperParams) -> Vec<(&'static str, String)> {
 /// The `mapper` kind, for the registry.
 pub const KIND: KindDef = KindDef {
     name: "mapper",
-    keys: MAPPER_KEYS,
+    keys: || MAPPER_KEYS.to_vec(),
     read,
 };
 

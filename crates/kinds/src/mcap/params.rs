@@ -149,7 +149,7 @@ fn describe(p: &McapParams) -> Vec<(&'static str, String)> {
 /// The `mcap` kind, for the registry.
 pub const KIND: KindDef = KindDef {
     name: "mcap",
-    keys: MCAP_KEYS,
+    keys: || MCAP_KEYS.to_vec(),
     read,
 };
 

@@ -201,7 +201,7 @@ pub fn describe(p: &OusterParams) -> Vec<(&'static str, String)> {
 /// The `ouster` kind, for the registry.
 pub const KIND: KindDef = KindDef {
     name: "ouster",
-    keys: OUSTER_KEYS,
+    keys: || OUSTER_KEYS.to_vec(),
     read,
 };
 

@@ -1,10 +1,7 @@
 //! `kind = "passthrough"`: busy work and sleep per frame, a stand-in for real stages.
 
-use std::sync::Arc;
-
-use lidarflow_graph::read::{Checker, DataKind, Entries, KindDef, KindParams, NodeTable};
-
-use crate::read::Reader;
+use lidarflow_graph::read::{fields, Check, DataKind, Kind, KindDef, KindParams};
+use serde::Deserialize;
 
 /// Upper bound of a passthrough's `work_ms` and `sleep_ms`: an hour, the longest budget
 /// and hang timeout; a longer stage is hung by any measure.
@@ -14,7 +11,8 @@ pub const MAX_STAGE_DELAY_MS: f64 = 3_600_000.0;
 pub const DEFAULT_WORK_MS: f64 = 0.0;
 
 /// Parameters of a `passthrough` node.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(default, deny_unknown_fields)]
 pub struct PassthroughParams {
     /// Busy-wait this long per frame, milliseconds (>= 0): a stand-in for real work, used
     /// by tests and demos to provoke budget misses.
@@ -33,42 +31,22 @@ impl Default for PassthroughParams {
     }
 }
 
-impl Reader<'_, '_> {
-    pub(crate) fn passthrough(
-        &mut self,
-        entries: &mut Entries<'_, '_>,
-        at: &str,
-    ) -> PassthroughParams {
-        let mut params = PassthroughParams::default();
-        for (key, field) in [
-            ("work_ms", &mut params.work_ms),
-            ("sleep_ms", &mut params.sleep_ms),
-        ] {
-            if let Some((_, value)) = entries.take(key) {
-                let ms = self.number(
-                    value,
-                    &format!("`{key}` {at}"),
-                    &format!("a number of milliseconds from 0 to {MAX_STAGE_DELAY_MS} (an hour)"),
-                    |ms| (0.0..=MAX_STAGE_DELAY_MS).contains(&ms),
-                );
-                if let Some(ms) = ms {
-                    *field = ms;
-                }
-            }
-        }
-        params
-    }
-}
-
 /// The `passthrough` kind, for the registry.
-pub const KIND: KindDef = KindDef {
-    name: "passthrough",
-    keys: PASSTHROUGH_KEYS,
-    read,
-};
+pub const KIND: KindDef = KindDef::of::<PassthroughParams>();
 
-fn read(c: &mut Checker<'_>, t: &mut NodeTable<'_, '_, '_>) -> Option<Arc<dyn KindParams>> {
-    Some(Arc::new(Reader(c).passthrough(t.entries, &t.at())))
+impl Kind for PassthroughParams {
+    const NAME: &'static str = "passthrough";
+    fn keys() -> Vec<&'static str> {
+        fields::<PassthroughParams>()
+    }
+    fn read(t: &mut Check<'_, '_, '_, '_>) -> Option<Self> {
+        let p: PassthroughParams = t.read()?;
+        let expect = format!("a number of milliseconds from 0 to {MAX_STAGE_DELAY_MS} (an hour)");
+        let ok = |ms| (0.0..=MAX_STAGE_DELAY_MS).contains(&ms);
+        t.number("work_ms", p.work_ms, &expect, ok);
+        t.number("sleep_ms", p.sleep_ms, &expect, ok);
+        Some(p)
+    }
 }
 
 impl KindParams for PassthroughParams {
@@ -82,9 +60,6 @@ impl KindParams for PassthroughParams {
         describe(self)
     }
 }
-
-/// Every key a `passthrough` node may have besides the common ones.
-pub const PASSTHROUGH_KEYS: &[&str] = &["work_ms", "sleep_ms"];
 
 /// `key = value` pairs for `lidarflow check`.
 fn describe(p: &PassthroughParams) -> Vec<(&'static str, String)> {

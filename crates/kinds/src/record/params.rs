@@ -144,7 +144,7 @@ impl Reader<'_, '_> {
 /// The `record` kind, for the registry.
 pub const KIND: KindDef = KindDef {
     name: "record",
-    keys: RECORD_KEYS,
+    keys: || RECORD_KEYS.to_vec(),
     read,
 };
 

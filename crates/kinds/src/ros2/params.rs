@@ -181,7 +181,7 @@ fn describe(p: &Ros2Params) -> Vec<(&'static str, String)> {
 /// The `ros2` kind, for the registry.
 pub const KIND: KindDef = KindDef {
     name: "ros2",
-    keys: ROS2_KEYS,
+    keys: || ROS2_KEYS.to_vec(),
     read,
 };
 

@@ -123,7 +123,7 @@ impl Reader<'_, '_> {
 /// The `synthetic` kind, for the registry.
 pub const KIND: KindDef = KindDef {
     name: "synthetic",
-    keys: SYNTHETIC_KEYS,
+    keys: || SYNTHETIC_KEYS.to_vec(),
     read,
 };
 

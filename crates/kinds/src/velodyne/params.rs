@@ -334,7 +334,7 @@ pub fn describe(p: &VelodyneParams) -> Vec<(&'static str, String)> {
 /// The `velodyne` kind, for the registry.
 pub const KIND: KindDef = KindDef {
     name: "velodyne",
-    keys: VELODYNE_KEYS,
+    keys: || VELODYNE_KEYS.to_vec(),
     read,
 };
 

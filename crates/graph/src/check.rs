@@ -1,0 +1,458 @@
+//! A kind's parameters read with serde: each kind declares its table as a
+//! `#[derive(Deserialize)]` struct, [`Check::read`] deserialises the node's table into
+//! it, and the kind checks what a type cannot say (ranges, files, keys that only apply
+//! together) with [`Check`]'s methods, each problem at its key's line and column.
+//!
+//! serde stops at a table's first problem; every problem of the file is still reported at
+//! once because the table is read again without each key serde refused. A refused key is
+//! reported in the kind's own words when the kind checks it (`number`, `integer`, ...:
+//! "`rings` in node `lidar` must be an integer from 1 to 128, found \"x\""), and in
+//! serde's otherwise, rephrased. Keys the struct does not have are left to the graph,
+//! which reports them with the closest valid key suggested.
+
+use std::ops::{Range, RangeInclusive};
+use std::path::{Path, PathBuf};
+
+use serde::de::DeserializeOwned;
+use toml::de::{DeTable, DeValue};
+use toml::Spanned;
+
+use crate::kind::{KindParams, NodeTable};
+use crate::suggest::hint;
+use crate::validate::{Checker, Entries, Key, Value, TOML_INT_MAX};
+
+/// A kind whose node table is read through [`Check`]: its registry entry is
+/// [`crate::KindDef::of`].
+pub trait Kind: KindParams + Sized {
+    /// `kind = "NAME"`.
+    const NAME: &'static str;
+    /// The keys of its table besides the common ones (for "did you mean"): the fields of
+    /// the structs it reads, [`fields`]`::<Table>()`.
+    fn keys() -> Vec<&'static str>;
+    /// Reads the node's table (with [`Check::read`]) and checks it; `None` when it is too
+    /// broken to describe the node (each problem was reported).
+    fn read(check: &mut Check<'_, '_, '_, '_>) -> Option<Self>;
+}
+
+/// A key serde refused, waiting for the kind's check of it (or the generic message).
+struct Refused {
+    /// The key's path: `"rings"`, or `"statistical.k"` inside an inline table.
+    path: String,
+    /// serde's message.
+    message: String,
+    /// Where the refused value is.
+    at: usize,
+}
+
+/// A node's table being read by its kind with serde.
+pub struct Check<'r, 's, 'a, 'i> {
+    checker: &'r mut Checker<'s>,
+    entries: &'r mut Entries<'a, 'i>,
+    /// Every entry of the node's table, read or not, in file order.
+    all: Vec<(&'a Key<'i>, &'a Value<'i>)>,
+    /// The node's name.
+    pub name: &'r str,
+    /// Where `[nodes.NAME]` is written: problems of a missing key.
+    pub name_span: Range<usize>,
+    /// The folder relative paths are resolved against.
+    pub base_dir: &'r Path,
+    /// True when the node has an `input`.
+    pub reads: bool,
+    refused: Vec<Refused>,
+}
+
+impl<'r, 's, 'a, 'i> Check<'r, 's, 'a, 'i> {
+    /// The checker and table of node `table`, for its kind to read.
+    pub fn new(checker: &'r mut Checker<'s>, table: &'r mut NodeTable<'_, 'a, 'i>) -> Self {
+        let all = table.entries.all().collect();
+        Check {
+            checker,
+            all,
+            entries: &mut *table.entries,
+            name: table.name,
+            name_span: table.name_span.clone(),
+            base_dir: table.base_dir,
+            reads: table.reads,
+            refused: Vec::new(),
+        }
+    }
+
+    /// "in node `NAME`", the place messages name.
+    pub fn at(&self) -> String {
+        format!("in node `{}`", self.name)
+    }
+
+    /// Deserialises the keys of the node's table that `T` has into `T`, marking them read.
+    /// Each key serde refuses is noted (see [`Check::number`]) and the table read again
+    /// without it, so `T` takes its default there; `None` when a key without a default
+    /// was refused or is missing (reported).
+    pub fn read<T: DeserializeOwned>(&mut self) -> Option<T> {
+        let fields = fields::<T>();
+        let mut table: Vec<(&'a Key<'i>, &'a Value<'i>)> = Vec::new();
+        for field in &fields {
+            if let Some(entry) = self.entries.take(field) {
+                table.push(entry);
+            }
+        }
+        // Each round drops one refused key; a table has few keys.
+        for _ in 0..=table.len() {
+            let de_table: DeTable<'i> = table
+                .iter()
+                .map(|(k, v)| ((*k).clone(), (*v).clone()))
+                .collect();
+            let span = self.name_span.clone();
+            let de = toml::de::Deserializer::from(Spanned::new(span.clone(), de_table));
+            let error = match T::deserialize(de) {
+                Ok(params) => return Some(params),
+                Err(error) => error,
+            };
+            let message = error.message().to_string();
+            let at = error.span().unwrap_or(span.clone());
+            let hit = table
+                .iter()
+                .position(|(k, v)| overlaps(&k.span(), &at) || overlaps(&v.span(), &at));
+            let Some(index) = hit else {
+                if let Some(field) = missing_field(&message) {
+                    // Dropped above, or misspelt and reported with its suggestion.
+                    let dropped = self.refused.iter().any(|r| r.path == field);
+                    let misspelt = self
+                        .entries
+                        .unread()
+                        .any(|(k, _)| crate::suggest::closest(k.get_ref(), &fields) == Some(field));
+                    if !dropped && !misspelt {
+                        let name = self.name;
+                        self.checker.error(
+                            self.name_span.start,
+                            format!("node `{name}` has no `{field}`; add it to its table"),
+                        );
+                    }
+                } else {
+                    let at = self.at();
+                    self.checker
+                        .error(self.name_span.start, format!("node {at}: {message}"));
+                }
+                return None;
+            };
+            let (key, value) = table.remove(index);
+            let path = nested_path(key.get_ref(), value, &at);
+            let at = if at.start > value.span().start && at.start < value.span().end {
+                at.start
+            } else {
+                value.span().start
+            };
+            self.refused.push(Refused { path, message, at });
+        }
+        None
+    }
+
+    /// The value written at `path` (`"key"` or `"table.key"`), if the node has it.
+    pub fn value(&self, path: &str) -> Option<&'a Value<'i>> {
+        let mut parts = path.split('.');
+        let first = parts.next()?;
+        let mut value = self
+            .all
+            .iter()
+            .find(|(k, _)| k.get_ref().as_ref() == first)
+            .map(|(_, v)| *v)?;
+        for part in parts {
+            let DeValue::Table(t) = value.get_ref() else {
+                return None;
+            };
+            value = t.iter().find(|(k, _)| k.get_ref().as_ref() == part)?.1;
+        }
+        Some(value)
+    }
+
+    /// The key written at `path`, if the node has it.
+    pub fn key(&self, path: &str) -> Option<&'a Key<'i>> {
+        let (parent, last) = match path.rsplit_once('.') {
+            Some((parent, last)) => (Some(parent), last),
+            None => (None, path),
+        };
+        match parent {
+            None => self
+                .all
+                .iter()
+                .find(|(k, _)| k.get_ref().as_ref() == last)
+                .map(|(k, _)| *k),
+            Some(parent) => {
+                let DeValue::Table(t) = self.value(parent)?.get_ref() else {
+                    return None;
+                };
+                t.iter()
+                    .find(|(k, _)| k.get_ref().as_ref() == last)
+                    .map(|(k, _)| k)
+            }
+        }
+    }
+
+    /// True when the node's table writes `path`.
+    pub fn has(&self, path: &str) -> bool {
+        self.value(path).is_some()
+    }
+
+    /// "`key` in node `NAME`", or "`k` of `table` in node `NAME`": what a message is about.
+    pub fn what(&self, path: &str) -> String {
+        let at = self.at();
+        match path.rsplit_once('.') {
+            Some((parent, last)) => format!("`{last}` of `{parent}` {at}"),
+            None => format!("`{path}` {at}"),
+        }
+    }
+
+    /// Reports `message` at byte offset `at`.
+    pub fn error(&mut self, at: usize, message: String) {
+        self.checker.error(at, message);
+    }
+
+    /// Reports `message` at the value of `path` (at the node's name if it is not written).
+    pub fn error_at(&mut self, path: &str, message: String) {
+        let at = self
+            .value(path)
+            .map_or(self.name_span.start, |v| v.span().start);
+        self.checker.error(at, message);
+    }
+
+    /// Reports `message` at the key `path` (at the node's name if it is not written).
+    pub fn error_at_key(&mut self, path: &str, message: String) {
+        let at = self
+            .key(path)
+            .map_or(self.name_span.start, |k| k.span().start);
+        self.checker.error(at, message);
+    }
+
+    /// Reports a problem of a missing key at the node's name.
+    pub fn missing(&mut self, message: String) {
+        self.checker.error(self.name_span.start, message);
+    }
+
+    /// "found ..." wording for the value at `path`.
+    pub fn found(&self, path: &str) -> String {
+        self.value(path)
+            .map_or_else(|| "nothing".to_string(), |v| self.checker.found(v))
+    }
+
+    /// True when serde refused `path`, taking the note: the caller reports it.
+    fn take_refused(&mut self, path: &str) -> bool {
+        match self.refused.iter().position(|r| r.path == path) {
+            Some(i) => {
+                self.refused.remove(i);
+                true
+            }
+            None => false,
+        }
+    }
+
+    /// Checks `path` as `expect` (refused by serde, or `ok` false of its value):
+    /// "WHAT must be EXPECT, found FOUND" at its value. True when it is fine.
+    pub fn expect(&mut self, path: &str, expect: &str, ok: bool) -> bool {
+        let refused = self.take_refused(path);
+        if ok && !refused {
+            return true;
+        }
+        if !refused && !self.has(path) {
+            // A default out of its own range: the kind's bug, said where the node is.
+            let what = self.what(path);
+            self.missing(format!("{what}: its default is not {expect}"));
+            return false;
+        }
+        let what = self.what(path);
+        let found = self.found(path);
+        self.error_at(path, format!("{what} must be {expect}, found {found}"));
+        false
+    }
+
+    /// A finite number at `path` for which `ok` holds, or a value serde refused there.
+    pub fn number(
+        &mut self,
+        path: &str,
+        value: f64,
+        expect: &str,
+        ok: impl Fn(f64) -> bool,
+    ) -> bool {
+        self.expect(path, expect, value.is_finite() && ok(value))
+    }
+
+    /// An integer at `path` within `range`; `unit` (may be empty) is named in the message.
+    pub fn integer(
+        &mut self,
+        path: &str,
+        value: impl Into<i128>,
+        range: RangeInclusive<i128>,
+        unit: &str,
+    ) -> bool {
+        let unit = if unit.is_empty() {
+            String::new()
+        } else {
+            format!(" ({unit})")
+        };
+        let expect = if *range.end() >= TOML_INT_MAX {
+            format!("an integer of at least {}{unit}", range.start())
+        } else {
+            format!("an integer from {} to {}{unit}", range.start(), range.end())
+        };
+        let ok = range.contains(&value.into());
+        self.expect(path, &expect, ok)
+    }
+
+    /// A path string at `path`, resolved against the graph's folder; `None` (reported)
+    /// when it is empty or beyond Linux's limits.
+    pub fn file_path(&mut self, path: &str, value: &str, expect: &str) -> Option<PathBuf> {
+        if !self.expect(path, expect, !value.is_empty()) {
+            return None;
+        }
+        let resolved = self.base_dir.join(value);
+        let what = self.what(path);
+        let fits = match self.value(path) {
+            Some(v) => self.checker.path_fits(v, &what, &resolved),
+            None => true,
+        };
+        fits.then_some(resolved)
+    }
+
+    /// Each of `keys` written: an error, as it does not apply to `chosen`.
+    pub fn foreign(&mut self, keys: &[&str], chosen: &str) {
+        let at = self.at();
+        for key in keys {
+            if self.has(key) {
+                self.take_refused(key);
+                self.error_at_key(
+                    key,
+                    format!(
+                        "`{key}` {at} does not apply to {chosen}; remove it or change `method`"
+                    ),
+                );
+            }
+        }
+    }
+
+    /// Reports what serde refused and no check claimed, in serde's words rephrased.
+    pub(crate) fn finish(mut self) {
+        for refused in std::mem::take(&mut self.refused) {
+            let message = self.rephrase(&refused);
+            self.checker.error(refused.at, message);
+        }
+    }
+
+    fn rephrase(&self, refused: &Refused) -> String {
+        let what = self.what(&refused.path);
+        let message = refused.message.as_str();
+        let at = self.at();
+        if let Some(rest) = message.strip_prefix("unknown field `") {
+            let word = rest.split('`').next().unwrap_or("");
+            let known = backticked(rest.split_once("expected").map_or("", |(_, e)| e));
+            let hint = hint(word, &known, "its keys are");
+            let parent = refused
+                .path
+                .rsplit_once('.')
+                .map_or(refused.path.as_str(), |p| p.0);
+            let parent = format!("`{parent}` {at}");
+            return format!("unknown key `{word}` in {parent}{hint}");
+        }
+        if let Some(rest) = message.strip_prefix("unknown variant `") {
+            let word = rest.split('`').next().unwrap_or("");
+            let known = backticked(rest.split_once("expected").map_or("", |(_, e)| e));
+            let hint = hint(word, &known, "the choices are");
+            let key = refused.path.rsplit('.').next().unwrap_or("");
+            return format!("unknown `{key}` `{word}` {at}{hint}");
+        }
+        if let Some(field) = missing_field(message) {
+            return format!("{what} needs `{field}`");
+        }
+        let found = self.found(&refused.path);
+        let expected = message
+            .split_once(", expected ")
+            .map(|(_, e)| plain_expectation(e));
+        match expected {
+            Some(expected) => format!("{what} must be {expected}, found {found}"),
+            None => format!("{what}: {message}"),
+        }
+    }
+}
+
+/// serde's name of an expected type, in the words of the graph's other messages.
+fn plain_expectation(expected: &str) -> String {
+    match expected {
+        "f32" | "f64" => "a number".to_string(),
+        "u8" | "u16" | "u32" | "u64" | "usize" => "an integer of at least 0".to_string(),
+        "i8" | "i16" | "i32" | "i64" | "isize" => "an integer".to_string(),
+        "a boolean" => "true or false".to_string(),
+        "a sequence" => "an array".to_string(),
+        other => match other.strip_prefix("an array of length ") {
+            Some(n) => format!("an array of {n} values"),
+            None => other.to_string(),
+        },
+    }
+}
+
+/// The `word`s written in backticks in `text`.
+fn backticked(text: &str) -> Vec<&str> {
+    text.split('`').skip(1).step_by(2).collect()
+}
+
+/// `field` of serde's "missing field `field`".
+fn missing_field(message: &str) -> Option<&str> {
+    message
+        .strip_prefix("missing field `")
+        .and_then(|rest| rest.split('`').next())
+}
+
+/// The path of the key serde refused within `key = value`: `key`, or `key.inner` when
+/// the problem is at a key of the inline table `value`.
+fn nested_path(key: &str, value: &Value<'_>, at: &Range<usize>) -> String {
+    let DeValue::Table(t) = value.get_ref() else {
+        return key.to_string();
+    };
+    for (k, v) in t.iter() {
+        if overlaps(&k.span(), at) || overlaps(&v.span(), at) {
+            return format!("{key}.{}", k.get_ref());
+        }
+    }
+    key.to_string()
+}
+
+fn overlaps(a: &Range<usize>, b: &Range<usize>) -> bool {
+    a.start <= b.start && b.start < a.end.max(a.start + 1)
+}
+
+/// The field names a struct deserialises (what `deny_unknown_fields` accepts), read by
+/// asking `T` to deserialise from a deserializer that only notes them.
+pub fn fields<T: DeserializeOwned>() -> Vec<&'static str> {
+    struct Names(Vec<&'static str>);
+    #[derive(Debug)]
+    struct Stop;
+    impl std::fmt::Display for Stop {
+        fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+            f.write_str("stop")
+        }
+    }
+    impl std::error::Error for Stop {}
+    impl serde::de::Error for Stop {
+        fn custom<M: std::fmt::Display>(_: M) -> Self {
+            Stop
+        }
+    }
+    impl<'de> serde::Deserializer<'de> for &mut Names {
+        type Error = Stop;
+        fn deserialize_any<V: serde::de::Visitor<'de>>(self, _: V) -> Result<V::Value, Stop> {
+            Err(Stop)
+        }
+        fn deserialize_struct<V: serde::de::Visitor<'de>>(
+            self,
+            _: &'static str,
+            fields: &'static [&'static str],
+            _: V,
+        ) -> Result<V::Value, Stop> {
+            self.0.extend_from_slice(fields);
+            Err(Stop)
+        }
+        serde::forward_to_deserialize_any! {
+            bool i8 i16 i32 i64 i128 u8 u16 u32 u64 u128 f32 f64 char str string bytes
+            byte_buf option unit unit_struct newtype_struct seq tuple tuple_struct map
+            enum identifier ignored_any
+        }
+    }
+    let mut names = Names(Vec::new());
+    let _ = T::deserialize(&mut names);
+    names.0
+}
