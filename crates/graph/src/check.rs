@@ -262,22 +262,24 @@ impl<'r, 's, 'a, 'i> Check<'r, 's, 'a, 'i> {
         false
     }
 
-    /// A finite number at `path` for which `ok` holds, or a value serde refused there.
+    /// A finite number at `path` for which `ok` holds (`None`: not written, fine), or a
+    /// value serde refused there.
     pub fn number(
         &mut self,
         path: &str,
-        value: f64,
+        value: impl Into<Option<f64>>,
         expect: &str,
         ok: impl Fn(f64) -> bool,
     ) -> bool {
-        self.expect(path, expect, value.is_finite() && ok(value))
+        let fine = value.into().is_none_or(|x| x.is_finite() && ok(x));
+        self.expect(path, expect, fine)
     }
 
     /// An integer at `path` within `range`; `unit` (may be empty) is named in the message.
-    pub fn integer(
+    pub fn integer<I: Into<i128>>(
         &mut self,
         path: &str,
-        value: impl Into<i128>,
+        value: impl Into<Option<I>>,
         range: RangeInclusive<i128>,
         unit: &str,
     ) -> bool {
@@ -291,7 +293,7 @@ impl<'r, 's, 'a, 'i> Check<'r, 's, 'a, 'i> {
         } else {
             format!("an integer from {} to {}{unit}", range.start(), range.end())
         };
-        let ok = range.contains(&value.into());
+        let ok = value.into().is_none_or(|v| range.contains(&v.into()));
         self.expect(path, &expect, ok)
     }
 

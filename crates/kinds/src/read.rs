@@ -4,7 +4,7 @@
 use std::ops::{Deref, DerefMut};
 
 use lidarflow_files::Format;
-use lidarflow_graph::read::{hint, Checker, Entries, Value};
+use lidarflow_graph::read::{hint, Check, Checker, Entries, Value};
 use toml::de::DeValue;
 
 /// The graph's checker while a built-in kind reads its node's table.
@@ -79,4 +79,42 @@ impl Reader<'_, '_> {
         }
         None
     }
+}
+
+/// A key that takes a number or a word, such as `speed = 2` or `speed = "max"`.
+#[derive(Debug, Clone, PartialEq, serde::Deserialize)]
+#[serde(untagged)]
+pub enum NumberOrWord {
+    /// A number.
+    Number(f64),
+    /// A word.
+    Word(String),
+}
+
+/// A `format` value (`None`: not written): one of the point cloud format names; `None`
+/// also when it names none (reported).
+pub(crate) fn format(
+    t: &mut Check<'_, '_, '_, '_>,
+    path: &str,
+    value: Option<&str>,
+) -> Option<Format> {
+    let names = Format::names();
+    let expect = format!(
+        "a string naming a point cloud format ({})",
+        names.join(", ")
+    );
+    if !t.expect(path, &expect, true) {
+        return None;
+    }
+    let name = value?;
+    if let Some(format) = Format::from_name(name) {
+        return Some(format);
+    }
+    let hint = hint(name, &names, "the formats are");
+    let at = t.at();
+    t.error_at(
+        path,
+        format!("unknown point cloud format `{name}` {at}{hint}"),
+    );
+    None
 }

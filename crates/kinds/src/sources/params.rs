@@ -1,7 +1,9 @@
 //! Where a sensor kind's packets come from (`source` and the keys of its scheme), and
 //! the rates and speeds every source shares.
 
-use lidarflow_graph::read::{hint, Entries, Value, TOML_INT_MAX};
+use lidarflow_graph::read::{hint, Check, Entries, Value, TOML_INT_MAX};
+
+use crate::read::NumberOrWord;
 use std::net::{Ipv4Addr, SocketAddrV4};
 use std::ops::Range;
 use std::path::{Path, PathBuf};
@@ -366,6 +368,32 @@ impl Reader<'_, '_> {
             );
         }
         parsed
+    }
+}
+
+/// A `speed` value (`None`: not written): a factor or `"max"`; `None` also when it is
+/// neither (reported).
+pub(crate) fn speed(
+    t: &mut Check<'_, '_, '_, '_>,
+    path: &str,
+    value: Option<&NumberOrWord>,
+) -> Option<Speed> {
+    let expect = format!("a factor from {MIN_SPEED} to {MAX_SPEED} (1 = recorded pace) or \"max\"");
+    match value {
+        Some(NumberOrWord::Word(w)) if w == "max" => {
+            t.expect(path, &expect, true).then_some(Speed::Max)
+        }
+        Some(NumberOrWord::Number(f)) => t
+            .number(path, *f, &expect, |f| (MIN_SPEED..=MAX_SPEED).contains(&f))
+            .then_some(Speed::Factor(*f)),
+        Some(NumberOrWord::Word(_)) => {
+            t.expect(path, &expect, false);
+            None
+        }
+        None => {
+            t.expect(path, &expect, true);
+            None
+        }
     }
 }
 
