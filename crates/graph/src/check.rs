@@ -267,19 +267,19 @@ impl<'r, 's, 'a, 'i> Check<'r, 's, 'a, 'i> {
     pub fn number(
         &mut self,
         path: &str,
-        value: impl Into<Option<f64>>,
+        value: impl Number,
         expect: &str,
         ok: impl Fn(f64) -> bool,
     ) -> bool {
-        let fine = value.into().is_none_or(|x| x.is_finite() && ok(x));
+        let fine = value.number().is_none_or(|x| x.is_finite() && ok(x));
         self.expect(path, expect, fine)
     }
 
     /// An integer at `path` within `range`; `unit` (may be empty) is named in the message.
-    pub fn integer<I: Into<i128>>(
+    pub fn integer(
         &mut self,
         path: &str,
-        value: impl Into<Option<I>>,
+        value: impl Integer,
         range: RangeInclusive<i128>,
         unit: &str,
     ) -> bool {
@@ -293,7 +293,7 @@ impl<'r, 's, 'a, 'i> Check<'r, 's, 'a, 'i> {
         } else {
             format!("an integer from {} to {}{unit}", range.start(), range.end())
         };
-        let ok = value.into().is_none_or(|v| range.contains(&v.into()));
+        let ok = value.integer().is_none_or(|v| range.contains(&v));
         self.expect(path, &expect, ok)
     }
 
@@ -310,6 +310,25 @@ impl<'r, 's, 'a, 'i> Check<'r, 's, 'a, 'i> {
             None => true,
         };
         fits.then_some(resolved)
+    }
+
+    /// A word at `path` (`None`: not written, fine) that must be one of `values`: an
+    /// unknown one is reported with the closest suggested. True when it is fine.
+    pub fn choice(&mut self, path: &str, value: Option<&str>, values: &[&str]) -> bool {
+        let choices: Vec<String> = values.iter().map(|c| format!("\"{c}\"")).collect();
+        if !self.expect(path, &format!("one of {}", choices.join(", ")), true) {
+            return false;
+        }
+        match value {
+            Some(word) if !values.contains(&word) => {
+                let hint = hint(word, values, "the choices are");
+                let key = path.rsplit('.').next().unwrap_or(path);
+                let at = self.at();
+                self.error_at(path, format!("unknown `{key}` `{word}` {at}{hint}"));
+                false
+            }
+            _ => true,
+        }
     }
 
     /// Each of `keys` written: an error, as it does not apply to `chosen`.
@@ -371,6 +390,50 @@ impl<'r, 's, 'a, 'i> Check<'r, 's, 'a, 'i> {
         }
     }
 }
+
+/// A number field's value, or `None` when it is not written.
+pub trait Number {
+    /// The value as an f64.
+    fn number(self) -> Option<f64>;
+}
+
+/// An integer field's value, or `None` when it is not written.
+pub trait Integer {
+    /// The value as an i128.
+    fn integer(self) -> Option<i128>;
+}
+
+macro_rules! numbers {
+    ($($t:ty),*) => {$(
+        impl Number for $t {
+            fn number(self) -> Option<f64> {
+                Some(f64::from(self))
+            }
+        }
+        impl Number for Option<$t> {
+            fn number(self) -> Option<f64> {
+                self.map(f64::from)
+            }
+        }
+    )*};
+}
+numbers!(f32, f64);
+
+macro_rules! integers {
+    ($($t:ty),*) => {$(
+        impl Integer for $t {
+            fn integer(self) -> Option<i128> {
+                i128::try_from(self).ok()
+            }
+        }
+        impl Integer for Option<$t> {
+            fn integer(self) -> Option<i128> {
+                self.and_then(|v| i128::try_from(v).ok())
+            }
+        }
+    )*};
+}
+integers!(u8, u16, u32, u64, usize, i32, i64, i128);
 
 /// serde's name of an expected type, in the words of the graph's other messages.
 fn plain_expectation(expected: &str) -> String {

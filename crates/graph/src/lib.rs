@@ -25,7 +25,7 @@ pub use params::{node_params, read_node_params, COMMON_KEYS, EXEC_KEYS};
 /// What a kind's reader uses: the checker that collects problems, a table's entries,
 /// the value helpers, and the "did you mean" hints.
 pub mod read {
-    pub use crate::check::{fields, Check, Kind};
+    pub use crate::check::{fields, Check, Integer, Kind, Number};
     pub use crate::kind::{KindDef, KindParams, NodeTable, ReadParams};
     pub use crate::suggest::{closest, hint, list};
     pub use crate::validate::{

@@ -91,6 +91,16 @@ pub enum NumberOrWord {
     Word(String),
 }
 
+/// A key that takes an integer or a word, such as `fsync = 10` or `fsync = "frame"`.
+#[derive(Debug, Clone, PartialEq, serde::Deserialize)]
+#[serde(untagged)]
+pub enum IntegerOrWord {
+    /// An integer.
+    Integer(i64),
+    /// A word.
+    Word(String),
+}
+
 /// A `format` value (`None`: not written): one of the point cloud format names; `None`
 /// also when it names none (reported).
 pub(crate) fn format(

@@ -1,14 +1,9 @@
 //! `kind = "ground"`: the segmentation method (RANSAC plane or concentric zones) and its
 //! settings.
 
-use std::sync::Arc;
-
-use lidarflow_graph::read::{
-    Checker, DataKind, Entries, KindDef, KindParams, NodeTable, TOML_INT_MAX,
-};
+use lidarflow_graph::read::{fields, Check, DataKind, Kind, KindDef, KindParams, TOML_INT_MAX};
 use lidarflow_segment::{RansacParams, ZoneParams};
-
-use crate::read::Reader;
+use serde::Deserialize;
 
 /// Parameters of a `ground` node.
 #[derive(Debug, Clone, PartialEq)]
@@ -17,99 +12,107 @@ pub struct GroundParams {
     pub method: lidarflow_segment::Method,
 }
 
-/// Every key a `ground` node may have besides the common ones.
-pub const GROUND_KEYS: &[&str] = &[
-    "method",
+/// A `ground` node's table as the file writes it: the method, and the keys of both.
+#[derive(Debug, Default, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+struct GroundTable {
+    method: Option<String>,
+    sensor_height_m: Option<f32>,
+    min_range_m: Option<f32>,
+    max_range_m: Option<f32>,
+    ground_thickness_m: Option<f32>,
+    max_step_m: Option<f32>,
+    min_uprightness: Option<f32>,
+    distance_m: Option<f32>,
+    iterations: Option<u32>,
+    seed: Option<u64>,
+    max_tilt_deg: Option<f32>,
+}
+
+/// The zones method's keys.
+const ZONE_KEYS: &[&str] = &[
     "sensor_height_m",
     "min_range_m",
     "max_range_m",
     "ground_thickness_m",
     "max_step_m",
     "min_uprightness",
-    "distance_m",
-    "iterations",
-    "seed",
-    "max_tilt_deg",
 ];
 
-impl Reader<'_, '_> {
-    /// A ground node's method.
-    pub(crate) fn ground(&mut self, entries: &mut Entries<'_, '_>, at: &str) -> GroundParams {
-        let method_name = self.choice(entries, "method", at, &["zones", "ransac"], "zones");
-        let (own, others): (&[&str], &[&str]) = match method_name.as_str() {
-            "ransac" => (
-                &["distance_m", "iterations", "seed", "max_tilt_deg"],
-                &[
-                    "sensor_height_m",
-                    "min_range_m",
-                    "max_range_m",
-                    "ground_thickness_m",
-                    "max_step_m",
-                    "min_uprightness",
-                ],
-            ),
-            _ => (
-                &[
-                    "sensor_height_m",
-                    "min_range_m",
-                    "max_range_m",
-                    "ground_thickness_m",
-                    "max_step_m",
-                    "min_uprightness",
-                ],
-                &["distance_m", "iterations", "seed", "max_tilt_deg"],
-            ),
+/// The RANSAC method's keys.
+const RANSAC_KEYS: &[&str] = &["distance_m", "iterations", "seed", "max_tilt_deg"];
+
+/// A finite f32 at `path`, written into `slot`.
+fn set_f32(t: &mut Check<'_, '_, '_, '_>, path: &str, value: Option<f32>, slot: &mut f32) {
+    let fine = t.number(path, value, "a finite number", |x| {
+        x.abs() <= f64::from(f32::MAX)
+    });
+    if let (true, Some(x)) = (fine, value) {
+        *slot = x;
+    }
+}
+
+impl Kind for GroundParams {
+    const NAME: &'static str = "ground";
+    fn keys() -> Vec<&'static str> {
+        fields::<GroundTable>()
+    }
+    fn read(t: &mut Check<'_, '_, '_, '_>) -> Option<Self> {
+        let g: GroundTable = t.read()?;
+        t.choice("method", g.method.as_deref(), &["zones", "ransac"]);
+        let ransac = g.method.as_deref() == Some("ransac");
+        let (own, others, name) = if ransac {
+            (RANSAC_KEYS, ZONE_KEYS, "method ransac")
+        } else {
+            (ZONE_KEYS, RANSAC_KEYS, "method zones")
         };
-        self.foreign_keys(entries, others, &format!("method {method_name}"), at);
-        let mut start = None;
-        let method = if method_name == "ransac" {
+        t.foreign(others, name);
+        let method = if ransac {
             let mut p = RansacParams::default();
-            for key in own {
-                let Some((_, v)) = entries.take(key) else {
-                    continue;
-                };
-                start.get_or_insert(v.span().start);
-                let what = format!("`{key}` {at}");
-                match *key {
-                    "distance_m" => self.set_f32(v, &what, &mut p.distance_m),
-                    "max_tilt_deg" => self.set_f32(v, &what, &mut p.max_tilt_deg),
-                    "iterations" => {
-                        if let Some(n) = self.integer(v, &what, 1..=10_000_000, "hypotheses") {
-                            p.iterations = n as u32;
-                        }
-                    }
-                    _ => {
-                        if let Some(n) = self.integer(v, &what, 0..=TOML_INT_MAX, "") {
-                            p.seed = n as u64;
-                        }
-                    }
-                }
+            set_f32(t, "distance_m", g.distance_m, &mut p.distance_m);
+            set_f32(t, "max_tilt_deg", g.max_tilt_deg, &mut p.max_tilt_deg);
+            if t.integer("iterations", g.iterations, 1..=10_000_000, "hypotheses") {
+                p.iterations = g.iterations.unwrap_or(p.iterations);
+            }
+            if t.integer("seed", g.seed, 0..=TOML_INT_MAX, "") {
+                p.seed = g.seed.unwrap_or(p.seed);
             }
             lidarflow_segment::Method::Ransac(p)
         } else {
             let mut p = ZoneParams::default();
-            for key in own {
-                let Some((_, v)) = entries.take(key) else {
-                    continue;
-                };
-                start.get_or_insert(v.span().start);
-                let what = format!("`{key}` {at}");
-                let slot = match *key {
-                    "sensor_height_m" => &mut p.sensor_height_m,
-                    "min_range_m" => &mut p.min_range_m,
-                    "max_range_m" => &mut p.max_range_m,
-                    "ground_thickness_m" => &mut p.ground_thickness_m,
-                    "max_step_m" => &mut p.max_step_m,
-                    _ => &mut p.min_uprightness,
-                };
-                self.set_f32(v, &what, slot);
-            }
+            set_f32(
+                t,
+                "sensor_height_m",
+                g.sensor_height_m,
+                &mut p.sensor_height_m,
+            );
+            set_f32(t, "min_range_m", g.min_range_m, &mut p.min_range_m);
+            set_f32(t, "max_range_m", g.max_range_m, &mut p.max_range_m);
+            set_f32(
+                t,
+                "ground_thickness_m",
+                g.ground_thickness_m,
+                &mut p.ground_thickness_m,
+            );
+            set_f32(t, "max_step_m", g.max_step_m, &mut p.max_step_m);
+            set_f32(
+                t,
+                "min_uprightness",
+                g.min_uprightness,
+                &mut p.min_uprightness,
+            );
             lidarflow_segment::Method::Zones(p)
         };
-        if let (Err(e), Some(at_value)) = (lidarflow_segment::validate(&method), start) {
-            self.error(at_value, format!("{at}: {e}"));
+        // The method's own check, said at its first key written.
+        let first = own
+            .iter()
+            .find_map(|key| t.value(key))
+            .map(|v| v.span().start);
+        if let (Err(e), Some(first)) = (lidarflow_segment::validate(&method), first) {
+            let at = t.at();
+            t.error(first, format!("{at}: {e}"));
         }
-        GroundParams { method }
+        Some(GroundParams { method })
     }
 }
 
@@ -119,15 +122,7 @@ fn describe(p: &GroundParams) -> Vec<(&'static str, String)> {
 }
 
 /// The `ground` kind, for the registry.
-pub const KIND: KindDef = KindDef {
-    name: "ground",
-    keys: || GROUND_KEYS.to_vec(),
-    read,
-};
-
-fn read(c: &mut Checker<'_>, t: &mut NodeTable<'_, '_, '_>) -> Option<Arc<dyn KindParams>> {
-    Some(Arc::new(Reader(c).ground(t.entries, &t.at())))
-}
+pub const KIND: KindDef = KindDef::of::<GroundParams>();
 
 impl KindParams for GroundParams {
     fn consumes(&self) -> Option<DataKind> {

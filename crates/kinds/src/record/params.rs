@@ -1,15 +1,11 @@
 //! `kind = "record"`: the folder, the file format, every n-th frame, and when to sync.
 
-use std::ops::Range;
-use std::path::{Path, PathBuf};
-use std::sync::Arc;
+use std::path::PathBuf;
 
-use lidarflow_graph::read::{
-    Checker, DataKind, Entries, KindDef, KindParams, NodeTable, Value, TOML_INT_MAX,
-};
-use toml::de::DeValue;
+use lidarflow_graph::read::{fields, Check, DataKind, Kind, KindDef, KindParams, TOML_INT_MAX};
+use serde::Deserialize;
 
-use crate::read::Reader;
+use crate::read::IntegerOrWord;
 
 /// Default `every`: record every frame; a recording is meant to be complete.
 pub const DEFAULT_EVERY: u64 = 1;
@@ -56,105 +52,79 @@ pub const MAX_RECORD_FSYNC_FRAMES: u32 = 1000;
 /// quick to write, and PCL, Open3D and CloudCompare open it.
 pub const DEFAULT_RECORD_FORMAT: lidarflow_files::Format = lidarflow_files::Format::Pcd;
 
-impl Reader<'_, '_> {
-    pub(crate) fn record(
-        &mut self,
-        entries: &mut Entries<'_, '_>,
-        name: &str,
-        name_span: Range<usize>,
-        base_dir: &Path,
-    ) -> RecordParams {
-        let at = format!("in node `{name}`");
-        let mut params = RecordParams {
-            dir: PathBuf::new(),
-            every: DEFAULT_EVERY,
-            format: DEFAULT_RECORD_FORMAT,
-            fsync: DEFAULT_RECORD_FSYNC,
-        };
-        match entries.take("dir") {
-            None => self.error(
-                name_span.start,
-                format!(
-                    "node `{name}` (kind record) has no `dir`; add `dir = \"...\"`, the folder \
-                     to write frames into"
-                ),
-            ),
-            Some((_, value)) => match value.get_ref() {
-                DeValue::String(dir) if !dir.is_empty() => {
-                    let dir = base_dir.join(dir.as_ref());
-                    if self.path_fits(value, &format!("`dir` {at}"), &dir) {
-                        params.dir = dir;
-                    }
-                }
-                _ => {
-                    let found = self.found(value);
-                    self.error(
-                        value.span().start,
-                        format!("`dir` {at} must be a non-empty string (a folder), found {found}"),
-                    );
-                }
-            },
-        }
-        let every = entries.take("every");
-        if let Some(every) =
-            every.and_then(|(_, v)| self.integer(v, &format!("`every` {at}"), 1..=TOML_INT_MAX, ""))
-        {
-            params.every = u64::try_from(every).unwrap_or(params.every);
-        }
-        if let Some((_, value)) = entries.take("format") {
-            if let Some(format) = self.format(value, &at) {
-                params.format = format;
-            }
-        }
-        if let Some((_, value)) = entries.take("fsync") {
-            if let Some(fsync) = self.record_fsync(value, &at) {
-                params.fsync = fsync;
-            }
-        }
-        params
-    }
+/// A `record` node's table as the file writes it.
+#[derive(Debug, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+struct RecordTable {
+    dir: Option<String>,
+    every: u64,
+    format: Option<String>,
+    fsync: Option<IntegerOrWord>,
+}
 
-    /// A record sink's `fsync`: `"never"`, `"frame"`, or a number of frames.
-    pub(crate) fn record_fsync(&mut self, value: &Value<'_>, at: &str) -> Option<RecordFsync> {
-        let max = MAX_RECORD_FSYNC_FRAMES;
-        let fsync = match value.get_ref() {
-            DeValue::String(s) if s.as_ref() == "never" => Some(RecordFsync::Never),
-            DeValue::String(s) if s.as_ref() == "frame" => Some(RecordFsync::Frame),
-            DeValue::Integer(i) => i128::from_str_radix(i.as_str(), i.radix())
-                .ok()
-                .and_then(|n| u32::try_from(n).ok())
-                .filter(|n| (1..=max).contains(n))
-                .map(RecordFsync::EveryFrames),
-            _ => None,
-        };
-        if fsync.is_none() {
-            let found = self.found(value);
-            self.error(
-                value.span().start,
-                format!(
-                    "`fsync` {at} must be \"never\", \"frame\" or a number of frames from 1 \
-                     to {max}, found {found}"
-                ),
-            );
+impl Default for RecordTable {
+    fn default() -> Self {
+        RecordTable {
+            dir: None,
+            every: DEFAULT_EVERY,
+            format: None,
+            fsync: None,
         }
-        fsync
     }
 }
 
 /// The `record` kind, for the registry.
-pub const KIND: KindDef = KindDef {
-    name: "record",
-    keys: || RECORD_KEYS.to_vec(),
-    read,
-};
+pub const KIND: KindDef = KindDef::of::<RecordParams>();
 
-fn read(c: &mut Checker<'_>, t: &mut NodeTable<'_, '_, '_>) -> Option<Arc<dyn KindParams>> {
-    Some(Arc::new(Reader(c).record(
-        t.entries,
-        t.name,
-        t.name_span.clone(),
-        t.base_dir,
-    )))
+impl Kind for RecordParams {
+    const NAME: &'static str = "record";
+    fn keys() -> Vec<&'static str> {
+        fields::<RecordTable>()
+    }
+    fn read(t: &mut Check<'_, '_, '_, '_>) -> Option<Self> {
+        let r: RecordTable = t.read()?;
+        let folder = "a non-empty string (a folder)";
+        let dir = match r.dir.as_deref() {
+            Some(dir) => t.file_path("dir", dir, folder),
+            None if t.has("dir") => {
+                t.expect("dir", folder, false);
+                None
+            }
+            None => {
+                let name = t.name;
+                t.missing(format!(
+                    "node `{name}` (kind record) has no `dir`; add `dir = \"...\"`, the folder \
+                     to write frames into"
+                ));
+                None
+            }
+        };
+        t.integer("every", r.every, 1..=TOML_INT_MAX, "");
+        let format = crate::read::format(t, "format", r.format.as_deref());
+        let max = MAX_RECORD_FSYNC_FRAMES;
+        let expect = format!("\"never\", \"frame\" or a number of frames from 1 to {max}");
+        let fsync = match &r.fsync {
+            None => {
+                t.expect("fsync", &expect, true);
+                None
+            }
+            Some(IntegerOrWord::Word(w)) if w == "never" => Some(RecordFsync::Never),
+            Some(IntegerOrWord::Word(w)) if w == "frame" => Some(RecordFsync::Frame),
+            Some(IntegerOrWord::Integer(n)) if (1..=i64::from(max)).contains(n) => {
+                u32::try_from(*n).ok().map(RecordFsync::EveryFrames)
+            }
+            Some(_) => {
+                t.expect("fsync", &expect, false);
+                None
+            }
+        };
+        Some(RecordParams {
+            dir: dir.unwrap_or_default(),
+            every: r.every,
+            format: format.unwrap_or(DEFAULT_RECORD_FORMAT),
+            fsync: fsync.unwrap_or(DEFAULT_RECORD_FSYNC),
+        })
+    }
 }
 
 impl KindParams for RecordParams {
@@ -168,9 +138,6 @@ impl KindParams for RecordParams {
         describe(self)
     }
 }
-
-/// Every key a `record` node may have besides the common ones.
-pub const RECORD_KEYS: &[&str] = &["dir", "every", "format", "fsync"];
 
 /// `key = value` pairs for `lidarflow check`.
 fn describe(p: &RecordParams) -> Vec<(&'static str, String)> {

@@ -1,13 +1,8 @@
 //! `kind = "synthetic"`: a simulated spinning LiDAR's rate, rings, columns and noise.
 
-use std::sync::Arc;
-
-use lidarflow_graph::read::{
-    Checker, DataKind, Entries, KindDef, KindParams, NodeTable, TOML_INT_MAX,
-};
-
-use crate::read::Reader;
 use crate::sources::{DEFAULT_RATE_HZ, MAX_RATE_HZ};
+use lidarflow_graph::read::{fields, Check, DataKind, Kind, KindDef, KindParams, TOML_INT_MAX};
+use serde::Deserialize;
 
 /// Lower bound of a `synthetic` source's `rate_hz`: a revolution takes at most 4 s,
 /// since point time offsets are u32 nanoseconds (4.29 s).
@@ -34,7 +29,8 @@ pub const DEFAULT_RANGE_NOISE_M: f32 = 0.01;
 pub const DEFAULT_SEED: u64 = 0;
 
 /// Parameters of a `synthetic` source: a simulated spinning LiDAR.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(default, deny_unknown_fields)]
 pub struct SyntheticParams {
     /// Revolutions (frames) per second; 0 < rate_hz <= [`MAX_RATE_HZ`].
     pub rate_hz: f64,
@@ -63,72 +59,32 @@ impl Default for SyntheticParams {
     }
 }
 
-impl Reader<'_, '_> {
-    pub(crate) fn synthetic(&mut self, entries: &mut Entries<'_, '_>, at: &str) -> SyntheticParams {
-        let mut params = SyntheticParams::default();
-        if let Some((_, value)) = entries.take("rate_hz") {
-            let expect =
-                format!("a number of frames per second from {MIN_RATE_HZ} to {MAX_RATE_HZ}");
-            let rate = self.number(value, &format!("`rate_hz` {at}"), &expect, |hz| {
-                (MIN_RATE_HZ..=MAX_RATE_HZ).contains(&hz)
-            });
-            if let Some(rate) = rate {
-                params.rate_hz = rate;
-            }
-        }
-        let rings = entries.take("rings");
-        if let Some(rings) = rings.and_then(|(_, v)| {
-            self.integer(v, &format!("`rings` {at}"), 1..=i128::from(MAX_RINGS), "")
-        }) {
-            params.rings = u32::try_from(rings).unwrap_or(params.rings);
-        }
-        let columns = entries.take("columns");
-        if let Some(columns) = columns.and_then(|(_, v)| {
-            self.integer(
-                v,
-                &format!("`columns` {at}"),
-                1..=i128::from(MAX_COLUMNS),
-                "",
-            )
-        }) {
-            params.columns = u32::try_from(columns).unwrap_or(params.columns);
-        }
-        let frames = entries.take("frames");
-        if let Some(frames) = frames
-            .and_then(|(_, v)| self.integer(v, &format!("`frames` {at}"), 1..=TOML_INT_MAX, ""))
-        {
-            params.frames = u64::try_from(frames).ok();
-        }
-        if let Some((_, value)) = entries.take("range_noise_m") {
-            let noise = self.number(
-                value,
-                &format!("`range_noise_m` {at}"),
-                "a number of metres, 0 or more",
-                |m| m >= 0.0 && m <= f64::from(f32::MAX),
-            );
-            if let Some(noise) = noise {
-                params.range_noise_m = noise as f32;
-            }
-        }
-        let seed = entries.take("seed");
-        if let Some(seed) =
-            seed.and_then(|(_, v)| self.integer(v, &format!("`seed` {at}"), 0..=TOML_INT_MAX, ""))
-        {
-            params.seed = u64::try_from(seed).unwrap_or(params.seed);
-        }
-        params
-    }
-}
-
 /// The `synthetic` kind, for the registry.
-pub const KIND: KindDef = KindDef {
-    name: "synthetic",
-    keys: || SYNTHETIC_KEYS.to_vec(),
-    read,
-};
+pub const KIND: KindDef = KindDef::of::<SyntheticParams>();
 
-fn read(c: &mut Checker<'_>, t: &mut NodeTable<'_, '_, '_>) -> Option<Arc<dyn KindParams>> {
-    Some(Arc::new(Reader(c).synthetic(t.entries, &t.at())))
+impl Kind for SyntheticParams {
+    const NAME: &'static str = "synthetic";
+    fn keys() -> Vec<&'static str> {
+        fields::<SyntheticParams>()
+    }
+    fn read(t: &mut Check<'_, '_, '_, '_>) -> Option<Self> {
+        let p: SyntheticParams = t.read()?;
+        let expect = format!("a number of frames per second from {MIN_RATE_HZ} to {MAX_RATE_HZ}");
+        t.number("rate_hz", p.rate_hz, &expect, |hz| {
+            (MIN_RATE_HZ..=MAX_RATE_HZ).contains(&hz)
+        });
+        t.integer("rings", p.rings, 1..=i128::from(MAX_RINGS), "");
+        t.integer("columns", p.columns, 1..=i128::from(MAX_COLUMNS), "");
+        t.integer("frames", p.frames, 1..=TOML_INT_MAX, "");
+        t.number(
+            "range_noise_m",
+            p.range_noise_m,
+            "a number of metres, 0 or more",
+            |m| m >= 0.0 && m <= f64::from(f32::MAX),
+        );
+        t.integer("seed", p.seed, 0..=TOML_INT_MAX, "");
+        Some(p)
+    }
 }
 
 impl KindParams for SyntheticParams {
@@ -148,16 +104,6 @@ impl KindParams for SyntheticParams {
         describe(self)
     }
 }
-
-/// Every key a `synthetic` node may have besides the common ones.
-pub const SYNTHETIC_KEYS: &[&str] = &[
-    "rate_hz",
-    "rings",
-    "columns",
-    "frames",
-    "range_noise_m",
-    "seed",
-];
 
 /// `key = value` pairs for `lidarflow check`.
 fn describe(p: &SyntheticParams) -> Vec<(&'static str, String)> {
