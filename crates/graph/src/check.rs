@@ -88,18 +88,16 @@ impl<'r, 's, 'a, 'i> Check<'r, 's, 'a, 'i> {
     /// was refused or is missing (reported).
     pub fn read<T: DeserializeOwned>(&mut self) -> Option<T> {
         let fields = fields::<T>();
-        let mut table: Vec<(&'a Key<'i>, &'a Value<'i>)> = Vec::new();
+        let mut table: Vec<(Key<'i>, Value<'i>)> = Vec::new();
         for field in &fields {
-            if let Some(entry) = self.entries.take(field) {
-                table.push(entry);
+            if let Some((k, v)) = self.entries.take(field) {
+                table.push((k.clone(), v.clone()));
             }
         }
         // Each round drops one refused key; a table has few keys.
-        for _ in 0..=table.len() {
-            let de_table: DeTable<'i> = table
-                .iter()
-                .map(|(k, v)| ((*k).clone(), (*v).clone()))
-                .collect();
+        let rounds = table.len() + self.all.len() + 1;
+        for _ in 0..rounds {
+            let de_table: DeTable<'i> = table.iter().cloned().collect();
             let span = self.name_span.clone();
             let de = toml::de::Deserializer::from(Spanned::new(span.clone(), de_table));
             let error = match T::deserialize(de) {
@@ -133,14 +131,30 @@ impl<'r, 's, 'a, 'i> Check<'r, 's, 'a, 'i> {
                 }
                 return None;
             };
-            let (key, value) = table.remove(index);
-            let path = nested_path(key.get_ref(), value, &at);
-            let at = if at.start > value.span().start && at.start < value.span().end {
+            let key: &str = table[index].0.get_ref();
+            let key = key.to_string();
+            let value = &table[index].1;
+            let place = if at.start > value.span().start && at.start < value.span().end {
                 at.start
             } else {
                 value.span().start
             };
-            self.refused.push(Refused { path, message, at });
+            // A problem inside an inline table drops only the key it is at.
+            let path = match without(value, &at) {
+                Some((rest, inner)) => {
+                    table[index].1 = rest;
+                    format!("{key}.{inner}")
+                }
+                None => {
+                    table.remove(index);
+                    key
+                }
+            };
+            self.refused.push(Refused {
+                path,
+                message,
+                at: place,
+            });
         }
         None
     }
@@ -462,18 +476,29 @@ fn missing_field(message: &str) -> Option<&str> {
         .and_then(|rest| rest.split('`').next())
 }
 
-/// The path of the key serde refused within `key = value`: `key`, or `key.inner` when
-/// the problem is at a key of the inline table `value`.
-fn nested_path(key: &str, value: &Value<'_>, at: &Range<usize>) -> String {
+/// `value` (an inline table) without the key that the problem at `at` is in, and that
+/// key's path within it; `None` when `value` is no table or the problem is not at one of
+/// its keys.
+fn without<'i>(value: &Value<'i>, at: &Range<usize>) -> Option<(Value<'i>, String)> {
     let DeValue::Table(t) = value.get_ref() else {
-        return key.to_string();
+        return None;
     };
-    for (k, v) in t.iter() {
-        if overlaps(&k.span(), at) || overlaps(&v.span(), at) {
-            return format!("{key}.{}", k.get_ref());
+    let (key, inner) = t
+        .iter()
+        .find(|(k, v)| overlaps(&k.span(), at) || overlaps(&v.span(), at))?;
+    let mut rest = t.clone();
+    let name: &str = key.get_ref();
+    let path = match without(inner, at) {
+        Some((inner_rest, deeper)) => {
+            rest.insert(key.clone(), inner_rest);
+            format!("{name}.{deeper}")
         }
-    }
-    key.to_string()
+        None => {
+            rest.remove(key);
+            name.to_string()
+        }
+    };
+    Some((Spanned::new(value.span(), DeValue::Table(rest)), path))
 }
 
 fn overlaps(a: &Range<usize>, b: &Range<usize>) -> bool {
