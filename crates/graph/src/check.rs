@@ -247,7 +247,7 @@ impl<'r, 's, 'a, 'i> Check<'r, 's, 'a, 'i> {
     }
 
     /// True when serde refused `path`, taking the note: the caller reports it.
-    fn take_refused(&mut self, path: &str) -> bool {
+    pub fn refused(&mut self, path: &str) -> bool {
         match self.refused.iter().position(|r| r.path == path) {
             Some(i) => {
                 self.refused.remove(i);
@@ -260,7 +260,7 @@ impl<'r, 's, 'a, 'i> Check<'r, 's, 'a, 'i> {
     /// Checks `path` as `expect` (refused by serde, or `ok` false of its value):
     /// "WHAT must be EXPECT, found FOUND" at its value. True when it is fine.
     pub fn expect(&mut self, path: &str, expect: &str, ok: bool) -> bool {
-        let refused = self.take_refused(path);
+        let refused = self.refused(path);
         if ok && !refused {
             return true;
         }
@@ -350,7 +350,7 @@ impl<'r, 's, 'a, 'i> Check<'r, 's, 'a, 'i> {
         let at = self.at();
         for key in keys {
             if self.has(key) {
-                self.take_refused(key);
+                self.refused(key);
                 self.error_at_key(
                     key,
                     format!(

@@ -128,3 +128,34 @@ pub(crate) fn format(
     );
     None
 }
+
+// Until the file kind reads with serde: its old readers of `speed` and `frames`.
+impl Reader<'_, '_> {
+    pub(crate) fn frame_limit(&mut self, entries: &mut Entries<'_, '_>, at: &str) -> Option<u64> {
+        let (_, v) = entries.take("frames")?;
+        self.integer(
+            v,
+            &format!("`frames` {at}"),
+            1..=i128::from(i64::MAX),
+            "frames",
+        )
+        .and_then(|f| u64::try_from(f).ok())
+    }
+
+    pub(crate) fn speed(&mut self, value: &Value<'_>, at: &str) -> Option<crate::sources::Speed> {
+        use crate::sources::{Speed, MAX_SPEED, MIN_SPEED};
+        match value.get_ref() {
+            DeValue::String(s) if s.as_ref() == "max" => Some(Speed::Max),
+            _ => self
+                .number(
+                    value,
+                    &format!("`speed` {at}"),
+                    &format!(
+                        "a factor from {MIN_SPEED} to {MAX_SPEED} (1 = recorded pace) or \"max\""
+                    ),
+                    |f| (MIN_SPEED..=MAX_SPEED).contains(&f),
+                )
+                .map(Speed::Factor),
+        }
+    }
+}

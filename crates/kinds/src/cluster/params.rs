@@ -1,15 +1,11 @@
 //! `kind = "cluster"`: the clustering method, the box fit, the object merge.
 
-use std::sync::Arc;
-
 use lidarflow_cluster::{
     BoxFit, DbscanParams, EuclideanParams, ObjectMergeParams, RingBridgingParams,
 };
 
-use lidarflow_graph::read::{Checker, DataKind, Entries, KindDef, KindParams, NodeTable};
-use toml::de::DeValue;
-
-use crate::read::Reader;
+use lidarflow_graph::read::{fields, Check, DataKind, Kind, KindDef, KindParams};
+use serde::Deserialize;
 
 /// Parameters of a `cluster` node.
 #[derive(Debug, Clone, PartialEq)]
@@ -27,16 +23,33 @@ pub struct ClusterParams {
 /// box frame.
 pub const DEFAULT_MAX_CLUSTERS: usize = 512;
 
-/// Every key a `cluster` node may have besides the common ones.
-pub const CLUSTER_KEYS: &[&str] = &[
-    "method",
-    "tolerance_m",
-    "min_cluster_points",
-    "max_cluster_points",
-    "eps_m",
-    "min_points",
-    "ring_spacing_deg",
-    "ring_gaps",
+/// A `cluster` node's table as the file writes it: the method, the keys of every method,
+/// the box settings.
+#[derive(Debug, Default, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+struct ClusterTable {
+    method: Option<String>,
+    tolerance_m: Option<f32>,
+    min_cluster_points: Option<u64>,
+    max_cluster_points: Option<u64>,
+    eps_m: Option<f32>,
+    min_points: Option<u64>,
+    ring_spacing_deg: Option<f32>,
+    ring_gaps: Option<f32>,
+    object_merge: Option<bool>,
+    merge_max_gap_m: Option<f32>,
+    merge_min_part_width_m: Option<f32>,
+    merge_min_overlap: Option<f32>,
+    merge_max_length_m: Option<f32>,
+    merge_max_width_m: Option<f32>,
+    merge_max_height_m: Option<f32>,
+    merge_min_range_m: Option<f32>,
+    box_fit: Option<String>,
+    max_clusters: Option<u64>,
+}
+
+/// The object-merge keys of a `bridging` cluster node.
+const MERGE_KEYS: &[&str] = &[
     "object_merge",
     "merge_max_gap_m",
     "merge_min_part_width_m",
@@ -45,105 +58,144 @@ pub const CLUSTER_KEYS: &[&str] = &[
     "merge_max_width_m",
     "merge_max_height_m",
     "merge_min_range_m",
-    "box_fit",
-    "max_clusters",
 ];
 
-/// The object-merge keys of a `bridging` cluster node: the eight of [`CLUSTER_KEYS`]
-/// from `object_merge` on (one list, so the two cannot drift apart; a test checks the
-/// slice holds exactly the merge keys).
-const MERGE_KEYS: &[&str] = CLUSTER_KEYS.split_at(8).1.split_at(8).0;
+/// The euclidean method's keys (the bridging method's first three).
+const SIZE_KEYS: &[&str] = &["tolerance_m", "min_cluster_points", "max_cluster_points"];
 
-impl Reader<'_, '_> {
-    /// A cluster node's method and box settings.
-    pub(crate) fn cluster(&mut self, entries: &mut Entries<'_, '_>, at: &str) -> ClusterParams {
-        let method_name = self.choice(
-            entries,
+/// The bridging method's keys besides the merge keys.
+const BRIDGING_KEYS: &[&str] = &[
+    "tolerance_m",
+    "min_cluster_points",
+    "max_cluster_points",
+    "ring_spacing_deg",
+    "ring_gaps",
+];
+
+/// The dbscan method's keys.
+const DBSCAN_KEYS: &[&str] = &["eps_m", "min_points"];
+
+/// The `cluster` kind, for the registry.
+pub const KIND: KindDef = KindDef::of::<ClusterParams>();
+
+impl Kind for ClusterParams {
+    const NAME: &'static str = "cluster";
+    fn keys() -> Vec<&'static str> {
+        fields::<ClusterTable>()
+    }
+    fn read(t: &mut Check<'_, '_, '_, '_>) -> Option<Self> {
+        let c: ClusterTable = t.read()?;
+        t.choice(
             "method",
-            at,
+            c.method.as_deref(),
             &["euclidean", "dbscan", "bridging"],
-            "euclidean",
         );
-        const SIZES: [&str; 3] = ["tolerance_m", "min_cluster_points", "max_cluster_points"];
-        const BRIDGING: [&str; 5] = [
-            "tolerance_m",
-            "min_cluster_points",
-            "max_cluster_points",
-            "ring_spacing_deg",
-            "ring_gaps",
-        ];
-        let bridging_keys: Vec<&str> = BRIDGING.iter().chain(MERGE_KEYS).copied().collect();
-        let not_dbscan: Vec<&str> = bridging_keys.clone();
+        let method_name = match c.method.as_deref() {
+            Some(m @ ("dbscan" | "bridging")) => m,
+            _ => "euclidean",
+        };
+        let bridging_keys: Vec<&str> = BRIDGING_KEYS.iter().chain(MERGE_KEYS).copied().collect();
         let not_euclidean: Vec<&str> = ["eps_m", "min_points", "ring_spacing_deg", "ring_gaps"]
             .iter()
             .chain(MERGE_KEYS)
             .copied()
             .collect();
-        let (own, others): (&[&str], &[&str]) = match method_name.as_str() {
-            "dbscan" => (&["eps_m", "min_points"], &not_dbscan),
-            "bridging" => (&bridging_keys, &["eps_m", "min_points"]),
-            _ => (&SIZES, &not_euclidean),
+        let (own, others): (&[&str], &[&str]) = match method_name {
+            "dbscan" => (DBSCAN_KEYS, &bridging_keys),
+            "bridging" => (&bridging_keys, DBSCAN_KEYS),
+            _ => (SIZE_KEYS, &not_euclidean),
         };
-        self.foreign_keys(entries, others, &format!("method {method_name}"), at);
-        let mut start = None;
-        // tolerance, min points, max points, ring spacing (rad), ring gaps
+        t.foreign(others, &format!("method {method_name}"));
+        let is_own = |key: &str| own.contains(&key);
+        let f32_key =
+            |t: &mut Check<'_, '_, '_, '_>, key: &str, value: Option<f32>, slot: &mut f32| {
+                if is_own(key) {
+                    let ok = t.number(key, value, "a finite number", |x| {
+                        x.abs() <= f64::from(f32::MAX)
+                    });
+                    if let (true, Some(x)) = (ok, value) {
+                        *slot = x;
+                    }
+                }
+            };
+        let count =
+            |t: &mut Check<'_, '_, '_, '_>, key: &str, value: Option<u64>, slot: &mut u32| {
+                if is_own(key) && t.integer(key, value, 1..=i128::from(u32::MAX), "points") {
+                    if let Some(n) = value {
+                        *slot = n as u32;
+                    }
+                }
+            };
         let mut p = EuclideanParams::default();
         let mut bridging = RingBridgingParams::default();
         let mut eps = DbscanParams::default();
         let mut merge = ObjectMergeParams::default();
+        f32_key(t, "tolerance_m", c.tolerance_m, &mut p.tolerance_m);
+        count(
+            t,
+            "min_cluster_points",
+            c.min_cluster_points,
+            &mut p.min_points,
+        );
+        count(
+            t,
+            "max_cluster_points",
+            c.max_cluster_points,
+            &mut p.max_points,
+        );
+        f32_key(t, "eps_m", c.eps_m, &mut eps.eps_m);
+        count(t, "min_points", c.min_points, &mut eps.min_points);
+        let mut deg = bridging.ring_spacing_rad.to_degrees();
+        f32_key(t, "ring_spacing_deg", c.ring_spacing_deg, &mut deg);
+        bridging.ring_spacing_rad = deg.to_radians();
+        f32_key(t, "ring_gaps", c.ring_gaps, &mut bridging.ring_gaps);
         let mut merge_on = false;
-        let mut merge_key_at = None;
-        for key in own {
-            let Some((_, v)) = entries.take(key) else {
-                continue;
-            };
-            start.get_or_insert(v.span().start);
-            if key.starts_with("merge_") {
-                merge_key_at.get_or_insert(v.span().start);
-            }
-            let what = format!("`{key}` {at}");
-            let count = |this: &mut Self| {
-                this.integer(v, &what, 1..=i128::from(u32::MAX), "points")
-                    .map(|n| n as u32)
-            };
-            match *key {
-                "eps_m" => self.set_f32(v, &what, &mut eps.eps_m),
-                "min_points" => {
-                    if let Some(n) = count(self) {
-                        eps.min_points = n;
-                    }
-                }
-                "tolerance_m" => self.set_f32(v, &what, &mut p.tolerance_m),
-                "min_cluster_points" => {
-                    if let Some(n) = count(self) {
-                        p.min_points = n;
-                    }
-                }
-                "max_cluster_points" => {
-                    if let Some(n) = count(self) {
-                        p.max_points = n;
-                    }
-                }
-                "ring_spacing_deg" => {
-                    let mut deg = bridging.ring_spacing_rad.to_degrees();
-                    self.set_f32(v, &what, &mut deg);
-                    bridging.ring_spacing_rad = deg.to_radians();
-                }
-                "object_merge" => match v.get_ref() {
-                    DeValue::Boolean(on) => merge_on = *on,
-                    _ => self.expected(v, &what, "true or false"),
-                },
-                "merge_max_gap_m" => self.set_f32(v, &what, &mut merge.max_gap_m),
-                "merge_min_part_width_m" => self.set_f32(v, &what, &mut merge.min_part_width_m),
-                "merge_min_overlap" => self.set_f32(v, &what, &mut merge.min_overlap),
-                "merge_max_length_m" => self.set_f32(v, &what, &mut merge.max_length_m),
-                "merge_max_width_m" => self.set_f32(v, &what, &mut merge.max_width_m),
-                "merge_max_height_m" => self.set_f32(v, &what, &mut merge.max_height_m),
-                "merge_min_range_m" => self.set_f32(v, &what, &mut merge.min_range_m),
-                _ => self.set_f32(v, &what, &mut bridging.ring_gaps),
-            }
+        if is_own("object_merge") && t.expect("object_merge", "true or false", true) {
+            merge_on = c.object_merge.unwrap_or(false);
         }
-        let method = match method_name.as_str() {
+        f32_key(
+            t,
+            "merge_max_gap_m",
+            c.merge_max_gap_m,
+            &mut merge.max_gap_m,
+        );
+        f32_key(
+            t,
+            "merge_min_part_width_m",
+            c.merge_min_part_width_m,
+            &mut merge.min_part_width_m,
+        );
+        f32_key(
+            t,
+            "merge_min_overlap",
+            c.merge_min_overlap,
+            &mut merge.min_overlap,
+        );
+        f32_key(
+            t,
+            "merge_max_length_m",
+            c.merge_max_length_m,
+            &mut merge.max_length_m,
+        );
+        f32_key(
+            t,
+            "merge_max_width_m",
+            c.merge_max_width_m,
+            &mut merge.max_width_m,
+        );
+        f32_key(
+            t,
+            "merge_max_height_m",
+            c.merge_max_height_m,
+            &mut merge.max_height_m,
+        );
+        f32_key(
+            t,
+            "merge_min_range_m",
+            c.merge_min_range_m,
+            &mut merge.min_range_m,
+        );
+        let method = match method_name {
             "dbscan" => lidarflow_cluster::Method::Dbscan(eps),
             "bridging" => lidarflow_cluster::Method::RingBridging(RingBridgingParams {
                 tolerance_m: p.tolerance_m,
@@ -154,38 +206,47 @@ impl Reader<'_, '_> {
             }),
             _ => lidarflow_cluster::Method::Euclidean(p),
         };
-        if let (false, Some(at_value)) = (merge_on, merge_key_at) {
-            self.error(
-                at_value,
+        // Problems of several keys together are said at the first of them written.
+        let first_of = |t: &Check<'_, '_, '_, '_>, keys: &[&str]| {
+            keys.iter()
+                .find_map(|key| t.value(key))
+                .map(|v| v.span().start)
+        };
+        let merge_keys: Vec<&str> = own
+            .iter()
+            .copied()
+            .filter(|k| k.starts_with("merge_"))
+            .collect();
+        if let (false, Some(first)) = (merge_on, first_of(t, &merge_keys)) {
+            let at = t.at();
+            t.error(
+                first,
                 format!("{at}: merge_* keys take effect only with `object_merge = true`"),
             );
         }
-        if let (Err(e), Some(at_value)) = (lidarflow_cluster::validate(&method), start) {
-            self.error(at_value, format!("{at}: {e}"));
+        if let (Err(e), Some(first)) = (lidarflow_cluster::validate(&method), first_of(t, own)) {
+            let at = t.at();
+            t.error(first, format!("{at}: {e}"));
         }
-        let box_fit = match self
-            .choice(entries, "box_fit", at, &["l-shape", "pca"], "l-shape")
-            .as_str()
-        {
-            "pca" => BoxFit::Pca,
+        t.choice("box_fit", c.box_fit.as_deref(), &["l-shape", "pca"]);
+        let box_fit = match c.box_fit.as_deref() {
+            Some("pca") => BoxFit::Pca,
             _ => BoxFit::LShape,
         };
         let mut max_clusters = DEFAULT_MAX_CLUSTERS;
-        if let Some((_, v)) = entries.take("max_clusters") {
-            if let Some(n) = self.integer(
-                v,
-                &format!("`max_clusters` {at}"),
-                1..=65_535,
-                "boxes per frame",
-            ) {
-                max_clusters = n as usize;
-            }
+        if t.integer(
+            "max_clusters",
+            c.max_clusters,
+            1..=65_535,
+            "boxes per frame",
+        ) {
+            max_clusters = c.max_clusters.map_or(max_clusters, |n| n as usize);
         }
-        ClusterParams {
+        Some(ClusterParams {
             method,
             box_fit,
             max_clusters,
-        }
+        })
     }
 }
 
@@ -196,17 +257,6 @@ fn describe(p: &ClusterParams) -> Vec<(&'static str, String)> {
         ("box_fit", format!("{:?}", p.box_fit)),
         ("max_clusters", p.max_clusters.to_string()),
     ]
-}
-
-/// The `cluster` kind, for the registry.
-pub const KIND: KindDef = KindDef {
-    name: "cluster",
-    keys: || CLUSTER_KEYS.to_vec(),
-    read,
-};
-
-fn read(c: &mut Checker<'_>, t: &mut NodeTable<'_, '_, '_>) -> Option<Arc<dyn KindParams>> {
-    Some(Arc::new(Reader(c).cluster(t.entries, &t.at())))
 }
 
 impl KindParams for ClusterParams {
@@ -233,7 +283,10 @@ mod tests {
         let is_merge = |k: &&str| *k == "object_merge" || k.starts_with("merge_");
         assert_eq!(MERGE_KEYS.len(), 8);
         assert!(MERGE_KEYS.iter().all(is_merge), "{MERGE_KEYS:?}");
-        let all: Vec<&str> = CLUSTER_KEYS.iter().copied().filter(is_merge).collect();
+        let all: Vec<&str> = fields::<ClusterTable>()
+            .into_iter()
+            .filter(is_merge)
+            .collect();
         assert_eq!(all, MERGE_KEYS);
     }
 }

@@ -1,14 +1,12 @@
 //! `kind = "ouster"`: where packets come from, and the sensor metadata that decodes them.
 
-use std::ops::Range;
-use std::path::{Path, PathBuf};
-use std::sync::Arc;
+use std::path::PathBuf;
 
-use lidarflow_graph::read::{Checker, DataKind, Entries, KindDef, KindParams, NodeTable};
+use lidarflow_graph::read::{fields, Check, DataKind, Kind, KindDef, KindParams};
 use lidarflow_ouster::SensorInfo;
+use serde::Deserialize;
 
-use crate::read::Reader;
-use crate::sources::{SensorPort, Source};
+use crate::sources::{source, SensorPort, Source, SourceTable};
 
 /// UDP port Ouster sensors send lidar packets to (factory setting).
 pub const OUSTER_LIDAR_PORT: u16 = 7502;
@@ -61,98 +59,93 @@ impl OusterParams {
     }
 }
 
-/// Every key an `ouster` node may have besides the common ones.
-pub const OUSTER_KEYS: &[&str] = &[
-    "metadata",
-    "source",
-    "speed",
-    "loop",
-    "seconds",
-    "seed",
-    "max_points",
-    "frames",
-    "recv_buffer_bytes",
-    "multicast_group",
-    "sensor_address",
-];
+/// An `ouster` node's own keys as the file writes them (where packets come from is
+/// [`SourceTable`]).
+#[derive(Debug, Default, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+struct OusterTable {
+    metadata: Option<String>,
+    max_points: Option<u64>,
+    frames: Option<u64>,
+}
 
-impl Reader<'_, '_> {
+/// The `ouster` kind, for the registry.
+pub const KIND: KindDef = KindDef::of::<OusterParams>();
+
+impl Kind for OusterParams {
+    const NAME: &'static str = "ouster";
+    fn keys() -> Vec<&'static str> {
+        // `metadata`, then where packets come from, then the frame keys.
+        let mut keys = fields::<OusterTable>();
+        keys.splice(1..1, fields::<SourceTable>());
+        keys
+    }
     /// Reads and checks an `ouster` node's parameters, reading its metadata file (None
     /// when a required one is missing or wrong; every problem is reported).
-    pub(crate) fn ouster(
-        &mut self,
-        entries: &mut Entries<'_, '_>,
-        name: &str,
-        name_span: Range<usize>,
-        base_dir: &Path,
-    ) -> Option<OusterParams> {
-        let at = format!("in node `{name}`");
+    fn read(t: &mut Check<'_, '_, '_, '_>) -> Option<Self> {
+        let o: OusterTable = t.read()?;
+        let s: SourceTable = t.read()?;
+        let name = t.name;
         let port = SensorPort {
             number: OUSTER_LIDAR_PORT,
             optional: true,
         };
-        let source = self.source(entries, name, name_span.clone(), base_dir, port);
+        let source = source(t, &s, port);
         let is_sim = matches!(source, Some(Source::Sim(_)));
-        let (metadata, info, metadata_ok) = match entries.take("metadata") {
-            None if is_sim || source.is_none() => (None, None, true),
-            None => {
-                self.error(
-                    name_span.start,
-                    format!(
-                        "node `{name}` (kind ouster) has no `metadata`; add `metadata = \"sensor.json\"`, \
-                         the sensor's metadata JSON ({METADATA_HOWTO})"
-                    ),
-                );
+        let (metadata, info, metadata_ok) = match o.metadata.as_deref() {
+            None if t.has("metadata") => {
+                t.expect("metadata", "a file path", false);
                 (None, None, false)
             }
-            Some((_, value)) => {
-                let what = format!("`metadata` {at}");
-                match self.path(value, &what, base_dir) {
-                    None => (None, None, false),
-                    Some(path) => {
-                        let read = std::fs::read_to_string(&path)
-                            .map_err(|e| format!("cannot read {}: {e}", path.display()))
-                            .and_then(|text| {
-                                SensorInfo::from_json(&text)
-                                    .map_err(|e| format!("{}: {e}", path.display()))
-                            });
-                        match read {
-                            Ok(info) => (Some(path), Some(Box::new(info)), true),
-                            Err(problem) => {
-                                self.error(
-                                    value.span().start,
-                                    format!(
-                                        "{what}: {problem} (get it from the sensor: {METADATA_HOWTO})"
-                                    ),
-                                );
-                                (None, None, false)
-                            }
+            None if is_sim || source.is_none() => (None, None, true),
+            None => {
+                t.missing(format!(
+                    "node `{name}` (kind ouster) has no `metadata`; add `metadata = \"sensor.json\"`, \
+                     the sensor's metadata JSON ({METADATA_HOWTO})"
+                ));
+                (None, None, false)
+            }
+            Some(file) => match t.file_path("metadata", file, "a file path") {
+                None => (None, None, false),
+                Some(path) => {
+                    let read = std::fs::read_to_string(&path)
+                        .map_err(|e| format!("cannot read {}: {e}", path.display()))
+                        .and_then(|text| {
+                            SensorInfo::from_json(&text)
+                                .map_err(|e| format!("{}: {e}", path.display()))
+                        });
+                    match read {
+                        Ok(info) => (Some(path), Some(Box::new(info)), true),
+                        Err(problem) => {
+                            let what = t.what("metadata");
+                            t.error_at(
+                                "metadata",
+                                format!(
+                                    "{what}: {problem} (get it from the sensor: {METADATA_HOWTO})"
+                                ),
+                            );
+                            (None, None, false)
                         }
                     }
                 }
-            }
+            },
         };
-        let mut max_points = None;
-        if let Some((_, v)) = entries.take("max_points") {
-            let max = self.integer(
-                v,
-                &format!("`max_points` {at}"),
-                1..=100_000_000,
-                "points per frame",
-            );
-            max_points = max.and_then(|m| usize::try_from(m).ok());
-            max?;
-        }
-        let frames = self.frame_limit(entries, &at);
-        if !metadata_ok {
+        let max_ok = t.integer(
+            "max_points",
+            o.max_points,
+            1..=100_000_000,
+            "points per frame",
+        );
+        let frames_ok = t.integer("frames", o.frames, 1..=i128::from(i64::MAX), "frames");
+        if !metadata_ok || !max_ok {
             return None;
         }
         Some(OusterParams {
             source: source?,
             metadata,
             info,
-            max_points,
-            frames,
+            max_points: o.max_points.map(|m| m as usize),
+            frames: if frames_ok { o.frames } else { None },
         })
     }
 }
@@ -196,18 +189,6 @@ pub fn describe(p: &OusterParams) -> Vec<(&'static str, String)> {
         out.push(("frames", f.to_string()));
     }
     out
-}
-
-/// The `ouster` kind, for the registry.
-pub const KIND: KindDef = KindDef {
-    name: "ouster",
-    keys: || OUSTER_KEYS.to_vec(),
-    read,
-};
-
-fn read(c: &mut Checker<'_>, t: &mut NodeTable<'_, '_, '_>) -> Option<Arc<dyn KindParams>> {
-    let params = Reader(c).ouster(t.entries, t.name, t.name_span.clone(), t.base_dir)?;
-    Some(Arc::new(params))
 }
 
 impl KindParams for OusterParams {

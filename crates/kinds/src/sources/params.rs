@@ -1,16 +1,13 @@
 //! Where a sensor kind's packets come from (`source` and the keys of its scheme), and
 //! the rates and speeds every source shares.
 
-use lidarflow_graph::read::{hint, Check, Entries, Value, TOML_INT_MAX};
+use lidarflow_graph::read::{hint, Check, TOML_INT_MAX};
 
 use crate::read::NumberOrWord;
+use serde::Deserialize;
 use std::net::{Ipv4Addr, SocketAddrV4};
-use std::ops::Range;
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::str::FromStr;
-use toml::de::DeValue;
-
-use crate::read::Reader;
 
 /// Where a sensor node's packets come from.
 #[derive(Debug, Clone, PartialEq)]
@@ -88,287 +85,228 @@ const SCHEMES: &[&str] = &["udp", "pcap", "sim"];
 
 const SCENES: &[&str] = &["street", "room"];
 
-impl Reader<'_, '_> {
-    /// The optional `frames` key of a sensor node: stop after this many frames.
-    pub(crate) fn frame_limit(&mut self, entries: &mut Entries<'_, '_>, at: &str) -> Option<u64> {
-        let (_, v) = entries.take("frames")?;
-        self.integer(
-            v,
-            &format!("`frames` {at}"),
-            1..=i128::from(i64::MAX),
-            "frames",
-        )
-        .and_then(|f| u64::try_from(f).ok())
-    }
+/// The keys of a sensor node that say where its packets come from, as the file writes
+/// them (a sensor kind reads this table beside its own).
+#[derive(Debug, Default, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub(crate) struct SourceTable {
+    source: Option<String>,
+    speed: Option<NumberOrWord>,
+    #[serde(rename = "loop")]
+    looping: Option<bool>,
+    seconds: Option<f64>,
+    seed: Option<u64>,
+    recv_buffer_bytes: Option<u64>,
+    multicast_group: Option<String>,
+    sensor_address: Option<String>,
+}
 
-    /// `source` and the keys that belong to its scheme. `port` is the kind's data port:
-    /// it appears in the messages' examples, and an `ouster` `udp://ADDR` without a port
-    /// listens on it.
-    pub(crate) fn source(
-        &mut self,
-        entries: &mut Entries<'_, '_>,
-        name: &str,
-        name_span: Range<usize>,
-        base_dir: &Path,
-        port: SensorPort,
-    ) -> Option<Source> {
-        let example = port.number;
-        let at = format!("in node `{name}`");
-        let Some((_, value)) = entries.take("source") else {
-            self.error(
-                name_span.start,
+/// `source` and the keys that belong to its scheme. `port` is the kind's data port: it
+/// appears in the messages' examples, and an `ouster` `udp://ADDR` without a port
+/// listens on it.
+pub(crate) fn source(
+    t: &mut Check<'_, '_, '_, '_>,
+    s: &SourceTable,
+    port: SensorPort,
+) -> Option<Source> {
+    let example = port.number;
+    let at = t.at();
+    let name = t.name;
+    let url = match s.source.as_deref() {
+        Some(url) => url,
+        None if t.has("source") => {
+            t.expect(
+                "source",
+                &format!("a string such as \"udp://0.0.0.0:{example}\""),
+                false,
+            );
+            return None;
+        }
+        None => {
+            t.missing(format!(
+                "node `{name}` has no `source`; add one of `source = \"udp://0.0.0.0:{example}\"`, \
+                 \"pcap://capture.pcap\" or \"sim://street\""
+            ));
+            return None;
+        }
+    };
+    let Some((scheme, rest)) = url.split_once("://") else {
+        t.error_at(
+            "source",
+            format!("`source` {at} must start with udp://, pcap:// or sim://, found \"{url}\""),
+        );
+        return None;
+    };
+    // Keys of other schemes are errors, so a typo in the scheme is not silently ignored
+    // along with them.
+    let wrong_scheme = |t: &mut Check<'_, '_, '_, '_>, key: &str, only: &str| {
+        if t.has(key) {
+            t.refused(key);
+            t.error_at_key(
+                key,
                 format!(
-                    "node `{name}` has no `source`; add one of `source = \"udp://0.0.0.0:{example}\"`, \
-                     \"pcap://capture.pcap\" or \"sim://street\""
+                    "`{key}` {at} applies only to {only} sources, but this source is {scheme}://"
                 ),
             );
-            return None;
-        };
-        let DeValue::String(url) = value.get_ref() else {
-            let found = self.found(value);
-            self.error(
-                value.span().start,
-                format!(
-                    "`source` {at} must be a string such as \"udp://0.0.0.0:{example}\", found {found}"
-                ),
-            );
-            return None;
-        };
-        let Some((scheme, rest)) = url.split_once("://") else {
-            self.error(
-                value.span().start,
-                format!("`source` {at} must start with udp://, pcap:// or sim://, found \"{url}\""),
-            );
-            return None;
-        };
-        let speed = entries.take("speed");
-        let looping = entries.take("loop");
-        let seconds = entries.take("seconds");
-        let seed = entries.take("seed");
-        let recv_buffer = entries.take("recv_buffer_bytes");
-        let multicast = entries.take("multicast_group");
-        let sensor = entries.take("sensor_address");
-        // Keys of other schemes are errors, so a typo in the scheme is not silently
-        // ignored along with them.
-        let wrong_scheme = |this: &mut Self,
-                            entry: Option<(&toml::Spanned<toml::de::DeString<'_>>, &Value<'_>)>,
-                            only: &str| {
-            if let Some((key, _)) = entry {
-                this.error(
-                    key.span().start,
+        }
+    };
+    match scheme {
+        "udp" => {
+            wrong_scheme(t, "speed", "pcap:// and sim://");
+            wrong_scheme(t, "loop", "pcap://");
+            wrong_scheme(t, "seconds", "sim://");
+            wrong_scheme(t, "seed", "sim://");
+            let parsed = SocketAddrV4::from_str(rest).ok().or_else(|| {
+                if !port.optional {
+                    return None;
+                }
+                if rest.is_empty() {
+                    return Some(SocketAddrV4::new(Ipv4Addr::UNSPECIFIED, example));
+                }
+                Ipv4Addr::from_str(rest)
+                    .ok()
+                    .map(|ip| SocketAddrV4::new(ip, example))
+            });
+            if parsed.is_none() {
+                t.error_at(
+                    "source",
                     format!(
-                        "`{}` {at} applies only to {only} sources, but this source is {scheme}://",
-                        key.get_ref()
+                        "`source` {at}: \"{rest}\" is not an IPv4 address and port, such as 0.0.0.0:{example}"
                     ),
                 );
             }
-        };
-        match scheme {
-            "udp" => {
-                wrong_scheme(self, speed, "pcap:// and sim://");
-                wrong_scheme(self, looping, "pcap://");
-                wrong_scheme(self, seconds, "sim://");
-                wrong_scheme(self, seed, "sim://");
-                let parsed = SocketAddrV4::from_str(rest).ok().or_else(|| {
-                    if !port.optional {
-                        return None;
-                    }
-                    if rest.is_empty() {
-                        return Some(SocketAddrV4::new(Ipv4Addr::UNSPECIFIED, example));
-                    }
-                    Ipv4Addr::from_str(rest)
-                        .ok()
-                        .map(|ip| SocketAddrV4::new(ip, example))
-                });
-                let bind = match parsed {
-                    Some(bind) => Some(bind),
-                    None => {
-                        self.error(
-                            value.span().start,
-                            format!(
-                                "`source` {at}: \"{rest}\" is not an IPv4 address and port, such as 0.0.0.0:{example}"
-                            ),
+            let mut udp = UdpSource {
+                bind: parsed.unwrap_or(SocketAddrV4::new(Ipv4Addr::UNSPECIFIED, example)),
+                recv_buffer_bytes: DEFAULT_RECV_BUFFER_BYTES,
+                multicast_group: None,
+                sensor_address: None,
+                sensor_port: None,
+            };
+            if t.integer(
+                "recv_buffer_bytes",
+                s.recv_buffer_bytes,
+                65_536..=1 << 31,
+                "bytes",
+            ) {
+                if let Some(bytes) = s.recv_buffer_bytes.and_then(|b| usize::try_from(b).ok()) {
+                    udp.recv_buffer_bytes = bytes;
+                }
+            }
+            let what = format!("`multicast_group` {at}");
+            udp.multicast_group = ipv4(t, "multicast_group", s.multicast_group.as_deref(), &what);
+            if udp.multicast_group.is_some_and(|g| !g.is_multicast()) {
+                t.error_at(
+                    "multicast_group",
+                    format!("`multicast_group` {at} must be a multicast address (224.0.0.0 to 239.255.255.255)"),
+                );
+            }
+            (udp.sensor_address, udp.sensor_port) = sensor_address(t, s.sensor_address.as_deref());
+            parsed.map(|_| Source::Udp(udp))
+        }
+        "pcap" | "sim" => {
+            wrong_scheme(t, "recv_buffer_bytes", "udp://");
+            wrong_scheme(t, "multicast_group", "udp://");
+            wrong_scheme(t, "sensor_address", "udp://");
+            let speed = match speed(t, "speed", s.speed.as_ref()) {
+                None if t.has("speed") => None,
+                None => Some(Speed::Factor(1.0)),
+                speed => speed,
+            };
+            if scheme == "pcap" {
+                wrong_scheme(t, "seconds", "sim://");
+                wrong_scheme(t, "seed", "sim://");
+                let looping = t
+                    .expect("loop", "true or false", true)
+                    .then(|| s.looping.unwrap_or(false));
+                if rest.is_empty() {
+                    t.error_at(
+                        "source",
+                        format!("`source` {at} names no file after pcap://"),
+                    );
+                    return None;
+                }
+                Some(Source::Pcap(PcapSource {
+                    path: t.base_dir.join(rest),
+                    speed: speed?,
+                    looping: looping?,
+                }))
+            } else {
+                wrong_scheme(t, "loop", "pcap://");
+                let scene = match rest {
+                    "street" => Some(SimScene::Street),
+                    "room" => Some(SimScene::Room),
+                    other => {
+                        let hint = hint(other, SCENES, "the scenes are");
+                        t.error_at(
+                            "source",
+                            format!("unknown simulator scene `{other}` {at}{hint}"),
                         );
                         None
                     }
                 };
-                let mut udp = UdpSource {
-                    bind: bind.unwrap_or(SocketAddrV4::new(Ipv4Addr::UNSPECIFIED, example)),
-                    recv_buffer_bytes: DEFAULT_RECV_BUFFER_BYTES,
-                    multicast_group: None,
-                    sensor_address: None,
-                    sensor_port: None,
-                };
-                if let Some((_, v)) = recv_buffer {
-                    let bytes = self.integer(
-                        v,
-                        &format!("`recv_buffer_bytes` {at}"),
-                        65_536..=1 << 31,
-                        "bytes",
-                    );
-                    if let Some(bytes) = bytes.and_then(|b| usize::try_from(b).ok()) {
-                        udp.recv_buffer_bytes = bytes;
-                    }
-                }
-                if let Some((_, v)) = multicast {
-                    udp.multicast_group = self.ipv4(v, &format!("`multicast_group` {at}"));
-                    if udp.multicast_group.is_some_and(|g| !g.is_multicast()) {
-                        self.error(
-                            v.span().start,
-                            format!("`multicast_group` {at} must be a multicast address (224.0.0.0 to 239.255.255.255)"),
-                        );
-                    }
-                }
-                if let Some((_, v)) = sensor {
-                    (udp.sensor_address, udp.sensor_port) = self.sensor_address(v, &at);
-                }
-                bind.map(|_| Source::Udp(udp))
-            }
-            "pcap" | "sim" => {
-                wrong_scheme(self, recv_buffer, "udp://");
-                wrong_scheme(self, multicast, "udp://");
-                wrong_scheme(self, sensor, "udp://");
-                let speed = match speed {
-                    None => Some(Speed::Factor(1.0)),
-                    Some((_, v)) => self.speed(v, &at),
-                };
-                if scheme == "pcap" {
-                    wrong_scheme(self, seconds, "sim://");
-                    wrong_scheme(self, seed, "sim://");
-                    let looping = match looping {
-                        None => Some(false),
-                        Some((_, v)) => match v.get_ref() {
-                            DeValue::Boolean(b) => Some(*b),
-                            _ => {
-                                let found = self.found(v);
-                                self.error(
-                                    v.span().start,
-                                    format!("`loop` {at} must be true or false, found {found}"),
-                                );
-                                None
-                            }
-                        },
-                    };
-                    if rest.is_empty() {
-                        self.error(
-                            value.span().start,
-                            format!("`source` {at} names no file after pcap://"),
-                        );
-                        return None;
-                    }
-                    Some(Source::Pcap(PcapSource {
-                        path: base_dir.join(rest),
-                        speed: speed?,
-                        looping: looping?,
-                    }))
-                } else {
-                    wrong_scheme(self, looping, "pcap://");
-                    let scene = match rest {
-                        "street" => Some(SimScene::Street),
-                        "room" => Some(SimScene::Room),
-                        other => {
-                            let hint = hint(other, SCENES, "the scenes are");
-                            self.error(
-                                value.span().start,
-                                format!("unknown simulator scene `{other}` {at}{hint}"),
-                            );
-                            None
-                        }
-                    };
-                    let seconds = match seconds {
-                        None => Some(None),
-                        Some((_, v)) => self
-                            .number(
-                                v,
-                                &format!("`seconds` {at}"),
-                                &format!(
-                                    "a number of seconds above 0 and at most {MAX_SIM_SECONDS} \
-                                     (a year)"
-                                ),
-                                |s| s > 0.0 && s <= MAX_SIM_SECONDS,
-                            )
-                            .map(Some),
-                    };
-                    let seed = match seed {
-                        None => Some(0),
-                        Some((_, v)) => self
-                            .integer(v, &format!("`seed` {at}"), 0..=TOML_INT_MAX, "")
-                            .and_then(|s| u64::try_from(s).ok()),
-                    };
-                    Some(Source::Sim(SimSource {
-                        scene: scene?,
-                        speed: speed?,
-                        seconds: seconds?,
-                        seed: seed?,
-                    }))
-                }
-            }
-            other => {
-                let hint = hint(other, SCHEMES, "the schemes are");
-                self.error(
-                    value.span().start,
-                    format!("unknown source scheme `{other}://` {at}{hint}"),
+                let seconds_ok = t.number(
+                    "seconds",
+                    s.seconds,
+                    &format!("a number of seconds above 0 and at most {MAX_SIM_SECONDS} (a year)"),
+                    |s| s > 0.0 && s <= MAX_SIM_SECONDS,
                 );
-                None
+                let seed_ok = t.integer("seed", s.seed, 0..=TOML_INT_MAX, "");
+                Some(Source::Sim(SimSource {
+                    scene: scene?,
+                    speed: speed?,
+                    seconds: seconds_ok.then_some(s.seconds)?,
+                    seed: seed_ok.then(|| s.seed.unwrap_or(0))?,
+                }))
             }
         }
-    }
-
-    pub(crate) fn speed(&mut self, value: &Value<'_>, at: &str) -> Option<Speed> {
-        match value.get_ref() {
-            DeValue::String(s) if s.as_ref() == "max" => Some(Speed::Max),
-            _ => self
-                .number(
-                    value,
-                    &format!("`speed` {at}"),
-                    &format!(
-                        "a factor from {MIN_SPEED} to {MAX_SPEED} (1 = recorded pace) or \"max\""
-                    ),
-                    |f| (MIN_SPEED..=MAX_SPEED).contains(&f),
-                )
-                .map(Speed::Factor),
-        }
-    }
-
-    /// `sensor_address`: `"IP"` or `"IP:PORT"` (the port the sensor sends from).
-    pub(crate) fn sensor_address(
-        &mut self,
-        value: &Value<'_>,
-        at: &str,
-    ) -> (Option<Ipv4Addr>, Option<u16>) {
-        if let DeValue::String(s) = value.get_ref() {
-            if let Ok(addr) = SocketAddrV4::from_str(s) {
-                if addr.port() == 0 {
-                    self.error(
-                        value.span().start,
-                        format!("`sensor_address` {at}: port 0 is no sender's port; write the port the sensor sends from, or none"),
-                    );
-                    return (None, None);
-                }
-                return (Some(*addr.ip()), Some(addr.port()));
-            }
-        }
-        let ip = self.ipv4(
-            value,
-            &format!("`sensor_address` {at} (or \"IP:PORT\" to check the sender's port too)"),
-        );
-        (ip, None)
-    }
-
-    pub(crate) fn ipv4(&mut self, value: &Value<'_>, what: &str) -> Option<Ipv4Addr> {
-        let parsed = match value.get_ref() {
-            DeValue::String(s) => Ipv4Addr::from_str(s).ok(),
-            _ => None,
-        };
-        if parsed.is_none() {
-            let found = self.found(value);
-            self.error(
-                value.span().start,
-                format!("{what} must be an IPv4 address such as \"192.168.1.201\", found {found}"),
+        other => {
+            let hint = hint(other, SCHEMES, "the schemes are");
+            t.error_at(
+                "source",
+                format!("unknown source scheme `{other}://` {at}{hint}"),
             );
+            None
         }
-        parsed
     }
+}
+
+/// `sensor_address`: `"IP"` or `"IP:PORT"` (the port the sensor sends from).
+fn sensor_address(
+    t: &mut Check<'_, '_, '_, '_>,
+    value: Option<&str>,
+) -> (Option<Ipv4Addr>, Option<u16>) {
+    let at = t.at();
+    if let Some(addr) = value.and_then(|s| SocketAddrV4::from_str(s).ok()) {
+        if addr.port() == 0 {
+            t.error_at(
+                "sensor_address",
+                format!("`sensor_address` {at}: port 0 is no sender's port; write the port the sensor sends from, or none"),
+            );
+            return (None, None);
+        }
+        return (Some(*addr.ip()), Some(addr.port()));
+    }
+    let what = format!("`sensor_address` {at} (or \"IP:PORT\" to check the sender's port too)");
+    (ipv4(t, "sensor_address", value, &what), None)
+}
+
+/// An IPv4 address at `path` (`None`: not written, or not an address: reported).
+fn ipv4(
+    t: &mut Check<'_, '_, '_, '_>,
+    path: &str,
+    value: Option<&str>,
+    what: &str,
+) -> Option<Ipv4Addr> {
+    let parsed = value.and_then(|s| Ipv4Addr::from_str(s).ok());
+    let refused = t.refused(path);
+    if refused || (value.is_some() && parsed.is_none()) {
+        let found = t.found(path);
+        t.error_at(
+            path,
+            format!("{what} must be an IPv4 address such as \"192.168.1.201\", found {found}"),
+        );
+    }
+    parsed
 }
 
 /// A `speed` value (`None`: not written): a factor or `"max"`; `None` also when it is

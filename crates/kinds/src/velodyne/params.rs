@@ -1,18 +1,15 @@
 //! `kind = "velodyne"`: the model, where packets come from, and decoder options.
 
-use std::ops::Range;
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::str::FromStr;
-use std::sync::Arc;
 
-use lidarflow_graph::read::{
-    hint, number_of, Checker, DataKind, Entries, KindDef, KindParams, NodeTable, Value,
-};
+use lidarflow_graph::read::{fields, hint, Check, DataKind, Kind, KindDef, KindParams};
 use lidarflow_velodyne::{Model, ReturnMode};
-use toml::de::DeValue;
+use serde::Deserialize;
 
-use crate::read::Reader;
-use crate::sources::{describe_source, SensorPort, SimScene, SimSource, Source, Speed};
+use crate::sources::{
+    describe_source, source, SensorPort, SimScene, SimSource, Source, SourceTable, Speed,
+};
 
 /// Parameters of a `velodyne` node.
 #[derive(Debug, Clone, PartialEq)]
@@ -83,27 +80,22 @@ impl VelodyneParams {
     }
 }
 
-/// Every key a `velodyne` node may have besides the common ones.
-pub const VELODYNE_KEYS: &[&str] = &[
-    "model",
-    "source",
-    "speed",
-    "loop",
-    "seconds",
-    "seed",
-    "rpm",
-    "return_mode",
-    "calibration",
-    "cut_angle_deg",
-    "fov_deg",
-    "min_range_m",
-    "max_range_m",
-    "max_points",
-    "frames",
-    "recv_buffer_bytes",
-    "multicast_group",
-    "sensor_address",
-];
+/// A `velodyne` node's own keys as the file writes them (where packets come from is
+/// [`SourceTable`]).
+#[derive(Debug, Default, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+struct VelodyneTable {
+    model: Option<String>,
+    rpm: Option<u64>,
+    return_mode: Option<String>,
+    calibration: Option<String>,
+    cut_angle_deg: Option<f64>,
+    fov_deg: Option<Vec<f64>>,
+    min_range_m: Option<f64>,
+    max_range_m: Option<f64>,
+    max_points: Option<u64>,
+    frames: Option<u64>,
+}
 
 /// Velodyne's data port; `velodyne` sources spell it out.
 const VELODYNE_PORT: SensorPort = SensorPort {
@@ -115,51 +107,44 @@ const MODEL_NAMES: &[&str] = &["VLP-16", "Puck Hi-Res", "VLP-32C", "HDL-32E"];
 
 const RETURN_MODES: &[&str] = &["strongest", "last", "dual"];
 
-impl Reader<'_, '_> {
-    /// Reads and checks a `velodyne` node's parameters (None when a required one is
-    /// missing or wrong; every problem is reported).
-    pub(crate) fn velodyne(
-        &mut self,
-        entries: &mut Entries<'_, '_>,
-        name: &str,
-        name_span: Range<usize>,
-        base_dir: &Path,
-    ) -> Option<VelodyneParams> {
-        let at = format!("in node `{name}`");
-        let model = match entries.take("model") {
-            None => {
-                self.error(
-                    name_span.start,
-                    format!(
-                        "node `{name}` (kind velodyne) has no `model`; add `model = \"VLP-16\"` \
-                         (or Puck Hi-Res, VLP-32C, HDL-32E)"
-                    ),
-                );
-                None
-            }
-            Some((_, value)) => match value.get_ref() {
-                DeValue::String(s) => match Model::from_str(s) {
-                    Ok(model) => Some(model),
-                    Err(_) => {
-                        let hint = hint(s, MODEL_NAMES, "supported models are");
-                        self.error(
-                            value.span().start,
-                            format!("unknown Velodyne model `{s}` {at}{hint}"),
-                        );
-                        None
-                    }
-                },
-                _ => {
-                    let found = self.found(value);
-                    self.error(
-                        value.span().start,
-                        format!("`model` {at} must be a string such as \"VLP-16\", found {found}"),
-                    );
+/// The `velodyne` kind, for the registry.
+pub const KIND: KindDef = KindDef::of::<VelodyneParams>();
+
+impl Kind for VelodyneParams {
+    const NAME: &'static str = "velodyne";
+    fn keys() -> Vec<&'static str> {
+        // `model`, then where packets come from, then the decoder's keys.
+        let mut keys = fields::<VelodyneTable>();
+        keys.splice(1..1, fields::<SourceTable>());
+        keys
+    }
+    fn read(t: &mut Check<'_, '_, '_, '_>) -> Option<Self> {
+        let v: VelodyneTable = t.read()?;
+        let s: SourceTable = t.read()?;
+        let at = t.at();
+        let name = t.name;
+        let model = match v.model.as_deref() {
+            Some(m) => match Model::from_str(m) {
+                Ok(model) => Some(model),
+                Err(_) => {
+                    let hint = hint(m, MODEL_NAMES, "supported models are");
+                    t.error_at("model", format!("unknown Velodyne model `{m}` {at}{hint}"));
                     None
                 }
             },
+            None if t.has("model") => {
+                t.expect("model", "a string such as \"VLP-16\"", false);
+                None
+            }
+            None => {
+                t.missing(format!(
+                    "node `{name}` (kind velodyne) has no `model`; add `model = \"VLP-16\"` \
+                     (or Puck Hi-Res, VLP-32C, HDL-32E)"
+                ));
+                None
+            }
         };
-        let source = self.source(entries, name, name_span.clone(), base_dir, VELODYNE_PORT);
+        let source = source(t, &s, VELODYNE_PORT);
         let mut params = VelodyneParams {
             model: model.unwrap_or(Model::Vlp16),
             source: source.clone().unwrap_or(Source::Sim(SimSource {
@@ -178,129 +163,84 @@ impl Reader<'_, '_> {
             max_points: None,
             frames: None,
         };
-        if let Some((_, v)) = entries.take("rpm") {
-            let rpm = self.integer(
-                v,
-                &format!("`rpm` {at}"),
-                i128::from(MIN_RPM)..=i128::from(MAX_RPM),
-                "revolutions per minute",
-            );
-            if let Some(rpm) = rpm.and_then(|r| u32::try_from(r).ok()) {
-                params.rpm = rpm;
-            }
+        let rpm_range = i128::from(MIN_RPM)..=i128::from(MAX_RPM);
+        if t.integer("rpm", v.rpm, rpm_range, "revolutions per minute") {
+            params.rpm = v.rpm.map_or(params.rpm, |r| r as u32);
         }
-        if let Some((_, v)) = entries.take("return_mode") {
-            params.return_mode = match v.get_ref() {
-                DeValue::String(s) => match s.as_ref() {
-                    "strongest" => Some(ReturnMode::Strongest),
-                    "last" => Some(ReturnMode::Last),
-                    "dual" => Some(ReturnMode::Dual),
-                    other => {
-                        let hint = hint(other, RETURN_MODES, "the modes are");
-                        self.error(
-                            v.span().start,
-                            format!("unknown `return_mode` `{other}` {at}{hint}"),
-                        );
-                        None
-                    }
-                },
-                _ => {
-                    let found = self.found(v);
-                    self.error(
-                        v.span().start,
-                        format!(
-                            "`return_mode` {at} must be \"strongest\", \"last\" or \"dual\", found {found}"
-                        ),
+        let modes = "\"strongest\", \"last\" or \"dual\"";
+        if t.expect("return_mode", modes, true) {
+            params.return_mode = match v.return_mode.as_deref() {
+                None => None,
+                Some("strongest") => Some(ReturnMode::Strongest),
+                Some("last") => Some(ReturnMode::Last),
+                Some("dual") => Some(ReturnMode::Dual),
+                Some(other) => {
+                    let hint = hint(other, RETURN_MODES, "the modes are");
+                    t.error_at(
+                        "return_mode",
+                        format!("unknown `return_mode` `{other}` {at}{hint}"),
                     );
                     None
                 }
             };
         }
-        if let Some((_, v)) = entries.take("calibration") {
-            params.calibration = self.path(v, &format!("`calibration` {at}"), base_dir);
-        }
-        if let Some((_, v)) = entries.take("cut_angle_deg") {
-            let angle = self.number(
-                v,
-                &format!("`cut_angle_deg` {at}"),
-                "an angle from 0 to less than 360 degrees",
-                |a| (0.0..360.0).contains(&a),
-            );
-            if let Some(angle) = angle {
-                params.cut_angle_deg = angle as f32;
+        params.calibration = match v.calibration.as_deref() {
+            Some(c) => t.file_path("calibration", c, "a file path"),
+            None => {
+                t.expect("calibration", "a file path", true);
+                None
             }
+        };
+        let angle = "an angle from 0 to less than 360 degrees";
+        if t.number("cut_angle_deg", v.cut_angle_deg, angle, |a| {
+            (0.0..360.0).contains(&a)
+        }) {
+            params.cut_angle_deg = v.cut_angle_deg.map_or(0.0, |a| a as f32);
         }
-        if let Some((_, v)) = entries.take("fov_deg") {
-            params.fov_deg = self.fov(v, &at);
-        }
-        for (key, slot) in [
-            ("min_range_m", &mut params.min_range_m),
-            ("max_range_m", &mut params.max_range_m),
-        ] {
-            if let Some((_, v)) = entries.take(key) {
-                let metres = self.number(
-                    v,
-                    &format!("`{key}` {at}"),
-                    "a distance in metres, 0 or more",
-                    |m| (0.0..=1e4).contains(&m),
-                );
-                if let Some(metres) = metres {
-                    *slot = metres as f32;
-                }
-            }
-        }
-        if params.min_range_m > params.max_range_m {
-            self.error(
-                name_span.start,
-                format!(
-                    "node `{name}`: min_range_m ({}) is above max_range_m ({}), so every point would be dropped",
-                    params.min_range_m, params.max_range_m
-                ),
-            );
-        }
-        if let Some((_, v)) = entries.take("max_points") {
-            let max = self.integer(
-                v,
-                &format!("`max_points` {at}"),
-                1..=100_000_000,
-                "points per frame",
-            );
-            params.max_points = max.and_then(|m| usize::try_from(m).ok());
-        }
-        params.frames = self.frame_limit(entries, &at);
-        let (model, source) = (model?, source?);
-        params.model = model;
-        params.source = source;
-        Some(params)
-    }
-
-    pub(crate) fn fov(&mut self, value: &Value<'_>, at: &str) -> Option<(f32, f32)> {
-        let bounds = match value.get_ref() {
-            DeValue::Array(items) if items.len() == 2 => {
-                let a = number_of(items[0].get_ref());
-                let b = number_of(items[1].get_ref());
-                match (a, b) {
-                    (Some(a), Some(b))
-                        if (0.0..=360.0).contains(&a) && (0.0..=360.0).contains(&b) && a != b =>
-                    {
-                        Some((a as f32, b as f32))
-                    }
-                    _ => None,
-                }
+        let fov = match v.fov_deg.as_deref() {
+            Some(&[a, b]) if (0.0..=360.0).contains(&a) && (0.0..=360.0).contains(&b) && a != b => {
+                Some((a as f32, b as f32))
             }
             _ => None,
         };
-        if bounds.is_none() {
-            let found = self.found(value);
-            self.error(
-                value.span().start,
-                format!(
-                    "`fov_deg` {at} must be [min, max] in degrees from 0 to 360, min != max \
-                     (clockwise from min, e.g. [270, 90] for the front half), found {found}"
-                ),
-            );
+        let fov_ok = fov.is_some() || (v.fov_deg.is_none() && !t.has("fov_deg"));
+        if t.expect(
+            "fov_deg",
+            "[min, max] in degrees from 0 to 360, min != max (clockwise from min, e.g. \
+             [270, 90] for the front half)",
+            fov_ok,
+        ) {
+            params.fov_deg = fov;
         }
-        bounds
+        for (key, value, slot) in [
+            ("min_range_m", v.min_range_m, &mut params.min_range_m),
+            ("max_range_m", v.max_range_m, &mut params.max_range_m),
+        ] {
+            let metres = "a distance in metres, 0 or more";
+            if t.number(key, value, metres, |m| (0.0..=1e4).contains(&m)) {
+                *slot = value.map_or(*slot, |m| m as f32);
+            }
+        }
+        if params.min_range_m > params.max_range_m {
+            t.missing(format!(
+                "node `{name}`: min_range_m ({}) is above max_range_m ({}), so every point would be dropped",
+                params.min_range_m, params.max_range_m
+            ));
+        }
+        if t.integer(
+            "max_points",
+            v.max_points,
+            1..=100_000_000,
+            "points per frame",
+        ) {
+            params.max_points = v.max_points.map(|m| m as usize);
+        }
+        if t.integer("frames", v.frames, 1..=i128::from(i64::MAX), "frames") {
+            params.frames = v.frames;
+        }
+        params.model = model?;
+        params.source = source?;
+        Some(params)
     }
 }
 
@@ -329,18 +269,6 @@ pub fn describe(p: &VelodyneParams) -> Vec<(&'static str, String)> {
         out.push(("frames", f.to_string()));
     }
     out
-}
-
-/// The `velodyne` kind, for the registry.
-pub const KIND: KindDef = KindDef {
-    name: "velodyne",
-    keys: || VELODYNE_KEYS.to_vec(),
-    read,
-};
-
-fn read(c: &mut Checker<'_>, t: &mut NodeTable<'_, '_, '_>) -> Option<Arc<dyn KindParams>> {
-    let params = Reader(c).velodyne(t.entries, t.name, t.name_span.clone(), t.base_dir)?;
-    Some(Arc::new(params))
 }
 
 impl KindParams for VelodyneParams {
