@@ -457,6 +457,8 @@ fn plain_expectation(expected: &str) -> String {
         "i8" | "i16" | "i32" | "i64" | "isize" => "an integer".to_string(),
         "a boolean" => "true or false".to_string(),
         "a sequence" => "an array".to_string(),
+        "a map" => "a table".to_string(),
+        other if other.starts_with("struct ") => "a table".to_string(),
         other => match other.strip_prefix("an array of length ") {
             Some(n) => format!("an array of {n} values"),
             None => other.to_string(),
@@ -545,4 +547,137 @@ pub fn fields<T: DeserializeOwned>() -> Vec<&'static str> {
     let mut names = Names(Vec::new());
     let _ = T::deserialize(&mut names);
     names.0
+}
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used)]
+    use std::path::Path;
+
+    use serde::Deserialize;
+
+    use super::*;
+    use crate::{DataKind, KindDef};
+
+    /// A kind with a checked number, a word, and an inline table.
+    #[derive(Debug, Default, Deserialize)]
+    #[serde(default, deny_unknown_fields)]
+    struct Band {
+        min_z_m: Option<f64>,
+        label: Option<String>,
+        window: Option<Window>,
+    }
+
+    #[derive(Debug, Default, Deserialize)]
+    #[serde(default, deny_unknown_fields)]
+    struct Window {
+        size: Option<u32>,
+        step: Option<u32>,
+    }
+
+    impl KindParams for Band {
+        fn consumes(&self) -> Option<DataKind> {
+            Some(DataKind::Points)
+        }
+        fn produces(&self) -> Option<DataKind> {
+            Some(DataKind::Points)
+        }
+        fn describe(&self) -> Vec<(&'static str, String)> {
+            Vec::new()
+        }
+    }
+
+    impl Kind for Band {
+        const NAME: &'static str = "band";
+        fn keys() -> Vec<&'static str> {
+            fields::<Band>()
+        }
+        fn read(t: &mut Check<'_, '_, '_, '_>) -> Option<Self> {
+            let b: Band = t.read()?;
+            t.number("min_z_m", b.min_z_m, "a height in metres above -10", |z| {
+                z > -10.0
+            });
+            let w = b.window.as_ref();
+            t.integer("window.size", w.and_then(|w| w.size), 1..=100, "points");
+            t.choice("label", b.label.as_deref(), &["ground", "objects"]);
+            Some(b)
+        }
+    }
+
+    const KINDS: &[KindDef] = &[KindDef::of::<Band>()];
+
+    /// The messages `parse` gives for a `band` node with `keys`, as `line:column: message`.
+    fn problems(keys: &str) -> Vec<String> {
+        let text = format!("name = \"g\"\n[nodes.src]\nkind = \"band\"\ninput = \"src\"\n{keys}\n");
+        match crate::parse_with(&text, Path::new("g.toml"), KINDS) {
+            Ok(_) => Vec::new(),
+            Err(d) => d
+                .items
+                .iter()
+                .filter(|i| !i.message.contains("cycle"))
+                .map(|i| format!("{}:{}: {}", i.line, i.column, i.message))
+                .collect(),
+        }
+    }
+
+    #[test]
+    fn the_structs_fields_are_the_kinds_keys() {
+        assert_eq!(Band::keys(), ["min_z_m", "label", "window"]);
+        let found = problems("min_zm = 1");
+        assert!(
+            found[0].contains(
+                "unknown key `min_zm` in node `src` (kind band); did you mean `min_z_m`?"
+            ),
+            "{found:?}"
+        );
+    }
+
+    #[test]
+    fn a_value_serde_refuses_is_said_in_the_kinds_words() {
+        // A string where a number goes: refused by serde, reported by the kind's check.
+        let found = problems("min_z_m = \"low\"");
+        assert_eq!(
+            found,
+            ["5:11: `min_z_m` in node `src` must be a height in metres above -10, found the string \"low\""]
+        );
+        // The same words for a number out of the range.
+        let found = problems("min_z_m = -20");
+        assert_eq!(
+            found,
+            ["5:11: `min_z_m` in node `src` must be a height in metres above -10, found -20"]
+        );
+    }
+
+    #[test]
+    fn every_problem_is_reported_at_once_in_file_order() {
+        let found = problems(
+            "label = \"grund\"\nmin_z_m = true\nwindow = { size = 0, step = \"x\", stride = 2 }",
+        );
+        // Inside the inline table, each key at fault is dropped alone, so all are found.
+        assert_eq!(
+            found,
+            [
+                "5:9: unknown `label` `grund` in node `src`; did you mean `ground`?",
+                "6:11: `min_z_m` in node `src` must be a height in metres above -10, found true",
+                "7:19: `size` of `window` in node `src` must be an integer from 1 to 100 (points), found 0",
+                "7:29: `step` of `window` in node `src` must be an integer of at least 0, found the string \"x\"",
+                "7:34: unknown key `stride` in `window` in node `src`; its keys are `size`, `step`",
+            ]
+        );
+    }
+
+    #[test]
+    fn a_wrong_type_no_check_claims_is_said_in_serdes_words_rephrased() {
+        let found = problems("window = 3");
+        assert_eq!(found.len(), 1, "{found:?}");
+        assert!(
+            found[0].starts_with("5:10: `window` in node `src` must be a table, found 3"),
+            "{found:?}"
+        );
+    }
+
+    #[test]
+    fn a_clean_table_reads() {
+        assert!(problems("min_z_m = -1.5\nlabel = \"ground\"\nwindow = { size = 10 }").is_empty());
+    }
 }

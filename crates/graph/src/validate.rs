@@ -587,6 +587,23 @@ impl<'s> Checker<'s> {
             None => (None, Vec::new()),
         };
 
+        if let (None, Some(def)) = (&kind, def) {
+            // Parameters too broken to build: a key the kind does not have is still news
+            // (often the misspelt required one it was missing).
+            let valid: Vec<&str> = COMMON_KEYS.iter().chain(&kind_keys).copied().collect();
+            let unknown: Vec<_> = entries.unread().collect();
+            for (key, _) in unknown {
+                let word = key.get_ref().as_ref();
+                let hint = hint(word, &valid, "valid keys are");
+                self.error(
+                    key.span().start,
+                    format!(
+                        "unknown key `{word}` in node `{name}` (kind {}){hint}",
+                        def.name
+                    ),
+                );
+            }
+        }
         if let Some(kind) = &kind {
             // A source takes no `input` or `buffer`: do not suggest them there.
             let is_source = kind.consumes().is_none();

@@ -24,34 +24,6 @@ impl<'s> DerefMut for Reader<'_, 's> {
 }
 
 impl Reader<'_, '_> {
-    /// Keys of the method not chosen: errors, so a setting never silently does nothing.
-    pub(crate) fn foreign_keys(
-        &mut self,
-        entries: &mut Entries<'_, '_>,
-        keys: &[&str],
-        chosen: &str,
-        at: &str,
-    ) {
-        for key in keys {
-            if let Some((k, _)) = entries.take(key) {
-                self.error(
-                    k.span().start,
-                    format!(
-                        "`{key}` {at} does not apply to {chosen}; remove it or change `method`"
-                    ),
-                );
-            }
-        }
-    }
-
-    pub(crate) fn set_f32(&mut self, value: &Value<'_>, what: &str, slot: &mut f32) {
-        if let Some(x) = self.number(value, what, "a finite number", |x| {
-            x.abs() <= f64::from(f32::MAX)
-        }) {
-            *slot = x as f32;
-        }
-    }
-
     /// A `format` value: one of the point cloud format names.
     pub(crate) fn format(&mut self, value: &Value<'_>, at: &str) -> Option<Format> {
         let names = Format::names();

@@ -109,6 +109,21 @@ fn main() -> ExitCode {
             return ExitCode::FAILURE;
         }
     }
+    if matches!(
+        cli.command,
+        Command::Check { .. } | Command::List { .. } | Command::Echo { .. } | Command::Hz { .. }
+    ) {
+        // Printers: `lidarflow check g.toml | head` ends quietly when `head` does, as
+        // `cat` would, instead of panicking on the closed pipe.
+        // SAFETY: before any thread exists; SIG_DFL is a valid disposition.
+        #[allow(unsafe_code)]
+        let _ = unsafe {
+            nix::sys::signal::signal(
+                nix::sys::signal::Signal::SIGPIPE,
+                nix::sys::signal::SigHandler::SigDfl,
+            )
+        };
+    }
     lidarflow_node::init_logging();
     let result = match cli.command {
         Command::Check { graph } => check::check(&graph),

@@ -90,10 +90,11 @@ impl Kind for ClusterParams {
             c.method.as_deref(),
             &["euclidean", "dbscan", "bridging"],
         );
-        let method_name = match c.method.as_deref() {
-            Some(m @ ("dbscan" | "bridging")) => m,
-            _ => "euclidean",
-        };
+        // An unknown method (reported) reads as the default one.
+        let method_name = ["dbscan", "bridging"]
+            .into_iter()
+            .find(|m| c.method.as_deref() == Some(*m))
+            .unwrap_or("euclidean");
         let bridging_keys: Vec<&str> = BRIDGING_KEYS.iter().chain(MERGE_KEYS).copied().collect();
         let not_euclidean: Vec<&str> = ["eps_m", "min_points", "ring_spacing_deg", "ring_gaps"]
             .iter()
