@@ -240,6 +240,11 @@ impl<'r, 's, 'a, 'i> Check<'r, 's, 'a, 'i> {
         self.checker.error(self.name_span.start, message);
     }
 
+    /// "found ..." wording for `value`, a value of the node's table (an array's item).
+    pub fn found_value(&self, value: &Value<'_>) -> String {
+        self.checker.found(value)
+    }
+
     /// "found ..." wording for the value at `path`.
     pub fn found(&self, path: &str) -> String {
         self.value(path)

@@ -20,7 +20,7 @@ mod validate;
 
 pub use diagnostics::{Diagnostic, Diagnostics};
 pub use kind::{KindDef, KindParams, NodeKind, NodeTable, ReadParams};
-pub use params::{node_params, read_node_params, COMMON_KEYS, EXEC_KEYS};
+pub use params::{node_params, read_node_params, read_node_params_checked, COMMON_KEYS, EXEC_KEYS};
 
 /// What a kind's reader uses: the checker that collects problems, a table's entries,
 /// the value helpers, and the "did you mean" hints.

@@ -6,15 +6,12 @@
 //! unknown key with the closest valid one suggested: serde stops at the first problem,
 //! so the table is read again without each key found wrong until it reads cleanly.
 
-use std::ops::Range;
 use std::path::Path;
 
 use serde::de::DeserializeOwned;
-use toml::de::{DeTable, DeValue};
-use toml::Spanned;
 
-use crate::diagnostics::{Diagnostic, Diagnostics, LineIndex};
-use crate::suggest::hint;
+use crate::check::Check;
+use crate::diagnostics::Diagnostics;
 use crate::LoadError;
 
 /// Keys of an `exec` node the graph reads (its kind is `lidarflow-kinds`'s `exec`); the
@@ -38,131 +35,35 @@ pub fn read_node_params<T: DeserializeOwned>(
     node: &str,
     kind_keys: &[&str],
 ) -> Result<T, LoadError> {
+    read_node_params_checked(path, node, kind_keys, |_, _| {})
+}
+
+/// [`read_node_params`], then `check` of the values a type cannot say (ranges, keys
+/// that only apply together), each problem at its key's line and column.
+pub fn read_node_params_checked<T: DeserializeOwned>(
+    path: &Path,
+    node: &str,
+    kind_keys: &[&str],
+    check: impl FnOnce(&mut Check<'_, '_, '_, '_>, &T),
+) -> Result<T, LoadError> {
     let text = std::fs::read_to_string(path).map_err(|source| LoadError::Read {
         path: path.to_path_buf(),
         source,
     })?;
-    node_params(&text, path, node, kind_keys).map_err(LoadError::Invalid)
+    crate::validate::read_node(&text, path, node, kind_keys, check).map_err(LoadError::Invalid)
 }
 
 /// Deserialises node `node`'s table of the graph text into `T`, leaving out the keys
 /// every node has ([`COMMON_KEYS`]) and `kind_keys` (ones the graph itself reads, such
-/// as an `exec` node's `command`). `origin` names the file in the messages.
+/// as an `exec` node's `command`). `origin` names the file in the messages; every
+/// problem of the table is reported at once, as for a built-in kind's table.
 pub fn node_params<T: DeserializeOwned>(
     text: &str,
     origin: &Path,
     node: &str,
     kind_keys: &[&str],
 ) -> Result<T, Diagnostics> {
-    let lines = LineIndex::new(text);
-    let fail = |found: Vec<(usize, String)>| {
-        let mut found = found;
-        found.sort_by_key(|(at, _)| *at);
-        Diagnostics {
-            file: origin.to_path_buf(),
-            items: found
-                .into_iter()
-                .map(|(at, message)| {
-                    let (line, column) = lines.line_col(at);
-                    Diagnostic {
-                        line,
-                        column,
-                        message: crate::diagnostics::clip_message(&message),
-                    }
-                })
-                .collect(),
-        }
-    };
-    let doc = DeTable::parse(text).map_err(|e| {
-        let at = e.span().map_or(0, |s| s.start);
-        fail(vec![(at, e.message().to_string())])
-    })?;
-    let table = find_node(doc.get_ref(), node)
-        .ok_or_else(|| fail(vec![(0, format!("the graph has no node `{node}`"))]))?;
-    let (span, DeValue::Table(entries)) = (table.span(), table.get_ref()) else {
-        return Err(fail(vec![(
-            table.span().start,
-            format!("node `{node}` must be a table (`[nodes.{node}]`)"),
-        )]));
-    };
-    let mut entries: DeTable<'_> = entries
-        .iter()
-        .filter(|(k, _)| {
-            let k: &str = k.get_ref();
-            !COMMON_KEYS.contains(&k) && !kind_keys.contains(&k)
-        })
-        .map(|(k, v)| (k.clone(), v.clone()))
-        .collect();
-    let fields = crate::check::fields::<T>();
-    let mut found = Vec::new();
-    // Each round drops one key found wrong; a table has few keys.
-    for _ in 0..=entries.len() {
-        let de = toml::de::Deserializer::from(Spanned::new(span.clone(), entries.clone()));
-        let error = match T::deserialize(de) {
-            Ok(params) if found.is_empty() => return Ok(params),
-            Ok(_) => break,
-            Err(error) => error,
-        };
-        let message = error.message();
-        let at = error.span().unwrap_or(span.clone());
-        let key = entries
-            .iter()
-            .find(|(k, v)| overlaps(&k.span(), &at) || overlaps(&v.span(), &at))
-            .map(|(k, _)| k.clone());
-        match key {
-            Some(key) => {
-                let word: &str = key.get_ref();
-                let text = if message.starts_with("unknown field") {
-                    let hint = hint(word, &fields, "valid keys are");
-                    format!("unknown key `{word}` in node `{node}`{hint}")
-                } else {
-                    format!("`{word}` in node `{node}`: {message}")
-                };
-                found.push((key.span().start, text));
-                entries = entries
-                    .into_iter()
-                    .filter(|(k, _)| k.get_ref() != key.get_ref())
-                    .collect();
-            }
-            None => {
-                // A missing key dropped above, or suggested for a misspelt one, is no news.
-                let dropped_missing = found.iter().any(|(_, m)| {
-                    message
-                        .strip_prefix("missing field `")
-                        .and_then(|rest| rest.split('`').next())
-                        .is_some_and(|k| {
-                            m.starts_with(&format!("`{k}`"))
-                                || m.contains(&format!("did you mean `{k}`?"))
-                        })
-                });
-                if !dropped_missing {
-                    let text = match message.strip_prefix("missing field ") {
-                        Some(field) => format!("node `{node}` has no {field}; add it to its table"),
-                        None => format!("node `{node}`: {message}"),
-                    };
-                    found.push((span.start, text));
-                }
-                break;
-            }
-        }
-    }
-    Err(fail(found))
-}
-
-/// The table `[nodes.<node>]` of a parsed graph file.
-fn find_node<'a, 'i>(doc: &'a DeTable<'i>, node: &str) -> Option<&'a Spanned<DeValue<'i>>> {
-    let nodes = doc.iter().find(|(k, _)| k.get_ref() == "nodes")?.1;
-    let DeValue::Table(nodes) = nodes.get_ref() else {
-        return None;
-    };
-    nodes
-        .iter()
-        .find(|(k, _)| k.get_ref() == node)
-        .map(|(_, v)| v)
-}
-
-fn overlaps(a: &Range<usize>, b: &Range<usize>) -> bool {
-    a.start <= b.start && b.start < a.end.max(a.start + 1)
+    crate::validate::read_node(text, origin, node, kind_keys, |_, _| {})
 }
 
 #[cfg(test)]
@@ -214,8 +115,33 @@ mod tests {
             "{text}"
         );
         assert!(
-            lines[1].starts_with("g.toml:9:1: `label` in node `band`: invalid type"),
+            lines[1].starts_with("g.toml:9:9: `label` in node `band` must be a string, found 3"),
             "{text}"
+        );
+    }
+
+    #[test]
+    fn a_programs_check_reports_at_the_keys_line_and_column() {
+        let text = format!("{GRAPH}min_z_m = 3\nmax_z_m = 1\n");
+        let path = std::env::temp_dir().join(format!("lf-params-{}.toml", std::process::id()));
+        std::fs::write(&path, &text).unwrap();
+        let read = read_node_params_checked::<Band>(&path, "band", &["command"], |t, b| {
+            if b.max_z_m.is_some_and(|max| max < b.min_z_m) {
+                let what = t.what("max_z_m");
+                t.error_at("max_z_m", format!("{what} is below `min_z_m`"));
+            }
+        });
+        std::fs::remove_file(&path).unwrap();
+        let Err(LoadError::Invalid(err)) = read else {
+            panic!("accepted: {read:?}")
+        };
+        assert_eq!(err.items.len(), 1, "{err}");
+        assert_eq!((err.items[0].line, err.items[0].column), (8, 11), "{err}");
+        assert!(
+            err.items[0]
+                .message
+                .contains("`max_z_m` in node `band` is below `min_z_m`"),
+            "{err}"
         );
     }
 

@@ -11,6 +11,7 @@ use std::time::Duration;
 use toml::de::{DeString, DeTable, DeValue};
 use toml::Spanned;
 
+use crate::check::Check;
 use crate::diagnostics::{Diagnostic, Diagnostics, LineIndex};
 use crate::kind::{KindDef, NodeTable};
 use crate::suggest::{closest, hint, list};
@@ -75,6 +76,79 @@ pub(crate) fn parse_and_validate<'s>(
     let graph = checker.graph(&doc, &duplicated, origin);
     match graph {
         Some(graph) if checker.found.is_empty() => Ok(graph),
+        _ => Err(checker.finish(origin)),
+    }
+}
+
+/// Reads node `node`'s own keys of the graph `text` into `T` with serde, as a kind's
+/// table is read ([`Check::read`]), leaving out the keys every node has and `kind_keys`;
+/// `check` then checks what a type cannot say. Keys `T` lacks are reported with the
+/// closest one suggested. For a program's parameters (an `exec` node's).
+pub(crate) fn read_node<T: serde::de::DeserializeOwned>(
+    text: &str,
+    origin: &Path,
+    node: &str,
+    kind_keys: &[&str],
+    check: impl FnOnce(&mut Check<'_, '_, '_, '_>, &T),
+) -> Result<T, Diagnostics> {
+    let mut checker = Checker {
+        text,
+        kinds: &[],
+        lines: LineIndex::new(text),
+        found: Vec::new(),
+    };
+    let doc = match DeTable::parse(text) {
+        Ok(doc) => doc,
+        Err(e) => {
+            checker.error(e.span().map_or(0, |s| s.start), e.message().to_string());
+            return Err(checker.finish(origin));
+        }
+    };
+    let nodes = doc.get_ref().get("nodes").map(|v| v.get_ref());
+    let found = match nodes {
+        Some(DeValue::Table(nodes)) => nodes.iter().find(|(k, _)| k.get_ref() == node),
+        _ => None,
+    };
+    let Some((key, value)) = found else {
+        checker.error(0, format!("the graph has no node `{node}`"));
+        return Err(checker.finish(origin));
+    };
+    let DeValue::Table(table) = value.get_ref() else {
+        checker.error(
+            value.span().start,
+            format!("node `{node}` must be a table (`[nodes.{node}]`)"),
+        );
+        return Err(checker.finish(origin));
+    };
+    let mut entries = Entries::new(table);
+    for common in COMMON_KEYS.iter().chain(kind_keys) {
+        entries.take(common);
+    }
+    let mut node_table = NodeTable {
+        entries: &mut entries,
+        name: node,
+        name_span: key.span(),
+        base_dir: origin.parent().unwrap_or(Path::new(".")),
+        reads: table.get("input").is_some(),
+    };
+    let mut t = Check::new(&mut checker, &mut node_table);
+    let params = t.read::<T>();
+    if let Some(params) = &params {
+        check(&mut t, params);
+    }
+    t.finish();
+    let fields = crate::check::fields::<T>();
+    let unknown: Vec<_> = entries.unread().collect();
+    for (key, _) in unknown {
+        let word = key.get_ref().as_ref();
+        let hint = hint(word, &fields, "valid keys are");
+        checker.error(
+            key.span().start,
+            format!("unknown key `{word}` in node `{node}`{hint}"),
+        );
+    }
+    match params {
+        Some(params) if checker.found.is_empty() => Ok(params),
         _ => Err(checker.finish(origin)),
     }
 }

@@ -1,8 +1,8 @@
 //! The built-in node kinds of lidarflow: one folder per kind, each its parameters, their check and description, and its stage on the node SDK.
 //!
-//! Each kind's folder holds its parameters (`params.rs`: the struct, its reader with
-//! line-and-column problems, its `lidarflow check` description, and its `KIND` for the
-//! graph) and its stage, which runs on `lidarflow-node`'s [`Context`]. [`BUILTINS`] is
+//! Each kind's folder holds its parameters (`params.rs`: the serde struct of its table,
+//! its checks with line-and-column problems through `lidarflow_graph::read::Check`, its
+//! `lidarflow check` description, and its `KIND` for the graph) and its stage, which runs on `lidarflow-node`'s [`Context`]. [`BUILTINS`] is
 //! the registry: the graph reads a file with [`kinds`] ([`parse`], [`load`]) and
 //! `lidarflow node` runs a node with [`run`]. A new kind is a folder and one line there.
 //!

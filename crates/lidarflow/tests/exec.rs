@@ -267,7 +267,7 @@ fn a_mistyped_key_is_reported_by_the_program_with_its_line_and_the_graph_exits_2
     );
     assert!(
         output.contains(&format!(
-            "{file}:16:1: `max_z_m` in node `band`: invalid type: string \"high\", expected f32"
+            "{file}:16:11: `max_z_m` in node `band` must be a number, found the string \"high\""
         )),
         "{output}"
     );

@@ -22,6 +22,7 @@ pub use lidarflow_bus::{Frame, FramePublisher, FrameWriter, OpenError};
 pub use lidarflow_cloud::{FrameHeader, Point};
 /// The clocks every lidarflow process stamps with (`CLOCK_MONOTONIC` for ages and
 /// latencies, shared by all processes; `CLOCK_REALTIME` for point times).
+pub use lidarflow_graph::read::Check;
 pub use lidarflow_profile::clock;
 pub use spec::{NodeSpec, SpecError, PARENT_PID_ENV, SPEC_ENV};
 pub use stage::{

@@ -5,6 +5,7 @@ use std::process::ExitCode;
 
 use lidarflow_bus::{Frame, FramePublisher, FrameWriter};
 use lidarflow_cloud::{FrameHeader, Point};
+use lidarflow_graph::read::Check;
 use lidarflow_profile::clock::monotonic_ns;
 use serde::de::DeserializeOwned;
 
@@ -42,6 +43,11 @@ pub trait Build: Sized {
 
     /// Builds the stage once, before the first frame: allocate here, not per frame.
     fn new(params: Self::Params, ctx: &mut Context) -> Result<Self, BoxError>;
+
+    /// Checks what the parameters' types cannot say (a range, two keys together) with
+    /// `check`'s methods, each problem reported at its key's line and column of the
+    /// graph file, as the built-in kinds' are; the default checks nothing.
+    fn check(_params: &Self::Params, _check: &mut Check<'_, '_, '_, '_>) {}
 }
 
 /// A stage that turns each input frame into one output frame, written once, in place,
@@ -250,6 +256,8 @@ pub fn run_source<S: Source>(ctx: &mut Context, mut stage: S) -> Result<(), crat
 pub trait Stage: Sized {
     /// The stage's parameters.
     type Params: DeserializeOwned;
+    /// Checks its parameters' values ([`Build::check`]).
+    fn check(params: &Self::Params, check: &mut Check<'_, '_, '_, '_>);
     /// Builds it.
     fn build(params: Self::Params, ctx: &mut Context) -> Result<Self, BoxError>;
     /// Runs it until the end or a stop request.
@@ -294,10 +302,11 @@ pub fn run<S: Stage>() -> ExitCode {
         tracing::error!("[{name}] {e}");
         return ExitCode::FAILURE;
     }
-    let params: S::Params = match lidarflow_graph::read_node_params(
+    let params: S::Params = match lidarflow_graph::read_node_params_checked(
         &spec.graph_file,
         &name,
         lidarflow_graph::EXEC_KEYS,
+        |check, params| S::check(params, check),
     ) {
         Ok(params) => params,
         Err(e) => {
@@ -355,6 +364,9 @@ pub struct AsSource<T>(T);
 
 impl<T: Transform + Build> Stage for AsTransform<T> {
     type Params = T::Params;
+    fn check(params: &T::Params, check: &mut Check<'_, '_, '_, '_>) {
+        T::check(params, check);
+    }
     fn build(params: T::Params, ctx: &mut Context) -> Result<Self, BoxError> {
         T::new(params, ctx).map(AsTransform)
     }
@@ -365,6 +377,9 @@ impl<T: Transform + Build> Stage for AsTransform<T> {
 
 impl<T: Sink + Build> Stage for AsSink<T> {
     type Params = T::Params;
+    fn check(params: &T::Params, check: &mut Check<'_, '_, '_, '_>) {
+        T::check(params, check);
+    }
     fn build(params: T::Params, ctx: &mut Context) -> Result<Self, BoxError> {
         T::new(params, ctx).map(AsSink)
     }
@@ -375,6 +390,9 @@ impl<T: Sink + Build> Stage for AsSink<T> {
 
 impl<T: Source + Build> Stage for AsSource<T> {
     type Params = T::Params;
+    fn check(params: &T::Params, check: &mut Check<'_, '_, '_, '_>) {
+        T::check(params, check);
+    }
     fn build(params: T::Params, ctx: &mut Context) -> Result<Self, BoxError> {
         T::new(params, ctx).map(AsSource)
     }
