@@ -1,15 +1,12 @@
 //! `kind = "bridge_out"` and `kind = "bridge_in"`: the Zenoh endpoint both ends (and
 //! `ros2`) open, the remote graph and node, the clock.
 
-use std::ops::Range;
-use std::sync::Arc;
-
 use lidarflow_graph::read::{
-    hint, Checker, DataKind, Entries, KindDef, KindParams, NodeTable, Value,
+    fields, hint, name_problem, Check, DataKind, Kind, KindDef, KindParams, Value,
 };
+use serde::de::IgnoredAny;
+use serde::Deserialize;
 use toml::de::DeValue;
-
-use crate::read::Reader;
 
 /// How a node's Zenoh session reaches the others.
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -99,103 +96,111 @@ pub fn bridge_key_expr(graph: &str, node: &str) -> String {
 /// any sensor's frame.
 pub const MAX_BRIDGE_POINTS: i128 = 4 * 1024 * 1024;
 
-/// Every key a `bridge_out` node may have besides the common ones.
-pub const BRIDGE_OUT_KEYS: &[&str] = &["mode", "connect", "listen"];
-
-/// Every key a `bridge_in` node may have besides the common ones.
-pub const BRIDGE_IN_KEYS: &[&str] = &["mode", "connect", "listen", "from", "max_points", "clock"];
-
 const MODES: &[&str] = &["peer", "client"];
 
 const CLOCKS: &[&str] = &["synced", "estimate"];
 
-impl Reader<'_, '_> {
-    /// A `bridge_out` node's parameters.
-    pub(crate) fn bridge_out(
-        &mut self,
-        entries: &mut Entries<'_, '_>,
-        name: &str,
-        name_span: Range<usize>,
-    ) -> BridgeOutParams {
-        let at = format!("in node `{name}`");
-        BridgeOutParams {
-            endpoint: self.endpoint(entries, &at, name_span.start, &[], &[DEFAULT_BRIDGE_LISTEN]),
-        }
-    }
+/// `mode`, `connect` and `listen` as a node's table writes them (`bridge_out`,
+/// `bridge_in` and `ros2` open the same endpoint).
+#[derive(Debug, Default, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub(crate) struct EndpointTable {
+    /// `"peer"` or `"client"`.
+    mode: Option<String>,
+    /// Locators to connect to.
+    connect: Option<Vec<Locator>>,
+    /// Locators to listen on.
+    listen: Option<Vec<Locator>>,
+}
 
-    /// A `bridge_in` node's parameters; `None` when `from` or `max_points` is missing.
-    pub(crate) fn bridge_in(
-        &mut self,
-        entries: &mut Entries<'_, '_>,
-        name: &str,
-        name_span: Range<usize>,
-    ) -> Option<BridgeInParams> {
-        let at = format!("in node `{name}`");
-        let endpoint = self.endpoint(entries, &at, name_span.start, &[], &[]);
+/// An item of a `connect` or `listen` array: a string, or anything else (reported at
+/// its place, so the rest of the array is still checked).
+#[derive(Debug, Deserialize)]
+#[serde(untagged)]
+enum Locator {
+    /// A string, checked by [`locator_problem`].
+    Text(String),
+    /// Not a string.
+    Other(IgnoredAny),
+}
+
+/// The keys of `bridge_in`'s table besides the endpoint's.
+#[derive(Debug, Default, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+struct BridgeInTable {
+    /// `"GRAPH/NODE"`, required.
+    from: Option<String>,
+    /// The sending topic's frame size, required.
+    max_points: Option<i64>,
+    /// `"synced"` or `"estimate"`.
+    clock: Option<String>,
+}
+
+/// The `bridge_out` kind, for the registry.
+pub const BRIDGE_OUT: KindDef = KindDef::of::<BridgeOutParams>();
+
+/// The `bridge_in` kind, for the registry.
+pub const BRIDGE_IN: KindDef = KindDef::of::<BridgeInParams>();
+
+impl Kind for BridgeOutParams {
+    const NAME: &'static str = "bridge_out";
+    fn keys() -> Vec<&'static str> {
+        fields::<EndpointTable>()
+    }
+    fn read(t: &mut Check<'_, '_, '_, '_>) -> Option<Self> {
+        Some(BridgeOutParams {
+            endpoint: endpoint(t, &[], &[DEFAULT_BRIDGE_LISTEN]),
+        })
+    }
+}
+
+impl Kind for BridgeInParams {
+    const NAME: &'static str = "bridge_in";
+    fn keys() -> Vec<&'static str> {
+        let mut keys = fields::<EndpointTable>();
+        keys.extend(fields::<BridgeInTable>());
+        keys
+    }
+    /// `None` when `from` or `max_points` is missing or wrong.
+    fn read(t: &mut Check<'_, '_, '_, '_>) -> Option<Self> {
+        let endpoint = endpoint(t, &[], &[]);
+        let table: BridgeInTable = t.read()?;
+        let name = t.name;
         if endpoint.connect.is_empty() && endpoint.listen.is_empty() {
-            self.error(
-                name_span.start,
-                format!(
-                    "node `{name}` (kind bridge_in) has neither `connect` nor `listen`; add e.g. \
-                     `connect = [\"tcp/10.0.0.1:7450\"]`, the sending computer's bridge_out"
-                ),
-            );
+            t.missing(format!(
+                "node `{name}` (kind bridge_in) has neither `connect` nor `listen`; add e.g. \
+                 `connect = [\"tcp/10.0.0.1:7450\"]`, the sending computer's bridge_out"
+            ));
         }
-        let from = match entries.take("from") {
-            None => {
-                self.error(
-                    name_span.start,
-                    format!(
-                        "node `{name}` (kind bridge_in) has no `from`; add `from = \"GRAPH/NODE\"`, \
-                         the sending graph's name and the node its bridge_out reads"
-                    ),
-                );
-                None
-            }
-            Some((_, v)) => self.graph_node(v, &format!("`from` {at}")),
+        let from = if t.has("from") {
+            graph_node(t, "from", table.from.as_deref())
+        } else {
+            t.missing(format!(
+                "node `{name}` (kind bridge_in) has no `from`; add `from = \"GRAPH/NODE\"`, \
+                 the sending graph's name and the node its bridge_out reads"
+            ));
+            None
         };
-        let max_points = match entries.take("max_points") {
-            None => {
-                self.error(
-                    name_span.start,
-                    format!(
-                        "node `{name}` (kind bridge_in) has no `max_points`; add the sending \
-                         topic's (its `lidarflow check` prints max_points per node): it sizes \
-                         this graph's shared memory"
-                    ),
-                );
-                None
-            }
-            Some((_, v)) => self
-                .integer(
-                    v,
-                    &format!("`max_points` {at}"),
-                    1..=MAX_BRIDGE_POINTS,
-                    "points",
-                )
-                .and_then(|n| usize::try_from(n).ok()),
+        let max_points = if t.has("max_points") {
+            let range = 1..=MAX_BRIDGE_POINTS;
+            t.integer::<i64>("max_points", table.max_points, range, "points")
+                .then_some(table.max_points)
+                .flatten()
+                .and_then(|n| usize::try_from(n).ok())
+        } else {
+            t.missing(format!(
+                "node `{name}` (kind bridge_in) has no `max_points`; add the sending \
+                 topic's (its `lidarflow check` prints max_points per node): it sizes \
+                 this graph's shared memory"
+            ));
+            None
         };
-        let mut clock = LinkClock::Synced;
-        if let Some((_, v)) = entries.take("clock") {
-            match v.get_ref() {
-                DeValue::String(s) if s.as_ref() == "synced" => clock = LinkClock::Synced,
-                DeValue::String(s) if s.as_ref() == "estimate" => clock = LinkClock::Estimate,
-                _ => {
-                    let found = self.found(v);
-                    let h = match v.get_ref() {
-                        DeValue::String(s) => hint(s, CLOCKS, "valid values are"),
-                        _ => String::new(),
-                    };
-                    self.error(
-                        v.span().start,
-                        format!(
-                            "`clock` {at} must be \"synced\" (the two computers' clocks agree) or \
-                             \"estimate\" (correct by a ping's estimate), found {found}{h}"
-                        ),
-                    );
-                }
-            }
-        }
+        let expect = "\"synced\" (the two computers' clocks agree) or \"estimate\" (correct by \
+                      a ping's estimate)";
+        let clock = match word(t, "clock", table.clock.as_deref(), CLOCKS, expect) {
+            Some(1) => LinkClock::Estimate,
+            _ => LinkClock::Synced,
+        };
         let (graph, node) = from?;
         Some(BridgeInParams {
             endpoint,
@@ -205,152 +210,143 @@ impl Reader<'_, '_> {
             clock,
         })
     }
+}
 
-    /// `mode`, `connect` and `listen`, with defaults.
-    pub(crate) fn endpoint(
-        &mut self,
-        entries: &mut Entries<'_, '_>,
-        at: &str,
-        node_at: usize,
-        default_connect: &[&str],
-        default_listen: &[&str],
-    ) -> ZenohEndpoint {
-        let mut endpoint = ZenohEndpoint {
-            mode: ZenohMode::Peer,
-            connect: default_connect.iter().map(|s| s.to_string()).collect(),
-            listen: default_listen.iter().map(|s| s.to_string()).collect(),
-        };
-        if let Some((_, v)) = entries.take("mode") {
-            match v.get_ref() {
-                DeValue::String(s) if s.as_ref() == "peer" => endpoint.mode = ZenohMode::Peer,
-                DeValue::String(s) if s.as_ref() == "client" => endpoint.mode = ZenohMode::Client,
-                _ => {
-                    let found = self.found(v);
-                    let h = match v.get_ref() {
-                        DeValue::String(s) => hint(s, MODES, "valid values are"),
-                        _ => String::new(),
-                    };
-                    self.error(
-                        v.span().start,
-                        format!("`mode` {at} must be \"peer\" or \"client\", found {found}{h}"),
-                    );
+/// Reads and checks `mode`, `connect` and `listen`; the defaults stand for those not
+/// written or wrong (reported).
+pub(crate) fn endpoint(
+    t: &mut Check<'_, '_, '_, '_>,
+    default_connect: &[&str],
+    default_listen: &[&str],
+) -> ZenohEndpoint {
+    let table: EndpointTable = t.read().unwrap_or_default();
+    let defaults = |list: &[&str]| list.iter().map(|s| s.to_string()).collect();
+    let mode = match word(
+        t,
+        "mode",
+        table.mode.as_deref(),
+        MODES,
+        "\"peer\" or \"client\"",
+    ) {
+        Some(1) => ZenohMode::Client,
+        _ => ZenohMode::Peer,
+    };
+    let connect = locators(t, "connect", table.connect, false);
+    let listen = locators(t, "listen", table.listen, true);
+    let endpoint = ZenohEndpoint {
+        mode,
+        connect: connect.unwrap_or_else(|| defaults(default_connect)),
+        listen: listen.unwrap_or_else(|| defaults(default_listen)),
+    };
+    if endpoint.mode == ZenohMode::Client && endpoint.connect.is_empty() {
+        let at = t.at();
+        t.missing(format!(
+            "`mode = \"client\"` {at} needs a router to `connect` to"
+        ));
+    }
+    endpoint
+}
+
+/// The index in `words` of the word `value` at `path`; `None` when it is not written, or
+/// is not one of them (reported as not `expect`, the closest word suggested).
+fn word(
+    t: &mut Check<'_, '_, '_, '_>,
+    path: &str,
+    value: Option<&str>,
+    words: &[&str],
+    expect: &str,
+) -> Option<usize> {
+    // Claims a value that is not a string.
+    t.expect(path, expect, true);
+    let value = value?;
+    if let Some(index) = words.iter().position(|w| *w == value) {
+        return Some(index);
+    }
+    let hint = hint(value, words, "valid values are");
+    let what = t.what(path);
+    let found = t.found(path);
+    t.error_at(
+        path,
+        format!("{what} must be {expect}, found {found}{hint}"),
+    );
+    None
+}
+
+/// The array of `tcp/HOST:PORT` locators at `path` (port 0 only where `listening`);
+/// `None` when it is not written, or is wrong (each bad item reported at its place).
+fn locators(
+    t: &mut Check<'_, '_, '_, '_>,
+    path: &str,
+    items: Option<Vec<Locator>>,
+    listening: bool,
+) -> Option<Vec<String>> {
+    let expect = "an array of locators like [\"tcp/10.0.0.1:7450\"]";
+    if !t.expect(path, expect, true) {
+        return None;
+    }
+    let items = items?;
+    let written = match t.value(path).map(|v| v.get_ref()) {
+        Some(DeValue::Array(written)) => written.iter().collect(),
+        _ => Vec::new(),
+    };
+    let what = t.what(path);
+    let mut out = Vec::new();
+    let mut ok = true;
+    for (item, value) in items.into_iter().zip(written) {
+        let problem = match item {
+            Locator::Text(s) => match locator_problem(&s, listening) {
+                None => {
+                    out.push(s);
+                    continue;
                 }
-            }
-        }
-        for key in ["connect", "listen"] {
-            let Some((_, v)) = entries.take(key) else {
-                continue;
-            };
-            let what = format!("`{key}` {at}");
-            if let Some(list) = self.locators(v, &what, key == "listen") {
-                if key == "connect" {
-                    endpoint.connect = list;
-                } else {
-                    endpoint.listen = list;
-                }
-            }
-        }
-        if endpoint.mode == ZenohMode::Client && endpoint.connect.is_empty() {
-            self.error(
-                node_at,
-                format!("`mode = \"client\"` {at} needs a router to `connect` to"),
-            );
-        }
-        endpoint
-    }
-
-    /// An array of `tcp/HOST:PORT` locators (port 0 only where listening).
-    pub(crate) fn locators(
-        &mut self,
-        value: &Value<'_>,
-        what: &str,
-        listening: bool,
-    ) -> Option<Vec<String>> {
-        let DeValue::Array(items) = value.get_ref() else {
-            let found = self.found(value);
-            self.error(
-                value.span().start,
-                format!("{what} must be an array of locators like [\"tcp/10.0.0.1:7450\"], found {found}"),
-            );
-            return None;
+                Some(problem) => problem,
+            },
+            Locator::Other(_) => format!("must be a string, found {}", item_found(value)),
         };
-        let mut out = Vec::new();
-        let mut ok = true;
-        for item in items.iter() {
-            let problem = match item.get_ref() {
-                DeValue::String(s) => match locator_problem(s, listening) {
-                    None => {
-                        out.push(s.to_string());
-                        continue;
-                    }
-                    Some(problem) => problem,
-                },
-                _ => format!("must be a string, found {}", self.found(item)),
-            };
-            ok = false;
-            self.error(item.span().start, format!("locator in {what} {problem}"));
-        }
-        ok.then_some(out)
+        ok = false;
+        t.error(value.span().start, format!("locator in {what} {problem}"));
     }
+    ok.then_some(out)
+}
 
-    /// A frame id or ROS node name: letters, digits and `_` (a frame id also `/`).
-    pub(crate) fn token_string(
-        &mut self,
-        value: &Value<'_>,
-        what: &str,
-        node_name: bool,
-    ) -> Option<String> {
-        let text = match value.get_ref() {
-            DeValue::String(s) => s.to_string(),
-            _ => String::new(),
-        };
-        let valid = !text.is_empty()
-            && text.len() <= 255
-            && text
-                .chars()
-                .all(|c| c.is_ascii_alphanumeric() || c == '_' || (!node_name && c == '/'))
-            && !(node_name && text.starts_with(|c: char| c.is_ascii_digit()));
-        if !valid {
-            let found = self.found(value);
-            let allowed = if node_name {
-                "letters, digits and `_`, not starting with a digit"
-            } else {
-                "letters, digits, `_` and `/`"
-            };
-            self.error(
-                value.span().start,
-                format!("{what} must be a non-empty string of {allowed}, found {found}"),
-            );
-            return None;
-        }
-        Some(text)
+/// "found ..." wording for an item of an array, which [`Check::found`] cannot name:
+/// the checker's wording, the number spelt from its parsed text.
+fn item_found(value: &Value<'_>) -> String {
+    let text = match value.get_ref() {
+        DeValue::String(s) => return format!("the string {s:?}"),
+        DeValue::Integer(i) => i.to_string(),
+        DeValue::Float(f) => f.as_str().to_string(),
+        DeValue::Boolean(b) => b.to_string(),
+        DeValue::Datetime(d) => return format!("the date-time {d}"),
+        DeValue::Array(_) => return "an array".to_string(),
+        DeValue::Table(_) => return "a table".to_string(),
+    };
+    if text.chars().count() > 40 {
+        let head: String = text.chars().take(37).collect();
+        format!("{head}...")
+    } else {
+        text
     }
+}
 
-    /// `"GRAPH/NODE"`, both valid names.
-    pub(crate) fn graph_node(&mut self, value: &Value<'_>, what: &str) -> Option<(String, String)> {
-        let parts = match value.get_ref() {
-            DeValue::String(s) => s
-                .split_once('/')
-                .map(|(g, n)| (g.to_string(), n.to_string())),
-            _ => None,
-        };
-        let valid = parts.as_ref().is_some_and(|(g, n)| {
-            lidarflow_graph::read::name_problem(g).is_none()
-                && lidarflow_graph::read::name_problem(n).is_none()
-        });
-        if !valid {
-            let found = self.found(value);
-            self.error(
-                value.span().start,
-                format!(
-                    "{what} must be \"GRAPH/NODE\" (the sending graph's name and the node its \
-                     bridge_out reads, each letters, digits, `_` and `-`), found {found}"
-                ),
-            );
-            return None;
-        }
-        parts
+/// `"GRAPH/NODE"` at `path`, both valid names; `None` when it is not (reported).
+fn graph_node(
+    t: &mut Check<'_, '_, '_, '_>,
+    path: &str,
+    value: Option<&str>,
+) -> Option<(String, String)> {
+    let parts = value
+        .and_then(|s| s.split_once('/'))
+        .map(|(g, n)| (g.to_string(), n.to_string()));
+    let valid = parts
+        .as_ref()
+        .is_some_and(|(g, n)| name_problem(g).is_none() && name_problem(n).is_none());
+    let expect = "\"GRAPH/NODE\" (the sending graph's name and the node its bridge_out reads, \
+                  each letters, digits, `_` and `-`)";
+    if !t.expect(path, expect, valid) {
+        return None;
     }
+    parts
 }
 
 /// Why `locator` is not a `tcp/HOST:PORT` locator, if it is not.
@@ -407,33 +403,6 @@ pub fn describe_bridge_in(p: &BridgeInParams) -> Vec<(&'static str, String)> {
         ("clock", p.clock.as_str().to_string()),
     ]);
     out
-}
-
-/// The `bridge_out` kind, for the registry.
-pub const BRIDGE_OUT: KindDef = KindDef {
-    name: "bridge_out",
-    keys: || BRIDGE_OUT_KEYS.to_vec(),
-    read: read_out,
-};
-
-/// The `bridge_in` kind, for the registry.
-pub const BRIDGE_IN: KindDef = KindDef {
-    name: "bridge_in",
-    keys: || BRIDGE_IN_KEYS.to_vec(),
-    read: read_in,
-};
-
-fn read_out(c: &mut Checker<'_>, t: &mut NodeTable<'_, '_, '_>) -> Option<Arc<dyn KindParams>> {
-    Some(Arc::new(Reader(c).bridge_out(
-        t.entries,
-        t.name,
-        t.name_span.clone(),
-    )))
-}
-
-fn read_in(c: &mut Checker<'_>, t: &mut NodeTable<'_, '_, '_>) -> Option<Arc<dyn KindParams>> {
-    let params = Reader(c).bridge_in(t.entries, t.name, t.name_span.clone())?;
-    Some(Arc::new(params))
 }
 
 impl KindParams for BridgeOutParams {

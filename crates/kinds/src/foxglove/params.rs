@@ -2,14 +2,9 @@
 //! viewer sinks (`foxglove`, `mcap`) share: frame ids and the trajectory's length.
 
 use std::net::SocketAddr;
-use std::sync::Arc;
 
-use lidarflow_graph::read::{
-    Checker, DataKind, Entries, KindDef, KindParams, NodeTable, TOML_INT_MAX,
-};
-use toml::de::DeValue;
-
-use crate::read::Reader;
+use lidarflow_graph::read::{fields, Check, DataKind, Kind, KindDef, KindParams, TOML_INT_MAX};
+use serde::Deserialize;
 
 /// Default `listen`: this machine only, on the port Foxglove's "Open connection" dialog
 /// suggests. Not `0.0.0.0`: the protocol has no authentication, so any host that can
@@ -55,72 +50,88 @@ pub struct FoxgloveParams {
     pub output: ViewerOutput,
 }
 
-/// `foxglove` keys, in the spelling of graph files.
-pub const FOXGLOVE_KEYS: &[&str] = &["listen", "frame_id", "trajectory_poses"];
+/// The keys of a `foxglove` node's table besides the viewer's.
+#[derive(Debug, Default, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+struct FoxgloveTable {
+    /// [`FoxgloveParams::listen`], `"ADDRESS:PORT"`.
+    listen: Option<String>,
+}
 
-impl Reader<'_, '_> {
-    /// A `foxglove` node's parameters.
-    pub(crate) fn foxglove(&mut self, entries: &mut Entries<'_, '_>, at: &str) -> FoxgloveParams {
+/// `frame_id` and `trajectory_poses` as a viewer sink's table (`foxglove`, `mcap`)
+/// writes them.
+#[derive(Debug, Default, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub(crate) struct ViewerTable {
+    /// [`ViewerOutput::frame_id`].
+    frame_id: Option<String>,
+    /// [`ViewerOutput::trajectory_poses`].
+    trajectory_poses: Option<i64>,
+}
+
+/// The `foxglove` kind, for the registry.
+pub const KIND: KindDef = KindDef::of::<FoxgloveParams>();
+
+impl Kind for FoxgloveParams {
+    const NAME: &'static str = "foxglove";
+    fn keys() -> Vec<&'static str> {
+        let mut keys = fields::<FoxgloveTable>();
+        keys.extend(fields::<ViewerTable>());
+        keys
+    }
+    fn read(t: &mut Check<'_, '_, '_, '_>) -> Option<Self> {
+        let p: FoxgloveTable = t.read()?;
         let mut listen: SocketAddr = DEFAULT_LISTEN
             .parse()
             .unwrap_or(SocketAddr::from(([127, 0, 0, 1], 8765)));
-        if let Some((_, v)) = entries.take("listen") {
-            match v.get_ref() {
-                DeValue::String(s) => match s.parse::<SocketAddr>() {
-                    Ok(addr) => listen = addr,
-                    Err(_) => self.error(
-                        v.span().start,
+        // Claims a value that is not a string.
+        t.expect("listen", "a string \"ADDRESS:PORT\"", true);
+        if let Some(s) = p.listen {
+            match s.parse::<SocketAddr>() {
+                Ok(addr) => listen = addr,
+                Err(_) => {
+                    let at = t.at();
+                    t.error_at(
+                        "listen",
                         format!(
                             "`listen` {at} must be an IP address and port such as \
                              \"{DEFAULT_LISTEN}\" (or \"0.0.0.0:8765\" for every interface), \
                              found \"{s}\""
                         ),
-                    ),
-                },
-                _ => self.expected(v, &format!("`listen` {at}"), "a string \"ADDRESS:PORT\""),
+                    );
+                }
             }
         }
-        let output = self.viewer_output(entries, at);
-        FoxgloveParams { listen, output }
+        let output = viewer_output(t);
+        Some(FoxgloveParams { listen, output })
     }
+}
 
-    /// `frame_id` and `trajectory_poses`, shared by both viewer sinks.
-    pub(crate) fn viewer_output(
-        &mut self,
-        entries: &mut Entries<'_, '_>,
-        at: &str,
-    ) -> ViewerOutput {
-        let mut output = ViewerOutput::default();
-        if let Some((_, v)) = entries.take("frame_id") {
-            let valid = |s: &str| {
-                !s.is_empty()
-                    && s != MAP_FRAME
-                    && s.chars()
-                        .all(|c| c.is_ascii_alphanumeric() || matches!(c, '_' | '-' | '/' | '.'))
-            };
-            match v.get_ref() {
-                DeValue::String(s) if valid(s) => output.frame_id = s.to_string(),
-                _ => self.expected(
-                    v,
-                    &format!("`frame_id` {at}"),
-                    "a frame name of letters, digits, `_`, `-`, `.` or `/` (not \"map\", the \
-                     poses' frame)",
-                ),
-            }
+/// Reads and checks `frame_id` and `trajectory_poses`, shared by both viewer sinks; the
+/// defaults stand for those not written or wrong (reported).
+pub(crate) fn viewer_output(t: &mut Check<'_, '_, '_, '_>) -> ViewerOutput {
+    let p: ViewerTable = t.read().unwrap_or_default();
+    let mut output = ViewerOutput::default();
+    let valid = |s: &str| {
+        !s.is_empty()
+            && s != MAP_FRAME
+            && s.chars()
+                .all(|c| c.is_ascii_alphanumeric() || matches!(c, '_' | '-' | '/' | '.'))
+    };
+    let expect = "a frame name of letters, digits, `_`, `-`, `.` or `/` (not \"map\", the \
+                  poses' frame)";
+    if t.expect("frame_id", expect, p.frame_id.as_deref().is_none_or(valid)) {
+        if let Some(frame_id) = p.frame_id {
+            output.frame_id = frame_id;
         }
-        if let Some((_, v)) = entries.take("trajectory_poses") {
-            let what = format!("`trajectory_poses` {at}");
-            if let Some(n) = self.integer(
-                v,
-                &what,
-                1..=MAX_TRAJECTORY_POSES.min(TOML_INT_MAX),
-                "poses",
-            ) {
-                output.trajectory_poses = usize::try_from(n).unwrap_or(DEFAULT_TRAJECTORY_POSES);
-            }
-        }
-        output
     }
+    let range = 1..=MAX_TRAJECTORY_POSES.min(TOML_INT_MAX);
+    if t.integer::<i64>("trajectory_poses", p.trajectory_poses, range, "poses") {
+        if let Some(n) = p.trajectory_poses.and_then(|n| usize::try_from(n).ok()) {
+            output.trajectory_poses = n;
+        }
+    }
+    output
 }
 
 /// The frame the mapper's poses are in; a sensor `frame_id` may not take its name.
@@ -133,17 +144,6 @@ fn describe(p: &FoxgloveParams) -> Vec<(&'static str, String)> {
         ("frame_id", p.output.frame_id.clone()),
         ("trajectory_poses", p.output.trajectory_poses.to_string()),
     ]
-}
-
-/// The `foxglove` kind, for the registry.
-pub const KIND: KindDef = KindDef {
-    name: "foxglove",
-    keys: || FOXGLOVE_KEYS.to_vec(),
-    read,
-};
-
-fn read(c: &mut Checker<'_>, t: &mut NodeTable<'_, '_, '_>) -> Option<Arc<dyn KindParams>> {
-    Some(Arc::new(Reader(c).foxglove(t.entries, &t.at())))
 }
 
 impl KindParams for FoxgloveParams {

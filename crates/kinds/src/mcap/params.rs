@@ -1,12 +1,11 @@
 //! `kind = "mcap"`: the file it records into, its compression and chunks.
 
-use std::path::{Path, PathBuf};
-use std::sync::Arc;
+use std::path::PathBuf;
 
-use lidarflow_graph::read::{Checker, DataKind, Entries, KindDef, KindParams, NodeTable};
+use lidarflow_graph::read::{fields, hint, Check, DataKind, Kind, KindDef, KindParams};
+use serde::Deserialize;
 
-use crate::foxglove::ViewerOutput;
-use crate::read::Reader;
+use crate::foxglove::{viewer_output, ViewerOutput, ViewerTable};
 
 /// Default `chunk_size_bytes`: 4 MiB holds about six VLP-16 frames; large enough for
 /// zstd to find the repetition across frames, small enough that Foxglove seeking
@@ -55,83 +54,94 @@ pub struct McapParams {
     pub output: ViewerOutput,
 }
 
-/// `mcap` keys, in the spelling of graph files.
-pub const MCAP_KEYS: &[&str] = &[
-    "path",
-    "compression",
-    "chunk_size_bytes",
-    "frame_id",
-    "trajectory_poses",
-];
+/// The keys of an `mcap` node's table besides the viewer's.
+#[derive(Debug, Default, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+struct McapTable {
+    /// [`McapParams::path`] as written, required.
+    path: Option<String>,
+    /// One of [`COMPRESSIONS`].
+    compression: Option<String>,
+    /// [`McapParams::chunk_size_bytes`].
+    chunk_size_bytes: Option<i64>,
+}
 
-impl Reader<'_, '_> {
-    /// An `mcap` node's parameters.
-    pub(crate) fn mcap(
-        &mut self,
-        entries: &mut Entries<'_, '_>,
-        name: &str,
-        name_start: usize,
-        base_dir: &Path,
-    ) -> McapParams {
-        let at = format!("in node `{name}`");
+/// `compression`'s words, in the order of [`McapCompression`]'s variants.
+const COMPRESSIONS: &[&str] = &["zstd", "lz4", "none"];
+
+/// The `mcap` kind, for the registry.
+pub const KIND: KindDef = KindDef::of::<McapParams>();
+
+impl Kind for McapParams {
+    const NAME: &'static str = "mcap";
+    fn keys() -> Vec<&'static str> {
+        let mut keys = fields::<McapTable>();
+        keys.extend(fields::<ViewerTable>());
+        keys
+    }
+    fn read(t: &mut Check<'_, '_, '_, '_>) -> Option<Self> {
+        let p: McapTable = t.read()?;
+        let at = t.at();
+        let name = t.name;
         let mut params = McapParams {
             path: PathBuf::new(),
             compression: McapCompression::Zstd,
             chunk_size_bytes: DEFAULT_CHUNK_SIZE_BYTES,
             output: ViewerOutput::default(),
         };
-        match entries.take("path") {
-            None => self.error(
-                name_start,
-                format!(
-                    "node `{name}` (kind mcap) has no `path`; add `path = \"...\"`, the \
-                     .mcap file to write"
-                ),
-            ),
-            Some((_, v)) => {
-                if let Some(path) = self.path(v, &format!("`path` {at}"), base_dir) {
-                    let is_mcap = path
-                        .extension()
-                        .and_then(|e| e.to_str())
-                        .is_some_and(|e| e.eq_ignore_ascii_case("mcap"));
-                    if is_mcap {
-                        params.path = path;
-                    } else {
-                        self.error(
-                            v.span().start,
-                            format!(
-                                "`path` {at} `{}` must end in .mcap (Foxglove opens files by \
-                                 their extension)",
-                                path.display()
-                            ),
-                        );
-                    }
-                }
-            }
-        }
-        params.compression = match self
-            .choice(
-                entries,
-                "compression",
-                &at,
-                &["zstd", "lz4", "none"],
-                "zstd",
-            )
-            .as_str()
+        if !t.has("path") {
+            t.missing(format!(
+                "node `{name}` (kind mcap) has no `path`; add `path = \"...\"`, the \
+                 .mcap file to write"
+            ));
+        } else if let Some(path) =
+            t.file_path("path", p.path.as_deref().unwrap_or(""), "a file path")
         {
-            "lz4" => McapCompression::Lz4,
-            "none" => McapCompression::None,
-            _ => McapCompression::Zstd,
-        };
-        if let Some((_, v)) = entries.take("chunk_size_bytes") {
-            let range = i128::from(MIN_CHUNK_SIZE_BYTES)..=i128::from(MAX_CHUNK_SIZE_BYTES);
-            let what = format!("`chunk_size_bytes` {at}");
-            if let Some(n) = self.integer(v, &what, range, "bytes") {
-                params.chunk_size_bytes = u64::try_from(n).unwrap_or(DEFAULT_CHUNK_SIZE_BYTES);
+            let is_mcap = path
+                .extension()
+                .and_then(|e| e.to_str())
+                .is_some_and(|e| e.eq_ignore_ascii_case("mcap"));
+            if is_mcap {
+                params.path = path;
+            } else {
+                t.error_at(
+                    "path",
+                    format!(
+                        "`path` {at} `{}` must end in .mcap (Foxglove opens files by their \
+                         extension)",
+                        path.display()
+                    ),
+                );
             }
         }
-        params.output = self.viewer_output(entries, &at);
-        params
+        let choices = COMPRESSIONS
+            .iter()
+            .map(|c| format!("\"{c}\""))
+            .collect::<Vec<_>>()
+            .join(", ");
+        // Claims a value that is not a string.
+        t.expect("compression", &format!("one of {choices}"), true);
+        params.compression = match p.compression.as_deref() {
+            None | Some("zstd") => McapCompression::Zstd,
+            Some("lz4") => McapCompression::Lz4,
+            Some("none") => McapCompression::None,
+            Some(s) => {
+                let hint = hint(s, COMPRESSIONS, "the choices are");
+                t.error_at(
+                    "compression",
+                    format!("unknown `compression` `{s}` {at}{hint}"),
+                );
+                McapCompression::Zstd
+            }
+        };
+        let range = i128::from(MIN_CHUNK_SIZE_BYTES)..=i128::from(MAX_CHUNK_SIZE_BYTES);
+        if t.integer::<i64>("chunk_size_bytes", p.chunk_size_bytes, range, "bytes") {
+            if let Some(n) = p.chunk_size_bytes.and_then(|n| u64::try_from(n).ok()) {
+                params.chunk_size_bytes = n;
+            }
+        }
+        params.output = viewer_output(t);
+        Some(params)
     }
 }
 
@@ -144,22 +154,6 @@ fn describe(p: &McapParams) -> Vec<(&'static str, String)> {
         ("frame_id", p.output.frame_id.clone()),
         ("trajectory_poses", p.output.trajectory_poses.to_string()),
     ]
-}
-
-/// The `mcap` kind, for the registry.
-pub const KIND: KindDef = KindDef {
-    name: "mcap",
-    keys: || MCAP_KEYS.to_vec(),
-    read,
-};
-
-fn read(c: &mut Checker<'_>, t: &mut NodeTable<'_, '_, '_>) -> Option<Arc<dyn KindParams>> {
-    Some(Arc::new(Reader(c).mcap(
-        t.entries,
-        t.name,
-        t.name_span.start,
-        t.base_dir,
-    )))
 }
 
 impl KindParams for McapParams {

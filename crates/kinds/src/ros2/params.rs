@@ -1,13 +1,9 @@
 //! `kind = "ros2"`: the ROS 2 domain, topics and frame ids its PointCloud2 and poses use.
 
-use std::ops::Range;
-use std::sync::Arc;
+use lidarflow_graph::read::{fields, Check, DataKind, Kind, KindDef, KindParams};
+use serde::Deserialize;
 
-use lidarflow_graph::read::{Checker, DataKind, Entries, KindDef, KindParams, NodeTable, Value};
-use toml::de::DeValue;
-
-use crate::bridge::{describe_endpoint, ZenohEndpoint};
-use crate::read::Reader;
+use crate::bridge::{describe_endpoint, endpoint, EndpointTable, ZenohEndpoint};
 
 /// Default `connect` of a `ros2` node: the Zenoh router a ROS 2 system with rmw_zenoh
 /// runs on each computer (`ros2 run rmw_zenoh_cpp rmw_zenohd`), where rmw_zenoh's own
@@ -55,89 +51,75 @@ pub struct Ros2Params {
     pub namespace: String,
 }
 
-/// Every key a `ros2` node may have besides the common ones.
-pub const ROS2_KEYS: &[&str] = &[
-    "mode",
-    "connect",
-    "listen",
-    "domain_id",
-    "topic",
-    "pose_topic",
-    "frame_id",
-    "map_frame_id",
-    "node_name",
-    "namespace",
-];
+/// The keys of a `ros2` node's table besides the endpoint's.
+#[derive(Debug, Default, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+struct Ros2Table {
+    /// [`Ros2Params::domain_id`].
+    domain_id: Option<i64>,
+    /// [`Ros2Params::topic`].
+    topic: Option<String>,
+    /// [`Ros2Params::pose_topic`].
+    pose_topic: Option<String>,
+    /// [`Ros2Params::frame_id`].
+    frame_id: Option<String>,
+    /// [`Ros2Params::map_frame_id`].
+    map_frame_id: Option<String>,
+    /// [`Ros2Params::node_name`].
+    node_name: Option<String>,
+    /// [`Ros2Params::namespace`].
+    namespace: Option<String>,
+}
 
-impl Reader<'_, '_> {
-    /// A `ros2` node's parameters.
-    pub(crate) fn ros2(
-        &mut self,
-        entries: &mut Entries<'_, '_>,
-        name: &str,
-        name_span: Range<usize>,
-    ) -> Ros2Params {
-        let at = format!("in node `{name}`");
-        let endpoint = self.endpoint(entries, &at, name_span.start, &[DEFAULT_ROS2_CONNECT], &[]);
-        let mut params = Ros2Params {
-            endpoint,
-            domain_id: DEFAULT_DOMAIN_ID,
-            topic: DEFAULT_ROS2_TOPIC.to_string(),
-            pose_topic: DEFAULT_ROS2_POSE_TOPIC.to_string(),
-            frame_id: DEFAULT_FRAME_ID.to_string(),
-            map_frame_id: DEFAULT_MAP_FRAME_ID.to_string(),
-            node_name: name.replace('-', "_"),
-            namespace: "/".to_string(),
-        };
-        if let Some((_, v)) = entries.take("domain_id") {
-            let what = format!("`domain_id` {at}");
-            if let Some(d) = self.integer(v, &what, 0..=i128::from(MAX_DOMAIN_ID), "") {
-                params.domain_id = u32::try_from(d).unwrap_or(DEFAULT_DOMAIN_ID);
-            }
-        }
-        for key in ["topic", "pose_topic", "namespace"] {
-            let Some((_, v)) = entries.take(key) else {
-                continue;
-            };
-            let Some(text) = self.ros_name(v, &format!("`{key}` {at}"), key == "namespace") else {
-                continue;
-            };
-            match key {
-                "topic" => params.topic = text,
-                "pose_topic" => params.pose_topic = text,
-                _ => params.namespace = text,
-            }
-        }
-        for key in ["frame_id", "map_frame_id", "node_name"] {
-            let Some((_, v)) = entries.take(key) else {
-                continue;
-            };
-            let what = format!("`{key}` {at}");
-            let Some(text) = self.token_string(v, &what, key == "node_name") else {
-                continue;
-            };
-            match key {
-                "frame_id" => params.frame_id = text,
-                "map_frame_id" => params.map_frame_id = text,
-                _ => params.node_name = text,
-            }
-        }
-        params
+/// The `ros2` kind, for the registry.
+pub const KIND: KindDef = KindDef::of::<Ros2Params>();
+
+impl Kind for Ros2Params {
+    const NAME: &'static str = "ros2";
+    fn keys() -> Vec<&'static str> {
+        let mut keys = fields::<EndpointTable>();
+        keys.extend(fields::<Ros2Table>());
+        keys
     }
+    fn read(t: &mut Check<'_, '_, '_, '_>) -> Option<Self> {
+        let endpoint = endpoint(t, &[DEFAULT_ROS2_CONNECT], &[]);
+        let p: Ros2Table = t.read()?;
+        let range = 0..=i128::from(MAX_DOMAIN_ID);
+        let domain_id = t
+            .integer::<i64>("domain_id", p.domain_id, range, "")
+            .then_some(p.domain_id)
+            .flatten()
+            .and_then(|d| u32::try_from(d).ok());
+        let topic = ros_name(t, "topic", p.topic, false);
+        let pose_topic = ros_name(t, "pose_topic", p.pose_topic, false);
+        let namespace = ros_name(t, "namespace", p.namespace, true);
+        let frame_id = token(t, "frame_id", p.frame_id, false);
+        let map_frame_id = token(t, "map_frame_id", p.map_frame_id, false);
+        let node_name = token(t, "node_name", p.node_name, true);
+        Some(Ros2Params {
+            endpoint,
+            domain_id: domain_id.unwrap_or(DEFAULT_DOMAIN_ID),
+            topic: topic.unwrap_or_else(|| DEFAULT_ROS2_TOPIC.to_string()),
+            pose_topic: pose_topic.unwrap_or_else(|| DEFAULT_ROS2_POSE_TOPIC.to_string()),
+            frame_id: frame_id.unwrap_or_else(|| DEFAULT_FRAME_ID.to_string()),
+            map_frame_id: map_frame_id.unwrap_or_else(|| DEFAULT_MAP_FRAME_ID.to_string()),
+            node_name: node_name.unwrap_or_else(|| t.name.replace('-', "_")),
+            namespace: namespace.unwrap_or_else(|| "/".to_string()),
+        })
+    }
+}
 
-    /// A ROS name: absolute (`/a/b`), letters, digits, `_` and `/`, no `//`, not ending
-    /// in `/` (a namespace may be just `/`).
-    pub(crate) fn ros_name(
-        &mut self,
-        value: &Value<'_>,
-        what: &str,
-        namespace: bool,
-    ) -> Option<String> {
-        let text = match value.get_ref() {
-            DeValue::String(s) => s.to_string(),
-            _ => String::new(),
-        };
-        let valid = text.starts_with('/')
+/// A ROS name at `path`: absolute (`/a/b`), letters, digits, `_` and `/`, no `//`, not
+/// ending in `/` (a namespace may be just `/`); `None` when not written or wrong
+/// (reported).
+fn ros_name(
+    t: &mut Check<'_, '_, '_, '_>,
+    path: &str,
+    value: Option<String>,
+    namespace: bool,
+) -> Option<String> {
+    let valid = |text: &str| {
+        text.starts_with('/')
             && (namespace && text == "/"
                 || !text.ends_with('/')
                     && !text.contains("//")
@@ -147,20 +129,38 @@ impl Reader<'_, '_> {
                         .all(|part| part.chars().next().is_some_and(|c| !c.is_ascii_digit())))
             && text
                 .chars()
-                .all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '/');
-        if !valid {
-            let found = self.found(value);
-            self.error(
-                value.span().start,
-                format!(
-                    "{what} must be an absolute ROS name like \"/lidar/points\" (letters, \
-                     digits and `_` between single `/`, no part starting with a digit), found {found}"
-                ),
-            );
-            return None;
-        }
-        Some(text)
-    }
+                .all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '/')
+    };
+    let expect = "an absolute ROS name like \"/lidar/points\" (letters, digits and `_` between \
+                  single `/`, no part starting with a digit)";
+    let ok = value.as_deref().is_none_or(valid);
+    t.expect(path, expect, ok).then_some(value).flatten()
+}
+
+/// A frame id or ROS node name at `path`: letters, digits and `_` (a frame id also `/`,
+/// a node name not starting with a digit); `None` when not written or wrong (reported).
+fn token(
+    t: &mut Check<'_, '_, '_, '_>,
+    path: &str,
+    value: Option<String>,
+    node_name: bool,
+) -> Option<String> {
+    let valid = |text: &str| {
+        !text.is_empty()
+            && text.len() <= 255
+            && text
+                .chars()
+                .all(|c| c.is_ascii_alphanumeric() || c == '_' || (!node_name && c == '/'))
+            && !(node_name && text.starts_with(|c: char| c.is_ascii_digit()))
+    };
+    let allowed = if node_name {
+        "letters, digits and `_`, not starting with a digit"
+    } else {
+        "letters, digits, `_` and `/`"
+    };
+    let expect = format!("a non-empty string of {allowed}");
+    let ok = value.as_deref().is_none_or(valid);
+    t.expect(path, &expect, ok).then_some(value).flatten()
 }
 
 /// `key = value` pairs of a `ros2` node, for `lidarflow check`.
@@ -176,21 +176,6 @@ fn describe(p: &Ros2Params) -> Vec<(&'static str, String)> {
         ("namespace", p.namespace.clone()),
     ]);
     out
-}
-
-/// The `ros2` kind, for the registry.
-pub const KIND: KindDef = KindDef {
-    name: "ros2",
-    keys: || ROS2_KEYS.to_vec(),
-    read,
-};
-
-fn read(c: &mut Checker<'_>, t: &mut NodeTable<'_, '_, '_>) -> Option<Arc<dyn KindParams>> {
-    Some(Arc::new(Reader(c).ros2(
-        t.entries,
-        t.name,
-        t.name_span.clone(),
-    )))
 }
 
 impl KindParams for Ros2Params {
