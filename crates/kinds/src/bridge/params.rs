@@ -2,7 +2,7 @@
 //! `ros2`) open, the remote graph and node, the clock.
 
 use lidarflow_graph::read::{
-    fields, hint, name_problem, Check, DataKind, Kind, KindDef, KindParams, Value,
+    fields, hint, name_problem, Check, DataKind, Kind, KindDef, KindParams,
 };
 use serde::de::IgnoredAny;
 use serde::Deserialize;
@@ -183,7 +183,7 @@ impl Kind for BridgeInParams {
         };
         let max_points = if t.has("max_points") {
             let range = 1..=MAX_BRIDGE_POINTS;
-            t.integer::<i64>("max_points", table.max_points, range, "points")
+            t.integer("max_points", table.max_points, range, "points")
                 .then_some(table.max_points)
                 .flatten()
                 .and_then(|n| usize::try_from(n).ok())
@@ -301,32 +301,12 @@ fn locators(
                 }
                 Some(problem) => problem,
             },
-            Locator::Other(_) => format!("must be a string, found {}", item_found(value)),
+            Locator::Other(_) => format!("must be a string, found {}", t.found_value(value)),
         };
         ok = false;
         t.error(value.span().start, format!("locator in {what} {problem}"));
     }
     ok.then_some(out)
-}
-
-/// "found ..." wording for an item of an array, which [`Check::found`] cannot name:
-/// the checker's wording, the number spelt from its parsed text.
-fn item_found(value: &Value<'_>) -> String {
-    let text = match value.get_ref() {
-        DeValue::String(s) => return format!("the string {s:?}"),
-        DeValue::Integer(i) => i.to_string(),
-        DeValue::Float(f) => f.as_str().to_string(),
-        DeValue::Boolean(b) => b.to_string(),
-        DeValue::Datetime(d) => return format!("the date-time {d}"),
-        DeValue::Array(_) => return "an array".to_string(),
-        DeValue::Table(_) => return "a table".to_string(),
-    };
-    if text.chars().count() > 40 {
-        let head: String = text.chars().take(37).collect();
-        format!("{head}...")
-    } else {
-        text
-    }
 }
 
 /// `"GRAPH/NODE"` at `path`, both valid names; `None` when it is not (reported).

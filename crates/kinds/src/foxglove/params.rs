@@ -126,7 +126,7 @@ pub(crate) fn viewer_output(t: &mut Check<'_, '_, '_, '_>) -> ViewerOutput {
         }
     }
     let range = 1..=MAX_TRAJECTORY_POSES.min(TOML_INT_MAX);
-    if t.integer::<i64>("trajectory_poses", p.trajectory_poses, range, "poses") {
+    if t.integer("trajectory_poses", p.trajectory_poses, range, "poses") {
         if let Some(n) = p.trajectory_poses.and_then(|n| usize::try_from(n).ok()) {
             output.trajectory_poses = n;
         }

@@ -135,7 +135,7 @@ impl Kind for McapParams {
             }
         };
         let range = i128::from(MIN_CHUNK_SIZE_BYTES)..=i128::from(MAX_CHUNK_SIZE_BYTES);
-        if t.integer::<i64>("chunk_size_bytes", p.chunk_size_bytes, range, "bytes") {
+        if t.integer("chunk_size_bytes", p.chunk_size_bytes, range, "bytes") {
             if let Some(n) = p.chunk_size_bytes.and_then(|n| u64::try_from(n).ok()) {
                 params.chunk_size_bytes = n;
             }

@@ -86,7 +86,7 @@ impl Kind for Ros2Params {
         let p: Ros2Table = t.read()?;
         let range = 0..=i128::from(MAX_DOMAIN_ID);
         let domain_id = t
-            .integer::<i64>("domain_id", p.domain_id, range, "")
+            .integer("domain_id", p.domain_id, range, "")
             .then_some(p.domain_id)
             .flatten()
             .and_then(|d| u32::try_from(d).ok());
