@@ -9,12 +9,11 @@ use std::os::unix::fs::PermissionsExt;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
-use lidarflow_graph::read::{Checker, DataKind, Entries, KindDef, KindParams, NodeTable, Value};
+use lidarflow_graph::read::{
+    fields, Check, Checker, DataKind, Kind, KindDef, KindParams, NodeTable,
+};
+use serde::Deserialize;
 use toml::de::DeValue;
-
-use crate::read::Reader;
-
-pub use lidarflow_graph::EXEC_KEYS;
 
 /// The most points one frame of an `exec` source may carry (as a `file` source's
 /// frames): 2^26 points are 1.6 GB of shared memory per buffered frame.
@@ -50,158 +49,126 @@ pub fn describe(p: &ExecParams) -> Vec<(&'static str, String)> {
     out
 }
 
-impl Reader<'_, '_> {
-    /// Reads an `exec` node's own keys; the rest of its table is left to the program.
-    pub(crate) fn exec(
-        &mut self,
-        entries: &mut Entries<'_, '_>,
-        name: &str,
-        key_at: usize,
-        reads: bool,
-        base_dir: &Path,
-    ) -> Option<ExecParams> {
-        let at = format!("in node `{name}`");
-        let command = match entries.take("command") {
-            None => {
-                self.error(
-                    key_at,
-                    format!(
-                        "node `{name}` (kind exec) has no `command`; add `command = \
-                         [\"path/to/program\", \"arg\", ...]` (relative to the graph file)"
-                    ),
-                );
-                None
-            }
-            Some((_, value)) => self.command(value, &at, base_dir),
+/// An `exec` node's own keys as written, [`lidarflow_graph::EXEC_KEYS`]: the graph
+/// checks these, the program the others.
+#[derive(Debug, Default, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+struct ExecTable {
+    /// `command`: the program and its arguments.
+    command: Option<Vec<String>>,
+    /// `publishes`: `"points"`, or nothing for a sink.
+    publishes: Option<String>,
+    /// `max_points`: a source's most points per frame.
+    max_points: Option<i64>,
+}
+
+impl Kind for ExecParams {
+    const NAME: &'static str = "exec";
+    fn keys() -> Vec<&'static str> {
+        fields::<ExecTable>()
+    }
+    /// Reads an `exec` node's own keys (this module's `read` left the others to the program).
+    fn read(t: &mut Check<'_, '_, '_, '_>) -> Option<Self> {
+        let e: ExecTable = t.read()?;
+        let name = t.name;
+        let command = if !t.has("command") {
+            t.missing(format!(
+                "node `{name}` (kind exec) has no `command`; add `command = \
+                 [\"path/to/program\", \"arg\", ...]` (relative to the graph file)"
+            ));
+            None
+        } else {
+            // Not an array (refused by serde), or items this module's `read` reported.
+            let expect = "an array of strings, `[\"program\", \"arg\"]`";
+            t.expect("command", expect, true);
+            e.command.and_then(|words| command(t, words))
         };
-        let publishes = match entries.take("publishes") {
-            None => None,
-            Some((_, value)) => match value.get_ref() {
-                DeValue::String(s) if s.as_ref() == "points" => Some(DataKind::Points),
-                _ => {
-                    let found = self.found(value);
-                    self.error(
-                        value.span().start,
-                        format!(
-                            "`publishes` {at} must be \"points\" (leave it out for a sink), \
-                             found {found}"
-                        ),
-                    );
-                    None
-                }
-            },
-        };
-        let max_points = entries.take("max_points").and_then(|(_, value)| {
-            let n = self.integer(
-                value,
-                &format!("`max_points` {at}"),
-                1..=MAX_EXEC_POINTS as i128,
-                "points",
-            )?;
-            usize::try_from(n).ok()
-        });
-        if !reads && publishes.is_some() && max_points.is_none() {
-            self.error(
-                key_at,
-                format!(
-                    "node `{name}` (kind exec) is a source: add `max_points = N`, the most \
-                     points one of its frames carries (its shared memory is sized for it)"
-                ),
-            );
+        let publishes_ok = e.publishes.as_deref().is_none_or(|p| p == "points");
+        let publishes_ok = t.expect(
+            "publishes",
+            "\"points\" (leave it out for a sink)",
+            publishes_ok,
+        );
+        let publishes = e
+            .publishes
+            .filter(|_| publishes_ok)
+            .map(|_| DataKind::Points);
+        let max_ok = t.integer::<i64>(
+            "max_points",
+            e.max_points,
+            1..=MAX_EXEC_POINTS as i128,
+            "points",
+        );
+        let max_points = e.max_points.filter(|_| max_ok).map(|n| n as usize);
+        if !t.reads && publishes.is_some() && max_points.is_none() {
+            t.missing(format!(
+                "node `{name}` (kind exec) is a source: add `max_points = N`, the most \
+                 points one of its frames carries (its shared memory is sized for it)"
+            ));
         }
-        if !reads && publishes.is_none() {
-            self.error(
-                key_at,
-                format!(
-                    "node `{name}` (kind exec) has neither `input` nor `publishes`: give it \
-                     an `input` to read, or `publishes = \"points\"` for a source"
-                ),
-            );
+        if !t.reads && publishes.is_none() {
+            t.missing(format!(
+                "node `{name}` (kind exec) has neither `input` nor `publishes`: give it \
+                 an `input` to read, or `publishes = \"points\"` for a source"
+            ));
         }
         Some(ExecParams {
             command: command?,
             publishes,
-            reads,
+            reads: t.reads,
             max_points,
         })
     }
+}
 
-    /// `command = ["program", "arg", ...]`, the program checked to be executable.
-    pub(crate) fn command(
-        &mut self,
-        value: &Value<'_>,
-        at: &str,
-        base_dir: &Path,
-    ) -> Option<Vec<String>> {
-        let DeValue::Array(items) = value.get_ref() else {
-            let found = self.found(value);
-            self.error(
-                value.span().start,
-                format!("`command` {at} must be an array of strings, `[\"program\", \"arg\"]`, found {found}"),
-            );
-            return None;
+/// `command = ["program", "arg", ...]` with the program checked to be executable and
+/// resolved against the graph file's folder when it is a path; `None` when it is not
+/// (reported). This module's `read` has checked that a program path fits Linux's limits.
+fn command(t: &mut Check<'_, '_, '_, '_>, mut words: Vec<String>) -> Option<Vec<String>> {
+    let at = t.at();
+    let Some(program) = words.first_mut() else {
+        t.error_at(
+            "command",
+            format!("`command` {at} is empty; its first word is the program to run"),
+        );
+        return None;
+    };
+    if program.contains('/') {
+        let path = t.base_dir.join(&*program);
+        let problem = match std::fs::metadata(&path) {
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
+                Some("does not exist".to_string())
+            }
+            Err(e) => Some(format!("cannot be read: {e}")),
+            Ok(m) if !m.is_file() => Some("is not a file".to_string()),
+            Ok(m) if m.permissions().mode() & 0o111 == 0 => {
+                Some("is not executable (chmod +x?)".to_string())
+            }
+            Ok(_) => None,
         };
-        let mut words = Vec::with_capacity(items.len());
-        for item in items.iter() {
-            match item.get_ref() {
-                DeValue::String(s) => words.push(s.to_string()),
-                _ => {
-                    let found = self.found(item);
-                    self.error(
-                        item.span().start,
-                        format!("`command` {at} must hold strings only, found {found}"),
-                    );
-                    return None;
-                }
-            }
-        }
-        let Some(program) = words.first_mut() else {
-            self.error(
-                value.span().start,
-                format!("`command` {at} is empty; its first word is the program to run"),
-            );
-            return None;
-        };
-        if program.contains('/') {
-            let path = base_dir.join(&*program);
-            if !self.path_fits(value, &format!("the program of `command` {at}"), &path) {
-                return None;
-            }
-            let problem = match std::fs::metadata(&path) {
-                Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
-                    Some("does not exist".to_string())
-                }
-                Err(e) => Some(format!("cannot be read: {e}")),
-                Ok(m) if !m.is_file() => Some("is not a file".to_string()),
-                Ok(m) if m.permissions().mode() & 0o111 == 0 => {
-                    Some("is not executable (chmod +x?)".to_string())
-                }
-                Ok(_) => None,
-            };
-            if let Some(problem) = problem {
-                self.error(
-                    value.span().start,
-                    format!(
-                        "the program of `command` {at}, `{}`, {problem}{}",
-                        path.display(),
-                        build_hint(&path)
-                    ),
-                );
-                return None;
-            }
-            *program = path.display().to_string();
-        } else if which(program).is_none() {
-            self.error(
-                value.span().start,
+        if let Some(problem) = problem {
+            t.error_at(
+                "command",
                 format!(
-                    "the program of `command` {at}, `{program}`, is not in PATH (a program \
-                     next to the graph file is written `./{program}`)"
+                    "the program of `command` {at}, `{}`, {problem}{}",
+                    path.display(),
+                    build_hint(&path)
                 ),
             );
             return None;
         }
-        Some(words)
+        *program = path.display().to_string();
+    } else if which(program).is_none() {
+        t.error_at(
+            "command",
+            format!(
+                "the program of `command` {at}, `{program}`, is not in PATH (a program \
+                 next to the graph file is written `./{program}`)"
+            ),
+        );
+        return None;
     }
+    Some(words)
 }
 
 /// A hint for a program under a cargo `target/` folder that is not built yet.
@@ -223,25 +190,64 @@ fn which(name: &str) -> Option<PathBuf> {
         })
 }
 
-/// The `exec` kind, for the registry.
+/// The `exec` kind, for the registry: read by this module's `read`, which leaves the
+/// program's keys to it before [`ExecParams`]'s [`Kind::read`].
 pub const KIND: KindDef = KindDef {
-    name: "exec",
-    keys: || EXEC_KEYS.to_vec(),
+    name: ExecParams::NAME,
+    keys: ExecParams::keys,
     read,
 };
 
+/// Reads an `exec` node's table: every key but the kind's own is the program's, which
+/// it checks itself when it starts (`lidarflow_graph::node_params`), so it is marked read
+/// here and not reported; `command`'s items are checked here too, as their messages
+/// quote the file's text (an item's "found", a program path too long for Linux).
 fn read(c: &mut Checker<'_>, t: &mut NodeTable<'_, '_, '_>) -> Option<Arc<dyn KindParams>> {
-    let exec = Reader(c).exec(t.entries, t.name, t.name_span.start, t.reads, t.base_dir);
-    // The rest of the table is the program's: it checks its keys itself.
+    let own = ExecParams::keys();
     let program_keys: Vec<String> = t
         .entries
         .unread()
         .map(|(k, _)| k.get_ref().to_string())
+        .filter(|k| !own.contains(&k.as_str()))
         .collect();
     for key in &program_keys {
         t.entries.take(key);
     }
-    Some(Arc::new(exec?))
+    if !command_items_fit(c, t) {
+        // Reported: `ExecParams::read` sees the key written but not its value.
+        t.entries.take("command");
+    }
+    (KindDef::of::<ExecParams>().read)(c, t)
+}
+
+/// False when `command` is an array holding a non-string, or whose program path is
+/// beyond Linux's limits (reported); true otherwise, including when it is no array.
+fn command_items_fit(c: &mut Checker<'_>, t: &NodeTable<'_, '_, '_>) -> bool {
+    let Some((_, value)) = t.entries.peek("command") else {
+        return true;
+    };
+    let DeValue::Array(items) = value.get_ref() else {
+        return true;
+    };
+    let at = t.at();
+    if let Some(item) = items
+        .iter()
+        .find(|i| !matches!(i.get_ref(), DeValue::String(_)))
+    {
+        let found = c.found(item);
+        c.error(
+            item.span().start,
+            format!("`command` {at} must hold strings only, found {found}"),
+        );
+        return false;
+    }
+    match items.first().map(|i| i.get_ref()) {
+        Some(DeValue::String(program)) if program.contains('/') => {
+            let what = format!("the program of `command` {at}");
+            c.path_fits(value, &what, &t.base_dir.join(program.as_ref()))
+        }
+        _ => true,
+    }
 }
 
 impl KindParams for ExecParams {
@@ -256,5 +262,16 @@ impl KindParams for ExecParams {
     }
     fn describe(&self) -> Vec<(&'static str, String)> {
         describe(self)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_graph_leaves_the_keys_exec_reads() {
+        // `node_params` leaves these out of the program's parameters.
+        assert_eq!(ExecParams::keys(), lidarflow_graph::EXEC_KEYS);
     }
 }

@@ -5,16 +5,14 @@
 //! before the first frame, and a missing folder or an unreadable file is a graph error
 //! with its line and column rather than a node that dies later.
 
-use std::ops::Range;
 use std::path::{Path, PathBuf};
-use std::sync::Arc;
 
 use lidarflow_files::Format;
-use lidarflow_graph::read::{Checker, DataKind, Entries, KindDef, KindParams, NodeTable};
-use toml::de::DeValue;
+use lidarflow_graph::read::{fields, Check, DataKind, Kind, KindDef, KindParams};
+use serde::Deserialize;
 
-use crate::read::Reader;
-use crate::sources::{Speed, DEFAULT_RATE_HZ, MAX_RATE_HZ, MIN_FILE_RATE_HZ};
+use crate::read::NumberOrWord;
+use crate::sources::{speed, Speed, DEFAULT_RATE_HZ, MAX_RATE_HZ, MIN_FILE_RATE_HZ};
 
 /// Parameters of a `file` source.
 #[derive(Debug, Clone, PartialEq)]
@@ -40,132 +38,92 @@ pub struct FileParams {
     pub max_points: usize,
 }
 
-/// Every key a `file` node may have besides the common ones.
-pub const FILE_KEYS: &[&str] = &[
-    "path",
-    "format",
-    "rate_hz",
-    "speed",
-    "loop",
-    "frames",
-    "max_points",
-];
+/// A `file` node's table as written: every key optional, checked and turned into
+/// [`FileParams`] by [`Kind::read`].
+#[derive(Debug, Default, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+struct FileTable {
+    /// `path`: a file, a folder, or a glob.
+    path: Option<String>,
+    /// `format`: a point cloud format's name.
+    format: Option<String>,
+    /// `rate_hz`.
+    rate_hz: Option<f64>,
+    /// `speed`: a factor or `"max"`.
+    speed: Option<NumberOrWord>,
+    /// `loop`.
+    #[serde(rename = "loop")]
+    looping: Option<bool>,
+    /// `frames`.
+    frames: Option<i64>,
+    /// `max_points`.
+    max_points: Option<i64>,
+}
 
 /// The most points `max_points` may ask for (a topic preallocates them per sample).
 const MAX_POINTS_LIMIT: i128 = 100_000_000;
 
-impl Reader<'_, '_> {
-    /// Reads and checks a `file` node's parameters, listing its files and reading their
-    /// headers (None when a problem was reported).
-    pub(crate) fn file_source(
-        &mut self,
-        entries: &mut Entries<'_, '_>,
-        name: &str,
-        name_span: Range<usize>,
-        base_dir: &Path,
-    ) -> Option<FileParams> {
-        let at = format!("in node `{name}`");
-        let format = match entries.take("format") {
-            None => Some(None),
-            Some((_, value)) => self.format(value, &at).map(Some),
+/// The `file` kind, for the registry.
+pub const KIND: KindDef = KindDef::of::<FileParams>();
+
+impl Kind for FileParams {
+    const NAME: &'static str = "file";
+    fn keys() -> Vec<&'static str> {
+        fields::<FileTable>()
+    }
+    /// Checks a `file` node's keys, then lists its files and reads their headers.
+    fn read(t: &mut Check<'_, '_, '_, '_>) -> Option<Self> {
+        let f: FileTable = t.read()?;
+        let at = t.at();
+        // `None`: written wrong (reported); `Some(None)`: by each file's extension.
+        let format = match t.has("format") {
+            true => crate::read::format(t, "format", f.format.as_deref()).map(Some),
+            false => Some(None),
         };
-        let mut rate_hz = Some(DEFAULT_RATE_HZ);
-        if let Some((_, value)) = entries.take("rate_hz") {
-            let expect =
-                format!("a number of frames per second from {MIN_FILE_RATE_HZ} to {MAX_RATE_HZ}");
-            rate_hz = self.number(value, &format!("`rate_hz` {at}"), &expect, |hz| {
-                (MIN_FILE_RATE_HZ..=MAX_RATE_HZ).contains(&hz)
-            });
-        }
-        let speed = match entries.take("speed") {
-            None => Some(Speed::Factor(1.0)),
-            Some((_, value)) => self.speed(value, &at),
+        let expect =
+            format!("a number of frames per second from {MIN_FILE_RATE_HZ} to {MAX_RATE_HZ}");
+        let ok = |hz| (MIN_FILE_RATE_HZ..=MAX_RATE_HZ).contains(&hz);
+        let rate_hz = t
+            .number("rate_hz", f.rate_hz, &expect, ok)
+            .then_some(f.rate_hz.unwrap_or(DEFAULT_RATE_HZ));
+        let speed = match t.has("speed") {
+            true => speed(t, "speed", f.speed.as_ref()),
+            false => Some(Speed::Factor(1.0)),
         };
-        let mut looping = Some(false);
-        if let Some((_, value)) = entries.take("loop") {
-            looping = match value.get_ref() {
-                DeValue::Boolean(b) => Some(*b),
-                _ => {
-                    let found = self.found(value);
-                    self.error(
-                        value.span().start,
-                        format!("`loop` {at} must be true or false, found {found}"),
-                    );
-                    None
-                }
-            };
-        }
-        let frames = self.frame_limit(entries, &at);
-        let mut max_points = Some(None);
-        if let Some((_, v)) = entries.take("max_points") {
-            max_points = self
-                .integer(
-                    v,
-                    &format!("`max_points` {at}"),
-                    1..=MAX_POINTS_LIMIT,
-                    "points per frame",
-                )
-                .and_then(|m| usize::try_from(m).ok())
-                .map(Some);
-        }
-        let path_entry = entries.take("path");
-        let Some((_, path_value)) = path_entry else {
-            self.error(
-                name_span.start,
-                format!(
-                    "node `{name}` (kind file) has no `path`; add `path = \"...\"`: a point \
-                     cloud file, a folder of them, or a glob such as \"scans/*.pcd\""
-                ),
-            );
+        let looping = t
+            .expect("loop", "true or false", true)
+            .then_some(f.looping.unwrap_or(false));
+        let frames_ok = t.integer::<i64>("frames", f.frames, 1..=i128::from(i64::MAX), "frames");
+        let frames = f.frames.filter(|_| frames_ok).map(|n| n as u64);
+        // `None`: written wrong (reported); `Some(None)`: the biggest file's count.
+        let max_points = t
+            .integer::<i64>(
+                "max_points",
+                f.max_points,
+                1..=MAX_POINTS_LIMIT,
+                "points per frame",
+            )
+            .then_some(f.max_points.map(|n| n as usize));
+        if !t.has("path") {
+            let name = t.name;
+            t.missing(format!(
+                "node `{name}` (kind file) has no `path`; add `path = \"...\"`: a point \
+                 cloud file, a folder of them, or a glob such as \"scans/*.pcd\""
+            ));
             return None;
-        };
-        let path = self.path(path_value, &format!("`path` {at}"), base_dir)?;
+        }
+        let path = t.file_path("path", f.path.as_deref().unwrap_or(""), "a file path")?;
         let (format, max_points) = (format?, max_points?);
-        let at_path = path_value.span().start;
         let files = match list_files(&path, format) {
             Ok(files) => files,
             Err(problem) => {
-                self.error(at_path, format!("`path` {at}: {problem}"));
+                t.error_at("path", format!("`path` {at}: {problem}"));
                 return None;
             }
         };
         let max_points = match max_points {
             Some(max) => max,
-            None => {
-                let mut most = 0;
-                for file in &files {
-                    match lidarflow_files::count_points(file, format) {
-                        Ok(n) if n as i128 > MAX_POINTS_LIMIT => {
-                            self.error(
-                                at_path,
-                                format!(
-                                    "`path` {at}: {} holds {n} points, more than a topic may \
-                                     (at most {MAX_POINTS_LIMIT} per frame)",
-                                    file.display()
-                                ),
-                            );
-                            return None;
-                        }
-                        Ok(n) => most = most.max(n),
-                        Err(e @ lidarflow_files::FileError::TooManyPoints { .. }) => {
-                            self.error(at_path, format!("`path` {at}: {e}"));
-                            return None;
-                        }
-                        Err(e) => {
-                            self.error(
-                                at_path,
-                                format!(
-                                    "`path` {at}: {e} (while sizing the topic; set `max_points` \
-                                     to skip reading the headers)"
-                                ),
-                            );
-                            return None;
-                        }
-                    }
-                }
-                // An empty cloud still needs a topic of at least one point.
-                most.max(1)
-            }
+            None => most_points(t, &files, format)?,
         };
         Some(FileParams {
             path,
@@ -178,6 +136,49 @@ impl Reader<'_, '_> {
             max_points,
         })
     }
+}
+
+/// The most points one of `files` holds, read from their headers (at least 1: an empty
+/// cloud still needs a topic of one point); `None` when a header is unreadable or a file
+/// holds more than a topic may (reported at `path`).
+fn most_points(
+    t: &mut Check<'_, '_, '_, '_>,
+    files: &[PathBuf],
+    format: Option<Format>,
+) -> Option<usize> {
+    let at = t.at();
+    let mut most = 0;
+    for file in files {
+        match lidarflow_files::count_points(file, format) {
+            Ok(n) if n as i128 > MAX_POINTS_LIMIT => {
+                t.error_at(
+                    "path",
+                    format!(
+                        "`path` {at}: {} holds {n} points, more than a topic may \
+                         (at most {MAX_POINTS_LIMIT} per frame)",
+                        file.display()
+                    ),
+                );
+                return None;
+            }
+            Ok(n) => most = most.max(n),
+            Err(e @ lidarflow_files::FileError::TooManyPoints { .. }) => {
+                t.error_at("path", format!("`path` {at}: {e}"));
+                return None;
+            }
+            Err(e) => {
+                t.error_at(
+                    "path",
+                    format!(
+                        "`path` {at}: {e} (while sizing the topic; set `max_points` \
+                         to skip reading the headers)"
+                    ),
+                );
+                return None;
+            }
+        }
+    }
+    Some(most.max(1))
 }
 
 /// True when `name` matches `pattern` (`*` any run of characters, `?` any one).
@@ -284,18 +285,6 @@ pub fn describe(p: &FileParams) -> Vec<(&'static str, String)> {
     }
     out.push(("max_points", p.max_points.to_string()));
     out
-}
-
-/// The `file` kind, for the registry.
-pub const KIND: KindDef = KindDef {
-    name: "file",
-    keys: || FILE_KEYS.to_vec(),
-    read,
-};
-
-fn read(c: &mut Checker<'_>, t: &mut NodeTable<'_, '_, '_>) -> Option<Arc<dyn KindParams>> {
-    let params = Reader(c).file_source(t.entries, t.name, t.name_span.clone(), t.base_dir)?;
-    Some(Arc::new(params))
 }
 
 impl KindParams for FileParams {

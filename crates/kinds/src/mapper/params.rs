@@ -1,13 +1,10 @@
 //! `kind = "mapper"`: odometry settings, the initial map, and what it saves.
 
 use std::path::{Path, PathBuf};
-use std::sync::Arc;
 
-use lidarflow_graph::read::{Checker, DataKind, Entries, KindDef, KindParams, NodeTable, Value};
+use lidarflow_graph::read::{fields, hint, Check, DataKind, Kind, KindDef, KindParams};
 use lidarflow_register::{Metric, OdometryConfig};
-use toml::de::DeValue;
-
-use crate::read::Reader;
+use serde::Deserialize;
 
 /// Parameters of a `mapper` node.
 #[derive(Debug, Clone, PartialEq)]
@@ -115,194 +112,207 @@ impl CloudFormat {
     }
 }
 
-/// Mapper keys, in the spelling of graph files.
-pub const MAPPER_KEYS: &[&str] = &[
-    "max_range_m",
-    "min_range_m",
-    "voxel_size_m",
-    "max_points_per_voxel",
-    "deskew",
-    "metric",
-    "max_iterations",
-    "trajectory",
-    "format",
-    "map",
-    "checkpoint_s",
-    "map_voxel_m",
-    "initial_map",
-    "global_voxel_m",
-    "dynamic_threshold_m",
-];
+/// A mapper node's table as written: every key optional, checked and turned into
+/// [`MapperParams`] by [`Kind::read`] (the voxel size follows the range unless set).
+#[derive(Debug, Default, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+struct MapperTable {
+    /// `max_range_m`: also sets the voxel size (KISS-ICP: range / 100) unless given.
+    max_range_m: Option<f64>,
+    /// `min_range_m`.
+    min_range_m: Option<f64>,
+    /// `voxel_size_m`.
+    voxel_size_m: Option<f64>,
+    /// `max_points_per_voxel`.
+    max_points_per_voxel: Option<i64>,
+    /// `deskew`.
+    deskew: Option<bool>,
+    /// `metric`: `point_to_plane` or `point_to_point`.
+    metric: Option<String>,
+    /// `max_iterations`.
+    max_iterations: Option<i64>,
+    /// `trajectory`: the path of the trajectory file.
+    trajectory: Option<String>,
+    /// `format` of the trajectory: any value, so that one without a `trajectory` is
+    /// reported as such only.
+    format: Option<toml::Value>,
+    /// `map`: the path of the map written.
+    map: Option<String>,
+    /// `checkpoint_s`.
+    checkpoint_s: Option<f64>,
+    /// `map_voxel_m`.
+    map_voxel_m: Option<f64>,
+    /// `initial_map`: the path of the map read first.
+    initial_map: Option<String>,
+    /// `global_voxel_m`.
+    global_voxel_m: Option<f64>,
+    /// `dynamic_threshold_m`.
+    dynamic_threshold_m: Option<f64>,
+}
 
-impl Reader<'_, '_> {
-    /// A mapper node's parameters.
-    pub(crate) fn mapper(
-        &mut self,
-        entries: &mut Entries<'_, '_>,
-        at: &str,
-        base_dir: &Path,
-    ) -> MapperParams {
+/// The metrics `metric` names, the default first.
+const METRICS: &[&str] = &["point_to_plane", "point_to_point"];
+
+/// The `mapper` kind, for the registry.
+pub const KIND: KindDef = KindDef::of::<MapperParams>();
+
+impl Kind for MapperParams {
+    const NAME: &'static str = "mapper";
+    fn keys() -> Vec<&'static str> {
+        fields::<MapperTable>()
+    }
+    fn read(t: &mut Check<'_, '_, '_, '_>) -> Option<Self> {
+        let m: MapperTable = t.read()?;
         let mut params = MapperParams::default();
-        let mut first = None;
-        // The voxel size follows the range (KISS-ICP: range / 100) unless set.
-        if let Some((_, v)) = entries.take("max_range_m") {
-            first.get_or_insert(v.span().start);
-            if let Some(m) = self.metres(v, &format!("`max_range_m` {at}")) {
-                params.odometry = OdometryConfig::for_max_range(m);
-            }
+        if let Some(max) = metres(t, "max_range_m", m.max_range_m) {
+            params.odometry = OdometryConfig::for_max_range(max);
         }
         let o = &mut params.odometry;
-        for key in ["min_range_m", "voxel_size_m"] {
-            if let Some((_, v)) = entries.take(key) {
-                first.get_or_insert(v.span().start);
-                if let Some(m) = self.metres(v, &format!("`{key}` {at}")) {
-                    *if key == "min_range_m" {
-                        &mut o.min_range_m
-                    } else {
-                        &mut o.voxel_size_m
-                    } = m;
-                }
-            }
+        if let Some(min) = metres(t, "min_range_m", m.min_range_m) {
+            o.min_range_m = min;
         }
-        if let Some((_, v)) = entries.take("max_points_per_voxel") {
-            let what = format!("`max_points_per_voxel` {at}");
-            if let Some(n) = self.integer(v, &what, 1..=1000, "points") {
+        if let Some(voxel) = metres(t, "voxel_size_m", m.voxel_size_m) {
+            o.voxel_size_m = voxel;
+        }
+        if t.integer::<i64>(
+            "max_points_per_voxel",
+            m.max_points_per_voxel,
+            1..=1000,
+            "points",
+        ) {
+            if let Some(n) = m.max_points_per_voxel {
                 o.max_points_per_voxel = n as usize;
             }
         }
-        if let Some((_, v)) = entries.take("max_iterations") {
-            let what = format!("`max_iterations` {at}");
-            if let Some(n) = self.integer(v, &what, 1..=10_000, "") {
+        if t.integer::<i64>("max_iterations", m.max_iterations, 1..=10_000, "") {
+            if let Some(n) = m.max_iterations {
                 o.max_iterations = n as u32;
             }
         }
-        if let Some((_, v)) = entries.take("deskew") {
-            match v.get_ref() {
-                DeValue::Boolean(b) => o.deskew = *b,
-                _ => self.expected(v, &format!("`deskew` {at}"), "true or false"),
+        if t.expect("deskew", "true or false", true) {
+            if let Some(deskew) = m.deskew {
+                o.deskew = deskew;
             }
         }
-        let metric = self.choice(
-            entries,
-            "metric",
-            at,
-            &["point_to_plane", "point_to_point"],
-            "point_to_plane",
-        );
-        o.metric = if metric == "point_to_point" {
-            Metric::PointToPoint
-        } else {
-            Metric::PointToPlane
-        };
-        if let (Err(e), Some(start)) = (params.odometry.validate(), first) {
-            self.error(start, format!("{at}: {e}"));
+        let choices: Vec<String> = METRICS.iter().map(|c| format!("\"{c}\"")).collect();
+        let choices = choices.join(", ");
+        if t.expect("metric", &format!("one of {choices}"), true) {
+            match m.metric.as_deref() {
+                None | Some("point_to_plane") => o.metric = Metric::PointToPlane,
+                Some("point_to_point") => o.metric = Metric::PointToPoint,
+                Some(word) => {
+                    let hint = hint(word, METRICS, "the choices are");
+                    let at = t.at();
+                    t.error_at("metric", format!("unknown `metric` `{word}` {at}{hint}"));
+                }
+            }
+        }
+        // The odometry's own check, said where its first range or voxel key is written.
+        let first = ["max_range_m", "min_range_m", "voxel_size_m"]
+            .into_iter()
+            .find_map(|key| t.value(key));
+        if let (Err(e), Some(first)) = (params.odometry.validate(), first) {
+            let at = t.at();
+            t.error(first.span().start, format!("{at}: {e}"));
         }
 
-        let format_entry = entries.take("format");
-        if let Some((_, v)) = entries.take("trajectory") {
-            if let Some(path) = self.path(v, &format!("`trajectory` {at}"), base_dir) {
-                let format = match format_entry {
-                    None => TrajectoryFormat::Tum,
-                    Some((_, f)) => match f.get_ref() {
-                        DeValue::String(s) if s.as_ref() == "tum" => TrajectoryFormat::Tum,
-                        DeValue::String(s) if s.as_ref() == "kitti" => TrajectoryFormat::Kitti,
-                        _ => {
-                            self.expected(f, &format!("`format` {at}"), "\"tum\" or \"kitti\"");
-                            TrajectoryFormat::Tum
-                        }
-                    },
-                };
+        let at = t.at();
+        if t.has("trajectory") {
+            let path = t.file_path(
+                "trajectory",
+                m.trajectory.as_deref().unwrap_or(""),
+                "a file path",
+            );
+            let format = match &m.format {
+                None => Some(TrajectoryFormat::Tum),
+                Some(toml::Value::String(s)) if s == "tum" => Some(TrajectoryFormat::Tum),
+                Some(toml::Value::String(s)) if s == "kitti" => Some(TrajectoryFormat::Kitti),
+                Some(_) => {
+                    t.expect("format", "\"tum\" or \"kitti\"", false);
+                    None
+                }
+            };
+            if let (Some(path), Some(format)) = (path, format) {
                 params.trajectory = Some(TrajectoryFile { path, format });
             }
-        } else if let Some((key, _)) = format_entry {
-            self.error(
-                key.span().start,
+        } else if t.has("format") {
+            t.error_at_key(
+                "format",
                 format!(
                     "`format` {at} is the trajectory file's format, but there is no \
                      `trajectory = \"path\"`; add one or remove `format`"
                 ),
             );
         }
-        if let Some((_, v)) = entries.take("map") {
-            params.map = self.cloud_file(v, &format!("`map` {at}"), base_dir, false);
-        }
-        let checkpoint = entries.take("checkpoint_s");
-        if let Some((key, v)) = checkpoint {
-            let what = format!("`checkpoint_s` {at}");
-            let expect =
-                format!("a number of seconds from 0 (only at the stop) to {MAX_CHECKPOINT_S}");
-            if let Some(s) =
-                self.number(v, &what, &expect, |s| (0.0..=MAX_CHECKPOINT_S).contains(&s))
-            {
+        params.map = cloud_file(t, "map", m.map.as_deref(), false);
+        let expect = format!("a number of seconds from 0 (only at the stop) to {MAX_CHECKPOINT_S}");
+        let ok = |s| (0.0..=MAX_CHECKPOINT_S).contains(&s);
+        if t.number("checkpoint_s", m.checkpoint_s, &expect, ok) {
+            if let Some(s) = m.checkpoint_s {
                 params.checkpoint_s = s;
             }
-            if params.map.is_none() {
-                self.error(
-                    key.span().start,
-                    format!(
-                        "`checkpoint_s` {at} is how often the map is written, but there is no \
-                         `map = \"path\"`; add one or remove `checkpoint_s`"
-                    ),
-                );
-            }
         }
-        if let Some((_, v)) = entries.take("map_voxel_m") {
-            if let Some(m) = self.metres(v, &format!("`map_voxel_m` {at}")) {
-                params.map_voxel_m = m;
-            }
-        }
-        if let Some((_, v)) = entries.take("initial_map") {
-            params.initial_map = self.cloud_file(v, &format!("`initial_map` {at}"), base_dir, true);
-        }
-        if let Some((_, v)) = entries.take("global_voxel_m") {
-            if let Some(m) = self.metres(v, &format!("`global_voxel_m` {at}")) {
-                params.global_voxel_m = m;
-            }
-        }
-        if let Some((_, v)) = entries.take("dynamic_threshold_m") {
-            if let Some(m) = self.metres(v, &format!("`dynamic_threshold_m` {at}")) {
-                params.dynamic_threshold_m = Some(m as f32);
-            }
-        }
-        params
-    }
-
-    /// A positive, finite number of metres (below 1e6: anything larger is a typo).
-    pub(crate) fn metres(&mut self, value: &Value<'_>, what: &str) -> Option<f64> {
-        self.number(value, what, "a positive number of metres", |m| {
-            m > 0.0 && m < 1e6
-        })
-    }
-
-    /// A `.pcd` or `.ply` path; `must_exist` for a file that is read.
-    pub(crate) fn cloud_file(
-        &mut self,
-        value: &Value<'_>,
-        what: &str,
-        base_dir: &Path,
-        must_exist: bool,
-    ) -> Option<MapFile> {
-        let path = self.path(value, what, base_dir)?;
-        let Some(format) = CloudFormat::from_path(&path) else {
-            self.error(
-                value.span().start,
+        if t.has("checkpoint_s") && params.map.is_none() {
+            t.error_at_key(
+                "checkpoint_s",
                 format!(
-                    "{what} `{}` must end in .pcd or .ply (the file format follows the \
-                     extension)",
-                    path.display()
+                    "`checkpoint_s` {at} is how often the map is written, but there is no \
+                     `map = \"path\"`; add one or remove `checkpoint_s`"
                 ),
             );
-            return None;
-        };
-        if must_exist && !path.is_file() {
-            self.error(
-                value.span().start,
-                format!("{what}: no file `{}`", path.display()),
-            );
-            return None;
         }
-        Some(MapFile { path, format })
+        if let Some(voxel) = metres(t, "map_voxel_m", m.map_voxel_m) {
+            params.map_voxel_m = voxel;
+        }
+        params.initial_map = cloud_file(t, "initial_map", m.initial_map.as_deref(), true);
+        if let Some(voxel) = metres(t, "global_voxel_m", m.global_voxel_m) {
+            params.global_voxel_m = voxel;
+        }
+        if let Some(threshold) = metres(t, "dynamic_threshold_m", m.dynamic_threshold_m) {
+            params.dynamic_threshold_m = Some(threshold as f32);
+        }
+        Some(params)
     }
+}
+
+/// `key`'s value if it is a positive, finite number of metres (below 1e6: anything
+/// larger is a typo); `None` when it is not written or not that (reported).
+fn metres(t: &mut Check<'_, '_, '_, '_>, key: &str, value: Option<f64>) -> Option<f64> {
+    let ok = t.number(key, value, "a positive number of metres", |m| {
+        m > 0.0 && m < 1e6
+    });
+    value.filter(|_| ok)
+}
+
+/// `key`'s `.pcd` or `.ply` path, resolved; `must_exist` for a file that is read.
+/// `None` when it is not written or not such a path (reported).
+fn cloud_file(
+    t: &mut Check<'_, '_, '_, '_>,
+    key: &str,
+    value: Option<&str>,
+    must_exist: bool,
+) -> Option<MapFile> {
+    if !t.has(key) {
+        return None;
+    }
+    let path = t.file_path(key, value.unwrap_or(""), "a file path")?;
+    let what = t.what(key);
+    let Some(format) = CloudFormat::from_path(&path) else {
+        t.error_at(
+            key,
+            format!(
+                "{what} `{}` must end in .pcd or .ply (the file format follows the \
+                 extension)",
+                path.display()
+            ),
+        );
+        return None;
+    };
+    if must_exist && !path.is_file() {
+        t.error_at(key, format!("{what}: no file `{}`", path.display()));
+        return None;
+    }
+    Some(MapFile { path, format })
 }
 
 /// `key = value` pairs of a mapper node for `lidarflow check`.
@@ -334,17 +344,6 @@ fn describe(p: &MapperParams) -> Vec<(&'static str, String)> {
                 .map_or_else(|| "off".to_string(), |m| m.to_string()),
         ),
     ]
-}
-
-/// The `mapper` kind, for the registry.
-pub const KIND: KindDef = KindDef {
-    name: "mapper",
-    keys: || MAPPER_KEYS.to_vec(),
-    read,
-};
-
-fn read(c: &mut Checker<'_>, t: &mut NodeTable<'_, '_, '_>) -> Option<Arc<dyn KindParams>> {
-    Some(Arc::new(Reader(c).mapper(t.entries, &t.at(), t.base_dir)))
 }
 
 impl KindParams for MapperParams {
