@@ -93,7 +93,7 @@ impl Kind for ExecParams {
             .publishes
             .filter(|_| publishes_ok)
             .map(|_| DataKind::Points);
-        let max_ok = t.integer::<i64>(
+        let max_ok = t.integer(
             "max_points",
             e.max_points,
             1..=MAX_EXEC_POINTS as i128,

@@ -93,11 +93,11 @@ impl Kind for FileParams {
         let looping = t
             .expect("loop", "true or false", true)
             .then_some(f.looping.unwrap_or(false));
-        let frames_ok = t.integer::<i64>("frames", f.frames, 1..=i128::from(i64::MAX), "frames");
+        let frames_ok = t.integer("frames", f.frames, 1..=i128::from(i64::MAX), "frames");
         let frames = f.frames.filter(|_| frames_ok).map(|n| n as u64);
         // `None`: written wrong (reported); `Some(None)`: the biggest file's count.
         let max_points = t
-            .integer::<i64>(
+            .integer(
                 "max_points",
                 f.max_points,
                 1..=MAX_POINTS_LIMIT,

@@ -174,7 +174,7 @@ impl Kind for MapperParams {
         if let Some(voxel) = metres(t, "voxel_size_m", m.voxel_size_m) {
             o.voxel_size_m = voxel;
         }
-        if t.integer::<i64>(
+        if t.integer(
             "max_points_per_voxel",
             m.max_points_per_voxel,
             1..=1000,
@@ -184,7 +184,7 @@ impl Kind for MapperParams {
                 o.max_points_per_voxel = n as usize;
             }
         }
-        if t.integer::<i64>("max_iterations", m.max_iterations, 1..=10_000, "") {
+        if t.integer("max_iterations", m.max_iterations, 1..=10_000, "") {
             if let Some(n) = m.max_iterations {
                 o.max_iterations = n as u32;
             }
