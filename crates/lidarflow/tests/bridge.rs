@@ -310,7 +310,9 @@ buffer = 64
     // bridge_in published.
     wait_until(
         "the connection from the sender to close",
-        Duration::from_secs(30),
+        // Zenoh closes its side when it notices; on a loaded 2-core machine (four builds
+        // beside) that once took over 30 s.
+        Duration::from_secs(90),
         || {
             tcp_sockets(in_pid, port)
                 .iter()
