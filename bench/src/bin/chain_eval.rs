@@ -22,7 +22,7 @@ use clap::Parser;
 use lidarflow_cloud::{label, ClusterBox, Point};
 use lidarflow_filter::Step;
 use lidarflow_sim::{Echo, GroundTruth, PacketSimulator, Scene, Trajectory, Vlp16Config};
-use lidarflow_velodyne::{Decoder, DecoderConfig, FrameInfo, FrameSink, Model};
+use lidarflow_velodyne::{Decoder, DecoderConfig, FrameInfo, FrameSink, Model, PointSink};
 
 #[derive(Parser)]
 #[command(about = "The filter -> ground -> cluster chain of a graph, timed per stage")]
@@ -64,12 +64,14 @@ struct Collect {
     frames: Vec<Vec<Point>>,
 }
 
-impl FrameSink for Collect {
+impl PointSink for Collect {
     fn push(&mut self, point: Point) -> bool {
         self.points.push(point);
         true
     }
+}
 
+impl FrameSink for Collect {
     fn finish(&mut self, frame: &FrameInfo) {
         let points = std::mem::take(&mut self.points);
         if !frame.partial {

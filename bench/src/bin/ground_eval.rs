@@ -17,7 +17,7 @@ use clap::Parser;
 use lidarflow_cloud::{label, Point};
 use lidarflow_segment::{segment, Method, RansacParams, Workspace, ZoneParams};
 use lidarflow_sim::{Class, Echo, GroundTruth, PacketSimulator, Scene, Trajectory, Vlp16Config};
-use lidarflow_velodyne::{Decoder, DecoderConfig, FrameInfo, FrameSink, Model};
+use lidarflow_velodyne::{Decoder, DecoderConfig, FrameInfo, FrameSink, Model, PointSink};
 
 #[derive(Parser)]
 #[command(about = "Ground segmentation accuracy and speed on the simulated street")]
@@ -80,7 +80,7 @@ struct Collect {
     unpaired: usize,
 }
 
-impl FrameSink for Collect {
+impl PointSink for Collect {
     fn push(&mut self, point: Point) -> bool {
         match self.truth.get(self.cursor) {
             Some(&class) => {
@@ -92,7 +92,9 @@ impl FrameSink for Collect {
         self.cursor += 1;
         true
     }
+}
 
+impl FrameSink for Collect {
     fn finish(&mut self, frame: &FrameInfo) {
         let points = std::mem::take(&mut self.points);
         let classes = std::mem::take(&mut self.classes);

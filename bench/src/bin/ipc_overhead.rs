@@ -17,7 +17,7 @@ use std::time::{Duration, Instant};
 use anyhow::{bail, Context};
 use clap::Parser;
 use lidarflow_cloud::{ClusterBox, Point};
-use lidarflow_velodyne::{Decoder, DecoderConfig, FrameInfo, FrameSink};
+use lidarflow_velodyne::{Decoder, DecoderConfig, FrameInfo, FrameSink, PointSink};
 
 #[derive(Parser)]
 #[command(about = "The chain in one process against the same chain as a graph, per frame")]
@@ -48,12 +48,14 @@ struct Collect {
     frames: Vec<(u64, u64, Vec<Point>)>,
 }
 
-impl FrameSink for Collect {
+impl PointSink for Collect {
     fn push(&mut self, point: Point) -> bool {
         self.points.push(point);
         true
     }
+}
 
+impl FrameSink for Collect {
     fn finish(&mut self, frame: &FrameInfo) {
         let points = std::mem::take(&mut self.points);
         self.frames.push((frame.index, frame.last_point_ns, points));

@@ -21,7 +21,7 @@ use lidarflow_cloud::Point;
 use lidarflow_register::traj::{self, Ate, Rpe};
 use lidarflow_register::{Metric, Odometry, OdometryConfig, Pose, Quality};
 use lidarflow_sim::{GroundTruth, PacketSimulator, Scene, Trajectory, Vlp16Config};
-use lidarflow_velodyne::{Decoder, DecoderConfig, FrameInfo, FrameSink, Model};
+use lidarflow_velodyne::{Decoder, DecoderConfig, FrameInfo, FrameSink, Model, PointSink};
 
 /// Seconds of drive when `--seconds` is not given: 150 m at the sim's 5 m/s, long enough
 /// for fifteen-odd disjoint 10 m segments and for the map to reach its working size
@@ -100,11 +100,14 @@ struct Collect {
     frames: Vec<Frame>,
 }
 
-impl FrameSink for Collect {
+impl PointSink for Collect {
     fn push(&mut self, point: Point) -> bool {
         self.current.push(point);
         true
     }
+}
+
+impl FrameSink for Collect {
     fn finish(&mut self, frame: &FrameInfo) {
         let points = std::mem::take(&mut self.current);
         // Only whole revolutions: the stream's first and last frames are partial.

@@ -21,8 +21,8 @@ use std::time::Instant;
 use anyhow::{bail, Context};
 use clap::{Parser, Subcommand};
 use lidarflow_ouster::{
-    Decoder, DecoderConfig, FrameInfo, FrameSink, HeaderType, PacketFormat, Point, Profile,
-    SensorInfo,
+    Decoder, DecoderConfig, FrameInfo, FrameSink, HeaderType, PacketFormat, Point, PointSink,
+    Profile, SensorInfo,
 };
 use lidarflow_pcap::{Filter, Reader};
 use serde_json::json;
@@ -98,7 +98,7 @@ struct BenchSink {
     checksum: f64,
 }
 
-impl FrameSink for BenchSink {
+impl PointSink for BenchSink {
     fn push(&mut self, point: Point) -> bool {
         match self.points.get_mut(self.len) {
             Some(slot) => {
@@ -117,7 +117,9 @@ impl FrameSink for BenchSink {
     fn commit(&mut self, n: usize) {
         self.len += n;
     }
+}
 
+impl FrameSink for BenchSink {
     fn finish(&mut self, _frame: &FrameInfo) {
         self.total_points += self.len as u64;
         self.frames += 1;
@@ -314,12 +316,14 @@ struct DumpSink {
     error: Option<std::io::Error>,
 }
 
-impl FrameSink for DumpSink {
+impl PointSink for DumpSink {
     fn push(&mut self, point: Point) -> bool {
         self.points.push(point);
         true
     }
+}
 
+impl FrameSink for DumpSink {
     fn finish(&mut self, frame: &FrameInfo) {
         let mut write = || -> std::io::Result<()> {
             self.out.write_all(&frame.frame_id.to_le_bytes())?;

@@ -19,7 +19,8 @@ use anyhow::{bail, Context};
 use clap::Parser;
 use lidarflow_pcap::{Filter, Reader};
 use lidarflow_velodyne::{
-    Counters, Decoder, DecoderConfig, FrameEnd, FrameInfo, FrameSink, Model, Point, DATA_PACKET_LEN,
+    Counters, Decoder, DecoderConfig, FrameEnd, FrameInfo, FrameSink, Model, Point, PointSink,
+    DATA_PACKET_LEN,
 };
 use serde_json::json;
 
@@ -161,7 +162,7 @@ impl FrameBuffer {
     }
 }
 
-impl FrameSink for FrameBuffer {
+impl PointSink for FrameBuffer {
     #[inline]
     fn push(&mut self, point: Point) -> bool {
         if self.points.len() < FRAME_CAPACITY_POINTS {
@@ -171,7 +172,9 @@ impl FrameSink for FrameBuffer {
             false
         }
     }
+}
 
+impl FrameSink for FrameBuffer {
     fn finish(&mut self, _frame: &FrameInfo) {
         std::hint::black_box(self.points.as_slice());
         self.frames += 1;
@@ -189,7 +192,7 @@ struct DumpSink<W: Write> {
     error: Option<std::io::Error>,
 }
 
-impl<W: Write> FrameSink for DumpSink<W> {
+impl<W: Write> PointSink for DumpSink<W> {
     fn push(&mut self, p: Point) -> bool {
         let mut record = [0u8; 32];
         record[0..4].copy_from_slice(&self.frame.to_le_bytes());
@@ -206,7 +209,9 @@ impl<W: Write> FrameSink for DumpSink<W> {
         }
         true
     }
+}
 
+impl<W: Write> FrameSink for DumpSink<W> {
     fn finish(&mut self, frame: &FrameInfo) {
         self.frames.push(*frame);
         self.frame += 1;

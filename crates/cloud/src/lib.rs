@@ -1,9 +1,12 @@
-//! Point, FrameHeader, boxes and poses: the data every lidarflow stage shares.
+//! Point, FrameHeader, boxes, poses and the drivers' point sink: the data every lidarflow stage shares.
 //!
 //! Both types are `#[repr(C)]` plain old data and `ZeroCopySend`, so they live in
 //! iceoryx2 shared memory as they are: a topic carries `[Point]` slices with a
 //! [`FrameHeader`] as the user header, and no stage ever serializes either. Side topics
 //! carry [`ClusterBox`]es (a clusterer's) and [`FramePose`]s (a mapper's) the same way.
+//!
+//! Every sensor driver writes its points through a [`PointSink`] and says what it did
+//! with each packet by a [`PacketOutcome`], so a sink is written once for all drivers.
 //!
 //! Point cloud files are `lidarflow-files`' job; with the `shm` feature (which
 //! `lidarflow-bus` turns on) the types are iceoryx2 `ZeroCopySend`, and without it this
@@ -13,8 +16,10 @@ mod boxes;
 mod frame;
 mod point;
 mod pose;
+mod sink;
 
 pub use boxes::ClusterBox;
 pub use frame::{frame_flags, FrameHeader, StageStamp, MAX_STAGES};
 pub use point::{label, Point};
 pub use pose::{pose_quality, FramePose};
+pub use sink::{PacketOutcome, PointSink};

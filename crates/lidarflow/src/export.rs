@@ -6,7 +6,7 @@ use std::process::ExitCode;
 use std::time::Instant;
 
 use anyhow::Context;
-use lidarflow_cloud::{FrameHeader, Point};
+use lidarflow_cloud::{FrameHeader, Point, PointSink};
 use lidarflow_files::{Encoder, Format};
 use lidarflow_kinds::ouster::{OUSTER_IMU_PORT, OUSTER_LIDAR_PORT};
 use lidarflow_pcap::Filter;
@@ -82,12 +82,20 @@ struct FileSink {
     error: Option<anyhow::Error>,
 }
 
-impl FrameSink for FileSink {
+/// One point path for both drivers: points are collected until the frame ends.
+impl PointSink for FileSink {
     fn push(&mut self, point: Point) -> bool {
         self.points.push(point);
         true
     }
 
+    fn push_slice(&mut self, points: &[Point]) -> usize {
+        self.points.extend_from_slice(points);
+        points.len()
+    }
+}
+
+impl FrameSink for FileSink {
     fn finish(&mut self, frame: &FrameInfo) {
         self.write_frame(
             frame.index,
@@ -99,16 +107,6 @@ impl FrameSink for FileSink {
 }
 
 impl lidarflow_ouster::FrameSink for FileSink {
-    fn push(&mut self, point: Point) -> bool {
-        self.points.push(point);
-        true
-    }
-
-    fn push_slice(&mut self, points: &[Point]) -> usize {
-        self.points.extend_from_slice(points);
-        points.len()
-    }
-
     fn finish(&mut self, frame: &lidarflow_ouster::FrameInfo) {
         self.write_frame(
             frame.index,

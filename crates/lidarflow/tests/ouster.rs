@@ -9,7 +9,7 @@ use std::sync::Mutex;
 use std::time::{Duration, Instant};
 
 use lidarflow_cloud::Point;
-use lidarflow_ouster::{Decoder, DecoderConfig, FrameInfo, FrameSink, SensorInfo};
+use lidarflow_ouster::{Decoder, DecoderConfig, FrameInfo, FrameSink, PointSink, SensorInfo};
 
 static SERIAL: Mutex<()> = Mutex::new(());
 
@@ -84,12 +84,14 @@ struct Collect {
     current: Vec<Point>,
 }
 
-impl FrameSink for Collect {
+impl PointSink for Collect {
     fn push(&mut self, point: Point) -> bool {
         self.current.push(point);
         true
     }
+}
 
+impl FrameSink for Collect {
     fn finish(&mut self, _frame: &FrameInfo) {
         self.frames.push(std::mem::take(&mut self.current));
     }

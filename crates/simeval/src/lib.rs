@@ -27,7 +27,7 @@ use lidarflow_sim::{
     Echo, GroundTruth, PacketSimulator, Scene, Trajectory, Vlp16Config, DATA_PACKET_BYTES,
     RETURNS_PER_PACKET,
 };
-use lidarflow_velodyne::{Decoder, DecoderConfig, FrameInfo, FrameSink, Model};
+use lidarflow_velodyne::{Decoder, DecoderConfig, FrameInfo, FrameSink, Model, PointSink};
 
 /// One decoded revolution with the truth of every point.
 #[derive(Debug, Clone)]
@@ -53,7 +53,7 @@ struct Collect {
     unpaired: usize,
 }
 
-impl FrameSink for Collect {
+impl PointSink for Collect {
     fn push(&mut self, point: Point) -> bool {
         match self.returns.get(self.cursor) {
             Some(&t) => {
@@ -71,7 +71,9 @@ impl FrameSink for Collect {
         self.cursor += 1;
         true
     }
+}
 
+impl FrameSink for Collect {
     fn finish(&mut self, frame: &FrameInfo) {
         let points = std::mem::take(&mut self.points);
         let truth = std::mem::take(&mut self.truth);

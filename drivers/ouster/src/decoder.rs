@@ -2,7 +2,7 @@
 
 use std::fmt;
 
-use lidarflow_cloud::Point;
+use lidarflow_cloud::{Point, PointSink};
 
 use crate::format::{
     ImuProfile, LidarPacket, PacketError, PacketFormat, Profile, IMU_PACKET_BYTES,
@@ -97,40 +97,16 @@ pub enum ConfigError {
     },
 }
 
-/// Where the decoder writes points. It never blocks: a full sink refuses points.
+/// Where the decoder writes points: a [`PointSink`] that also takes each frame's field
+/// images and hears when a frame ends. It never blocks: a full sink refuses points.
 ///
 /// Protocol: for each frame, its points one column at a time (columns in measurement
 /// id order; within a column row by row, the first return before the second), written
-/// into [`spare`](Self::spare) room and [`commit`](Self::commit)ted when the sink has
-/// room for a whole column, else offered with [`push_slice`](Self::push_slice); then
-/// `fields` with the frame's images; then `finish`. A sink need only implement `push`
-/// and `finish`.
-pub trait FrameSink {
-    /// Offer a point of the current frame. Return `false` if the frame is full: the
-    /// point is dropped and counted as overflow.
-    fn push(&mut self, point: Point) -> bool;
-    /// Offer several points of the current frame at once (the decoder hands over one
-    /// column at a time); return how many were taken, from the front. The default
-    /// calls [`push`](Self::push) for each until one is refused; a sink backed by
-    /// contiguous storage should copy the slice.
-    fn push_slice(&mut self, points: &[Point]) -> usize {
-        for (i, p) in points.iter().enumerate() {
-            if !self.push(*p) {
-                return i;
-            }
-        }
-        points.len()
-    }
-    /// Writable room at the end of the sink's storage for the current frame (e.g. the
-    /// rest of a loaned iceoryx2 sample), so the decoder writes points in place and then
-    /// calls [`commit`](Self::commit): no copy. The default offers none, and the decoder
-    /// uses [`push_slice`](Self::push_slice).
-    fn spare(&mut self) -> &mut [Point] {
-        &mut []
-    }
-    /// The first `n` points of the slice the last [`spare`](Self::spare) returned are now
-    /// part of the frame.
-    fn commit(&mut self, _n: usize) {}
+/// into [`spare`](PointSink::spare) room and [`commit`](PointSink::commit)ted when the
+/// sink has room for a whole column, else offered with
+/// [`push_slice`](PointSink::push_slice); then `fields` with the frame's images; then
+/// `finish`. A sink need only implement `push` and `finish`.
+pub trait FrameSink: PointSink {
     /// The finished frame's field images (RANGE, SIGNAL, NEAR_IR, …), valid during the
     /// call. The default ignores them.
     fn fields(&mut self, _fields: &FrameFields, _frame: &FrameInfo) {}
@@ -392,23 +368,11 @@ pub enum DropReason {
     Duplicate,
 }
 
-/// What [`Decoder::push_packet`] did with a payload.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum PacketOutcome {
-    /// A lidar packet, added to its frame.
-    Lidar {
-        /// Points the sink accepted during this call (frames it closed).
-        points: u32,
-        /// Frames this call closed (sink `finish` calls).
-        frames_finished: u32,
-    },
-    /// A 48-byte IMU packet: counted and skipped (see [`crate::ImuSample::parse`]).
-    Imu,
-    /// A valid lidar packet that was not used: counted.
-    Dropped(DropReason),
-    /// Not a valid lidar packet for this metadata: counted by reason.
-    Rejected(PacketError),
-}
+/// What [`Decoder::push_packet`] did with a payload: `Points` for a lidar packet added
+/// to its frame, `Auxiliary` for a 48-byte IMU packet (counted and skipped, see
+/// [`crate::ImuSample::parse`]), `Dropped` for a valid lidar packet not used (counted by
+/// [`DropReason`]), `Rejected` for one not valid for this metadata (counted by reason).
+pub type PacketOutcome = lidarflow_cloud::PacketOutcome<PacketError, DropReason>;
 
 /// One frame being assembled.
 #[derive(Debug, Clone)]
@@ -841,7 +805,7 @@ impl Decoder {
         if payload.len() != self.format.packet_bytes {
             if payload.len() == IMU_PACKET_BYTES && self.imu_profile == ImuProfile::Legacy {
                 self.counters.imu_packets += 1;
-                return PacketOutcome::Imu;
+                return PacketOutcome::Auxiliary;
             }
             let warning = self.size_mismatch(payload.len());
             self.warn(warning);
@@ -956,7 +920,7 @@ impl Decoder {
 
         if !self.add_packet(slot, &packet, host_time_ns) {
             return if emitted.frames > 0 {
-                PacketOutcome::Lidar {
+                PacketOutcome::Points {
                     points: emitted.points,
                     frames_finished: emitted.frames,
                 }
@@ -981,7 +945,7 @@ impl Decoder {
             self.close(oldest, FrameEnd::NextFrame, sink, &mut emitted);
             self.oldest = newer;
         }
-        PacketOutcome::Lidar {
+        PacketOutcome::Points {
             points: emitted.points,
             frames_finished: emitted.frames,
         }

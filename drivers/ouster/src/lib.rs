@@ -7,8 +7,12 @@
 //!   or FUSA header; any channel count and lidar mode; `column_window`), checks the CRC-64
 //!   where FW ≥ 3.0 sends one, assembles frames by frame id (reordering, init id changes
 //!   and the 16-bit wrap tolerated; missing packets and columns counted; partial frames
-//!   flagged) and writes [`Point`]s through a [`FrameSink`] (in place into the sink's
-//!   storage when it offers [`FrameSink::spare`] room, e.g. a loaned iceoryx2 sample).
+//!   flagged) and writes [`Point`]s through a [`FrameSink`] (a [`PointSink`], the
+//!   point-writing trait shared by every driver, plus `fields` and `finish` at each
+//!   frame's end; in place into the sink's storage when it offers [`PointSink::spare`]
+//!   room, e.g. a loaned iceoryx2 sample). [`PacketOutcome`] is the shared
+//!   `lidarflow_cloud::PacketOutcome` with this driver's [`PacketError`] and
+//!   [`DropReason`].
 //!   Legacy 48-byte IMU packets are counted and skipped ([`ImuSample::parse`] reads them).
 //!   Metadata that does not fit the packets (size, serial number, lidar mode) is counted
 //!   per packet and explained once by a [`Warning`] ([`Decoder::take_warning`]).
@@ -27,11 +31,13 @@
 //! points (counted). Signal and near-IR are in [`FrameFields`] only.
 //!
 //! ```
-//! use lidarflow_ouster::{Decoder, DecoderConfig, FrameInfo, FrameSink, Point, SensorInfo};
+//! use lidarflow_ouster::{Decoder, DecoderConfig, FrameInfo, FrameSink, Point, PointSink, SensorInfo};
 //!
 //! struct Collect(Vec<Point>, usize);
-//! impl FrameSink for Collect {
+//! impl PointSink for Collect {
 //!     fn push(&mut self, p: Point) -> bool { self.0.push(p); true }
+//! }
+//! impl FrameSink for Collect {
 //!     fn finish(&mut self, _frame: &FrameInfo) { self.1 += 1; }
 //! }
 //!
@@ -70,7 +76,7 @@ pub use format::{
     Profile, IMU_PACKET_BYTES, LIDAR_PACKET_TYPE,
 };
 pub use frame::{Field, FrameFields};
-pub use lidarflow_cloud::Point;
+pub use lidarflow_cloud::{Point, PointSink};
 pub use lut::{LutEntry, XyzLut};
 pub use metadata::{
     default_beam_origin_mm, identity, FirmwareVersion, LidarMode, MetadataError, MetadataLayout,

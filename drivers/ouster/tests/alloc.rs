@@ -7,7 +7,8 @@ use lidarflow_testkit::{allocations_in, CountingAllocator};
 
 use common::synth::{self, frame_packets};
 use lidarflow_ouster::{
-    Decoder, DecoderConfig, FrameFields, FrameInfo, FrameSink, Point, Profile, SensorInfo,
+    Decoder, DecoderConfig, FrameFields, FrameInfo, FrameSink, Point, PointSink, Profile,
+    SensorInfo,
 };
 
 #[global_allocator]
@@ -21,7 +22,7 @@ struct FixedSink {
     range_sum: u64,
 }
 
-impl FrameSink for FixedSink {
+impl PointSink for FixedSink {
     fn push(&mut self, point: Point) -> bool {
         if self.points.len() == self.points.capacity() {
             return false;
@@ -35,7 +36,9 @@ impl FrameSink for FixedSink {
         self.points.extend_from_slice(&points[..n]);
         n
     }
+}
 
+impl FrameSink for FixedSink {
     fn fields(&mut self, fields: &FrameFields, _frame: &FrameInfo) {
         self.range_sum += fields.value(lidarflow_ouster::Field::Range, 3, 100) as u64;
     }

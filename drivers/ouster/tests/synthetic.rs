@@ -21,7 +21,7 @@ fn decode(info: &SensorInfo, config: DecoderConfig, packets: &[Vec<u8>]) -> (Dec
     for (i, p) in packets.iter().enumerate() {
         let outcome = decoder.push_packet(p, i as u64 * 1_000, &mut sink);
         assert!(
-            matches!(outcome, PacketOutcome::Lidar { .. }),
+            matches!(outcome, PacketOutcome::Points { .. }),
             "{outcome:?}"
         );
     }
@@ -39,12 +39,15 @@ fn check_round_trip(info: &SensorInfo) {
         frames: usize,
         expected_points: usize,
     }
-    impl lidarflow_ouster::FrameSink for Check<'_> {
+    impl lidarflow_ouster::PointSink for Check<'_> {
         fn push(&mut self, p: lidarflow_ouster::Point) -> bool {
             assert!(p.x.is_finite() && p.y.is_finite() && p.z.is_finite());
             self.points += 1;
             true
         }
+    }
+
+    impl lidarflow_ouster::FrameSink for Check<'_> {
         fn fields(
             &mut self,
             fields: &lidarflow_ouster::FrameFields,
@@ -341,10 +344,13 @@ fn xyz_follows_the_spec_formula_with_a_vertical_beam_offset() {
 fn destaggering_rolls_each_row_by_its_shift() {
     let i = info(Profile::Rng15Rfl8Nir8, 16, "512x20", (0, 511), "v2.3.0");
     struct Grab(Vec<u8>, Vec<u8>);
-    impl lidarflow_ouster::FrameSink for Grab {
+    impl lidarflow_ouster::PointSink for Grab {
         fn push(&mut self, _p: lidarflow_ouster::Point) -> bool {
             true
         }
+    }
+
+    impl lidarflow_ouster::FrameSink for Grab {
         fn fields(&mut self, f: &lidarflow_ouster::FrameFields, _i: &lidarflow_ouster::FrameInfo) {
             f.write_row_major_le(Field::Reflectivity, &mut self.0);
             f.write_destaggered_row_major_le(Field::Reflectivity, &mut self.1);
@@ -407,7 +413,7 @@ struct SpareSink {
     kept: Vec<lidarflow_ouster::Point>,
 }
 
-impl lidarflow_ouster::FrameSink for SpareSink {
+impl lidarflow_ouster::PointSink for SpareSink {
     fn push(&mut self, p: lidarflow_ouster::Point) -> bool {
         match self.storage.get_mut(self.len) {
             Some(slot) => {
@@ -424,6 +430,9 @@ impl lidarflow_ouster::FrameSink for SpareSink {
     fn commit(&mut self, n: usize) {
         self.len += n;
     }
+}
+
+impl lidarflow_ouster::FrameSink for SpareSink {
     fn finish(&mut self, frame: &lidarflow_ouster::FrameInfo) {
         self.frames.push((frame.points, frame.overflow_points));
         self.kept = self.storage[..self.len].to_vec();

@@ -5,8 +5,8 @@
 #![allow(clippy::unwrap_used)]
 
 use lidarflow_ouster::{
-    Decoder, DecoderConfig, FrameInfo, FrameSink, HeaderType, MetadataLayout, Point, Profile,
-    SensorInfo,
+    Decoder, DecoderConfig, FrameInfo, FrameSink, HeaderType, MetadataLayout, Point, PointSink,
+    Profile, SensorInfo,
 };
 
 use crate::ouster::{
@@ -24,11 +24,14 @@ struct Collect {
     frames: Vec<(FrameInfo, Vec<Point>)>,
 }
 
-impl FrameSink for Collect {
+impl PointSink for Collect {
     fn push(&mut self, point: Point) -> bool {
         self.current.push(point);
         true
     }
+}
+
+impl FrameSink for Collect {
     fn finish(&mut self, frame: &FrameInfo) {
         self.frames
             .push((*frame, std::mem::take(&mut self.current)));

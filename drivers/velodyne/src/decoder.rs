@@ -2,7 +2,7 @@
 
 use std::fmt;
 
-use lidarflow_cloud::Point;
+use lidarflow_cloud::{Point, PointSink};
 
 use crate::azimuth::{
     crosses_cut, estimate_rotation_rate, forward_cdeg, relative_to_cut, wrap_cdeg, AzimuthWindow,
@@ -151,14 +151,14 @@ pub enum ConfigError {
     },
 }
 
-/// Where the decoder writes points. It never blocks: a full sink refuses points.
+/// Where the decoder writes points: a [`PointSink`] that also hears when a frame ends.
+/// It never blocks: a full sink refuses points.
 ///
-/// Protocol: `push` the points of the current frame, in firing order; `finish` ends the
-/// frame (with its summary) and the next `push` belongs to the next frame.
-pub trait FrameSink {
-    /// Offer a point of the current frame. Return `false` if the frame is full: the point
-    /// is dropped and counted as overflow.
-    fn push(&mut self, point: Point) -> bool;
+/// Protocol: [`push`](PointSink::push) the points of the current frame, in firing order
+/// (the decoder only pushes, one point at a time: it never asks for
+/// [`spare`](PointSink::spare) room); `finish` ends the frame (with its summary) and the
+/// next `push` belongs to the next frame.
+pub trait FrameSink: PointSink {
     /// The current frame is complete; `frame` describes it.
     fn finish(&mut self, frame: &FrameInfo);
 }
@@ -313,21 +313,10 @@ impl fmt::Display for Warning {
     }
 }
 
-/// What [`Decoder::push_packet`] did with a payload.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum PacketOutcome {
-    /// A data packet, decoded.
-    Data {
-        /// Points the sink accepted from this packet.
-        points: u32,
-        /// Frames this packet closed (sink `finish` calls).
-        frames_finished: u32,
-    },
-    /// A 512-byte position packet: counted and skipped (see [`crate::parse_position_packet`]).
-    Position,
-    /// Not a valid packet: counted by reason and skipped.
-    Rejected(PacketError),
-}
+/// What [`Decoder::push_packet`] did with a payload: `Points` for a data packet,
+/// `Auxiliary` for a 512-byte position packet (counted and skipped, see
+/// [`crate::parse_position_packet`]), `Rejected` for an invalid one; never `Dropped`.
+pub type PacketOutcome = lidarflow_cloud::PacketOutcome<PacketError>;
 
 /// Per-laser values precomputed from the calibration.
 #[derive(Debug, Clone, Copy)]
@@ -555,7 +544,7 @@ impl Decoder {
     ) -> PacketOutcome {
         if payload.len() == POSITION_PACKET_LEN {
             self.counters.position_packets += 1;
-            return PacketOutcome::Position;
+            return PacketOutcome::Auxiliary;
         }
         let packet = match DataPacket::parse(payload) {
             Ok(packet) => packet,
@@ -779,7 +768,7 @@ impl Decoder {
                 }
             }
         }
-        PacketOutcome::Data {
+        PacketOutcome::Points {
             points,
             frames_finished: frames,
         }
@@ -991,11 +980,14 @@ mod tests {
 
     struct Collect(Vec<Point>);
 
-    impl FrameSink for Collect {
+    impl PointSink for Collect {
         fn push(&mut self, point: Point) -> bool {
             self.0.push(point);
             true
         }
+    }
+
+    impl FrameSink for Collect {
         fn finish(&mut self, _frame: &FrameInfo) {}
     }
 

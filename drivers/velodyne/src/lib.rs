@@ -1,16 +1,21 @@
 //! Velodyne VLP-16 / Puck Hi-Res / VLP-32C / HDL-32E packets -> points, and frame assembly.
 //!
 //! Pure: a UDP payload (`&[u8]`) and the packet's capture or host time go in, [`Point`]s
-//! come out through a caller-provided [`FrameSink`]; no sockets, files or clocks, and no
-//! allocation per packet. The byte layout, formulas and pitfalls this follows are
-//! `shared/spec/lidar_formats.md` §1; each formula in the code cites its source.
+//! come out through a caller-provided [`FrameSink`] (a [`PointSink`], the point-writing
+//! trait shared by every driver, plus `finish` at each frame's end); no sockets, files or
+//! clocks, and no allocation per packet. [`PacketOutcome`] is the shared
+//! `lidarflow_cloud::PacketOutcome` with this driver's [`PacketError`]. The byte
+//! layout, formulas and pitfalls this follows are `shared/spec/lidar_formats.md` §1;
+//! each formula in the code cites its source.
 //!
 //! ```
-//! use lidarflow_velodyne::{Decoder, DecoderConfig, FrameInfo, FrameSink, Model, Point};
+//! use lidarflow_velodyne::{Decoder, DecoderConfig, FrameInfo, FrameSink, Model, Point, PointSink};
 //!
 //! struct Collect(Vec<Point>, Vec<FrameInfo>);
-//! impl FrameSink for Collect {
+//! impl PointSink for Collect {
 //!     fn push(&mut self, p: Point) -> bool { self.0.push(p); true }
+//! }
+//! impl FrameSink for Collect {
 //!     fn finish(&mut self, f: &FrameInfo) { self.1.push(*f) }
 //! }
 //!
@@ -50,7 +55,7 @@ pub use decoder::{
     DEFAULT_MAX_FRAME_SPAN_NS, DEFAULT_MAX_RANGE_M, DEFAULT_MIN_RANGE_M, LOST_PACKET_MAX_GAP_NS,
     RETURN_INDEX_LAST, RETURN_INDEX_STRONGEST,
 };
-pub use lidarflow_cloud::Point;
+pub use lidarflow_cloud::{Point, PointSink};
 pub use model::{Model, ModelSpec, UnknownModel, ALL_MODELS};
 pub use packet::{
     parse_position_packet, DataPacket, PacketError, PositionPacket, PpsStatus, ReturnMode,

@@ -5,7 +5,9 @@ mod common;
 use lidarflow_testkit::{allocations_in, CountingAllocator};
 
 use common::PacketBuilder;
-use lidarflow_velodyne::{Decoder, DecoderConfig, FrameInfo, FrameSink, Model, Point, ReturnMode};
+use lidarflow_velodyne::{
+    Decoder, DecoderConfig, FrameInfo, FrameSink, Model, Point, PointSink, ReturnMode,
+};
 
 #[global_allocator]
 static GLOBAL: CountingAllocator = CountingAllocator;
@@ -18,7 +20,7 @@ struct FixedSink {
     last: Option<FrameInfo>,
 }
 
-impl FrameSink for FixedSink {
+impl PointSink for FixedSink {
     fn push(&mut self, point: Point) -> bool {
         if self.points.len() == self.points.capacity() {
             return false;
@@ -26,7 +28,9 @@ impl FrameSink for FixedSink {
         self.points.push(point);
         true
     }
+}
 
+impl FrameSink for FixedSink {
     fn finish(&mut self, frame: &FrameInfo) {
         self.frames += 1;
         self.last = Some(*frame);

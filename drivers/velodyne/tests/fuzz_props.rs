@@ -117,7 +117,7 @@ fn random_payloads_never_panic_and_are_all_counted() {
             };
             let outcome = decoder.push_packet(&p, host_ns, &mut sink);
             pushed += 1;
-            if let PacketOutcome::Data { points, .. } = outcome {
+            if let PacketOutcome::Points { points, .. } = outcome {
                 assert!(points <= 384 * 2);
             }
             let _ = parse_position_packet(&p);

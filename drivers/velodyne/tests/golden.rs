@@ -228,7 +228,7 @@ fn gadomski_single_packet_values() {
     let points = &sink.frames[0].1;
     assert_eq!(
         outcome,
-        PacketOutcome::Data {
+        PacketOutcome::Points {
             points: points.len() as u32,
             frames_finished: 0
         }
@@ -300,7 +300,7 @@ fn position_packet_is_parsed_and_never_taken_for_data() {
     let mut sink = CollectSink::default();
     assert_eq!(
         decoder.push_packet(&record.payload, record.time_ns, &mut sink),
-        PacketOutcome::Position
+        PacketOutcome::Auxiliary
     );
     assert_eq!(decoder.flush(&mut sink), None);
     let c = decoder.counters();

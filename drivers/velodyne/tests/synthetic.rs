@@ -81,7 +81,7 @@ fn dual_return_emits_both_returns_once_each_with_their_type() {
     let outcome = d.push_packet(&b.build(), HOUR0_NS + 1_000_000_000, &mut sink);
     assert_eq!(
         outcome,
-        PacketOutcome::Data {
+        PacketOutcome::Points {
             points: 30,
             frames_finished: 0
         }
@@ -568,7 +568,7 @@ fn configured_return_mode_overrides_the_byte_and_warns_once() {
     let mut d = decoder(config);
     assert!(matches!(
         d.push_packet(&no_bytes, HOUR0_NS, &mut sink),
-        PacketOutcome::Data { points: 384, .. }
+        PacketOutcome::Points { points: 384, .. }
     ));
     let warning = d
         .take_warning()

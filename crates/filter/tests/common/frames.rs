@@ -5,7 +5,7 @@ use lidarflow_sim::{
     GroundTruth, PacketSimulator, Scene, Trajectory, Vlp16Config, DATA_PACKET_BYTES,
     RETURNS_PER_PACKET,
 };
-use lidarflow_velodyne::{Decoder, DecoderConfig, FrameInfo, FrameSink, Model};
+use lidarflow_velodyne::{Decoder, DecoderConfig, FrameInfo, FrameSink, Model, PointSink};
 
 /// Street layout seed of [`street_frames`] and [`merged_street_cloud`].
 pub const STREET_SEED: u64 = 7;
@@ -22,12 +22,14 @@ struct Collect {
     frames: Vec<Frame>,
 }
 
-impl FrameSink for Collect {
+impl PointSink for Collect {
     fn push(&mut self, point: Point) -> bool {
         self.current.push(point);
         true
     }
+}
 
+impl FrameSink for Collect {
     fn finish(&mut self, frame: &FrameInfo) {
         let points = std::mem::take(&mut self.current);
         if !frame.partial {

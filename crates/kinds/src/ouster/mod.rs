@@ -5,7 +5,6 @@ mod params;
 pub use params::*;
 
 use anyhow::Context;
-use lidarflow_cloud::Point;
 use lidarflow_ouster::{
     Decoder, DecoderConfig, DropReason, FrameInfo, FrameSink, PacketOutcome, SensorInfo,
 };
@@ -178,28 +177,9 @@ fn report(stage: &Stage<'_>, decoder: &Decoder, imu_port_packets: u64, foreign: 
     );
 }
 
+/// Points go through the shared `PointSink` of `ShmSink` (the decoder writes each
+/// column into the loaned sample's spare room); a finished frame is sent.
 impl FrameSink for ShmSink<'_, '_> {
-    fn push(&mut self, point: Point) -> bool {
-        ShmSink::push(self, point)
-    }
-
-    /// The rest of the loaned sample: the decoder writes each column's points there.
-    fn spare(&mut self) -> &mut [Point] {
-        if !self.loan() {
-            return &mut [];
-        }
-        match self.writer.as_mut() {
-            Some(writer) => writer.spare_mut(),
-            None => &mut [],
-        }
-    }
-
-    fn commit(&mut self, n: usize) {
-        if let Some(writer) = self.writer.as_mut() {
-            writer.commit(n);
-        }
-    }
-
     fn finish(&mut self, frame: &FrameInfo) {
         let done = FrameDone {
             sequence: frame.index,

@@ -14,7 +14,7 @@ use lidarflow_pcap::{Filter, Pacer, Reader};
 use lidarflow_profile::clock::monotonic_ns;
 
 use lidarflow_bus::{FramePublisher, FrameWriter};
-use lidarflow_cloud::{frame_flags, FrameHeader, Point};
+use lidarflow_cloud::{frame_flags, FrameHeader, Point, PointSink};
 
 use crate::udp::{Datagram, UdpInput};
 use crate::Stage;
@@ -182,8 +182,9 @@ pub fn open_capture(path: &Path) -> anyhow::Result<Reader<BufReader<File>>> {
     Reader::new(BufReader::new(file)).with_context(|| format!("capture {}", path.display()))
 }
 
-/// Writes a sensor driver's points straight into a loaned shared-memory frame; each
-/// sensor kind implements its driver's `FrameSink` on it.
+/// Writes a sensor driver's points straight into a loaned shared-memory frame: one
+/// [`PointSink`] for every driver, and each sensor kind implements its driver's
+/// `FrameSink` (`finish`) on it.
 pub(crate) struct ShmSink<'a, 'g> {
     pub stage: &'a mut Stage<'g>,
     pub publisher: &'a FramePublisher,
@@ -252,11 +253,6 @@ impl<'a, 'g> ShmSink<'a, 'g> {
         }
     }
 
-    /// Appends one point; false when the frame is full or no sample could be loaned.
-    pub fn push(&mut self, point: Point) -> bool {
-        self.loan() && self.writer.as_mut().is_some_and(|w| w.push(point))
-    }
-
     /// Sends the frame filled so far; `hint` says which settings size the topic.
     pub fn send(&mut self, frame: &FrameDone, hint: &str) {
         self.loan_failed = false;
@@ -301,6 +297,32 @@ impl<'a, 'g> ShmSink<'a, 'g> {
                 frame.overflow_points,
                 self.publisher.max_points()
             ));
+        }
+    }
+}
+
+/// The one point path of every sensor kind: points go in place into the loaned sample.
+impl PointSink for ShmSink<'_, '_> {
+    /// Appends one point; false when the frame is full or no sample could be loaned.
+    fn push(&mut self, point: Point) -> bool {
+        self.loan() && self.writer.as_mut().is_some_and(|w| w.push(point))
+    }
+
+    /// The rest of the loaned sample: a decoder that asks writes its points there.
+    fn spare(&mut self) -> &mut [Point] {
+        if !self.loan() {
+            return &mut [];
+        }
+        match self.writer.as_mut() {
+            Some(writer) => writer.spare_mut(),
+            None => &mut [],
+        }
+    }
+
+    /// The first `n` points written into the last `spare` are part of the frame.
+    fn commit(&mut self, n: usize) {
+        if let Some(writer) = self.writer.as_mut() {
+            writer.commit(n);
         }
     }
 }

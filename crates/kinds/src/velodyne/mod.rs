@@ -7,7 +7,6 @@ pub use params::*;
 use std::path::Path;
 
 use anyhow::Context;
-use lidarflow_cloud::Point;
 use lidarflow_pcap::Pacer;
 use lidarflow_profile::clock::{monotonic_ns, realtime_ns};
 use lidarflow_velodyne::{
@@ -64,7 +63,7 @@ pub fn run(stage: &mut Stage<'_>, params: &VelodyneParams) -> anyhow::Result<()>
         };
         sink.received_ns = monotonic_ns();
         match decoder.push_packet(&buf[..len], host_time_ns, &mut sink) {
-            PacketOutcome::Data { .. } | PacketOutcome::Position => {}
+            PacketOutcome::Points { .. } | PacketOutcome::Auxiliary => {}
             PacketOutcome::Rejected(reason) => {
                 sink.stage.recorder.bad_packets(1);
                 seen_rejects += 1;
@@ -133,11 +132,9 @@ fn report(stage: &Stage<'_>, decoder: &Decoder, foreign: u64) {
     );
 }
 
+/// Points go through the shared `PointSink` of `ShmSink` (the decoder pushes them one
+/// at a time); a finished frame is sent.
 impl FrameSink for ShmSink<'_, '_> {
-    fn push(&mut self, point: Point) -> bool {
-        ShmSink::push(self, point)
-    }
-
     fn finish(&mut self, frame: &FrameInfo) {
         let done = FrameDone {
             sequence: frame.index,

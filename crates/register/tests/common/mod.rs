@@ -5,7 +5,7 @@
 use lidarflow_cloud::Point;
 use lidarflow_register::Pose;
 use lidarflow_sim::{Echo, GroundTruth, PacketSimulator, Scene, Trajectory, Vlp16Config};
-use lidarflow_velodyne::{Decoder, DecoderConfig, FrameInfo, FrameSink, Model};
+use lidarflow_velodyne::{Decoder, DecoderConfig, FrameInfo, FrameSink, Model, PointSink};
 
 /// One decoded revolution.
 pub struct Frame {
@@ -22,11 +22,14 @@ struct Collect {
     frames: Vec<(Vec<Point>, FrameInfo)>,
 }
 
-impl FrameSink for Collect {
+impl PointSink for Collect {
     fn push(&mut self, point: Point) -> bool {
         self.current.push(point);
         true
     }
+}
+
+impl FrameSink for Collect {
     fn finish(&mut self, frame: &FrameInfo) {
         self.frames
             .push((std::mem::take(&mut self.current), *frame));

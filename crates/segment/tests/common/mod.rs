@@ -4,7 +4,7 @@
 
 use lidarflow_cloud::Point;
 use lidarflow_sim::{Class, Echo, GroundTruth, PacketSimulator, Scene, Trajectory, Vlp16Config};
-use lidarflow_velodyne::{Decoder, DecoderConfig, FrameInfo, FrameSink, Model};
+use lidarflow_velodyne::{Decoder, DecoderConfig, FrameInfo, FrameSink, Model, PointSink};
 
 /// One decoded VLP-16 revolution and the truth class of each of its points.
 pub struct Frame {
@@ -23,7 +23,7 @@ struct Collect {
     frames: Vec<Frame>,
 }
 
-impl FrameSink for Collect {
+impl PointSink for Collect {
     fn push(&mut self, point: Point) -> bool {
         self.points.push(point);
         self.classes.push(
@@ -35,7 +35,9 @@ impl FrameSink for Collect {
         self.cursor += 1;
         true
     }
+}
 
+impl FrameSink for Collect {
     fn finish(&mut self, frame: &FrameInfo) {
         let points = std::mem::take(&mut self.points);
         let classes = std::mem::take(&mut self.classes);

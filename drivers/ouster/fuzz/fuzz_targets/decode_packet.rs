@@ -8,17 +8,20 @@ use std::sync::OnceLock;
 use libfuzzer_sys::fuzz_target;
 use lidarflow_ouster::{
     CrcCheck, Decoder, DecoderConfig, FrameInfo, FrameSink, ImuSample, LidarPacket, PacketFormat,
-    Point, Profile, SensorInfo,
+    Point, PointSink, Profile, SensorInfo,
 };
 
 struct CountSink(usize);
 
-impl FrameSink for CountSink {
+impl PointSink for CountSink {
     fn push(&mut self, point: Point) -> bool {
         assert!(point.x.is_finite() && point.y.is_finite() && point.z.is_finite());
         self.0 += 1;
         self.0 < 1_000_000
     }
+}
+
+impl FrameSink for CountSink {
     fn finish(&mut self, _frame: &FrameInfo) {
         self.0 = 0;
     }

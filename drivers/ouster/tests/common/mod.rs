@@ -6,7 +6,7 @@ use std::fs::File;
 use std::io::BufReader;
 use std::path::PathBuf;
 
-use lidarflow_ouster::{Field, FrameFields, FrameInfo, FrameSink, Point, SensorInfo};
+use lidarflow_ouster::{Field, FrameFields, FrameInfo, FrameSink, Point, PointSink, SensorInfo};
 use lidarflow_pcap::{Filter, Reader};
 use md5::{Digest, Md5};
 
@@ -139,12 +139,14 @@ pub struct Collect {
     pub copies: Vec<FrameCopy>,
 }
 
-impl FrameSink for Collect {
+impl PointSink for Collect {
     fn push(&mut self, point: Point) -> bool {
         self.current.push(point);
         true
     }
+}
 
+impl FrameSink for Collect {
     fn fields(&mut self, fields: &FrameFields, _frame: &FrameInfo) {
         self.digests.push(digests(fields));
         let (h, w) = (fields.height(), fields.width());

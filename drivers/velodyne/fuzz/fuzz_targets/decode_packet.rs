@@ -5,17 +5,20 @@
 use libfuzzer_sys::fuzz_target;
 use lidarflow_velodyne::{
     parse_position_packet, AzimuthInterpolation, Decoder, DecoderConfig, FrameInfo, FrameSink,
-    Point, ReturnMode, ALL_MODELS,
+    Point, PointSink, ReturnMode, ALL_MODELS,
 };
 
 struct CountSink(usize);
 
-impl FrameSink for CountSink {
+impl PointSink for CountSink {
     fn push(&mut self, point: Point) -> bool {
         assert!(point.x.is_finite() && point.y.is_finite() && point.z.is_finite());
         self.0 += 1;
         self.0 < 100_000
     }
+}
+
+impl FrameSink for CountSink {
     fn finish(&mut self, _frame: &FrameInfo) {
         self.0 = 0;
     }

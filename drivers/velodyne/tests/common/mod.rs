@@ -3,7 +3,7 @@
 
 use std::path::PathBuf;
 
-use lidarflow_velodyne::{FrameInfo, FrameSink, Point, DATA_PACKET_LEN};
+use lidarflow_velodyne::{FrameInfo, FrameSink, Point, PointSink, DATA_PACKET_LEN};
 
 /// `../../../shared/data/velodyne` beside the checkout, or `None` (with a message) when
 /// absent: the captures are not part of the repository.
@@ -89,7 +89,7 @@ pub struct CollectSink {
     pub capacity: Option<usize>,
 }
 
-impl FrameSink for CollectSink {
+impl PointSink for CollectSink {
     fn push(&mut self, point: Point) -> bool {
         if self.capacity.is_some_and(|c| self.current.len() >= c) {
             return false;
@@ -97,7 +97,9 @@ impl FrameSink for CollectSink {
         self.current.push(point);
         true
     }
+}
 
+impl FrameSink for CollectSink {
     fn finish(&mut self, frame: &FrameInfo) {
         assert_eq!(
             frame.points,
