@@ -1113,3 +1113,66 @@ fn messages_name_the_key_and_value_written_voxel_m_not_leaf_m() {
     );
     assert!(!message.contains("leaf_m"), "{message}");
 }
+
+/// A kind's table is read with serde; a misspelt required key is both missing and
+/// unknown, and the unknown one gets its suggestion even though the node cannot be
+/// built (the old readers said only "has no `model`").
+#[test]
+fn a_misspelt_required_key_is_named_missing_and_suggested() {
+    let text = "name = \"g\"\n[nodes.lidar]\nkind = \"velodyne\"\nmoel = \"VLP-16\"\n\
+                source = \"sim://street\"\n";
+    let err = parse(text, Path::new("g.toml")).expect_err("refused");
+    let messages: Vec<String> = err
+        .items
+        .iter()
+        .map(|d| format!("{}:{}: {}", d.line, d.column, d.message))
+        .collect();
+    assert_eq!(messages.len(), 2, "{messages:#?}");
+    assert!(
+        messages[0].starts_with("2:8: node `lidar` (kind velodyne) has no `model`"),
+        "{messages:#?}"
+    );
+    assert!(
+        messages[1].starts_with(
+            "4:1: unknown key `moel` in node `lidar` (kind velodyne); did you mean `model`?"
+        ),
+        "{messages:#?}"
+    );
+}
+
+/// Inside an inline table only the key at fault is dropped before the table is read
+/// again, so every problem of a filter step is found (the old reader stopped at the
+/// first), each in the kind's own words.
+#[test]
+fn every_problem_of_an_inline_table_is_reported() {
+    let text = "name = \"g\"\n[nodes.src]\nkind = \"synthetic\"\n[nodes.f]\nkind = \"filter\"\n\
+                input = \"src\"\nstatistical = { k = 1, std_ratio = -1, kk = 3 }\n";
+    let err = parse(text, Path::new("g.toml")).expect_err("refused");
+    let messages: Vec<String> = err
+        .items
+        .iter()
+        .map(|d| format!("{}:{}: {}", d.line, d.column, d.message))
+        .collect();
+    assert_eq!(
+        messages,
+        [
+            "7:21: `k` of `statistical` in node `f` must be an integer from 2 to 10000 \
+             (neighbours), found 1",
+            "7:36: `std_ratio` of `statistical` in node `f` must be a positive number, found -1",
+            "7:40: unknown key `kk` in `statistical` in node `f`; did you mean `k`?",
+        ]
+    );
+}
+
+/// A value of the wrong type is reported in the kind's words, with the range it must be
+/// in, exactly as one of the right type out of the range.
+#[test]
+fn a_wrong_type_and_a_wrong_value_read_the_same() {
+    let relay =
+        |value: &str| format!("name = \"g\"\n[nodes.src]\nkind = \"synthetic\"\nrings = {value}\n");
+    let (_, _, typed) = one_problem(&relay("\"sixteen\""));
+    let (_, _, ranged) = one_problem(&relay("200"));
+    let expect = "`rings` in node `src` must be an integer from 1 to 128, found";
+    assert_eq!(typed, format!("{expect} the string \"sixteen\""));
+    assert_eq!(ranged, format!("{expect} 200"));
+}
