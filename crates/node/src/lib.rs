@@ -11,6 +11,7 @@
 
 mod consume;
 mod context;
+mod failure;
 pub mod spec;
 mod stage;
 pub mod stop;
@@ -18,6 +19,7 @@ pub mod testing;
 
 pub use consume::consume;
 pub use context::{die_with_launcher, Context, LIVE_START_WAIT, STATS_INTERVAL_NS, WAKE_CHECK};
+pub use failure::FrameFailure;
 pub use lidarflow_bus::{Frame, FramePublisher, FrameWriter, OpenError};
 pub use lidarflow_cloud::{FrameHeader, Point};
 /// The clocks every lidarflow process stamps with (`CLOCK_MONOTONIC` for ages and

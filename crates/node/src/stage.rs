@@ -9,6 +9,7 @@ use lidarflow_graph::read::Check;
 use lidarflow_profile::clock::monotonic_ns;
 use serde::de::DeserializeOwned;
 
+use crate::failure::FailureLine;
 use crate::{consume, Context, NodeSpec};
 
 /// A stage's own error: any error type, boxed (only on the failure path).
@@ -68,7 +69,7 @@ pub trait Transform {
 /// to another system, a safety check that raises an alarm).
 pub trait Sink {
     /// Handles one input frame, read in place in shared memory. An error is counted
-    /// as a failed frame.
+    /// as a failed frame (a failed part of it: [`Context::partial_failure`]).
     fn consume(&mut self, ctx: &mut Context, input: &Frame) -> Result<(), BoxError>;
 
     /// Called once when the node stops (flush files here).
@@ -166,7 +167,7 @@ pub(crate) fn transform_one<T: Transform>(
         header: *frame.header(),
     };
     if let Err(e) = stage.process(ctx, frame, &mut output) {
-        return ctx.frame_failed(&format_args!("frame {}: {e}", frame.header().sequence));
+        return ctx.frame_failed(&FailureLine::new(frame.header().sequence, &e));
     }
     let Output { writer, header } = output;
     match writer.send(&header, received_ns) {
@@ -187,7 +188,7 @@ pub fn run_sink<S: Sink>(ctx: &mut Context, mut stage: S) -> Result<(), crate::E
                 monotonic_ns(),
                 frame.header().source_complete_ns,
             ),
-            Err(e) => ctx.frame_failed(&format_args!("frame {}: {e}", frame.header().sequence)),
+            Err(e) => ctx.frame_failed(&FailureLine::new(frame.header().sequence, &e)),
         }
     });
     stage.finish(ctx);
@@ -229,7 +230,7 @@ pub fn run_source<S: Source>(ctx: &mut Context, mut stage: S) -> Result<(), crat
             Ok(Produced::End) => break,
             Err(e) => {
                 // The partial frame is dropped with its loan.
-                ctx.frame_failed(&format_args!("frame {sequence}: {e}"));
+                ctx.frame_failed(&FailureLine::new(sequence, &e));
                 continue;
             }
         }

@@ -32,6 +32,7 @@ use lidarflow_foxglove::{
     PoseEncoder, TRANSFORMS_TOPIC,
 };
 use lidarflow_graph::{NodeId, NodeKind};
+use lidarflow_node::{BoxError, Context as NodeContext, Sink};
 use lidarflow_profile::clock::monotonic_ns;
 use tungstenite::handshake::server::{ErrorResponse, Request, Response};
 use tungstenite::{Message, WebSocket};
@@ -266,8 +267,9 @@ impl Foxglove {
         })
     }
 
-    /// Sends the frame (and its boxes, and new poses) to every subscribed client.
-    pub fn handle(&mut self, stage: &mut Stage<'_>, frame: &Frame, received_ns: u64) {
+    /// Sends the frame (and its boxes, and new poses) to every subscribed client, and
+    /// counts the point frames a client missed since the last frame as dropped.
+    fn send_frame(&mut self, ctx: &mut NodeContext, frame: &Frame) {
         let header = frame.header();
         let stamp_ns = header.last_point_ns;
         let wanted = self.wanted();
@@ -320,11 +322,9 @@ impl Foxglove {
             }
         }
         let dropped = self.shared.dropped.load(Ordering::Relaxed);
-        stage
-            .recorder
+        ctx.recorder
             .dropped(dropped.saturating_sub(self.dropped_reported));
         self.dropped_reported = dropped;
-        stage.frame_done(received_ns, monotonic_ns(), header.source_complete_ns);
     }
 
     /// Which channels some client is subscribed to (closed clients are forgotten here).
@@ -354,6 +354,15 @@ impl Foxglove {
                 self.shared.dropped.fetch_add(1, Ordering::Relaxed);
             }
         }
+    }
+}
+
+impl Sink for Foxglove {
+    /// Sends one frame to the clients; a client that cannot keep up loses frames
+    /// (counted as dropped), it never fails the frame.
+    fn consume(&mut self, ctx: &mut NodeContext, frame: &Frame) -> Result<(), BoxError> {
+        self.send_frame(ctx, frame);
+        Ok(())
     }
 }
 
@@ -550,8 +559,6 @@ fn handle_text(
 /// Runs a `foxglove` node (its registry entry).
 pub(crate) fn start(stage: &mut Stage<'_>) -> anyhow::Result<()> {
     let params = stage.params::<FoxgloveParams>()?;
-    let mut handler = Foxglove::new(stage, params)?;
-    crate::consume(stage, |stage, frame, received_ns| {
-        handler.handle(stage, frame, received_ns)
-    })
+    let foxglove = Foxglove::new(stage, params)?;
+    Ok(lidarflow_node::run_sink(stage.as_mut(), foxglove)?)
 }

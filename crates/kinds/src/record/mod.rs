@@ -21,7 +21,7 @@ use anyhow::Context;
 use lidarflow_bus::{BoxSubscriber, Frame};
 use lidarflow_cloud::{ClusterBox, FrameHeader};
 use lidarflow_files::{Encoder, Format};
-use lidarflow_profile::clock::monotonic_ns;
+use lidarflow_node::{BoxError, Context as NodeContext, FrameFailure, Sink};
 
 use crate::Stage;
 
@@ -115,62 +115,53 @@ impl Record {
 
     /// Writes every `every`-th frame to `frame_{sequence:08}_{first_point_ns}.{ext}` (the
     /// format's extension: pcd, ply, xyz, csv, las, laz, bin).
-    pub fn handle(&mut self, stage: &mut Stage<'_>, frame: &Frame, received_ns: u64) {
+    fn write_frame(&mut self, frame: &Frame) -> Result<(), FrameFailure> {
         let header = frame.header();
         self.seen += 1;
-        if (self.seen - 1).is_multiple_of(self.every) {
-            if let Err(e) =
-                self.encoder
-                    .encode(self.format, header, frame.points(), &mut self.encoded)
-            {
-                stage.frame_failed(&format_args!(
-                    "cannot encode frame {} as {}: {e}",
-                    header.sequence, self.format
-                ));
-                return;
-            }
-            self.file_name.clear();
-            let _ = write!(
-                self.file_name,
-                "frame_{:08}_{}.{}",
-                header.sequence,
-                header.first_point_ns,
-                self.format.extension()
-            );
-            self.path.clear();
-            self.path.push(&self.dir);
-            self.path.push(&self.file_name);
-            self.temp_path.clear();
-            self.temp_path.push(&self.dir);
-            self.file_name.insert_str(0, TEMP_PREFIX);
-            self.file_name.push_str(TEMP_SUFFIX);
-            self.temp_path.push(&self.file_name);
-            let sync_file = self.fsync == RecordFsync::Frame;
-            match write_whole(&self.temp_path, &self.path, &self.encoded, sync_file) {
-                Ok(file) => {
-                    if matches!(self.fsync, RecordFsync::EveryFrames(_)) {
-                        self.unsynced.push(file);
-                    }
+        if !(self.seen - 1).is_multiple_of(self.every) {
+            return Ok(());
+        }
+        if let Err(e) = self
+            .encoder
+            .encode(self.format, header, frame.points(), &mut self.encoded)
+        {
+            return Err(FrameFailure::new(format!(
+                "cannot encode frame {} as {}: {e}",
+                header.sequence, self.format
+            )));
+        }
+        self.file_name.clear();
+        let _ = write!(
+            self.file_name,
+            "frame_{:08}_{}.{}",
+            header.sequence,
+            header.first_point_ns,
+            self.format.extension()
+        );
+        self.path.clear();
+        self.path.push(&self.dir);
+        self.path.push(&self.file_name);
+        self.temp_path.clear();
+        self.temp_path.push(&self.dir);
+        self.file_name.insert_str(0, TEMP_PREFIX);
+        self.file_name.push_str(TEMP_SUFFIX);
+        self.temp_path.push(&self.file_name);
+        let sync_file = self.fsync == RecordFsync::Frame;
+        match write_whole(&self.temp_path, &self.path, &self.encoded, sync_file) {
+            Ok(file) => {
+                if matches!(self.fsync, RecordFsync::EveryFrames(_)) {
+                    self.unsynced.push(file);
                 }
-                Err(e) => {
-                    let _ = std::fs::remove_file(&self.temp_path);
-                    stage.frame_failed(&format_args!("cannot write {}: {e}", self.path.display()));
-                    return;
-                }
+                Ok(())
+            }
+            Err(e) => {
+                let _ = std::fs::remove_file(&self.temp_path);
+                Err(FrameFailure::new(format!(
+                    "cannot write {}: {e}",
+                    self.path.display()
+                )))
             }
         }
-        if let Some(log) = &mut self.boxes {
-            if let Err(e) = log.write(header) {
-                stage.frame_failed(&format_args!("cannot write boxes.jsonl: {e}"));
-            }
-        }
-        if let Err(e) = self.sync_if_due() {
-            stage.frame_failed(&format_args!(
-                "cannot sync the record folder {}: {e}",
-                self.dir.display()
-            ));
-        }
-        stage.frame_done(received_ns, monotonic_ns(), header.source_complete_ns);
     }
 
     /// Pushes what this frame (`"frame"`) or the last N frames (`N`) wrote to the disk.
@@ -198,6 +189,26 @@ impl Record {
             Some(dir) => dir.sync_all(),
             None => Ok(()),
         }
+    }
+}
+
+impl Sink for Record {
+    /// Writes the frame (every `every`-th), then its boxes' line; a box line or a sync
+    /// that fails is a partial failure: the frame itself was handled.
+    fn consume(&mut self, ctx: &mut NodeContext, frame: &Frame) -> Result<(), BoxError> {
+        self.write_frame(frame)?;
+        if let Some(log) = &mut self.boxes {
+            if let Err(e) = log.write(frame.header()) {
+                ctx.partial_failure(&format_args!("cannot write boxes.jsonl: {e}"));
+            }
+        }
+        if let Err(e) = self.sync_if_due() {
+            ctx.partial_failure(&format_args!(
+                "cannot sync the record folder {}: {e}",
+                self.dir.display()
+            ));
+        }
+        Ok(())
     }
 }
 
@@ -333,10 +344,8 @@ impl BoxLog {
 /// Runs a `record` node (its registry entry).
 pub(crate) fn start(stage: &mut Stage<'_>) -> anyhow::Result<()> {
     let params = stage.params::<RecordParams>()?;
-    let mut handler = Record::new(stage, params)?;
-    crate::consume(stage, |stage, frame, received_ns| {
-        handler.handle(stage, frame, received_ns)
-    })
+    let record = Record::new(stage, params)?;
+    Ok(lidarflow_node::run_sink(stage.as_mut(), record)?)
 }
 
 #[cfg(test)]

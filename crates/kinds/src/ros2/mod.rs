@@ -12,7 +12,8 @@ pub use params::*;
 
 use anyhow::anyhow;
 use lidarflow_bus::{Frame, PoseSubscriber};
-use lidarflow_profile::clock::{monotonic_ns, realtime_ns};
+use lidarflow_node::{BoxError, Context, Sink};
+use lidarflow_profile::clock::realtime_ns;
 use lidarflow_ros2msg::rmw_zenoh::{
     gid_of, topic_key_expr, Attachment, MessageType, NodeIdentity, Qos, Reliability, POINT_CLOUD2,
     POSE_STAMPED,
@@ -169,19 +170,16 @@ impl Ros2 {
             map_frame_id: params.map_frame_id.clone(),
         })
     }
+}
 
+impl Sink for Ros2 {
     /// Publishes one frame (stamped with its first point's sensor time), then the poses
-    /// the mapper sent since the last frame.
-    pub fn handle(&mut self, stage: &mut Stage<'_>, frame: &Frame, received_ns: u64) {
+    /// the mapper sent since the last frame; a pose not sent is a partial failure.
+    fn consume(&mut self, ctx: &mut Context, frame: &Frame) -> Result<(), BoxError> {
         let header = frame.header();
         let (frame_id, points) = (&self.frame_id, frame.points());
-        let sent = self
-            .points
-            .send(|out| encode_point_cloud(header.first_point_ns, frame_id, points, out));
-        if let Err(e) = sent {
-            stage.frame_failed(&format_args!("frame {}: {e}", header.sequence));
-            return;
-        }
+        self.points
+            .send(|out| encode_point_cloud(header.first_point_ns, frame_id, points, out))?;
         if let Some((subscriber, publisher)) = &mut self.poses {
             // The mapper sends a frame's pose before its points: drain what has come.
             while let Ok(Some(received)) = subscriber.receive() {
@@ -197,20 +195,18 @@ impl Ros2 {
                         )
                     });
                     if let Err(e) = sent {
-                        stage.frame_failed(&format_args!("pose: {e}"));
+                        ctx.partial_failure(&format_args!("pose: {e}"));
                     }
                 }
             }
         }
-        stage.frame_done(received_ns, monotonic_ns(), header.source_complete_ns);
+        Ok(())
     }
 }
 
 /// Runs a `ros2` node (its registry entry).
 pub(crate) fn start(stage: &mut Stage<'_>) -> anyhow::Result<()> {
     let params = stage.params::<Ros2Params>()?;
-    let mut handler = Ros2::new(stage, params)?;
-    crate::consume(stage, |stage, frame, received_ns| {
-        handler.handle(stage, frame, received_ns)
-    })
+    let ros2 = Ros2::new(stage, params)?;
+    Ok(lidarflow_node::run_sink(stage.as_mut(), ros2)?)
 }

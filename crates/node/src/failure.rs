@@ -1,0 +1,108 @@
+//! How a stage reports what went wrong with a frame beyond "this frame failed": a
+//! failure worded by the stage itself ([`FrameFailure`]) and a failed part of a frame
+//! that was otherwise handled ([`Context::partial_failure`]). Added for the built-in
+//! sinks (`record`, `foxglove`, `ros2`), whose log lines and counters stay as they were
+//! before they ran on [`crate::Sink`]; kept in this one file.
+
+use std::fmt;
+
+use crate::{BoxError, Context};
+
+/// A frame's failure whose message already names the frame (`cannot encode frame 7 as
+/// pcd: ...`): the SDK logs it as it is, where it logs any other error as `frame 7: {e}`.
+#[derive(Debug, thiserror::Error)]
+#[error("{0}")]
+pub struct FrameFailure(String);
+
+impl FrameFailure {
+    /// The failure, as the sentence to log.
+    pub fn new(message: impl Into<String>) -> Self {
+        Self(message.into())
+    }
+}
+
+impl Context {
+    /// Counts and logs (rate-limited, with the failed frames) a part of the frame that
+    /// failed (a side file or topic not written) while the stage handled the rest: the
+    /// frame still counts as done when the stage returns `Ok`.
+    pub fn partial_failure(&mut self, what: &dyn fmt::Display) {
+        self.frame_failed(what);
+    }
+}
+
+/// The log line of a stage's error for frame `sequence` (see [`FrameFailure`]).
+pub(crate) struct FailureLine<'e> {
+    sequence: u64,
+    error: &'e BoxError,
+}
+
+impl<'e> FailureLine<'e> {
+    pub(crate) fn new(sequence: u64, error: &'e BoxError) -> Self {
+        Self { sequence, error }
+    }
+}
+
+impl fmt::Display for FailureLine<'_> {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        if self.error.is::<FrameFailure>() {
+            write!(f, "{}", self.error)
+        } else {
+            write!(f, "frame {}: {}", self.sequence, self.error)
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used)]
+    use super::*;
+    use crate::testing::TransformHarness;
+    use crate::{Frame, Output, Point, Transform};
+
+    #[test]
+    fn a_frame_failure_is_logged_as_it_is_and_other_errors_name_the_frame() {
+        let own: BoxError = FrameFailure::new("cannot encode frame 7 as pcd: full").into();
+        assert_eq!(
+            FailureLine::new(7, &own).to_string(),
+            "cannot encode frame 7 as pcd: full"
+        );
+        let other: BoxError = "disk full".into();
+        assert_eq!(
+            FailureLine::new(7, &other).to_string(),
+            "frame 7: disk full"
+        );
+    }
+
+    /// Fails part of frame 0, all of frame 1, and handles frame 2.
+    struct Partly;
+
+    impl Transform for Partly {
+        fn process(
+            &mut self,
+            ctx: &mut Context,
+            input: &Frame,
+            _output: &mut Output<'_>,
+        ) -> Result<(), BoxError> {
+            match input.header().sequence {
+                0 => ctx.partial_failure(&"side file not written"),
+                1 => return Err(FrameFailure::new("frame 1 refused").into()),
+                _ => {}
+            }
+            Ok(())
+        }
+    }
+
+    #[test]
+    fn a_partial_failure_counts_an_error_and_the_frame_is_still_done() {
+        let mut harness = TransformHarness::new(16).unwrap();
+        let mut stage = Partly;
+        for _ in 0..3 {
+            harness.send(&[Point::default()]).unwrap();
+            assert!(harness.step(&mut stage).unwrap());
+        }
+        let now = crate::clock::monotonic_ns();
+        let (stats, _) = harness.context().recorder.take_interval(now).unwrap();
+        assert_eq!(stats.errors, 2, "one partial failure, one failed frame");
+        assert_eq!(stats.frames_out, 2, "frames 0 and 2 are done");
+    }
+}
