@@ -73,6 +73,7 @@ pub fn consume<S: AsMut<Context>>(
             let header = received.frame.header();
             let published_ns = header.last_stamp().map_or(received_ns, |s| s.published_ns);
             let ctx = stage.as_mut();
+            ctx.received_ns = received_ns;
             ctx.recorder
                 .frame_received(header.sequence, received_ns.saturating_sub(published_ns));
             ctx.recorder.dropped(received.dropped);

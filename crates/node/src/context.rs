@@ -43,6 +43,8 @@ pub struct Context {
     /// only lines of the same kind (one shared limiter once said "261830 more" of
     /// kernel drops that were refused packets).
     note_logs: Vec<(&'static std::panic::Location<'static>, RateLimit)>,
+    /// See [`Self::received_ns`]; set by the consumer loop (side-topic addition below).
+    pub(crate) received_ns: u64,
 }
 
 impl Context {
@@ -66,6 +68,7 @@ impl Context {
             next_stats_ns: now + STATS_INTERVAL_NS,
             error_log: RateLimit::default(),
             note_logs: Vec::new(),
+            received_ns: 0,
         })
     }
 
@@ -249,6 +252,15 @@ impl Context {
             notice.budget_ms,
             notice.worst_ms
         );
+    }
+}
+
+// SDK addition for stages that publish a side topic (a clusterer's boxes, a mapper's
+// poses) beside their points: the input frame's receive time, to stamp it with.
+impl Context {
+    /// The input frame's receive time (monotonic ns; 0 before one): stamps a side topic's frame as its points.
+    pub fn received_ns(&self) -> u64 {
+        self.received_ns
     }
 }
 

@@ -62,6 +62,10 @@ pub trait Transform {
         input: &Frame,
         output: &mut Output<'_>,
     ) -> Result<(), BoxError>;
+
+    // SDK addition for a transform that builds something over the run (the mapper's map).
+    /// Called once after a stop request (not when the input broke: a restart may resume).
+    fn finish(&mut self, _ctx: &mut Context) {}
 }
 
 /// A stage that reads frames and publishes nothing in the graph (a recorder, a bridge
@@ -141,12 +145,14 @@ impl Output<'_> {
     }
 }
 
-/// Runs a transform node on `ctx` until a stop request.
+/// Runs a transform node on `ctx` until a stop request, then [`Transform::finish`].
 pub fn run_transform<T: Transform>(ctx: &mut Context, mut stage: T) -> Result<(), crate::Error> {
     let publisher = ctx.publisher()?;
     consume(ctx, |ctx, frame, received_ns| {
         transform_one(ctx, &publisher, &mut stage, frame, received_ns);
-    })
+    })?;
+    stage.finish(ctx);
+    Ok(())
 }
 
 /// One frame through a transform: loan, process, send, record (also the test harness's).

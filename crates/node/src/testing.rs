@@ -100,12 +100,14 @@ impl TransformHarness {
         let Some(received) = self.from_input.receive()? else {
             return Ok(false);
         };
+        let received_ns = monotonic_ns();
+        self.ctx.received_ns = received_ns;
         crate::stage::transform_one(
             &mut self.ctx,
             &self.output,
             stage,
             &received.frame,
-            monotonic_ns(),
+            received_ns,
         );
         Ok(true)
     }

@@ -20,10 +20,11 @@ use std::path::{Path, PathBuf};
 use std::sync::mpsc;
 use std::time::{Duration, Instant};
 
-use anyhow::Context;
-use lidarflow_bus::{Frame, FramePublisher, PosePublisher};
+use anyhow::Context as _;
+use lidarflow_bus::{FrameError, PosePublisher};
 use lidarflow_cloud::{pose_quality, FrameHeader, FramePose, Point};
 use lidarflow_files::{pcd, ply};
+use lidarflow_node::{BoxError, Context, Frame, Output, Transform};
 use lidarflow_profile::clock::monotonic_ns;
 use lidarflow_register::{
     global_register, register_pair, traj, GlobalConfig, Odometry, PairConfig, Pose, Quality,
@@ -220,7 +221,6 @@ impl PlaceVotes {
 pub struct Mapper {
     odometry: Odometry,
     params: MapperParams,
-    publisher: FramePublisher,
     poses: PosePublisher,
     trajectory: Option<(BufWriter<File>, TrajectoryFormat)>,
     /// The whole-drive map written to `params.map`.
@@ -287,12 +287,8 @@ pub fn read_cloud(file: &MapFile) -> anyhow::Result<Vec<Point>> {
 }
 
 impl Mapper {
-    /// Opens the output topics, the trajectory file, and reads `initial_map`.
-    pub fn new(
-        stage: &Stage<'_>,
-        params: &MapperParams,
-        publisher: FramePublisher,
-    ) -> anyhow::Result<Self> {
+    /// Opens the pose topic, the trajectory file, and reads `initial_map`.
+    pub fn new(stage: &Stage<'_>, params: &MapperParams) -> anyhow::Result<Self> {
         let odometry = Odometry::new(params.odometry)?;
         let spec = lidarflow_node::spec::poses(stage.graph, stage.node.id);
         let poses = PosePublisher::create(&stage.bus, &spec, u32::from(stage.node.id))?;
@@ -426,7 +422,6 @@ impl Mapper {
         Ok(Self {
             odometry,
             params: params.clone(),
-            publisher,
             poses,
             trajectory,
             drive_map,
@@ -446,36 +441,39 @@ impl Mapper {
             marker,
         })
     }
+}
 
-    /// Registers one frame, publishes its points and pose, logs the pose.
-    pub fn handle(&mut self, stage: &mut Stage<'_>, frame: &Frame, received_ns: u64) {
+impl Transform for Mapper {
+    /// Registers one frame into the loaned output (its points, dynamic ones labelled),
+    /// publishes its pose (the SDK sends the points after it), logs the pose.
+    fn process(
+        &mut self,
+        ctx: &mut Context,
+        frame: &Frame,
+        output: &mut Output<'_>,
+    ) -> Result<(), BoxError> {
         let header = *frame.header();
         if self.initial.is_some() && header.is_partial() {
             // A cut-short scan (a stream's first frame starts mid-revolution) is a poor
             // fingerprint: wait for a whole revolution to localise in the initial map.
-            stage.log_limited(&format_args!(
+            ctx.log_limited(&format_args!(
                 "frame {} is partial; localising in the initial map from the first whole frame",
                 header.sequence
             ));
-            self.forward_unregistered(stage, frame, received_ns);
-            return;
+            return forward_unregistered(frame, output);
         }
         if let Some(initial) = self.initial.take() {
             self.attempts += 1;
             let tracked = match self.votes.prior() {
-                Some(prior) if self.localising_in == MapSource::Checkpoint => self.track_from(
-                    stage,
-                    frame.points(),
-                    &initial,
-                    &prior,
-                    header.last_point_ns,
-                ),
+                Some(prior) if self.localising_in == MapSource::Checkpoint => {
+                    self.track_from(ctx, frame.points(), &initial, &prior, header.last_point_ns)
+                }
                 _ => None,
             };
             let vote = match tracked {
                 Some(pose) => Vote::Agreed(pose),
                 None => {
-                    let place = self.localise(stage, frame.points(), &initial);
+                    let place = self.localise(ctx, frame.points(), &initial);
                     self.votes.offer(place, header.last_point_ns)
                 }
             };
@@ -488,7 +486,7 @@ impl Mapper {
                 } => {
                     tracing::info!(
                         "[{}] frame {} places the sensor {moved_m:.2} m / {:.1} deg from the last place found in the initial map ({apart_s:.2} s apart): not the same place; trying again",
-                        stage.node.name,
+                        ctx.name(),
                         header.sequence,
                         turned_rad.to_degrees()
                     );
@@ -500,7 +498,7 @@ impl Mapper {
                 let [x, y, z] = pose.translation_m;
                 tracing::info!(
                     "[{}] localised in the {} at ({x:.2}, {y:.2}, {z:.2}) m, {:.1} deg: {}",
-                    stage.node.name,
+                    ctx.name(),
                     match self.localising_in {
                         MapSource::Checkpoint => "map checkpoint",
                         MapSource::InitialMap => "initial map",
@@ -536,69 +534,54 @@ impl Mapper {
                 // one passes on without a pose.
                 if self.attempts < LOCALISE_ATTEMPTS {
                     self.initial = Some(initial);
-                    self.forward_unregistered(stage, frame, received_ns);
-                    return;
+                    return forward_unregistered(frame, output);
                 }
                 tracing::warn!(
                     "[{}] no two of {LOCALISE_ATTEMPTS} frames agree on a place in the {}; mapping from scratch in a new map frame",
-                    stage.node.name,
+                    ctx.name(),
                     match self.localising_in {
                         MapSource::Checkpoint => "map checkpoint",
                         MapSource::InitialMap => "initial map",
                     }
                 );
                 if self.localising_in == MapSource::Checkpoint {
-                    self.set_checkpoint_aside(stage);
+                    self.set_checkpoint_aside(ctx);
                 }
             }
         }
-        let mut writer = match self.publisher.loan_frame() {
-            Ok(writer) => writer,
-            Err(e) => {
-                stage.frame_failed(&e);
-                return;
-            }
-        };
         let (odometry, threshold, static_map) = (
             &mut self.odometry,
             self.params.dynamic_threshold_m,
             self.static_map.as_ref(),
         );
-        let mut outcome = None;
-        let filled = writer.fill(|out| {
-            let input = frame.points();
-            let n = input.len().min(out.len());
-            out[..n].copy_from_slice(&input[..n]);
-            let (start, end) = (header.first_point_ns, header.last_point_ns);
-            outcome = Some(match threshold {
-                Some(t) => {
-                    odometry
-                        .register_frame_marking_dynamic(&mut out[..n], start, end, t, static_map)
-                        .0
-                }
-                None => odometry.register_frame(&out[..n], start, end),
-            });
-            Ok::<_, std::convert::Infallible>(n)
-        });
-        if let Err(e) = filled {
-            stage.frame_failed(&e);
-            return;
-        }
-        let Some(outcome) = outcome else { return };
+        let input = frame.points();
+        let out = output.spare_mut();
+        let n = input.len().min(out.len());
+        out[..n].copy_from_slice(&input[..n]);
+        let (start, end) = (header.first_point_ns, header.last_point_ns);
+        let outcome = match threshold {
+            Some(t) => {
+                odometry
+                    .register_frame_marking_dynamic(&mut out[..n], start, end, t, static_map)
+                    .0
+            }
+            None => odometry.register_frame(&out[..n], start, end),
+        };
+        output.commit(n);
         if outcome.quality.is_usable() {
             if let Some(map) = &mut self.drive_map {
                 map.insert(self.odometry.last_frame_deskewed(), &outcome.pose);
             }
         } else {
-            stage.log_limited(&format_args!(
+            ctx.log_limited(&format_args!(
                 "frame {}: {:?} ({} points used); the pose is the constant-velocity prediction",
                 header.sequence, outcome.quality, outcome.source_points
             ));
         }
         if let Some(checkpoint) = &mut self.checkpoint {
-            checkpoint.poll(stage);
+            checkpoint.poll(ctx);
             if let Some(map) = &self.drive_map {
-                checkpoint.offer(stage, &map.points, header.last_point_ns);
+                checkpoint.offer(ctx, &map.points, header.last_point_ns);
             }
         }
         if let Some(resume) = self.resume.take() {
@@ -608,46 +591,54 @@ impl Mapper {
                 header.last_point_ns,
                 self.gap_note,
             ) {
-                stage.frame_failed(&format_args!("cannot write the trajectory: {e}"));
+                ctx.frame_failed(&format_args!("cannot write the trajectory: {e}"));
             }
         }
         let pose = frame_pose(&outcome, header.last_point_ns);
-        if let Err(e) = self.poses.publish_slice(&header, received_ns, &[pose]) {
-            stage.frame_failed(&format_args!("poses: {e}"));
+        // The pose goes out before the points (the SDK sends them after `process`); a
+        // pose or trajectory line that fails counts against the frame, whose points go on.
+        if let Err(e) = self
+            .poses
+            .publish_slice(&header, ctx.received_ns(), &[pose])
+        {
+            ctx.frame_failed(&format_args!("poses: {e}"));
         }
         if let Err(e) = append_trajectory(&mut self.trajectory, header.last_point_ns, &outcome.pose)
         {
-            stage.frame_failed(&format_args!("cannot write the trajectory: {e}"));
+            ctx.frame_failed(&format_args!("cannot write the trajectory: {e}"));
         }
-        match writer.send(&header, received_ns) {
-            Ok(sent) => {
-                let done = sent.last_stamp().map_or(received_ns, |s| s.published_ns);
-                stage.frame_done(received_ns, done, sent.source_complete_ns);
-            }
-            Err(e) => stage.frame_failed(&e),
-        }
+        Ok(())
     }
 
-    /// Publishes a frame's points unchanged, with no pose (while localising).
-    fn forward_unregistered(&mut self, stage: &mut Stage<'_>, frame: &Frame, received_ns: u64) {
-        match self
-            .publisher
-            .publish_slice(frame.header(), received_ns, frame.points())
-        {
-            Ok(sent) => {
-                let done = sent.last_stamp().map_or(received_ns, |s| s.published_ns);
-                stage.frame_done(received_ns, done, sent.source_complete_ns);
-            }
-            Err(e) => stage.frame_failed(&e),
-        }
+    /// Writes the whole-drive map at the stop (see [`Mapper::save_map`]).
+    fn finish(&mut self, ctx: &mut Context) {
+        self.save_map(ctx);
     }
+}
 
+/// Writes a frame's points unchanged into the output, with no pose (while localising).
+fn forward_unregistered(frame: &Frame, output: &mut Output<'_>) -> Result<(), BoxError> {
+    let points = frame.points();
+    let spare = output.spare_mut();
+    if points.len() > spare.len() {
+        return Err(FrameError::TooLarge {
+            len: points.len(),
+            max: spare.len(),
+        }
+        .into());
+    }
+    spare[..points.len()].copy_from_slice(points);
+    output.commit(points.len());
+    Ok(())
+}
+
+impl Mapper {
     /// After a restart, registration of a frame in the checkpoint from where the poses
     /// before the restart lead (ICP from that guess: no global search, so a fraction of
     /// a second and no look-alike places); the pose if it converged near the guess.
     fn track_from(
         &self,
-        stage: &mut Stage<'_>,
+        ctx: &mut Context,
         scan: &[Point],
         map: &[Point],
         prior: &Prior,
@@ -655,14 +646,14 @@ impl Mapper {
     ) -> Option<Pose> {
         let guess = prior.predict(stamp_ns);
         let config = PairConfig::default();
-        let r = while_ticking(stage, || register_pair(scan, map, &guess, &config))?;
+        let r = while_ticking(ctx, || register_pair(scan, map, &guess, &config))?;
         let [x, y, z] = guess.translation_m;
         match r {
             Ok(r) if r.quality == Quality::Good && prior.agrees(&r.pose, stamp_ns) => {
                 let [ex, ey, ez] = r.pose.translation_m;
                 tracing::info!(
                     "[{}] attempt {}: tracked from where the poses before the restart lead ({x:.2}, {y:.2}, {z:.2}) m to ({ex:.2}, {ey:.2}, {ez:.2}) m, {} inliers, rmse {:.3} m",
-                    stage.node.name,
+                    ctx.name(),
                     self.attempts,
                     r.inliers,
                     r.rmse_m
@@ -672,14 +663,14 @@ impl Mapper {
             Ok(r) => {
                 tracing::info!(
                     "[{}] attempt {}: no registration from where the poses before the restart lead ({x:.2}, {y:.2}, {z:.2}) m ({:?}); trying global registration",
-                    stage.node.name,
+                    ctx.name(),
                     self.attempts,
                     r.quality
                 );
                 None
             }
             Err(e) => {
-                tracing::warn!("[{}] registration failed: {e}", stage.node.name);
+                tracing::warn!("[{}] registration failed: {e}", ctx.name());
                 None
             }
         }
@@ -687,11 +678,11 @@ impl Mapper {
 
     /// Global registration of a frame in the saved map: where the sensor is in it, if
     /// RANSAC found a usable consensus.
-    fn localise(&self, stage: &mut Stage<'_>, scan: &[Point], initial: &[Point]) -> Option<Pose> {
+    fn localise(&self, ctx: &mut Context, scan: &[Point], initial: &[Point]) -> Option<Pose> {
         let config = GlobalConfig::for_voxel_size(self.params.global_voxel_m);
-        let Some(registered) = while_ticking(stage, || global_register(scan, initial, &config))
+        let Some(registered) = while_ticking(ctx, || global_register(scan, initial, &config))
         else {
-            tracing::warn!("[{}] the localisation did not finish", stage.node.name);
+            tracing::warn!("[{}] the localisation did not finish", ctx.name());
             return None;
         };
         match registered {
@@ -699,7 +690,7 @@ impl Mapper {
                 let [x, y, z] = r.pose.translation_m;
                 tracing::info!(
                     "[{}] attempt {}: a place in the saved map at ({x:.2}, {y:.2}, {z:.2}) m, {:.1} deg, {} inliers, rmse {:.3} m",
-                    stage.node.name,
+                    ctx.name(),
                     self.attempts,
                     r.pose.rotation_angle_rad().to_degrees(),
                     r.inliers,
@@ -710,14 +701,14 @@ impl Mapper {
             Ok(r) => {
                 tracing::info!(
                     "[{}] attempt {}: could not localise the frame in the saved map ({:?})",
-                    stage.node.name,
+                    ctx.name(),
                     self.attempts,
                     r.quality
                 );
                 None
             }
             Err(e) => {
-                tracing::warn!("[{}] global registration failed: {e}", stage.node.name);
+                tracing::warn!("[{}] global registration failed: {e}", ctx.name());
                 None
             }
         }
@@ -727,13 +718,13 @@ impl Mapper {
     /// sees half a map).
     /// A clean stop ends the drive: the drive marker is removed once the map is written,
     /// so the next start begins a new drive.
-    pub fn save_map(&mut self, stage: &mut Stage<'_>) {
+    pub fn save_map(&mut self, ctx: &mut Context) {
         // A checkpoint still being written must not land over the final map.
         if let Some(checkpoint) = self.checkpoint.take() {
-            checkpoint.finish(stage);
+            checkpoint.finish(ctx);
         }
         let (Some(map), Some(file)) = (&self.drive_map, &self.params.map) else {
-            self.end_drive(stage);
+            self.end_drive(ctx);
             return;
         };
         encode_map(
@@ -745,7 +736,7 @@ impl Mapper {
         match write_through_temp(&file.path, &self.encoded) {
             Ok(()) => tracing::info!(
                 "[{}] map written: {} ({} points, {:.0} MB in memory{})",
-                stage.node.name,
+                ctx.name(),
                 file.path.display(),
                 self.scratch.len(),
                 map.memory_bytes() as f64 / 1e6,
@@ -760,23 +751,23 @@ impl Mapper {
             ),
             Err(e) => {
                 // The marker stays: the next start resumes from the last checkpoint.
-                stage.frame_failed(&format_args!(
+                ctx.frame_failed(&format_args!(
                     "cannot write the map {}: {e}",
                     file.path.display()
                 ));
                 return;
             }
         }
-        self.end_drive(stage);
+        self.end_drive(ctx);
     }
 
     /// Removes the drive marker.
-    fn end_drive(&mut self, stage: &mut Stage<'_>) {
+    fn end_drive(&mut self, ctx: &mut Context) {
         if let Some(marker) = self.marker.take() {
             match std::fs::remove_file(&marker) {
                 Ok(()) => {}
                 Err(e) if e.kind() == std::io::ErrorKind::NotFound => {}
-                Err(e) => stage.frame_failed(&format_args!(
+                Err(e) => ctx.frame_failed(&format_args!(
                     "cannot remove the drive marker {}: {e}",
                     marker.display()
                 )),
@@ -786,24 +777,24 @@ impl Mapper {
 
     /// The checkpoint could not be re-localised in: the drive goes on in a new map frame,
     /// so the old map is kept beside it (`NAME.before-restart.EXT`) and a new one begun.
-    fn set_checkpoint_aside(&mut self, stage: &mut Stage<'_>) {
+    fn set_checkpoint_aside(&mut self, ctx: &mut Context) {
         let (Some(file), Some(marker)) = (&self.params.map, &self.marker) else {
             return;
         };
         if let Some(checkpoint) = &mut self.checkpoint {
-            checkpoint.wait_idle(stage);
+            checkpoint.wait_idle(ctx);
         }
         let aside = aside_path(&file.path);
         let moved = std::fs::rename(&file.path, &aside)
-            .and_then(|()| write_marker(marker, &stage.node.name, None));
+            .and_then(|()| write_marker(marker, ctx.name(), None));
         match moved {
             Ok(()) => tracing::warn!(
                 "[{}] the earlier map is kept as {}; {} is begun anew",
-                stage.node.name,
+                ctx.name(),
                 aside.display(),
                 file.path.display()
             ),
-            Err(e) => stage.frame_failed(&format_args!(
+            Err(e) => ctx.frame_failed(&format_args!(
                 "cannot move the earlier map aside to {}: {e}",
                 aside.display()
             )),
@@ -822,7 +813,7 @@ const LOCALISE_TICK: Duration = Duration::from_millis(50);
 /// not cover a localisation; `None` if the thread panicked. (In a batch replay the
 /// producer waits inside its send meanwhile; the launcher excuses it because this node
 /// has frames in and none finished: `run.rs`, `hang_reason`.)
-fn while_ticking<T: Send>(stage: &mut Stage<'_>, work: impl FnOnce() -> T + Send) -> Option<T> {
+fn while_ticking<T: Send>(ctx: &mut Context, work: impl FnOnce() -> T + Send) -> Option<T> {
     std::thread::scope(|scope| {
         let worker = std::thread::Builder::new()
             .name("localise".into())
@@ -830,15 +821,12 @@ fn while_ticking<T: Send>(stage: &mut Stage<'_>, work: impl FnOnce() -> T + Send
         let worker = match worker {
             Ok(worker) => worker,
             Err(e) => {
-                tracing::warn!(
-                    "[{}] cannot start the localisation thread: {e}",
-                    stage.node.name
-                );
+                tracing::warn!("[{}] cannot start the localisation thread: {e}", ctx.name());
                 return None;
             }
         };
         while !worker.is_finished() {
-            stage.tick(monotonic_ns());
+            ctx.tick(monotonic_ns());
             std::thread::sleep(LOCALISE_TICK);
         }
         worker.join().ok()
@@ -1096,7 +1084,7 @@ impl Checkpointer {
 
     /// Hands the map to the writer when a checkpoint is due at sensor time `stamp_ns`
     /// and the last one is done (else it waits for a later frame).
-    fn offer(&mut self, stage: &mut Stage<'_>, points: &[[f32; 3]], stamp_ns: u64) {
+    fn offer(&mut self, ctx: &mut Context, points: &[[f32; 3]], stamp_ns: u64) {
         let last = *self.last_ns.get_or_insert(stamp_ns);
         if stamp_ns.saturating_sub(last) < self.interval_ns {
             return;
@@ -1114,36 +1102,34 @@ impl Checkpointer {
             })
             .is_err()
         {
-            stage.frame_failed(
-                &"the checkpoint thread is gone; the map is written at the stop only",
-            );
+            ctx.frame_failed(&"the checkpoint thread is gone; the map is written at the stop only");
             self.jobs = None;
         }
     }
 
     /// Takes back the buffer of a finished checkpoint, and logs how it went.
-    fn poll(&mut self, stage: &mut Stage<'_>) {
+    fn poll(&mut self, ctx: &mut Context) {
         while let Ok(done) = self.done.try_recv() {
-            self.report(stage, done);
+            self.report(ctx, done);
         }
     }
 
     /// Waits for a checkpoint being written to finish.
-    fn wait_idle(&mut self, stage: &mut Stage<'_>) {
+    fn wait_idle(&mut self, ctx: &mut Context) {
         if self.spare.is_none() && self.jobs.is_some() {
             if let Ok(done) = self.done.recv() {
-                self.report(stage, done);
+                self.report(ctx, done);
             }
         }
     }
 
-    fn report(&mut self, stage: &mut Stage<'_>, done: Done) {
+    fn report(&mut self, ctx: &mut Context, done: Done) {
         match done.written {
             Ok((took, bytes)) => {
                 self.written += 1;
                 let line = format_args!(
                     "[{}] map checkpoint {} written: {} points, {:.1} MB in {:.0} ms (sensor time {:.3} s)",
-                    stage.node.name,
+                    ctx.name(),
                     self.map.display(),
                     done.points.len(),
                     bytes as f64 / 1e6,
@@ -1157,7 +1143,7 @@ impl Checkpointer {
                     tracing::debug!("{line}");
                 }
             }
-            Err(e) => stage.frame_failed(&format_args!(
+            Err(e) => ctx.frame_failed(&format_args!(
                 "cannot write the map checkpoint {}: {e}",
                 self.map.display()
             )),
@@ -1166,12 +1152,12 @@ impl Checkpointer {
     }
 
     /// Lets a checkpoint being written finish, and stops the thread.
-    fn finish(mut self, stage: &mut Stage<'_>) {
+    fn finish(mut self, ctx: &mut Context) {
         self.jobs = None;
         if let Some(thread) = self.thread.take() {
             let _ = thread.join();
         }
-        self.poll(stage);
+        self.poll(ctx);
     }
 }
 
@@ -1288,14 +1274,8 @@ fn create_parent(path: &Path) -> anyhow::Result<()> {
 
 /// Runs a `mapper` node (its registry entry).
 pub(crate) fn start(stage: &mut Stage<'_>) -> anyhow::Result<()> {
-    let params = stage.params::<MapperParams>()?;
-    let publisher = stage.publisher()?;
-    let mut handler = Mapper::new(stage, params, publisher)?;
-    crate::consume(stage, |stage, frame, received_ns| {
-        handler.handle(stage, frame, received_ns)
-    })?;
-    handler.save_map(stage);
-    Ok(())
+    let mapper = Mapper::new(stage, stage.params::<MapperParams>()?)?;
+    Ok(lidarflow_node::run_transform(stage.as_mut(), mapper)?)
 }
 
 #[cfg(test)]
