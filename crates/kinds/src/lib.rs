@@ -32,7 +32,6 @@ pub mod velodyne;
 
 use std::ops::{Deref, DerefMut};
 
-use lidarflow_bus::Frame;
 use std::path::Path;
 use std::sync::LazyLock;
 
@@ -202,14 +201,6 @@ pub fn run(stage: &mut Stage<'_>) -> anyhow::Result<()> {
         .find(|b| b.def.name == name)
         .ok_or_else(|| anyhow!("`{name}` is not a built-in kind"))?;
     (builtin.run)(stage)
-}
-
-/// The SDK's consumer loop, for a built-in stage.
-fn consume(
-    stage: &mut Stage<'_>,
-    handle: impl FnMut(&mut Stage<'_>, &Frame, u64),
-) -> anyhow::Result<()> {
-    Ok(lidarflow_node::consume(stage, handle)?)
 }
 
 #[cfg(test)]
