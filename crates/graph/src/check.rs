@@ -19,7 +19,7 @@ use toml::Spanned;
 
 use crate::kind::{KindParams, NodeTable};
 use crate::suggest::hint;
-use crate::validate::{Checker, Entries, Key, Value, TOML_INT_MAX};
+use crate::validate::{Checker, Entries, Key, Value};
 
 /// A kind whose node table is read through [`Check`]: its registry entry is
 /// [`crate::KindDef::of`].
@@ -302,16 +302,7 @@ impl<'r, 's, 'a, 'i> Check<'r, 's, 'a, 'i> {
         range: RangeInclusive<i128>,
         unit: &str,
     ) -> bool {
-        let unit = if unit.is_empty() {
-            String::new()
-        } else {
-            format!(" ({unit})")
-        };
-        let expect = if *range.end() >= TOML_INT_MAX {
-            format!("an integer of at least {}{unit}", range.start())
-        } else {
-            format!("an integer from {} to {}{unit}", range.start(), range.end())
-        };
+        let expect = crate::validate::integer_expectation(&range, unit);
         let ok = value.integer().is_none_or(|v| range.contains(&v));
         self.expect(path, &expect, ok)
     }

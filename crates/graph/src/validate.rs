@@ -80,6 +80,21 @@ pub(crate) fn parse_and_validate<'s>(
     }
 }
 
+/// "an integer from A to B (UNIT)" (or "of at least A" when unbounded): what an integer
+/// key must be, in every message that says so.
+pub(crate) fn integer_expectation(range: &RangeInclusive<i128>, unit: &str) -> String {
+    let unit = if unit.is_empty() {
+        String::new()
+    } else {
+        format!(" ({unit})")
+    };
+    if *range.end() >= TOML_INT_MAX {
+        format!("an integer of at least {}{unit}", range.start())
+    } else {
+        format!("an integer from {} to {}{unit}", range.start(), range.end())
+    }
+}
+
 /// Reads node `node`'s own keys of the graph `text` into `T` with serde, as a kind's
 /// table is read ([`Check::read`]), leaving out the keys every node has and `kind_keys`;
 /// `check` then checks what a type cannot say. Keys `T` lacks are reported with the
@@ -661,10 +676,17 @@ impl<'s> Checker<'s> {
             None => (None, Vec::new()),
         };
 
-        if let (None, Some(def)) = (&kind, def) {
-            // Parameters too broken to build: a key the kind does not have is still news
-            // (often the misspelt required one it was missing).
-            let valid: Vec<&str> = COMMON_KEYS.iter().chain(&kind_keys).copied().collect();
+        if let Some(def) = def {
+            // A source takes no `input` or `buffer`: do not suggest them there. Parameters
+            // too broken to build still get their unknown keys reported (often the
+            // misspelt required one they were missing).
+            let is_source = kind.as_ref().is_some_and(|k| k.consumes().is_none());
+            let valid: Vec<&str> = COMMON_KEYS
+                .iter()
+                .filter(|key| !(is_source && matches!(**key, "input" | "buffer")))
+                .chain(&kind_keys)
+                .copied()
+                .collect();
             let unknown: Vec<_> = entries.unread().collect();
             for (key, _) in unknown {
                 let word = key.get_ref().as_ref();
@@ -679,26 +701,6 @@ impl<'s> Checker<'s> {
             }
         }
         if let Some(kind) = &kind {
-            // A source takes no `input` or `buffer`: do not suggest them there.
-            let is_source = kind.consumes().is_none();
-            let valid: Vec<&str> = COMMON_KEYS
-                .iter()
-                .filter(|key| !(is_source && matches!(**key, "input" | "buffer")))
-                .copied()
-                .chain(kind_keys.iter().copied())
-                .collect();
-            let unknown: Vec<_> = entries.unread().collect();
-            for (key, _) in unknown {
-                let word = key.get_ref().as_ref();
-                let hint = hint(word, &valid, "valid keys are");
-                self.error(
-                    key.span().start,
-                    format!(
-                        "unknown key `{word}` in node `{name}` (kind {}){hint}",
-                        kind.name()
-                    ),
-                );
-            }
             let kind_name = kind.name();
             if kind.consumes().is_none() {
                 if let Some((input_key, _)) = input_entry {
@@ -807,16 +809,7 @@ impl<'s> Checker<'s> {
         };
         if integer.is_none() {
             let found = self.found(value);
-            let unit = if unit.is_empty() {
-                String::new()
-            } else {
-                format!(" ({unit})")
-            };
-            let expect = if *range.end() >= TOML_INT_MAX {
-                format!("an integer of at least {}{unit}", range.start())
-            } else {
-                format!("an integer from {} to {}{unit}", range.start(), range.end())
-            };
+            let expect = integer_expectation(&range, unit);
             self.error(
                 value.span().start,
                 format!("{what} must be {expect}, found {found}"),

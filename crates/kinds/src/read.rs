@@ -50,3 +50,18 @@ pub(crate) fn format(
     );
     None
 }
+
+/// A finite f32 at `path` (`None`: not written), written into `slot` when it is one.
+pub(crate) fn set_f32(
+    t: &mut Check<'_, '_, '_, '_>,
+    path: &str,
+    value: Option<f32>,
+    slot: &mut f32,
+) {
+    let fine = t.number(path, value, "a finite number", |x| {
+        x.abs() <= f64::from(f32::MAX)
+    });
+    if let (true, Some(x)) = (fine, value) {
+        *slot = x;
+    }
+}

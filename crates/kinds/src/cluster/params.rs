@@ -7,6 +7,8 @@ use lidarflow_cluster::{
 use lidarflow_graph::read::{fields, Check, DataKind, Kind, KindDef, KindParams};
 use serde::Deserialize;
 
+use crate::read::set_f32;
+
 /// Parameters of a `cluster` node.
 #[derive(Debug, Clone, PartialEq)]
 pub struct ClusterParams {
@@ -111,12 +113,7 @@ impl Kind for ClusterParams {
         let f32_key =
             |t: &mut Check<'_, '_, '_, '_>, key: &str, value: Option<f32>, slot: &mut f32| {
                 if is_own(key) {
-                    let ok = t.number(key, value, "a finite number", |x| {
-                        x.abs() <= f64::from(f32::MAX)
-                    });
-                    if let (true, Some(x)) = (ok, value) {
-                        *slot = x;
-                    }
+                    set_f32(t, key, value, slot);
                 }
             };
         let count =

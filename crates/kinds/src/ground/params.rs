@@ -5,6 +5,8 @@ use lidarflow_graph::read::{fields, Check, DataKind, Kind, KindDef, KindParams, 
 use lidarflow_segment::{RansacParams, ZoneParams};
 use serde::Deserialize;
 
+use crate::read::set_f32;
+
 /// Parameters of a `ground` node.
 #[derive(Debug, Clone, PartialEq)]
 pub struct GroundParams {
@@ -41,16 +43,6 @@ const ZONE_KEYS: &[&str] = &[
 
 /// The RANSAC method's keys.
 const RANSAC_KEYS: &[&str] = &["distance_m", "iterations", "seed", "max_tilt_deg"];
-
-/// A finite f32 at `path`, written into `slot`.
-fn set_f32(t: &mut Check<'_, '_, '_, '_>, path: &str, value: Option<f32>, slot: &mut f32) {
-    let fine = t.number(path, value, "a finite number", |x| {
-        x.abs() <= f64::from(f32::MAX)
-    });
-    if let (true, Some(x)) = (fine, value) {
-        *slot = x;
-    }
-}
 
 impl Kind for GroundParams {
     const NAME: &'static str = "ground";
