@@ -44,9 +44,9 @@ pub struct UdpInput {
 
 /// Counts a datagram `udp` refused for coming from `from`, not the configured
 /// `sensor_address`, in the table's bad packets and a (rate-limited) log line.
-pub fn refused_sender(udp: &UdpInput, from: SocketAddr, stage: &mut crate::Stage<'_>) {
-    stage.recorder.bad_packets(1);
-    stage.log_limited(&format_args!(
+pub fn refused_sender(udp: &UdpInput, from: SocketAddr, ctx: &mut lidarflow_node::Context) {
+    ctx.recorder.bad_packets(1);
+    ctx.log_limited(&format_args!(
         "packet from {from} refused: not the `sensor_address` ({} so far)",
         udp.from_others
     ));
@@ -204,11 +204,11 @@ impl UdpInput {
 
 /// Adds the datagrams the kernel dropped since the last look to the node's stats, and
 /// says so (rate-limited): the node or the machine could not keep up with the sensor.
-pub fn count_kernel_drops(udp: &mut UdpInput, stage: &mut crate::Stage<'_>, now_ns: u64) {
+pub fn count_kernel_drops(udp: &mut UdpInput, ctx: &mut lidarflow_node::Context, now_ns: u64) {
     let dropped = udp.new_kernel_drops(now_ns);
     if dropped > 0 {
-        stage.recorder.kernel_drops(dropped);
-        stage.log_limited(&format_args!(
+        ctx.recorder.kernel_drops(dropped);
+        ctx.log_limited(&format_args!(
             "the kernel dropped {dropped} datagrams: the socket's receive buffer was full \
              (the node fell behind; a bigger recv_buffer_bytes and net.core.rmem_max give it more slack)"
         ));

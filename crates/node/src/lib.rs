@@ -12,6 +12,7 @@
 mod consume;
 mod context;
 mod failure;
+mod source;
 pub mod spec;
 mod stage;
 pub mod stop;
@@ -26,10 +27,11 @@ pub use lidarflow_cloud::{FrameHeader, Point};
 /// latencies, shared by all processes; `CLOCK_REALTIME` for point times).
 pub use lidarflow_graph::read::Check;
 pub use lidarflow_profile::clock;
+pub use source::{run_source, Frames, Produced, Source};
 pub use spec::{NodeSpec, SpecError, PARENT_PID_ENV, SPEC_ENV};
 pub use stage::{
-    run, run_sink, run_source, run_transform, AsSink, AsSource, AsTransform, BoxError, Build,
-    ConfigError, Output, Produced, Sink, Source, Stage, Transform, EXIT_CONFIG,
+    run, run_sink, run_transform, AsSink, AsSource, AsTransform, BoxError, Build, ConfigError,
+    Output, Sink, Stage, Transform, EXIT_CONFIG,
 };
 /// The logging a stage's messages go through (`node::tracing::warn!(...)`): the SDK
 /// routes it as the launcher does (`LIDARFLOW_LOG`, `LIDARFLOW_LOG_FORMAT=json`).
@@ -47,6 +49,9 @@ pub enum Error {
     /// The node's spec is missing or unreadable.
     #[error(transparent)]
     Spec(#[from] SpecError),
+    /// The stage cannot go on (a source's socket or capture broke): its own error.
+    #[error(transparent)]
+    Stage(BoxError),
     /// A consumer's spec names no input (the graph validator refuses such a graph).
     #[error("a consumer without input (the graph validator should have refused it)")]
     NoInput,

@@ -1,5 +1,5 @@
-//! The three shapes of a stage ([`Source`], [`Transform`], [`Sink`]) and [`run`], which
-//! turns one into a whole node process.
+//! The shapes of a stage ([`Transform`], [`Sink`]; [`Source`] in its own module) and
+//! [`run`], which turns one into a whole node process.
 
 use std::process::ExitCode;
 
@@ -10,6 +10,7 @@ use lidarflow_profile::clock::monotonic_ns;
 use serde::de::DeserializeOwned;
 
 use crate::failure::FailureLine;
+use crate::source::{run_source, Source};
 use crate::{consume, Context, NodeSpec};
 
 /// A stage's own error: any error type, boxed (only on the failure path).
@@ -78,28 +79,6 @@ pub trait Sink {
 
     /// Called once when the node stops (flush files here).
     fn finish(&mut self, _ctx: &mut Context) {}
-}
-
-/// What [`Source::produce`] did.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Produced {
-    /// `output` holds a frame to publish.
-    Frame,
-    /// Nothing this time (no data yet); the SDK sends stats and calls again with the
-    /// same `output`, as it was left (a frame can be filled over several calls).
-    Nothing,
-    /// The source has ended (a file played to its end).
-    End,
-}
-
-/// A stage that makes frames on its own clock (a driver, a file player, a simulator).
-pub trait Source {
-    /// Waits for (at most about [`crate::WAKE_CHECK`], so stops stay prompt) or makes
-    /// the next frame and writes it into `output`, a loaned sample with a fresh header
-    /// whose `sequence` the SDK numbers. Set the header's point times; the SDK sets
-    /// `source_complete_ns` when `produce` returns, unless the stage set it.
-    fn produce(&mut self, ctx: &mut Context, output: &mut Output<'_>)
-        -> Result<Produced, BoxError>;
 }
 
 /// The output frame a stage fills: a loaned shared-memory sample and its header.
@@ -199,64 +178,6 @@ pub fn run_sink<S: Sink>(ctx: &mut Context, mut stage: S) -> Result<(), crate::E
     });
     stage.finish(ctx);
     consumed
-}
-
-/// Runs a source node on `ctx` until it ends or a stop request. One loaned frame is
-/// handed to [`Source::produce`] until it returns a frame to send: iceoryx2 allocates a
-/// little per loan, so an idle source (`Produced::Nothing`) does not loan again.
-pub fn run_source<S: Source>(ctx: &mut Context, mut stage: S) -> Result<(), crate::Error> {
-    let publisher = ctx.publisher()?;
-    let mut sequence = 0u64;
-    let mut pending: Option<Output<'_>> = None;
-    while !ctx.stopping() {
-        ctx.tick(monotonic_ns());
-        let mut output = match pending.take() {
-            Some(output) => output,
-            None => match publisher.loan_frame() {
-                Ok(writer) => Output {
-                    writer,
-                    header: FrameHeader {
-                        sequence,
-                        ..FrameHeader::default()
-                    },
-                },
-                Err(e) => {
-                    ctx.frame_failed(&e);
-                    ctx.nap(crate::WAKE_CHECK);
-                    continue;
-                }
-            },
-        };
-        match stage.produce(ctx, &mut output) {
-            Ok(Produced::Frame) => {}
-            Ok(Produced::Nothing) => {
-                pending = Some(output);
-                continue;
-            }
-            Ok(Produced::End) => break,
-            Err(e) => {
-                // The partial frame is dropped with its loan.
-                ctx.frame_failed(&FailureLine::new(sequence, &e));
-                continue;
-            }
-        }
-        let Output { writer, mut header } = output;
-        let complete_ns = monotonic_ns();
-        if header.source_complete_ns == 0 {
-            header.source_complete_ns = complete_ns;
-        }
-        header.sequence = sequence;
-        ctx.recorder.frame_in(sequence);
-        sequence += 1;
-        match writer.send(&header, complete_ns) {
-            Ok(sent) => {
-                let done = sent.last_stamp().map_or(complete_ns, |s| s.published_ns);
-                ctx.frame_done(complete_ns, done, sent.source_complete_ns);
-            }
-            Err(e) => ctx.frame_failed(&e),
-        }
-    }
-    Ok(())
 }
 
 /// Which of the three a stage is, for [`run`].

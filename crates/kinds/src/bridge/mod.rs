@@ -25,19 +25,19 @@ use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
 use anyhow::{anyhow, Context as _};
-use lidarflow_bus::{Frame, FramePublisher};
+use lidarflow_bus::Frame;
 use lidarflow_cloud::{FrameHeader, Point};
 use lidarflow_link::{
     decode_points, encode_frame, one_way_ns, LinkGaps, LinkHeader, Ping, HEADER_BYTES, POINT_BYTES,
 };
 use lidarflow_profile::clock::{monotonic_ns, realtime_ns};
-use zenoh::handlers::RingChannel;
+use zenoh::handlers::{RingChannel, RingChannelHandler};
 use zenoh::qos::CongestionControl;
 use zenoh::sample::Sample;
 use zenoh::Wait;
 
 use crate::Stage;
-use lidarflow_node::{BoxError, Context, Sink, WAKE_CHECK};
+use lidarflow_node::{BoxError, Context, Frames, Produced, Sink, Source, WAKE_CHECK};
 
 /// Messages `bridge_in` queues between Zenoh's receive thread and the node: as the
 /// graph's [`lidarflow_graph::DEFAULT_BUFFER`], the oldest overwritten when full (and
@@ -265,82 +265,79 @@ impl Pinger {
     }
 }
 
-/// Runs a `bridge_in` source until the node is stopped.
-pub fn run(stage: &mut Stage<'_>, params: &BridgeInParams) -> anyhow::Result<()> {
-    let publisher = stage.publisher()?;
-    let session = open_session(&params.endpoint)?;
-    let key = bridge_key_expr(&params.graph, &params.node);
-    let subscriber = session
-        .declare_subscriber(key.clone())
-        .with(RingChannel::new(RECEIVE_QUEUE))
-        .wait()
-        .map_err(|e| anyhow!("cannot subscribe to `{key}`: {e}"))?;
-    tracing::info!(
-        "[{}] receiving `{key}` (connect {:?}, listen {:?}, clock {})",
-        stage.node.name,
-        params.endpoint.connect,
-        params.endpoint.listen,
-        params.clock.as_str()
-    );
-    let now = monotonic_ns();
-    let mut pinger = Pinger {
-        key: format!("{key}/ping"),
-        next_ns: now,
-        answers: Arc::new(Mutex::new(Vec::with_capacity(4))),
-        best: None,
-        answered: 0,
-        sender_clock_ahead_ns: 0,
-        best_round_trip_ns: u64::MAX,
-        answered_total: 0,
-        next_log_ns: now + FIRST_LINK_LOG_NS,
-    };
-    let mut receiver = Receiver {
-        publisher,
-        gaps: LinkGaps::default(),
-        chunk: [0u8; CHUNK_POINTS * POINT_BYTES],
-    };
-    let mut failed_receives = 0;
-    while !stage.stopping() {
-        let now = monotonic_ns();
-        stage.tick(now);
-        pinger.poll(&session, now, &stage.node.name);
-        // Wake for the next stats or ping, and often enough to notice SIGTERM.
-        let nap = stage
-            .until_tick(now)
-            .min(Duration::from_millis(50))
-            .clamp(Duration::from_millis(1), WAKE_CHECK);
-        match subscriber.recv_timeout(nap) {
-            Ok(Some(sample)) => {
-                failed_receives = 0;
-                let ahead = match params.clock {
-                    LinkClock::Synced => 0,
-                    LinkClock::Estimate => pinger.sender_clock_ahead_ns,
-                };
-                receiver.handle(stage, &sample, ahead);
-            }
-            Ok(None) => {}
-            Err(e) => {
-                failed_receives += 1;
-                if failed_receives > 3 {
-                    return Err(anyhow!("the Zenoh subscription to `{key}` broke: {e}"));
-                }
-            }
-        }
-    }
-    pinger.log_summary(&stage.node.name);
-    Ok(())
+/// A `bridge_in` source: its Zenoh session is opened at the first call, once its
+/// consumers are connected, so no frame queues up before they can take it.
+pub struct BridgeIn<'g> {
+    params: &'g BridgeInParams,
+    link: Option<Link>,
 }
 
-/// What `bridge_in` keeps between messages.
-struct Receiver {
-    publisher: FramePublisher,
+impl<'g> BridgeIn<'g> {
+    /// The source of a node with `params`.
+    pub fn new(params: &'g BridgeInParams) -> Self {
+        Self { params, link: None }
+    }
+}
+
+/// An opened `bridge_in`: the session, the subscription and what is kept between
+/// messages.
+struct Link {
+    session: zenoh::Session,
+    subscriber: zenoh::pubsub::Subscriber<RingChannelHandler<Sample>>,
+    key: String,
+    pinger: Pinger,
     gaps: LinkGaps,
     chunk: [u8; CHUNK_POINTS * POINT_BYTES],
+    failed_receives: u32,
 }
 
-impl Receiver {
+impl Link {
+    fn open(ctx: &Context, params: &BridgeInParams) -> anyhow::Result<Self> {
+        let session = open_session(&params.endpoint)?;
+        let key = bridge_key_expr(&params.graph, &params.node);
+        let subscriber = session
+            .declare_subscriber(key.clone())
+            .with(RingChannel::new(RECEIVE_QUEUE))
+            .wait()
+            .map_err(|e| anyhow!("cannot subscribe to `{key}`: {e}"))?;
+        tracing::info!(
+            "[{}] receiving `{key}` (connect {:?}, listen {:?}, clock {})",
+            ctx.name(),
+            params.endpoint.connect,
+            params.endpoint.listen,
+            params.clock.as_str()
+        );
+        let now = monotonic_ns();
+        let pinger = Pinger {
+            key: format!("{key}/ping"),
+            next_ns: now,
+            answers: Arc::new(Mutex::new(Vec::with_capacity(4))),
+            best: None,
+            answered: 0,
+            sender_clock_ahead_ns: 0,
+            best_round_trip_ns: u64::MAX,
+            answered_total: 0,
+            next_log_ns: now + FIRST_LINK_LOG_NS,
+        };
+        Ok(Self {
+            session,
+            subscriber,
+            key,
+            pinger,
+            gaps: LinkGaps::default(),
+            chunk: [0u8; CHUNK_POINTS * POINT_BYTES],
+            failed_receives: 0,
+        })
+    }
+
     /// Republishes one message as a frame of this graph.
-    fn handle(&mut self, stage: &mut Stage<'_>, sample: &Sample, sender_clock_ahead_ns: i64) {
+    fn handle(
+        &mut self,
+        ctx: &mut Context,
+        frames: &mut Frames<'_>,
+        sample: &Sample,
+        sender_clock_ahead_ns: i64,
+    ) {
         let arrival_realtime_ns = realtime_ns();
         let received_ns = monotonic_ns();
         let payload = sample.payload();
@@ -354,8 +351,8 @@ impl Receiver {
         {
             Ok(link) => link,
             Err(e) => {
-                stage.recorder.bad_packets(1);
-                stage.log_limited(&format_args!("refused a message: {e}"));
+                ctx.recorder.bad_packets(1);
+                ctx.log_limited(&format_args!("refused a message: {e}"));
                 return;
             }
         };
@@ -363,50 +360,47 @@ impl Receiver {
         if gap.sender_restarted {
             tracing::info!(
                 "[{}] the sender restarted (resumed at frame {})",
-                stage.node.name,
+                ctx.name(),
                 link.sequence
             );
         }
-        stage.recorder.dropped(gap.lost);
+        ctx.recorder.dropped(gap.lost);
         let link_ns = one_way_ns(
             link.published_realtime_ns,
             arrival_realtime_ns,
             sender_clock_ahead_ns,
         );
-        stage.recorder.frame_received(link.sequence, link_ns);
+        frames.header_mut().sequence = link.sequence;
+        frames.received(ctx, link_ns);
         let points = link.point_count as usize;
-        if points > self.publisher.max_points() {
-            stage.frame_failed(&format_args!(
+        if points > frames.max_points() {
+            ctx.frame_failed(&format_args!(
                 "frame {} has {points} points, more than this bridge_in's max_points ({}); \
                  raise max_points",
                 link.sequence,
-                self.publisher.max_points()
+                frames.max_points()
             ));
+            frames.discard();
             return;
         }
-        let mut writer = match self.publisher.loan_frame() {
-            Ok(writer) => writer,
-            Err(e) => {
-                stage.frame_failed(&e);
-                return;
-            }
-        };
         let mut left = points;
         while left > 0 {
             let n = left.min(CHUNK_POINTS);
             let bytes = &mut self.chunk[..n * POINT_BYTES];
             if reader.read_exact(bytes).is_err() {
-                stage.frame_failed(&format_args!(
+                ctx.frame_failed(&format_args!(
                     "frame {}: message ended early",
                     link.sequence
                 ));
+                frames.discard();
                 return;
             }
-            let written = decode_points(bytes, writer.spare_mut());
-            writer.commit(written);
+            // No sample (none free): nothing is written, and `send` counts the frame.
+            let written = decode_points(bytes, frames.spare_mut());
+            frames.commit(written);
             left -= n;
         }
-        let header = FrameHeader {
+        *frames.header_mut() = FrameHeader {
             sequence: link.sequence,
             first_point_ns: link.first_point_ns,
             last_point_ns: link.last_point_ns,
@@ -418,12 +412,53 @@ impl Receiver {
             ground_plane: link.ground_plane,
             ..FrameHeader::default()
         };
-        match writer.send(&header, received_ns) {
-            Ok(sent) => {
-                let done = sent.last_stamp().map_or(received_ns, |s| s.published_ns);
-                stage.frame_done(received_ns, done, sent.source_complete_ns);
+        frames.send(ctx, received_ns);
+    }
+}
+
+impl Source for BridgeIn<'_> {
+    /// Pings the sender when due and republishes the next message (waiting up to the
+    /// next stats or ping, and at most the SDK's wake-up check).
+    fn produce(
+        &mut self,
+        ctx: &mut Context,
+        frames: &mut Frames<'_>,
+    ) -> Result<Produced, BoxError> {
+        let link = match &mut self.link {
+            Some(link) => link,
+            None => self.link.insert(Link::open(ctx, self.params)?),
+        };
+        let now = monotonic_ns();
+        link.pinger.poll(&link.session, now, ctx.name());
+        let nap = ctx
+            .until_tick(now)
+            .min(Duration::from_millis(50))
+            .clamp(Duration::from_millis(1), WAKE_CHECK);
+        match link.subscriber.recv_timeout(nap) {
+            Ok(Some(sample)) => {
+                link.failed_receives = 0;
+                let ahead = match self.params.clock {
+                    LinkClock::Synced => 0,
+                    LinkClock::Estimate => link.pinger.sender_clock_ahead_ns,
+                };
+                link.handle(ctx, frames, &sample, ahead);
             }
-            Err(e) => stage.frame_failed(&e),
+            Ok(None) => {}
+            Err(e) => {
+                link.failed_receives += 1;
+                if link.failed_receives > 3 {
+                    let key = &link.key;
+                    return Err(anyhow!("the Zenoh subscription to `{key}` broke: {e}").into());
+                }
+            }
+        }
+        Ok(Produced::Continue)
+    }
+
+    /// Logs the link's best round trip.
+    fn finish(&mut self, ctx: &mut Context) {
+        if let Some(link) = &self.link {
+            link.pinger.log_summary(ctx.name());
         }
     }
 }
@@ -440,6 +475,6 @@ pub(crate) fn start_out(stage: &mut Stage<'_>) -> anyhow::Result<()> {
 
 /// Runs a `bridge_in` node (its registry entry).
 pub(crate) fn start_in(stage: &mut Stage<'_>) -> anyhow::Result<()> {
-    let params = stage.params::<BridgeInParams>()?;
-    run(stage, params)
+    let bridge = BridgeIn::new(stage.params::<BridgeInParams>()?);
+    Ok(lidarflow_node::run_source(stage.as_mut(), bridge)?)
 }

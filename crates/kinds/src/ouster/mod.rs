@@ -4,7 +4,8 @@
 mod params;
 pub use params::*;
 
-use anyhow::Context;
+use anyhow::Context as _;
+use lidarflow_node::{BoxError, Context, Frames, Produced};
 use lidarflow_ouster::{
     Decoder, DecoderConfig, DropReason, FrameInfo, FrameSink, PacketOutcome, SensorInfo,
 };
@@ -12,8 +13,8 @@ use lidarflow_pcap::Pacer;
 use lidarflow_profile::clock::{monotonic_ns, realtime_ns};
 
 use crate::sources::{
-    next_udp, open_udp, pacer_speed, wait_until_due, FrameDone, Next, PcapInput, ShmSink, SimScene,
-    SimSource, Source, DATAGRAM_BYTES,
+    limit_reached, next_udp, open_udp, pacer_speed, wait_until_due, FrameDone, Next, PcapInput,
+    ShmSink, SimScene, SimSource, Source, DATAGRAM_BYTES,
 };
 use crate::udp::{any_sender_warning, UdpInput};
 use crate::Stage;
@@ -23,63 +24,106 @@ pub const LIDAR_PORT: u16 = OUSTER_LIDAR_PORT;
 /// UDP port Ouster sensors send IMU packets to, unless the metadata names another.
 pub const IMU_PORT: u16 = OUSTER_IMU_PORT;
 
-/// Runs the node: opens the source, decodes every packet, publishes every frame.
-pub fn run(stage: &mut Stage<'_>, params: &OusterParams) -> anyhow::Result<()> {
-    let publisher = stage.publisher()?;
-    let mut input = Input::open(&params.source, params.info.as_deref())?;
-    if let Source::Udp(udp) = &params.source {
-        if udp.sensor_address.is_none() {
-            // Ouster sensors take their address from DHCP or link-local: no default to name.
-            let warning = any_sender_warning(udp.bind, "<the sensor's IPv4 address>");
-            tracing::warn!("[{}] {warning}", stage.node.name);
+/// An `ouster` source: its input and decoder are opened at the first call, once its
+/// consumers are connected, so a replay's clock starts then and a live socket holds no
+/// packets from before.
+pub struct Ouster<'g> {
+    params: &'g OusterParams,
+    running: Option<Running>,
+}
+
+/// An opened `ouster` source.
+struct Running {
+    info: SensorInfo,
+    decoder: Decoder,
+    input: Input,
+    lidar_port: u16,
+    imu_port: u16,
+    buf: Vec<u8>,
+    imu_port_packets: u64,
+    reported_rejects: u64,
+    reported_lost: u64,
+}
+
+impl<'g> Ouster<'g> {
+    /// The source of a node with `params`.
+    pub fn new(params: &'g OusterParams) -> Self {
+        Self {
+            params,
+            running: None,
         }
     }
-    let info = match (&params.info, &input) {
-        (Some(info), _) => SensorInfo::clone(info),
-        (None, Input::Sim(sim)) => SensorInfo::from_json(&sim.simulator.metadata_json())
-            .context("the simulator's metadata")?,
-        (None, _) => anyhow::bail!("node `{}` has no metadata", stage.node.name),
-    };
-    let mut decoder = Decoder::new(&info, DecoderConfig::default())
-        .context("the decoder refused the sensor metadata")?;
-    let (lidar_port, imu_port) = ports(&info);
-    let mut buf = vec![0u8; DATAGRAM_BYTES];
-    let mut sink = ShmSink::new(stage, &publisher, params.frames);
-    let mut imu_port_packets = 0u64;
-    let mut reported_rejects = 0;
-    let mut reported_lost = 0;
-    loop {
-        if sink.stage.stopping() || sink.limit_reached() {
-            break;
+}
+
+impl Running {
+    fn open(ctx: &Context, params: &OusterParams) -> anyhow::Result<Self> {
+        let input = Input::open(&params.source, params.info.as_deref())?;
+        if let Source::Udp(udp) = &params.source {
+            if udp.sensor_address.is_none() {
+                // Ouster sensors take their address from DHCP or link-local: no default to name.
+                let warning = any_sender_warning(udp.bind, "<the sensor's IPv4 address>");
+                tracing::warn!("[{}] {warning}", ctx.name());
+            }
         }
-        let now_ns = monotonic_ns();
-        sink.stage.tick(now_ns);
-        input.count_kernel_drops(sink.stage, now_ns);
-        let (len, host_time_ns) = match input.next(&mut buf, sink.stage)? {
-            Next::Packet { port, .. } if port == imu_port && port != lidar_port => {
-                imu_port_packets += 1;
-                continue;
+        let info = match (&params.info, &input) {
+            (Some(info), _) => SensorInfo::clone(info),
+            (None, Input::Sim(sim)) => SensorInfo::from_json(&sim.simulator.metadata_json())
+                .context("the simulator's metadata")?,
+            (None, _) => anyhow::bail!("node `{}` has no metadata", ctx.name()),
+        };
+        let decoder = Decoder::new(&info, DecoderConfig::default())
+            .context("the decoder refused the sensor metadata")?;
+        let (lidar_port, imu_port) = ports(&info);
+        Ok(Self {
+            info,
+            decoder,
+            input,
+            lidar_port,
+            imu_port,
+            buf: vec![0u8; DATAGRAM_BYTES],
+            imu_port_packets: 0,
+            reported_rejects: 0,
+            reported_lost: 0,
+        })
+    }
+
+    /// Decodes the next packet, sending each frame it completes.
+    fn step(
+        &mut self,
+        ctx: &mut Context,
+        frames: &mut Frames<'_>,
+        frame_limit: Option<u64>,
+    ) -> anyhow::Result<Produced> {
+        self.input.count_kernel_drops(ctx, monotonic_ns());
+        let (len, host_time_ns) = match self.input.next(&mut self.buf, ctx)? {
+            Next::Packet { port, .. } if port == self.imu_port && port != self.lidar_port => {
+                self.imu_port_packets += 1;
+                return Ok(Produced::Continue);
             }
             Next::Packet {
                 len, host_time_ns, ..
             } => (len, host_time_ns),
-            Next::Idle => continue,
+            Next::Idle => return Ok(Produced::Continue),
             Next::End => {
-                decoder.flush(&mut sink);
-                break;
+                let mut sink = ShmSink::new(ctx, frames, frame_limit, monotonic_ns());
+                self.decoder.flush(&mut sink);
+                self.check_metadata_fits()?;
+                return Ok(Produced::End);
             }
         };
-        sink.received_ns = monotonic_ns();
-        let outcome = decoder.push_packet(&buf[..len], host_time_ns, &mut sink);
+        let mut sink = ShmSink::new(ctx, frames, frame_limit, monotonic_ns());
+        let outcome = self
+            .decoder
+            .push_packet(&self.buf[..len], host_time_ns, &mut sink);
         // The decoder explains each kind of mismatch once; say it before the
         // (rate-limited) per-packet lines, which would otherwise hold it back.
-        if let Some(warning) = decoder.take_warning() {
-            tracing::warn!("[{}] {warning}", sink.stage.node.name);
+        if let Some(warning) = self.decoder.take_warning() {
+            tracing::warn!("[{}] {warning}", ctx.name());
         }
         if let PacketOutcome::Rejected(reason) = outcome {
-            sink.stage.log_limited(&format_args!(
+            ctx.log_limited(&format_args!(
                 "packet refused ({} so far): {reason}",
-                decoder.counters().rejected.total()
+                self.decoder.counters().rejected.total()
             ));
         }
         if let PacketOutcome::Dropped(reason) = outcome {
@@ -87,36 +131,69 @@ pub fn run(stage: &mut Stage<'_>, params: &OusterParams) -> anyhow::Result<()> {
                 DropReason::LateFrame => "its frame was already sent (late)",
                 DropReason::Duplicate => "its place in the frame was already filled (duplicate)",
             };
-            sink.stage.log_limited(&format_args!(
+            ctx.log_limited(&format_args!(
                 "packet dropped: {why} ({} late, {} duplicate so far)",
-                decoder.counters().late_packets,
-                decoder.counters().duplicate_packets
+                self.decoder.counters().late_packets,
+                self.decoder.counters().duplicate_packets
             ));
         }
         // Refused, late and duplicate packets all arrived and were not used: the table's
         // "bad packets" note counts them (the closing line says which was which).
-        let c = decoder.counters();
+        let c = self.decoder.counters();
         let unused = c.rejected.total() + c.late_packets + c.duplicate_packets;
-        sink.stage.recorder.bad_packets(unused - reported_rejects);
-        reported_rejects = unused;
-        sink.stage
-            .recorder
-            .lost_packets(c.missing_packets - reported_lost);
-        reported_lost = c.missing_packets;
+        ctx.recorder.bad_packets(unused - self.reported_rejects);
+        self.reported_rejects = unused;
+        ctx.recorder
+            .lost_packets(c.missing_packets - self.reported_lost);
+        self.reported_lost = c.missing_packets;
+        Ok(Produced::Continue)
     }
-    let foreign = input.foreign_packets();
-    report(sink.stage, &decoder, imu_port_packets, foreign);
-    let c = decoder.counters();
-    if c.lidar_packets == 0 && c.rejected.total() > 0 {
-        anyhow::bail!(
-            "none of the {} packets fit the metadata ({}): is it this sensor's? \
-             (get it from the sensor: {})",
-            c.rejected.total(),
-            describe_info(&info),
-            METADATA_HOWTO
-        );
+
+    /// At the end of the input: an error when no packet fitted the metadata.
+    fn check_metadata_fits(&self) -> anyhow::Result<()> {
+        let c = self.decoder.counters();
+        if c.lidar_packets == 0 && c.rejected.total() > 0 {
+            anyhow::bail!(
+                "none of the {} packets fit the metadata ({}): is it this sensor's? \
+                 (get it from the sensor: {})",
+                c.rejected.total(),
+                describe_info(&self.info),
+                METADATA_HOWTO
+            );
+        }
+        Ok(())
     }
-    Ok(())
+}
+
+impl lidarflow_node::Source for Ouster<'_> {
+    /// Decodes one packet (a frame it completes is sent at once, and the packet's
+    /// remaining columns start the next).
+    fn produce(
+        &mut self,
+        ctx: &mut Context,
+        frames: &mut Frames<'_>,
+    ) -> Result<Produced, BoxError> {
+        if limit_reached(frames, self.params.frames) {
+            return Ok(Produced::End);
+        }
+        let running = match &mut self.running {
+            Some(running) => running,
+            None => self.running.insert(Running::open(ctx, self.params)?),
+        };
+        Ok(running.step(ctx, frames, self.params.frames)?)
+    }
+
+    /// Logs the decoder's totals.
+    fn finish(&mut self, ctx: &mut Context) {
+        if let Some(r) = &self.running {
+            report(
+                ctx,
+                &r.decoder,
+                r.imu_port_packets,
+                r.input.foreign_packets(),
+            );
+        }
+    }
 }
 
 /// Lidar and IMU ports: the metadata's, else the factory ones.
@@ -146,7 +223,7 @@ fn describe_info(info: &SensorInfo) -> String {
 }
 
 /// Prints the decoder's totals when the node stops (they explain every lost point).
-fn report(stage: &Stage<'_>, decoder: &Decoder, imu_port_packets: u64, foreign: u64) {
+fn report(ctx: &Context, decoder: &Decoder, imu_port_packets: u64, foreign: u64) {
     let c = decoder.counters();
     let r = &c.rejected;
     tracing::info!(
@@ -154,7 +231,7 @@ fn report(stage: &Stage<'_>, decoder: &Decoder, imu_port_packets: u64, foreign: 
          {} CRC mismatch of {} checked, {} serial mismatch, {} measurement id out of range), \
          {} from other addresses, {} late, {} duplicate, {} lost packets, {} missing columns; \
          {} frames ({} partial), {} points ({} over max_points, {} no-return pixels)",
-        stage.node.name,
+        ctx.name(),
         c.lidar_packets,
         c.imu_packets + imu_port_packets,
         r.total(),
@@ -212,11 +289,11 @@ impl Input {
         })
     }
 
-    fn next(&mut self, buf: &mut [u8], stage: &mut Stage<'_>) -> anyhow::Result<Next> {
+    fn next(&mut self, buf: &mut [u8], ctx: &mut Context) -> anyhow::Result<Next> {
         match self {
-            Input::Udp(udp, port) => next_udp(udp, *port, buf, stage),
-            Input::Pcap(pcap) => pcap.next(buf, stage),
-            Input::Sim(sim) => sim.next(buf, stage),
+            Input::Udp(udp, port) => next_udp(udp, *port, buf, ctx),
+            Input::Pcap(pcap) => pcap.next(buf, ctx),
+            Input::Sim(sim) => sim.next(buf, ctx),
         }
     }
 
@@ -228,9 +305,9 @@ impl Input {
     }
 
     /// Live input: counts and reports what the kernel dropped for a full buffer.
-    fn count_kernel_drops(&mut self, stage: &mut Stage<'_>, now_ns: u64) {
+    fn count_kernel_drops(&mut self, ctx: &mut Context, now_ns: u64) {
         if let Input::Udp(udp, _) = self {
-            crate::udp::count_kernel_drops(udp, stage, now_ns);
+            crate::udp::count_kernel_drops(udp, ctx, now_ns);
         }
     }
 }
@@ -267,7 +344,7 @@ impl SimInput {
         })
     }
 
-    fn next(&mut self, buf: &mut [u8], stage: &mut Stage<'_>) -> anyhow::Result<Next> {
+    fn next(&mut self, buf: &mut [u8], ctx: &mut Context) -> anyhow::Result<Next> {
         let stamp = self
             .simulator
             .next_packet(&mut self.packet, &mut self.truth)
@@ -277,7 +354,7 @@ impl SimInput {
         }
         let len = self.packet.len().min(buf.len());
         buf[..len].copy_from_slice(&self.packet[..len]);
-        if !wait_until_due(stage, &mut self.pacer, self.start_ns, stamp.capture_ns) {
+        if !wait_until_due(ctx, &mut self.pacer, self.start_ns, stamp.capture_ns) {
             return Ok(Next::Idle);
         }
         Ok(Next::Packet {
@@ -334,6 +411,6 @@ pub fn new_ouster_simulator(
 
 /// Runs a `ouster` node (its registry entry).
 pub(crate) fn start(stage: &mut Stage<'_>) -> anyhow::Result<()> {
-    let params = stage.params::<OusterParams>()?;
-    run(stage, params)
+    let ouster = Ouster::new(stage.params::<OusterParams>()?);
+    Ok(lidarflow_node::run_source(stage.as_mut(), ouster)?)
 }

@@ -9,16 +9,14 @@ use std::io::BufReader;
 use std::path::Path;
 use std::time::Duration;
 
-use anyhow::Context;
+use anyhow::Context as _;
 use lidarflow_pcap::{Filter, Pacer, Reader};
 use lidarflow_profile::clock::monotonic_ns;
 
-use lidarflow_bus::{FramePublisher, FrameWriter};
 use lidarflow_cloud::{frame_flags, FrameHeader, Point, PointSink};
+use lidarflow_node::{Context, Frames, WAKE_CHECK};
 
 use crate::udp::{Datagram, UdpInput};
-use crate::Stage;
-use lidarflow_node::WAKE_CHECK;
 
 /// Room for any UDP datagram a sensor could send, so nothing is ever truncated.
 pub(crate) const DATAGRAM_BYTES: usize = 65_536;
@@ -59,7 +57,7 @@ pub(crate) fn next_udp(
     udp: &mut UdpInput,
     port: u16,
     buf: &mut [u8],
-    stage: &mut Stage<'_>,
+    ctx: &mut Context,
 ) -> anyhow::Result<Next> {
     Ok(match udp.recv(buf)? {
         Datagram::Packet { len, .. } => Next::Packet {
@@ -69,7 +67,7 @@ pub(crate) fn next_udp(
         },
         Datagram::Timeout => Next::Idle,
         Datagram::Foreign { from } => {
-            crate::udp::refused_sender(udp, from, stage);
+            crate::udp::refused_sender(udp, from, ctx);
             Next::Idle
         }
     })
@@ -78,14 +76,14 @@ pub(crate) fn next_udp(
 /// Waits until the packet captured at `capture_ns` is due on a replay's clock (its
 /// `pacer`, started at monotonic `start_ns`); false when the node is stopping.
 pub(crate) fn wait_until_due(
-    stage: &mut Stage<'_>,
+    ctx: &mut Context,
     pacer: &mut Pacer,
     start_ns: u64,
     capture_ns: u64,
 ) -> bool {
     match pacer.due_after(capture_ns) {
         Some(due) => sleep_until(
-            stage,
+            ctx,
             start_ns.saturating_add(lidarflow_graph::duration_ns(due)),
         ),
         None => true,
@@ -94,18 +92,18 @@ pub(crate) fn wait_until_due(
 
 /// Sleeps until `due_ns` (monotonic) in naps short enough to notice SIGTERM; false
 /// when the node is stopping.
-pub(crate) fn sleep_until(stage: &mut Stage<'_>, due_ns: u64) -> bool {
+pub(crate) fn sleep_until(ctx: &mut Context, due_ns: u64) -> bool {
     loop {
         let now = monotonic_ns();
-        stage.tick(now);
-        if stage.stopping() {
+        ctx.tick(now);
+        if ctx.stopping() {
             return false;
         }
         if now >= due_ns {
             return true;
         }
         let nap = Duration::from_nanos(due_ns - now).min(WAKE_CHECK);
-        if !stage.nap(nap) {
+        if !ctx.nap(nap) {
             return false;
         }
     }
@@ -141,7 +139,7 @@ impl PcapInput {
     }
 
     /// The next datagram to one of the ports, paced.
-    pub(crate) fn next(&mut self, buf: &mut [u8], stage: &mut Stage<'_>) -> anyhow::Result<Next> {
+    pub(crate) fn next(&mut self, buf: &mut [u8], ctx: &mut Context) -> anyhow::Result<Next> {
         let filter = Filter::ANY;
         let packet = match self.reader.next_udp(&filter) {
             Some(Ok(packet)) => packet,
@@ -164,7 +162,7 @@ impl PcapInput {
         let len = packet.payload.len().min(buf.len());
         buf[..len].copy_from_slice(&packet.payload[..len]);
         let host_time_ns = packet.timestamp_ns;
-        if !wait_until_due(stage, &mut self.pacer, self.start_ns, host_time_ns) {
+        if !wait_until_due(ctx, &mut self.pacer, self.start_ns, host_time_ns) {
             return Ok(Next::Idle);
         }
         Ok(Next::Packet {
@@ -182,21 +180,16 @@ pub fn open_capture(path: &Path) -> anyhow::Result<Reader<BufReader<File>>> {
     Reader::new(BufReader::new(file)).with_context(|| format!("capture {}", path.display()))
 }
 
-/// Writes a sensor driver's points straight into a loaned shared-memory frame: one
+/// A sensor driver's points, written straight into the SDK's loaned frames: one
 /// [`PointSink`] for every driver, and each sensor kind implements its driver's
-/// `FrameSink` (`finish`) on it.
-pub(crate) struct ShmSink<'a, 'g> {
-    pub stage: &'a mut Stage<'g>,
-    pub publisher: &'a FramePublisher,
-    pub writer: Option<FrameWriter<'a>>,
+/// `FrameSink` (`finish`) on it. Lives for one decoder call.
+pub(crate) struct ShmSink<'a, 'p> {
+    pub ctx: &'a mut Context,
+    pub frames: &'a mut Frames<'p>,
     /// When the packet being decoded arrived (monotonic ns).
-    pub received_ns: u64,
-    /// A loan failed for the current frame (reported once per frame).
-    pub loan_failed: bool,
+    received_ns: u64,
     /// The node's `frames`: stop after sending this many.
     frame_limit: Option<u64>,
-    /// Frames sent so far.
-    frames_sent: u64,
 }
 
 /// What a driver knows of a finished frame, in the terms of a [`FrameHeader`].
@@ -208,72 +201,35 @@ pub(crate) struct FrameDone {
     pub overflow_points: u64,
 }
 
-impl<'a, 'g> ShmSink<'a, 'g> {
-    /// A sink publishing through `publisher`, up to `frame_limit` frames.
+impl<'a, 'p> ShmSink<'a, 'p> {
+    /// A sink for the packet that arrived at `received_ns`, sending up to `frame_limit`
+    /// frames in all.
     pub fn new(
-        stage: &'a mut Stage<'g>,
-        publisher: &'a FramePublisher,
+        ctx: &'a mut Context,
+        frames: &'a mut Frames<'p>,
         frame_limit: Option<u64>,
+        received_ns: u64,
     ) -> Self {
         Self {
-            stage,
-            publisher,
-            writer: None,
-            received_ns: 0,
-            loan_failed: false,
+            ctx,
+            frames,
+            received_ns,
             frame_limit,
-            frames_sent: 0,
-        }
-    }
-
-    /// True once the node's `frames` have been sent: the source has ended.
-    pub fn limit_reached(&self) -> bool {
-        self.frame_limit
-            .is_some_and(|limit| self.frames_sent >= limit)
-    }
-
-    /// Loans the frame being filled if none is; false (said once per frame) when the
-    /// topic has no free sample.
-    pub fn loan(&mut self) -> bool {
-        if self.writer.is_some() {
-            return true;
-        }
-        match self.publisher.loan_frame() {
-            Ok(writer) => {
-                self.writer = Some(writer);
-                true
-            }
-            Err(e) => {
-                if !self.loan_failed {
-                    self.stage.frame_failed(&e);
-                    self.loan_failed = true;
-                }
-                false
-            }
         }
     }
 
     /// Sends the frame filled so far; `hint` says which settings size the topic.
     pub fn send(&mut self, frame: &FrameDone, hint: &str) {
-        self.loan_failed = false;
-        if !self.loan() {
-            return;
-        }
-        let Some(writer) = self.writer.take() else {
-            return;
-        };
-        if self.limit_reached() {
+        if limit_reached(self.frames, self.frame_limit) {
             // Frames the decoder flushes after the limit (the capture's last, partial
             // one) are not sent.
+            self.frames.discard();
             return;
         }
-        self.frames_sent += 1;
-        let complete_ns = monotonic_ns();
-        let header = FrameHeader {
+        *self.frames.header_mut() = FrameHeader {
             sequence: frame.sequence,
             first_point_ns: frame.first_point_ns,
             last_point_ns: frame.last_point_ns,
-            source_complete_ns: complete_ns,
             flags: if frame.partial {
                 frame_flags::PARTIAL
             } else {
@@ -281,49 +237,38 @@ impl<'a, 'g> ShmSink<'a, 'g> {
             },
             ..FrameHeader::default()
         };
-        self.stage.recorder.frame_in(frame.sequence);
-        match writer.send(&header, self.received_ns) {
-            Ok(sent) => {
-                let done = sent.last_stamp().map_or(complete_ns, |s| s.published_ns);
-                self.stage
-                    .frame_done(self.received_ns, done, self.received_ns);
-            }
-            Err(e) => self.stage.frame_failed(&e),
-        }
+        self.frames.send(self.ctx, self.received_ns);
         if frame.overflow_points > 0 {
-            self.stage.log_limited(&format_args!(
+            self.ctx.log_limited(&format_args!(
                 "frame {} had {} more points than the topic holds ({}); {hint}",
                 frame.sequence,
                 frame.overflow_points,
-                self.publisher.max_points()
+                self.frames.max_points()
             ));
         }
     }
+}
+
+/// True once a node's `frames` (`frame_limit`) have been sent: the source has ended.
+pub(crate) fn limit_reached(frames: &Frames<'_>, frame_limit: Option<u64>) -> bool {
+    frame_limit.is_some_and(|limit| frames.sent() >= limit)
 }
 
 /// The one point path of every sensor kind: points go in place into the loaned sample.
 impl PointSink for ShmSink<'_, '_> {
     /// Appends one point; false when the frame is full or no sample could be loaned.
     fn push(&mut self, point: Point) -> bool {
-        self.loan() && self.writer.as_mut().is_some_and(|w| w.push(point))
+        self.frames.push(point)
     }
 
     /// The rest of the loaned sample: a decoder that asks writes its points there.
     fn spare(&mut self) -> &mut [Point] {
-        if !self.loan() {
-            return &mut [];
-        }
-        match self.writer.as_mut() {
-            Some(writer) => writer.spare_mut(),
-            None => &mut [],
-        }
+        self.frames.spare_mut()
     }
 
     /// The first `n` points written into the last `spare` are part of the frame.
     fn commit(&mut self, n: usize) {
-        if let Some(writer) = self.writer.as_mut() {
-            writer.commit(n);
-        }
+        self.frames.commit(n);
     }
 }
 

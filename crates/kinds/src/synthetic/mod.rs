@@ -6,7 +6,7 @@ pub use params::*;
 use std::time::Duration;
 
 use lidarflow_cloud::Point;
-use lidarflow_node::{BoxError, Context, Output, Produced, Source, WAKE_CHECK};
+use lidarflow_node::{BoxError, Context, Frames, Produced, Source, WAKE_CHECK};
 use lidarflow_profile::clock::{monotonic_ns, realtime_ns};
 use lidarflow_sim::{noisy, Room, Scanner, VLP16_ELEVATION_DEG};
 
@@ -60,7 +60,7 @@ impl Source for Synthetic {
     fn produce(
         &mut self,
         ctx: &mut Context,
-        output: &mut Output<'_>,
+        frames: &mut Frames<'_>,
     ) -> Result<Produced, BoxError> {
         if self.frames.is_some_and(|n| self.produced >= n) {
             return Ok(Produced::End);
@@ -71,19 +71,19 @@ impl Source for Synthetic {
         }
         if now < self.next_ns {
             ctx.nap(Duration::from_nanos(self.next_ns - now).min(WAKE_CHECK));
-            return Ok(Produced::Nothing);
+            return Ok(Produced::Continue);
         }
         // The revolution is complete now: what follows is the source's own work.
         let complete_ns = now;
-        let sequence = output.header_mut().sequence;
-        let spare = output.spare_mut();
+        let sequence = frames.header_mut().sequence;
+        let spare = frames.spare_mut();
         let n = self.base.len().min(spare.len());
         for (i, (out, point)) in spare.iter_mut().zip(&self.base).enumerate() {
             *out = noisy(point, self.seed, sequence, i, self.range_noise_m);
         }
-        output.commit(n);
+        frames.commit(n);
         let first_point_ns = realtime_ns().saturating_sub(self.period_ns);
-        let header = output.header_mut();
+        let header = frames.header_mut();
         header.first_point_ns = first_point_ns;
         header.last_point_ns = first_point_ns + self.last_offset_ns;
         header.source_complete_ns = complete_ns;

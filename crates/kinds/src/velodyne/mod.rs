@@ -6,7 +6,8 @@ pub use params::*;
 
 use std::path::Path;
 
-use anyhow::Context;
+use anyhow::Context as _;
+use lidarflow_node::{BoxError, Context, Frames, Produced};
 use lidarflow_pcap::Pacer;
 use lidarflow_profile::clock::{monotonic_ns, realtime_ns};
 use lidarflow_velodyne::{
@@ -15,8 +16,8 @@ use lidarflow_velodyne::{
 
 pub use crate::sources::open_capture;
 use crate::sources::{
-    next_udp, open_udp, pacer_speed, wait_until_due, FrameDone, Next, PcapInput, ShmSink,
-    SimSource, Source, DATAGRAM_BYTES,
+    limit_reached, next_udp, open_udp, pacer_speed, wait_until_due, FrameDone, Next, PcapInput,
+    ShmSink, SimSource, Source, DATAGRAM_BYTES,
 };
 use crate::udp::{any_sender_warning, UdpInput};
 use crate::Stage;
@@ -28,60 +29,121 @@ const FACTORY_SENSOR_ADDRESS: &str = "192.168.1.201";
 /// UDP port Velodyne sensors send position (GPS/PPS) packets to.
 pub const POSITION_PORT: u16 = 8308;
 
-/// Runs the node: opens the source, decodes every packet, publishes every frame.
-pub fn run(stage: &mut Stage<'_>, params: &VelodyneParams) -> anyhow::Result<()> {
-    let publisher = stage.publisher()?;
-    let mut decoder =
-        Decoder::new(decoder_config(params)?).context("the decoder refused its configuration")?;
-    let mut input = Input::open(&params.source, params)?;
-    if let Source::Udp(udp) = &params.source {
-        if udp.sensor_address.is_none() {
-            let warning = any_sender_warning(udp.bind, FACTORY_SENSOR_ADDRESS);
-            tracing::warn!("[{}] {warning}", stage.node.name);
+/// A `velodyne` source: its input and decoder are opened at the first call, once its
+/// consumers are connected, so a replay's clock starts then and a live socket holds no
+/// packets from before.
+pub struct Velodyne<'g> {
+    params: &'g VelodyneParams,
+    running: Option<Running>,
+}
+
+/// An opened `velodyne` source.
+struct Running {
+    decoder: Decoder,
+    input: Input,
+    buf: Vec<u8>,
+    seen_rejects: u64,
+    reported_lost: u64,
+}
+
+impl<'g> Velodyne<'g> {
+    /// The source of a node with `params`.
+    pub fn new(params: &'g VelodyneParams) -> Self {
+        Self {
+            params,
+            running: None,
         }
     }
-    let mut buf = vec![0u8; DATAGRAM_BYTES];
-    let mut sink = ShmSink::new(stage, &publisher, params.frames);
-    let mut seen_rejects = 0;
-    let mut reported_lost = 0;
-    loop {
-        if sink.stage.stopping() || sink.limit_reached() {
-            break;
+}
+
+impl Running {
+    fn open(ctx: &Context, params: &VelodyneParams) -> anyhow::Result<Self> {
+        let decoder = Decoder::new(decoder_config(params)?)
+            .context("the decoder refused its configuration")?;
+        let input = Input::open(&params.source, params)?;
+        if let Source::Udp(udp) = &params.source {
+            if udp.sensor_address.is_none() {
+                let warning = any_sender_warning(udp.bind, FACTORY_SENSOR_ADDRESS);
+                tracing::warn!("[{}] {warning}", ctx.name());
+            }
         }
-        let now_ns = monotonic_ns();
-        sink.stage.tick(now_ns);
-        input.count_kernel_drops(sink.stage, now_ns);
-        let (len, host_time_ns) = match input.next(&mut buf, sink.stage)? {
+        Ok(Self {
+            decoder,
+            input,
+            buf: vec![0u8; DATAGRAM_BYTES],
+            seen_rejects: 0,
+            reported_lost: 0,
+        })
+    }
+
+    /// Decodes the next packet, sending each frame it completes.
+    fn step(
+        &mut self,
+        ctx: &mut Context,
+        frames: &mut Frames<'_>,
+        frame_limit: Option<u64>,
+    ) -> anyhow::Result<Produced> {
+        self.input.count_kernel_drops(ctx, monotonic_ns());
+        let (len, host_time_ns) = match self.input.next(&mut self.buf, ctx)? {
             Next::Packet {
                 len, host_time_ns, ..
             } => (len, host_time_ns),
-            Next::Idle => continue,
+            Next::Idle => return Ok(Produced::Continue),
             Next::End => {
-                decoder.flush(&mut sink);
-                break;
+                let mut sink = ShmSink::new(ctx, frames, frame_limit, monotonic_ns());
+                self.decoder.flush(&mut sink);
+                return Ok(Produced::End);
             }
         };
-        sink.received_ns = monotonic_ns();
-        match decoder.push_packet(&buf[..len], host_time_ns, &mut sink) {
+        let mut sink = ShmSink::new(ctx, frames, frame_limit, monotonic_ns());
+        match self
+            .decoder
+            .push_packet(&self.buf[..len], host_time_ns, &mut sink)
+        {
             PacketOutcome::Points { .. } | PacketOutcome::Auxiliary => {}
             PacketOutcome::Rejected(reason) => {
-                sink.stage.recorder.bad_packets(1);
-                seen_rejects += 1;
-                sink.stage.log_limited(&format_args!(
-                    "packet refused ({seen_rejects} so far): {reason}"
+                ctx.recorder.bad_packets(1);
+                self.seen_rejects += 1;
+                ctx.log_limited(&format_args!(
+                    "packet refused ({} so far): {reason}",
+                    self.seen_rejects
                 ));
             }
         }
-        if let Some(warning) = decoder.take_warning() {
-            tracing::warn!("[{}] {warning}", sink.stage.node.name);
+        if let Some(warning) = self.decoder.take_warning() {
+            tracing::warn!("[{}] {warning}", ctx.name());
         }
-        let lost = decoder.counters().lost_packets;
-        sink.stage.recorder.lost_packets(lost - reported_lost);
-        reported_lost = lost;
+        let lost = self.decoder.counters().lost_packets;
+        ctx.recorder.lost_packets(lost - self.reported_lost);
+        self.reported_lost = lost;
+        Ok(Produced::Continue)
     }
-    let foreign = input.foreign_packets();
-    report(sink.stage, &decoder, foreign);
-    Ok(())
+}
+
+impl lidarflow_node::Source for Velodyne<'_> {
+    /// Decodes one packet (a frame it completes is sent at once, and the packet's
+    /// remaining points start the next).
+    fn produce(
+        &mut self,
+        ctx: &mut Context,
+        frames: &mut Frames<'_>,
+    ) -> Result<Produced, BoxError> {
+        if limit_reached(frames, self.params.frames) {
+            return Ok(Produced::End);
+        }
+        let running = match &mut self.running {
+            Some(running) => running,
+            None => self.running.insert(Running::open(ctx, self.params)?),
+        };
+        Ok(running.step(ctx, frames, self.params.frames)?)
+    }
+
+    /// Logs the decoder's totals.
+    fn finish(&mut self, ctx: &mut Context) {
+        if let Some(running) = &self.running {
+            report(ctx, &running.decoder, running.input.foreign_packets());
+        }
+    }
 }
 
 /// The decoder settings a node's parameters ask for, with the calibration file read.
@@ -111,13 +173,13 @@ pub fn read_calibration(path: &Path) -> anyhow::Result<Calibration> {
 }
 
 /// Prints the decoder's totals when the node stops (they explain every lost point).
-fn report(stage: &Stage<'_>, decoder: &Decoder, foreign: u64) {
+fn report(ctx: &Context, decoder: &Decoder, foreign: u64) {
     let c = decoder.counters();
     tracing::info!(
         "[{}] {} data packets, {} position packets, {} refused, {} from other addresses, {} lost; \
          {} frames ({} partial), {} points ({} over max_points, {} outside the field of view, \
          {} out of range)",
-        stage.node.name,
+        ctx.name(),
         c.data_packets,
         c.position_packets,
         c.rejected.total(),
@@ -169,11 +231,11 @@ impl Input {
         })
     }
 
-    fn next(&mut self, buf: &mut [u8], stage: &mut Stage<'_>) -> anyhow::Result<Next> {
+    fn next(&mut self, buf: &mut [u8], ctx: &mut Context) -> anyhow::Result<Next> {
         match self {
-            Input::Udp(udp) => next_udp(udp, DATA_PORT, buf, stage),
-            Input::Pcap(pcap) => pcap.next(buf, stage),
-            Input::Sim(sim) => sim.next(buf, stage),
+            Input::Udp(udp) => next_udp(udp, DATA_PORT, buf, ctx),
+            Input::Pcap(pcap) => pcap.next(buf, ctx),
+            Input::Sim(sim) => sim.next(buf, ctx),
         }
     }
 
@@ -185,9 +247,9 @@ impl Input {
     }
 
     /// Live input: counts and reports what the kernel dropped for a full buffer.
-    fn count_kernel_drops(&mut self, stage: &mut Stage<'_>, now_ns: u64) {
+    fn count_kernel_drops(&mut self, ctx: &mut Context, now_ns: u64) {
         if let Input::Udp(udp) = self {
-            crate::udp::count_kernel_drops(udp, stage, now_ns);
+            crate::udp::count_kernel_drops(udp, ctx, now_ns);
         }
     }
 }
@@ -229,7 +291,7 @@ impl SimInput {
         })
     }
 
-    fn next(&mut self, buf: &mut [u8], stage: &mut Stage<'_>) -> anyhow::Result<Next> {
+    fn next(&mut self, buf: &mut [u8], ctx: &mut Context) -> anyhow::Result<Next> {
         let stamp = self
             .simulator
             .next_packet(&mut self.packet, &mut self.truth);
@@ -238,7 +300,7 @@ impl SimInput {
         }
         let len = self.packet.len();
         buf[..len].copy_from_slice(&self.packet);
-        if !wait_until_due(stage, &mut self.pacer, self.start_ns, stamp.capture_ns) {
+        if !wait_until_due(ctx, &mut self.pacer, self.start_ns, stamp.capture_ns) {
             return Ok(Next::Idle);
         }
         Ok(Next::Packet {
@@ -251,6 +313,6 @@ impl SimInput {
 
 /// Runs a `velodyne` node (its registry entry).
 pub(crate) fn start(stage: &mut Stage<'_>) -> anyhow::Result<()> {
-    let params = stage.params::<VelodyneParams>()?;
-    run(stage, params)
+    let velodyne = Velodyne::new(stage.params::<VelodyneParams>()?);
+    Ok(lidarflow_node::run_source(stage.as_mut(), velodyne)?)
 }

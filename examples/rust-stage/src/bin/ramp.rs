@@ -6,7 +6,7 @@ use std::time::Duration;
 
 use lidarflow_node::clock::{monotonic_ns, realtime_ns};
 use lidarflow_node::{
-    self as node, BoxError, Build, ConfigError, Context, Output, Point, Produced, Source,
+    self as node, BoxError, Build, ConfigError, Context, Frames, Point, Produced, Source,
 };
 use serde::Deserialize;
 
@@ -59,20 +59,20 @@ impl Source for Ramp {
     fn produce(
         &mut self,
         ctx: &mut Context,
-        output: &mut Output<'_>,
+        frames: &mut Frames<'_>,
     ) -> Result<Produced, BoxError> {
         let now = monotonic_ns();
         if now < self.next_ns {
             // Sleep in short naps, so a stop request is seen at once.
             ctx.nap(Duration::from_nanos(self.next_ns - now).min(node::WAKE_CHECK));
-            return Ok(Produced::Nothing);
+            return Ok(Produced::Continue);
         }
         self.next_ns = (self.next_ns + self.period_ns).max(now);
         let step_m = 6.0 / self.points as f32;
         for i in 0..self.points {
-            output.push(Point::at(4.0, 0.0, -3.0 + i as f32 * step_m));
+            frames.push(Point::at(4.0, 0.0, -3.0 + i as f32 * step_m));
         }
-        let header = output.header_mut();
+        let header = frames.header_mut();
         header.first_point_ns = realtime_ns();
         header.last_point_ns = header.first_point_ns;
         Ok(Produced::Frame)
