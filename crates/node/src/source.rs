@@ -253,24 +253,38 @@ impl PointSink for Frames<'_> {
 /// [`Source::finish`].
 pub fn run_source<S: Source>(ctx: &mut Context, mut stage: S) -> Result<(), crate::Error> {
     let publisher = ctx.publisher()?;
-    let mut frames = Frames::new(&publisher);
-    let mut result = Ok(());
-    while !ctx.stopping() {
+    drive(ctx, &publisher, &mut stage, usize::MAX)
+        .map(|_| ())
+        .map_err(crate::Error::Stage)
+}
+
+/// The source loop (also the test harness's): up to `calls` calls of
+/// [`Source::produce`] on one [`Frames`], each completed frame sent, until the source
+/// ends, fails or a stop request; then [`Source::finish`]. Returns what the last call
+/// said.
+pub(crate) fn drive<S: Source>(
+    ctx: &mut Context,
+    publisher: &FramePublisher,
+    stage: &mut S,
+    calls: usize,
+) -> Result<Produced, BoxError> {
+    let mut frames = Frames::new(publisher);
+    let mut last = Ok(Produced::Continue);
+    for _ in 0..calls {
+        if ctx.stopping() {
+            break;
+        }
         ctx.tick(monotonic_ns());
-        let produced = stage.produce(ctx, &mut frames);
+        last = stage.produce(ctx, &mut frames);
         frames.report(ctx);
-        match produced {
+        match last {
             Ok(Produced::Frame) => {
                 frames.send(ctx, monotonic_ns());
             }
             Ok(Produced::Continue) => {}
-            Ok(Produced::End) => break,
-            Err(e) => {
-                result = Err(crate::Error::Stage(e));
-                break;
-            }
+            Ok(Produced::End) | Err(_) => break,
         }
     }
     stage.finish(ctx);
-    result
+    last
 }

@@ -1,5 +1,6 @@
 //! Test a stage in one process, through real shared memory: [`TransformHarness`]
-//! publishes input frames, runs the stage on the SDK's own path, and reads its output;
+//! publishes input frames, runs the stage on the SDK's own path, and reads its output
+//! ([`SourceHarness`]: a source on the SDK's source loop);
 //! [`CountingAllocator`] and [`allocations_in`] count what a frame allocates.
 //!
 //! ```ignore
@@ -17,7 +18,7 @@ use lidarflow_profile::clock::monotonic_ns;
 
 pub use lidarflow_testkit::{allocations_in, CountingAllocator};
 
-use crate::{Context, Error, Frame, NodeSpec, Transform};
+use crate::{BoxError, Context, Error, Frame, NodeSpec, Produced, Source, Transform};
 
 /// A transform between an input topic this harness publishes and an output topic it
 /// reads, in its own graph domain.
@@ -30,43 +31,65 @@ pub struct TransformHarness {
     sequence: u64,
 }
 
+/// Frames a harness's topics queue (and its reader holds) before the oldest is dropped.
+const HARNESS_BUFFER: usize = 8;
+
+/// The topic `node` of a harness's own graph domain, of `max_points` points.
+fn harness_topic(graph: &str, node: &str, max_points: usize) -> TopicSpec {
+    TopicSpec {
+        graph: graph.to_string(),
+        node: node.to_string(),
+        max_points,
+        consumers: 1,
+        buffer: HARNESS_BUFFER,
+        lossless: false,
+    }
+}
+
+/// The context of node `stage` (reading `input`, if any) in a fresh graph domain, and
+/// the publisher of its output with a connected reader.
+fn harness_stage(
+    max_points: usize,
+    input: bool,
+) -> Result<(Context, FramePublisher, FrameSubscriber), Error> {
+    static HARNESSES: AtomicU32 = AtomicU32::new(0);
+    let graph = format!(
+        "test-{}-{}",
+        std::process::id(),
+        HARNESSES.fetch_add(1, Ordering::Relaxed)
+    );
+    let spec = NodeSpec {
+        graph_file: std::path::PathBuf::new(),
+        id: 1,
+        topic: harness_topic(&graph, "stage", max_points),
+        input: input.then(|| harness_topic(&graph, "input", max_points)),
+        buffer: HARNESS_BUFFER,
+        budget_ns: None,
+        end_to_end_budget_ns: None,
+    };
+    let ctx = Context::open(spec)?;
+    let output = FramePublisher::create(&ctx.bus, &ctx.spec.topic, 1)?;
+    let from_output = FrameSubscriber::create(&ctx.bus, &ctx.spec.topic, HARNESS_BUFFER)?;
+    output.connect();
+    from_output.connect();
+    Ok((ctx, output, from_output))
+}
+
+/// The next frame `from_output` holds, read in place.
+fn next_output(from_output: &mut FrameSubscriber) -> Result<Option<Frame>, Error> {
+    let _ = from_output.wait(Duration::from_millis(1));
+    Ok(from_output.receive()?.map(|r| r.frame))
+}
+
 impl TransformHarness {
     /// A harness whose frames hold up to `max_points` points.
     pub fn new(max_points: usize) -> Result<Self, Error> {
-        static HARNESSES: AtomicU32 = AtomicU32::new(0);
-        let graph = format!(
-            "test-{}-{}",
-            std::process::id(),
-            HARNESSES.fetch_add(1, Ordering::Relaxed)
-        );
-        let topic = |node: &str| TopicSpec {
-            graph: graph.clone(),
-            node: node.to_string(),
-            max_points,
-            consumers: 1,
-            buffer: 4,
-            lossless: false,
-        };
-        let spec = NodeSpec {
-            graph_file: std::path::PathBuf::new(),
-            id: 1,
-            topic: topic("stage"),
-            input: Some(topic("input")),
-            buffer: 4,
-            budget_ns: None,
-            end_to_end_budget_ns: None,
-        };
-        let ctx = Context::open(spec)?;
-        let input_spec = topic("input");
-        let output_spec = topic("stage");
+        let (ctx, output, from_output) = harness_stage(max_points, true)?;
+        let input_spec = ctx.spec.input.clone().ok_or(Error::NoInput)?;
         let input = FramePublisher::create(&ctx.bus, &input_spec, 0)?;
-        let from_input = FrameSubscriber::create(&ctx.bus, &input_spec, 4)?;
-        let output = FramePublisher::create(&ctx.bus, &output_spec, 1)?;
-        let from_output = FrameSubscriber::create(&ctx.bus, &output_spec, 4)?;
-        for (publisher, subscriber) in [(&input, &from_input), (&output, &from_output)] {
-            publisher.connect();
-            subscriber.connect();
-        }
+        let from_input = FrameSubscriber::create(&ctx.bus, &input_spec, HARNESS_BUFFER)?;
+        input.connect();
+        from_input.connect();
         Ok(Self {
             ctx,
             input,
@@ -114,8 +137,44 @@ impl TransformHarness {
 
     /// The next output frame the stage published, read in place.
     pub fn output(&mut self) -> Result<Option<Frame>, Error> {
-        let _ = self.from_output.wait(Duration::from_millis(1));
-        Ok(self.from_output.receive()?.map(|r| r.frame))
+        next_output(&mut self.from_output)
+    }
+}
+
+/// A source publishing to a topic this harness reads, in its own graph domain.
+pub struct SourceHarness {
+    ctx: Context,
+    output: FramePublisher,
+    from_output: FrameSubscriber,
+}
+
+impl SourceHarness {
+    /// A harness whose frames hold up to `max_points` points (it holds the last 8
+    /// frames sent).
+    pub fn new(max_points: usize) -> Result<Self, Error> {
+        let (ctx, output, from_output) = harness_stage(max_points, false)?;
+        Ok(Self {
+            ctx,
+            output,
+            from_output,
+        })
+    }
+
+    /// The source's context (to build the source with, and read its stats).
+    pub fn context(&mut self) -> &mut Context {
+        &mut self.ctx
+    }
+
+    /// Runs `stage` on the SDK's source loop for up to `calls` calls of `produce`
+    /// (fewer when it ends or fails), then `finish`, as at a stop: a frame still
+    /// being filled then is dropped. Returns what the last call said.
+    pub fn run<S: Source>(&mut self, stage: &mut S, calls: usize) -> Result<Produced, BoxError> {
+        crate::source::drive(&mut self.ctx, &self.output, stage, calls)
+    }
+
+    /// The next frame the source published, read in place.
+    pub fn output(&mut self) -> Result<Option<Frame>, Error> {
+        next_output(&mut self.from_output)
     }
 }
 

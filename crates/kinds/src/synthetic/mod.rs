@@ -19,7 +19,8 @@ pub struct Synthetic {
     period_ns: u64,
     /// When the next revolution completes (monotonic ns); 0 before the first call.
     next_ns: u64,
-    frames: Option<u64>,
+    /// The node's `frames`: end after this many.
+    frame_limit: Option<u64>,
     produced: u64,
     seed: u64,
     range_noise_m: f32,
@@ -46,7 +47,7 @@ impl Synthetic {
             base,
             period_ns,
             next_ns: 0,
-            frames: params.frames,
+            frame_limit: params.frames,
             produced: 0,
             seed: params.seed,
             range_noise_m: params.range_noise_m,
@@ -62,7 +63,7 @@ impl Source for Synthetic {
         ctx: &mut Context,
         frames: &mut Frames<'_>,
     ) -> Result<Produced, BoxError> {
-        if self.frames.is_some_and(|n| self.produced >= n) {
+        if self.frame_limit.is_some_and(|n| self.produced >= n) {
             return Ok(Produced::End);
         }
         let now = monotonic_ns();
