@@ -14,10 +14,11 @@ const MAX_FAILED_WAITS: u32 = 3;
 
 /// Sleeps on the input's event, drains every queued frame, hands each to `handle`
 /// (which records it as done or failed), and sends stats once a second, until a stop
-/// request. `stage` is the [`Context`] or a stage holding one.
+/// request, or until `handle` returns an error that ends the node ([`crate::Fatal`]).
+/// `stage` is the [`Context`] or a stage holding one.
 pub fn consume<S: AsMut<Context>>(
     stage: &mut S,
-    mut handle: impl FnMut(&mut S, &Frame, u64),
+    mut handle: impl FnMut(&mut S, &Frame, u64) -> Result<(), crate::BoxError>,
 ) -> Result<(), Error> {
     let ctx = stage.as_mut();
     let spec = ctx.spec.input.clone().ok_or(Error::NoInput)?;
@@ -86,7 +87,7 @@ pub fn consume<S: AsMut<Context>>(
                 );
             }
             frames += 1;
-            handle(stage, &received.frame, received_ns);
+            handle(stage, &received.frame, received_ns).map_err(Error::Stage)?;
         }
     }
     Ok(())

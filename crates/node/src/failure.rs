@@ -21,6 +21,21 @@ impl FrameFailure {
     }
 }
 
+/// A stage's error that ends the node, not just the frame (its model file is gone, its
+/// device lost, a Python stage raised): the node exits with an error and the launcher
+/// restarts it as its `restart` policy says. `Err(Fatal::new(e).into())`; every error of
+/// a [`crate::Source`] is fatal.
+#[derive(Debug, thiserror::Error)]
+#[error(transparent)]
+pub struct Fatal(BoxError);
+
+impl Fatal {
+    /// The error that ends the node.
+    pub fn new(error: impl Into<BoxError>) -> Self {
+        Self(error.into())
+    }
+}
+
 impl Context {
     /// Counts and logs (rate-limited, with the failed frames) a part of the frame that
     /// failed (a side file or topic not written) while the stage handled the rest: the
@@ -104,5 +119,36 @@ mod tests {
         let (stats, _) = harness.context().recorder.take_interval(now).unwrap();
         assert_eq!(stats.errors, 2, "one partial failure, one failed frame");
         assert_eq!(stats.frames_out, 2, "frames 0 and 2 are done");
+    }
+
+    /// Fails for good on its second frame.
+    struct GivesUp;
+
+    impl Transform for GivesUp {
+        fn process(
+            &mut self,
+            _ctx: &mut Context,
+            input: &Frame,
+            _output: &mut Output<'_>,
+        ) -> Result<(), BoxError> {
+            if input.header().sequence == 1 {
+                return Err(Fatal::new("the model file is gone").into());
+            }
+            Ok(())
+        }
+    }
+
+    #[test]
+    fn a_fatal_error_ends_the_node_and_is_not_counted_as_a_frame() {
+        let mut harness = TransformHarness::new(16).unwrap();
+        let mut stage = GivesUp;
+        harness.send(&[Point::default()]).unwrap();
+        harness.send(&[Point::default()]).unwrap();
+        assert!(harness.step(&mut stage).unwrap());
+        let e = harness.step(&mut stage).unwrap_err();
+        assert_eq!(e.to_string(), "the model file is gone");
+        let now = crate::clock::monotonic_ns();
+        let (stats, _) = harness.context().recorder.take_interval(now).unwrap();
+        assert_eq!((stats.frames_out, stats.errors), (1, 0));
     }
 }

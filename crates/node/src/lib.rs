@@ -20,7 +20,7 @@ pub mod testing;
 
 pub use consume::consume;
 pub use context::{die_with_launcher, Context, LIVE_START_WAIT, STATS_INTERVAL_NS, WAKE_CHECK};
-pub use failure::FrameFailure;
+pub use failure::{Fatal, FrameFailure};
 pub use lidarflow_bus::{Frame, FramePublisher, FrameWriter, OpenError};
 pub use lidarflow_cloud::{FrameHeader, Point};
 /// The clocks every lidarflow process stamps with (`CLOCK_MONOTONIC` for ages and
@@ -49,7 +49,8 @@ pub enum Error {
     /// The node's spec is missing or unreadable.
     #[error(transparent)]
     Spec(#[from] SpecError),
-    /// The stage cannot go on (a source's socket or capture broke): its own error.
+    /// The stage cannot go on (a source's socket or capture broke, a [`Fatal`] error):
+    /// its own error.
     #[error(transparent)]
     Stage(BoxError),
     /// A consumer's spec names no input (the graph validator refuses such a graph).

@@ -9,7 +9,7 @@ use lidarflow_graph::read::Check;
 use lidarflow_profile::clock::monotonic_ns;
 use serde::de::DeserializeOwned;
 
-use crate::failure::FailureLine;
+use crate::failure::{FailureLine, Fatal};
 use crate::source::{run_source, Source};
 use crate::{consume, Context, NodeSpec};
 
@@ -57,7 +57,8 @@ pub trait Build: Sized {
 pub trait Transform {
     /// Writes the output of one input frame. `input` is the producer's shared-memory
     /// sample, read in place; `output` is a loaned sample that starts empty, with the
-    /// input's header. An error drops the output and is counted as a failed frame.
+    /// input's header. An error drops the output and is counted as a failed frame; a
+    /// [`Fatal`] one ends the node.
     fn process(
         &mut self,
         ctx: &mut Context,
@@ -74,7 +75,8 @@ pub trait Transform {
 /// to another system, a safety check that raises an alarm).
 pub trait Sink {
     /// Handles one input frame, read in place in shared memory. An error is counted
-    /// as a failed frame (a failed part of it: [`Context::partial_failure`]).
+    /// as a failed frame (a failed part of it: [`Context::partial_failure`]); a
+    /// [`Fatal`] one ends the node.
     fn consume(&mut self, ctx: &mut Context, input: &Frame) -> Result<(), BoxError>;
 
     /// Called once when the node stops (flush files here).
@@ -125,34 +127,39 @@ impl Output<'_> {
     }
 }
 
-/// Runs a transform node on `ctx` until a stop request, then [`Transform::finish`].
+/// Runs a transform node on `ctx` until a stop request, then [`Transform::finish`]; a
+/// [`Fatal`] error ends it at once.
 pub fn run_transform<T: Transform>(ctx: &mut Context, mut stage: T) -> Result<(), crate::Error> {
     let publisher = ctx.publisher()?;
     consume(ctx, |ctx, frame, received_ns| {
-        transform_one(ctx, &publisher, &mut stage, frame, received_ns);
+        transform_one(ctx, &publisher, &mut stage, frame, received_ns)
     })?;
     stage.finish(ctx);
     Ok(())
 }
 
-/// One frame through a transform: loan, process, send, record (also the test harness's).
+/// One frame through a transform: loan, process, send, record (also the test
+/// harness's). Only a [`Fatal`] error comes back; any other is a failed frame.
 pub(crate) fn transform_one<T: Transform>(
     ctx: &mut Context,
     publisher: &FramePublisher,
     stage: &mut T,
     frame: &Frame,
     received_ns: u64,
-) {
+) -> Result<(), BoxError> {
     let writer = match publisher.loan_frame() {
         Ok(writer) => writer,
-        Err(e) => return ctx.frame_failed(&e),
+        Err(e) => {
+            ctx.frame_failed(&e);
+            return Ok(());
+        }
     };
     let mut output = Output {
         writer,
         header: *frame.header(),
     };
     if let Err(e) = stage.process(ctx, frame, &mut output) {
-        return ctx.frame_failed(&FailureLine::new(frame.header().sequence, &e));
+        return failed(ctx, frame, e);
     }
     let Output { writer, header } = output;
     match writer.send(&header, received_ns) {
@@ -162,9 +169,20 @@ pub(crate) fn transform_one<T: Transform>(
         }
         Err(e) => ctx.frame_failed(&e),
     }
+    Ok(())
 }
 
-/// Runs a sink node on `ctx` until a stop request, then [`Sink::finish`].
+/// A stage's error for `frame`: a [`Fatal`] one is handed back, any other counted.
+fn failed(ctx: &mut Context, frame: &Frame, e: BoxError) -> Result<(), BoxError> {
+    if e.is::<Fatal>() {
+        return Err(e);
+    }
+    ctx.frame_failed(&FailureLine::new(frame.header().sequence, &e));
+    Ok(())
+}
+
+/// Runs a sink node on `ctx` until a stop request or a [`Fatal`] error, then
+/// [`Sink::finish`].
 pub fn run_sink<S: Sink>(ctx: &mut Context, mut stage: S) -> Result<(), crate::Error> {
     let consumed = consume(ctx, |ctx, frame, received_ns| {
         match stage.consume(ctx, frame) {
@@ -173,8 +191,9 @@ pub fn run_sink<S: Sink>(ctx: &mut Context, mut stage: S) -> Result<(), crate::E
                 monotonic_ns(),
                 frame.header().source_complete_ns,
             ),
-            Err(e) => ctx.frame_failed(&FailureLine::new(frame.header().sequence, &e)),
+            Err(e) => return failed(ctx, frame, e),
         }
+        Ok(())
     });
     stage.finish(ctx);
     consumed

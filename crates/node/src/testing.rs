@@ -131,7 +131,8 @@ impl TransformHarness {
             stage,
             &received.frame,
             received_ns,
-        );
+        )
+        .map_err(Error::Stage)?;
         Ok(true)
     }
 
