@@ -94,6 +94,20 @@ impl<'r, 's, 'a, 'i> Check<'r, 's, 'a, 'i> {
                 table.push((k.clone(), v.clone()));
             }
         }
+        if fields.is_empty() {
+            // A map, not a struct (a Python stage's `toml::Table`): every key is the
+            // program's, which checks them itself (see [`Self::unknown_key`]).
+            let rest: Vec<String> = self
+                .entries
+                .unread()
+                .map(|(k, _)| k.get_ref().to_string())
+                .collect();
+            for key in rest {
+                if let Some((k, v)) = self.entries.take(&key) {
+                    table.push((k.clone(), v.clone()));
+                }
+            }
+        }
         // Each round drops one refused key; a table has few keys.
         let rounds = table.len() + self.all.len() + 1;
         for _ in 0..rounds {
@@ -233,6 +247,15 @@ impl<'r, 's, 'a, 'i> Check<'r, 's, 'a, 'i> {
             .key(path)
             .map_or(self.name_span.start, |k| k.span().start);
         self.checker.error(at, message);
+    }
+
+    /// Reports `key` as unknown, at its line and column, with the closest of `valid`
+    /// suggested: what the framework says of a key no field reads, for a table read as
+    /// a map (a Python stage's declared keys).
+    pub fn unknown_key(&mut self, key: &str, valid: &[&str]) {
+        let name = self.name;
+        let hint = hint(key, valid, "valid keys are");
+        self.error_at_key(key, format!("unknown key `{key}` in node `{name}`{hint}"));
     }
 
     /// Reports a problem of a missing key at the node's name.
