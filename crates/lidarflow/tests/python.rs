@@ -1,0 +1,337 @@
+//! Python stages (`python/`, the `lidarflow` package) in a graph: the Python example
+//! keeps exactly the points the Rust example keeps on the same frames; a frame's points
+//! and the output are numpy views of shared memory, not copies; a stage that raises is
+//! restarted, one that blocks is declared hung and restarted, both counted; frames a
+//! slow Python stage cannot take are dropped and counted, the source never slowed.
+//!
+//! The Python is the venv `./test.sh` creates (`target/ci-venv`, with `pip install
+//! ./python`), or `LIDARFLOW_PYTHON`. The tests take turns (they count processes).
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Stdio};
+use std::sync::Mutex;
+use std::time::{Duration, Instant};
+
+use lidarflow_bus::{open_node, FrameSubscriber};
+use lidarflow_cloud::Point;
+use nix::sys::signal::{kill, Signal};
+use nix::unistd::Pid;
+
+mod common;
+use common::{finish, read_report, scratch, skip_or_fail, stage, start_run};
+
+static SERIAL: Mutex<()> = Mutex::new(());
+
+/// The Python with the `lidarflow` package, or `None` (the test then fails, or says it
+/// skipped with `LIDARFLOW_ALLOW_SKIP=1`).
+fn python() -> Option<PathBuf> {
+    let python = std::env::var_os("LIDARFLOW_PYTHON").map_or_else(
+        || PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../target/ci-venv/bin/python"),
+        PathBuf::from,
+    );
+    let ok = Command::new(&python)
+        .args(["-c", "import lidarflow, numpy"])
+        .stderr(Stdio::null())
+        .status()
+        .is_ok_and(|s| s.success());
+    ok.then_some(python)
+}
+
+fn python_or_skip() -> Option<PathBuf> {
+    let python = python();
+    if python.is_none() {
+        skip_or_fail(
+            "no Python with the lidarflow package (./test.sh creates target/ci-venv and \
+             runs `pip install ./python` there; or set LIDARFLOW_PYTHON)",
+        );
+    }
+    python
+}
+
+fn repo(path: &str) -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+        .join("../..")
+        .join(path)
+}
+
+/// A synthetic `lidar` at `rate_hz` and the `extra` nodes after it.
+fn write_graph(dir: &Path, name: &str, rate_hz: u32, extra: &str) -> PathBuf {
+    let text = format!(
+        "name = \"{name}\"\n\n[nodes.lidar]\nkind = \"synthetic\"\nrate_hz = {rate_hz}\n\
+         rings = 16\ncolumns = 720\n\n{extra}"
+    );
+    let path = dir.join("graph.toml");
+    std::fs::write(&path, text).unwrap();
+    path
+}
+
+/// An exec node running `command` on `lidar`, with `keys`.
+fn exec_node(name: &str, command: &[&Path], keys: &str) -> String {
+    let words: Vec<String> = command
+        .iter()
+        .map(|p| format!("\"{}\"", p.display()))
+        .collect();
+    format!(
+        "[nodes.{name}]\nkind = \"exec\"\ncommand = [{}]\ninput = \"lidar\"\n\
+         publishes = \"points\"\nhang_timeout_ms = 2000\n{keys}\n\n",
+        words.join(", ")
+    )
+}
+
+/// A subscriber (in a monitor place) on node `node`'s output.
+struct Monitor {
+    sub: FrameSubscriber,
+    _node: lidarflow_bus::Node,
+}
+
+impl Monitor {
+    fn new(graph: &Path, name: &str, node: &str) -> Self {
+        let loaded = lidarflow_kinds::load(graph).unwrap();
+        let id = loaded.node(node).unwrap().id;
+        let bus = open_node(name, &format!("monitor-{node}"), false).unwrap();
+        let spec = lidarflow_node::spec::points(&loaded, id);
+        let sub = FrameSubscriber::create(&bus, &spec, 4).unwrap();
+        Self { sub, _node: bus }
+    }
+
+    /// Takes what has arrived into `frames`, by sequence.
+    fn take(&mut self, frames: &mut BTreeMap<u64, Vec<Point>>) {
+        let _ = self.sub.wait(Duration::from_millis(5));
+        while let Ok(Some(received)) = self.sub.receive() {
+            let frame = &received.frame;
+            frames.insert(frame.header().sequence, frame.points().to_vec());
+        }
+    }
+}
+
+#[test]
+fn the_python_example_keeps_exactly_the_points_the_rust_example_keeps() {
+    let _turn = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let Some(python) = python_or_skip() else {
+        return;
+    };
+    let rust_stage = Path::new(common::LIDARFLOW).with_file_name("rust-stage");
+    assert!(
+        rust_stage.exists(),
+        "build it: cargo build --release -p rust-stage"
+    );
+    let dir = scratch("python-same");
+    let name = format!("t-py-same-{}", std::process::id());
+    let band = "min_z_m = -0.4\nmax_z_m = 0.9";
+    let stage_py = repo("examples/python-stage/stage.py");
+    let graph = write_graph(
+        &dir,
+        &name,
+        10,
+        &format!(
+            "{}{}",
+            exec_node("rust_band", &[&rust_stage], band),
+            exec_node("py_band", &[&python, &stage_py], band)
+        ),
+    );
+    let report_path = dir.join("report.json");
+    let mut rust = Monitor::new(&graph, &name, "rust_band");
+    let mut py = Monitor::new(&graph, &name, "py_band");
+    let run = start_run(&graph, &report_path, &["--duration", "60"]);
+    let (mut from_rust, mut from_py) = (BTreeMap::new(), BTreeMap::new());
+    let start = Instant::now();
+    let common = |a: &BTreeMap<u64, Vec<Point>>, b: &BTreeMap<u64, Vec<Point>>| {
+        a.keys().filter(|k| b.contains_key(k)).count()
+    };
+    while common(&from_rust, &from_py) < 15 && start.elapsed() < Duration::from_secs(40) {
+        rust.take(&mut from_rust);
+        py.take(&mut from_py);
+    }
+    drop((rust, py));
+    kill(Pid::from_raw(run.id() as i32), Signal::SIGTERM).unwrap();
+    let (code, output) = finish(run, Duration::from_secs(10));
+    assert_eq!(code, 0, "{output}");
+    let mut compared = 0;
+    for (sequence, points) in &from_rust {
+        let Some(theirs) = from_py.get(sequence) else {
+            continue;
+        };
+        assert!(!points.is_empty(), "the band keeps some of the room");
+        assert!(
+            points.len() < 16 * 720,
+            "the band drops some of the room (frame {sequence})"
+        );
+        assert_eq!(points, theirs, "frame {sequence}: Python and Rust differ");
+        compared += 1;
+    }
+    assert!(
+        compared >= 15,
+        "only {compared} frames seen from both\n{output}"
+    );
+    let report = read_report(&report_path);
+    let py_band = stage(&report, "py_band");
+    assert_eq!(py_band["kind"], "exec", "{py_band:#}");
+    assert_eq!(py_band["errors"], 0, "{py_band:#}");
+    assert!(
+        py_band["processing"]["p50_ms"].as_f64().unwrap() > 0.0,
+        "its latency comes from the SDK's stats: {py_band:#}"
+    );
+}
+
+/// A Python stage that copies its input into the output and writes, per frame, whether
+/// the input array and the output view lie in a `/dev/shm` mapping; it raises on its
+/// `fail_at`-th frame and blocks on its `hang_at`-th, once each (marker files).
+const PROBE: &str = r#"
+import os, sys, time
+import numpy as np
+import lidarflow as lf
+
+def in_shm(address):
+    for line in open("/proc/self/maps"):
+        fields = line.split()
+        low, high = (int(x, 16) for x in fields[0].split("-"))
+        if low <= address < high:
+            return len(fields) > 5 and fields[5].startswith("/dev/shm/")
+    return False
+
+class Probe(lf.Transform):
+    keys = ("log", "fail_at", "hang_at", "sleep_s")
+
+    def __init__(self, params):
+        self.log = params["log"]
+        self.fail_at = params.get("fail_at", -1)
+        self.hang_at = params.get("hang_at", -1)
+        self.sleep_s = params.get("sleep_s", 0.0)
+        self.n = 0
+
+    def once(self, what):
+        marker = f"{self.log}.{what}"
+        if os.path.exists(marker):
+            return False
+        open(marker, "w").close()
+        return True
+
+    def process(self, frame, out):
+        self.n += 1
+        if self.n == self.fail_at and self.once("failed"):
+            raise RuntimeError("probe: failing on purpose")
+        if self.n == self.hang_at and self.once("hung"):
+            time.sleep(3600)
+        time.sleep(self.sleep_s)
+        view = out.view(len(frame.points))
+        view[...] = frame.points
+        with open(self.log, "a") as f:
+            f.write(f"{in_shm(frame.points.ctypes.data)} {in_shm(view.ctypes.data)} "
+                    f"{frame.points.flags.writeable} {len(frame.points)}\n")
+
+lf.run(Probe)
+"#;
+
+#[test]
+fn python_frames_are_shared_memory_views_and_a_raise_or_a_hang_restarts_the_stage() {
+    let _turn = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let Some(python) = python_or_skip() else {
+        return;
+    };
+    let dir = scratch("python-faults");
+    let name = format!("t-py-faults-{}", std::process::id());
+    let probe = dir.join("probe.py");
+    std::fs::write(&probe, PROBE).unwrap();
+    let log = dir.join("probe.log");
+    let graph = write_graph(
+        &dir,
+        &name,
+        20,
+        &exec_node(
+            "probe",
+            &[&python, &probe],
+            &format!("log = \"{}\"\nfail_at = 10\nhang_at = 30", log.display()),
+        ),
+    );
+    let report_path = dir.join("report.json");
+    let run = start_run(&graph, &report_path, &["--duration", "60"]);
+    // 10 frames, the raise, a restart, 30 more (its first stats reach the launcher, so
+    // the hang is judged by hang_timeout_ms), the hang, a kill and a restart, 5 more.
+    let start = Instant::now();
+    let lines = || {
+        std::fs::read_to_string(&log)
+            .map(|t| t.lines().count())
+            .unwrap_or(0)
+    };
+    while (lines() < 9 + 29 + 5 || !dir.join("probe.log.hung").exists())
+        && start.elapsed() < Duration::from_secs(45)
+    {
+        std::thread::sleep(Duration::from_millis(100));
+    }
+    kill(Pid::from_raw(run.id() as i32), Signal::SIGTERM).unwrap();
+    let (code, output) = finish(run, Duration::from_secs(10));
+    assert_eq!(code, 0, "{output}");
+    let text = std::fs::read_to_string(&log).unwrap();
+    assert!(text.lines().count() >= 9 + 29 + 5, "{text}\n{output}");
+    for line in text.lines() {
+        let words: Vec<&str> = line.split(' ').collect();
+        assert_eq!(
+            words[..3],
+            ["True", "True", "False"],
+            "input and output in /dev/shm, the input read-only: {line}"
+        );
+        let points: usize = words[3].parse().unwrap();
+        assert!(
+            points > 1000,
+            "the room's points were copied through: {line}"
+        );
+    }
+    assert!(output.contains("probe: failing on purpose"), "{output}");
+    assert!(
+        output.contains("node `probe` is hung (no stats for "),
+        "{output}"
+    );
+    let report = read_report(&report_path);
+    let probe = stage(&report, "probe");
+    assert_eq!(probe["restarts"], 2, "{probe:#}");
+    assert_eq!(probe["hangs"], 1, "{probe:#}");
+}
+
+#[test]
+fn frames_a_slow_python_stage_cannot_take_are_dropped_and_counted_and_the_source_keeps_its_pace() {
+    let _turn = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let Some(python) = python_or_skip() else {
+        return;
+    };
+    let dir = scratch("python-slow");
+    let name = format!("t-py-slow-{}", std::process::id());
+    let probe = dir.join("probe.py");
+    std::fs::write(&probe, PROBE).unwrap();
+    let log = dir.join("probe.log");
+    let graph = write_graph(
+        &dir,
+        &name,
+        20,
+        &exec_node(
+            "probe",
+            &[&python, &probe],
+            &format!("log = \"{}\"\nsleep_s = 0.2", log.display()),
+        ),
+    );
+    let report_path = dir.join("report.json");
+    let run = start_run(&graph, &report_path, &["--duration", "8"]);
+    let (code, output) = finish(run, Duration::from_secs(30));
+    assert_eq!(code, 0, "{output}");
+    let report = read_report(&report_path);
+    let lidar = stage(&report, "lidar");
+    let probe = stage(&report, "probe");
+    let sent = lidar["frames_out"].as_u64().unwrap();
+    let (taken, dropped) = (
+        probe["frames_in"].as_u64().unwrap(),
+        probe["dropped"].as_u64().unwrap(),
+    );
+    // 8 s at 20 Hz, less the start: the source kept its pace though the stage takes
+    // 5 frames a second.
+    assert!(sent >= 120, "the source was slowed: {lidar:#}");
+    assert!(taken <= sent / 2, "{probe:#}");
+    assert!(
+        dropped >= sent / 3,
+        "the frames it could not take are counted: {probe:#}"
+    );
+    assert!(
+        taken + dropped + 8 >= sent,
+        "every frame is taken, dropped or still queued: {lidar:#} {probe:#}"
+    );
+}
