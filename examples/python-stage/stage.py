@@ -6,9 +6,8 @@ by side (bench/python_stage.sh). `graphs/python-stage.toml` runs it as
 `sim://street -> band -> record`; install the package first: `pip install ./python`.
 """
 
+import lidarflow as lf  # first: it readies the process's signals for the SDK
 import numpy as np
-
-import lidarflow as lf
 
 
 class HeightBand(lf.Transform):

@@ -19,7 +19,16 @@ with status 2 and the message.
 
 from __future__ import annotations
 
+import os
+import signal
 import sys
+
+if os.environ.get("LIDARFLOW_NODE_SPEC"):
+    # Under the launcher, stop requests are read from a signalfd by the SDK (`run`):
+    # block SIGINT and SIGTERM now, so every thread started from here on (a BLAS pool, a
+    # data loader) inherits the mask, and none is killed by a SIGTERM or swallows it.
+    # Import lidarflow before libraries that start threads at import.
+    signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT, signal.SIGTERM})
 from typing import NamedTuple, Optional
 
 import numpy as np
@@ -50,7 +59,14 @@ POINT_DTYPE = np.dtype(
         "itemsize": 24,
     }
 )
-assert POINT_DTYPE.itemsize == _lidarflow.POINT_BYTES, "POINT_DTYPE out of step with Point"
+def _check_layout() -> None:
+    """POINT_DTYPE against the wire contract's point layout (`lidarflow_node::contract`)."""
+    ours = [(name, POINT_DTYPE.fields[name][1], POINT_DTYPE.fields[name][0].itemsize) for name in POINT_DTYPE.names]
+    if POINT_DTYPE.itemsize != _lidarflow.POINT_BYTES or ours != [tuple(f) for f in _lidarflow.POINT_LAYOUT]:
+        raise ImportError(f"lidarflow: POINT_DTYPE {ours} is not the SDK's point layout {_lidarflow.POINT_LAYOUT}")
+
+
+_check_layout()
 
 
 class FrameFailed(Exception):

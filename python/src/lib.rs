@@ -476,5 +476,8 @@ fn _lidarflow(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(stopping, m)?)?;
     m.add_function(wrap_pyfunction!(log, m)?)?;
     m.add("POINT_BYTES", POINT_BYTES)?;
+    // The wire contract's point layout (`lidarflow_node::contract`), which the Python
+    // side checks its `POINT_DTYPE` against at import.
+    m.add("POINT_LAYOUT", node::contract::POINT_LAYOUT.to_vec())?;
     Ok(())
 }

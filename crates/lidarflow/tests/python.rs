@@ -335,3 +335,160 @@ fn frames_a_slow_python_stage_cannot_take_are_dropped_and_counted_and_the_source
         "every frame is taken, dropped or still queued: {lidar:#} {probe:#}"
     );
 }
+
+#[test]
+fn the_python_point_dtype_is_the_wire_contracts_point_layout() {
+    let Some(python) = python_or_skip() else {
+        return;
+    };
+    let out = Command::new(&python)
+        .args([
+            "-c",
+            "import lidarflow as lf\n\
+             d = lf.POINT_DTYPE\n\
+             print(d.itemsize)\n\
+             for n in d.names: print(n, d.fields[n][1], d.fields[n][0].itemsize, d.fields[n][0].str)",
+        ])
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let text = String::from_utf8(out.stdout).unwrap();
+    let mut lines = text.lines();
+    assert_eq!(lines.next(), Some("24"));
+    let theirs: Vec<(String, usize, usize)> = lines
+        .map(|l| {
+            let w: Vec<&str> = l.split(' ').collect();
+            // Little-endian or byte-sized: the wire is little-endian.
+            assert!(w[3].starts_with('<') || w[3].starts_with('|'), "{l}");
+            (
+                w[0].to_string(),
+                w[1].parse().unwrap(),
+                w[2].parse().unwrap(),
+            )
+        })
+        .collect();
+    let ours: Vec<(String, usize, usize)> = lidarflow_node::contract::POINT_LAYOUT
+        .iter()
+        .map(|(n, o, s)| (n.to_string(), *o, *s))
+        .collect();
+    assert_eq!(theirs, ours);
+}
+
+/// A Python source: `frames` ramps of `points` points at 20 Hz, then the end.
+const RAMP: &str = r#"
+import time
+import lidarflow as lf
+import numpy as np
+
+class Ramp(lf.Source):
+    keys = ("points", "frames")
+
+    def __init__(self, params):
+        self.points, self.frames, self.sent = params["points"], params["frames"], 0
+        self.next = time.monotonic() + 0.05
+
+    def produce(self, out):
+        if self.sent == self.frames:
+            return False
+        now = time.monotonic()
+        if now < self.next:
+            lf.nap(min(self.next - now, 0.1))
+            return None
+        self.next += 0.05
+        view = out.view(self.points)
+        view[...] = 0
+        view["z"] = np.arange(self.points, dtype=np.float32) + self.sent
+        self.sent += 1
+        return True
+
+lf.run(Ramp)
+"#;
+
+/// A Python sink: one line per frame (sequence, points, sum of z), a marker at finish.
+const TALLY: &str = r#"
+import lidarflow as lf
+
+class Tally(lf.Sink):
+    keys = ("log",)
+
+    def consume(self, frame):
+        with open(self.params["log"], "a") as f:
+            f.write(f"{frame.header.sequence} {len(frame.points)} {float(frame.points['z'].sum())}\n")
+
+    def finish(self):
+        open(self.params["log"] + ".finished", "w").close()
+
+lf.run(Tally)
+"#;
+
+#[test]
+fn a_python_source_feeds_a_python_sink_every_frame_in_order() {
+    let _turn = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let Some(python) = python_or_skip() else {
+        return;
+    };
+    let dir = scratch("python-source-sink");
+    let name = format!("t-py-ss-{}", std::process::id());
+    let (ramp, tally, log) = (
+        dir.join("ramp.py"),
+        dir.join("tally.py"),
+        dir.join("tally.log"),
+    );
+    std::fs::write(&ramp, RAMP).unwrap();
+    std::fs::write(&tally, TALLY).unwrap();
+    let graph = dir.join("graph.toml");
+    std::fs::write(
+        &graph,
+        format!(
+            "name = \"{name}\"\n\n[nodes.ramp]\nkind = \"exec\"\ncommand = [\"{py}\", \"{}\"]\n\
+             publishes = \"points\"\nmax_points = 1000\npoints = 100\nframes = 30\n\n\
+             [nodes.tally]\nkind = \"exec\"\ncommand = [\"{py}\", \"{}\"]\ninput = \"ramp\"\n\
+             log = \"{}\"\n",
+            ramp.display(),
+            tally.display(),
+            log.display(),
+            py = python.display()
+        ),
+    )
+    .unwrap();
+    let report_path = dir.join("report.json");
+    let run = start_run(&graph, &report_path, &["--duration", "30"]);
+    let start = Instant::now();
+    let lines = || {
+        std::fs::read_to_string(&log)
+            .map(|t| t.lines().count())
+            .unwrap_or(0)
+    };
+    while lines() < 30 && start.elapsed() < Duration::from_secs(20) {
+        std::thread::sleep(Duration::from_millis(100));
+    }
+    kill(Pid::from_raw(run.id() as i32), Signal::SIGTERM).unwrap();
+    let (code, output) = finish(run, Duration::from_secs(10));
+    assert_eq!(code, 0, "{output}");
+    let text = std::fs::read_to_string(&log).unwrap();
+    let got: Vec<(u64, usize, f64)> = text
+        .lines()
+        .map(|l| {
+            let w: Vec<&str> = l.split(' ').collect();
+            (
+                w[0].parse().unwrap(),
+                w[1].parse().unwrap(),
+                w[2].parse().unwrap(),
+            )
+        })
+        .collect();
+    let expected: Vec<(u64, usize, f64)> = (0..30u64)
+        .map(|k| (k, 100, (0..100).map(|i| (i + k) as f64).sum()))
+        .collect();
+    assert_eq!(got, expected, "{output}");
+    assert!(
+        dir.join("tally.log.finished").exists(),
+        "the sink's finish() ran at the stop"
+    );
+    let report = read_report(&report_path);
+    assert_eq!(stage(&report, "ramp")["frames_out"], 30, "{report:#}");
+}

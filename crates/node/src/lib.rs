@@ -11,6 +11,7 @@
 
 mod consume;
 mod context;
+pub mod contract;
 mod failure;
 mod source;
 pub mod spec;
