@@ -40,6 +40,8 @@ __all__ = [
     "Frame",
     "FrameFailed",
     "Header",
+    "LABEL_GROUND",
+    "LABEL_NOT_GROUND",
     "Output",
     "Sink",
     "Source",
@@ -67,6 +69,11 @@ def _check_layout() -> None:
 
 
 _check_layout()
+
+
+#: Values of a point's ``label`` that the ground stage writes.
+LABEL_GROUND = _lidarflow.LABEL_GROUND
+LABEL_NOT_GROUND = _lidarflow.LABEL_NOT_GROUND
 
 
 class FrameFailed(Exception):

@@ -479,5 +479,7 @@ fn _lidarflow(m: &Bound<'_, PyModule>) -> PyResult<()> {
     // The wire contract's point layout (`lidarflow_node::contract`), which the Python
     // side checks its `POINT_DTYPE` against at import.
     m.add("POINT_LAYOUT", node::contract::POINT_LAYOUT.to_vec())?;
+    m.add("LABEL_GROUND", node::label::GROUND)?;
+    m.add("LABEL_NOT_GROUND", node::label::NOT_GROUND)?;
     Ok(())
 }

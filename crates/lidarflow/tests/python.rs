@@ -492,3 +492,71 @@ fn a_python_source_feeds_a_python_sink_every_frame_in_order() {
     let report = read_report(&report_path);
     assert_eq!(stage(&report, "ramp")["frames_out"], 30, "{report:#}");
 }
+
+#[test]
+fn the_scikit_learn_example_clusters_the_street_s_obstacles() {
+    let _turn = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let Some(python) = python_or_skip() else {
+        return;
+    };
+    let has_sklearn = Command::new(&python)
+        .args(["-c", "import sklearn"])
+        .stderr(Stdio::null())
+        .status()
+        .is_ok_and(|s| s.success());
+    if !has_sklearn && skip_or_fail("no scikit-learn in the test venv (./test.sh installs it)") {
+        return;
+    }
+    let dir = scratch("python-dbscan");
+    let name = format!("t-py-dbscan-{}", std::process::id());
+    let text = std::fs::read_to_string(repo("graphs/python-dbscan.toml"))
+        .unwrap()
+        .replace("name = \"python-dbscan\"", &format!("name = \"{name}\""))
+        .replace(
+            "command = [\"../examples/python-stage/dbscan.py\"]",
+            &format!(
+                "command = [\"{}\", \"{}\"]",
+                python.display(),
+                repo("examples/python-stage/dbscan.py").display()
+            ),
+        )
+        .replace(
+            "dir = \"../target/python-dbscan\"",
+            &format!("dir = \"{}\"", dir.join("rec").display()),
+        );
+    let graph = dir.join("graph.toml");
+    std::fs::write(&graph, text).unwrap();
+    let report_path = dir.join("report.json");
+    let mut dbscan = Monitor::new(&graph, &name, "dbscan");
+    let run = start_run(&graph, &report_path, &["--duration", "60"]);
+    let mut frames = BTreeMap::new();
+    let start = Instant::now();
+    while frames.len() < 5 && start.elapsed() < Duration::from_secs(40) {
+        dbscan.take(&mut frames);
+    }
+    drop(dbscan);
+    kill(Pid::from_raw(run.id() as i32), Signal::SIGTERM).unwrap();
+    let (code, output) = finish(run, Duration::from_secs(10));
+    assert_eq!(code, 0, "{output}");
+    assert!(frames.len() >= 5, "{output}");
+    for (sequence, points) in &frames {
+        let ground = lidarflow_cloud::label::GROUND;
+        assert!(
+            points
+                .iter()
+                .filter(|p| p.label == ground)
+                .all(|p| p.cluster == 0),
+            "frame {sequence}: a ground point in a cluster"
+        );
+        let clusters: std::collections::BTreeSet<u16> = points
+            .iter()
+            .map(|p| p.cluster)
+            .filter(|&c| c > 0)
+            .collect();
+        assert!(
+            clusters.len() >= 5,
+            "frame {sequence}: only {} clusters on the street",
+            clusters.len()
+        );
+    }
+}

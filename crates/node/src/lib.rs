@@ -23,7 +23,7 @@ pub use consume::consume;
 pub use context::{die_with_launcher, Context, LIVE_START_WAIT, STATS_INTERVAL_NS, WAKE_CHECK};
 pub use failure::{Fatal, FrameFailure};
 pub use lidarflow_bus::{Frame, FramePublisher, FrameWriter, OpenError};
-pub use lidarflow_cloud::{FrameHeader, Point};
+pub use lidarflow_cloud::{label, FrameHeader, Point};
 /// The clocks every lidarflow process stamps with (`CLOCK_MONOTONIC` for ages and
 /// latencies, shared by all processes; `CLOCK_REALTIME` for point times).
 pub use lidarflow_graph::read::Check;
