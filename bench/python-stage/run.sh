@@ -18,7 +18,9 @@ cargo build --release -p lidarflow -p rust-stage
 OUT=${OUT:-target/bench-python-stage}
 mkdir -p "$OUT"
 echo "machine: $(getconf _NPROCESSORS_ONLN) cores, $(grep -m1 'model name' /proc/cpuinfo | cut -d: -f2 | xargs), load $(cut -d' ' -f1-3 /proc/loadavg)"
-for size in "32 960" "128 1024"; do
+# Places per frame (rings x columns); the synthetic room returns about 77% of them:
+# ~30 k and ~130 k points (the figure printed is what `lidarflow echo` saw).
+for size in "32 1212" "128 1313"; do
     set -- $size
     graph="$OUT/graph-$1x$2.toml"
     cat > "$graph" <<TOML
@@ -50,14 +52,16 @@ publishes = "points"
 min_z_m = -1.0
 max_z_m = 1.5
 TOML
-    ./target/release/lidarflow run "$graph" --duration "$SECONDS_PER_SIZE" --report "$OUT/report-$1x$2.json" > "$OUT/run-$1x$2.log" 2>&1 || true
-    "$PY" - "$OUT/report-$1x$2.json" "$1x$2" <<'PY'
+    ./target/release/lidarflow run "$graph" --duration "$SECONDS_PER_SIZE" --report "$OUT/report-$1x$2.json" > "$OUT/run-$1x$2.log" 2>&1 &
+    sleep 4
+    points=$(./target/release/lidarflow echo "$graph" lidar --count 1 2>/dev/null | awk '/^seq/ {print $4}')
+    wait
+    "$PY" - "$OUT/report-$1x$2.json" "$points" <<'PY'
 import json, sys
 report = json.load(open(sys.argv[1]))
 stages = {s["name"]: s for s in report["stages"]}
-points = stages["lidar"].get("points_out_per_frame") or ""
 base = stages["passthrough"]["processing"]
-print(f"\n{sys.argv[2]} ({stages['lidar']['frames_out']} frames)   p50 ms   p99 ms   max ms   p50 / passthrough   p99 / passthrough   dropped")
+print(f"\n{sys.argv[2]} points/frame, {stages['lidar']['frames_out']} frames   p50 ms   p99 ms   max ms   p50 / passthrough   p99 / passthrough   dropped")
 for name in ("passthrough", "rust_band", "python_band"):
     s = stages[name]
     p = s["processing"]

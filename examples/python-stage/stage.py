@@ -31,7 +31,7 @@ class HeightBand(lf.Transform):
         # points are written once, straight into the loaned output sample.
         z = frame.points["z"]
         keep = (z >= self.min_z_m) & (z <= self.max_z_m)
-        np.compress(keep, frame.points, out=out.view(int(np.count_nonzero(keep))))
+        out.keep(frame.points, keep)
 
 
 if __name__ == "__main__":
