@@ -24,7 +24,9 @@ class HeightBand(lf.Transform):
         self.min_z_m = np.float32(params["min_z_m"])
         self.max_z_m = np.float32(params["max_z_m"])
         if not self.min_z_m < self.max_z_m:
-            raise ValueError(f"`min_z_m` ({self.min_z_m}) must be below `max_z_m` ({self.max_z_m})")
+            raise ValueError(
+                f"`min_z_m` ({params['min_z_m']}) must be below `max_z_m` ({params['max_z_m']})"
+            )
 
     def process(self, frame, out):
         # `frame.points` is a view of the producer's shared-memory sample; the kept

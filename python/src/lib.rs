@@ -212,6 +212,7 @@ impl PyStage {
         {
             return FrameFailure::new(e.value(py).to_string()).into();
         }
+        log_traceback(py, &e);
         Fatal::new(describe(py, &e)).into()
     }
 
@@ -420,27 +421,43 @@ impl PyStage {
     }
 }
 
-/// An exception as one message: its type, text and the traceback's innermost lines.
+/// An exception as one line: its type and text, and where it was raised
+/// (`ValueError: ... (at stage.py:27, in __init__)`).
 fn describe(py: Python<'_>, e: &PyErr) -> String {
-    let traceback = e
-        .traceback(py)
-        .and_then(|t| t.format().ok())
-        .unwrap_or_default();
-    let last: Vec<&str> = traceback.lines().rev().take(4).collect();
-    let mut text = e.to_string();
-    if !last.is_empty() {
-        text.push_str(" (");
-        text.push_str(
-            &last
-                .into_iter()
-                .rev()
-                .map(str::trim)
-                .collect::<Vec<_>>()
-                .join(" | "),
-        );
-        text.push(')');
+    let text = e.to_string();
+    match raised_at(py, e) {
+        Some(at) => format!("{text} (at {at})"),
+        None => text,
     }
-    text
+}
+
+/// `file:line, in function` of the traceback's innermost frame.
+fn raised_at(py: Python<'_>, e: &PyErr) -> Option<String> {
+    let mut frame = e.traceback(py)?.into_any();
+    while let Ok(next) = frame.getattr("tb_next") {
+        if next.is_none() {
+            break;
+        }
+        frame = next;
+    }
+    let line: u32 = frame.getattr("tb_lineno").ok()?.extract().ok()?;
+    let code = frame.getattr("tb_frame").ok()?.getattr("f_code").ok()?;
+    let file: String = code.getattr("co_filename").ok()?.extract().ok()?;
+    let function: String = code.getattr("co_name").ok()?.extract().ok()?;
+    let file = std::path::Path::new(&file)
+        .file_name()
+        .map_or(file.clone(), |f| f.to_string_lossy().into_owned());
+    Some(format!("{file}:{line}, in {function}"))
+}
+
+/// Logs an exception's whole traceback, one line each (a stage that ends the node).
+fn log_traceback(py: Python<'_>, e: &PyErr) {
+    let Some(traceback) = e.traceback(py).and_then(|t| t.format().ok()) else {
+        return;
+    };
+    for line in traceback.lines() {
+        log("error", line);
+    }
 }
 
 /// A TOML value as the Python value a stage expects (a table as a dict).

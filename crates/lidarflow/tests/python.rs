@@ -560,3 +560,46 @@ fn the_scikit_learn_example_clusters_the_street_s_obstacles() {
         );
     }
 }
+
+#[test]
+fn a_python_stage_s_mistyped_or_missing_key_stops_the_graph_with_its_message() {
+    let _turn = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let Some(python) = python_or_skip() else {
+        return;
+    };
+    let stage_py = repo("examples/python-stage/stage.py");
+    for (tag, keys, expected) in [
+        (
+            "typo",
+            "min_zm = -0.4\nmax_z_m = 0.9",
+            "graph.toml:15:1: unknown key `min_zm` in node `band`; did you mean `min_z_m`?",
+        ),
+        ("missing", "max_z_m = 0.9", "missing key(s) ['min_z_m']"),
+        (
+            "range",
+            "min_z_m = 2.0\nmax_z_m = 0.9",
+            "`min_z_m` (2.0) must be below `max_z_m` (0.9)",
+        ),
+    ] {
+        let dir = scratch(&format!("python-config-{tag}"));
+        let name = format!("t-py-config-{tag}-{}", std::process::id());
+        let graph = write_graph(
+            &dir,
+            &name,
+            10,
+            &exec_node("band", &[&python, &stage_py], keys),
+        );
+        let report_path = dir.join("report.json");
+        let run = start_run(&graph, &report_path, &["--duration", "30"]);
+        let (code, output) = finish(run, Duration::from_secs(20));
+        assert_eq!(code, 2, "{tag}: {output}");
+        assert!(
+            output.contains(expected),
+            "{tag}: expected {expected:?} in\n{output}"
+        );
+        assert!(
+            output.contains("node `band` refused its configuration"),
+            "{tag}: {output}"
+        );
+    }
+}
