@@ -2,7 +2,7 @@
 """A lidarflow stage in Python: keeps the points within a height band.
 
 The same job as the Rust example (examples/rust-stage), so the two can be timed side
-by side (bench/python_stage.sh). `graphs/python-stage.toml` runs it as
+by side (bench/python-stage/run.sh). `graphs/python-stage.toml` runs it as
 `sim://street -> band -> record`; install the package first: `pip install ./python`.
 """
 

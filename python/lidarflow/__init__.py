@@ -5,7 +5,7 @@ from the graph file, as a dict) and one of ``process(frame, out)`` (a `Transform
 ``consume(frame)`` (a `Sink`) or ``produce(out)`` (a `Source`), plus an optional
 ``finish()``. ``lidarflow.run(MyStage)`` is the whole program: the Rust node SDK runs
 it, with the ``ready`` handshake, budgets, stats, stop requests and restarts of any
-lidarflow node.
+lidarflow node. Import ``lidarflow`` before libraries that start threads at import.
 
 ``frame.points`` is a numpy structured array (`POINT_DTYPE`) that is a view of the
 shared-memory sample, not a copy, valid during the call: copy what you keep
@@ -13,8 +13,10 @@ shared-memory sample, not a copy, valid during the call: copy what you keep
 places of the loaned output sample; the frame sent holds the ``n`` points written there
 (``out.write(points)`` copies an array in, once). Raise `FrameFailed` to fail one frame
 (counted); any other exception ends the node, which the launcher restarts as its
-``restart`` says. An exception in ``__init__`` is a configuration error: the graph stops
-with status 2 and the message.
+``restart`` says. A ``ValueError``, ``KeyError``, ``TypeError`` or `ConfigError` in
+``__init__`` is a configuration error: the graph stops with status 2 and the message;
+any other exception there is a failure to start, restarted like a crash. A view of the
+output kept past the call ends the node (it would write into a frame already sent).
 """
 
 from __future__ import annotations
@@ -37,6 +39,7 @@ from . import _lidarflow
 
 __all__ = [
     "POINT_DTYPE",
+    "ConfigError",
     "Frame",
     "FrameFailed",
     "Header",
@@ -78,6 +81,12 @@ _check_layout()
 #: Values of a point's ``label`` that the ground stage writes.
 LABEL_GROUND = _lidarflow.LABEL_GROUND
 LABEL_NOT_GROUND = _lidarflow.LABEL_NOT_GROUND
+
+
+class ConfigError(ValueError):
+    """Raised by a stage's ``__init__`` for a parameter it refuses: the graph stops with
+    exit status 2 and the message (so do ``ValueError``, ``KeyError`` and ``TypeError``;
+    any other exception there is a failure to start, restarted like a crash)."""
 
 
 class FrameFailed(Exception):
@@ -132,6 +141,8 @@ class Output:
         frame; returns how many. Copies whole 24-byte records by index, straight into
         the sample (20x faster than ``np.compress`` on the structured array, which
         copies field by field, and with no temporary copy of the points)."""
+        if len(mask) != len(points):
+            raise ValueError(f"the mask has {len(mask)} entries for {len(points)} points")
         index = np.flatnonzero(mask)
         # mode="clip": the indices are in range, and numpy then writes `out` directly
         # (mode="raise" would buffer the whole result first).

@@ -83,7 +83,12 @@ fn exit_status(code: ExitCode) -> u8 {
 /// request has come, so `produce` returns at once.
 #[pyfunction]
 fn nap(py: Python<'_>, seconds: f64) -> bool {
-    let duration = Duration::from_secs_f64(seconds.clamp(0.0, 3600.0));
+    let seconds = if seconds.is_finite() {
+        seconds.clamp(0.0, 3600.0)
+    } else {
+        0.0
+    };
+    let duration = Duration::from_secs_f64(seconds);
     py.detach(|| !node::stop::wait(duration))
 }
 
@@ -153,8 +158,11 @@ impl Points {
             ));
         }
         // SAFETY: `address` is valid for `bytes` while the call that made this object
-        // runs (it is the loaned or received sample); `open` refuses views after it.
-        // `PyBuffer_FillInfo` takes a reference to `slf`, released with the view.
+        // runs (it is the loaned or received sample): `open` refuses views after it, a
+        // writable view still held then ends the node before the sample is sent (see
+        // `close`), and a read-only one is warned of (it reads a recycled sample, which
+        // stays mapped). `PyBuffer_FillInfo` takes a reference to `slf`, released with
+        // the view.
         let status = unsafe {
             pyo3::ffi::PyBuffer_FillInfo(
                 view,
@@ -179,12 +187,24 @@ impl Points {
     }
 }
 
-/// Ends a call's buffers: later views are refused; one still held (a stage that kept
-/// an array past the call) is said once, since it now sees whatever the sample holds.
-fn close(points: &Bound<'_, Points>, warned: &mut bool) {
+/// Ends a call's buffers: later views are refused. A view of an input still held (a
+/// stage that kept an array past the call) is said once: it sees whatever the sample
+/// holds later. A writable view of the output still held ends the node: it would write
+/// into a frame already sent.
+fn close(points: &Bound<'_, Points>, warned: &mut bool) -> Result<(), BoxError> {
     let p = points.borrow();
     p.open.set(false);
-    if p.exports.get() > 0 && !*warned {
+    if p.exports.get() == 0 {
+        return Ok(());
+    }
+    if p.writable {
+        return Err(Fatal::new(
+            "the stage kept a view of its output frame after the call returned (it would \
+             write into a frame already sent); keep a copy instead (numpy.array(view))",
+        )
+        .into());
+    }
+    if !*warned {
         *warned = true;
         log(
             "warn",
@@ -192,6 +212,7 @@ fn close(points: &Bound<'_, Points>, warned: &mut bool) {
              see later frames' data; keep a copy instead (numpy.array(frame.points))",
         );
     }
+    Ok(())
 }
 
 /// A Python stage: its object and the adapter's per-shape call.
@@ -255,14 +276,14 @@ impl PyStage {
                     h.flags,
                 )
             });
-            let result = self.stage.call_method1(
-                py,
-                method,
-                (&inbuf, header, &outbuf, capacity, POINT_BYTES),
-            );
-            close(&inbuf, &mut self.warned_kept_view);
-            close(&outbuf, &mut self.warned_kept_view);
-            let value = result.map_err(|e| self.error(py, e))?;
+            // The exception first: its traceback holds the stage's views until dropped.
+            let result = self
+                .stage
+                .call_method1(py, method, (&inbuf, header, &outbuf, capacity, POINT_BYTES))
+                .map_err(|e| self.error(py, e));
+            close(&inbuf, &mut self.warned_kept_view)?;
+            close(&outbuf, &mut self.warned_kept_view)?;
+            let value = result?;
             if value.is_none(py) {
                 return Ok(None);
             }
@@ -306,10 +327,23 @@ impl Build for PyStage {
         let job = JOB.get().ok_or("lidarflow.run() was not called")?;
         Python::attach(|py| {
             let params = toml_to_py(py, &toml::Value::Table(params))?;
-            let stage = job
-                .adapter
-                .call_method1(py, "build", (params,))
-                .map_err(|e| ConfigError::new(describe(py, &e)))?;
+            let stage =
+                job.adapter
+                    .call_method1(py, "build", (params,))
+                    .map_err(|e| -> BoxError {
+                        // A refused value (ValueError, KeyError, TypeError, lf.ConfigError)
+                        // stops the graph with exit 2; anything else (a model server down)
+                        // is a failure to start, restarted as the node's `restart` says.
+                        let refused = e.is_instance_of::<pyo3::exceptions::PyValueError>(py)
+                            || e.is_instance_of::<pyo3::exceptions::PyKeyError>(py)
+                            || e.is_instance_of::<pyo3::exceptions::PyTypeError>(py);
+                        if refused {
+                            ConfigError::new(describe(py, &e)).into()
+                        } else {
+                            log_traceback(py, &e);
+                            describe(py, &e).into()
+                        }
+                    })?;
             let frame_failed = job.adapter.getattr(py, "FrameFailed")?;
             Ok(Self {
                 stage,
@@ -359,9 +393,33 @@ impl node::Source for PyStage {
     /// `None` sends nothing yet (the frame stays open), a negative number ends the source.
     fn produce(
         &mut self,
-        _ctx: &mut Context,
+        ctx: &mut Context,
         frames: &mut Frames<'_>,
     ) -> Result<Produced, BoxError> {
+        if frames.spare_mut().is_empty() && frames.max_points() > 0 {
+            // No free sample (counted by the SDK): try again shortly with a new loan.
+            frames.discard();
+            ctx.nap(Duration::from_millis(10));
+            return Ok(Produced::Continue);
+        }
+        match self.produce_frame(frames) {
+            Err(e) if e.is::<FrameFailure>() => {
+                ctx.frame_failed(&e);
+                frames.discard();
+                Ok(Produced::Continue)
+            }
+            produced => produced,
+        }
+    }
+
+    fn finish(&mut self, _ctx: &mut Context) {
+        self.finish_stage();
+    }
+}
+
+impl PyStage {
+    /// One call of the stage's `produce(out)` on the frame being filled.
+    fn produce_frame(&mut self, frames: &mut Frames<'_>) -> Result<Produced, BoxError> {
         let sequence = frames.header_mut().sequence;
         let header = node::FrameHeader {
             sequence,
@@ -379,13 +437,12 @@ impl node::Source for PyStage {
                 ),
             )?;
             let header = (header.sequence, 0u64, 0u64, 0u64, 0u32);
-            let result = self.stage.call_method1(
-                py,
-                "produce",
-                (&outbuf, header, places.len(), POINT_BYTES),
-            );
-            close(&outbuf, &mut self.warned_kept_view);
-            let value = result.map_err(|e| self.error(py, e))?;
+            let result = self
+                .stage
+                .call_method1(py, "produce", (&outbuf, header, places.len(), POINT_BYTES))
+                .map_err(|e| self.error(py, e));
+            close(&outbuf, &mut self.warned_kept_view)?;
+            let value = result?;
             if value.is_none(py) {
                 return Ok(None);
             }
@@ -405,12 +462,6 @@ impl node::Source for PyStage {
         }
     }
 
-    fn finish(&mut self, _ctx: &mut Context) {
-        self.finish_stage();
-    }
-}
-
-impl PyStage {
     /// The stage's `finish()`; an exception is logged.
     fn finish_stage(&mut self) {
         Python::attach(|py| {

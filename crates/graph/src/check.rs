@@ -94,7 +94,7 @@ impl<'r, 's, 'a, 'i> Check<'r, 's, 'a, 'i> {
                 table.push((k.clone(), v.clone()));
             }
         }
-        if fields.is_empty() {
+        if is_map::<T>() {
             // A map, not a struct (a Python stage's `toml::Table`): every key is the
             // program's, which checks them itself (see [`Self::unknown_key`]).
             let rest: Vec<String> = self
@@ -529,7 +529,19 @@ fn overlaps(a: &Range<usize>, b: &Range<usize>) -> bool {
 /// The field names a struct deserialises (what `deny_unknown_fields` accepts), read by
 /// asking `T` to deserialise from a deserializer that only notes them.
 pub fn fields<T: DeserializeOwned>() -> Vec<&'static str> {
-    struct Names(Vec<&'static str>);
+    shape::<T>().0
+}
+
+/// True when `T` deserialises from a map (a `toml::Table`: a Python stage's whole
+/// table), not from a struct of named fields.
+fn is_map<T: DeserializeOwned>() -> bool {
+    shape::<T>().1
+}
+
+/// The field names `T` asks for when it is a struct, and whether it asks for a map.
+fn shape<T: DeserializeOwned>() -> (Vec<&'static str>, bool) {
+    #[derive(Default)]
+    struct Names(Vec<&'static str>, bool);
     #[derive(Debug)]
     struct Stop;
     impl std::fmt::Display for Stop {
@@ -557,15 +569,19 @@ pub fn fields<T: DeserializeOwned>() -> Vec<&'static str> {
             self.0.extend_from_slice(fields);
             Err(Stop)
         }
+        fn deserialize_map<V: serde::de::Visitor<'de>>(self, _: V) -> Result<V::Value, Stop> {
+            self.1 = true;
+            Err(Stop)
+        }
         serde::forward_to_deserialize_any! {
             bool i8 i16 i32 i64 i128 u8 u16 u32 u64 u128 f32 f64 char str string bytes
-            byte_buf option unit unit_struct newtype_struct seq tuple tuple_struct map
+            byte_buf option unit unit_struct newtype_struct seq tuple tuple_struct
             enum identifier ignored_any
         }
     }
-    let mut names = Names(Vec::new());
+    let mut names = Names::default();
     let _ = T::deserialize(&mut names);
-    names.0
+    (names.0, names.1)
 }
 
 #[cfg(test)]
@@ -698,5 +714,15 @@ mod tests {
     #[test]
     fn a_clean_table_reads() {
         assert!(problems("min_z_m = -1.5\nlabel = \"ground\"\nwindow = { size = 10 }").is_empty());
+    }
+
+    #[test]
+    fn a_table_type_is_told_from_a_struct_without_fields() {
+        #[derive(serde::Deserialize)]
+        #[serde(deny_unknown_fields)]
+        struct Empty {}
+        assert!(super::is_map::<toml::Table>());
+        assert!(!super::is_map::<Empty>());
+        assert!(super::fields::<Empty>().is_empty());
     }
 }

@@ -279,6 +279,9 @@ fn python_frames_are_shared_memory_views_and_a_raise_or_a_hang_restarts_the_stag
         );
     }
     assert!(output.contains("probe: failing on purpose"), "{output}");
+    // The exception's traceback held the stage's views: they are let go before the
+    // call's buffers are closed, so no kept view is reported.
+    assert!(!output.contains("kept a view"), "{output}");
     assert!(
         output.contains("node `probe` is hung (no stats for "),
         "{output}"
@@ -378,17 +381,19 @@ fn the_python_point_dtype_is_the_wire_contracts_point_layout() {
     assert_eq!(theirs, ours);
 }
 
-/// A Python source: `frames` ramps of `points` points at 20 Hz, then the end.
+/// A Python source: `frames` ramps of `points` points at 20 Hz, then the end; ramp
+/// `fail_at` is refused with `lf.FrameFailed` (counted, the source goes on).
 const RAMP: &str = r#"
 import time
 import lidarflow as lf
 import numpy as np
 
 class Ramp(lf.Source):
-    keys = ("points", "frames")
+    keys = ("points", "frames", "fail_at")
 
     def __init__(self, params):
         self.points, self.frames, self.sent = params["points"], params["frames"], 0
+        self.fail_at = params.get("fail_at", -1)
         self.next = time.monotonic() + 0.05
 
     def produce(self, out):
@@ -399,6 +404,9 @@ class Ramp(lf.Source):
             lf.nap(min(self.next - now, 0.1))
             return None
         self.next += 0.05
+        if self.sent == self.fail_at:
+            self.sent += 1
+            raise lf.FrameFailed(f"ramp {self.fail_at} refused on purpose")
         view = out.view(self.points)
         view[...] = 0
         view["z"] = np.arange(self.points, dtype=np.float32) + self.sent
@@ -426,7 +434,7 @@ lf.run(Tally)
 "#;
 
 #[test]
-fn a_python_source_feeds_a_python_sink_every_frame_in_order() {
+fn a_python_source_feeds_a_python_sink_every_frame_in_order_and_a_refused_frame_is_counted() {
     let _turn = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
     let Some(python) = python_or_skip() else {
         return;
@@ -445,7 +453,7 @@ fn a_python_source_feeds_a_python_sink_every_frame_in_order() {
         &graph,
         format!(
             "name = \"{name}\"\n\n[nodes.ramp]\nkind = \"exec\"\ncommand = [\"{py}\", \"{}\"]\n\
-             publishes = \"points\"\nmax_points = 1000\npoints = 100\nframes = 30\n\n\
+             publishes = \"points\"\nmax_points = 1000\npoints = 100\nframes = 30\nfail_at = 5\n\n\
              [nodes.tally]\nkind = \"exec\"\ncommand = [\"{py}\", \"{}\"]\ninput = \"ramp\"\n\
              log = \"{}\"\n",
             ramp.display(),
@@ -463,7 +471,7 @@ fn a_python_source_feeds_a_python_sink_every_frame_in_order() {
             .map(|t| t.lines().count())
             .unwrap_or(0)
     };
-    while lines() < 30 && start.elapsed() < Duration::from_secs(20) {
+    while lines() < 29 && start.elapsed() < Duration::from_secs(20) {
         std::thread::sleep(Duration::from_millis(100));
     }
     kill(Pid::from_raw(run.id() as i32), Signal::SIGTERM).unwrap();
@@ -481,8 +489,11 @@ fn a_python_source_feeds_a_python_sink_every_frame_in_order() {
             )
         })
         .collect();
+    // Ramp 5 was refused: the next ramp takes its number, so the sequence has no gap.
     let expected: Vec<(u64, usize, f64)> = (0..30u64)
-        .map(|k| (k, 100, (0..100).map(|i| (i + k) as f64).sum()))
+        .filter(|&k| k != 5)
+        .enumerate()
+        .map(|(seq, k)| (seq as u64, 100, (0..100).map(|i| (i + k) as f64).sum()))
         .collect();
     assert_eq!(got, expected, "{output}");
     assert!(
@@ -490,7 +501,14 @@ fn a_python_source_feeds_a_python_sink_every_frame_in_order() {
         "the sink's finish() ran at the stop"
     );
     let report = read_report(&report_path);
-    assert_eq!(stage(&report, "ramp")["frames_out"], 30, "{report:#}");
+    let ramp = stage(&report, "ramp");
+    assert_eq!(ramp["frames_out"], 29, "{ramp:#}");
+    assert_eq!(ramp["errors"], 1, "the refused ramp is counted: {ramp:#}");
+    assert_eq!(
+        ramp["restarts"], 0,
+        "FrameFailed does not end the node: {ramp:#}"
+    );
+    assert!(output.contains("ramp 5 refused on purpose"), "{output}");
 }
 
 #[test]

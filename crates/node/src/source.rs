@@ -5,7 +5,8 @@
 //! decodes a packet at a time, and one packet can close a revolution and start the next,
 //! so it sends a frame in the middle of a call and goes on writing into the next one.
 //! A frame's shared-memory sample is loaned when the stage first writes to it (an idle
-//! source loans nothing: iceoryx2 allocates a little per loan).
+//! source loans nothing: iceoryx2 allocates a little per loan; a Python source's is
+//! loaned at its first call, to hand it the places).
 
 use lidarflow_bus::{FrameError, FramePublisher, FrameWriter};
 use lidarflow_cloud::{FrameHeader, Point, PointSink};
@@ -174,7 +175,9 @@ impl<'p> Frames<'p> {
     }
 
     /// Drops the frame being filled unsent (a message that broke off halfway): the
-    /// next frame starts empty, with the same `sequence`.
+    /// next frame starts empty, with the same `sequence`, and gets a new loan. A failed
+    /// loan of the dropped frame is still counted; a frame counted in with
+    /// [`Self::received`] should be counted failed ([`Context::frame_failed`]) too.
     pub fn discard(&mut self) {
         self.writer = None;
         self.loan_failed = false;

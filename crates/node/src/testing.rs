@@ -168,7 +168,8 @@ impl SourceHarness {
 
     /// Runs `stage` on the SDK's source loop for up to `calls` calls of `produce`
     /// (fewer when it ends or fails), then `finish`, as at a stop: a frame still
-    /// being filled then is dropped. Returns what the last call said.
+    /// being filled then is dropped. Returns what the last call said. Each run is a
+    /// whole run of the node: frames are numbered from 0 again.
     pub fn run<S: Source>(&mut self, stage: &mut S, calls: usize) -> Result<Produced, BoxError> {
         crate::source::drive(&mut self.ctx, &self.output, stage, calls)
     }

@@ -43,6 +43,8 @@ struct Running {
     imu_port_packets: u64,
     reported_rejects: u64,
     reported_lost: u64,
+    /// The input reached its end (its metadata check was made there).
+    ended: bool,
 }
 
 impl<'g> Ouster<'g> {
@@ -84,6 +86,7 @@ impl Running {
             imu_port_packets: 0,
             reported_rejects: 0,
             reported_lost: 0,
+            ended: false,
         })
     }
 
@@ -107,6 +110,7 @@ impl Running {
             Next::End => {
                 let mut sink = ShmSink::new(ctx, frames, frame_limit, monotonic_ns());
                 self.decoder.flush(&mut sink);
+                self.ended = true;
                 self.check_metadata_fits()?;
                 return Ok(Produced::End);
             }
@@ -183,7 +187,8 @@ impl lidarflow_node::Source for Ouster<'_> {
         Ok(running.step(ctx, frames, self.params.frames)?)
     }
 
-    /// Logs the decoder's totals.
+    /// Logs the decoder's totals, and (a live input stopped before its end) the
+    /// metadata mismatch the end of a capture reports as the node's error.
     fn finish(&mut self, ctx: &mut Context) {
         if let Some(r) = &self.running {
             report(
@@ -192,6 +197,11 @@ impl lidarflow_node::Source for Ouster<'_> {
                 r.imu_port_packets,
                 r.input.foreign_packets(),
             );
+            if !r.ended {
+                if let Err(e) = r.check_metadata_fits() {
+                    tracing::error!("[{}] {e}", ctx.name());
+                }
+            }
         }
     }
 }
