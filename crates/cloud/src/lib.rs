@@ -14,12 +14,14 @@
 
 mod boxes;
 mod frame;
+mod mount;
 mod point;
 mod pose;
 mod sink;
 
 pub use boxes::ClusterBox;
 pub use frame::{frame_flags, FrameHeader, StageStamp, MAX_STAGES};
+pub use mount::Mount;
 pub use point::{label, Point};
 pub use pose::{pose_quality, FramePose};
 pub use sink::{PacketOutcome, PointSink};

@@ -51,7 +51,7 @@ pub enum CrcCheck {
 }
 
 /// Decoder configuration; `Default` gives the recommended values.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq)]
 pub struct DecoderConfig {
     /// When packets' CRC-64 is checked; failures are counted and the packet dropped.
     pub crc: CrcCheck,
@@ -61,6 +61,11 @@ pub struct DecoderConfig {
     /// Packets of the next frame to wait for before closing an incomplete frame
     /// (0: close it at the first packet of a newer frame).
     pub reorder_window_packets: u32,
+    /// Where the sensor sits on the robot, applied after the metadata's
+    /// `lidar_to_sensor_transform` (folded into the XYZ table, so no cost per point):
+    /// points leave the decoder in the robot's frame. `None` keeps ouster-sdk's sensor
+    /// frame.
+    pub mount: Option<lidarflow_cloud::Mount>,
 }
 
 impl Default for DecoderConfig {
@@ -69,6 +74,7 @@ impl Default for DecoderConfig {
             crc: CrcCheck::Auto,
             check_serial: true,
             reorder_window_packets: DEFAULT_REORDER_WINDOW_PACKETS,
+            mount: None,
         }
     }
 }
@@ -679,7 +685,7 @@ impl Decoder {
             reorder_window: config.reorder_window_packets,
             metadata_serial: info.serial_number,
             metadata_init_id: info.init_id,
-            lut: XyzLut::new(info),
+            lut: XyzLut::new(info).mounted(config.mount.as_ref()),
             column_points: vec![Point::default(); 2 * usize::from(info.pixels_per_column)],
             row_words: (0..u32::from(info.pixels_per_column))
                 .rev()

@@ -96,6 +96,18 @@ impl XyzLut {
         }
     }
 
+    /// The table with `mount` (robot <- sensor) applied to every pixel: a point
+    /// `r·direction + offset` then lands in the robot's frame.
+    pub fn mounted(mut self, mount: Option<&lidarflow_cloud::Mount>) -> XyzLut {
+        if let Some(mount) = mount {
+            for e in &mut self.entries {
+                e.direction = mount.rotate(e.direction);
+                e.offset = mount.apply_xyz(e.offset);
+            }
+        }
+        self
+    }
+
     /// Rows (H).
     pub fn rows(&self) -> usize {
         self.rows

@@ -2,7 +2,7 @@
 
 use std::fmt;
 
-use lidarflow_cloud::{Point, PointSink};
+use lidarflow_cloud::{Mount, Point, PointSink};
 
 use crate::azimuth::{
     crosses_cut, estimate_rotation_rate, forward_cdeg, relative_to_cut, wrap_cdeg, AzimuthWindow,
@@ -74,6 +74,9 @@ pub struct DecoderConfig {
     /// Calibration overriding the model's built-in tables (its lasers 0..model lasers are
     /// used; its distance unit, if given, replaces the model's).
     pub calibration: Option<Calibration>,
+    /// Where the sensor sits on the robot: points leave the decoder in the robot's frame
+    /// (`lidarflow_cloud::Mount`); `None` keeps them in the sensor's.
+    pub mount: Option<Mount>,
 }
 
 impl DecoderConfig {
@@ -90,6 +93,7 @@ impl DecoderConfig {
             max_frame_span_ns: DEFAULT_MAX_FRAME_SPAN_NS,
             azimuth_interpolation: AzimuthInterpolation::PerFiring,
             calibration: None,
+            mount: None,
         }
     }
 }
@@ -369,6 +373,7 @@ struct FrameState {
 #[derive(Debug, Clone)]
 pub struct Decoder {
     spec: &'static ModelSpec,
+    mount: Option<Mount>,
     return_mode: Option<ReturnMode>,
     interpolation: AzimuthInterpolation,
     distance_unit_m: f64,
@@ -490,6 +495,7 @@ impl Decoder {
             .rem_euclid(f64::from(FULL_TURN_CDEG)) as u16;
         Ok(Self {
             spec,
+            mount: config.mount,
             return_mode: config.return_mode,
             interpolation: config.azimuth_interpolation,
             distance_unit_m,
@@ -907,7 +913,7 @@ impl Decoder {
         let time_offset_ns =
             u32::try_from(firing.time_ns.saturating_sub(self.frame.first_point_ns))
                 .unwrap_or(u32::MAX);
-        let point = Point {
+        let mut point = Point {
             x: velodyne_y as f32,
             y: -velodyne_x as f32,
             z: z as f32,
@@ -919,6 +925,9 @@ impl Decoder {
             label: 0,
             reserved: 0,
         };
+        if let Some(mount) = &self.mount {
+            mount.apply(&mut point);
+        }
         if sink.push(point) {
             self.frame.points += 1;
             self.frame.last_point_ns = firing.time_ns;

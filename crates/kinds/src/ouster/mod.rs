@@ -73,8 +73,12 @@ impl Running {
                 .context("the simulator's metadata")?,
             (None, _) => anyhow::bail!("node `{}` has no metadata", ctx.name()),
         };
-        let decoder = Decoder::new(&info, DecoderConfig::default())
-            .context("the decoder refused the sensor metadata")?;
+        let config = DecoderConfig {
+            mount: params.mount,
+            ..DecoderConfig::default()
+        };
+        let decoder =
+            Decoder::new(&info, config).context("the decoder refused the sensor metadata")?;
         let (lidar_port, imu_port) = ports(&info);
         Ok(Self {
             info,

@@ -7,6 +7,7 @@ use lidarflow_ouster::SensorInfo;
 use serde::Deserialize;
 
 use crate::sources::{source, SensorPort, Source, SourceTable};
+use lidarflow_cloud::Mount;
 
 /// UDP port Ouster sensors send lidar packets to (factory setting).
 pub const OUSTER_LIDAR_PORT: u16 = 7502;
@@ -38,6 +39,8 @@ pub struct OusterParams {
     pub max_points: Option<usize>,
     /// Stop after publishing this many frames; `None` runs until the source ends.
     pub frames: Option<u64>,
+    /// Where the sensor sits on the robot; `None`: points stay in the sensor's frame.
+    pub mount: Option<Mount>,
 }
 
 impl OusterParams {
@@ -91,6 +94,7 @@ impl Kind for OusterParams {
             optional: true,
         };
         let source = source(t, &s, port);
+        let mount = crate::sources::mount(t, &s);
         let is_sim = matches!(source, Some(Source::Sim(_)));
         let (metadata, info, metadata_ok) = match o.metadata.as_deref() {
             None if t.has("metadata") => {
@@ -146,6 +150,7 @@ impl Kind for OusterParams {
             info,
             max_points: o.max_points.map(|m| m as usize),
             frames: if frames_ok { o.frames } else { None },
+            mount: mount?,
         })
     }
 }
@@ -182,6 +187,7 @@ pub fn describe(p: &OusterParams) -> Vec<(&'static str, String)> {
         ));
     }
     crate::sources::describe_source(&p.source, &mut out);
+    crate::sources::describe_mount(p.mount.as_ref(), &mut out);
     if let Some(m) = p.max_points {
         out.push(("max_points", m.to_string()));
     }

@@ -4,6 +4,7 @@
 use lidarflow_graph::read::{hint, Check, TOML_INT_MAX};
 
 use crate::read::NumberOrWord;
+use lidarflow_cloud::Mount;
 use serde::Deserialize;
 use std::net::{Ipv4Addr, SocketAddrV4};
 use std::path::PathBuf;
@@ -99,6 +100,111 @@ pub(crate) struct SourceTable {
     recv_buffer_bytes: Option<u64>,
     multicast_group: Option<String>,
     sensor_address: Option<String>,
+    mount: Option<MountTable>,
+}
+
+/// `mount = { xyz_m = [...], rpy_deg = [...] }` (or `quaternion_xyzw`), as written.
+#[derive(Debug, Default, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub(crate) struct MountTable {
+    xyz_m: Option<Vec<f64>>,
+    rpy_deg: Option<Vec<f64>>,
+    quaternion_xyzw: Option<Vec<f64>>,
+}
+
+/// Farthest a sensor may sit from the robot's origin on one axis, metres (a typo guard).
+const MAX_MOUNT_OFFSET_M: f64 = 100.0;
+
+/// The sensor's `mount` (robot <- sensor, `lidarflow_cloud::Mount`'s conventions):
+/// `Some(None)` when it is not written, `None` when it is wrong (reported).
+pub(crate) fn mount(t: &mut Check<'_, '_, '_, '_>, s: &SourceTable) -> Option<Option<Mount>> {
+    let example =
+        "an inline table such as `{ xyz_m = [1.2, 0.0, 1.8], rpy_deg = [0.0, 0.0, 180.0] }`";
+    let Some(m) = &s.mount else {
+        if t.has("mount") {
+            t.expect("mount", example, false);
+            return None;
+        }
+        return Some(None);
+    };
+    let mut ok = true;
+    let mut numbers = |t: &mut Check<'_, '_, '_, '_>,
+                       key: &str,
+                       values: &Option<Vec<f64>>,
+                       n: usize,
+                       expect: &str,
+                       fits: &dyn Fn(f64) -> bool| {
+        let path = format!("mount.{key}");
+        let fine = values
+            .as_ref()
+            .is_none_or(|v| v.len() == n && v.iter().all(|&x| x.is_finite() && fits(x)));
+        ok &= t.expect(&path, expect, fine);
+        values.clone().filter(|_| fine)
+    };
+    let xyz = numbers(
+        t,
+        "xyz_m",
+        &m.xyz_m,
+        3,
+        "3 numbers, the sensor's x, y, z in the robot frame, metres, each within 100 m",
+        &|x| x.abs() <= MAX_MOUNT_OFFSET_M,
+    );
+    let rpy = numbers(
+        t,
+        "rpy_deg",
+        &m.rpy_deg,
+        3,
+        "3 angles, roll, pitch, yaw in degrees (about the robot's x, then y, then z), each within 360",
+        &|a| a.abs() <= 360.0,
+    );
+    let quaternion = numbers(
+        t,
+        "quaternion_xyzw",
+        &m.quaternion_xyzw,
+        4,
+        "4 numbers, a rotation quaternion x, y, z, w",
+        &|_| true,
+    );
+    let at = t.at();
+    if m.rpy_deg.is_some() && m.quaternion_xyzw.is_some() {
+        t.error_at_key(
+            "mount.quaternion_xyzw",
+            format!("`mount` {at} gives its rotation twice: keep `rpy_deg` or `quaternion_xyzw`"),
+        );
+        return None;
+    }
+    if !ok {
+        return None;
+    }
+    let xyz = xyz.map_or([0.0; 3], |v| [v[0], v[1], v[2]]);
+    if let Some(q) = quaternion {
+        let mount = Mount::from_quaternion_xyzw([q[0], q[1], q[2], q[3]], xyz);
+        if mount.is_none() {
+            t.error_at(
+                "mount.quaternion_xyzw",
+                format!("`quaternion_xyzw` of `mount` {at} is zero: it names no rotation"),
+            );
+        }
+        return mount.map(Some);
+    }
+    let rpy = rpy.map_or([0.0; 3], |v| [v[0], v[1], v[2]]);
+    Some(Some(Mount::from_rpy_deg(rpy, xyz)))
+}
+
+/// `mount`'s line for `lidarflow check`, when it is set.
+pub(crate) fn describe_mount(mount: Option<&Mount>, out: &mut Vec<(&'static str, String)>) {
+    let Some(m) = mount else {
+        return;
+    };
+    let r = &m.rotation;
+    let t = &m.translation_m;
+    out.push((
+        "mount",
+        format!(
+            "robot <- sensor: translation [{}, {}, {}] m, rotation [[{:.4}, {:.4}, {:.4}], [{:.4}, {:.4}, {:.4}], [{:.4}, {:.4}, {:.4}]]",
+            t[0], t[1], t[2], r[0][0], r[0][1], r[0][2], r[1][0], r[1][1], r[1][2], r[2][0], r[2][1], r[2][2]
+        ),
+    ));
 }
 
 /// `source` and the keys that belong to its scheme. `port` is the kind's data port: it

@@ -154,6 +154,7 @@ fn decoder_config(params: &VelodyneParams) -> anyhow::Result<DecoderConfig> {
     config.fov_deg = params.fov_deg;
     config.min_range_m = params.min_range_m;
     config.max_range_m = params.max_range_m;
+    config.mount = params.mount;
     if let Some(path) = &params.calibration {
         config.calibration = Some(read_calibration(path)?);
     }

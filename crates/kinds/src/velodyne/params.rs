@@ -10,6 +10,7 @@ use serde::Deserialize;
 use crate::sources::{
     describe_source, source, SensorPort, SimScene, SimSource, Source, SourceTable, Speed,
 };
+use lidarflow_cloud::Mount;
 
 /// Parameters of a `velodyne` node.
 #[derive(Debug, Clone, PartialEq)]
@@ -36,6 +37,8 @@ pub struct VelodyneParams {
     pub max_points: Option<usize>,
     /// Stop after publishing this many frames; `None` runs until the source ends.
     pub frames: Option<u64>,
+    /// Where the sensor sits on the robot; `None`: points stay in the sensor's frame.
+    pub mount: Option<Mount>,
 }
 
 /// Default `rpm`: Velodyne's factory setting, 10 revolutions per second.
@@ -145,6 +148,7 @@ impl Kind for VelodyneParams {
             }
         };
         let source = source(t, &s, VELODYNE_PORT);
+        let mount = crate::sources::mount(t, &s);
         let mut params = VelodyneParams {
             model: model.unwrap_or(Model::Vlp16),
             source: source.clone().unwrap_or(Source::Sim(SimSource {
@@ -162,6 +166,7 @@ impl Kind for VelodyneParams {
             max_range_m: DEFAULT_MAX_RANGE_M,
             max_points: None,
             frames: None,
+            mount: None,
         };
         let rpm_range = i128::from(MIN_RPM)..=i128::from(MAX_RPM);
         if t.integer("rpm", v.rpm, rpm_range, "revolutions per minute") {
@@ -240,6 +245,7 @@ impl Kind for VelodyneParams {
         }
         params.model = model?;
         params.source = source?;
+        params.mount = mount?;
         Some(params)
     }
 }
@@ -248,6 +254,7 @@ impl Kind for VelodyneParams {
 pub fn describe(p: &VelodyneParams) -> Vec<(&'static str, String)> {
     let mut out = vec![("model", p.model.name().to_string())];
     describe_source(&p.source, &mut out);
+    crate::sources::describe_mount(p.mount.as_ref(), &mut out);
     out.push(("rpm", p.rpm.to_string()));
     out.push((
         "return_mode",
