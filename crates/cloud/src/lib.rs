@@ -1,4 +1,4 @@
-//! Point, FrameHeader, boxes, poses and the drivers' point sink: the data every lidarflow stage shares.
+//! Point, FrameHeader, boxes, poses, sensor mounts and the drivers' point sink: the data every lidarflow stage shares.
 //!
 //! Both types are `#[repr(C)]` plain old data and `ZeroCopySend`, so they live in
 //! iceoryx2 shared memory as they are: a topic carries `[Point]` slices with a

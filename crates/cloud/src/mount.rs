@@ -48,7 +48,7 @@ impl Mount {
     /// zero) and a translation.
     pub fn from_quaternion_xyzw(q: [f64; 4], translation_m: [f64; 3]) -> Option<Self> {
         let norm = q.iter().map(|c| c * c).sum::<f64>().sqrt();
-        if !(norm > 1e-9) {
+        if norm.is_nan() || norm <= 1e-9 {
             return None;
         }
         let [x, y, z, w] = q.map(|c| c / norm);
@@ -111,6 +111,7 @@ impl Mount {
 
 #[cfg(test)]
 mod tests {
+    #![allow(clippy::unwrap_used)]
     use super::*;
 
     fn close(a: [f32; 3], b: [f32; 3]) -> bool {

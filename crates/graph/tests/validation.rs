@@ -1176,3 +1176,58 @@ fn a_wrong_type_and_a_wrong_value_read_the_same() {
     assert_eq!(typed, format!("{expect} the string \"sixteen\""));
     assert_eq!(ranged, format!("{expect} 200"));
 }
+
+#[test]
+fn a_sensor_s_mount_is_read_and_its_mistakes_are_reported_where_they_are() {
+    let graph = |mount: &str| {
+        parse(
+            &format!(
+                "name = \"m\"\n[nodes.lidar]\nkind = \"velodyne\"\nmodel = \"VLP-16\"\n\
+                 source = \"sim://street\"\nmount = {mount}\n"
+            ),
+            Path::new("m.toml"),
+        )
+    };
+    let g = graph("{ xyz_m = [1.0, 0.0, 1.8], rpy_deg = [0.0, 0.0, 90.0] }").unwrap();
+    let velodyne = g.nodes[0]
+        .kind
+        .get::<lidarflow_kinds::velodyne::VelodyneParams>()
+        .unwrap();
+    let mount = velodyne.mount.expect("a mount");
+    let turned = mount.apply_xyz([1.0, 0.0, 0.0]);
+    assert!((turned[0] - 1.0).abs() < 1e-6 && (turned[1] - 1.0).abs() < 1e-6);
+    assert!((turned[2] - 1.8).abs() < 1e-6);
+    for (bad, column, phrase) in [
+        (
+            "{ xyz_m = [1.0, 0.0] }",
+            19,
+            "3 numbers, the sensor's x, y, z",
+        ),
+        ("{ xyz_m = [0.0, 0.0, 500.0] }", 19, "each within 100 m"),
+        (
+            "{ rpy_deg = [0.0, 0.0, \"north\"] }",
+            21,
+            "3 angles, roll, pitch, yaw",
+        ),
+        (
+            "{ rpy_deg = [0.0, 0.0, 90.0], quaternion_xyzw = [0.0, 0.0, 0.0, 1.0] }",
+            39,
+            "gives its rotation twice",
+        ),
+        ("{ quaternion_xyzw = [0.0, 0.0, 0.0, 0.0] }", 29, "is zero"),
+        ("{ xyz = [0.0, 0.0, 1.0] }", 11, "unknown key `xyz`"),
+        ("[1.0, 0.0, 1.8]", 9, "an inline table such as"),
+    ] {
+        let Err(d) = graph(bad) else {
+            panic!("{bad} accepted")
+        };
+        let item = &d.items[0];
+        assert!(item.message.contains(phrase), "{bad}: {}", item.message);
+        assert_eq!(
+            (item.line, item.column),
+            (6, column),
+            "{bad}: {}",
+            item.message
+        );
+    }
+}

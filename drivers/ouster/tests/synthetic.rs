@@ -472,3 +472,46 @@ fn in_place_and_copying_sinks_give_the_same_points() {
         );
     }
 }
+
+/// A mount (robot <- sensor) moves every decoded point exactly as `Mount::apply` would:
+/// it is folded into the XYZ table, after the metadata's `lidar_to_sensor_transform`.
+#[test]
+fn a_mount_puts_every_point_in_the_robot_frame() {
+    let i = info(
+        Profile::Rng19Rfl8Sig16Nir16,
+        64,
+        "1024x10",
+        (0, 1023),
+        "v2.5.0",
+    );
+    let packets = frame_packets(&i, 100, 0, false);
+    let (_, plain) = decode(&i, DecoderConfig::default(), &packets);
+    let mount = lidarflow_cloud::Mount::from_rpy_deg([3.0, -12.0, 150.0], [1.2, -0.4, 1.8]);
+    let config = DecoderConfig {
+        mount: Some(mount),
+        ..DecoderConfig::default()
+    };
+    let (_, mounted) = decode(&i, config, &packets);
+    let points = |c: &Collect| -> Vec<_> {
+        c.frames
+            .iter()
+            .flatten()
+            .chain(&c.current)
+            .copied()
+            .collect()
+    };
+    let (plain, mounted) = (points(&plain), points(&mounted));
+    assert!(plain.len() > 1000);
+    assert_eq!(plain.len(), mounted.len());
+    for (p, m) in plain.iter().zip(&mounted) {
+        let mut expected = *p;
+        mount.apply(&mut expected);
+        for (got, want) in [(m.x, expected.x), (m.y, expected.y), (m.z, expected.z)] {
+            assert!((got - want).abs() < 1e-3, "{m:?} vs {expected:?}");
+        }
+        assert_eq!(
+            (m.intensity, m.ring, m.time_offset_ns),
+            (p.intensity, p.ring, p.time_offset_ns)
+        );
+    }
+}

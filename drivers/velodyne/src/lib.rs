@@ -55,7 +55,7 @@ pub use decoder::{
     DEFAULT_MAX_FRAME_SPAN_NS, DEFAULT_MAX_RANGE_M, DEFAULT_MIN_RANGE_M, LOST_PACKET_MAX_GAP_NS,
     RETURN_INDEX_LAST, RETURN_INDEX_STRONGEST,
 };
-pub use lidarflow_cloud::{Point, PointSink};
+pub use lidarflow_cloud::{Mount, Point, PointSink};
 pub use model::{Model, ModelSpec, UnknownModel, ALL_MODELS};
 pub use packet::{
     parse_position_packet, DataPacket, PacketError, PositionPacket, PpsStatus, ReturnMode,

@@ -783,3 +783,34 @@ fn lost_packets_are_counted_from_timestamp_gaps() {
     }
     assert_eq!(d.counters().lost_packets, 0);
 }
+
+/// A mount (robot <- sensor) moves every decoded point exactly as `Mount::apply` would.
+#[test]
+fn a_mount_puts_every_point_in_the_robot_frame() {
+    let packet = PacketBuilder::new(STRONGEST, VLP16_ID)
+        .toh_us(1_000_000)
+        .azimuths(1_000, 40)
+        .all_channels(2_500, 40)
+        .build();
+    let decode = |config: DecoderConfig| {
+        let mut d = decoder(config);
+        let mut sink = CollectSink::default();
+        d.push_packet(&packet, HOUR0_NS + 1_000_000_000, &mut sink);
+        all_points(&sink)
+    };
+    let plain = decode(DecoderConfig::new(Model::Vlp16));
+    let mount = lidarflow_velodyne::Mount::from_rpy_deg([0.0, 5.0, 180.0], [0.8, 0.0, 1.9]);
+    let mut config = DecoderConfig::new(Model::Vlp16);
+    config.mount = Some(mount);
+    let mounted = decode(config);
+    assert_eq!(plain.len(), 384, "12 blocks x 32 firings");
+    assert_eq!(plain.len(), mounted.len());
+    for (p, m) in plain.iter().zip(&mounted) {
+        let mut expected = *p;
+        mount.apply(&mut expected);
+        assert_eq!(*m, expected);
+    }
+    // Facing backwards: the points 5 m ahead of the sensor are behind the robot.
+    assert!(plain.iter().all(|p| p.x > 3.0));
+    assert!(mounted.iter().all(|p| p.x < 0.8 - 3.0));
+}
