@@ -80,6 +80,48 @@ fn exec_node(name: &str, command: &[&Path], keys: &str) -> String {
     )
 }
 
+/// Runs `graph` until `done` says so (it is called in a loop and may read monitors) or
+/// `limit` passes, then stops it with SIGTERM: its exit status and output.
+fn run_until(
+    graph: &Path,
+    report: &Path,
+    limit: Duration,
+    mut done: impl FnMut() -> bool,
+) -> (i32, String) {
+    let run = start_run(graph, report, &["--duration", "60"]);
+    let start = Instant::now();
+    while !done() && start.elapsed() < limit {
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    kill(Pid::from_raw(run.id() as i32), Signal::SIGTERM).unwrap();
+    finish(run, Duration::from_secs(10))
+}
+
+/// Lines a stage's log holds so far (0 before it exists).
+fn lines(path: &Path) -> usize {
+    std::fs::read_to_string(path)
+        .map(|t| t.lines().count())
+        .unwrap_or(0)
+}
+
+/// `lidar` (20 Hz) -> `probe`, the [`PROBE`] stage with `keys`, in scratch folder `tag`:
+/// (folder, graph, the probe's log).
+fn probe_graph(python: &Path, tag: &str, keys: &str) -> (PathBuf, PathBuf, PathBuf) {
+    let dir = scratch(tag);
+    let name = format!("t-{tag}-{}", std::process::id());
+    let probe = dir.join("probe.py");
+    std::fs::write(&probe, PROBE).unwrap();
+    let log = dir.join("probe.log");
+    let keys = format!("log = \"{}\"\n{keys}", log.display());
+    let graph = write_graph(
+        &dir,
+        &name,
+        20,
+        &exec_node("probe", &[python, &probe], &keys),
+    );
+    (dir, graph, log)
+}
+
 /// A subscriber (in a monitor place) on node `node`'s output.
 struct Monitor {
     sub: FrameSubscriber,
@@ -134,19 +176,13 @@ fn the_python_example_keeps_exactly_the_points_the_rust_example_keeps() {
     let report_path = dir.join("report.json");
     let mut rust = Monitor::new(&graph, &name, "rust_band");
     let mut py = Monitor::new(&graph, &name, "py_band");
-    let run = start_run(&graph, &report_path, &["--duration", "60"]);
     let (mut from_rust, mut from_py) = (BTreeMap::new(), BTreeMap::new());
-    let start = Instant::now();
-    let common = |a: &BTreeMap<u64, Vec<Point>>, b: &BTreeMap<u64, Vec<Point>>| {
-        a.keys().filter(|k| b.contains_key(k)).count()
-    };
-    while common(&from_rust, &from_py) < 15 && start.elapsed() < Duration::from_secs(40) {
+    let (code, output) = run_until(&graph, &report_path, Duration::from_secs(40), || {
         rust.take(&mut from_rust);
         py.take(&mut from_py);
-    }
+        from_rust.keys().filter(|k| from_py.contains_key(k)).count() >= 15
+    });
     drop((rust, py));
-    kill(Pid::from_raw(run.id() as i32), Signal::SIGTERM).unwrap();
-    let (code, output) = finish(run, Duration::from_secs(10));
     assert_eq!(code, 0, "{output}");
     let mut compared = 0;
     for (sequence, points) in &from_rust {
@@ -230,38 +266,13 @@ fn python_frames_are_shared_memory_views_and_a_raise_or_a_hang_restarts_the_stag
     let Some(python) = python_or_skip() else {
         return;
     };
-    let dir = scratch("python-faults");
-    let name = format!("t-py-faults-{}", std::process::id());
-    let probe = dir.join("probe.py");
-    std::fs::write(&probe, PROBE).unwrap();
-    let log = dir.join("probe.log");
-    let graph = write_graph(
-        &dir,
-        &name,
-        20,
-        &exec_node(
-            "probe",
-            &[&python, &probe],
-            &format!("log = \"{}\"\nfail_at = 10\nhang_at = 30", log.display()),
-        ),
-    );
+    let (dir, graph, log) = probe_graph(&python, "python-faults", "fail_at = 10\nhang_at = 30");
     let report_path = dir.join("report.json");
-    let run = start_run(&graph, &report_path, &["--duration", "60"]);
     // 10 frames, the raise, a restart, 30 more (its first stats reach the launcher, so
     // the hang is judged by hang_timeout_ms), the hang, a kill and a restart, 5 more.
-    let start = Instant::now();
-    let lines = || {
-        std::fs::read_to_string(&log)
-            .map(|t| t.lines().count())
-            .unwrap_or(0)
-    };
-    while (lines() < 9 + 29 + 5 || !dir.join("probe.log.hung").exists())
-        && start.elapsed() < Duration::from_secs(45)
-    {
-        std::thread::sleep(Duration::from_millis(100));
-    }
-    kill(Pid::from_raw(run.id() as i32), Signal::SIGTERM).unwrap();
-    let (code, output) = finish(run, Duration::from_secs(10));
+    let (code, output) = run_until(&graph, &report_path, Duration::from_secs(45), || {
+        lines(&log) >= 9 + 29 + 5 && dir.join("probe.log.hung").exists()
+    });
     assert_eq!(code, 0, "{output}");
     let text = std::fs::read_to_string(&log).unwrap();
     assert!(text.lines().count() >= 9 + 29 + 5, "{text}\n{output}");
@@ -298,21 +309,7 @@ fn frames_a_slow_python_stage_cannot_take_are_dropped_and_counted_and_the_source
     let Some(python) = python_or_skip() else {
         return;
     };
-    let dir = scratch("python-slow");
-    let name = format!("t-py-slow-{}", std::process::id());
-    let probe = dir.join("probe.py");
-    std::fs::write(&probe, PROBE).unwrap();
-    let log = dir.join("probe.log");
-    let graph = write_graph(
-        &dir,
-        &name,
-        20,
-        &exec_node(
-            "probe",
-            &[&python, &probe],
-            &format!("log = \"{}\"\nsleep_s = 0.2", log.display()),
-        ),
-    );
+    let (dir, graph, _log) = probe_graph(&python, "python-slow", "sleep_s = 0.2");
     let report_path = dir.join("report.json");
     let run = start_run(&graph, &report_path, &["--duration", "8"]);
     let (code, output) = finish(run, Duration::from_secs(30));
@@ -464,18 +461,9 @@ fn a_python_source_feeds_a_python_sink_every_frame_in_order_and_a_refused_frame_
     )
     .unwrap();
     let report_path = dir.join("report.json");
-    let run = start_run(&graph, &report_path, &["--duration", "30"]);
-    let start = Instant::now();
-    let lines = || {
-        std::fs::read_to_string(&log)
-            .map(|t| t.lines().count())
-            .unwrap_or(0)
-    };
-    while lines() < 29 && start.elapsed() < Duration::from_secs(20) {
-        std::thread::sleep(Duration::from_millis(100));
-    }
-    kill(Pid::from_raw(run.id() as i32), Signal::SIGTERM).unwrap();
-    let (code, output) = finish(run, Duration::from_secs(10));
+    let (code, output) = run_until(&graph, &report_path, Duration::from_secs(20), || {
+        lines(&log) >= 29
+    });
     assert_eq!(code, 0, "{output}");
     let text = std::fs::read_to_string(&log).unwrap();
     let got: Vec<(u64, usize, f64)> = text
@@ -546,15 +534,12 @@ fn the_scikit_learn_example_clusters_the_street_s_obstacles() {
     std::fs::write(&graph, text).unwrap();
     let report_path = dir.join("report.json");
     let mut dbscan = Monitor::new(&graph, &name, "dbscan");
-    let run = start_run(&graph, &report_path, &["--duration", "60"]);
     let mut frames = BTreeMap::new();
-    let start = Instant::now();
-    while frames.len() < 5 && start.elapsed() < Duration::from_secs(40) {
+    let (code, output) = run_until(&graph, &report_path, Duration::from_secs(40), || {
         dbscan.take(&mut frames);
-    }
+        frames.len() >= 5
+    });
     drop(dbscan);
-    kill(Pid::from_raw(run.id() as i32), Signal::SIGTERM).unwrap();
-    let (code, output) = finish(run, Duration::from_secs(10));
     assert_eq!(code, 0, "{output}");
     assert!(frames.len() >= 5, "{output}");
     for (sequence, points) in &frames {

@@ -5,7 +5,7 @@ mod params;
 pub use params::*;
 
 use anyhow::Context as _;
-use lidarflow_node::{BoxError, Context, Frames, Produced};
+use lidarflow_node::{Context, Frames, Produced};
 use lidarflow_ouster::{
     Decoder, DecoderConfig, DropReason, FrameInfo, FrameSink, PacketOutcome, SensorInfo,
 };
@@ -13,7 +13,7 @@ use lidarflow_pcap::Pacer;
 use lidarflow_profile::clock::{monotonic_ns, realtime_ns};
 
 use crate::sources::{
-    limit_reached, next_udp, open_udp, pacer_speed, wait_until_due, FrameDone, Next, PcapInput,
+    next_udp, open_udp, pacer_speed, wait_until_due, FrameDone, Next, PcapInput, Sensor, SensorRun,
     ShmSink, SimScene, SimSource, Source, DATAGRAM_BYTES,
 };
 use crate::udp::{any_sender_warning, UdpInput};
@@ -24,16 +24,11 @@ pub const LIDAR_PORT: u16 = OUSTER_LIDAR_PORT;
 /// UDP port Ouster sensors send IMU packets to, unless the metadata names another.
 pub const IMU_PORT: u16 = OUSTER_IMU_PORT;
 
-/// An `ouster` source: its input and decoder are opened at the first call, once its
-/// consumers are connected, so a replay's clock starts then and a live socket holds no
-/// packets from before.
-pub struct Ouster<'g> {
-    params: &'g OusterParams,
-    running: Option<Running>,
-}
+/// An `ouster` source ([`Sensor`]: opened at its first call, a packet per call).
+pub(crate) type Ouster<'g> = Sensor<'g, Running>;
 
 /// An opened `ouster` source.
-struct Running {
+pub(crate) struct Running {
     info: SensorInfo,
     decoder: Decoder,
     input: Input,
@@ -47,17 +42,13 @@ struct Running {
     ended: bool,
 }
 
-impl<'g> Ouster<'g> {
-    /// The source of a node with `params`.
-    pub fn new(params: &'g OusterParams) -> Self {
-        Self {
-            params,
-            running: None,
-        }
-    }
-}
+impl SensorRun for Running {
+    type Params = OusterParams;
 
-impl Running {
+    fn frame_limit(params: &OusterParams) -> Option<u64> {
+        params.frames
+    }
+
     fn open(ctx: &Context, params: &OusterParams) -> anyhow::Result<Self> {
         let input = Input::open(&params.source, params.info.as_deref())?;
         if let Source::Udp(udp) = &params.source {
@@ -157,6 +148,24 @@ impl Running {
         Ok(Produced::Continue)
     }
 
+    /// Logs the decoder's totals, and (a live input stopped before its end) the
+    /// metadata mismatch the end of a capture reports as the node's error.
+    fn finish(&self, ctx: &mut Context) {
+        report(
+            ctx,
+            &self.decoder,
+            self.imu_port_packets,
+            self.input.foreign_packets(),
+        );
+        if !self.ended {
+            if let Err(e) = self.check_metadata_fits() {
+                tracing::error!("[{}] {e}", ctx.name());
+            }
+        }
+    }
+}
+
+impl Running {
     /// At the end of the input: an error when no packet fitted the metadata.
     fn check_metadata_fits(&self) -> anyhow::Result<()> {
         let c = self.decoder.counters();
@@ -170,43 +179,6 @@ impl Running {
             );
         }
         Ok(())
-    }
-}
-
-impl lidarflow_node::Source for Ouster<'_> {
-    /// Decodes one packet (a frame it completes is sent at once, and the packet's
-    /// remaining columns start the next).
-    fn produce(
-        &mut self,
-        ctx: &mut Context,
-        frames: &mut Frames<'_>,
-    ) -> Result<Produced, BoxError> {
-        if limit_reached(frames, self.params.frames) {
-            return Ok(Produced::End);
-        }
-        let running = match &mut self.running {
-            Some(running) => running,
-            None => self.running.insert(Running::open(ctx, self.params)?),
-        };
-        Ok(running.step(ctx, frames, self.params.frames)?)
-    }
-
-    /// Logs the decoder's totals, and (a live input stopped before its end) the
-    /// metadata mismatch the end of a capture reports as the node's error.
-    fn finish(&mut self, ctx: &mut Context) {
-        if let Some(r) = &self.running {
-            report(
-                ctx,
-                &r.decoder,
-                r.imu_port_packets,
-                r.input.foreign_packets(),
-            );
-            if !r.ended {
-                if let Err(e) = r.check_metadata_fits() {
-                    tracing::error!("[{}] {e}", ctx.name());
-                }
-            }
-        }
     }
 }
 

@@ -14,7 +14,7 @@ use lidarflow_pcap::{Filter, Pacer, Reader};
 use lidarflow_profile::clock::monotonic_ns;
 
 use lidarflow_cloud::{frame_flags, FrameHeader, Point, PointSink};
-use lidarflow_node::{Context, Frames, WAKE_CHECK};
+use lidarflow_node::{BoxError, Context, Frames, Produced, WAKE_CHECK};
 
 use crate::udp::{Datagram, UdpInput};
 
@@ -245,6 +245,68 @@ impl<'a, 'p> ShmSink<'a, 'p> {
                 frame.overflow_points,
                 self.frames.max_points()
             ));
+        }
+    }
+}
+
+/// A sensor kind's opened input and decoder (`velodyne`, `ouster`), driven by [`Sensor`].
+pub(crate) trait SensorRun: Sized {
+    /// The kind's parameters.
+    type Params;
+    /// The node's `frames`.
+    fn frame_limit(params: &Self::Params) -> Option<u64>;
+    /// Opens the input and the decoder.
+    fn open(ctx: &Context, params: &Self::Params) -> anyhow::Result<Self>;
+    /// Decodes the next packet, sending each frame it completes.
+    fn step(
+        &mut self,
+        ctx: &mut Context,
+        frames: &mut Frames<'_>,
+        frame_limit: Option<u64>,
+    ) -> anyhow::Result<Produced>;
+    /// Logs the decoder's totals when the node stops.
+    fn finish(&self, ctx: &mut Context);
+}
+
+/// A sensor source: its input and decoder are opened at the first call, once its
+/// consumers are connected, so a replay's clock starts then and a live socket holds no
+/// packets from before; each call decodes one packet (a frame it completes is sent at
+/// once, and the packet's remaining points start the next).
+pub(crate) struct Sensor<'g, R: SensorRun> {
+    params: &'g R::Params,
+    running: Option<R>,
+}
+
+impl<'g, R: SensorRun> Sensor<'g, R> {
+    /// The source of a node with `params`.
+    pub(crate) fn new(params: &'g R::Params) -> Self {
+        Self {
+            params,
+            running: None,
+        }
+    }
+}
+
+impl<R: SensorRun> lidarflow_node::Source for Sensor<'_, R> {
+    fn produce(
+        &mut self,
+        ctx: &mut Context,
+        frames: &mut Frames<'_>,
+    ) -> Result<Produced, BoxError> {
+        let frame_limit = R::frame_limit(self.params);
+        if limit_reached(frames, frame_limit) {
+            return Ok(Produced::End);
+        }
+        let running = match &mut self.running {
+            Some(running) => running,
+            None => self.running.insert(R::open(ctx, self.params)?),
+        };
+        Ok(running.step(ctx, frames, frame_limit)?)
+    }
+
+    fn finish(&mut self, ctx: &mut Context) {
+        if let Some(running) = &self.running {
+            running.finish(ctx);
         }
     }
 }

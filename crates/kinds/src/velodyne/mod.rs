@@ -7,7 +7,7 @@ pub use params::*;
 use std::path::Path;
 
 use anyhow::Context as _;
-use lidarflow_node::{BoxError, Context, Frames, Produced};
+use lidarflow_node::{Context, Frames, Produced};
 use lidarflow_pcap::Pacer;
 use lidarflow_profile::clock::{monotonic_ns, realtime_ns};
 use lidarflow_velodyne::{
@@ -16,7 +16,7 @@ use lidarflow_velodyne::{
 
 pub use crate::sources::open_capture;
 use crate::sources::{
-    limit_reached, next_udp, open_udp, pacer_speed, wait_until_due, FrameDone, Next, PcapInput,
+    next_udp, open_udp, pacer_speed, wait_until_due, FrameDone, Next, PcapInput, Sensor, SensorRun,
     ShmSink, SimSource, Source, DATAGRAM_BYTES,
 };
 use crate::udp::{any_sender_warning, UdpInput};
@@ -29,16 +29,11 @@ const FACTORY_SENSOR_ADDRESS: &str = "192.168.1.201";
 /// UDP port Velodyne sensors send position (GPS/PPS) packets to.
 pub const POSITION_PORT: u16 = 8308;
 
-/// A `velodyne` source: its input and decoder are opened at the first call, once its
-/// consumers are connected, so a replay's clock starts then and a live socket holds no
-/// packets from before.
-pub struct Velodyne<'g> {
-    params: &'g VelodyneParams,
-    running: Option<Running>,
-}
+/// A `velodyne` source ([`Sensor`]: opened at its first call, a packet per call).
+pub(crate) type Velodyne<'g> = Sensor<'g, Running>;
 
 /// An opened `velodyne` source.
-struct Running {
+pub(crate) struct Running {
     decoder: Decoder,
     input: Input,
     buf: Vec<u8>,
@@ -46,17 +41,13 @@ struct Running {
     reported_lost: u64,
 }
 
-impl<'g> Velodyne<'g> {
-    /// The source of a node with `params`.
-    pub fn new(params: &'g VelodyneParams) -> Self {
-        Self {
-            params,
-            running: None,
-        }
-    }
-}
+impl SensorRun for Running {
+    type Params = VelodyneParams;
 
-impl Running {
+    fn frame_limit(params: &VelodyneParams) -> Option<u64> {
+        params.frames
+    }
+
     fn open(ctx: &Context, params: &VelodyneParams) -> anyhow::Result<Self> {
         let decoder = Decoder::new(decoder_config(params)?)
             .context("the decoder refused its configuration")?;
@@ -118,31 +109,9 @@ impl Running {
         self.reported_lost = lost;
         Ok(Produced::Continue)
     }
-}
 
-impl lidarflow_node::Source for Velodyne<'_> {
-    /// Decodes one packet (a frame it completes is sent at once, and the packet's
-    /// remaining points start the next).
-    fn produce(
-        &mut self,
-        ctx: &mut Context,
-        frames: &mut Frames<'_>,
-    ) -> Result<Produced, BoxError> {
-        if limit_reached(frames, self.params.frames) {
-            return Ok(Produced::End);
-        }
-        let running = match &mut self.running {
-            Some(running) => running,
-            None => self.running.insert(Running::open(ctx, self.params)?),
-        };
-        Ok(running.step(ctx, frames, self.params.frames)?)
-    }
-
-    /// Logs the decoder's totals.
-    fn finish(&mut self, ctx: &mut Context) {
-        if let Some(running) = &self.running {
-            report(ctx, &running.decoder, running.input.foreign_packets());
-        }
+    fn finish(&self, ctx: &mut Context) {
+        report(ctx, &self.decoder, self.input.foreign_packets());
     }
 }
 
