@@ -24,7 +24,7 @@ POINT = np.dtype(
     [
         ("x", "<f4"), ("y", "<f4"), ("z", "<f4"), ("intensity", "<u2"), ("ring", "u1"),
         ("return_index", "u1"), ("time_offset_ns", "<u4"), ("cluster", "<u2"),
-        ("label", "u1"), ("reserved", "u1"),
+        ("label", "u1"), ("sensor", "u1"),
     ]
 )
 

@@ -58,7 +58,7 @@ __all__ = [
 #: One point, as `lidarflow_cloud::Point` lays it out (24 bytes, little-endian).
 POINT_DTYPE = np.dtype(
     {
-        "names": ["x", "y", "z", "intensity", "ring", "return", "time_ns", "cluster", "label", "reserved"],
+        "names": ["x", "y", "z", "intensity", "ring", "return", "time_ns", "cluster", "label", "sensor"],
         "formats": ["<f4", "<f4", "<f4", "<u2", "u1", "u1", "<u4", "<u2", "u1", "u1"],
         "offsets": [0, 4, 8, 12, 14, 15, 16, 20, 22, 23],
         "itemsize": 24,

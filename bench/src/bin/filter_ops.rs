@@ -160,7 +160,7 @@ fn read_points(path: &Path) -> Result<Vec<Point>> {
             time_offset_ns: u32::from_le_bytes([c[16], c[17], c[18], c[19]]),
             cluster: u16::from_le_bytes([c[20], c[21]]),
             label: c[22],
-            reserved: c[23],
+            sensor: c[23],
         })
         .collect())
 }
@@ -179,7 +179,7 @@ fn write_points(path: &Path, points: &[Point]) -> Result<()> {
         bytes.extend_from_slice(&p.time_offset_ns.to_le_bytes());
         bytes.extend_from_slice(&p.cluster.to_le_bytes());
         bytes.push(p.label);
-        bytes.push(p.reserved);
+        bytes.push(p.sensor);
     }
     std::fs::File::create(path)
         .and_then(|mut f| f.write_all(&bytes))

@@ -401,7 +401,9 @@ pub struct ItemSubscriber<T: Item> {
     service: ItemsFactory<T>,
     subscriber: Subscriber<Service, [T], FrameHeader>,
     listener: Listener<Service>,
-    last_output_index: Option<u32>,
+    /// In a cell so a receive takes `&self`: a fan-in wait ([`crate::AnyInput`]) holds
+    /// the listeners while the node receives.
+    last_output_index: Cell<Option<u32>>,
 }
 
 impl<T: Item> ItemSubscriber<T> {
@@ -423,7 +425,7 @@ impl<T: Item> ItemSubscriber<T> {
             service: pubsub,
             subscriber,
             listener,
-            last_output_index: None,
+            last_output_index: Cell::new(None),
         })
     }
 
@@ -440,6 +442,12 @@ impl<T: Item> ItemSubscriber<T> {
         use iceoryx2::port::update_connections::UpdateConnections;
         // A failed connection is retried by every receive, which reports it.
         let _ = self.subscriber.update_connections();
+    }
+
+    /// The topic's service name, for messages.
+    pub fn service_name(&self) -> String {
+        use iceoryx2::prelude::PortFactory;
+        self.service.name().to_string()
     }
 
     /// The event listener, for attaching to a `WaitSet`.
@@ -470,7 +478,7 @@ impl<T: Item> ItemSubscriber<T> {
 
     /// Takes the next frame, if one is queued, and accounts for frames lost on the
     /// hop (gaps in the producer's output index).
-    pub fn receive(&mut self) -> Result<Option<ItemReceived<T>>, FrameError> {
+    pub fn receive(&self) -> Result<Option<ItemReceived<T>>, FrameError> {
         let Some(sample) = self.subscriber.receive().map_err(|_| FrameError::Receive)? else {
             return Ok(None);
         };
@@ -478,7 +486,7 @@ impl<T: Item> ItemSubscriber<T> {
             .user_header()
             .last_stamp()
             .map_or(0, |s| s.output_index);
-        let (dropped, producer_restarted) = match self.last_output_index {
+        let (dropped, producer_restarted) = match self.last_output_index.get() {
             // Wrapping distance: a gap of less than half the range is a gap, more is a
             // counter that went back (a restarted producer).
             Some(last) => match index.wrapping_sub(last) {
@@ -488,7 +496,7 @@ impl<T: Item> ItemSubscriber<T> {
             },
             None => (0, false),
         };
-        self.last_output_index = Some(index);
+        self.last_output_index.set(Some(index));
         Ok(Some(ItemReceived {
             frame: ItemFrame(sample),
             dropped,

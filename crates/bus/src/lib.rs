@@ -22,13 +22,16 @@
 //! ([`FrameSubscriber::wait`]); there is no polling. iceoryx2's `WaitSet` (which the
 //! launcher uses to multiplex) allocates two small vectors per wake-up in 0.10, and a
 //! node must not allocate per frame, so the single-input case waits on the listener
-//! directly, which is what the `WaitSet` would do underneath.
+//! directly, which is what the `WaitSet` would do underneath; a node with several inputs
+//! (a merge) waits on all of their listeners in one select(2) ([`AnyInput`]), set up
+//! once, which is again what the `WaitSet` does, without its per-wake-up vectors.
 
 mod domain;
 mod frames;
 mod ready;
 mod stats;
 mod topic;
+mod wait;
 
 pub use domain::{
     create_private_dir, graphs, live_nodes, remove_dead_nodes, runtime_dir, CleanupReport, Domain,
@@ -42,7 +45,10 @@ pub use frames::{
 pub use iceoryx2::prelude::ipc::Service;
 pub use ready::{ReadyListener, ReadyNotifier};
 pub use stats::{StatsPublisher, StatsSample, StatsSubscriber};
-pub use topic::{TopicSpec, MAX_NODE_IDS, MONITOR_SLOTS, STATS_BUFFER, STATS_MAX_BYTES};
+pub use topic::{
+    TopicSpec, MAX_BORROWED, MAX_NODE_IDS, MONITOR_SLOTS, STATS_BUFFER, STATS_MAX_BYTES,
+};
+pub use wait::{with_any_input, AnyInput};
 
 use iceoryx2::prelude::{NodeBuilder, NodeName, SignalHandlingMode};
 

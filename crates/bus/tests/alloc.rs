@@ -53,10 +53,10 @@ fn steady_state_frames_allocate_nothing() {
     };
     let node = open_node(&graph, "src", false).unwrap();
     let publisher = FramePublisher::create(&node, &spec, 0).unwrap();
-    let mut subscriber = FrameSubscriber::create(&node, &spec, 4).unwrap();
+    let subscriber = FrameSubscriber::create(&node, &spec, 4).unwrap();
     let points = vec![Point::at(1.0, 2.0, 3.0); 30_000];
     let (mut publishing, mut receiving) = (0, 0);
-    let mut round = |seq: u64| {
+    let round = |seq: u64| {
         let header = FrameHeader {
             sequence: seq,
             ..FrameHeader::default()

@@ -67,7 +67,7 @@ fn a_slow_subscriber_loses_the_oldest_frames_and_counts_them() {
     let spec = spec(&graph, 16, 2);
     let node = open_node(&graph, "src", false).unwrap();
     let publisher = FramePublisher::create(&node, &spec, 0).unwrap();
-    let mut slow = FrameSubscriber::create(&node, &spec, 2).unwrap();
+    let slow = FrameSubscriber::create(&node, &spec, 2).unwrap();
     // Ten frames while the subscriber sleeps: the publisher never blocks, and only the
     // newest two stay queued.
     for seq in 0..10u64 {
@@ -116,7 +116,7 @@ fn gaps_upstream_are_not_counted_again_downstream() {
     let spec = spec(&graph, 16, 4);
     let node = open_node(&graph, "src", false).unwrap();
     let relay = FramePublisher::create(&node, &spec, 1).unwrap();
-    let mut sub = FrameSubscriber::create(&node, &spec, 4).unwrap();
+    let sub = FrameSubscriber::create(&node, &spec, 4).unwrap();
     // The relay forwards frames 0, 5 and 9 of its source (it lost the others itself).
     for seq in [0u64, 5, 9] {
         let header = FrameHeader {
@@ -150,7 +150,7 @@ fn a_frame_filled_point_by_point_carries_only_its_points() {
     let spec = spec(&graph, 8, 2);
     let node = open_node(&graph, "src", false).unwrap();
     let publisher = FramePublisher::create(&node, &spec, 0).unwrap();
-    let mut sub = FrameSubscriber::create(&node, &spec, 2).unwrap();
+    let sub = FrameSubscriber::create(&node, &spec, 2).unwrap();
     let mut writer = publisher.loan_frame().unwrap();
     for i in 0..5 {
         assert!(writer.push(Point::at(i as f32, 0.0, 0.0)));
@@ -183,8 +183,8 @@ fn boxes_travel_on_their_own_topic_next_to_the_points() {
     let node = open_node(&graph, "src", false).unwrap();
     let points = FramePublisher::create(&node, &spec, 0).unwrap();
     let boxes = lidarflow_bus::BoxPublisher::create(&node, &spec, 0).unwrap();
-    let mut box_sub = lidarflow_bus::BoxSubscriber::create(&node, &spec, 2).unwrap();
-    let mut point_sub = FrameSubscriber::create(&node, &spec, 2).unwrap();
+    let box_sub = lidarflow_bus::BoxSubscriber::create(&node, &spec, 2).unwrap();
+    let point_sub = FrameSubscriber::create(&node, &spec, 2).unwrap();
     let header = FrameHeader {
         sequence: 3,
         ..FrameHeader::default()

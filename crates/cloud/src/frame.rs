@@ -80,12 +80,19 @@ pub mod frame_flags {
     /// Not one whole revolution: the first frame of a stream (it began mid-revolution),
     /// the last one at the end of a capture, or a frame cut short by a gap in the stream.
     pub const PARTIAL: u32 = 1;
+    /// A merge sent it without one or more of its inputs (late or dead sensors).
+    pub const INCOMPLETE: u32 = 2;
 }
 
 impl FrameHeader {
     /// True when the source flagged the frame [`frame_flags::PARTIAL`].
     pub fn is_partial(&self) -> bool {
         self.flags & frame_flags::PARTIAL != 0
+    }
+
+    /// True when a merge flagged the frame [`frame_flags::INCOMPLETE`].
+    pub fn is_incomplete(&self) -> bool {
+        self.flags & frame_flags::INCOMPLETE != 0
     }
 
     /// The stamps filled so far, source first.

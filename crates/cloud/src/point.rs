@@ -33,8 +33,9 @@ pub struct Point {
     pub cluster: u16,
     /// Class written by later stages; see [`label`].
     pub label: u8,
-    /// Reserved, always 0; keeps the size a multiple of 4 without implicit padding.
-    pub reserved: u8,
+    /// Which input of a `merge` the point came from (its place in the node's
+    /// `inputs`, 0 = the first); 0 from a single sensor. Written as `sensor` in PCD.
+    pub sensor: u8,
 }
 
 /// Values of [`Point::label`].
@@ -62,7 +63,7 @@ impl Point {
             time_offset_ns: 0,
             cluster: 0,
             label: 0,
-            reserved: 0,
+            sensor: 0,
         }
     }
 
@@ -72,7 +73,7 @@ impl Point {
     }
 
     /// The point as [`Point::WIRE_BYTES`] little-endian bytes in field order (x y z
-    /// f32, intensity u16, ring, return, time u32, cluster u16, label, reserved): the
+    /// f32, intensity u16, ring, return, time u32, cluster u16, label, sensor): the
     /// in-memory layout on little-endian machines, spelt out for formats that cross
     /// machines (the bridge, Foxglove clouds).
     pub fn to_le_bytes(&self) -> [u8; Self::WIRE_BYTES] {
@@ -86,7 +87,7 @@ impl Point {
         b[16..20].copy_from_slice(&self.time_offset_ns.to_le_bytes());
         b[20..22].copy_from_slice(&self.cluster.to_le_bytes());
         b[22] = self.label;
-        b[23] = self.reserved;
+        b[23] = self.sensor;
         b
     }
 
@@ -103,7 +104,7 @@ impl Point {
             time_offset_ns: u32::from_le_bytes([b[16], b[17], b[18], b[19]]),
             cluster: u16::from_le_bytes([b[20], b[21]]),
             label: b[22],
-            reserved: b[23],
+            sensor: b[23],
         }
     }
 
@@ -127,7 +128,7 @@ mod tests {
             time_offset_ns: 0x0102_0304,
             cluster: 0xabcd,
             label: 2,
-            reserved: 9,
+            sensor: 9,
         };
         let b = p.to_le_bytes();
         assert_eq!(&b[0..4], &1.5f32.to_le_bytes());

@@ -26,6 +26,8 @@ pub(crate) enum Slot {
     Label,
     /// `cluster`.
     Cluster,
+    /// `sensor` (which input of a merge).
+    Sensor,
 }
 
 /// The slot a column named `name` fills (case-insensitive), if any.
@@ -52,6 +54,8 @@ pub(crate) fn slot_of(name: &str) -> Option<Slot> {
         Slot::Label
     } else if is("cluster") {
         Slot::Cluster
+    } else if is("sensor") {
+        Slot::Sensor
     } else {
         return None;
     })
@@ -78,6 +82,7 @@ pub(crate) fn set(point: &mut Point, slot: Slot, v: f64) {
         Slot::Return => point.return_index = sat(v, 255.0) as u8,
         Slot::Label => point.label = sat(v, 255.0) as u8,
         Slot::Cluster => point.cluster = sat(v, f64::from(u16::MAX)) as u16,
+        Slot::Sensor => point.sensor = sat(v, 255.0) as u8,
     }
 }
 
@@ -105,7 +110,7 @@ pub(crate) fn push_xyz(out: &mut Vec<u8>, p: &Point, separator: u8) {
 }
 
 /// Appends a whole text row of every field, `separator` between them, then a newline:
-/// x y z intensity t ring return_index label cluster (PCD ascii's and CSV's order).
+/// x y z intensity t ring return_index label cluster sensor (PCD ascii's and CSV's order).
 pub(crate) fn push_row(out: &mut Vec<u8>, p: &Point, separator: u8) {
     use std::io::Write as _;
     push_xyz(out, p, separator);
@@ -113,8 +118,8 @@ pub(crate) fn push_row(out: &mut Vec<u8>, p: &Point, separator: u8) {
     // Writing to a Vec cannot fail.
     let _ = writeln!(
         out,
-        "{s}{}{s}{}{s}{}{s}{}{s}{}{s}{}",
-        p.intensity, p.time_offset_ns, p.ring, p.return_index, p.label, p.cluster
+        "{s}{}{s}{}{s}{}{s}{}{s}{}{s}{}{s}{}",
+        p.intensity, p.time_offset_ns, p.ring, p.return_index, p.label, p.cluster, p.sensor
     );
 }
 
@@ -134,14 +139,14 @@ mod tests {
             return_index: 1,
             label: 2,
             cluster: 9,
-            reserved: 0,
+            sensor: 4,
         };
         let mut out = Vec::new();
         push_row(&mut out, &p, b' ');
         push_row(&mut out, &p, b',');
         assert_eq!(
             out,
-            b"1.5 -2 0.25 7 1000 3 1 2 9\n1.5,-2,0.25,7,1000,3,1,2,9\n"
+            b"1.5 -2 0.25 7 1000 3 1 2 9 4\n1.5,-2,0.25,7,1000,3,1,2,9,4\n"
         );
     }
 

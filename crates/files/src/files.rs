@@ -496,6 +496,7 @@ mod tests {
                 time_offset_ns: i * 333_333,
                 label: (i % 4) as u8,
                 cluster: (i % 17) as u16,
+                sensor: (i % 3) as u8,
                 ..Point::at(
                     (i as f32 * 0.37).sin() * 40.0,
                     (i as f32 * 0.11).cos() * -25.0,
@@ -512,6 +513,9 @@ mod tests {
                 intensity: p.intensity,
                 ..Point::at(p.x, p.y, p.z)
             },
+            // LAS's point record has no place left for it (ring, cluster and label fill
+            // user data, point source id and classification).
+            Format::Las | Format::Laz => Point { sensor: 0, ..*p },
             _ => *p,
         }
     }
@@ -550,6 +554,7 @@ mod tests {
                         p.time_offset_ns,
                         p.label,
                         p.cluster,
+                        p.sensor,
                     )
                 };
                 assert_eq!(fields(got), fields(&want), "{format}");

@@ -1,7 +1,7 @@
 //! PCD (Point Cloud Library) files: the layout `record` writes (binary, ascii or
 //! binary_compressed), and a reader for any PCD with x, y, z in any of the three.
 //!
-//! The fields are `x y z intensity time_ns ring return label cluster`, one record per point, little
+//! The fields are `x y z intensity time_ns ring return label cluster sensor`, one record per point, little
 //! endian, as PCL, Open3D and CloudCompare read them. The frame's sequence number and
 //! sensor times go in a `#` comment line of the header (PCD readers skip comments).
 //! `binary_compressed` is PCL's: two little-endian u32 (compressed and uncompressed
@@ -16,16 +16,16 @@ use crate::lzf;
 use crate::{FrameHeader, Point};
 
 /// The header's `FIELDS`, `SIZE`, `TYPE` and `COUNT` lines for [`Point`].
-const FIELD_LINES: &str = "FIELDS x y z intensity time_ns ring return label cluster\n\
-SIZE 4 4 4 2 4 1 1 1 2\n\
-TYPE F F F U U U U U U\n\
-COUNT 1 1 1 1 1 1 1 1 1\n";
+const FIELD_LINES: &str = "FIELDS x y z intensity time_ns ring return label cluster sensor\n\
+SIZE 4 4 4 2 4 1 1 1 2 1\n\
+TYPE F F F U U U U U U U\n\
+COUNT 1 1 1 1 1 1 1 1 1 1\n";
 
 /// Bytes of each field lidarflow writes, in `FIELD_LINES` order.
-const FIELD_BYTES: [usize; 9] = [4, 4, 4, 2, 4, 1, 1, 1, 2];
+const FIELD_BYTES: [usize; 10] = [4, 4, 4, 2, 4, 1, 1, 1, 2, 1];
 
 /// Bytes of one point record in a binary file.
-pub const RECORD_BYTES: usize = 4 + 4 + 4 + 2 + 4 + 1 + 1 + 1 + 2;
+pub const RECORD_BYTES: usize = 4 + 4 + 4 + 2 + 4 + 1 + 1 + 1 + 2 + 1;
 
 /// How a PCD file's data section is stored (its `DATA` line).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -109,7 +109,7 @@ pub struct PcdCloud {
     pub sequence: Option<u64>,
     /// Sensor time of the first point (ns since the epoch), from the comment line.
     pub first_point_ns: Option<u64>,
-    /// The points (every field but `reserved`).
+    /// The points (every field).
     pub points: Vec<Point>,
 }
 
@@ -204,7 +204,8 @@ fn push_field(out: &mut Vec<u8>, p: &Point, field: usize) {
         5 => out.push(p.ring),
         6 => out.push(p.return_index),
         7 => out.push(p.label),
-        _ => out.extend_from_slice(&p.cluster.to_le_bytes()),
+        8 => out.extend_from_slice(&p.cluster.to_le_bytes()),
+        _ => out.push(p.sensor),
     }
 }
 
@@ -682,8 +683,8 @@ DATA binary_compressed\n"
             decode(&buf),
             Err(PcdError::Truncated {
                 points: 5,
-                needed: 115,
-                found: 112
+                needed: 120,
+                found: 117
             })
         );
     }

@@ -20,6 +20,7 @@ enum Prop {
     Return,
     Label,
     Cluster,
+    Sensor,
 }
 
 impl Prop {
@@ -35,6 +36,7 @@ impl Prop {
             Prop::Return => ("uchar", "return"),
             Prop::Label => ("uchar", "label"),
             Prop::Cluster => ("ushort", "cluster"),
+            Prop::Sensor => ("uchar", "sensor"),
         }
     }
 
@@ -51,6 +53,7 @@ impl Prop {
                 Prop::Return => push_int(out, p.return_index.into()),
                 Prop::Label => push_int(out, p.label.into()),
                 Prop::Cluster => push_int(out, p.cluster.into()),
+                Prop::Sensor => push_int(out, p.sensor.into()),
             }
             return;
         }
@@ -64,6 +67,7 @@ impl Prop {
             Prop::Return => out.push(p.return_index),
             Prop::Label => out.push(p.label),
             Prop::Cluster => out.extend_from_slice(&p.cluster.to_le_bytes()),
+            Prop::Sensor => out.push(p.sensor),
         }
     }
 }
@@ -76,8 +80,8 @@ fn push_int(out: &mut Vec<u8>, v: u64) {
 
 /// What a map keeps per vertex (a map has no rings or firing times).
 const MAP_PROPS: [Prop; 5] = [Prop::X, Prop::Y, Prop::Z, Prop::Intensity, Prop::Label];
-/// What a frame keeps per vertex: every field of [`Point`] but `reserved`.
-const FRAME_PROPS: [Prop; 9] = [
+/// What a frame keeps per vertex: every field of [`Point`].
+const FRAME_PROPS: [Prop; 10] = [
     Prop::X,
     Prop::Y,
     Prop::Z,
@@ -87,12 +91,13 @@ const FRAME_PROPS: [Prop; 9] = [
     Prop::Return,
     Prop::Label,
     Prop::Cluster,
+    Prop::Sensor,
 ];
 
 /// Bytes of one vertex record of a map ([`encode_binary`]).
 pub const RECORD_BYTES: usize = 4 + 4 + 4 + 2 + 1;
 /// Bytes of one vertex record of a binary frame ([`encode`]).
-pub const FRAME_RECORD_BYTES: usize = 4 + 4 + 4 + 2 + 4 + 1 + 1 + 1 + 2;
+pub const FRAME_RECORD_BYTES: usize = 4 + 4 + 4 + 2 + 4 + 1 + 1 + 1 + 2 + 1;
 
 /// How a PLY file's vertices are stored (its `format` line).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

@@ -11,7 +11,7 @@ use crate::fields::{is_finite, push_row, push_xyz, set, slot_of, Slot};
 use crate::Point;
 
 /// The header [`encode_csv`] writes.
-pub const CSV_HEADER: &str = "x,y,z,intensity,time_ns,ring,return,label,cluster";
+pub const CSV_HEADER: &str = "x,y,z,intensity,time_ns,ring,return,label,cluster,sensor";
 
 /// Why a text point cloud could not be read.
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]

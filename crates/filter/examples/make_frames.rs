@@ -17,7 +17,7 @@ const DEFAULT_MERGED_FRAMES: usize = 5;
 
 /// File magic of the raw point files: "LFPT", then the point count (u64 LE), then
 /// `count` 24-byte little-endian `Point`s (x y z f32, intensity u16, ring u8,
-/// return_index u8, time_offset_ns u32, cluster u16, label u8, reserved u8).
+/// return_index u8, time_offset_ns u32, cluster u16, label u8, sensor u8).
 const MAGIC: &[u8; 4] = b"LFPT";
 
 fn write_points(path: &Path, points: &[Point]) -> std::io::Result<()> {
@@ -34,7 +34,7 @@ fn write_points(path: &Path, points: &[Point]) -> std::io::Result<()> {
         bytes.extend_from_slice(&p.time_offset_ns.to_le_bytes());
         bytes.extend_from_slice(&p.cluster.to_le_bytes());
         bytes.push(p.label);
-        bytes.push(p.reserved);
+        bytes.push(p.sensor);
     }
     std::fs::File::create(path)?.write_all(&bytes)
 }

@@ -550,7 +550,7 @@ mod tests {
                 time_offset_ns: 1000 * i as u32,
                 cluster: 7,
                 label: 2,
-                reserved: 0,
+                sensor: 0,
             })
             .collect()
     }

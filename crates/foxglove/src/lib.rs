@@ -427,7 +427,7 @@ mod tests {
                 time_offset_ns: i * 55_000,
                 cluster: (i % 7) as u16,
                 label: (i % 3) as u8,
-                reserved: 0,
+                sensor: 0,
             })
             .collect();
         (header, points)

@@ -48,11 +48,18 @@ impl fmt::Display for Graph {
             .nodes
             .iter()
             .map(|node| {
-                let input = node
-                    .input
-                    .and_then(|id| self.nodes.get(usize::from(id)))
-                    .map_or_else(|| "-".to_string(), |input| input.name.clone());
-                let buffer = if node.input.is_some() {
+                let names: Vec<&str> = node
+                    .inputs
+                    .iter()
+                    .filter_map(|&id| self.nodes.get(usize::from(id)))
+                    .map(|input| input.name.as_str())
+                    .collect();
+                let input = if names.is_empty() {
+                    "-".to_string()
+                } else {
+                    names.join(",")
+                };
+                let buffer = if !node.is_source() {
                     node.buffer.to_string()
                 } else {
                     "-".to_string()

@@ -22,6 +22,11 @@ pub trait KindParams: Any + fmt::Debug + Send + Sync {
     fn consumes(&self) -> Option<DataKind>;
     /// The data the node publishes; `None` for a sink.
     fn produces(&self) -> Option<DataKind>;
+    /// True for a kind that reads several inputs (`inputs = ["a", "b"]`, a merge);
+    /// every other consumer reads exactly one (`input = "a"`).
+    fn reads_several(&self) -> bool {
+        false
+    }
     /// A source's most points per frame, which sizes the frames of its whole chain;
     /// `None` carries the input's size (a stage that writes at most what it reads).
     fn frame_capacity(&self) -> Option<usize> {
@@ -57,7 +62,7 @@ pub struct NodeTable<'t, 'a, 'i> {
     pub name_span: Range<usize>,
     /// The folder relative paths are resolved against.
     pub base_dir: &'t Path,
-    /// True when the table sets `input` (the node reads another).
+    /// True when the table sets `input` or `inputs` (the node reads another).
     pub reads: bool,
 }
 
@@ -150,6 +155,11 @@ impl NodeKind {
     /// The data the kind publishes; `None` for a sink.
     pub fn produces(&self) -> Option<DataKind> {
         self.params.produces()
+    }
+
+    /// True for a kind that reads several inputs (see [`KindParams::reads_several`]).
+    pub fn reads_several(&self) -> bool {
+        self.params.reads_several()
     }
 }
 

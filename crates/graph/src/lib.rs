@@ -1,7 +1,7 @@
 //! The graph file: TOML schema, validation with line/column errors, and the resolved graph.
 //!
 //! [`load_with`] reads a graph file and [`parse_with`] turns its text into a [`Graph`]: every node
-//! with its kind, its parameters (defaults filled in), its input resolved to a [`NodeId`],
+//! with its kind, its parameters (defaults filled in), its inputs resolved to [`NodeId`]s,
 //! and its budgets as [`Duration`]s. A file with problems is refused with [`Diagnostics`]:
 //! every problem found, each with its 1-based line and column. The format is documented
 //! for users in `graphs/README.md`.
@@ -51,6 +51,11 @@ pub const MAX_NODES: usize = 256;
 /// default of 20 made a 20th consumer fail), and 64 is far beyond a real pipeline's
 /// fan-out (fan out further through a passthrough).
 pub const MAX_CONSUMERS: usize = 64;
+
+/// The most inputs a node may read (`inputs = [...]`, a merge): each point keeps which
+/// input it came from in a `u8`, a select(2) waits on them all, and a robot carries a
+/// handful of LiDARs, not dozens.
+pub const MAX_INPUTS: usize = 16;
 
 /// Subscriber buffer depth in frames, unless a node sets `buffer`. Four frames absorb the
 /// scheduling jitter of a few frames at 10-20 Hz (a consumer that stalls for up to
@@ -155,7 +160,9 @@ impl Graph {
 
     /// The nodes that read the output of node `id`.
     pub fn consumers(&self, id: NodeId) -> impl Iterator<Item = &Node> {
-        self.nodes.iter().filter(move |node| node.input == Some(id))
+        self.nodes
+            .iter()
+            .filter(move |node| node.inputs.contains(&id))
     }
 
     /// True when a source replays as fast as the graph takes it (`speed = "max"`): a
@@ -195,8 +202,9 @@ pub struct Node {
     pub name: String,
     /// What the node does, with its parameters.
     pub kind: NodeKind,
-    /// The node it reads from; `None` for a source.
-    pub input: Option<NodeId>,
+    /// The nodes it reads from, in the order the file names them: none for a source,
+    /// one for most consumers, several for a merge (`inputs = [...]`).
+    pub inputs: Vec<NodeId>,
     /// The node's own processing-time budget per frame.
     pub budget: Option<Duration>,
     /// Leaves only: the end-to-end budget of the path ending here, overriding the
@@ -212,6 +220,19 @@ pub struct Node {
     /// The most points a frame on this node's topic can hold (a source's frame size,
     /// carried down the chain); services are sized with it.
     pub max_points: usize,
+}
+
+impl Node {
+    /// The node it reads from (the first, for a node that reads several); `None` for a
+    /// source.
+    pub fn input(&self) -> Option<NodeId> {
+        self.inputs.first().copied()
+    }
+
+    /// True for a source: it reads no other node.
+    pub fn is_source(&self) -> bool {
+        self.inputs.is_empty()
+    }
 }
 
 /// What the launcher does when a node's process exits.

@@ -22,6 +22,7 @@ pub const EXEC_KEYS: &[&str] = &["command", "publishes", "max_points"];
 pub const COMMON_KEYS: &[&str] = &[
     "kind",
     "input",
+    "inputs",
     "budget_ms",
     "end_to_end_budget_ms",
     "restart",

@@ -17,7 +17,7 @@ use crate::kind::{KindDef, NodeTable};
 use crate::suggest::{closest, hint, list};
 use crate::{
     Graph, Node, NodeId, NodeKind, RestartPolicy, COMMON_KEYS, DEFAULT_BUFFER,
-    DEFAULT_HANG_TIMEOUT, DEFAULT_RESTART, MAX_BUFFER, MAX_CHAIN_DEPTH, MAX_CONSUMERS,
+    DEFAULT_HANG_TIMEOUT, DEFAULT_RESTART, MAX_BUFFER, MAX_CHAIN_DEPTH, MAX_CONSUMERS, MAX_INPUTS,
     MAX_NAME_LEN, MAX_NODES, MIN_HANG_TIMEOUT_MS,
 };
 
@@ -144,7 +144,7 @@ pub(crate) fn read_node<T: serde::de::DeserializeOwned>(
         name: node,
         name_span: key.span(),
         base_dir: origin.parent().unwrap_or(Path::new(".")),
-        reads: table.get("input").is_some(),
+        reads: table.get("input").is_some() || table.get("inputs").is_some(),
     };
     let mut t = Check::new(&mut checker, &mut node_table);
     let params = t.read::<T>();
@@ -182,10 +182,8 @@ struct RawNode {
     name: String,
     /// `None` when missing, unknown, or not checkable (a node defined twice).
     kind: Option<NodeKind>,
-    /// The input's name and the span of its value.
-    input: Option<(String, Range<usize>)>,
-    /// Index of the input in the list of raw nodes, once resolved.
-    input_index: Option<usize>,
+    /// The inputs it names (`input`, or each of `inputs`), in file order.
+    inputs: Vec<RawInput>,
     budget: Option<Duration>,
     /// The node's own `end_to_end_budget_ms`, and where it is written.
     end_to_end_budget: Option<(Duration, usize)>,
@@ -193,6 +191,28 @@ struct RawNode {
     /// The node's own `hang_timeout_ms`.
     hang_timeout: Option<Duration>,
     buffer: usize,
+}
+
+/// One input a node names.
+struct RawInput {
+    /// The node it names.
+    name: String,
+    /// Where the name is written.
+    span: Range<usize>,
+    /// Its index in the list of raw nodes, once resolved (`None`: no such node, reported).
+    index: Option<usize>,
+}
+
+impl RawNode {
+    /// The resolved inputs' indices.
+    fn input_indices(&self) -> impl Iterator<Item = usize> + '_ {
+        self.inputs.iter().filter_map(|input| input.index)
+    }
+
+    /// Where the node's first input is written (0 for a source).
+    fn input_at(&self) -> usize {
+        self.inputs.first().map_or(0, |input| input.span.start)
+    }
 }
 
 /// A table's entries in file order, each marked once it has been read; whatever a kind
@@ -551,8 +571,7 @@ impl<'s> Checker<'s> {
         let mut node = RawNode {
             name: name.clone(),
             kind: None,
-            input: None,
-            input_index: None,
+            inputs: Vec::new(),
             budget: None,
             end_to_end_budget: None,
             restart: DEFAULT_RESTART,
@@ -618,7 +637,11 @@ impl<'s> Checker<'s> {
         let input_entry = entries.take("input");
         if let Some((_, value)) = input_entry {
             match value.get_ref() {
-                DeValue::String(input) => node.input = Some((input.to_string(), value.span())),
+                DeValue::String(input) => node.inputs.push(RawInput {
+                    name: input.to_string(),
+                    span: value.span(),
+                    index: None,
+                }),
                 _ => {
                     let found = self.found(value);
                     self.error(
@@ -630,6 +653,20 @@ impl<'s> Checker<'s> {
                 }
             }
         }
+        let inputs_entry = entries.take("inputs");
+        if let Some((inputs_key, value)) = inputs_entry {
+            if let Some((input_key, _)) = input_entry {
+                self.error(
+                    input_key.span().start,
+                    format!(
+                        "node `{name}` sets both `input` and `inputs`; keep `inputs = [...]` \
+                         naming every node it reads"
+                    ),
+                );
+            }
+            self.inputs(&mut node, inputs_key, value, &at);
+        }
+        let reads = input_entry.is_some() || inputs_entry.is_some();
         if let Some((_, value)) = entries.take("budget_ms") {
             node.budget = self.budget(value, &format!("`budget_ms` {at}"));
         }
@@ -668,7 +705,7 @@ impl<'s> Checker<'s> {
                     name: &name,
                     name_span: key.span(),
                     base_dir,
-                    reads: input_entry.is_some(),
+                    reads,
                 };
                 let params = (def.read)(self, &mut table);
                 (params.map(|p| NodeKind::new(def.name, p)), (def.keys)())
@@ -683,7 +720,7 @@ impl<'s> Checker<'s> {
             let is_source = kind.as_ref().is_some_and(|k| k.consumes().is_none());
             let valid: Vec<&str> = COMMON_KEYS
                 .iter()
-                .filter(|key| !(is_source && matches!(**key, "input" | "buffer")))
+                .filter(|key| !(is_source && matches!(**key, "input" | "inputs" | "buffer")))
                 .chain(&kind_keys)
                 .copied()
                 .collect();
@@ -703,12 +740,13 @@ impl<'s> Checker<'s> {
         if let Some(kind) = &kind {
             let kind_name = kind.name();
             if kind.consumes().is_none() {
-                if let Some((input_key, _)) = input_entry {
+                for (input_key, _) in input_entry.iter().chain(&inputs_entry) {
+                    let key = input_key.get_ref().as_ref();
                     self.error(
                         input_key.span().start,
                         format!(
                             "node `{name}` (kind {kind_name}) is a source and reads nothing; \
-                             remove `input`"
+                             remove `{key}`"
                         ),
                     );
                 }
@@ -721,18 +759,81 @@ impl<'s> Checker<'s> {
                         ),
                     );
                 }
-            } else if input_entry.is_none() {
+            } else if !reads {
+                let add = if kind.reads_several() {
+                    "`inputs = [\"...\", \"...\"]` naming the nodes it reads from"
+                } else {
+                    "`input = \"...\"` naming the node it reads from"
+                };
                 self.error(
                     key.span().start,
+                    format!("node `{name}` (kind {kind_name}) has no `input`; add {add}"),
+                );
+            } else if let Some((inputs_key, _)) = inputs_entry.filter(|_| !kind.reads_several()) {
+                self.error(
+                    inputs_key.span().start,
                     format!(
-                        "node `{name}` (kind {kind_name}) has no `input`; add `input = \"...\"` \
-                         naming the node it reads from"
+                        "node `{name}` (kind {kind_name}) reads one input; write `input = \"...\"` \
+                         (a `merge` node reads several and joins them into one frame)"
                     ),
                 );
             }
         }
         node.kind = kind;
         node
+    }
+
+    /// Reads `inputs = ["a", "b"]`: a non-empty array of distinct node names.
+    fn inputs(&mut self, node: &mut RawNode, key: &Key<'_>, value: &Value<'_>, at: &str) {
+        let DeValue::Array(items) = value.get_ref() else {
+            let found = self.found(value);
+            self.error(
+                value.span().start,
+                format!("`inputs` {at} must be an array of node names, found {found}"),
+            );
+            return;
+        };
+        if items.is_empty() {
+            self.error(
+                key.span().start,
+                format!(
+                    "`inputs` {at} is empty; name the nodes it reads, e.g. [\"front\", \"rear\"]"
+                ),
+            );
+        }
+        for (i, item) in items.iter().enumerate() {
+            if i == MAX_INPUTS {
+                self.error(
+                    item.span().start,
+                    format!(
+                        "`inputs` {at} names {} nodes, more than the {MAX_INPUTS} a node may \
+                         read (MAX_INPUTS); merge them in two stages",
+                        items.len()
+                    ),
+                );
+                break;
+            }
+            match item.get_ref() {
+                DeValue::String(input) if node.inputs.iter().any(|i| i.name == **input) => {
+                    self.error(
+                        item.span().start,
+                        format!("`inputs` {at} names `{input}` twice; name each node once"),
+                    );
+                }
+                DeValue::String(input) => node.inputs.push(RawInput {
+                    name: input.to_string(),
+                    span: item.span(),
+                    index: None,
+                }),
+                _ => {
+                    let found = self.found(item);
+                    self.error(
+                        item.span().start,
+                        format!("`inputs` {at} must list node names (strings), found {found}"),
+                    );
+                }
+            }
+        }
     }
 
     // ---- values -------------------------------------------------------------------------
@@ -940,7 +1041,7 @@ impl<'s> Checker<'s> {
             let Some((_, at)) = node.end_to_end_budget else {
                 continue;
             };
-            if let Some(consumer) = raw.iter().find(|n| n.input_index == Some(i)) {
+            if let Some(consumer) = raw.iter().find(|n| n.input_indices().any(|j| j == i)) {
                 self.error(
                     at,
                     format!(
@@ -962,47 +1063,53 @@ impl<'s> Checker<'s> {
             .collect();
         let names: Vec<String> = raw.iter().map(|node| node.name.clone()).collect();
         for node in raw.iter_mut() {
-            let Some((input, span)) = &node.input else {
-                continue;
-            };
-            match index.get(input) {
-                Some(&i) => node.input_index = Some(i),
-                None => {
-                    let others: Vec<&str> = names
-                        .iter()
-                        .map(String::as_str)
-                        .filter(|other| *other != node.name)
-                        .collect();
-                    let hint = hint(input, &others, "the nodes are");
-                    let message = format!(
-                        "node `{}` reads `{input}`, but there is no node named `{input}`{hint}",
-                        node.name
-                    );
-                    self.found.push((span.start, message));
+            for input in &mut node.inputs {
+                match index.get(&input.name) {
+                    Some(&i) => input.index = Some(i),
+                    None => {
+                        let others: Vec<&str> = names
+                            .iter()
+                            .map(String::as_str)
+                            .filter(|other| *other != node.name)
+                            .collect();
+                        let wanted = &input.name;
+                        let hint = hint(wanted, &others, "the nodes are");
+                        let message = format!(
+                            "node `{}` reads `{wanted}`, but there is no node named `{wanted}`{hint}",
+                            node.name
+                        );
+                        self.found.push((input.span.start, message));
+                    }
                 }
             }
         }
-        let inputs: Vec<Option<usize>> = raw.iter().map(|node| node.input_index).collect();
+        let inputs: Vec<Vec<usize>> = raw
+            .iter()
+            .map(|node| node.input_indices().collect())
+            .collect();
 
         let mut consumers = vec![0usize; raw.len()];
         for node in raw.iter() {
-            let (Some(input), Some((input_name, span))) = (node.input_index, &node.input) else {
-                continue;
-            };
-            consumers[input] += 1;
-            if consumers[input] == MAX_CONSUMERS + 1 {
-                let total = inputs.iter().filter(|i| **i == Some(input)).count();
-                self.found.push((
-                    span.start,
-                    format!(
-                        "`{input_name}` has {total} consumers, more than the {MAX_CONSUMERS} a \
-                         node may feed (MAX_CONSUMERS: each one multiplies the frames the \
-                         producer preallocates in shared memory); `{}` is consumer {}; read \
-                         from a passthrough of `{input_name}` to fan out further",
-                        node.name,
-                        MAX_CONSUMERS + 1
-                    ),
-                ));
+            for input in &node.inputs {
+                let Some(up) = input.index else {
+                    continue;
+                };
+                consumers[up] += 1;
+                if consumers[up] == MAX_CONSUMERS + 1 {
+                    let total = inputs.iter().filter(|i| i.contains(&up)).count();
+                    let input_name = &input.name;
+                    self.found.push((
+                        input.span.start,
+                        format!(
+                            "`{input_name}` has {total} consumers, more than the {MAX_CONSUMERS} a \
+                             node may feed (MAX_CONSUMERS: each one multiplies the frames the \
+                             producer preallocates in shared memory); `{}` is consumer {}; read \
+                             from a passthrough of `{input_name}` to fan out further",
+                            node.name,
+                            MAX_CONSUMERS + 1
+                        ),
+                    ));
+                }
             }
         }
 
@@ -1010,7 +1117,7 @@ impl<'s> Checker<'s> {
             let first = cycle[0];
             let mut path: Vec<&str> = cycle.iter().map(|&i| raw[i].name.as_str()).collect();
             path.push(&raw[first].name);
-            let at = raw[first].input.as_ref().map_or(0, |(_, span)| span.start);
+            let at = raw[first].input_at();
             self.error(
                 at,
                 format!(
@@ -1026,16 +1133,16 @@ impl<'s> Checker<'s> {
             if *depth != Some(MAX_CHAIN_DEPTH + 1) {
                 continue;
             }
+            // The deepest way up: each step to the input with the longest chain.
             let mut chain = vec![raw[i].name.as_str()];
             let mut current = i;
-            while let Some(up) = inputs[current] {
+            while let Some(up) = inputs[current].iter().copied().max_by_key(|&up| depths[up]) {
                 chain.push(&raw[up].name);
                 current = up;
             }
             chain.reverse();
-            let at = raw[i].input.as_ref().map_or(0, |(_, span)| span.start);
             self.error(
-                at,
+                raw[i].input_at(),
                 format!(
                     "chain too deep: {} has {} nodes, but a frame's header has room for \
                      {MAX_CHAIN_DEPTH} stage stamps (MAX_CHAIN_DEPTH)",
@@ -1046,31 +1153,35 @@ impl<'s> Checker<'s> {
         }
 
         for node in raw.iter() {
-            let (Some(kind), Some(input), Some((input_name, span))) =
-                (&node.kind, node.input_index, &node.input)
-            else {
+            let Some(kind) = &node.kind else {
                 continue;
             };
-            let (Some(wanted), Some(input_kind)) = (kind.consumes(), &raw[input].kind) else {
-                continue;
-            };
-            let message = match input_kind.produces() {
-                None => format!(
-                    "node `{}` reads `{input_name}`, but `{input_name}` (kind {}) publishes no \
-                     data; read from a node that publishes {wanted}",
-                    node.name,
-                    input_kind.name()
-                ),
-                Some(produced) if produced != wanted => format!(
-                    "node `{}` (kind {}) reads {wanted}, but `{input_name}` (kind {}) \
-                     publishes {produced}",
-                    node.name,
-                    kind.name(),
-                    input_kind.name()
-                ),
-                Some(_) => continue,
-            };
-            self.found.push((span.start, message));
+            for input in &node.inputs {
+                let Some(up) = input.index else {
+                    continue;
+                };
+                let (Some(wanted), Some(input_kind)) = (kind.consumes(), &raw[up].kind) else {
+                    continue;
+                };
+                let input_name = &input.name;
+                let message = match input_kind.produces() {
+                    None => format!(
+                        "node `{}` reads `{input_name}`, but `{input_name}` (kind {}) publishes no \
+                         data; read from a node that publishes {wanted}",
+                        node.name,
+                        input_kind.name()
+                    ),
+                    Some(produced) if produced != wanted => format!(
+                        "node `{}` (kind {}) reads {wanted}, but `{input_name}` (kind {}) \
+                         publishes {produced}",
+                        node.name,
+                        kind.name(),
+                        input_kind.name()
+                    ),
+                    Some(_) => continue,
+                };
+                self.found.push((input.span.start, message));
+            }
         }
     }
 }
@@ -1084,7 +1195,10 @@ fn build(
     origin: &Path,
     base_dir: PathBuf,
 ) -> Graph {
-    let inputs: Vec<Option<usize>> = raw.iter().map(|node| node.input_index).collect();
+    let inputs: Vec<Vec<usize>> = raw
+        .iter()
+        .map(|node| node.input_indices().collect())
+        .collect();
     let order = topological_order(&inputs);
     let mut id_of = vec![0; raw.len()];
     for (id, &i) in order.iter().enumerate() {
@@ -1097,22 +1211,25 @@ fn build(
         let Some(node) = slots[i].take() else {
             continue;
         };
+        let inputs: Vec<NodeId> = node.input_indices().map(|j| id_of[j]).collect();
         let Some(kind) = node.kind else {
             continue; // unreachable: a node without a kind was reported
         };
-        let input = node.input_index.map(|j| id_of[j]);
-        let max_points = match (kind.params().frame_capacity(), input) {
-            (Some(capacity), _) => capacity,
-            (None, Some(input)) => nodes
-                .get(usize::from(input))
-                .map_or(0, |input| input.max_points),
-            (None, None) => 0,
+        // A stage writes at most what it reads: one input's frame size, or, for a
+        // merge, the sum of its inputs' (it concatenates them).
+        let max_points = match kind.params().frame_capacity() {
+            Some(capacity) => capacity,
+            None => inputs
+                .iter()
+                .filter_map(|&input| nodes.get(usize::from(input)))
+                .map(|input| input.max_points)
+                .fold(0usize, usize::saturating_add),
         };
         nodes.push(Node {
             id: id_of[i],
             name: node.name,
             kind,
-            input,
+            inputs,
             budget: node.budget,
             end_to_end_budget: node.end_to_end_budget.map(|(b, _)| b),
             restart: node.restart,
@@ -1211,85 +1328,73 @@ fn key_definitions(
     }
 }
 
-/// The cycles among nodes that each read at most one input (`inputs[i]` = the node `i`
-/// reads). Each cycle lists its nodes in data-flow order (each reads the one before),
-/// starting at its lowest index; cycles are in order of that index.
-fn cycles(inputs: &[Option<usize>]) -> Vec<Vec<usize>> {
+/// The cycles among the nodes (`inputs[i]` = the nodes `i` reads), one per input edge
+/// that closes a loop in a depth-first walk up the inputs. Each cycle lists its nodes in
+/// data-flow order (each reads the one before), starting at its lowest index; cycles are
+/// in order of that index.
+fn cycles(inputs: &[Vec<usize>]) -> Vec<Vec<usize>> {
     const UNSEEN: u8 = 0;
     const ON_PATH: u8 = 1;
     const DONE: u8 = 2;
     let mut state = vec![UNSEEN; inputs.len()];
-    let mut found = Vec::new();
+    let mut found: Vec<Vec<usize>> = Vec::new();
     for start in 0..inputs.len() {
-        let mut path = Vec::new();
-        let mut current = Some(start);
-        while let Some(i) = current {
-            match state[i] {
-                DONE => break,
+        if state[start] != UNSEEN {
+            continue;
+        }
+        // The walk: each node on the path with the next of its inputs to follow.
+        let mut path: Vec<(usize, usize)> = vec![(start, 0)];
+        state[start] = ON_PATH;
+        while let Some(&mut (i, ref mut next)) = path.last_mut() {
+            let Some(&up) = inputs[i].get(*next) else {
+                state[i] = DONE;
+                path.pop();
+                continue;
+            };
+            *next += 1;
+            match state[up] {
+                UNSEEN => {
+                    state[up] = ON_PATH;
+                    path.push((up, 0));
+                }
                 ON_PATH => {
-                    // `path` ends with the cycle, in input order: i, in(i), in(in(i)), ...
-                    let Some(at) = path.iter().position(|&p| p == i) else {
-                        break;
+                    // The path ends with the cycle, in input order: up, ..., i.
+                    let Some(at) = path.iter().position(|&(p, _)| p == up) else {
+                        continue;
                     };
-                    let mut cycle: Vec<usize> = path[at..].to_vec();
+                    let mut cycle: Vec<usize> = path[at..].iter().map(|&(p, _)| p).collect();
                     cycle.reverse(); // data-flow order
                     let lowest = (0..cycle.len()).min_by_key(|&k| cycle[k]).unwrap_or(0);
                     cycle.rotate_left(lowest);
                     found.push(cycle);
-                    break;
                 }
-                _ => {
-                    state[i] = ON_PATH;
-                    path.push(i);
-                    current = inputs[i];
-                }
+                _ => {}
             }
-        }
-        for i in path {
-            state[i] = DONE;
         }
     }
     found.sort_by_key(|cycle| cycle[0]);
     found
 }
 
-/// Each node's position in its chain (a source is 1); `None` for nodes in or fed by a cycle.
-fn depths(inputs: &[Option<usize>]) -> Vec<Option<usize>> {
-    let n = inputs.len();
-    let mut depth: Vec<Option<usize>> = vec![None; n];
-    for start in 0..n {
-        let mut path = Vec::new();
-        let mut current = start;
-        let base = loop {
-            if let Some(d) = depth[current] {
-                break Some(d);
-            }
-            if path.len() > n {
-                break None; // walked further than there are nodes: a cycle
-            }
-            path.push(current);
-            match inputs[current] {
-                None => break Some(0),
-                Some(up) => current = up,
-            }
-        };
-        if let Some(base) = base {
-            for (k, &i) in path.iter().rev().enumerate() {
-                depth[i] = Some(base + k + 1);
-            }
-        }
+/// Each node's place in its longest chain from a source (a source is 1); `None` for
+/// nodes in or fed by a cycle.
+fn depths(inputs: &[Vec<usize>]) -> Vec<Option<usize>> {
+    let mut depth: Vec<Option<usize>> = vec![None; inputs.len()];
+    for i in topological_order(inputs) {
+        let deepest_input = inputs[i].iter().filter_map(|&up| depth[up]).max();
+        depth[i] = Some(deepest_input.unwrap_or(0) + 1);
     }
     depth
 }
 
-/// Nodes sorted so that every node comes after its input; among nodes whose input is
+/// Nodes sorted so that every node comes after its inputs; among nodes whose inputs are
 /// placed, the one earliest in the file goes first. Nodes in or fed by a cycle are left
 /// out (a graph with a cycle is refused before this).
-fn topological_order(inputs: &[Option<usize>]) -> Vec<usize> {
+fn topological_order(inputs: &[Vec<usize>]) -> Vec<usize> {
     let n = inputs.len();
     let mut placed = vec![false; n];
     let mut order = Vec::with_capacity(n);
-    while let Some(next) = (0..n).find(|&i| !placed[i] && inputs[i].is_none_or(|up| placed[up])) {
+    while let Some(next) = (0..n).find(|&i| !placed[i] && inputs[i].iter().all(|&up| placed[up])) {
         placed[next] = true;
         order.push(next);
     }
@@ -1300,44 +1405,84 @@ fn topological_order(inputs: &[Option<usize>]) -> Vec<usize> {
 mod tests {
     use super::*;
 
+    /// `inputs` of nodes that read at most one.
+    fn one(inputs: &[Option<usize>]) -> Vec<Vec<usize>> {
+        inputs.iter().map(|i| i.iter().copied().collect()).collect()
+    }
+
     #[test]
     fn topological_order_puts_inputs_first_and_keeps_file_order() {
         // 0 reads 2, 1 reads 0, 2 is a source, 3 is a source, 4 reads 3.
-        let inputs = [Some(2), Some(0), None, None, Some(3)];
+        let inputs = one(&[Some(2), Some(0), None, None, Some(3)]);
         assert_eq!(topological_order(&inputs), vec![2, 0, 1, 3, 4]);
         // Already ordered: unchanged.
-        assert_eq!(topological_order(&[None, Some(0), Some(1)]), vec![0, 1, 2]);
+        assert_eq!(
+            topological_order(&one(&[None, Some(0), Some(1)])),
+            vec![0, 1, 2]
+        );
         // Two sources with a consumer of the second listed before the first source.
-        assert_eq!(topological_order(&[Some(2), None, None]), vec![1, 2, 0]);
+        assert_eq!(
+            topological_order(&one(&[Some(2), None, None])),
+            vec![1, 2, 0]
+        );
+        // A merge listed first waits for both of its inputs.
+        assert_eq!(
+            topological_order(&[vec![1, 2], vec![], vec![1]]),
+            vec![1, 2, 0]
+        );
     }
 
     #[test]
     fn topological_order_leaves_out_cycles() {
         assert_eq!(
-            topological_order(&[None, Some(2), Some(1), Some(0)]),
+            topological_order(&one(&[None, Some(2), Some(1), Some(0)])),
             vec![0, 3]
+        );
+        // A merge fed by a cycle is left out with it.
+        assert_eq!(
+            topological_order(&[vec![], vec![2], vec![1], vec![0, 2]]),
+            vec![0]
         );
     }
 
     #[test]
     fn cycles_are_found_in_data_flow_order() {
         // 0 <- 1 <- 2 <- 0: 0 reads 2, 2 reads 1, 1 reads 0, so data flows 0 -> 1 -> 2 -> 0.
-        assert_eq!(cycles(&[Some(2), Some(0), Some(1)]), vec![vec![0, 1, 2]]);
+        assert_eq!(
+            cycles(&one(&[Some(2), Some(0), Some(1)])),
+            vec![vec![0, 1, 2]]
+        );
         // A self-loop, and a node fed by a cycle that is not in it.
-        assert_eq!(cycles(&[Some(0), Some(0), None]), vec![vec![0]]);
+        assert_eq!(cycles(&one(&[Some(0), Some(0), None])), vec![vec![0]]);
         // Two separate cycles, and an acyclic chain.
-        let inputs = [None, Some(0), Some(3), Some(2), Some(5), Some(4)];
+        let inputs = one(&[None, Some(0), Some(3), Some(2), Some(5), Some(4)]);
         assert_eq!(cycles(&inputs), vec![vec![2, 3], vec![4, 5]]);
-        assert!(cycles(&[None, Some(0), Some(1)]).is_empty());
+        assert!(cycles(&one(&[None, Some(0), Some(1)])).is_empty());
+    }
+
+    #[test]
+    fn a_diamond_is_no_cycle_but_a_loop_through_a_merge_is() {
+        // 0 -> 1, 0 -> 2, merge 3 reads both: two paths, no cycle.
+        assert!(cycles(&[vec![], vec![0], vec![0], vec![1, 2]]).is_empty());
+        // Merge 1 reads the source 0 and node 2, which reads the merge.
+        assert_eq!(cycles(&[vec![], vec![0, 2], vec![1]]), vec![vec![1, 2]]);
     }
 
     #[test]
     fn depths_count_nodes_from_the_source() {
         assert_eq!(
-            depths(&[Some(1), None, Some(0), Some(1)]),
+            depths(&one(&[Some(1), None, Some(0), Some(1)])),
             vec![Some(2), Some(1), Some(3), Some(2)]
         );
-        assert_eq!(depths(&[Some(1), Some(0), Some(0)]), vec![None, None, None]);
+        assert_eq!(
+            depths(&one(&[Some(1), Some(0), Some(0)])),
+            vec![None, None, None]
+        );
+        // A merge is one deeper than its deepest input.
+        assert_eq!(
+            depths(&[vec![], vec![0], vec![], vec![1, 2]]),
+            vec![Some(1), Some(2), Some(1), Some(3)]
+        );
     }
 
     #[test]

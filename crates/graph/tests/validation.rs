@@ -459,9 +459,9 @@ fn defaults_are_filled_in_and_nodes_come_source_first() {
         assert_eq!(node.buffer, DEFAULT_BUFFER);
         assert_eq!(node.max_points, 16 * 1800);
     }
-    assert_eq!(graph.nodes[0].input, None);
-    assert_eq!(graph.nodes[1].input, Some(0));
-    assert_eq!(graph.nodes[2].input, Some(1));
+    assert_eq!(graph.nodes[0].input(), None);
+    assert_eq!(graph.nodes[1].input(), Some(0));
+    assert_eq!(graph.nodes[2].input(), Some(1));
 
     let Some(lidar) = graph.nodes[0]
         .kind
@@ -532,7 +532,7 @@ fn every_key_is_read() {
     );
 
     let relay = graph.node("relay").unwrap();
-    assert_eq!(relay.input, Some(0));
+    assert_eq!(relay.input(), Some(0));
     assert_eq!(relay.budget, Some(Duration::from_micros(250)));
     assert_eq!(relay.buffer, 8);
     assert_eq!(relay.max_points, 32 * 1024);
@@ -546,7 +546,7 @@ fn every_key_is_read() {
     assert_eq!(p.sleep_ms, 2.0);
 
     let rec_a = graph.node("rec_a").unwrap();
-    assert_eq!(rec_a.input, Some(relay.id));
+    assert_eq!(rec_a.input(), Some(relay.id));
     assert_eq!(rec_a.restart, RestartPolicy::Never);
     assert_eq!(rec_a.max_points, 32 * 1024);
     let Some(p) = rec_a.kind.get::<lidarflow_kinds::record::RecordParams>() else {
@@ -556,7 +556,7 @@ fn every_key_is_read() {
     assert_eq!(p.every, 5);
 
     let rec_b = graph.node("rec_b").unwrap();
-    assert_eq!(rec_b.input, Some(0));
+    assert_eq!(rec_b.input(), Some(0));
     let consumers: Vec<&str> = graph.consumers(0).map(|n| n.name.as_str()).collect();
     assert_eq!(consumers, ["relay", "rec_b"]);
 

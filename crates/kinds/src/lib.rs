@@ -20,6 +20,7 @@ pub mod foxglove;
 pub mod ground;
 pub mod mapper;
 pub mod mcap;
+pub mod merge;
 pub mod ouster;
 pub mod passthrough;
 mod read;
@@ -72,7 +73,7 @@ impl<'g> Stage<'g> {
     pub fn input_name(&self) -> &'g str {
         let name = self
             .node
-            .input
+            .input()
             .map(|id| &self.graph.nodes[usize::from(id)].name);
         name.unwrap_or(&self.node.name).as_str()
     }
@@ -168,6 +169,10 @@ pub static BUILTINS: &[Builtin] = &[
     Builtin {
         def: bridge::BRIDGE_IN,
         run: bridge::start_in,
+    },
+    Builtin {
+        def: merge::KIND,
+        run: merge::start,
     },
     Builtin {
         def: exec::KIND,

@@ -220,7 +220,7 @@ fn subscribe(
 /// `lidarflow echo GRAPH NODE`: one line per frame until Ctrl-C or `count` frames.
 pub fn echo(graph: &str, node: &str, count: Option<u64>) -> anyhow::Result<ExitCode> {
     let graph = resolve_graph(graph)?;
-    let (bus, mut sub) = subscribe(&graph, node, "echo")?;
+    let (bus, sub) = subscribe(&graph, node, "echo")?;
     eprintln!(
         "lidarflow: echoing `{node}` of `{}` (Ctrl-C to stop)",
         graph.name
@@ -239,13 +239,18 @@ pub fn echo(graph: &str, node: &str, count: Option<u64>) -> anyhow::Result<ExitC
             let span_ms = header.last_point_ns.saturating_sub(header.first_point_ns) as f64 / 1e6;
             writeln!(
                 out,
-                "seq {:>8}  points {:>7}  age {:>7.2} ms  sweep {:>6.1} ms  stages {}{}{}",
+                "seq {:>8}  points {:>7}  age {:>7.2} ms  sweep {:>6.1} ms  stages {}{}{}{}",
                 header.sequence,
                 header.point_count,
                 age_ms,
                 span_ms,
                 header.stage_count,
                 if header.is_partial() { "  PARTIAL" } else { "" },
+                if header.is_incomplete() {
+                    "  INCOMPLETE"
+                } else {
+                    ""
+                },
                 if received.dropped > 0 {
                     format!("  ({} frames missed before this one)", received.dropped)
                 } else {
@@ -270,7 +275,7 @@ pub fn hz(
     seconds: Option<f64>,
 ) -> anyhow::Result<ExitCode> {
     let graph = resolve_graph(graph)?;
-    let (bus, mut sub) = subscribe(&graph, node, "hz")?;
+    let (bus, sub) = subscribe(&graph, node, "hz")?;
     eprintln!(
         "lidarflow: rate of `{node}` of `{}` (Ctrl-C to stop)",
         graph.name

@@ -38,7 +38,7 @@ pub fn run_node(path: &Path, name: &str) -> anyhow::Result<ExitCode> {
     let result = lidarflow_kinds::run(&mut stage).with_context(|| format!("node `{name}`"));
     if result.is_ok()
         && !stage.stopping()
-        && node.input.is_none()
+        && node.is_source()
         && std::env::var_os(PARENT_PID_ENV).is_some()
     {
         stage.linger();

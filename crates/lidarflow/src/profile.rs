@@ -128,7 +128,7 @@ pub fn profile(args: &ProfileArgs) -> anyhow::Result<ExitCode> {
     let source = graph
         .nodes
         .iter()
-        .find(|n| n.input.is_none())
+        .find(|n| n.is_source())
         .map(|n| n.name.clone())
         .unwrap_or_default();
     let rate_hz = sensor_rate_hz(&graph);
@@ -197,7 +197,7 @@ pub fn profile(args: &ProfileArgs) -> anyhow::Result<ExitCode> {
         .zip(&graph.nodes)
         .map(|(totals, node)| StageInput {
             totals,
-            input: node.input.map(usize::from),
+            input: node.input().map(usize::from),
         })
         .collect();
     let report = profile::build(
@@ -305,7 +305,7 @@ fn effective_graph(
         "base_dir".into(),
         toml::Value::String(folder.display().to_string()),
     );
-    let sources: Vec<_> = graph.nodes.iter().filter(|n| n.input.is_none()).collect();
+    let sources: Vec<_> = graph.nodes.iter().filter(|n| n.is_source()).collect();
     let sensor: Vec<_> = sources
         .iter()
         .filter(|n| sources::of(&n.kind).is_some())
@@ -419,7 +419,7 @@ fn expected_frames(graph: &Graph, args: &ProfileArgs, rate_hz: Option<f64>) -> O
         return Some(n);
     }
     let rate = rate_hz?;
-    let node = graph.nodes.iter().find(|n| n.input.is_none())?;
+    let node = graph.nodes.iter().find(|n| n.is_source())?;
     if let Some(p) = node.kind.get::<SyntheticParams>() {
         return p.frames;
     }

@@ -120,7 +120,7 @@ impl Supervised {
         Self {
             name: node.name.clone(),
             restart: node.restart,
-            is_source: node.input.is_none(),
+            is_source: node.is_source(),
             process: None,
             started_ns: 0,
             start_at_ns: Some(start_ns),
@@ -485,9 +485,11 @@ fn lost_work(
     for ((node, child), total) in graph.nodes.iter().zip(children).zip(totals) {
         let counters = &total.counters;
         if child.finished.is_none() && child.quick_failures >= CRASH_LOOP_AFTER {
-            let sent = node
-                .input
-                .map_or(0, |i| totals[usize::from(i)].counters.frames_out);
+            let sent: u64 = node
+                .inputs
+                .iter()
+                .map(|&i| totals[usize::from(i)].counters.frames_out)
+                .sum();
             lost.push((
                 node.name.clone(),
                 format!(
@@ -711,10 +713,16 @@ fn unaccounted(graph: &Graph, children: &[Supervised], totals: &[StageTotals]) -
         .nodes
         .iter()
         .filter(|n| children[usize::from(n.id)].finished.is_none())
-        .filter_map(|n| {
-            let input = &totals[usize::from(n.input?)].counters;
+        .filter(|n| !n.is_source())
+        .map(|n| {
+            // A merge reads every input's frames: its backlog is theirs together.
+            let sent: u64 = n
+                .inputs
+                .iter()
+                .map(|&i| totals[usize::from(i)].counters.frames_out)
+                .sum();
             let own = &totals[usize::from(n.id)].counters;
-            Some(input.frames_out.saturating_sub(own.frames_in + own.dropped))
+            sent.saturating_sub(own.frames_in + own.dropped)
         })
         .sum()
 }

@@ -61,7 +61,8 @@ impl StatusFile {
             "nodes": graph.nodes.iter().zip(nodes).map(|(node, s)| json!({
                 "name": node.name,
                 "kind": node.kind.name(),
-                "input": node.input.map(|i| graph.nodes[usize::from(i)].name.clone()),
+                "input": node.input().map(|i| graph.nodes[usize::from(i)].name.clone()),
+                "inputs": node.inputs.iter().map(|&i| graph.nodes[usize::from(i)].name.clone()).collect::<Vec<_>>(),
                 "pid": s.pid,
                 "state": s.state,
                 "restarts": s.totals.restarts,

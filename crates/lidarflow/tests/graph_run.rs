@@ -81,9 +81,8 @@ fn a_finite_graph_runs_to_the_end_and_reports_budget_misses() {
     let loaded = lidarflow_kinds::load(&graph).unwrap();
     let relay = loaded.node("relay").unwrap().id;
     let monitor = open_node(&name, "monitor", false).unwrap();
-    let mut sub =
-        FrameSubscriber::create(&monitor, &lidarflow_node::spec::points(&loaded, relay), 4)
-            .unwrap();
+    let sub = FrameSubscriber::create(&monitor, &lidarflow_node::spec::points(&loaded, relay), 4)
+        .unwrap();
 
     let run = start_run(&graph, &report_path, &[]);
     let mut seen = Vec::new();
@@ -188,9 +187,8 @@ fn a_killed_node_restarts_and_sigterm_stops_everything_cleanly() {
     let loaded = lidarflow_kinds::load(&graph).unwrap();
     let relay = loaded.node("relay").unwrap().id;
     let monitor = open_node(&name, "monitor", false).unwrap();
-    let mut sub =
-        FrameSubscriber::create(&monitor, &lidarflow_node::spec::points(&loaded, relay), 4)
-            .unwrap();
+    let sub = FrameSubscriber::create(&monitor, &lidarflow_node::spec::points(&loaded, relay), 4)
+        .unwrap();
     let mut after_restart = 0;
     while after_restart < 5 && killed_at.elapsed() < Duration::from_secs(5) {
         sub.wait(Duration::from_millis(100)).unwrap();
@@ -585,7 +583,7 @@ fn exceeds_max_number_of_nodes_no_more_24_consumers_and_a_monitor_all_get_every_
     let loaded = lidarflow_kinds::load(&graph).unwrap();
     let src = loaded.node("src").unwrap().id;
     let monitor = open_node(&name, "monitor", false).unwrap();
-    let mut sub =
+    let sub =
         FrameSubscriber::create(&monitor, &lidarflow_node::spec::points(&loaded, src), 4).unwrap();
 
     let report_path = dir.join("report.json");

@@ -198,9 +198,8 @@ trajectory = "trajectory.tum"
     let loaded = lidarflow_kinds::load(&graph).unwrap();
     let mapper = loaded.node("mapper").unwrap().id;
     let monitor = open_node(&name, "monitor", false).unwrap();
-    let mut sub =
-        PoseSubscriber::create(&monitor, &lidarflow_node::spec::poses(&loaded, mapper), 64)
-            .unwrap();
+    let sub = PoseSubscriber::create(&monitor, &lidarflow_node::spec::poses(&loaded, mapper), 64)
+        .unwrap();
     let mut run = Command::new(LIDARFLOW)
         .args(["run", graph.to_str().unwrap(), "--quiet"])
         .spawn()

@@ -279,7 +279,7 @@ mod tests {
                 time_offset_ns: u32::from(i) * 1000,
                 cluster: i * 3,
                 label: (i % 4) as u8,
-                reserved: 0,
+                sensor: 0,
             })
             .collect()
     }

@@ -2,7 +2,7 @@
 
 use std::time::Duration;
 
-use lidarflow_bus::{Frame, FrameSubscriber, ReadyNotifier};
+use lidarflow_bus::{Frame, FrameSubscriber, ReadyNotifier, Received};
 use lidarflow_profile::clock::monotonic_ns;
 
 use crate::context::WAKE_CHECK;
@@ -10,7 +10,7 @@ use crate::{Context, Error};
 
 /// Consecutive failed waits on the input's event before a consumer gives up: one is a
 /// signal that interrupted the sleep, many are a broken event channel.
-const MAX_FAILED_WAITS: u32 = 3;
+pub(crate) const MAX_FAILED_WAITS: u32 = 3;
 
 /// Sleeps on the input's event, drains every queued frame, hands each to `handle`
 /// (which records it as done or failed), and sends stats once a second, until a stop
@@ -21,8 +21,8 @@ pub fn consume<S: AsMut<Context>>(
     mut handle: impl FnMut(&mut S, &Frame, u64) -> Result<(), crate::BoxError>,
 ) -> Result<(), Error> {
     let ctx = stage.as_mut();
-    let spec = ctx.spec.input.clone().ok_or(Error::NoInput)?;
-    let mut subscriber = FrameSubscriber::create(&ctx.bus, &spec, ctx.spec.buffer)?;
+    let spec = ctx.spec.input().cloned().ok_or(Error::NoInput)?;
+    let subscriber = FrameSubscriber::create(&ctx.bus, &spec, ctx.spec.buffer)?;
     // Tell the producer once connected to it (and again whenever idle, so a restarted
     // producer hears it too); see `lidarflow_bus::ReadyNotifier` and `Context::publisher`.
     let ready = ReadyNotifier::create(&ctx.bus, &spec, usize::from(ctx.spec.id))?;
@@ -70,25 +70,31 @@ pub fn consume<S: AsMut<Context>>(
                     break;
                 }
             };
-            let received_ns = monotonic_ns();
-            let header = received.frame.header();
-            let published_ns = header.last_stamp().map_or(received_ns, |s| s.published_ns);
-            let ctx = stage.as_mut();
-            ctx.received_ns = received_ns;
-            ctx.recorder
-                .frame_received(header.sequence, received_ns.saturating_sub(published_ns));
-            ctx.recorder.dropped(received.dropped);
-            if received.producer_restarted {
-                tracing::info!(
-                    "[{}] input `{}` restarted (resumed at frame {})",
-                    ctx.name(),
-                    spec.node,
-                    received.frame.header().sequence
-                );
-            }
+            let received_ns = count_in(stage.as_mut(), &spec.node, &received);
             frames += 1;
             handle(stage, &received.frame, received_ns).map_err(Error::Stage)?;
         }
     }
     Ok(())
+}
+
+/// Counts a frame taken from input `input` in (its queueing since the producer sent it,
+/// the frames lost on the hop, a restarted producer's log line) and returns when it was
+/// received (monotonic), which the context keeps as [`Context::received_ns`].
+pub(crate) fn count_in(ctx: &mut Context, input: &str, received: &Received) -> u64 {
+    let received_ns = monotonic_ns();
+    let header = received.frame.header();
+    let published_ns = header.last_stamp().map_or(received_ns, |s| s.published_ns);
+    ctx.received_ns = received_ns;
+    ctx.recorder
+        .frame_received(header.sequence, received_ns.saturating_sub(published_ns));
+    ctx.recorder.dropped(received.dropped);
+    if received.producer_restarted {
+        tracing::info!(
+            "[{}] input `{input}` restarted (resumed at frame {})",
+            ctx.name(),
+            header.sequence
+        );
+    }
+    received_ns
 }

@@ -71,7 +71,7 @@ pub const POINT_LAYOUT: [Field; 10] = [
     field!(Point, time_offset_ns, "time_ns"),
     field!(Point, cluster, "cluster"),
     field!(Point, label, "label"),
-    field!(Point, reserved, "reserved"),
+    field!(Point, sensor, "sensor"),
 ];
 
 /// A frame's header, before its stamps (`stages`, 16 of [`STAMP_LAYOUT`]).
@@ -135,7 +135,7 @@ mod tests {
             ("time_ns", 16, 4),
             ("cluster", 20, 2),
             ("label", 22, 1),
-            ("reserved", 23, 1),
+            ("sensor", 23, 1),
         ];
         assert_eq!(POINT_LAYOUT.to_vec(), written);
     }

@@ -13,6 +13,7 @@ mod consume;
 mod context;
 pub mod contract;
 mod failure;
+mod join;
 mod source;
 pub mod spec;
 mod stage;
@@ -22,6 +23,7 @@ pub mod testing;
 pub use consume::consume;
 pub use context::{die_with_launcher, Context, LIVE_START_WAIT, STATS_INTERVAL_NS, WAKE_CHECK};
 pub use failure::{Fatal, FrameFailure};
+pub use join::{run_join, Join};
 pub use lidarflow_bus::{Frame, FramePublisher, FrameWriter, OpenError};
 pub use lidarflow_cloud::{label, FrameHeader, Point};
 /// The clocks every lidarflow process stamps with (`CLOCK_MONOTONIC` for ages and

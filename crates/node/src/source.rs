@@ -57,6 +57,9 @@ pub struct Frames<'p> {
     failure: Option<FrameError>,
     /// The stage counted the frame in itself ([`Self::received`]).
     counted_in: bool,
+    /// The stage counts every frame in itself (a [`crate::Join`] counts each input
+    /// frame as it arrives): a sent frame is never counted in again.
+    stage_counts_in: bool,
     sent: u64,
 }
 
@@ -70,8 +73,15 @@ impl<'p> Frames<'p> {
             loan_failed: false,
             failure: None,
             counted_in: false,
+            stage_counts_in: false,
             sent: 0,
         }
+    }
+
+    /// These frames, for a stage that counts its input frames in itself (a join).
+    pub(crate) fn counted_in_by_stage(mut self) -> Self {
+        self.stage_counts_in = true;
+        self
     }
 
     /// The frame being filled's sample, loaned now if it has none; `None` when the
@@ -207,7 +217,7 @@ impl<'p> Frames<'p> {
         if header.source_complete_ns == 0 {
             header.source_complete_ns = monotonic_ns();
         }
-        if !std::mem::take(&mut self.counted_in) && goes_out {
+        if !std::mem::take(&mut self.counted_in) && goes_out && !self.stage_counts_in {
             ctx.recorder.frame_in(header.sequence);
         }
         header

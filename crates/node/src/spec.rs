@@ -30,8 +30,9 @@ pub struct NodeSpec {
     pub id: NodeId,
     /// The node's own topic: its output (when it publishes) and its stats.
     pub topic: TopicSpec,
-    /// The topic it reads; `None` for a source.
-    pub input: Option<TopicSpec>,
+    /// The topics it reads, in the graph file's order: none for a source, several for
+    /// a merge.
+    pub inputs: Vec<TopicSpec>,
     /// Its subscriber buffer depth, frames.
     pub buffer: usize,
     /// Its processing-time budget per frame.
@@ -49,11 +50,21 @@ impl NodeSpec {
             graph_file: graph.file.clone(),
             id,
             topic: points(graph, id),
-            input: node.input.map(|input| points(graph, input)),
+            inputs: node
+                .inputs
+                .iter()
+                .map(|&input| points(graph, input))
+                .collect(),
             buffer: node.buffer,
             budget_ns: node.budget.map(nanos),
             end_to_end_budget_ns: graph.end_to_end_budget_of(id).map(nanos),
         }
+    }
+
+    /// The topic it reads (the first, for a node that reads several); `None` for a
+    /// source.
+    pub fn input(&self) -> Option<&TopicSpec> {
+        self.inputs.first()
     }
 
     /// The graph's name.

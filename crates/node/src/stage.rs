@@ -286,7 +286,7 @@ pub fn run<S: Stage>() -> ExitCode {
     // one started by hand or by systemd just ends.
     if result.is_ok()
         && !ctx.stopping()
-        && ctx.spec.input.is_none()
+        && ctx.spec.inputs.is_empty()
         && std::env::var_os(crate::PARENT_PID_ENV).is_some()
     {
         ctx.linger();

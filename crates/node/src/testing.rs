@@ -62,7 +62,10 @@ fn harness_stage(
         graph_file: std::path::PathBuf::new(),
         id: 1,
         topic: harness_topic(&graph, "stage", max_points),
-        input: input.then(|| harness_topic(&graph, "input", max_points)),
+        inputs: input
+            .then(|| harness_topic(&graph, "input", max_points))
+            .into_iter()
+            .collect(),
         buffer: HARNESS_BUFFER,
         budget_ns: None,
         end_to_end_budget_ns: None,
@@ -85,7 +88,7 @@ impl TransformHarness {
     /// A harness whose frames hold up to `max_points` points.
     pub fn new(max_points: usize) -> Result<Self, Error> {
         let (ctx, output, from_output) = harness_stage(max_points, true)?;
-        let input_spec = ctx.spec.input.clone().ok_or(Error::NoInput)?;
+        let input_spec = ctx.spec.input().cloned().ok_or(Error::NoInput)?;
         let input = FramePublisher::create(&ctx.bus, &input_spec, 0)?;
         let from_input = FrameSubscriber::create(&ctx.bus, &input_spec, HARNESS_BUFFER)?;
         input.connect();

@@ -75,7 +75,7 @@ fn a_transform_finishes_once_after_a_stop_request() {
         graph_file: std::path::PathBuf::new(),
         id: 1,
         topic: topic("stage"),
-        input: Some(topic("input")),
+        inputs: vec![topic("input")],
         buffer: 4,
         budget_ns: None,
         end_to_end_budget_ns: None,

@@ -310,7 +310,7 @@ pub fn points_of(cloud: &PointCloud2<'_>) -> Result<Vec<Point>, LayoutError> {
             cluster: u16_at(b, 22),
             label: b[24],
             return_index: 0,
-            reserved: 0,
+            sensor: 0,
         })
         .collect())
 }
@@ -383,7 +383,7 @@ mod tests {
                 time_offset_ns: i * 55_296,
                 cluster: (i % 7) as u16,
                 label: (i % 4) as u8,
-                reserved: 0,
+                sensor: 0,
             })
             .collect()
     }

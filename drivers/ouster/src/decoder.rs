@@ -433,7 +433,7 @@ impl Slot {
 ///
 /// Stores: a `Point` written field by field costs seven stores (perf: most of this
 /// loop's time). So the 4 bytes after `z` (intensity, ring, return index) are written as
-/// the pieces of one `u32`, and the last 8 (time offset, cluster, label, reserved) as the
+/// the pieces of one `u32`, and the last 8 (time offset, cluster, label, sensor) as the
 /// pieces of one `u64`; LLVM merges the stores of a word's pieces into one store (four
 /// per point). The words start from `row_words` (per row: `ring << 16`) and `tail_base`
 /// (0), values read at run time, so the compiler cannot fold the constant parts into
@@ -460,7 +460,7 @@ fn column_points<const PB: usize, const DUAL: bool>(
             time_offset_ns: tail as u32,
             cluster: (tail >> 32) as u16,
             label: (tail >> 48) as u8,
-            reserved: (tail >> 56) as u8,
+            sensor: (tail >> 56) as u8,
         }
     };
     for ((e, &row_word), px) in lut.iter().zip(row_words).zip(pixels.chunks_exact(PB)) {
@@ -595,7 +595,7 @@ pub struct Decoder {
     /// (see [`column_points`]).
     row_words: Vec<u32>,
     /// A point's bytes 16..24 before the time offset is added: cluster, label and
-    /// reserved, all 0 (kept as data, see [`column_points`]).
+    /// sensor, all 0 (kept as data, see [`column_points`]).
     tail_base: u64,
     in_window: Vec<bool>,
     expected_packet: Vec<bool>,

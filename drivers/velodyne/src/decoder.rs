@@ -923,7 +923,7 @@ impl Decoder {
             time_offset_ns,
             cluster: 0,
             label: 0,
-            reserved: 0,
+            sensor: 0,
         };
         if let Some(mount) = &self.mount {
             mount.apply(&mut point);

@@ -36,7 +36,7 @@ pub fn prepared_points(count: usize) -> Vec<Point> {
             time_offset_ns: i as u32,
             cluster: 0,
             label: 0,
-            reserved: 0,
+            sensor: 0,
         })
         .collect()
 }
@@ -130,7 +130,7 @@ pub fn subscribe(args: &SubscribeArgs, mut recorder: Recorder) -> Result<ChildRe
     let node_name = format!("subscriber-{}", args.endpoint);
     let node = lidarflow_bus::open_node(&args.graph, &node_name, false)?;
     let spec = spec(&args.graph, &args.endpoint, args.points);
-    let mut subscriber = FrameSubscriber::create(&node, &spec, SUBSCRIBER_BUFFER)?;
+    let subscriber = FrameSubscriber::create(&node, &spec, SUBSCRIBER_BUFFER)?;
     let points = args.points;
     let mut last_frame = Instant::now();
     let wait = match args.mode {

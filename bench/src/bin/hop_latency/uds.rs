@@ -51,7 +51,7 @@ fn encode(points: &[Point]) -> Vec<u8> {
         out.extend_from_slice(&p.time_offset_ns.to_le_bytes());
         out.extend_from_slice(&p.cluster.to_le_bytes());
         out.push(p.label);
-        out.push(p.reserved);
+        out.push(p.sensor);
     }
     out
 }

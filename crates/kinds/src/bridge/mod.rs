@@ -106,7 +106,7 @@ impl BridgeOut {
     pub fn new(stage: &Stage<'_>, params: &BridgeOutParams) -> anyhow::Result<Self> {
         let input = stage
             .node
-            .input
+            .input()
             .and_then(|id| stage.graph.nodes.get(usize::from(id)))
             .context("bridge_out without an input")?;
         let key = bridge_key_expr(&stage.graph.name, &input.name);

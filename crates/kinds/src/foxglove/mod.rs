@@ -76,13 +76,13 @@ impl Upstream {
     pub fn open(stage: &Stage<'_>) -> anyhow::Result<Self> {
         let graph = stage.graph;
         let nearest = |want: fn(&NodeKind) -> bool| -> Option<NodeId> {
-            let mut at = stage.node.input;
+            let mut at = stage.node.input();
             while let Some(id) = at {
                 let node = &graph.nodes[usize::from(id)];
                 if want(&node.kind) {
                     return Some(id);
                 }
-                at = node.input;
+                at = node.input();
             }
             None
         };

@@ -70,7 +70,7 @@ impl Record {
         remove_partial_frames(&params.dir);
         let input = stage
             .node
-            .input
+            .input()
             .map(|id| (id, &stage.graph.nodes[usize::from(id)]));
         let boxes = match input {
             Some((id, node)) if node.kind.params().max_boxes().is_some() => {

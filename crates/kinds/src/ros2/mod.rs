@@ -120,7 +120,7 @@ impl Ros2 {
             .wait()
             .map_err(|e| anyhow!("cannot declare the liveliness token `{node_key}`: {e}"))?;
         let points = RosPublisher::declare(&session, &identity, 1, &params.topic, &POINT_CLOUD2)?;
-        let mapper_input = stage.node.input.filter(|&id| {
+        let mapper_input = stage.node.input().filter(|&id| {
             stage
                 .graph
                 .nodes
