@@ -718,9 +718,11 @@ impl<'s> Checker<'s> {
             // too broken to build still get their unknown keys reported (often the
             // misspelt required one they were missing).
             let is_source = kind.as_ref().is_some_and(|k| k.consumes().is_none());
+            let reads_several = kind.as_ref().is_some_and(NodeKind::reads_several);
             let valid: Vec<&str> = COMMON_KEYS
                 .iter()
                 .filter(|key| !(is_source && matches!(**key, "input" | "inputs" | "buffer")))
+                .filter(|key| reads_several || **key != "inputs")
                 .chain(&kind_keys)
                 .copied()
                 .collect();

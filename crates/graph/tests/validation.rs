@@ -1231,3 +1231,107 @@ fn a_sensor_s_mount_is_read_and_its_mistakes_are_reported_where_they_are() {
         );
     }
 }
+
+// Fan-in: `inputs = [...]` on a merge.
+
+/// The problems of graph text `text` (which must be refused), as (line, column, message).
+fn refused(text: &str) -> Vec<(usize, usize, String)> {
+    match parse(text, Path::new("fan_in.toml")) {
+        Err(d) => d
+            .items
+            .into_iter()
+            .map(|i| (i.line, i.column, i.message))
+            .collect(),
+        Ok(graph) => panic!("accepted:\n{graph}"),
+    }
+}
+
+const TWO_SOURCES: &str = "name = \"g\"\n\
+    [nodes.a]\nkind = \"synthetic\"\n\
+    [nodes.b]\nkind = \"synthetic\"\nrings = 4\n";
+
+#[test]
+fn a_merge_reads_several_inputs_and_holds_their_points_together() {
+    let text = format!(
+        "{TWO_SOURCES}[nodes.rec]\nkind = \"record\"\ninput = \"m\"\ndir = \"out\"\n\
+         [nodes.m]\nkind = \"merge\"\ninputs = [\"b\", \"a\"]\n"
+    );
+    let graph = parse(&text, Path::new("fan_in.toml")).unwrap();
+    let (a, b, m) = (
+        graph.node("a").unwrap(),
+        graph.node("b").unwrap(),
+        graph.node("m").unwrap(),
+    );
+    // The file's order of inputs is kept; the merge comes after both, before its reader.
+    assert_eq!(m.inputs, vec![b.id, a.id]);
+    assert!(m.id > a.id && m.id > b.id && graph.node("rec").unwrap().id > m.id);
+    assert_eq!(m.max_points, a.max_points + b.max_points);
+    assert_eq!(graph.consumers(a.id).count(), 1);
+    assert!(!graph.is_leaf(b.id));
+    // `lidarflow check`'s table names both inputs.
+    assert!(graph.to_string().contains("a,b") || graph.to_string().contains("b,a"));
+}
+
+#[test]
+fn inputs_on_a_kind_that_reads_one_is_refused() {
+    let text = format!("{TWO_SOURCES}[nodes.f]\nkind = \"passthrough\"\ninputs = [\"a\", \"b\"]\n");
+    let found = refused(&text);
+    assert_eq!(found.len(), 1, "{found:#?}");
+    assert_eq!((found[0].0, found[0].1), (10, 1));
+    assert!(
+        found[0].2.contains("(kind passthrough) reads one input; write `input = \"...\"`"),
+        "{}",
+        found[0].2
+    );
+}
+
+#[test]
+fn bad_inputs_lists_are_refused_at_their_item() {
+    let cases = [
+        ("inputs = [\"a\", \"c\"]", 15, "reads `c`, but there is no node named `c`"),
+        ("inputs = [\"a\", \"a\"]", 15, "names `a` twice"),
+        ("inputs = []", 1, "is empty"),
+        ("inputs = \"a\"", 10, "must be an array of node names"),
+        ("inputs = [\"a\", 3]", 15, "must list node names (strings), found"),
+        ("input = \"a\"\ninputs = [\"a\", \"b\"]", 1, "sets both `input` and `inputs`"),
+    ];
+    for (line, column, phrase) in cases {
+        let text = format!("{TWO_SOURCES}[nodes.m]\nkind = \"merge\"\n{line}\n");
+        let found = refused(&text);
+        assert_eq!(found.len(), 1, "{line}: {found:#?}");
+        assert_eq!(found[0].1, column, "{line}: {}", found[0].2);
+        assert!(found[0].2.contains(phrase), "{line}: {}", found[0].2);
+    }
+}
+
+#[test]
+fn a_merge_without_inputs_is_told_to_name_them() {
+    let found = refused(&format!("{TWO_SOURCES}[nodes.m]\nkind = \"merge\"\n"));
+    assert_eq!(found.len(), 1, "{found:#?}");
+    assert!(found[0].2.contains("add `inputs = [\"...\", \"...\"]`"), "{}", found[0].2);
+}
+
+#[test]
+fn a_cycle_through_a_merge_is_refused() {
+    let text = format!(
+        "{TWO_SOURCES}[nodes.m]\nkind = \"merge\"\ninputs = [\"a\", \"f\"]\n\
+         [nodes.f]\nkind = \"passthrough\"\ninput = \"m\"\n"
+    );
+    let found = refused(&text);
+    assert!(
+        found.iter().any(|(_, _, m)| m.contains("cycle: m -> f -> m")),
+        "{found:#?}"
+    );
+}
+
+#[test]
+fn merge_sync_values_are_checked() {
+    let text = format!(
+        "{TWO_SOURCES}[nodes.m]\nkind = \"merge\"\ninputs = [\"a\", \"b\"]\n\
+         timeout_ms = 200\nmax_age_ms = 100\nclock = \"gps\"\n"
+    );
+    let found = refused(&text);
+    assert_eq!(found.len(), 2, "{found:#?}");
+    assert!(found.iter().any(|(l, _, m)| *l == 12 && m.contains("is below `timeout_ms`")));
+    assert!(found.iter().any(|(l, _, m)| *l == 13 && m.contains("`clock`")), "{found:#?}");
+}

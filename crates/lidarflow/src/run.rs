@@ -22,7 +22,7 @@ use nix::sys::signal::{kill, Signal};
 use nix::unistd::Pid;
 
 use crate::status::{NodeStatus, StatusFile, LAUNCHER};
-use lidarflow_node::PARENT_PID_ENV;
+use lidarflow_node::{PARENT_PID_ENV, REPLAY_START_ENV};
 
 /// First restart delay after a node dies (100 ms): quick enough that a one-off crash
 /// costs about one frame at 10 Hz.
@@ -549,7 +549,14 @@ fn supervise(
     }
     if child.start_at_ns.is_some_and(|at| now >= at) {
         let restarting = child.started_ns != 0;
-        match spawn(exe, graph_path, &child.name) {
+        // Every node's first start is due at the launcher's start: the replays of a
+        // graph with several sources begin together, a lead after it.
+        let several_sources = graph.nodes.iter().filter(|n| n.is_source()).count() > 1;
+        let replay_start_ns = child
+            .start_at_ns
+            .filter(|_| several_sources && !restarting)
+            .map(|at| at + lidarflow_graph::duration_ns(REPLAY_LEAD));
+        match spawn(exe, graph_path, &child.name, replay_start_ns) {
             Ok(process) => {
                 child.process = Some(process);
                 child.started_ns = now;
@@ -658,9 +665,24 @@ fn describe(status: ExitStatus) -> String {
     }
 }
 
-/// Starts `lidarflow node GRAPH --name NAME` in its own process group.
-fn spawn(exe: &Path, graph_path: &Path, name: &str) -> std::io::Result<Child> {
-    Command::new(exe)
+/// How long after the launcher starts the replays of a graph with several sources
+/// begin: every source process is up by then (tens of ms each, seconds on a loaded
+/// 2-core machine are rare), so the captures of one drive replay side by side.
+const REPLAY_LEAD: Duration = Duration::from_secs(1);
+
+/// Starts `lidarflow node GRAPH --name NAME` in its own process group; `replay_start_ns`
+/// is when the graph's replays start, for a graph with several sources.
+fn spawn(
+    exe: &Path,
+    graph_path: &Path,
+    name: &str,
+    replay_start_ns: Option<u64>,
+) -> std::io::Result<Child> {
+    let mut command = Command::new(exe);
+    if let Some(start) = replay_start_ns {
+        command.env(REPLAY_START_ENV, start.to_string());
+    }
+    command
         .arg("node")
         .arg(graph_path)
         .arg("--name")

@@ -18,6 +18,18 @@ pub const SPEC_ENV: &str = "LIDARFLOW_NODE_SPEC";
 /// child can ask the kernel to stop it when the launcher dies.
 pub const PARENT_PID_ENV: &str = "LIDARFLOW_PARENT_PID";
 
+/// Environment variable through which `run` tells the sources of a graph with several
+/// of them when (monotonic ns) their replays start, so captures of one drive (one per
+/// sensor) replay side by side instead of as far apart as their processes started.
+pub const REPLAY_START_ENV: &str = "LIDARFLOW_REPLAY_START_NS";
+
+/// The replay start `run` set ([`REPLAY_START_ENV`]), if it is still ahead of `now_ns`
+/// (a restarted source starts at once).
+pub fn replay_start_ns(now_ns: u64) -> Option<u64> {
+    let start: u64 = std::env::var(REPLAY_START_ENV).ok()?.parse().ok()?;
+    (start > now_ns).then_some(start)
+}
+
 // Consumers signal readiness with their node id, which the bus bounds.
 const _: () = assert!(lidarflow_graph::MAX_NODES <= lidarflow_bus::MAX_NODE_IDS);
 

@@ -134,7 +134,9 @@ impl PcapInput {
             ports: ports.to_vec(),
             reader: open_capture(&source.path)?,
             pacer: Pacer::new(pacer_speed(source.speed)?),
-            start_ns: monotonic_ns(),
+            // Several captures of one drive start together (see `REPLAY_START_ENV`).
+            start_ns: lidarflow_node::spec::replay_start_ns(monotonic_ns())
+                .unwrap_or_else(monotonic_ns),
         })
     }
 
