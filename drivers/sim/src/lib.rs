@@ -61,6 +61,41 @@
 //! assert!(sim.metadata_json().contains("\"lidar_mode\": \"1024x10\""));
 //! ```
 //!
+//! # Rigs
+//!
+//! A robot may carry several sensors. Either simulator casts from a sensor mounted on a
+//! robot when its configuration has a `base_from_sensor` pose
+//! ([`Vlp16Config::base_from_sensor`], [`OusterConfig::base_from_sensor`]): the
+//! [`Trajectory`] is then the path of the robot's base frame, and the sensor pose at
+//! every firing is `base ∘ base_from_sensor` ([`Pose::compose`]); without one (the
+//! default) the trajectory is the sensor's own path and the packets are what they always
+//! were. A [`Rig`] names its sensors, each a [`RigModel`] at a mount ([`RigSensor`]:
+//! `xyz_m` and `rpy_deg` exactly as a graph node's `mount`, [`RigSensor::mount_toml`]
+//! writes it). [`rig_scene_and_base_trajectory`] gives the base's path (the street
+//! drive's path on the road surface: base origin on the road, x along the heading, z on
+//! the road normal) and [`rig_simulator`] a sensor's simulator on it; sensors built with
+//! the same scene, seed and start time see one drive on one clock. A sensor-frame point
+//! `p` is `mount.apply(p)` in the robot frame ([`RigSensor::mount`], what a decoder with
+//! that mount emits) and `base.sensor_to_world` of that in the world.
+//!
+//! The built-in [`Rig::two_lidars`] (`two-lidars`, what `lidarflow sim --rig two-lidars`
+//! writes): a VLP-16 `roof` at `xyz_m = [0, 0, 1.9]`, level, and an OS1-64 1024x10
+//! `front` at the front bumper, `xyz_m = [3.6, 0, 0.6]`, pitched 5° down
+//! (`rpy_deg = [0, 5, 0]`).
+//!
+//! ```
+//! use lidarflow_sim::{rig_simulator, Rig, RigSimulator, SimScene, StreetStart};
+//! let rig = Rig::two_lidars();
+//! let front = rig.sensor("front").expect("two-lidars has a front sensor");
+//! assert_eq!(
+//!     front.mount_toml(),
+//!     "mount = { xyz_m = [3.6, 0.0, 0.6], rpy_deg = [0.0, 5.0, 0.0] }"
+//! );
+//! let sim = rig_simulator(front, SimScene::Street, 7, 600, 0, StreetStart::default())
+//!     .expect("the rig's sensors are valid");
+//! assert!(matches!(sim, RigSimulator::Ouster(_)));
+//! ```
+//!
 //! # The street
 //!
 //! World frame: x along the street, y left, z up. The road is the plane
@@ -114,6 +149,7 @@ pub mod ouster;
 mod ouster_config;
 mod ouster_meta;
 mod pose;
+mod rig;
 mod rng;
 mod room;
 pub mod scene;
@@ -132,12 +168,19 @@ pub use pose::{
     DEFAULT_MOUNT_HEIGHT_M, DEFAULT_ROOM_YAW_RATE_RAD_S, DEFAULT_START_ACCEL_MPS2,
     DEFAULT_WEAVE_AMPLITUDE_M, DEFAULT_WEAVE_WAVELENGTH_M,
 };
+pub use rig::{
+    Rig, RigModel, RigSensor, RIG_NAMES, TWO_LIDARS_FRONT_RPY_DEG, TWO_LIDARS_FRONT_XYZ_M,
+    TWO_LIDARS_RIG, TWO_LIDARS_ROOF_XYZ_M,
+};
 pub use room::{noisy, Aabb, Room, Scanner, MAX_RANGE_M, VLP16_ELEVATION_DEG};
 pub use scene::{
     Class, Hit, RoadPlane, Scene, CURB_HEIGHT_M, ROAD_HALF_WIDTH_M, STREET_ROAD,
     STREET_TILE_LENGTH_M,
 };
-pub use setup::{scene_and_trajectory, vlp16_simulator, SimScene, StreetStart};
+pub use setup::{
+    rig_scene_and_base_trajectory, rig_simulator, scene_and_trajectory, vlp16_simulator, RigError,
+    RigSimulator, SimScene, StreetStart,
+};
 pub use truth::{
     parse_tum_line, read_labels_header, read_labels_packet, write_labels_csv_packet,
     write_labels_header, write_labels_packet, write_tum_pose, TumParseError, TumPose,

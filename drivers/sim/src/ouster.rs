@@ -207,7 +207,7 @@ impl OusterSimulator {
         out[8..10].copy_from_slice(&(mid as u16).to_le_bytes());
         out[10..12].copy_from_slice(&1u16.to_le_bytes());
         let time_s = since_start_ns as f64 * 1e-9;
-        let pose = self.trajectory.pose_at(time_s);
+        let pose = self.sensor_pose_at(time_s);
         let rotation = pose.rotation();
         let rows = truth.len();
         let pixels = out[OUSTER_COLUMN_HEADER_BYTES..].chunks_exact_mut(OUSTER_PIXEL_BYTES);
@@ -320,7 +320,7 @@ impl OusterSimulator {
         }
         let (mid, since_start_ns) = self.column_of(index, column);
         let time_s = since_start_ns as f64 * 1e-9;
-        let pose = self.trajectory.pose_at(time_s);
+        let pose = self.sensor_pose_at(time_s);
         let ray = self.pixel_ray(mid, row, &pose, &pose.rotation());
         Some(BeamRay {
             origin_m: ray.origin,
@@ -351,7 +351,7 @@ impl OusterSimulator {
         let (mid0, start_ns) = self.column_of(index, 0);
         let (mid1, end_ns) = self.column_of(index, cpp - 1);
         let (t0, t1) = (start_ns as f64 * 1e-9, end_ns as f64 * 1e-9);
-        let (p0, p1) = (self.trajectory.pose_at(t0), self.trajectory.pose_at(t1));
+        let (p0, p1) = (self.sensor_pose_at(t0), self.sensor_pose_at(t1));
         // World azimuth of the level ray at the encoder angle (no beam offset), and tilt.
         let heading = |pose: &Pose, mid: usize| {
             let [c, s] = self.encoder[mid % self.encoder.len()];
@@ -436,7 +436,17 @@ impl OusterSimulator {
     /// The sensor pose at `time_ns` (ns since the Unix epoch).
     pub fn pose_at_ns(&self, time_ns: u64) -> Pose {
         let since_start_ns = i128::from(time_ns) - i128::from(self.config.start_epoch_ns);
-        self.trajectory.pose_at(since_start_ns as f64 * 1e-9)
+        self.sensor_pose_at(since_start_ns as f64 * 1e-9)
+    }
+
+    /// The sensor pose `time_s` after the start: the trajectory's, or with a mount the
+    /// base's composed with it.
+    fn sensor_pose_at(&self, time_s: f64) -> Pose {
+        let base = self.trajectory.pose_at(time_s);
+        match &self.config.base_from_sensor {
+            None => base,
+            Some(base_from_sensor) => base.compose(base_from_sensor),
+        }
     }
 
     /// Bytes of one lidar packet (12 544 for 64 channels, §2.1).
@@ -484,7 +494,8 @@ impl OusterSimulator {
         &self.scene
     }
 
-    /// The trajectory.
+    /// The trajectory: the sensor's path, or the robot base's when
+    /// [`OusterConfig::base_from_sensor`] is set.
     pub fn trajectory(&self) -> &Trajectory {
         &self.trajectory
     }

@@ -2,6 +2,7 @@
 //! why a configuration is refused.
 
 use crate::ouster_meta::firmware_sends_crc;
+use crate::pose::Pose;
 use crate::vlp16::{RangeNoise, DEFAULT_START_EPOCH_NS};
 
 /// Bytes of the STANDARD packet header (§2.2).
@@ -74,6 +75,12 @@ pub struct OusterConfig {
     /// Firmware build revision (`build_rev`), `vMAJOR.MINOR.PATCH` optionally followed
     /// by `-` or `+` and letters, digits or `.-+_`; from 3.0 packets carry a CRC-64.
     pub firmware: String,
+    /// Where the sensor sits on a robot: `None` (the default) makes the trajectory the
+    /// sensor's own path; `Some(base_from_sensor)` makes it the path of the robot's base
+    /// frame and puts the sensor at this pose in that frame (its origin in metres, its
+    /// axes as Z-Y-X angles: the transform a graph node's `mount` gives, see
+    /// [`crate::RigSensor`]), so the sensor pose is `base ∘ base_from_sensor`.
+    pub base_from_sensor: Option<Pose>,
 }
 
 impl Default for OusterConfig {
@@ -93,6 +100,7 @@ impl Default for OusterConfig {
             serial_number: DEFAULT_OUSTER_SERIAL_NUMBER,
             init_id: DEFAULT_OUSTER_INIT_ID,
             firmware: DEFAULT_OUSTER_FIRMWARE.to_string(),
+            base_from_sensor: None,
         }
     }
 }
@@ -160,6 +168,9 @@ impl OusterConfig {
         if firmware_sends_crc(&self.firmware).is_none() {
             return Err(OusterConfigError::Firmware(self.firmware.clone()));
         }
+        if self.base_from_sensor.is_some_and(|m| !m.is_finite()) {
+            return Err(OusterConfigError::BaseFromSensor);
+        }
         Ok(())
     }
 }
@@ -207,6 +218,9 @@ pub enum OusterConfigError {
     /// The firmware revision is not `vMAJOR.MINOR.PATCH[-+suffix]`.
     #[error("firmware {0:?} is not vMAJOR.MINOR.PATCH with an optional -/+ suffix")]
     Firmware(String),
+    /// A coordinate or angle of [`OusterConfig::base_from_sensor`] is not finite.
+    #[error("the sensor's mount is not finite")]
+    BaseFromSensor,
 }
 
 /// Why [`crate::OusterSimulator::next_packet`] could not write a packet: a buffer of the

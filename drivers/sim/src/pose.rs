@@ -64,6 +64,48 @@ impl Pose {
         add(rotated, self.position_m)
     }
 
+    /// The pose of a frame attached to this one: with `self` as `world_from_base` and
+    /// `base_from_sensor` a sensor's mount on that base (its origin and axes in the
+    /// base frame), `world_from_sensor = world_from_base ∘ base_from_sensor`: position
+    /// `R_wb t_bs + t_wb`, rotation `R_wb R_bs` (read back as Z-Y-X angles; at pitch
+    /// ±90° the roll is folded into the yaw).
+    pub fn compose(&self, base_from_sensor: &Pose) -> Pose {
+        let outer = self.rotation();
+        let inner = base_from_sensor.rotation();
+        let product: Rotation = std::array::from_fn(|i| {
+            std::array::from_fn(|j| (0..3).map(|k| outer[i][k] * inner[k][j]).sum())
+        });
+        Pose::from_rotation(&product, self.sensor_to_world(base_from_sensor.position_m))
+    }
+
+    /// The pose at `position_m` with rotation `r` (`Rz(yaw) Ry(pitch) Rx(roll)`), its
+    /// Z-Y-X angles read back from the matrix: `pitch = atan2(-r20, hypot(r00, r10))`,
+    /// `yaw = atan2(r10, r00)`, `roll = atan2(r21, r22)`; at pitch ±90° (gimbal lock)
+    /// roll is 0 and yaw `atan2(-r01, r11)`.
+    pub(crate) fn from_rotation(r: &Rotation, position_m: [f64; 3]) -> Pose {
+        let cos_pitch = r[0][0].hypot(r[1][0]);
+        let pitch_rad = (-r[2][0]).atan2(cos_pitch);
+        let (yaw_rad, roll_rad) = if cos_pitch > 1e-12 {
+            (r[1][0].atan2(r[0][0]), r[2][1].atan2(r[2][2]))
+        } else {
+            ((-r[0][1]).atan2(r[1][1]), 0.0)
+        };
+        Pose {
+            position_m,
+            yaw_rad,
+            pitch_rad,
+            roll_rad,
+        }
+    }
+
+    /// Whether every coordinate and angle is finite.
+    pub fn is_finite(&self) -> bool {
+        self.position_m.iter().all(|v| v.is_finite())
+            && [self.yaw_rad, self.pitch_rad, self.roll_rad]
+                .iter()
+                .all(|a| a.is_finite())
+    }
+
     /// A world-frame point (metres) expressed in the sensor frame.
     pub fn world_to_sensor(&self, point_in_world: [f64; 3]) -> [f64; 3] {
         let r = self.rotation();
@@ -347,6 +389,44 @@ mod tests {
         let uuv = cross(u, uv);
         let by_q = [0, 1, 2].map(|i| v[i] + 2.0 * qw * uv[i] + 2.0 * uuv[i]);
         assert!(close(by_q, rotate(&pose.rotation(), v), 1e-12));
+    }
+
+    #[test]
+    fn composing_a_mount_maps_sensor_points_through_the_base() {
+        let world_from_base = Pose {
+            position_m: [10.0, -3.0, 0.2],
+            yaw_rad: 0.4,
+            pitch_rad: -0.02,
+            roll_rad: 0.01,
+        };
+        let base_from_sensor = Pose {
+            position_m: [3.6, 0.0, 0.6],
+            yaw_rad: -0.3,
+            pitch_rad: 0.1,
+            roll_rad: 0.05,
+        };
+        let world_from_sensor = world_from_base.compose(&base_from_sensor);
+        for p in [[0.0, 0.0, 0.0], [5.0, -1.0, 2.0], [-3.0, 4.0, -0.5]] {
+            let twice = world_from_base.sensor_to_world(base_from_sensor.sensor_to_world(p));
+            assert!(close(world_from_sensor.sensor_to_world(p), twice, 1e-12));
+        }
+        // Angles round-trip through the matrix, also at gimbal lock.
+        let back = Pose::from_rotation(&base_from_sensor.rotation(), [0.0; 3]);
+        assert!((back.yaw_rad - base_from_sensor.yaw_rad).abs() < 1e-12);
+        assert!((back.pitch_rad - base_from_sensor.pitch_rad).abs() < 1e-12);
+        assert!((back.roll_rad - base_from_sensor.roll_rad).abs() < 1e-12);
+        let down = Pose {
+            pitch_rad: std::f64::consts::FRAC_PI_2,
+            yaw_rad: 0.3,
+            ..Pose::default()
+        };
+        let locked = Pose::from_rotation(&down.rotation(), [0.0; 3]);
+        let v = [1.0, 2.0, 3.0];
+        assert!(close(
+            locked.sensor_to_world(v),
+            down.sensor_to_world(v),
+            1e-12
+        ));
     }
 
     #[test]

@@ -129,6 +129,12 @@ pub struct Vlp16Config {
     pub beam_vertical_offsets: bool,
     /// Seed of the noise and dropout draws.
     pub seed: u64,
+    /// Where the sensor sits on a robot: `None` (the default) makes the trajectory the
+    /// sensor's own path; `Some(base_from_sensor)` makes it the path of the robot's base
+    /// frame and puts the sensor at this pose in that frame (its origin in metres, its
+    /// axes as Z-Y-X angles: the transform a graph node's `mount` gives, see
+    /// [`crate::RigSensor`]), so the sensor pose is `base ∘ base_from_sensor`.
+    pub base_from_sensor: Option<Pose>,
 }
 
 impl Default for Vlp16Config {
@@ -144,6 +150,7 @@ impl Default for Vlp16Config {
             max_range_m: DEFAULT_MAX_RANGE_M,
             beam_vertical_offsets: true,
             seed: 0,
+            base_from_sensor: None,
         }
     }
 }
@@ -161,6 +168,8 @@ pub enum ConfigError {
     MaxRange(f64),
     /// The start azimuth is not finite.
     StartAzimuth(f64),
+    /// A coordinate or angle of [`Vlp16Config::base_from_sensor`] is not finite.
+    BaseFromSensor,
 }
 
 impl std::fmt::Display for ConfigError {
@@ -174,6 +183,7 @@ impl std::fmt::Display for ConfigError {
                 "maximum range {r} m is not in (0, {MAX_ENCODABLE_RANGE_M}] m"
             ),
             Self::StartAzimuth(a) => write!(f, "start azimuth {a} deg is not finite"),
+            Self::BaseFromSensor => write!(f, "the sensor's mount is not finite"),
         }
     }
 }
@@ -295,6 +305,9 @@ impl PacketSimulator {
         if !config.start_azimuth_deg.is_finite() {
             return Err(ConfigError::StartAzimuth(config.start_azimuth_deg));
         }
+        if config.base_from_sensor.is_some_and(|m| !m.is_finite()) {
+            return Err(ConfigError::BaseFromSensor);
+        }
         let lasers = std::array::from_fn(|k| {
             let (sin_elevation, cos_elevation) = ELEVATION_DEG[k].to_radians().sin_cos();
             let origin_z_m = if config.beam_vertical_offsets {
@@ -386,7 +399,17 @@ impl PacketSimulator {
     /// trajectory line records.
     pub fn pose_at_ns(&self, time_ns: u64) -> Pose {
         let since_start_ns = i128::from(time_ns) - i128::from(self.config.start_epoch_ns);
-        self.trajectory.pose_at(since_start_ns as f64 * 1e-9)
+        self.sensor_pose_at(since_start_ns as f64 * 1e-9)
+    }
+
+    /// The sensor pose `time_s` after the start: the trajectory's, or with a mount the
+    /// base's composed with it.
+    fn sensor_pose_at(&self, time_s: f64) -> Pose {
+        let base = self.trajectory.pose_at(time_s);
+        match &self.config.base_from_sensor {
+            None => base,
+            Some(base_from_sensor) => base.compose(base_from_sensor),
+        }
     }
 
     /// Revolutions per second times packets per revolution: data packets per second
@@ -400,7 +423,8 @@ impl PacketSimulator {
         &self.scene
     }
 
-    /// The trajectory.
+    /// The trajectory: the sensor's path, or the robot base's when
+    /// [`Vlp16Config::base_from_sensor`] is set.
     pub fn trajectory(&self) -> &Trajectory {
         &self.trajectory
     }
@@ -425,7 +449,7 @@ impl PacketSimulator {
     /// The world-frame ray of laser `laser` fired at `since_start_ns`.
     pub(crate) fn firing_ray(&self, laser: usize, since_start_ns: u64) -> (Ray, f64) {
         let time_s = since_start_ns as f64 * 1e-9;
-        let pose = self.trajectory.pose_at(time_s);
+        let pose = self.sensor_pose_at(time_s);
         let r = pose.rotation();
         let l = self.lasers[laser % LASERS];
         let (sin_a, cos_a) = self.azimuth_deg(since_start_ns).to_radians().sin_cos();
@@ -452,7 +476,7 @@ impl PacketSimulator {
             CHANNELS_PER_BLOCK - 1,
         ));
         let (t0, t1) = (start_ns as f64 * 1e-9, end_ns as f64 * 1e-9);
-        let (p0, p1) = (self.trajectory.pose_at(t0), self.trajectory.pose_at(t1));
+        let (p0, p1) = (self.sensor_pose_at(t0), self.sensor_pose_at(t1));
         // World azimuth of the level reference ray at either end of the packet.
         let heading = |pose: &Pose, since_ns: u64| {
             let (s, c) = self.azimuth_deg(since_ns).to_radians().sin_cos();
