@@ -1,16 +1,17 @@
-//! `lidarflow sim`: write a simulated drive as a pcap capture plus its ground truth.
+//! `lidarflow sim`: write a simulated drive as a pcap capture plus its ground truth, or
+//! (`--rig`) one capture per sensor of a rig plus the robot's ground truth.
 
 use std::fs::File;
 use std::io::{BufWriter, Write};
 use std::net::{Ipv4Addr, SocketAddrV4};
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 use std::time::Instant;
 
 use anyhow::Context;
 use lidarflow_pcap::Writer;
 use lidarflow_profile::clock::realtime_ns;
-use lidarflow_sim::SimScene;
+use lidarflow_sim::{OusterSimulator, PacketSimulator, Rig, RigModel, RigSimulator, SimScene};
 
 use crate::ConfigError;
 use lidarflow_kinds::ouster::OUSTER_LIDAR_PORT;
@@ -23,8 +24,23 @@ const SENSOR_ADDR: SocketAddrV4 = SocketAddrV4::new(Ipv4Addr::new(192, 168, 1, 2
 /// Address it sends to (broadcast, as the factory setting does).
 const HOST_IP: Ipv4Addr = Ipv4Addr::new(255, 255, 255, 255);
 
+/// Poses per second of a rig's base trajectory (DIR/trajectory.tum): 100 Hz samples
+/// the smooth street drive (at most 5 cm apart at 5 m/s) finely enough to interpolate.
+const BASE_TRAJECTORY_RATE_HZ: u64 = 100;
+
 /// Arguments of `lidarflow sim`.
 #[derive(clap::Args)]
+#[command(after_help = "\
+With --rig two-lidars the drive is seen by two sensors on one robot: a VLP-16 on the \
+roof (xyz_m = [0, 0, 1.9], level) and an OS1-64 1024x10 at the front bumper \
+(xyz_m = [3.6, 0, 0.6], rpy_deg = [0, 5, 0]: pitched 5 degrees down). It writes \
+DIR/roof/ (capture.pcap, labels.lfgt, trajectory.tum), DIR/front/ (capture.pcap, \
+metadata.json, trajectory.tum), each trajectory that sensor's own path; \
+DIR/trajectory.tum, the robot base's path (origin on the road under the drive's path, \
+x forward, y left, z up); and DIR/rig.toml, the two sensors as graph nodes with their \
+mount = { xyz_m, rpy_deg }: decoded with those mounts, both sensors' points are in the \
+base frame, and posed by DIR/trajectory.tum in the world. Both captures start at the \
+same time.")]
 pub struct SimArgs {
     /// Sensor model to simulate: VLP-16, or an Ouster OS0/OS1/OS2 with 16, 32, 64 or
     /// 128 channels (OS1-64, OS2-128, ...; the metadata says OS-1-N whichever).
@@ -33,6 +49,11 @@ pub struct SimArgs {
     /// Ouster lidar mode, COLUMNSxRATE: 512x10, 512x20, 1024x10, 1024x20 or 2048x10.
     #[arg(long, default_value = "1024x10", value_name = "WxHZ")]
     pub mode: String,
+    /// Simulate a rig of several sensors on one robot instead of one sensor: two-lidars
+    /// (a VLP-16 on the roof, an OS1-64 at the front bumper; see below). Replaces
+    /// --model and --mode; --rpm sets the VLP-16's.
+    #[arg(long, value_name = "RIG", conflicts_with_all = ["model", "mode"])]
+    pub rig: Option<String>,
     /// Scene: street or room.
     #[arg(long, default_value = "street")]
     pub scene: String,
@@ -54,13 +75,17 @@ pub struct SimArgs {
     #[arg(long, default_value_t = 0.0)]
     pub start_x_m: f64,
     /// Folder for capture.pcap, trajectory.tum and labels.lfgt (OS1-64: capture.pcap,
-    /// metadata.json and trajectory.tum).
+    /// metadata.json and trajectory.tum; --rig: one folder per sensor, the robot's
+    /// trajectory.tum and rig.toml).
     #[arg(long)]
     pub out: PathBuf,
 }
 
 /// Simulates the drive and writes the capture and the ground truth.
 pub fn simulate(args: &SimArgs) -> anyhow::Result<ExitCode> {
+    if let Some(rig) = &args.rig {
+        return simulate_rig(args, rig);
+    }
     let model = args.model.to_ascii_uppercase().replace(['-', ' ', '_'], "");
     let ouster = if model == "VLP16" {
         None
@@ -76,25 +101,7 @@ pub fn simulate(args: &SimArgs) -> anyhow::Result<ExitCode> {
     if ouster.is_none() && args.mode != "1024x10" {
         return Err(ConfigError("--mode applies to the Ouster simulator only".to_string()).into());
     }
-    let scene = match args.scene.as_str() {
-        "street" => SimScene::Street,
-        "room" => SimScene::Room,
-        other => {
-            return Err(ConfigError(format!("--scene {other}: expected street or room")).into())
-        }
-    };
-    if !args.start_x_m.is_finite() {
-        return Err(
-            ConfigError(format!("--start-x-m {}: expected a number", args.start_x_m)).into(),
-        );
-    }
-    if !(args.seconds.is_finite() && args.seconds > 0.0) {
-        return Err(ConfigError(format!(
-            "--seconds {}: expected a positive number",
-            args.seconds
-        ))
-        .into());
-    }
+    let scene = checked_scene_and_numbers(args)?;
     if let Some(layout) = ouster {
         if args.from_rest || args.start_x_m != 0.0 || args.rpm != 600 {
             return Err(ConfigError(
@@ -115,26 +122,69 @@ pub fn simulate(args: &SimArgs) -> anyhow::Result<ExitCode> {
         },
     )
     .map_err(|e| ConfigError(format!("simulator configuration: {e}")))?;
-    std::fs::create_dir_all(&args.out)
-        .with_context(|| format!("cannot create {}", args.out.display()))?;
-    let create = |name: &str| -> anyhow::Result<BufWriter<File>> {
-        let path = args.out.join(name);
-        Ok(BufWriter::new(File::create(&path).with_context(|| {
-            format!("cannot create {}", path.display())
-        })?))
+    let started = Instant::now();
+    let packets = write_vlp16(&args.out, &mut simulator, args.seconds)?;
+    println!(
+        "simulated {:.1} s of {} at {} rpm: {packets} data packets in {:.1} s -> {}/capture.pcap, trajectory.tum, labels.lfgt",
+        args.seconds,
+        args.scene,
+        args.rpm,
+        started.elapsed().as_secs_f64(),
+        args.out.display()
+    );
+    Ok(ExitCode::SUCCESS)
+}
+
+/// The scene `--scene` names, after checking `--start-x-m` and `--seconds`.
+fn checked_scene_and_numbers(args: &SimArgs) -> anyhow::Result<SimScene> {
+    let scene = match args.scene.as_str() {
+        "street" => SimScene::Street,
+        "room" => SimScene::Room,
+        other => {
+            return Err(ConfigError(format!("--scene {other}: expected street or room")).into())
+        }
     };
+    if !args.start_x_m.is_finite() {
+        return Err(
+            ConfigError(format!("--start-x-m {}: expected a number", args.start_x_m)).into(),
+        );
+    }
+    if !(args.seconds.is_finite() && args.seconds > 0.0) {
+        return Err(ConfigError(format!(
+            "--seconds {}: expected a positive number",
+            args.seconds
+        ))
+        .into());
+    }
+    Ok(scene)
+}
+
+/// A buffered new file `name` in `dir`.
+fn create(dir: &Path, name: &str) -> anyhow::Result<BufWriter<File>> {
+    let path = dir.join(name);
+    Ok(BufWriter::new(File::create(&path).with_context(|| {
+        format!("cannot create {}", path.display())
+    })?))
+}
+
+/// Writes `seconds` of the VLP-16 `simulator` into `out` (created if missing):
+/// capture.pcap (data packets, and a position packet every second), trajectory.tum
+/// (the sensor pose at each packet's first firing) and labels.lfgt. Returns the data
+/// packets written.
+fn write_vlp16(out: &Path, simulator: &mut PacketSimulator, seconds: f64) -> anyhow::Result<u64> {
+    std::fs::create_dir_all(out).with_context(|| format!("cannot create {}", out.display()))?;
+    let create = |name: &str| create(out, name);
     let mut pcap = Writer::new(create("capture.pcap")?).context("cannot write capture.pcap")?;
     let mut tum = create("trajectory.tum")?;
     let mut labels = create("labels.lfgt")?;
     writeln!(tum, "{}", lidarflow_sim::TUM_HEADER)?;
     lidarflow_sim::write_labels_header(&mut labels)?;
 
-    let started = Instant::now();
     let mut packet = [0u8; lidarflow_sim::DATA_PACKET_BYTES];
     let mut position = [0u8; lidarflow_sim::POSITION_PACKET_BYTES];
     let mut truth = [lidarflow_sim::GroundTruth::default(); lidarflow_sim::RETURNS_PER_PACKET];
     let start_ns = simulator.config().start_epoch_ns;
-    let end_ns = start_ns + (args.seconds * 1e9) as u64;
+    let end_ns = start_ns + (seconds * 1e9) as u64;
     let (mut packets, mut next_position_ns) = (0u64, start_ns);
     loop {
         let stamp = simulator.next_packet(&mut packet, &mut truth);
@@ -165,15 +215,7 @@ pub fn simulate(args: &SimArgs) -> anyhow::Result<ExitCode> {
     pcap.flush()?;
     tum.flush()?;
     labels.flush()?;
-    println!(
-        "simulated {:.1} s of {} at {} rpm: {packets} data packets in {:.1} s -> {}/capture.pcap, trajectory.tum, labels.lfgt",
-        args.seconds,
-        args.scene,
-        args.rpm,
-        started.elapsed().as_secs_f64(),
-        args.out.display()
-    );
-    Ok(ExitCode::SUCCESS)
+    Ok(packets)
 }
 
 /// Address the simulated Ouster sends from (a typical link-local sensor address).
@@ -193,24 +235,35 @@ fn simulate_ouster(
 ) -> anyhow::Result<ExitCode> {
     let mut simulator = new_ouster_simulator(scene, args.seed, realtime_ns(), layout)
         .map_err(|e| ConfigError(format!("{e:#}")))?;
-    std::fs::create_dir_all(&args.out)
-        .with_context(|| format!("cannot create {}", args.out.display()))?;
-    let create = |name: &str| -> anyhow::Result<BufWriter<File>> {
-        let path = args.out.join(name);
-        Ok(BufWriter::new(File::create(&path).with_context(|| {
-            format!("cannot create {}", path.display())
-        })?))
-    };
+    let started = Instant::now();
+    let packets = write_ouster(&args.out, &mut simulator, args.seconds)?;
+    println!(
+        "simulated {:.1} s of {} with an {} {}: {packets} lidar packets in {:.1} s -> {}/capture.pcap, metadata.json, trajectory.tum",
+        args.seconds,
+        args.scene,
+        args.model,
+        args.mode,
+        started.elapsed().as_secs_f64(),
+        args.out.display()
+    );
+    Ok(ExitCode::SUCCESS)
+}
+
+/// Writes `seconds` of the Ouster `simulator` into `out` (created if missing):
+/// metadata.json, capture.pcap (lidar packets to port 7502) and trajectory.tum (the
+/// sensor pose at each packet's first column). Returns the packets written.
+fn write_ouster(out: &Path, simulator: &mut OusterSimulator, seconds: f64) -> anyhow::Result<u64> {
+    std::fs::create_dir_all(out).with_context(|| format!("cannot create {}", out.display()))?;
+    let create = |name: &str| create(out, name);
     let mut metadata = create("metadata.json")?;
     metadata.write_all(simulator.metadata_json().as_bytes())?;
     metadata.flush()?;
     let mut pcap = Writer::new(create("capture.pcap")?).context("cannot write capture.pcap")?;
     let mut tum = create("trajectory.tum")?;
     writeln!(tum, "{}", lidarflow_sim::TUM_HEADER)?;
-    let started = Instant::now();
     let mut packet = vec![0u8; simulator.packet_bytes()];
     let mut truth = vec![lidarflow_sim::GroundTruth::default(); simulator.pixels_per_packet()];
-    let end_ns = simulator.config().start_epoch_ns + (args.seconds * 1e9) as u64;
+    let end_ns = simulator.config().start_epoch_ns + (seconds * 1e9) as u64;
     let mut packets = 0u64;
     loop {
         let stamp = simulator
@@ -231,16 +284,103 @@ fn simulate_ouster(
     }
     pcap.flush()?;
     tum.flush()?;
+    Ok(packets)
+}
+
+/// `lidarflow sim --rig NAME`: one folder per sensor (its capture and its own
+/// trajectory), the base's trajectory, and rig.toml with each sensor as a graph node at
+/// its mount. All sensors share the drive (scene, seed, start) and the start time.
+fn simulate_rig(args: &SimArgs, name: &str) -> anyhow::Result<ExitCode> {
+    let rig = Rig::named(name).ok_or_else(|| {
+        ConfigError(format!(
+            "--rig {name}: expected one of {}",
+            lidarflow_sim::RIG_NAMES.join(", ")
+        ))
+    })?;
+    let scene = checked_scene_and_numbers(args)?;
+    if scene != SimScene::Street {
+        return Err(ConfigError(format!(
+            "--rig {name} --scene {}: a rig drives the street only (its front sensor \
+             would stand inside the room's boxes)",
+            args.scene
+        ))
+        .into());
+    }
+    let start = StreetStart {
+        from_rest: args.from_rest,
+        start_x_m: args.start_x_m,
+    };
+    let start_epoch_ns = realtime_ns();
+    let started = Instant::now();
+    let mut written = Vec::new();
+    for sensor in &rig.sensors {
+        let simulator =
+            lidarflow_sim::rig_simulator(sensor, scene, args.seed, args.rpm, start_epoch_ns, start)
+                .map_err(|e| ConfigError(format!("--rig {name}, sensor {}: {e}", sensor.name)))?;
+        let dir = args.out.join(&sensor.name);
+        let packets = match simulator {
+            RigSimulator::Vlp16(mut sim) => write_vlp16(&dir, &mut sim, args.seconds)?,
+            RigSimulator::Ouster(mut sim) => write_ouster(&dir, &mut sim, args.seconds)?,
+        };
+        written.push(format!(
+            "{}/ ({} {packets} packets)",
+            sensor.name,
+            sensor.model.name()
+        ));
+    }
+    let (_, base) = lidarflow_sim::rig_scene_and_base_trajectory(scene, args.seed, start);
+    let mut tum = create(&args.out, "trajectory.tum")?;
+    writeln!(tum, "{}", lidarflow_sim::TUM_HEADER)?;
+    let step_ns = 1_000_000_000 / BASE_TRAJECTORY_RATE_HZ;
+    let end_ns = start_epoch_ns + (args.seconds * 1e9) as u64;
+    for time_ns in (start_epoch_ns..=end_ns).step_by(step_ns as usize) {
+        let pose = base.pose_at((time_ns - start_epoch_ns) as f64 * 1e-9);
+        lidarflow_sim::write_tum_pose(&mut tum, time_ns, &pose)?;
+    }
+    tum.flush()?;
+    let mut toml = create(&args.out, "rig.toml")?;
+    toml.write_all(rig_toml(&rig, args).as_bytes())?;
+    toml.flush()?;
     println!(
-        "simulated {:.1} s of {} with an {} {}: {packets} lidar packets in {:.1} s -> {}/capture.pcap, metadata.json, trajectory.tum",
+        "simulated {:.1} s of {} with rig {name} in {:.1} s -> {}/: {}, trajectory.tum (robot base), rig.toml (mounts)",
         args.seconds,
         args.scene,
-        args.model,
-        args.mode,
         started.elapsed().as_secs_f64(),
-        args.out.display()
+        args.out.display(),
+        written.join(", ")
     );
     Ok(ExitCode::SUCCESS)
+}
+
+/// rig.toml: the rig's sensors as graph nodes (kind, model, the capture in the sensor's
+/// folder, metadata, and `mount` in the graph syntax), paths relative to the file; a
+/// graph `lidarflow check` reads, whose nodes a graph can copy.
+fn rig_toml(rig: &Rig, args: &SimArgs) -> String {
+    let mut out = format!(
+        "# Written by `lidarflow sim --rig {} --scene {} --seconds {} --seed {}`.\n\
+         # Each sensor of the rig as a graph node, with its mount on the robot: decoded with\n\
+         # it, a sensor's points are in the robot's base frame (origin on the road under the\n\
+         # drive's path, x forward, y left, z up; REP 103), whose path in the world is\n\
+         # trajectory.tum beside this file. Each sensor's folder holds its own path\n\
+         # (trajectory.tum, world_from_sensor). Paths here are relative to this file.\n\
+         name = \"rig-{}\"\n",
+        rig.name, args.scene, args.seconds, args.seed, rig.name
+    );
+    for sensor in &rig.sensors {
+        let name = &sensor.name;
+        out.push_str(&format!("\n[nodes.{name}]\n"));
+        match sensor.model {
+            RigModel::Vlp16 => out.push_str(&format!(
+                "kind = \"velodyne\"\nmodel = \"VLP-16\"\nsource = \"pcap://{name}/capture.pcap\"\n"
+            )),
+            RigModel::Ouster { .. } => out.push_str(&format!(
+                "kind = \"ouster\"\nsource = \"pcap://{name}/capture.pcap\"\nmetadata = \"{name}/metadata.json\"\n"
+            )),
+        }
+        out.push_str(&sensor.mount_toml());
+        out.push('\n');
+    }
+    out
 }
 
 /// The layout of an Ouster `model` (`OS1128`: upper case, separators removed) in
