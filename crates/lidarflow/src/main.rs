@@ -61,7 +61,8 @@ enum Command {
     Replay(capture::ReplayArgs),
     /// Decode a capture to one binary PCD file per frame, with a summary.
     Export(export::ExportArgs),
-    /// Simulate a VLP-16 or OS1-64 drive: a pcap capture plus the ground truth.
+    /// Simulate a VLP-16 or Ouster drive (or a rig of both on one car): pcap captures
+    /// plus the ground truth.
     Sim(simulate::SimArgs),
     /// Score a trajectory against its ground truth: ATE (RMSE) and RPE (% over 10 m).
     EvalTraj(eval_traj::EvalTrajArgs),
