@@ -333,3 +333,28 @@ fn rig_simulators_share_the_drive_and_the_clock_and_ride_their_mounts() {
     let at = base.pose_at(1.0).position_m;
     assert!((at[2] - STREET_ROAD.height_m(at[0], at[1])).abs() < 1e-9);
 }
+
+#[test]
+fn a_mount_that_is_not_finite_is_refused() {
+    let (scene, base) = base();
+    let bad = Some(lidarflow_sim::Pose {
+        position_m: [0.0, f64::NAN, 1.0],
+        ..lidarflow_sim::Pose::default()
+    });
+    let vlp16 = Vlp16Config {
+        base_from_sensor: bad,
+        ..Vlp16Config::default()
+    };
+    assert_eq!(
+        PacketSimulator::new(scene.clone(), base, vlp16).err(),
+        Some(lidarflow_sim::ConfigError::BaseFromSensor)
+    );
+    let ouster = OusterConfig {
+        base_from_sensor: bad,
+        ..OusterConfig::default()
+    };
+    assert_eq!(
+        OusterSimulator::new(scene, base, ouster).err(),
+        Some(lidarflow_sim::OusterConfigError::BaseFromSensor)
+    );
+}
