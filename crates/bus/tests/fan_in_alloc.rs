@@ -70,7 +70,9 @@ fn a_two_input_wait_allocates_nothing_per_wake_up() {
                 ..FrameHeader::default()
             };
             let start = ALLOCATIONS.load(Ordering::Relaxed);
-            publishers[which].publish_slice(&header, 1, &points).unwrap();
+            publishers[which]
+                .publish_slice(&header, 1, &points)
+                .unwrap();
             let published = ALLOCATIONS.load(Ordering::Relaxed);
             any.wait(Duration::from_millis(100)).unwrap();
             let mut got = 0;
@@ -96,7 +98,10 @@ fn a_two_input_wait_allocates_nothing_per_wake_up() {
     })
     .unwrap();
     assert_eq!(frames, 1000, "every frame of both inputs was received");
-    assert_eq!(receiving, 0, "allocations waiting on two inputs for 1000 frames");
+    assert_eq!(
+        receiving, 0,
+        "allocations waiting on two inputs for 1000 frames"
+    );
     assert_eq!(
         publishing, 1000,
         "allocations publishing 1000 frames: iceoryx2's one per loan, none of ours"

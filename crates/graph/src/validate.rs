@@ -664,6 +664,7 @@ impl<'s> Checker<'s> {
                     ),
                 );
             }
+            node.inputs.clear(); // `inputs` alone says what it reads
             self.inputs(&mut node, inputs_key, value, &at);
         }
         let reads = input_entry.is_some() || inputs_entry.is_some();

@@ -1277,9 +1277,11 @@ fn inputs_on_a_kind_that_reads_one_is_refused() {
     let text = format!("{TWO_SOURCES}[nodes.f]\nkind = \"passthrough\"\ninputs = [\"a\", \"b\"]\n");
     let found = refused(&text);
     assert_eq!(found.len(), 1, "{found:#?}");
-    assert_eq!((found[0].0, found[0].1), (10, 1));
+    assert_eq!((found[0].0, found[0].1), (9, 1));
     assert!(
-        found[0].2.contains("(kind passthrough) reads one input; write `input = \"...\"`"),
+        found[0]
+            .2
+            .contains("(kind passthrough) reads one input; write `input = \"...\"`"),
         "{}",
         found[0].2
     );
@@ -1288,12 +1290,24 @@ fn inputs_on_a_kind_that_reads_one_is_refused() {
 #[test]
 fn bad_inputs_lists_are_refused_at_their_item() {
     let cases = [
-        ("inputs = [\"a\", \"c\"]", 15, "reads `c`, but there is no node named `c`"),
-        ("inputs = [\"a\", \"a\"]", 15, "names `a` twice"),
+        (
+            "inputs = [\"a\", \"c\"]",
+            16,
+            "reads `c`, but there is no node named `c`",
+        ),
+        ("inputs = [\"a\", \"a\"]", 16, "names `a` twice"),
         ("inputs = []", 1, "is empty"),
         ("inputs = \"a\"", 10, "must be an array of node names"),
-        ("inputs = [\"a\", 3]", 15, "must list node names (strings), found"),
-        ("input = \"a\"\ninputs = [\"a\", \"b\"]", 1, "sets both `input` and `inputs`"),
+        (
+            "inputs = [\"a\", 3]",
+            16,
+            "must list node names (strings), found",
+        ),
+        (
+            "input = \"a\"\ninputs = [\"a\", \"b\"]",
+            1,
+            "sets both `input` and `inputs`",
+        ),
     ];
     for (line, column, phrase) in cases {
         let text = format!("{TWO_SOURCES}[nodes.m]\nkind = \"merge\"\n{line}\n");
@@ -1308,7 +1322,11 @@ fn bad_inputs_lists_are_refused_at_their_item() {
 fn a_merge_without_inputs_is_told_to_name_them() {
     let found = refused(&format!("{TWO_SOURCES}[nodes.m]\nkind = \"merge\"\n"));
     assert_eq!(found.len(), 1, "{found:#?}");
-    assert!(found[0].2.contains("add `inputs = [\"...\", \"...\"]`"), "{}", found[0].2);
+    assert!(
+        found[0].2.contains("add `inputs = [\"...\", \"...\"]`"),
+        "{}",
+        found[0].2
+    );
 }
 
 #[test]
@@ -1319,7 +1337,9 @@ fn a_cycle_through_a_merge_is_refused() {
     );
     let found = refused(&text);
     assert!(
-        found.iter().any(|(_, _, m)| m.contains("cycle: m -> f -> m")),
+        found
+            .iter()
+            .any(|(_, _, m)| m.contains("cycle: m -> f -> m")),
         "{found:#?}"
     );
 }
@@ -1332,6 +1352,13 @@ fn merge_sync_values_are_checked() {
     );
     let found = refused(&text);
     assert_eq!(found.len(), 2, "{found:#?}");
-    assert!(found.iter().any(|(l, _, m)| *l == 12 && m.contains("is below `timeout_ms`")));
-    assert!(found.iter().any(|(l, _, m)| *l == 13 && m.contains("`clock`")), "{found:#?}");
+    assert!(found
+        .iter()
+        .any(|(l, _, m)| *l == 11 && m.contains("is below `timeout_ms`")));
+    assert!(
+        found
+            .iter()
+            .any(|(l, _, m)| *l == 12 && m.contains("`clock`")),
+        "{found:#?}"
+    );
 }

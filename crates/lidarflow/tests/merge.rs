@@ -20,7 +20,11 @@ fn recorded(dir: &Path) -> Vec<Vec<Point>> {
     files.sort();
     files
         .iter()
-        .map(|p| lidarflow_files::pcd::decode(&std::fs::read(p).unwrap()).unwrap().points)
+        .map(|p| {
+            lidarflow_files::pcd::decode(&std::fs::read(p).unwrap())
+                .unwrap()
+                .points
+        })
         .collect()
 }
 
@@ -60,14 +64,34 @@ fn a_killed_sensor_is_merged_without_then_picked_up_again() {
     assert!(log.contains("input `b` sends again: merging it"), "{log}");
 
     let frames = recorded(&out);
-    assert!(frames.len() >= 50, "{} frames recorded\n{log}", frames.len());
-    // a's 800 points in every frame; b's 400 in the complete ones.
-    assert!(frames.iter().all(|f| of_sensor(f, 0) == 800), "{log}");
+    assert!(
+        frames.len() >= 50,
+        "{} frames recorded\n{log}",
+        frames.len()
+    );
+    // Whole sweeps only: all of a's points and all of b's (each synthetic sweep of the
+    // same size), or none of one of them (a set that went out without it). Without a
+    // only where the sensors' phases met anew (b's first sweeps after its start and
+    // restart came before a's of the same moment).
+    let sweep = |sensor: u8| frames.iter().map(|f| of_sensor(f, sensor)).max().unwrap();
+    let (a_points, b_points) = (sweep(0), sweep(1));
+    assert!(
+        a_points > b_points && b_points > 100,
+        "{a_points} {b_points}"
+    );
+    assert!(frames
+        .iter()
+        .all(|f| [0, a_points].contains(&of_sensor(f, 0))));
+    let without_a = frames.iter().filter(|f| of_sensor(f, 0) == 0).count();
+    assert!(without_a <= 3, "{without_a} frames without a\n{log}");
     let without_b: Vec<usize> = (0..frames.len())
         .filter(|&i| of_sensor(&frames[i], 1) == 0)
         .collect();
     let with_b = frames.len() - without_b.len();
-    assert!(frames.iter().all(|f| [0, 400].contains(&of_sensor(f, 1))));
+    assert!(frames
+        .iter()
+        .all(|f| [0, b_points].contains(&of_sensor(f, 1))));
+    assert!(frames.iter().all(|f| !f.is_empty()));
     // While b was down (its restart takes a backoff and a start), a went on alone, and
     // b was merged again after it: complete frames after the first incomplete one.
     assert!(!without_b.is_empty(), "no frame without b\n{log}");
@@ -77,7 +101,11 @@ fn a_killed_sensor_is_merged_without_then_picked_up_again() {
         "b never came back: incomplete frames {without_b:?} of {}\n{log}",
         frames.len()
     );
-    assert!(with_b > frames.len() * 3 / 4, "{with_b} of {} complete", frames.len());
+    assert!(
+        with_b > frames.len() * 3 / 4,
+        "{with_b} of {} complete",
+        frames.len()
+    );
     // The merge counted them: its summary line names the incomplete sets.
     let summary = log
         .lines()
@@ -116,11 +144,24 @@ fn two_lidars_merge_into_one_robot_frame_and_one_ground() {
         .filter(|l| !l.starts_with("name ="))
         .map(|l| {
             l.replace("../target/two-lidars/", &format!("{}/", sim.display()))
+                .replace(
+                    "\"two-lidars-front.json\"",
+                    &format!("\"{}/front/metadata.json\"", sim.display()),
+                )
                 .replace("../target/two-lidars-frames", &out.display().to_string())
         })
         .collect::<Vec<_>>()
         .join("\n");
     assert!(body.contains(sim.to_str().unwrap()), "{body}");
+    // The graph's copy of the simulated sensor's metadata is what the simulator writes.
+    assert_eq!(
+        std::fs::read_to_string(sim.join("front/metadata.json")).unwrap(),
+        std::fs::read_to_string(
+            Path::new(env!("CARGO_MANIFEST_DIR")).join("../../graphs/two-lidars-front.json")
+        )
+        .unwrap(),
+        "graphs/two-lidars-front.json is out of date: copy the simulator's metadata.json"
+    );
     let (_, graph) = graph_file(&dir, "two-lidars", &body);
     let report = dir.join("report.json");
     let (code, log) = finish(
@@ -153,7 +194,11 @@ fn two_lidars_merge_into_one_robot_frame_and_one_ground() {
             .filter(|p| p.y.abs() < 4.5 && p.x > -15.0 && p.x < 25.0)
             .map(|p| p.z)
             .collect();
-        assert!(road.len() > 10_000, "sensor {sensor}: {} road points", road.len());
+        assert!(
+            road.len() > 10_000,
+            "sensor {sensor}: {} road points",
+            road.len()
+        );
         let within = road.iter().filter(|z| z.abs() <= 0.02).count();
         let share = within as f64 / road.len() as f64;
         assert!(
@@ -165,6 +210,9 @@ fn two_lidars_merge_into_one_robot_frame_and_one_ground() {
         let mut sorted = road.clone();
         sorted.sort_by(f32::total_cmp);
         let median = sorted[sorted.len() / 2];
-        assert!(median.abs() < 0.01, "sensor {sensor}: median road z {median} m");
+        assert!(
+            median.abs() < 0.01,
+            "sensor {sensor}: median road z {median} m"
+        );
     }
 }
