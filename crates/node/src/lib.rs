@@ -5,7 +5,8 @@
 //! [`NodeSpec`] (its topics, budgets and buffer), its [`Context`] (the iceoryx2 node,
 //! the output publisher behind the `ready` handshake, the stats the launcher shows,
 //! rate-limited logs, stop requests that are never lost), and the consumer loop
-//! ([`consume`]) that hands each input frame to the stage in place, in shared memory.
+//! ([`consume`]) that hands each input frame to the stage in place, in shared memory
+//! ([`run_join`] for a stage that reads several inputs, a [`Join`]).
 //! The built-in node kinds of the `lidarflow` binary run on it, and so can a program
 //! of your own.
 
