@@ -201,6 +201,36 @@ pub fn subscribe(args: &SubscribeArgs, mut recorder: Recorder) -> Result<ChildRe
             }
             "iceoryx2 WaitSet (listener attached), then receive()"
         }
+        Mode::Fanin => {
+            // A merge node's wait: the measured topic and a second input that stays
+            // idle (no publisher), both listeners in one select(2).
+            let idle = self::spec(&args.graph, &format!("{}-idle", args.endpoint), 1);
+            let subscribers = vec![
+                subscriber,
+                FrameSubscriber::create(&node, &idle, SUBSCRIBER_BUFFER)?,
+            ];
+            say_ready()?;
+            lidarflow_bus::with_any_input(&subscribers, |any| -> Result<()> {
+                'frames: loop {
+                    any.wait(WAIT_SLICE)?;
+                    for input in any.subscribers() {
+                        while let Some(received) = input.receive()? {
+                            let now_ns = monotonic_ns();
+                            last_frame = Instant::now();
+                            let sequence = handle(&received, now_ns, points, &mut recorder);
+                            if recorder.is_last(sequence) {
+                                break 'frames;
+                            }
+                        }
+                    }
+                    if last_frame.elapsed() > IDLE_TIMEOUT {
+                        break;
+                    }
+                }
+                Ok(())
+            })??;
+            "lidarflow_bus::AnyInput over two inputs (one idle), then receive() on each"
+        }
         Mode::Poll => {
             // The event listener is never read: iceoryx2 then sends it one datagram and
             // skips the syscall for every later notify, as a polling design would.

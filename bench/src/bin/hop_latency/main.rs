@@ -75,8 +75,12 @@ struct BenchArgs {
     /// Transports to measure, comma separated.
     #[arg(long, value_delimiter = ',', default_value = "iceoryx2,socket")]
     transports: Vec<Transport>,
-    /// Subscriber modes, comma separated (`waitset` is iceoryx2 only).
-    #[arg(long, value_delimiter = ',', default_value = "sleep,waitset,poll")]
+    /// Subscriber modes, comma separated (`waitset` and `fanin` are iceoryx2 only).
+    #[arg(
+        long,
+        value_delimiter = ',',
+        default_value = "sleep,waitset,fanin,poll"
+    )]
     modes: Vec<Mode>,
     /// Also write the results as JSON to this file.
     #[arg(long)]
@@ -135,6 +139,10 @@ enum Mode {
     Sleep,
     /// Block in an iceoryx2 `WaitSet` with the event listener attached (iceoryx2 only).
     Waitset,
+    /// Block in lidarflow's fan-in wait (`lidarflow_bus::AnyInput`: one select(2) over
+    /// two inputs' listeners, the second input idle), as a `merge` node waits
+    /// (iceoryx2 only): the cost of a two-input node against `sleep`'s one input.
+    Fanin,
     /// Busy-loop: iceoryx2 `receive()`, socket a nonblocking `read` loop.
     Poll,
 }
@@ -153,6 +161,7 @@ impl Mode {
         match self {
             Mode::Sleep => "sleep",
             Mode::Waitset => "waitset",
+            Mode::Fanin => "fanin",
             Mode::Poll => "poll",
         }
     }
@@ -198,7 +207,7 @@ fn run_bench(args: &BenchArgs) -> Result<()> {
     for &points in &args.sizes {
         for &transport in &args.transports {
             for &mode in &args.modes {
-                if transport == Transport::Socket && mode == Mode::Waitset {
+                if transport == Transport::Socket && matches!(mode, Mode::Waitset | Mode::Fanin) {
                     continue;
                 }
                 cases.push(Case {

@@ -146,7 +146,7 @@ pub fn ratios(rows: &[Row]) -> Vec<Ratio> {
     let mut out = Vec::new();
     for ice in rows.iter().filter(|r| r.transport == Transport::Iceoryx2) {
         let socket_mode = match ice.mode {
-            Mode::Waitset => Mode::Sleep,
+            Mode::Waitset | Mode::Fanin => Mode::Sleep,
             other => other,
         };
         if let Some(socket) = find(rows, Transport::Socket, socket_mode, ice.points) {
@@ -217,12 +217,40 @@ pub fn markdown(rows: &[Row]) -> String {
         for r in &ratios {
             let mode = match r.mode {
                 Mode::Waitset => "waitset (socket: sleep)",
+                Mode::Fanin => "fanin (socket: sleep)",
                 other => other.name(),
             };
             let _ = writeln!(
                 out,
                 "| {} | {} | {:.1}x | {:.1}x | {:.1}x | {:.1}x |",
                 r.points, mode, r.total_p50, r.total_p99, r.hop_p50, r.hop_p99
+            );
+        }
+    }
+    let two_inputs: Vec<(&Row, &Row)> = rows
+        .iter()
+        .filter(|r| r.transport == Transport::Iceoryx2 && r.mode == Mode::Fanin)
+        .filter_map(|fanin| {
+            find(rows, Transport::Iceoryx2, Mode::Sleep, fanin.points).map(|one| (fanin, one))
+        })
+        .collect();
+    if !two_inputs.is_empty() {
+        let _ = writeln!(out);
+        let _ = writeln!(
+            out,
+            "two-input node (fanin) / one-input node (sleep), iceoryx2 (1.0x = the same):"
+        );
+        let _ = writeln!(out);
+        let _ = writeln!(out, "| points | hop p50 | hop p99 | hop max |");
+        let _ = writeln!(out, "|---:|---:|---:|---:|");
+        for (fanin, one) in two_inputs {
+            let _ = writeln!(
+                out,
+                "| {} | {:.2}x | {:.2}x | {:.2}x |",
+                fanin.points,
+                fanin.hop.p50_us / one.hop.p50_us,
+                fanin.hop.p99_us / one.hop.p99_us,
+                fanin.hop.max_us / one.hop.max_us
             );
         }
     }
