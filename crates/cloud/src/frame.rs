@@ -82,12 +82,21 @@ pub mod frame_flags {
     pub const PARTIAL: u32 = 1;
     /// A merge sent it without one or more of its inputs (late or dead sensors).
     pub const INCOMPLETE: u32 = 2;
+    /// Its points are in the robot's frame (its source has a `mount`, or a merge of
+    /// such sources); without it they are in the frame of the sensor that made them,
+    /// the source node of `stages[0]`.
+    pub const ROBOT_FRAME: u32 = 4;
 }
 
 impl FrameHeader {
     /// True when the source flagged the frame [`frame_flags::PARTIAL`].
     pub fn is_partial(&self) -> bool {
         self.flags & frame_flags::PARTIAL != 0
+    }
+
+    /// True when the points are in the robot frame ([`frame_flags::ROBOT_FRAME`]).
+    pub fn in_robot_frame(&self) -> bool {
+        self.flags & frame_flags::ROBOT_FRAME != 0
     }
 
     /// True when a merge flagged the frame [`frame_flags::INCOMPLETE`].

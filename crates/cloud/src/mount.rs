@@ -102,6 +102,55 @@ impl Mount {
         ]
     }
 
+    /// The rotation as a unit quaternion `[x, y, z, w]` with `w >= 0` (Shepperd's
+    /// method: from the largest of the four squared components, so no division by a
+    /// small number), for transforms that carry quaternions (Foxglove, tf2).
+    pub fn quaternion_xyzw(&self) -> [f64; 4] {
+        let r = self.rotation.map(|row| row.map(f64::from));
+        let trace = r[0][0] + r[1][1] + r[2][2];
+        let q = if trace > 0.0 {
+            let s = (trace + 1.0).sqrt() * 2.0;
+            [
+                (r[2][1] - r[1][2]) / s,
+                (r[0][2] - r[2][0]) / s,
+                (r[1][0] - r[0][1]) / s,
+                s / 4.0,
+            ]
+        } else if r[0][0] > r[1][1] && r[0][0] > r[2][2] {
+            let s = (1.0 + r[0][0] - r[1][1] - r[2][2]).sqrt() * 2.0;
+            [
+                s / 4.0,
+                (r[0][1] + r[1][0]) / s,
+                (r[0][2] + r[2][0]) / s,
+                (r[2][1] - r[1][2]) / s,
+            ]
+        } else if r[1][1] > r[2][2] {
+            let s = (1.0 + r[1][1] - r[0][0] - r[2][2]).sqrt() * 2.0;
+            [
+                (r[0][1] + r[1][0]) / s,
+                s / 4.0,
+                (r[1][2] + r[2][1]) / s,
+                (r[0][2] - r[2][0]) / s,
+            ]
+        } else {
+            let s = (1.0 + r[2][2] - r[0][0] - r[1][1]).sqrt() * 2.0;
+            [
+                (r[0][2] + r[2][0]) / s,
+                (r[1][2] + r[2][1]) / s,
+                s / 4.0,
+                (r[1][0] - r[0][1]) / s,
+            ]
+        };
+        let norm = q
+            .iter()
+            .map(|c| c * c)
+            .sum::<f64>()
+            .sqrt()
+            .max(f64::MIN_POSITIVE);
+        let sign = if q[3] < 0.0 { -1.0 } else { 1.0 };
+        q.map(|c| sign * c / norm)
+    }
+
     /// Moves `point` from the sensor's frame into the robot's.
     #[inline]
     pub fn apply(&self, point: &mut Point) {
@@ -116,6 +165,37 @@ mod tests {
 
     fn close(a: [f32; 3], b: [f32; 3]) -> bool {
         a.iter().zip(&b).all(|(x, y)| (x - y).abs() < 1e-6)
+    }
+
+    #[test]
+    fn the_quaternion_of_a_rotation_gives_the_same_rotation_back() {
+        // Every branch of Shepperd's method: small angles (trace > 0) and half turns
+        // about each axis (the largest diagonal term on x, y or z).
+        let cases = [
+            [10.0, -20.0, 30.0],
+            [180.0, 0.0, 0.0],
+            [0.0, 180.0, 0.0],
+            [0.0, 0.0, 180.0],
+            [170.0, 5.0, -100.0],
+            [0.0, 5.0, 0.0],
+        ];
+        for rpy in cases {
+            let m = Mount::from_rpy_deg(rpy, [1.0, 2.0, 3.0]);
+            let q = m.quaternion_xyzw();
+            let norm: f64 = q.iter().map(|c| c * c).sum();
+            assert!((norm - 1.0).abs() < 1e-6 && q[3] >= 0.0, "{rpy:?}: {q:?}");
+            let back = Mount::from_quaternion_xyzw(q, [1.0, 2.0, 3.0]).unwrap();
+            for v in [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.3, -0.2, 0.9]] {
+                let (a, b) = (m.apply_xyz(v), back.apply_xyz(v));
+                assert!(
+                    a.iter().zip(&b).all(|(x, y)| (x - y).abs() < 1e-5),
+                    "{rpy:?}: {a:?} vs {b:?}"
+                );
+            }
+        }
+        // 5 degrees of pitch: sin(2.5°) on y.
+        let q = Mount::from_rpy_deg([0.0, 5.0, 0.0], [0.0; 3]).quaternion_xyzw();
+        assert!((q[1] - 2.5f64.to_radians().sin()).abs() < 1e-6, "{q:?}");
     }
 
     #[test]

@@ -8,7 +8,10 @@
 //! nothing once the buffers have grown to the largest frame.
 //!
 //! Frame ids: points and boxes are in the sensor frame (`frame_id`, `"sensor"` unless the
-//! node sets it, see `lidarflow-graph`); poses are `map_from_sensor` in [`MAP_FRAME_ID`]. Timestamps are the
+//! node sets it, see `lidarflow-graph`), or in the robot frame (`robot_frame_id`) when the
+//! frame's header says so (its sensors' `mount`s); poses are `map_from_sensor` in
+//! [`MAP_FRAME_ID`]. [`MountEncoder`] writes the mounts themselves, robot -> sensor, as
+//! `foxglove.FrameTransforms` on [`MOUNTS_TOPIC`]. Timestamps are the
 //! frame's sensor time of its last point (`FrameHeader::last_point_ns`), the time the
 //! mapper's pose refers to, so Foxglove finds the exact transform for each cloud.
 //!
@@ -16,11 +19,12 @@
 //! bytes; the sockets live in the `lidarflow` binary.
 
 use foxglove::messages::{
-    packed_element_field::NumericType, Color, CubePrimitive, FrameTransform, PackedElementField,
-    PointCloud, Pose, PosesInFrame, Quaternion, SceneEntity, SceneUpdate, Timestamp, Vector3,
+    packed_element_field::NumericType, Color, CubePrimitive, FrameTransform, FrameTransforms,
+    PackedElementField, PointCloud, Pose, PosesInFrame, Quaternion, SceneEntity, SceneUpdate,
+    Timestamp, Vector3,
 };
 use foxglove::Encode;
-use lidarflow_cloud::{ClusterBox, FrameHeader, FramePose, Point};
+use lidarflow_cloud::{ClusterBox, FrameHeader, FramePose, Mount, Point};
 
 pub mod ws;
 
@@ -54,6 +58,8 @@ pub enum MessageKind {
     FrameTransform,
     /// `foxglove.PosesInFrame`: the trajectory so far.
     PosesInFrame,
+    /// `foxglove.FrameTransforms`: the sensors' mounts, robot -> each sensor.
+    FrameTransforms,
 }
 
 /// The message encoding of every channel: protobuf.
@@ -67,6 +73,7 @@ impl MessageKind {
             MessageKind::SceneUpdate => SceneUpdate::get_schema(),
             MessageKind::FrameTransform => FrameTransform::get_schema(),
             MessageKind::PosesInFrame => PosesInFrame::get_schema(),
+            MessageKind::FrameTransforms => FrameTransforms::get_schema(),
         };
         // The SDK gives every well-known message type its schema; an empty one would be
         // refused by the viewer, not crash anything here.
@@ -91,6 +98,7 @@ impl MessageKind {
             MessageKind::SceneUpdate => "foxglove.SceneUpdate",
             MessageKind::FrameTransform => "foxglove.FrameTransform",
             MessageKind::PosesInFrame => "foxglove.PosesInFrame",
+            MessageKind::FrameTransforms => "foxglove.FrameTransforms",
         }
     }
 }
@@ -104,9 +112,9 @@ pub fn timestamp(ns: u64) -> Timestamp {
 /// Bytes per point in a [`PointCloud`]'s data: a [`Point`], field for field.
 pub const POINT_STRIDE: usize = Point::WIRE_BYTES;
 
-/// The point fields a cloud carries: every field of [`Point`] but `reserved`, at the
-/// same offsets (little-endian), so Foxglove can colour by `intensity`, `label`,
-/// `cluster`, `ring` or `time_offset_ns`.
+/// The point fields a cloud carries: every field of [`Point`], at the same offsets
+/// (little-endian), so Foxglove can colour by `intensity`, `label`, `cluster`, `ring`,
+/// `time_offset_ns` or `sensor` (which input of a merge).
 pub fn point_fields() -> Vec<PackedElementField> {
     let field = |name: &str, offset: usize, numeric: NumericType| PackedElementField {
         name: name.to_string(),
@@ -147,6 +155,11 @@ pub fn point_fields() -> Vec<PackedElementField> {
             std::mem::offset_of!(Point, label),
             NumericType::Uint8,
         ),
+        field(
+            "sensor",
+            std::mem::offset_of!(Point, sensor),
+            NumericType::Uint8,
+        ),
     ]
 }
 
@@ -167,12 +180,19 @@ fn put_varint(out: &mut Vec<u8>, mut value: u64) {
 pub struct PointCloudEncoder {
     /// Everything but the data, reused; `data` stays empty (it is appended by hand).
     message: PointCloud,
+    /// The frame id of frames in their sensor's frame, and of frames in the robot's
+    /// ([`FrameHeader::in_robot_frame`]); `message.frame_id` holds one of the two.
+    sensor_frame_id: String,
+    robot_frame_id: String,
 }
 
 impl PointCloudEncoder {
-    /// An encoder for clouds in `frame_id`.
-    pub fn new(frame_id: &str) -> Self {
+    /// An encoder for clouds in `frame_id`, or in `robot_frame_id` for frames whose
+    /// header says their points are in the robot frame (a source's `mount`).
+    pub fn new(frame_id: &str, robot_frame_id: &str) -> Self {
         Self {
+            sensor_frame_id: frame_id.to_string(),
+            robot_frame_id: robot_frame_id.to_string(),
             message: PointCloud {
                 timestamp: None,
                 frame_id: frame_id.to_string(),
@@ -192,6 +212,15 @@ impl PointCloudEncoder {
     pub fn encode(&mut self, header: &FrameHeader, points: &[Point], out: &mut Vec<u8>) {
         out.clear();
         self.message.timestamp = Some(timestamp(header.last_point_ns));
+        let frame_id = if header.in_robot_frame() {
+            &self.robot_frame_id
+        } else {
+            &self.sensor_frame_id
+        };
+        if self.message.frame_id != *frame_id {
+            // Reuses the string's room: no allocation once both ids have been seen.
+            self.message.frame_id.clone_from(frame_id);
+        }
         encode_into(&self.message, out);
         let data_len = points.len() * POINT_STRIDE;
         out.reserve(data_len + 11);
@@ -388,6 +417,60 @@ impl PoseEncoder {
 /// The topic of the transform tree: `/tf`, Foxglove's and ROS's usual name.
 pub const TRANSFORMS_TOPIC: &str = "/tf";
 
+/// The topic of the sensors' mounts (robot -> sensor, fixed): `/tf_static`, ROS's name.
+pub const MOUNTS_TOPIC: &str = "/tf_static";
+
+/// Encodes the sensors' mounts as one `foxglove.FrameTransforms`: for each mounted
+/// sensor, the transform from the robot frame (the parent) to the sensor's frame (the
+/// child, named after its node), so Foxglove can place a sensor-frame cloud on the
+/// robot, or draw the sensors' axes on it.
+#[derive(Debug, Clone)]
+pub struct MountEncoder {
+    message: FrameTransforms,
+}
+
+impl MountEncoder {
+    /// An encoder of `mounts` (sensor frame id, its mount) under `robot_frame_id`.
+    pub fn new(robot_frame_id: &str, mounts: &[(String, Mount)]) -> Self {
+        let transforms = mounts
+            .iter()
+            .map(|(sensor, mount)| {
+                let [x, y, z] = mount.translation_m.map(f64::from);
+                let [qx, qy, qz, qw] = mount.quaternion_xyzw();
+                FrameTransform {
+                    timestamp: None,
+                    parent_frame_id: robot_frame_id.to_string(),
+                    child_frame_id: sensor.clone(),
+                    translation: Some(Vector3 { x, y, z }),
+                    rotation: Some(Quaternion {
+                        x: qx,
+                        y: qy,
+                        z: qz,
+                        w: qw,
+                    }),
+                }
+            })
+            .collect();
+        Self {
+            message: FrameTransforms { transforms },
+        }
+    }
+
+    /// True when there is no mount to send.
+    pub fn is_empty(&self) -> bool {
+        self.message.transforms.is_empty()
+    }
+
+    /// Writes the mounts stamped `stamp_ns` into `out` (cleared first).
+    pub fn encode(&mut self, stamp_ns: u64, out: &mut Vec<u8>) {
+        out.clear();
+        for transform in &mut self.message.transforms {
+            transform.timestamp = Some(timestamp(stamp_ns));
+        }
+        encode_into(&self.message, out);
+    }
+}
+
 /// The topic of node `node`'s points: `/{node}/points`.
 pub fn points_topic(node: &str) -> String {
     format!("/{node}/points")
@@ -437,7 +520,7 @@ mod tests {
     fn a_cloud_decodes_with_the_sdk_to_the_points_it_was_given() {
         let (header, points) = frame();
         let mut out = Vec::new();
-        PointCloudEncoder::new("sensor").encode(&header, &points, &mut out);
+        PointCloudEncoder::new("sensor", "base_link").encode(&header, &points, &mut out);
         let cloud = PointCloud::decode(out.as_slice()).unwrap();
         assert_eq!(cloud.frame_id, "sensor");
         assert_eq!(cloud.point_stride, 24);
@@ -468,10 +551,55 @@ mod tests {
     fn an_empty_frame_is_a_cloud_of_no_points() {
         let (header, _) = frame();
         let mut out = Vec::new();
-        PointCloudEncoder::new("sensor").encode(&header, &[], &mut out);
+        PointCloudEncoder::new("sensor", "base_link").encode(&header, &[], &mut out);
         let cloud = PointCloud::decode(out.as_slice()).unwrap();
         assert!(cloud.data.is_empty());
-        assert_eq!(cloud.fields.len(), 9);
+        assert_eq!(cloud.fields.len(), 10);
+    }
+
+    #[test]
+    fn a_cloud_in_the_robot_frame_is_named_so_and_the_mounts_decode() {
+        let (mut header, points) = frame();
+        let mut encoder = PointCloudEncoder::new("sensor", "base_link");
+        let mut out = Vec::new();
+        let frame_id = |out: &Vec<u8>| PointCloud::decode(out.as_slice()).unwrap().frame_id;
+        header.flags |= lidarflow_cloud::frame_flags::ROBOT_FRAME;
+        encoder.encode(&header, &points, &mut out);
+        assert_eq!(frame_id(&out), "base_link");
+        header.flags = 0;
+        encoder.encode(&header, &points, &mut out);
+        assert_eq!(frame_id(&out), "sensor");
+
+        let roof = Mount::from_rpy_deg([0.0, 0.0, 90.0], [0.0, 0.0, 1.9]);
+        let front = Mount::from_rpy_deg([0.0, 5.0, 0.0], [3.6, 0.0, 0.6]);
+        let mounts = vec![("roof".to_string(), roof), ("front".to_string(), front)];
+        let mut encoder = MountEncoder::new("base_link", &mounts);
+        encoder.encode(1_700_000_000_123_456_789, &mut out);
+        let tfs = FrameTransforms::decode(out.as_slice()).unwrap().transforms;
+        assert_eq!(tfs.len(), 2);
+        for (tf, (name, mount)) in tfs.iter().zip(&mounts) {
+            assert_eq!(
+                (tf.parent_frame_id.as_str(), tf.child_frame_id.as_str()),
+                ("base_link", name.as_str())
+            );
+            assert_eq!(
+                tf.timestamp.unwrap().total_nanos(),
+                1_700_000_000_123_456_789
+            );
+            let t = tf.translation.unwrap();
+            assert_eq!([t.x, t.y, t.z], mount.translation_m.map(f64::from));
+            // The quaternion turns sensor axes as the mount does: x of the roof sensor
+            // (yaw 90) is the robot's y.
+            let q = tf.rotation.unwrap();
+            let back = Mount::from_quaternion_xyzw([q.x, q.y, q.z, q.w], [0.0; 3]).unwrap();
+            let v = [0.3, -0.2, 0.9];
+            let (a, b) = (mount.rotate(v), back.rotate(v));
+            assert!(
+                a.iter().zip(&b).all(|(x, y)| (x - y).abs() < 1e-6),
+                "{a:?} {b:?}"
+            );
+        }
+        assert!(MountEncoder::new("base_link", &[]).is_empty());
     }
 
     #[test]

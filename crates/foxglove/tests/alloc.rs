@@ -17,7 +17,7 @@ fn steady_state_encoding_allocates_nothing() {
     let boxes = vec![ClusterBox::default(); 64];
     let header = FrameHeader::default();
     let (mut clouds, mut cubes, mut poses) = (
-        PointCloudEncoder::new("sensor"),
+        PointCloudEncoder::new("sensor", "base_link"),
         BoxEncoder::new("sensor"),
         PoseEncoder::new("sensor", 10),
     );

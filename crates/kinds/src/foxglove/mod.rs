@@ -28,8 +28,8 @@ use lidarflow_bus::{BoxSubscriber, Frame, PoseSubscriber};
 use lidarflow_cloud::{ClusterBox, FramePose};
 use lidarflow_foxglove::ws::{self, ClientMessage, StatusLevel};
 use lidarflow_foxglove::{
-    boxes_topic, points_topic, trajectory_topic, BoxEncoder, MessageKind, PointCloudEncoder,
-    PoseEncoder, TRANSFORMS_TOPIC,
+    boxes_topic, points_topic, trajectory_topic, BoxEncoder, MessageKind, MountEncoder,
+    PointCloudEncoder, PoseEncoder, MOUNTS_TOPIC, TRANSFORMS_TOPIC,
 };
 use lidarflow_graph::{NodeId, NodeKind};
 use lidarflow_node::{BoxError, Context as NodeContext, Sink};
@@ -44,8 +44,9 @@ const POINTS: usize = 0;
 const BOXES: usize = 1;
 const TRANSFORMS: usize = 2;
 const TRAJECTORY: usize = 3;
+const MOUNTS: usize = 4;
 /// Channels a server may advertise.
-const CHANNELS: usize = 4;
+const CHANNELS: usize = 5;
 
 /// Clients served at once. Each costs a thread and up to one frame per channel in
 /// flight; a robot has a few people watching, not dozens, and a bound keeps a
@@ -68,6 +69,8 @@ pub struct Upstream {
     pub boxes: Option<(String, BoxSubscriber)>,
     /// The mapper's name and its pose subscription.
     pub poses: Option<(String, PoseSubscriber)>,
+    /// The mounted sensors upstream (every input's chain): node name and mount.
+    pub mounts: Vec<(String, lidarflow_cloud::Mount)>,
 }
 
 impl Upstream {
@@ -107,7 +110,12 @@ impl Upstream {
             }
             None => None,
         };
-        Ok(Self { boxes, poses })
+        let mounts = crate::sources::mounts_upstream(graph, stage.node.id);
+        Ok(Self {
+            boxes,
+            poses,
+            mounts,
+        })
     }
 
     /// Hands `each` the boxes of frame `sequence`, if they arrived (the clusterer sends
@@ -195,6 +203,7 @@ pub struct Foxglove {
     clouds: PointCloudEncoder,
     boxes: BoxEncoder,
     poses: PoseEncoder,
+    mounts: MountEncoder,
     pools: [Pool; CHANNELS],
     dropped_reported: u64,
 }
@@ -228,6 +237,13 @@ impl Foxglove {
                 kind: MessageKind::PosesInFrame,
             });
         }
+        if !upstream.mounts.is_empty() {
+            channels.push(ws::Channel {
+                id: channel_id(MOUNTS),
+                topic: MOUNTS_TOPIC.to_string(),
+                kind: MessageKind::FrameTransforms,
+            });
+        }
         let listener = TcpListener::bind(params.listen).with_context(|| {
             format!(
                 "cannot listen on {} for Foxglove (another foxglove node, or a Foxglove \
@@ -256,12 +272,14 @@ impl Foxglove {
             .spawn(move || accept(&listener, &accepting, &node_name))
             .context("cannot start the Foxglove server's thread")?;
         let output = &params.output;
+        let (clouds, boxes, poses, mounts) = viewer_encoders(output, &upstream);
         Ok(Self {
             shared,
             upstream,
-            clouds: PointCloudEncoder::new(&output.frame_id),
-            boxes: BoxEncoder::new(&output.frame_id),
-            poses: PoseEncoder::new(&output.frame_id, output.trajectory_poses),
+            clouds,
+            boxes,
+            poses,
+            mounts,
             pools: Default::default(),
             dropped_reported: 0,
         })
@@ -321,6 +339,15 @@ impl Foxglove {
                 self.offer(TRAJECTORY, buffer, pose_ns);
             }
         }
+        if wanted[MOUNTS] && !self.mounts.is_empty() {
+            // Sent with every frame, so a client that connects later has them too.
+            let buffer = self.pools[MOUNTS].take();
+            if let Some(out) = Arc::get_mut(buffer) {
+                self.mounts.encode(stamp_ns, out);
+            }
+            let buffer = Arc::clone(buffer);
+            self.offer(MOUNTS, buffer, stamp_ns);
+        }
         let dropped = self.shared.dropped.load(Ordering::Relaxed);
         ctx.recorder
             .dropped(dropped.saturating_sub(self.dropped_reported));
@@ -364,6 +391,27 @@ impl Sink for Foxglove {
         self.send_frame(ctx, frame);
         Ok(())
     }
+}
+
+/// The encoders of a viewer sink (`foxglove`, `mcap`): clouds in their header's frame
+/// (`frame_id`, or `robot_frame_id` for mounted sensors'), boxes and the mapper's poses
+/// in the robot frame when every sensor upstream is mounted (else the sensor frame), and
+/// the mounts, robot -> sensor.
+pub(crate) fn viewer_encoders(
+    output: &ViewerOutput,
+    upstream: &Upstream,
+) -> (PointCloudEncoder, BoxEncoder, PoseEncoder, MountEncoder) {
+    let frame_id = if upstream.mounts.is_empty() {
+        &output.frame_id
+    } else {
+        &output.robot_frame_id
+    };
+    (
+        PointCloudEncoder::new(&output.frame_id, &output.robot_frame_id),
+        BoxEncoder::new(frame_id),
+        PoseEncoder::new(frame_id, output.trajectory_poses),
+        MountEncoder::new(&output.robot_frame_id, &upstream.mounts),
+    )
 }
 
 /// The protocol's id of channel `index`.

@@ -15,6 +15,10 @@ pub const DEFAULT_LISTEN: &str = "127.0.0.1:8765";
 /// Default `frame_id`: the sensor frame points and boxes are in.
 pub const DEFAULT_FRAME_ID: &str = "sensor";
 
+/// Default `robot_frame_id`: REP 105's name for the robot's body frame, which points
+/// of mounted sensors (`mount = {...}`) are in.
+pub const DEFAULT_ROBOT_FRAME_ID: &str = "base_link";
+
 /// Default `trajectory_poses`: 1000 poses are 100 s at 10 Hz, about 75 kB per
 /// trajectory message (a tenth of a VLP-16 frame's points).
 pub const DEFAULT_TRAJECTORY_POSES: usize = 1000;
@@ -28,6 +32,9 @@ pub const MAX_TRAJECTORY_POSES: i128 = 1_000_000;
 pub struct ViewerOutput {
     /// The frame id of points and boxes (the sensor frame); poses are in `map`.
     pub frame_id: String,
+    /// The frame id of points and boxes in the robot frame (their sensors' mounts), and
+    /// the parent of the mounts' transforms.
+    pub robot_frame_id: String,
     /// The most recent poses a trajectory message holds.
     pub trajectory_poses: usize,
 }
@@ -36,6 +43,7 @@ impl Default for ViewerOutput {
     fn default() -> Self {
         Self {
             frame_id: DEFAULT_FRAME_ID.to_string(),
+            robot_frame_id: DEFAULT_ROBOT_FRAME_ID.to_string(),
             trajectory_poses: DEFAULT_TRAJECTORY_POSES,
         }
     }
@@ -65,6 +73,8 @@ struct FoxgloveTable {
 pub(crate) struct ViewerTable {
     /// [`ViewerOutput::frame_id`].
     frame_id: Option<String>,
+    /// [`ViewerOutput::robot_frame_id`].
+    robot_frame_id: Option<String>,
     /// [`ViewerOutput::trajectory_poses`].
     trajectory_poses: Option<i64>,
 }
@@ -125,6 +135,12 @@ pub(crate) fn viewer_output(t: &mut Check<'_, '_, '_, '_>) -> ViewerOutput {
             output.frame_id = frame_id;
         }
     }
+    let robot_ok = p.robot_frame_id.as_deref().is_none_or(valid);
+    if t.expect("robot_frame_id", expect, robot_ok) {
+        if let Some(frame_id) = p.robot_frame_id {
+            output.robot_frame_id = frame_id;
+        }
+    }
     let range = 1..=MAX_TRAJECTORY_POSES.min(TOML_INT_MAX);
     if t.integer("trajectory_poses", p.trajectory_poses, range, "poses") {
         if let Some(n) = p.trajectory_poses.and_then(|n| usize::try_from(n).ok()) {
@@ -142,6 +158,7 @@ fn describe(p: &FoxgloveParams) -> Vec<(&'static str, String)> {
     vec![
         ("listen", p.listen.to_string()),
         ("frame_id", p.output.frame_id.clone()),
+        ("robot_frame_id", p.output.robot_frame_id.clone()),
         ("trajectory_poses", p.output.trajectory_poses.to_string()),
     ]
 }

@@ -24,12 +24,12 @@ use ::mcap::records::MessageHeader;
 use anyhow::Context as _;
 use lidarflow_bus::Frame;
 use lidarflow_foxglove::{
-    boxes_topic, points_topic, trajectory_topic, BoxEncoder, MessageKind, PointCloudEncoder,
-    PoseEncoder, MESSAGE_ENCODING, TRANSFORMS_TOPIC,
+    boxes_topic, points_topic, trajectory_topic, BoxEncoder, MessageKind, MountEncoder,
+    PointCloudEncoder, PoseEncoder, MESSAGE_ENCODING, MOUNTS_TOPIC, TRANSFORMS_TOPIC,
 };
 use lidarflow_node::{BoxError, Context, Sink};
 
-use crate::foxglove::Upstream;
+use crate::foxglove::{viewer_encoders, Upstream};
 use crate::Stage;
 
 /// Buffer between the MCAP writer and the file: chunks are written whole, so this only
@@ -67,6 +67,10 @@ pub struct Mcap {
     boxes_channel: Option<Channel>,
     /// Transforms and trajectory channels, when a mapper is upstream.
     pose_channels: Option<(Channel, Channel)>,
+    mounts: MountEncoder,
+    /// The mounts' channel while they are still to be written (once, with the first
+    /// frame), when sensors upstream are mounted.
+    mounts_channel: Option<Channel>,
     encoded: Vec<u8>,
 }
 
@@ -136,18 +140,24 @@ impl Mcap {
             )),
             None => None,
         };
-        let output = &params.output;
+        let mounts_channel = match upstream.mounts.is_empty() {
+            true => None,
+            false => Some(add(MessageKind::FrameTransforms, MOUNTS_TOPIC)?),
+        };
+        let (clouds, boxes, poses, mounts) = viewer_encoders(&params.output, &upstream);
         Ok(Self {
             writer: Some(writer),
             path,
             temp,
             upstream,
-            clouds: PointCloudEncoder::new(&output.frame_id),
-            boxes: BoxEncoder::new(&output.frame_id),
-            poses: PoseEncoder::new(&output.frame_id, output.trajectory_poses),
+            clouds,
+            boxes,
+            poses,
             points_channel,
             boxes_channel,
             pose_channels,
+            mounts,
+            mounts_channel,
             encoded: Vec::new(),
         })
     }
@@ -157,6 +167,11 @@ impl Mcap {
             anyhow::bail!("the recording was already closed");
         };
         let header = frame.header();
+        if let Some(mut channel) = self.mounts_channel.take() {
+            // Fixed for the whole recording: written once, before the first cloud.
+            self.mounts.encode(stamp_ns, &mut self.encoded);
+            writer.write_to_known_channel(&channel.header(stamp_ns), &self.encoded)?;
+        }
         self.clouds
             .encode(header, frame.points(), &mut self.encoded);
         writer.write_to_known_channel(&self.points_channel.header(stamp_ns), &self.encoded)?;

@@ -152,6 +152,7 @@ fn describe(p: &McapParams) -> Vec<(&'static str, String)> {
         ("compression", p.compression.as_str().to_string()),
         ("chunk_size_bytes", p.chunk_size_bytes.to_string()),
         ("frame_id", p.output.frame_id.clone()),
+        ("robot_frame_id", p.output.robot_frame_id.clone()),
         ("trajectory_poses", p.output.trajectory_poses.to_string()),
     ]
 }

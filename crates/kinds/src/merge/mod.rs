@@ -120,6 +120,13 @@ impl Merge {
         let first_ns = held().map(|f| f.header().first_point_ns).min().unwrap_or(0);
         let last_ns = held().map(|f| f.header().last_point_ns).max().unwrap_or(0);
         let partial = held().any(|f| f.header().is_partial());
+        let robot_frame = held().all(|f| f.header().in_robot_frame());
+        if !robot_frame && held().any(|f| f.header().in_robot_frame()) {
+            ctx.log_limited(&format_args!(
+                "merging frames in different frames: some inputs have a `mount` (robot \
+                 frame), some not (their sensor's frame); give every sensor a `mount`"
+            ));
+        }
         let missing = self.inputs.iter().filter(|i| i.held.is_none()).count();
         let header = frames.header_mut();
         *header = FrameHeader {
@@ -129,6 +136,11 @@ impl Merge {
             flags: (if partial { frame_flags::PARTIAL } else { 0 })
                 | (if missing > 0 {
                     frame_flags::INCOMPLETE
+                } else {
+                    0
+                })
+                | (if robot_frame {
+                    frame_flags::ROBOT_FRAME
                 } else {
                     0
                 }),

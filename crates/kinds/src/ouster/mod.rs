@@ -40,6 +40,8 @@ pub(crate) struct Running {
     reported_lost: u64,
     /// The input reached its end (its metadata check was made there).
     ended: bool,
+    /// The node has a `mount`: its points are in the robot frame.
+    robot_frame: bool,
 }
 
 impl SensorRun for Running {
@@ -82,6 +84,7 @@ impl SensorRun for Running {
             reported_rejects: 0,
             reported_lost: 0,
             ended: false,
+            robot_frame: params.mount.is_some(),
         })
     }
 
@@ -103,14 +106,15 @@ impl SensorRun for Running {
             } => (len, host_time_ns),
             Next::Idle => return Ok(Produced::Continue),
             Next::End => {
-                let mut sink = ShmSink::new(ctx, frames, frame_limit, monotonic_ns());
+                let mut sink =
+                    ShmSink::new(ctx, frames, frame_limit, monotonic_ns(), self.robot_frame);
                 self.decoder.flush(&mut sink);
                 self.ended = true;
                 self.check_metadata_fits()?;
                 return Ok(Produced::End);
             }
         };
-        let mut sink = ShmSink::new(ctx, frames, frame_limit, monotonic_ns());
+        let mut sink = ShmSink::new(ctx, frames, frame_limit, monotonic_ns(), self.robot_frame);
         let outcome = self
             .decoder
             .push_packet(&self.buf[..len], host_time_ns, &mut sink);

@@ -98,6 +98,7 @@ pub struct Ros2 {
     points: RosPublisher,
     poses: Option<(PoseSubscriber, RosPublisher)>,
     frame_id: String,
+    robot_frame_id: String,
     map_frame_id: String,
 }
 
@@ -167,6 +168,7 @@ impl Ros2 {
             points,
             poses,
             frame_id: params.frame_id.clone(),
+            robot_frame_id: params.robot_frame_id.clone(),
             map_frame_id: params.map_frame_id.clone(),
         })
     }
@@ -177,7 +179,12 @@ impl Sink for Ros2 {
     /// the mapper sent since the last frame; a pose not sent is a partial failure.
     fn consume(&mut self, ctx: &mut Context, frame: &Frame) -> Result<(), BoxError> {
         let header = frame.header();
-        let (frame_id, points) = (&self.frame_id, frame.points());
+        let frame_id = if header.in_robot_frame() {
+            &self.robot_frame_id
+        } else {
+            &self.frame_id
+        };
+        let points = frame.points();
         self.points
             .send(|out| encode_point_cloud(header.first_point_ns, frame_id, points, out))?;
         if let Some((subscriber, publisher)) = &mut self.poses {

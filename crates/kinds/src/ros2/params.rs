@@ -27,6 +27,10 @@ pub const DEFAULT_ROS2_POSE_TOPIC: &str = "/lidarflow/pose";
 /// `os_sensor`) only per driver; `lidar` is neutral.
 pub const DEFAULT_FRAME_ID: &str = "lidar";
 
+/// Default `robot_frame_id`: REP 105's name for the robot's body frame, which points
+/// of mounted sensors (`mount = {...}`) are in.
+pub const DEFAULT_ROBOT_FRAME_ID: &str = "base_link";
+
 /// Default `map_frame_id`: REP-105's name for the fixed world frame.
 pub const DEFAULT_MAP_FRAME_ID: &str = "map";
 
@@ -43,6 +47,9 @@ pub struct Ros2Params {
     pub pose_topic: String,
     /// The clouds' `header.frame_id`.
     pub frame_id: String,
+    /// The clouds' `header.frame_id` when their points are in the robot frame (their
+    /// sensors' `mount`s).
+    pub robot_frame_id: String,
     /// The poses' `header.frame_id`.
     pub map_frame_id: String,
     /// The ROS node name the topics appear under.
@@ -63,6 +70,8 @@ struct Ros2Table {
     pose_topic: Option<String>,
     /// [`Ros2Params::frame_id`].
     frame_id: Option<String>,
+    /// [`Ros2Params::robot_frame_id`].
+    robot_frame_id: Option<String>,
     /// [`Ros2Params::map_frame_id`].
     map_frame_id: Option<String>,
     /// [`Ros2Params::node_name`].
@@ -95,6 +104,7 @@ impl Kind for Ros2Params {
         let namespace = ros_name(t, "namespace", p.namespace, true);
         let frame_id = token(t, "frame_id", p.frame_id, false);
         let map_frame_id = token(t, "map_frame_id", p.map_frame_id, false);
+        let robot_frame_id = token(t, "robot_frame_id", p.robot_frame_id, false);
         let node_name = token(t, "node_name", p.node_name, true);
         Some(Ros2Params {
             endpoint,
@@ -102,6 +112,7 @@ impl Kind for Ros2Params {
             topic: topic.unwrap_or_else(|| DEFAULT_ROS2_TOPIC.to_string()),
             pose_topic: pose_topic.unwrap_or_else(|| DEFAULT_ROS2_POSE_TOPIC.to_string()),
             frame_id: frame_id.unwrap_or_else(|| DEFAULT_FRAME_ID.to_string()),
+            robot_frame_id: robot_frame_id.unwrap_or_else(|| DEFAULT_ROBOT_FRAME_ID.to_string()),
             map_frame_id: map_frame_id.unwrap_or_else(|| DEFAULT_MAP_FRAME_ID.to_string()),
             node_name: node_name.unwrap_or_else(|| t.name.replace('-', "_")),
             namespace: namespace.unwrap_or_else(|| "/".to_string()),
@@ -171,6 +182,7 @@ fn describe(p: &Ros2Params) -> Vec<(&'static str, String)> {
         ("topic", p.topic.clone()),
         ("pose_topic", p.pose_topic.clone()),
         ("frame_id", p.frame_id.clone()),
+        ("robot_frame_id", p.robot_frame_id.clone()),
         ("map_frame_id", p.map_frame_id.clone()),
         ("node_name", p.node_name.clone()),
         ("namespace", p.namespace.clone()),

@@ -192,6 +192,8 @@ pub(crate) struct ShmSink<'a, 'p> {
     received_ns: u64,
     /// The node's `frames`: stop after sending this many.
     frame_limit: Option<u64>,
+    /// The node has a `mount`: its frames are flagged [`frame_flags::ROBOT_FRAME`].
+    robot_frame: bool,
 }
 
 /// What a driver knows of a finished frame, in the terms of a [`FrameHeader`].
@@ -205,14 +207,16 @@ pub(crate) struct FrameDone {
 
 impl<'a, 'p> ShmSink<'a, 'p> {
     /// A sink for the packet that arrived at `received_ns`, sending up to `frame_limit`
-    /// frames in all.
+    /// frames in all, in the robot frame when `robot_frame` (the node has a `mount`).
     pub fn new(
         ctx: &'a mut Context,
         frames: &'a mut Frames<'p>,
         frame_limit: Option<u64>,
         received_ns: u64,
+        robot_frame: bool,
     ) -> Self {
         Self {
+            robot_frame,
             ctx,
             frames,
             received_ns,
@@ -232,11 +236,15 @@ impl<'a, 'p> ShmSink<'a, 'p> {
             sequence: frame.sequence,
             first_point_ns: frame.first_point_ns,
             last_point_ns: frame.last_point_ns,
-            flags: if frame.partial {
+            flags: (if frame.partial {
                 frame_flags::PARTIAL
             } else {
                 0
-            },
+            }) | (if self.robot_frame {
+                frame_flags::ROBOT_FRAME
+            } else {
+                0
+            }),
             ..FrameHeader::default()
         };
         self.frames.send(self.ctx, self.received_ns);
@@ -342,4 +350,41 @@ pub fn of(kind: &lidarflow_graph::NodeKind) -> Option<&Source> {
         .get::<crate::velodyne::VelodyneParams>()
         .map(|p| &p.source);
     velodyne.or_else(|| kind.get::<crate::ouster::OusterParams>().map(|p| &p.source))
+}
+
+/// The mounted sensors upstream of node `id` (itself included), each once, in graph
+/// order: their node names (the frame ids of their own frames) and mounts, for the
+/// sinks that publish the robot -> sensor transforms.
+pub fn mounts_upstream(
+    graph: &lidarflow_graph::Graph,
+    id: lidarflow_graph::NodeId,
+) -> Vec<(String, lidarflow_cloud::Mount)> {
+    let mut seen = vec![false; graph.nodes.len()];
+    let mut todo = vec![id];
+    while let Some(at) = todo.pop() {
+        let Some(node) = graph.nodes.get(usize::from(at)) else {
+            continue;
+        };
+        if std::mem::replace(&mut seen[usize::from(at)], true) {
+            continue;
+        }
+        todo.extend(node.inputs.iter().copied());
+    }
+    graph
+        .nodes
+        .iter()
+        .filter(|n| seen[usize::from(n.id)])
+        .filter_map(|n| {
+            let mount = n
+                .kind
+                .get::<crate::velodyne::VelodyneParams>()
+                .and_then(|p| p.mount)
+                .or_else(|| {
+                    n.kind
+                        .get::<crate::ouster::OusterParams>()
+                        .and_then(|p| p.mount)
+                });
+            mount.map(|m| (n.name.clone(), m))
+        })
+        .collect()
 }

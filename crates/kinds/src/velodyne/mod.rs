@@ -39,6 +39,8 @@ pub(crate) struct Running {
     buf: Vec<u8>,
     seen_rejects: u64,
     reported_lost: u64,
+    /// The node has a `mount`: its points are in the robot frame.
+    robot_frame: bool,
 }
 
 impl SensorRun for Running {
@@ -64,6 +66,7 @@ impl SensorRun for Running {
             buf: vec![0u8; DATAGRAM_BYTES],
             seen_rejects: 0,
             reported_lost: 0,
+            robot_frame: params.mount.is_some(),
         })
     }
 
@@ -81,12 +84,13 @@ impl SensorRun for Running {
             } => (len, host_time_ns),
             Next::Idle => return Ok(Produced::Continue),
             Next::End => {
-                let mut sink = ShmSink::new(ctx, frames, frame_limit, monotonic_ns());
+                let mut sink =
+                    ShmSink::new(ctx, frames, frame_limit, monotonic_ns(), self.robot_frame);
                 self.decoder.flush(&mut sink);
                 return Ok(Produced::End);
             }
         };
-        let mut sink = ShmSink::new(ctx, frames, frame_limit, monotonic_ns());
+        let mut sink = ShmSink::new(ctx, frames, frame_limit, monotonic_ns(), self.robot_frame);
         match self
             .decoder
             .push_packet(&self.buf[..len], host_time_ns, &mut sink)
