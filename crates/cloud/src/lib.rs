@@ -1,9 +1,10 @@
-//! Point, FrameHeader, boxes, poses, sensor mounts and the drivers' point sink: the data every lidarflow stage shares.
+//! Point, FrameHeader, boxes, poses, IMU samples, sensor mounts and the drivers' point sink: the data every lidarflow stage shares.
 //!
 //! Both types are `#[repr(C)]` plain old data and `ZeroCopySend`, so they live in
 //! iceoryx2 shared memory as they are: a topic carries `[Point]` slices with a
 //! [`FrameHeader`] as the user header, and no stage ever serializes either. Side topics
-//! carry [`ClusterBox`]es (a clusterer's) and [`FramePose`]s (a mapper's) the same way.
+//! carry [`ClusterBox`]es (a clusterer's), [`FramePose`]s (a mapper's) and [`ImuSample`]s (a
+//! sensor's IMU) the same way.
 //!
 //! Every sensor driver writes its points through a [`PointSink`] and says what it did
 //! with each packet by a [`PacketOutcome`], so a sink is written once for all drivers.
@@ -14,6 +15,7 @@
 
 mod boxes;
 mod frame;
+mod imu;
 mod mount;
 mod point;
 mod pose;
@@ -21,6 +23,7 @@ mod sink;
 
 pub use boxes::ClusterBox;
 pub use frame::{frame_flags, FrameHeader, StageStamp, MAX_STAGES};
+pub use imu::{ImuSample, STANDARD_GRAVITY_MPS2};
 pub use mount::Mount;
 pub use point::{label, Point};
 pub use pose::{pose_quality, FramePose};

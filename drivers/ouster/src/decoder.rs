@@ -376,7 +376,7 @@ pub enum DropReason {
 
 /// What [`Decoder::push_packet`] did with a payload: `Points` for a lidar packet added
 /// to its frame, `Auxiliary` for a 48-byte IMU packet (counted and skipped, see
-/// [`crate::ImuSample::parse`]), `Dropped` for a valid lidar packet not used (counted by
+/// [`crate::decode_imu`]), `Dropped` for a valid lidar packet not used (counted by
 /// [`DropReason`]), `Rejected` for one not valid for this metadata (counted by reason).
 pub type PacketOutcome = lidarflow_cloud::PacketOutcome<PacketError, DropReason>;
 

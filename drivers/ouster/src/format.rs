@@ -512,41 +512,6 @@ impl<'a> Column<'a> {
     }
 }
 
-/// A legacy IMU packet (port 7503, 48 bytes, spec §2.8).
-#[derive(Debug, Clone, Copy, PartialEq, Default)]
-pub struct ImuSample {
-    /// System timestamp, ns.
-    pub sys_ns: u64,
-    /// Accelerometer read time, ns.
-    pub accel_ns: u64,
-    /// Gyroscope read time, ns.
-    pub gyro_ns: u64,
-    /// Linear acceleration x, y, z, g.
-    pub accel_g: [f32; 3],
-    /// Angular velocity x, y, z, degrees per second.
-    pub gyro_deg_per_s: [f32; 3],
-}
-
-impl ImuSample {
-    /// Parse a 48-byte legacy IMU packet.
-    pub fn parse(payload: &[u8]) -> Result<ImuSample, PacketError> {
-        if payload.len() != IMU_PACKET_BYTES {
-            return Err(PacketError::WrongLength {
-                expected: IMU_PACKET_BYTES,
-                found: payload.len(),
-            });
-        }
-        let f = |i: usize| f32::from_bits(u32_at(payload, i));
-        Ok(ImuSample {
-            sys_ns: u64_at(payload, 0),
-            accel_ns: u64_at(payload, 8),
-            gyro_ns: u64_at(payload, 16),
-            accel_g: [f(24), f(28), f(32)],
-            gyro_deg_per_s: [f(36), f(40), f(44)],
-        })
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;

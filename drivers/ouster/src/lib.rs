@@ -1,4 +1,4 @@
-//! Ouster OS0/OS1/OS2 sensor metadata and lidar packets -> points, and frame assembly (pure).
+//! Ouster OS0/OS1/OS2 sensor metadata, lidar packets -> points and frames, IMU packets -> samples (pure).
 //!
 //! - [`SensorInfo::from_json`] reads the sensor metadata JSON, current (FW ≥ 2.x) or legacy
 //!   layout, with errors naming the missing or malformed field.
@@ -13,7 +13,7 @@
 //!   room, e.g. a loaned iceoryx2 sample). [`PacketOutcome`] is the shared
 //!   `lidarflow_cloud::PacketOutcome` with this driver's [`PacketError`] and
 //!   [`DropReason`].
-//!   Legacy 48-byte IMU packets are counted and skipped ([`ImuSample::parse`] reads them).
+//!   Legacy 48-byte IMU packets are counted and skipped ([`decode_imu`] decodes them).
 //!   Metadata that does not fit the packets (size, serial number, lidar mode) is counted
 //!   per packet and explained once by a [`Warning`] ([`Decoder::take_warning`]).
 //! - XYZ comes from a table built once from the metadata ([`XyzLut`]: beam angles, beam
@@ -29,6 +29,29 @@
 //! top to bottom); `return_index` 0 first, 1 second return; `time_offset_ns` = column
 //! timestamp − the frame's earliest valid column timestamp. Returns with range 0 are not
 //! points (counted). Signal and near-IR are in [`FrameFields`] only.
+//!
+//! # IMU packets
+//!
+//! [`decode_imu`] turns one legacy IMU packet (UDP port 7503, `udp_profile_imu` LEGACY,
+//! 48 bytes, spec §2.8) into a [`lidarflow_cloud::ImuSample`], without allocating:
+//!
+//! - `stamp_ns` = the accelerometer read time, `gyro_stamp_ns` = the gyroscope read time,
+//!   ns on the sensor clock of the lidar column timestamps (`timestamp_mode`: since boot,
+//!   or PTP/Unix time). The packet's `sys_ts` is in [`ImuPacket`] only.
+//! - `accel_mps2`: the packet's g × 9.80665 ([`STANDARD_GRAVITY_MPS2`]), the specific
+//!   force (at rest, z up: about `[0, 0, +9.81]`).
+//! - `gyro_radps`: the packet's deg/s in rad/s, right-handed.
+//! - Axes: the IMU frame's, which on every Ouster metadata seen (and ouster-sdk's
+//!   default) is the sensor frame turned by an identity rotation (x forward, y left,
+//!   z up); [`imu_in_sensor_frame`] applies the rotation of
+//!   [`SensorInfo::imu_to_sensor_transform`] when a sensor's is not the identity (the
+//!   ~15 mm translation, a lever arm, is not applied).
+//! - A payload that is not 48 bytes, or holds a NaN or infinite value, is an
+//!   [`ImuError`] (a small `Copy` enum), never a panic.
+//!
+//! The ACCEL32_GYRO32_NMEA profile (FW 3.2+) is not decoded. IMU packets arrive at about
+//! 100 Hz (10 per 64 lidar packets at 1024x10); on the real OS2-128 capture the
+//! accelerometer stamps are 10 ms apart.
 //!
 //! ```
 //! use lidarflow_ouster::{Decoder, DecoderConfig, FrameInfo, FrameSink, Point, PointSink, SensorInfo};
@@ -61,6 +84,7 @@ mod crc;
 mod decoder;
 mod format;
 mod frame;
+mod imu;
 mod lut;
 mod metadata;
 
@@ -72,11 +96,12 @@ pub use decoder::{
     STREAM_RESTART_BACK_NS,
 };
 pub use format::{
-    Column, HeaderType, ImuProfile, ImuSample, LidarPacket, PacketError, PacketFormat, Pixel,
-    Profile, IMU_PACKET_BYTES, LIDAR_PACKET_TYPE,
+    Column, HeaderType, ImuProfile, LidarPacket, PacketError, PacketFormat, Pixel, Profile,
+    IMU_PACKET_BYTES, LIDAR_PACKET_TYPE,
 };
 pub use frame::{Field, FrameFields};
-pub use lidarflow_cloud::{Point, PointSink};
+pub use imu::{decode_imu, imu_in_sensor_frame, ImuError, ImuPacket};
+pub use lidarflow_cloud::{ImuSample, Point, PointSink, STANDARD_GRAVITY_MPS2};
 pub use lut::{LutEntry, XyzLut};
 pub use metadata::{
     default_beam_origin_mm, identity, FirmwareVersion, LidarMode, MetadataError, MetadataLayout,

@@ -7,7 +7,7 @@ mod common;
 
 use common::{data_dir, load, Collect, CAPTURES};
 use lidarflow_ouster::{
-    Decoder, DecoderConfig, FrameEnd, HeaderType, ImuSample, LidarPacket, PacketFormat, Profile,
+    Decoder, DecoderConfig, FrameEnd, HeaderType, ImuPacket, LidarPacket, PacketFormat, Profile,
 };
 
 /// Decode every datagram of a capture, flushing at the end.
@@ -257,7 +257,7 @@ fn imu_packets_are_counted_and_parse() {
     let (decoder, _) = decode(&capture);
     assert_eq!(decoder.counters().imu_packets, 10);
     for d in capture.datagrams.iter().filter(|d| d.dst_port == 7503) {
-        let imu = ImuSample::parse(&d.payload).unwrap();
+        let imu = ImuPacket::parse(&d.payload).unwrap();
         let g = imu.accel_g.iter().map(|a| a * a).sum::<f32>().sqrt();
         assert!(
             (0.8..1.2).contains(&g),

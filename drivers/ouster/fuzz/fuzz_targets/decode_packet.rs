@@ -7,7 +7,7 @@ use std::sync::OnceLock;
 
 use libfuzzer_sys::fuzz_target;
 use lidarflow_ouster::{
-    CrcCheck, Decoder, DecoderConfig, FrameInfo, FrameSink, ImuSample, LidarPacket, PacketFormat,
+    CrcCheck, Decoder, DecoderConfig, FrameInfo, FrameSink, ImuPacket, LidarPacket, PacketFormat,
     Point, PointSink, Profile, SensorInfo,
 };
 
@@ -97,7 +97,8 @@ fuzz_target!(|data: &[u8]| {
     let size = decoder.packet_format().packet_bytes;
     let format: PacketFormat = *decoder.packet_format();
     let mut sink = CountSink(0);
-    let _ = ImuSample::parse(rest);
+    let _ = ImuPacket::parse(rest);
+    let _ = lidarflow_ouster::decode_imu(rest);
     // As given (usually a wrong length), then cut into whole packets (with the CRC
     // check off, or the footer patched to match), so the frame assembler sees sequences.
     decoder.push_packet(rest, 0, &mut sink);
