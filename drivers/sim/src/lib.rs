@@ -61,6 +61,27 @@
 //! assert!(sim.metadata_json().contains("\"lidar_mode\": \"1024x10\""));
 //! ```
 //!
+//! The simulated Ouster's IMU: [`OusterSimulator::imu_packet`] makes the legacy 48-byte
+//! IMU packet (spec §2.8, UDP port 7503) for any time, what an ideal IMU on the sensor
+//! reads (no noise or bias): the specific force (acceleration minus gravity; at rest on
+//! level ground `(0, 0, +1)` g) and the angular rate, along the sensor axes, from the
+//! trajectory by central differences over [`IMU_DIFFERENCE_STEP_S`] (1 ms), at the
+//! IMU's place in the metadata's `imu_to_sensor_transform` (identity rotation, so IMU
+//! axes = sensor axes). A real OS sends one every [`OUSTER_IMU_PERIOD_NS`] (100 Hz):
+//! [`OusterSimulator::imu_time_ns`]. On the street the sensor's axes lie in the road
+//! plane, so at constant speed on a straight the IMU reads gravity tilted by the 1 %
+//! slope and the 2 % crossfall: about (0.098, 0.196, 9.804) m/s², not (0, 0, 9.807).
+//!
+//! ```
+//! use lidarflow_sim::{OusterConfig, OusterSimulator, Scene, Trajectory};
+//! let sim = OusterSimulator::new(Scene::street(7), Trajectory::street(), OusterConfig::default())
+//!     .expect("the default configuration is valid");
+//! let mut imu = [0u8; 48];
+//! sim.imu_packet(sim.imu_time_ns(100), &mut imu);
+//! let accel_z_g = f32::from_le_bytes([imu[32], imu[33], imu[34], imu[35]]);
+//! assert!((accel_z_g - 1.0).abs() < 0.01);
+//! ```
+//!
 //! # Rigs
 //!
 //! A robot may carry several sensors. Either simulator casts from a sensor mounted on a
@@ -147,6 +168,7 @@
 
 pub mod ouster;
 mod ouster_config;
+mod ouster_imu;
 mod ouster_meta;
 mod pose;
 mod rig;
@@ -160,7 +182,8 @@ pub mod vlp16;
 pub use ouster::{
     BeamRay, OusterConfig, OusterConfigError, OusterSimulator, PacketBufferError,
     DEFAULT_OUSTER_CHANNELS, DEFAULT_OUSTER_COLUMNS_PER_FRAME, DEFAULT_OUSTER_FIRMWARE,
-    DEFAULT_OUSTER_FPS, DEFAULT_OUSTER_INIT_ID, DEFAULT_OUSTER_SERIAL_NUMBER, OUSTER_IMU_PORT,
+    DEFAULT_OUSTER_FPS, DEFAULT_OUSTER_INIT_ID, DEFAULT_OUSTER_SERIAL_NUMBER,
+    IMU_DIFFERENCE_STEP_S, OUSTER_IMU_PACKET_BYTES, OUSTER_IMU_PERIOD_NS, OUSTER_IMU_PORT,
     OUSTER_LIDAR_PORT, OUSTER_MAX_ENCODABLE_RANGE_M,
 };
 pub use pose::{

@@ -40,6 +40,7 @@ pub use crate::ouster_config::{
     OUSTER_LIDAR_PACKET_TYPE, OUSTER_MAX_ENCODABLE_RANGE_M, OUSTER_MAX_RANGE_MM,
     OUSTER_PACKET_FOOTER_BYTES, OUSTER_PACKET_HEADER_BYTES, OUSTER_PIXEL_BYTES,
 };
+pub use crate::ouster_imu::{IMU_DIFFERENCE_STEP_S, OUSTER_IMU_PACKET_BYTES, OUSTER_IMU_PERIOD_NS};
 pub use crate::ouster_meta::{
     BEAM_ORIGIN_MM, IMU_TO_SENSOR_TRANSFORM, LIDAR_TO_SENSOR_TRANSFORM, OS1_AZIMUTH_PATTERN_DEG,
     OS1_MAX_ALTITUDE_DEG, OUSTER_IMU_PORT, OUSTER_LIDAR_PORT,
@@ -441,7 +442,7 @@ impl OusterSimulator {
 
     /// The sensor pose `time_s` after the start: the trajectory's, or with a mount the
     /// base's composed with it.
-    fn sensor_pose_at(&self, time_s: f64) -> Pose {
+    pub(crate) fn sensor_pose_at(&self, time_s: f64) -> Pose {
         let base = self.trajectory.pose_at(time_s);
         match &self.config.base_from_sensor {
             None => base,

@@ -22,7 +22,9 @@ pub const LIDAR_TO_SENSOR_TRANSFORM: [f64; 16] = [
     0.0, 0.0, 1.0, 36.18, //
     0.0, 0.0, 0.0, 1.0,
 ];
-/// `imu_to_sensor_transform`, row-major, mm: ouster-sdk's default (no IMU is simulated).
+/// `imu_to_sensor_transform`, row-major, mm: ouster-sdk's default, an identity rotation
+/// (the IMU axes are the sensor's) and the IMU 6.253, -11.775, 7.645 mm from the sensor
+/// origin, where the simulated IMU sits.
 pub const IMU_TO_SENSOR_TRANSFORM: [f64; 16] = [
     1.0, 0.0, 0.0, 6.253, //
     0.0, 1.0, 0.0, -11.775, //
