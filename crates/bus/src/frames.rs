@@ -12,7 +12,7 @@ use iceoryx2::port::LoanError;
 use iceoryx2::prelude::{AllocationStrategy, BackpressureStrategy, ServiceName};
 use iceoryx2::sample::Sample;
 use iceoryx2::sample_mut::SampleMut;
-use lidarflow_cloud::{ClusterBox, FrameHeader, FramePose, Point, StageStamp};
+use lidarflow_cloud::{ClusterBox, FrameHeader, FramePose, ImuSample, Point, StageStamp};
 use std::fmt::Debug;
 
 use iceoryx2::prelude::ZeroCopySend;
@@ -40,6 +40,10 @@ impl Item for FramePose {
     const TOPIC: &'static str = "poses";
 }
 
+impl Item for ImuSample {
+    const TOPIC: &'static str = "imu";
+}
+
 /// A node's output of point frames.
 pub type FramePublisher = ItemPublisher<Point>;
 /// A node's input of point frames.
@@ -58,6 +62,10 @@ pub type BoxSubscriber = ItemSubscriber<ClusterBox>;
 pub type PosePublisher = ItemPublisher<FramePose>;
 /// A subscription to a mapper's poses.
 pub type PoseSubscriber = ItemSubscriber<FramePose>;
+/// An Ouster source's IMU samples, one per message.
+pub type ImuPublisher = ItemPublisher<ImuSample>;
+/// A reader of an Ouster source's IMU samples.
+pub type ImuSubscriber = ItemSubscriber<ImuSample>;
 
 /// A frame operation that failed on the hot path; small and `Copy`, counted by the caller.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]

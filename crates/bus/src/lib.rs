@@ -39,8 +39,8 @@ pub use domain::{
 };
 pub use frames::{
     BoxPublisher, BoxSubscriber, Frame, FrameError, FramePublisher, FrameSubscriber, FrameWriter,
-    Item, ItemFrame, ItemPublisher, ItemReceived, ItemSubscriber, ItemWriter, PosePublisher,
-    PoseSubscriber, Received,
+    ImuPublisher, ImuSubscriber, Item, ItemFrame, ItemPublisher, ItemReceived, ItemSubscriber,
+    ItemWriter, PosePublisher, PoseSubscriber, Received,
 };
 pub use iceoryx2::prelude::ipc::Service;
 pub use ready::{ReadyListener, ReadyNotifier};

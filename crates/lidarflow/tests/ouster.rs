@@ -207,6 +207,70 @@ fn the_sim_source_publishes_exactly_what_the_decoder_makes_of_the_simulator() {
 }
 
 #[test]
+fn the_imu_side_topic_carries_the_simulated_imu_in_the_robot_frame() {
+    let _turn = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let dir = scratch("imu");
+    let name = format!("o-imu-{}", std::process::id());
+    // The simulated sensor stands level on the road; its node says it is mounted upside
+    // down (a half turn about x), so its samples, like its points, are turned by that
+    // mount: the specific force of +1 g along the sensor's z comes out along the robot's
+    // -z (it would be +z if the mount were not applied).
+    let graph = graph(
+        &dir,
+        &name,
+        "source = \"sim://street\"\nseconds = 3\n\
+         mount = { xyz_m = [0.0, 0.0, 1.0], rpy_deg = [180.0, 0.0, 0.0] }",
+    );
+    let loaded = lidarflow_kinds::load(&graph).unwrap();
+    let lidar = loaded.node("lidar").unwrap().id;
+    let spec = lidarflow_node::spec::imu(&lidarflow_node::spec::points(&loaded, lidar));
+    let monitor = lidarflow_bus::open_node(&name, "monitor", false).unwrap();
+    let imu = lidarflow_bus::ImuSubscriber::create(&monitor, &spec, 64).unwrap();
+    let run = Command::new(env!("CARGO_BIN_EXE_lidarflow"))
+        .args(["run", graph.to_str().unwrap(), "--quiet"])
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    let mut samples = Vec::new();
+    let deadline = Instant::now() + Duration::from_secs(20);
+    while samples.len() < 150 && Instant::now() < deadline {
+        let _ = imu.wait(Duration::from_millis(100));
+        while let Some(received) = imu.receive().unwrap() {
+            let header = *received.frame.header();
+            assert!(
+                header.in_robot_frame(),
+                "a mounted sensor's IMU is in the robot frame"
+            );
+            samples.push((header.sequence, received.frame.points()[0]));
+        }
+    }
+    let mut run = run;
+    let _ = run.kill();
+    let _ = run.wait();
+    assert!(
+        samples.len() >= 150,
+        "{} IMU samples in 20 s",
+        samples.len()
+    );
+    // 100 Hz on the sensor's clock, numbered one by one.
+    let dt: Vec<u64> = samples
+        .windows(2)
+        .map(|w| w[1].1.stamp_ns - w[0].1.stamp_ns)
+        .collect();
+    assert!(dt.iter().all(|&d| d == 10_000_000), "{dt:?}");
+    assert!(samples.windows(2).all(|w| w[1].0 == w[0].0 + 1));
+    // The street drive at 5 m/s: 1 g (the road tilts it by its 1 % slope and 2 %
+    // crossfall: 0.2 m/s² sideways at most), a small yaw rate.
+    for (_, s) in &samples {
+        let [ax, ay, az] = s.accel_mps2;
+        assert!((az + 9.80665).abs() < 0.05, "{s:?}");
+        assert!(ax.abs() < 0.35 && ay.abs() < 0.35, "{s:?}");
+        assert!(s.gyro_radps.iter().all(|w| w.abs() < 0.1), "{s:?}");
+    }
+}
+
+#[test]
 fn a_simulated_capture_replays_like_export() {
     let _turn = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
     let dir = scratch("pcap");

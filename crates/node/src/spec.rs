@@ -158,7 +158,18 @@ pub fn boxes(graph: &Graph, id: NodeId) -> TopicSpec {
 /// [`MAX_BUFFER`] of them per subscriber, and it is never lossless: a listener that
 /// stops reading must not stall the mapper.
 pub fn poses(graph: &Graph, id: NodeId) -> TopicSpec {
-    let mut spec = points(graph, id);
+    one_per_message(points(graph, id))
+}
+
+/// The spec of an Ouster source's IMU topic (`imu`), from its points topic `points`:
+/// one sample per message at the IMU's 100 Hz, [`MAX_BUFFER`] (0.64 s) of them per
+/// subscriber, never lossless, like the poses.
+pub fn imu(points: &TopicSpec) -> TopicSpec {
+    one_per_message(points.clone())
+}
+
+/// A side topic of small items, one per message, from its node's points topic.
+fn one_per_message(mut spec: TopicSpec) -> TopicSpec {
     spec.max_points = 1;
     spec.buffer = MAX_BUFFER;
     spec.lossless = false;

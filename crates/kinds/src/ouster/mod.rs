@@ -5,9 +5,12 @@ mod params;
 pub use params::*;
 
 use anyhow::Context as _;
+use lidarflow_bus::ImuPublisher;
+use lidarflow_cloud::{frame_flags, FrameHeader};
 use lidarflow_node::{Context, Frames, Produced};
 use lidarflow_ouster::{
-    Decoder, DecoderConfig, DropReason, FrameInfo, FrameSink, PacketOutcome, SensorInfo,
+    decode_imu, imu_in_sensor_frame, Decoder, DecoderConfig, DropReason, FrameInfo, FrameSink,
+    PacketOutcome, SensorInfo,
 };
 use lidarflow_pcap::Pacer;
 use lidarflow_profile::clock::{monotonic_ns, realtime_ns};
@@ -36,6 +39,12 @@ pub(crate) struct Running {
     imu_port: u16,
     buf: Vec<u8>,
     imu_port_packets: u64,
+    /// The `imu` side topic: each IMU packet's sample, in the points' frame.
+    imu: ImuPublisher,
+    /// IMU packets that did not decode (wrong length, not finite).
+    bad_imu_packets: u64,
+    /// The node's mount, which the IMU samples are turned by too.
+    mount: Option<lidarflow_cloud::Mount>,
     reported_rejects: u64,
     reported_lost: u64,
     /// The input reached its end (its metadata check was made there).
@@ -73,7 +82,12 @@ impl SensorRun for Running {
         let decoder =
             Decoder::new(&info, config).context("the decoder refused the sensor metadata")?;
         let (lidar_port, imu_port) = ports(&info);
+        let imu_spec = lidarflow_node::spec::imu(&ctx.spec.topic);
+        let imu = ImuPublisher::create(&ctx.bus, &imu_spec, u32::from(ctx.spec.id))?;
         Ok(Self {
+            imu,
+            bad_imu_packets: 0,
+            mount: params.mount,
             info,
             decoder,
             input,
@@ -97,8 +111,9 @@ impl SensorRun for Running {
     ) -> anyhow::Result<Produced> {
         self.input.count_kernel_drops(ctx, monotonic_ns());
         let (len, host_time_ns) = match self.input.next(&mut self.buf, ctx)? {
-            Next::Packet { port, .. } if port == self.imu_port && port != self.lidar_port => {
+            Next::Packet { port, len, .. } if port == self.imu_port && port != self.lidar_port => {
                 self.imu_port_packets += 1;
+                self.publish_imu(ctx, len);
                 return Ok(Produced::Continue);
             }
             Next::Packet {
@@ -170,6 +185,45 @@ impl SensorRun for Running {
 }
 
 impl Running {
+    /// Decodes the IMU packet of `len` bytes in the buffer and publishes its sample on
+    /// the `imu` topic, turned into the sensor frame (`imu_to_sensor_transform`) and, with
+    /// a `mount`, into the robot frame, as the points are; one that does not decode is
+    /// counted and logged (rate-limited).
+    fn publish_imu(&mut self, ctx: &mut Context, len: usize) {
+        let sample = match decode_imu(&self.buf[..len]) {
+            Ok(sample) => sample,
+            Err(e) => {
+                self.bad_imu_packets += 1;
+                ctx.recorder.bad_packets(1);
+                ctx.log_limited(&format_args!(
+                    "IMU packet refused ({} so far): {e}",
+                    self.bad_imu_packets
+                ));
+                return;
+            }
+        };
+        let mut sample = imu_in_sensor_frame(&sample, &self.info.imu_to_sensor_transform);
+        if let Some(mount) = &self.mount {
+            sample.accel_mps2 = mount.rotate(sample.accel_mps2);
+            sample.gyro_radps = mount.rotate(sample.gyro_radps);
+        }
+        let header = FrameHeader {
+            sequence: self.imu_port_packets - 1,
+            first_point_ns: sample.stamp_ns,
+            last_point_ns: sample.gyro_stamp_ns,
+            source_complete_ns: monotonic_ns(),
+            flags: if self.mount.is_some() {
+                frame_flags::ROBOT_FRAME
+            } else {
+                0
+            },
+            ..FrameHeader::default()
+        };
+        if let Err(e) = self.imu.publish_slice(&header, monotonic_ns(), &[sample]) {
+            ctx.partial_failure(&format_args!("IMU sample not published: {e}"));
+        }
+    }
+
     /// At the end of the input: an error when no packet fitted the metadata.
     fn check_metadata_fits(&self) -> anyhow::Result<()> {
         let c = self.decoder.counters();
@@ -311,6 +365,10 @@ struct SimInput {
     pacer: Pacer,
     start_ns: u64,
     end_epoch_ns: Option<u64>,
+    /// The next IMU packet's index (100 Hz, on the lidar columns' clock).
+    imu_index: u64,
+    /// The capture time of the last lidar packet sent: IMU packets up to it go first.
+    last_capture_ns: Option<u64>,
 }
 
 impl SimInput {
@@ -331,10 +389,27 @@ impl SimInput {
             end_epoch_ns: sim
                 .seconds
                 .map(|s| start_epoch_ns.saturating_add(lidarflow_graph::seconds_to_ns(s))),
+            imu_index: 0,
+            last_capture_ns: None,
         })
     }
 
     fn next(&mut self, buf: &mut [u8], ctx: &mut Context) -> anyhow::Result<Next> {
+        // The IMU's packets (every 10 ms) between lidar packets (every 1.6 ms), each
+        // after the lidar packet it follows in time.
+        let imu_ns = self.simulator.imu_time_ns(self.imu_index);
+        if self.last_capture_ns.is_some_and(|last| imu_ns <= last) {
+            self.imu_index += 1;
+            let mut packet = [0u8; lidarflow_sim::OUSTER_IMU_PACKET_BYTES];
+            self.simulator.imu_packet(imu_ns, &mut packet);
+            let len = packet.len().min(buf.len());
+            buf[..len].copy_from_slice(&packet[..len]);
+            return Ok(Next::Packet {
+                len,
+                host_time_ns: imu_ns,
+                port: IMU_PORT,
+            });
+        }
         let stamp = self
             .simulator
             .next_packet(&mut self.packet, &mut self.truth)
@@ -344,6 +419,7 @@ impl SimInput {
         }
         let len = self.packet.len().min(buf.len());
         buf[..len].copy_from_slice(&self.packet[..len]);
+        self.last_capture_ns = Some(stamp.capture_ns);
         if !wait_until_due(ctx, &mut self.pacer, self.start_ns, stamp.capture_ns) {
             return Ok(Next::Idle);
         }
