@@ -251,6 +251,77 @@ dir = "frames"
     let _ = std::fs::remove_dir_all(&dir);
 }
 
+#[test]
+fn an_mcap_recording_of_mounted_sensors_names_the_robot_frame_and_holds_the_mounts() {
+    let dir = scratch("viewer-mounts");
+    let graph = dir.join("graph.toml");
+    std::fs::write(
+        &graph,
+        format!(
+            r#"name = "v-mounts-{pid}"
+
+[nodes.roof]
+kind = "velodyne"
+model = "VLP-16"
+source = "sim://street"
+speed = "max"
+seconds = 1
+mount = {{ xyz_m = [0.5, -0.25, 1.9], rpy_deg = [0.0, 0.0, 90.0] }}
+
+[nodes.rec]
+kind = "mcap"
+input = "roof"
+path = "drive.mcap"
+robot_frame_id = "chassis"
+"#,
+            pid = std::process::id()
+        ),
+    )
+    .unwrap();
+    let report = run(&graph, &[]);
+    assert_eq!(stage(&report, "rec")["errors"], 0, "{report}");
+    let bytes = std::fs::read(dir.join("drive.mcap")).unwrap();
+    let mut by_topic: BTreeMap<String, Vec<Vec<u8>>> = BTreeMap::new();
+    for message in mcap::MessageStream::new(&bytes).unwrap() {
+        let message = message.unwrap();
+        by_topic
+            .entry(message.channel.topic.clone())
+            .or_default()
+            .push(message.data.into_owned());
+    }
+    let clouds = &by_topic["/roof/points"];
+    assert!(clouds.len() >= 9, "{} clouds", clouds.len());
+    for data in clouds {
+        // The mount put the points in the robot frame, and the header says so.
+        assert_eq!(
+            PointCloud::decode(data.as_slice()).unwrap().frame_id,
+            "chassis"
+        );
+    }
+    let mounts = &by_topic["/tf_static"];
+    assert_eq!(mounts.len(), 1, "written once");
+    let tfs = foxglove::messages::FrameTransforms::decode(mounts[0].as_slice())
+        .unwrap()
+        .transforms;
+    assert_eq!(tfs.len(), 1);
+    let tf = &tfs[0];
+    assert_eq!(
+        (tf.parent_frame_id.as_str(), tf.child_frame_id.as_str()),
+        ("chassis", "roof")
+    );
+    let t = tf.translation.unwrap();
+    assert_eq!([t.x, t.y, t.z], [0.5, -0.25, 1.9f32 as f64]);
+    // Yaw 90 degrees: (0, 0, sin 45°, cos 45°).
+    let q = tf.rotation.unwrap();
+    let half = std::f64::consts::FRAC_PI_4;
+    assert!(
+        (q.z - half.sin()).abs() < 1e-6 && (q.w - half.cos()).abs() < 1e-6,
+        "{q:?}"
+    );
+    assert!(q.x.abs() < 1e-6 && q.y.abs() < 1e-6, "{q:?}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
 /// Writes a real-pace graph: `seconds` of simulated street -> ground -> cluster -> foxglove on
 /// `port`, and a recorder of every frame beside it.
 fn live_graph(dir: &Path, tag: &str, port: u16, seconds: u32) -> PathBuf {
