@@ -225,7 +225,12 @@ const OUSTER_SENSOR_ADDR: SocketAddrV4 =
 const OUSTER_HOST_ADDR: SocketAddrV4 =
     SocketAddrV4::new(Ipv4Addr::new(169, 254, 0, 1), OUSTER_LIDAR_PORT);
 
-/// `lidarflow sim --model OS1-64`: lidar packets to port 7502 (one pcap record per
+/// Where it sends IMU packets to (the host, port 7503).
+const OUSTER_IMU_HOST_ADDR: SocketAddrV4 =
+    SocketAddrV4::new(Ipv4Addr::new(169, 254, 0, 1), lidarflow_sim::OUSTER_IMU_PORT);
+
+/// `lidarflow sim --model OS1-64`: lidar packets to port 7502 (and IMU packets, 100 Hz,
+/// to 7503) (one pcap record per
 /// datagram: the writer and reader take up to 65507-byte payloads), the metadata that
 /// decodes them, and the true trajectory (one pose per packet).
 fn simulate_ouster(
@@ -238,7 +243,7 @@ fn simulate_ouster(
     let started = Instant::now();
     let packets = write_ouster(&args.out, &mut simulator, args.seconds)?;
     println!(
-        "simulated {:.1} s of {} with an {} {}: {packets} lidar packets in {:.1} s -> {}/capture.pcap, metadata.json, trajectory.tum",
+        "simulated {:.1} s of {} with an {} {}: {packets} lidar packets (and 100 Hz IMU packets) in {:.1} s -> {}/capture.pcap, metadata.json, trajectory.tum",
         args.seconds,
         args.scene,
         args.model,
@@ -250,7 +255,7 @@ fn simulate_ouster(
 }
 
 /// Writes `seconds` of the Ouster `simulator` into `out` (created if missing):
-/// metadata.json, capture.pcap (lidar packets to port 7502) and trajectory.tum (the
+/// metadata.json, capture.pcap (lidar packets to port 7502, IMU packets to 7503) and trajectory.tum (the
 /// sensor pose at each packet's first column). Returns the packets written.
 fn write_ouster(out: &Path, simulator: &mut OusterSimulator, seconds: f64) -> anyhow::Result<u64> {
     std::fs::create_dir_all(out).with_context(|| format!("cannot create {}", out.display()))?;
@@ -265,12 +270,21 @@ fn write_ouster(out: &Path, simulator: &mut OusterSimulator, seconds: f64) -> an
     let mut truth = vec![lidarflow_sim::GroundTruth::default(); simulator.pixels_per_packet()];
     let end_ns = simulator.config().start_epoch_ns + (seconds * 1e9) as u64;
     let mut packets = 0u64;
+    let mut imu = [0u8; lidarflow_sim::OUSTER_IMU_PACKET_BYTES];
+    let mut imu_index = 0u64;
     loop {
         let stamp = simulator
             .next_packet(&mut packet, &mut truth)
             .context("the simulator's packet buffer")?;
         if stamp.capture_ns > end_ns {
             break;
+        }
+        // The IMU's packets (100 Hz, port 7503) in time order between the lidar's.
+        while simulator.imu_time_ns(imu_index) <= stamp.capture_ns {
+            let imu_ns = simulator.imu_time_ns(imu_index);
+            simulator.imu_packet(imu_ns, &mut imu);
+            pcap.write_udp(imu_ns, OUSTER_SENSOR_ADDR, OUSTER_IMU_HOST_ADDR, &imu)?;
+            imu_index += 1;
         }
         pcap.write_udp(
             stamp.capture_ns,
