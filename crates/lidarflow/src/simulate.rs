@@ -226,8 +226,10 @@ const OUSTER_HOST_ADDR: SocketAddrV4 =
     SocketAddrV4::new(Ipv4Addr::new(169, 254, 0, 1), OUSTER_LIDAR_PORT);
 
 /// Where it sends IMU packets to (the host, port 7503).
-const OUSTER_IMU_HOST_ADDR: SocketAddrV4 =
-    SocketAddrV4::new(Ipv4Addr::new(169, 254, 0, 1), lidarflow_sim::OUSTER_IMU_PORT);
+const OUSTER_IMU_HOST_ADDR: SocketAddrV4 = SocketAddrV4::new(
+    Ipv4Addr::new(169, 254, 0, 1),
+    lidarflow_sim::OUSTER_IMU_PORT,
+);
 
 /// `lidarflow sim --model OS1-64`: lidar packets to port 7502 (and IMU packets, 100 Hz,
 /// to 7503) (one pcap record per
