@@ -9,7 +9,7 @@
 use std::time::Duration;
 
 use iceoryx2_bb_posix::file_descriptor_set::{
-    FileDescriptorSet, FileDescriptorSetGuard, FileEvent,
+    FileDescriptorSet, FileDescriptorSetGuard, FileDescriptorSetWaitError, FileEvent,
 };
 
 use crate::{FrameError, Item, ItemSubscriber, OpenError};
@@ -22,7 +22,9 @@ pub struct AnyInput<'s, T: Item> {
 }
 
 /// Runs `body` with a wait over `subscribers`' events; the subscribers stay readable
-/// (receives take `&self`) while it runs.
+/// (receives take `&self`) while it runs. select(2) takes descriptors below
+/// `FD_SETSIZE` (1024): a node process holds a few dozen, so this is not a limit in
+/// practice, but a process with a thousand open files could not use it.
 pub fn with_any_input<T: Item, R>(
     subscribers: &[ItemSubscriber<T>],
     body: impl FnOnce(&AnyInput<'_, T>) -> R,
@@ -49,14 +51,15 @@ pub fn with_any_input<T: Item, R>(
 }
 
 impl<T: Item> AnyInput<'_, T> {
-    /// Blocks until any producer signals a frame or `timeout` passes, then consumes
-    /// every subscriber's pending notifications; the caller drains each subscriber with
-    /// [`ItemSubscriber::receive`]. An error is a signal that interrupted the wait, or a
-    /// broken event channel.
+    /// Blocks until any producer signals a frame, a signal arrives, or `timeout`
+    /// passes, then consumes every subscriber's pending notifications; the caller drains
+    /// each subscriber with [`ItemSubscriber::receive`]. An error is a broken event
+    /// channel (a signal only ends the wait early: the caller checks its stop request).
     pub fn wait(&self, timeout: Duration) -> Result<(), FrameError> {
-        self.set
-            .timed_wait(timeout, FileEvent::Read, |_| {})
-            .map_err(|_| FrameError::Event)?;
+        match self.set.timed_wait(timeout, FileEvent::Read, |_| {}) {
+            Ok(_) | Err(FileDescriptorSetWaitError::Interrupt) => {}
+            Err(_) => return Err(FrameError::Event),
+        }
         for subscriber in self.subscribers {
             subscriber.clear_events()?;
         }

@@ -422,8 +422,9 @@ pub const MOUNTS_TOPIC: &str = "/tf_static";
 
 /// Encodes the sensors' mounts as one `foxglove.FrameTransforms`: for each mounted
 /// sensor, the transform from the robot frame (the parent) to the sensor's frame (the
-/// child, named after its node), so Foxglove can place a sensor-frame cloud on the
-/// robot, or draw the sensors' axes on it.
+/// child, named after its node), so Foxglove draws each sensor's axes on the robot (a
+/// cloud in a sensor's own frame would need that frame's name; clouds of unmounted
+/// sensors are named `frame_id`).
 #[derive(Debug, Clone)]
 pub struct MountEncoder {
     message: FrameTransforms,

@@ -209,9 +209,13 @@ impl RawNode {
         self.inputs.iter().filter_map(|input| input.index)
     }
 
-    /// Where the node's first input is written (0 for a source).
-    fn input_at(&self) -> usize {
-        self.inputs.first().map_or(0, |input| input.span.start)
+    /// Where the node names input `up` (else its first input; 0 for a source).
+    fn input_at(&self, up: Option<usize>) -> usize {
+        self.inputs
+            .iter()
+            .find(|input| up.is_some() && input.index == up)
+            .or(self.inputs.first())
+            .map_or(0, |input| input.span.start)
     }
 }
 
@@ -1120,7 +1124,8 @@ impl<'s> Checker<'s> {
             let first = cycle[0];
             let mut path: Vec<&str> = cycle.iter().map(|&i| raw[i].name.as_str()).collect();
             path.push(&raw[first].name);
-            let at = raw[first].input_at();
+            // The first node reads the last one: that entry closes the cycle.
+            let at = raw[first].input_at(cycle.last().copied());
             self.error(
                 at,
                 format!(
@@ -1144,8 +1149,9 @@ impl<'s> Checker<'s> {
                 current = up;
             }
             chain.reverse();
+            let deepest = inputs[i].iter().copied().max_by_key(|&up| depths[up]);
             self.error(
-                raw[i].input_at(),
+                raw[i].input_at(deepest),
                 format!(
                     "chain too deep: {} has {} nodes, but a frame's header has room for \
                      {MAX_CHAIN_DEPTH} stage stamps (MAX_CHAIN_DEPTH)",

@@ -1336,10 +1336,11 @@ fn a_cycle_through_a_merge_is_refused() {
          [nodes.f]\nkind = \"passthrough\"\ninput = \"m\"\n"
     );
     let found = refused(&text);
+    // At the entry that closes the loop: `"f"` in m's inputs, not its first input.
     assert!(
         found
             .iter()
-            .any(|(_, _, m)| m.contains("cycle: m -> f -> m")),
+            .any(|(l, c, m)| (*l, *c) == (9, 16) && m.contains("cycle: m -> f -> m")),
         "{found:#?}"
     );
 }

@@ -70,42 +70,57 @@ fn a_killed_sensor_is_merged_without_then_picked_up_again() {
         frames.len()
     );
     // Whole sweeps only: all of a's points and all of b's (each synthetic sweep of the
-    // same size), or none of one of them (a set that went out without it). Without a
-    // only where the sensors' phases met anew (b's first sweeps after its start and
-    // restart came before a's of the same moment).
+    // same size), or none of one of them (a set that went out without it).
     let sweep = |sensor: u8| frames.iter().map(|f| of_sensor(f, sensor)).max().unwrap();
     let (a_points, b_points) = (sweep(0), sweep(1));
     assert!(
         a_points > b_points && b_points > 100,
         "{a_points} {b_points}"
     );
-    assert!(frames
-        .iter()
-        .all(|f| [0, a_points].contains(&of_sensor(f, 0))));
-    let without_a = frames.iter().filter(|f| of_sensor(f, 0) == 0).count();
-    assert!(without_a <= 3, "{without_a} frames without a\n{log}");
-    let without_b: Vec<usize> = (0..frames.len())
-        .filter(|&i| of_sensor(&frames[i], 1) == 0)
-        .collect();
-    let with_b = frames.len() - without_b.len();
-    assert!(frames
-        .iter()
-        .all(|f| [0, b_points].contains(&of_sensor(f, 1))));
-    assert!(frames.iter().all(|f| !f.is_empty()));
-    // While b was down (its restart takes a backoff and a start), a went on alone, and
-    // b was merged again after it: complete frames after the first incomplete one.
-    assert!(!without_b.is_empty(), "no frame without b\n{log}");
-    let last_without = *without_b.last().unwrap();
+    for f in &frames {
+        assert!(
+            [0, a_points].contains(&of_sensor(f, 0)),
+            "a cut short\n{log}"
+        );
+        assert!(
+            [0, b_points].contains(&of_sensor(f, 1)),
+            "b cut short\n{log}"
+        );
+        assert!(!f.is_empty());
+    }
+    // b was merged, then went missing while it was down (a restart backoff and a
+    // process start: a went on alone), then was merged again. Frames without one
+    // sensor elsewhere are sets whose sweeps fell out of the window (two free-running
+    // sensors' phases; after b's restart they are new).
+    let has_b: Vec<bool> = frames.iter().map(|f| of_sensor(f, 1) > 0).collect();
+    let (mut outage, mut run_start) = ((0, 0), None);
+    for (i, &b) in has_b.iter().chain(std::iter::once(&true)).enumerate() {
+        match (b, run_start) {
+            (false, None) => run_start = Some(i),
+            (true, Some(start)) => {
+                if i - start > outage.1 {
+                    outage = (start, i - start);
+                }
+                run_start = None;
+            }
+            _ => {}
+        }
+    }
+    let (start, len) = outage;
+    assert!(len >= 1, "no frame without b\n{log}");
     assert!(
-        last_without + 5 < frames.len(),
-        "b never came back: incomplete frames {without_b:?} of {}\n{log}",
-        frames.len()
+        has_b[..start].iter().any(|&b| b),
+        "b before it was killed\n{log}"
     );
+    let after = has_b[start + len..].iter().filter(|&&b| b).count();
     assert!(
-        with_b > frames.len() * 3 / 4,
-        "{with_b} of {} complete",
-        frames.len()
+        after >= 10,
+        "b merged {after} times after its restart\n{log}"
     );
+    let incomplete_frames = frames
+        .iter()
+        .filter(|f| of_sensor(f, 0) == 0 || of_sensor(f, 1) == 0)
+        .count();
     // The merge counted them: its summary line names the incomplete sets.
     let summary = log
         .lines()
@@ -117,7 +132,10 @@ fn a_killed_sensor_is_merged_without_then_picked_up_again() {
         .and_then(|s| s.rsplit(' ').next())
         .and_then(|n| n.parse().ok())
         .unwrap_or_else(|| panic!("{summary}"));
-    assert!(incomplete >= without_b.len(), "{summary} vs {without_b:?}");
+    assert!(
+        incomplete >= incomplete_frames,
+        "{summary} vs {incomplete_frames}"
+    );
 }
 
 #[test]

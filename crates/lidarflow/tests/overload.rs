@@ -188,9 +188,16 @@ sleep_ms = 80
     assert_eq!(lidar["kernel_drops"], 0, "{report:#}");
     assert_eq!(lidar["lost_packets"], 0, "{report:#}");
     assert_eq!(lidar["bad_packets"], 0, "{report:#}");
-    // Every datagram sent reached a frame: none refused, late (the replay's loops
-    // included), duplicated or lost.
-    assert_eq!(count_before(summary, "lidar packets"), sent, "{summary}");
+    // Every datagram sent reached a frame (the lidar packets) or was counted as the IMU
+    // packet it is (the simulated capture carries 100 Hz of them, all sent to the one
+    // port): none refused, late (the replay's loops included), duplicated or lost.
+    let imu = count_before(summary, "IMU packets");
+    assert!(imu > 0, "the capture's IMU packets: {summary}");
+    assert_eq!(
+        count_before(summary, "lidar packets") + imu,
+        sent,
+        "{summary}"
+    );
     for what in [
         "refused",
         "late",

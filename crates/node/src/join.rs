@@ -103,25 +103,37 @@ pub fn run_join<J: Join>(ctx: &mut Context, mut stage: J) -> Result<(), Error> {
             } else {
                 failed_waits = 0;
             }
-            for (input, subscriber) in subscribers.iter().enumerate() {
-                let mut got = 0u32;
-                loop {
+            // One frame per input per pass, round-robin, until every queue is empty:
+            // frames that queued up together reach the stage in the order they were
+            // made, not one input's backlog before the other's first frame.
+            let mut got = [0u32; lidarflow_graph::MAX_INPUTS];
+            loop {
+                let mut any = false;
+                for (input, subscriber) in subscribers.iter().enumerate() {
                     let received = match subscriber.receive() {
                         Ok(Some(received)) => received,
-                        Ok(None) => break,
+                        Ok(None) => continue,
                         Err(e) => {
                             ctx.frame_failed(&e);
-                            break;
+                            continue;
                         }
                     };
-                    got += 1;
+                    any = true;
+                    if let Some(count) = got.get_mut(input) {
+                        *count += 1;
+                    }
                     count_in(ctx, &specs[input].node, &received);
                     let sequence = received.frame.header().sequence;
                     let outcome = stage.arrived(ctx, input, received.frame, &mut frames);
                     frames.report(ctx);
                     handled(ctx, sequence, outcome)?;
                 }
-                if got == 0 {
+                if !any {
+                    break;
+                }
+            }
+            for (input, count) in got.iter().enumerate().take(subscribers.len()) {
+                if *count == 0 {
                     say_ready(input);
                 }
             }

@@ -23,11 +23,10 @@ pub const PARENT_PID_ENV: &str = "LIDARFLOW_PARENT_PID";
 /// sensor) replay side by side instead of as far apart as their processes started.
 pub const REPLAY_START_ENV: &str = "LIDARFLOW_REPLAY_START_NS";
 
-/// The replay start `run` set ([`REPLAY_START_ENV`]), if it is still ahead of `now_ns`
-/// (a restarted source starts at once).
-pub fn replay_start_ns(now_ns: u64) -> Option<u64> {
-    let start: u64 = std::env::var(REPLAY_START_ENV).ok()?.parse().ok()?;
-    (start > now_ns).then_some(start)
+/// The replay start `run` set for this process ([`REPLAY_START_ENV`]: a source's first
+/// start in a graph with several; a restarted source starts at once, without one).
+pub fn replay_start_ns() -> Option<u64> {
+    std::env::var(REPLAY_START_ENV).ok()?.parse().ok()
 }
 
 // Consumers signal readiness with their node id, which the bus bounds.

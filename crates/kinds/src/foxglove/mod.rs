@@ -395,8 +395,9 @@ impl Sink for Foxglove {
 
 /// The encoders of a viewer sink (`foxglove`, `mcap`): clouds in their header's frame
 /// (`frame_id`, or `robot_frame_id` for mounted sensors'), boxes and the mapper's poses
-/// in the robot frame when every sensor upstream is mounted (else the sensor frame), and
-/// the mounts, robot -> sensor.
+/// in the robot frame when a sensor upstream is mounted (else the sensor frame: a graph
+/// that mixes mounted and unmounted sensors has no one frame for them), and the mounts,
+/// robot -> sensor.
 pub(crate) fn viewer_encoders(
     output: &ViewerOutput,
     upstream: &Upstream,

@@ -167,10 +167,12 @@ impl Mcap {
             anyhow::bail!("the recording was already closed");
         };
         let header = frame.header();
-        if let Some(mut channel) = self.mounts_channel.take() {
-            // Fixed for the whole recording: written once, before the first cloud.
+        if let Some(channel) = &mut self.mounts_channel {
+            // Fixed for the whole recording: written once, before the first cloud (tried
+            // again with the next frame if the write failed).
             self.mounts.encode(stamp_ns, &mut self.encoded);
             writer.write_to_known_channel(&channel.header(stamp_ns), &self.encoded)?;
+            self.mounts_channel = None;
         }
         self.clouds
             .encode(header, frame.points(), &mut self.encoded);

@@ -6,10 +6,15 @@
 //! whatever is in by then. A frame that cannot join the set (its input already has one
 //! there, or its time is more than `window_ms` from a frame in it) sends the set first
 //! and starts the next: no frame is lost to syncing. A set sent without some input is
-//! flagged [`frame_flags::INCOMPLETE`] and counted; that input counts as dead from then
-//! on, so the next sets go out without waiting for it, until it sends again (a restarted
-//! driver is picked up at its first frame). An input frame older than `max_age_ms` on
-//! arrival is dropped and counted.
+//! flagged [`frame_flags::INCOMPLETE`] and counted (the input's `missed`). An input a set
+//! timed out without (or that another input sent two frames without) counts as dead
+//! from then on, so the next sets go out without
+//! waiting for it, until it sends again (a restarted driver is picked up at its first
+//! frame). An input frame older than `max_age_ms` on arrival is dropped and counted. The
+//! SDK hands over queued frames one per input in turn, so frames that queued up together
+//! (a stall) meet in their sets. With `clock = "arrival"` the sensors' clocks are not
+//! comparable: the set's sweep times are its oldest frame's, and each input's point
+//! times stay its own.
 //!
 //! The frames of a set are held as they arrived, in their producers' shared memory, and
 //! copied once, into the merged frame's loaned sample: each point gets its input's index
@@ -28,13 +33,17 @@ use lidarflow_profile::clock::monotonic_ns;
 
 use crate::Stage;
 
+/// A frame this many windows from the set's is not late: the clocks disagree.
+const FAR_CLOCK_WINDOWS: u64 = 10;
+
 /// One input: its name, the frame it has in the set, and its totals.
 struct Input {
     name: String,
     held: Option<Frame>,
-    /// It missed a set and has sent nothing since: sets do not wait for it.
+    /// A set timed out without it and it has sent nothing since: sets do not wait
+    /// for it.
     dead: bool,
-    /// Sets sent without it.
+    /// Sets sent without it (timed out, or its frame did not fit the set's window).
     missed: u64,
     /// Its frames dropped for being older than `max_age_ms`.
     stale: u64,
@@ -97,28 +106,58 @@ impl Merge {
             .all(|f| self.time_ns(f.header()).abs_diff(t_ns) <= self.window_ns)
     }
 
+    /// Logs (rate-limited) a frame of `input` whose time `time_ns` is far from the
+    /// set's: not a late sweep but clocks that disagree, which no window fixes.
+    fn note_far_clock(&self, ctx: &mut Context, input: usize, time_ns: u64) {
+        let far_ns = self.window_ns.saturating_mul(FAR_CLOCK_WINDOWS);
+        let Some(gap_ns) = self
+            .inputs
+            .iter()
+            .filter_map(|i| i.held.as_ref())
+            .map(|f| self.time_ns(f.header()).abs_diff(time_ns))
+            .max()
+            .filter(|&gap| gap > far_ns)
+        else {
+            return;
+        };
+        ctx.log_limited(&format_args!(
+            "input `{}`'s sweep is {:.2} s from the set's: their clocks disagree (a replay \
+             that started over? sensors not on one clock? `clock = \"arrival\"` compares \
+             when the frames came in instead); its frames go out alone",
+            self.inputs[input].name,
+            gap_ns as f64 / 1e9
+        ));
+    }
+
     /// True when every input that is alive has a frame in the set.
     fn ready(&self) -> bool {
         self.inputs.iter().all(|i| i.held.is_some() || i.dead)
     }
 
-    /// Sends the set (if it has any frame) as one frame, received at `now_ns`; the
-    /// inputs missing from it count as late, but for `arriving`, whose frame is here
-    /// and starts the next set.
-    fn send(
-        &mut self,
-        ctx: &mut Context,
-        frames: &mut Frames<'_>,
-        now_ns: u64,
-        arriving: Option<usize>,
-    ) {
+    /// Sends the set (if it has any frame) as one frame, received at `now_ns`. Each
+    /// input missing from it counts as missed; when the others were `late` (the set timed
+    /// out, or an input sent a second frame before they sent one) sets stop waiting for
+    /// them until they send again.
+    fn send(&mut self, ctx: &mut Context, frames: &mut Frames<'_>, now_ns: u64, late: bool) {
         self.set_started_ns = None;
         let held = || self.inputs.iter().filter_map(|i| i.held.as_ref());
         let Some(oldest) = held().min_by_key(|f| f.header().source_complete_ns) else {
             return;
         };
-        let first_ns = held().map(|f| f.header().first_point_ns).min().unwrap_or(0);
-        let last_ns = held().map(|f| f.header().last_point_ns).max().unwrap_or(0);
+        // Sweep times are comparable on one clock (`clock = "sensor"`); with `"arrival"`
+        // the sensors' clocks are not, so the oldest frame's times stand for the set's
+        // and each input's point times stay its own.
+        let (first_ns, last_ns) = match self.clock {
+            SyncClock::Sensor => (
+                held().map(|f| f.header().first_point_ns).min().unwrap_or(0),
+                held().map(|f| f.header().last_point_ns).max().unwrap_or(0),
+            ),
+            SyncClock::Arrival => (
+                oldest.header().first_point_ns,
+                oldest.header().last_point_ns,
+            ),
+        };
+        let shift_times = self.clock == SyncClock::Sensor;
         let partial = held().any(|f| f.header().is_partial());
         let robot_frame = held().all(|f| f.header().in_robot_frame());
         if !robot_frame && held().any(|f| f.header().in_robot_frame()) {
@@ -151,7 +190,11 @@ impl Merge {
             let Some(frame) = &input.held else {
                 continue;
             };
-            let shift_ns = frame.header().first_point_ns.saturating_sub(first_ns);
+            let shift_ns = if shift_times {
+                frame.header().first_point_ns.saturating_sub(first_ns)
+            } else {
+                0
+            };
             // The places after the points committed so far (the graph sizes a merge's
             // frames for all of its inputs' together).
             let spare = frames.spare_mut();
@@ -166,12 +209,12 @@ impl Merge {
             }
             frames.commit(n);
         }
-        for (index, input) in self.inputs.iter_mut().enumerate() {
-            if input.held.take().is_some() || Some(index) == arriving {
+        for input in &mut self.inputs {
+            if input.held.take().is_some() {
                 continue;
             }
             input.missed += 1;
-            if !input.dead {
+            if late && !input.dead {
                 input.dead = true;
                 tracing::warn!(
                     "[{}] input `{}` is late: sending without it (frames flagged incomplete) \
@@ -206,9 +249,10 @@ impl Join for Merge {
         };
         if frame.header().age_ns(now) > self.max_age_ns {
             slot.stale += 1;
-            let (name, sequence) = (slot.name.clone(), frame.header().sequence);
             ctx.log_limited(&format_args!(
-                "dropped frame {sequence} of input `{name}`: older than max_age_ms on arrival"
+                "dropped frame {} of input `{}`: older than max_age_ms on arrival",
+                frame.header().sequence,
+                slot.name
             ));
             return Ok(());
         }
@@ -221,13 +265,21 @@ impl Join for Merge {
             );
         }
         let taken = slot.held.is_some();
-        if taken || !self.fits(self.time_ns(frame.header())) {
-            self.send(ctx, frames, now, Some(input));
+        let time_ns = self.time_ns(frame.header());
+        let fits = self.fits(time_ns);
+        if !fits {
+            self.note_far_clock(ctx, input, time_ns);
+        }
+        if taken || !fits {
+            // A second frame of this input while others sent none: they are late (the
+            // SDK hands queued frames over in turn, so this is not a backlog's order).
+            // A frame outside the window: the others are not late, the sweeps differ.
+            self.send(ctx, frames, now, taken);
         }
         self.inputs[input].held = Some(frame);
         self.set_started_ns.get_or_insert(now);
         if self.ready() {
-            self.send(ctx, frames, now, None);
+            self.send(ctx, frames, now, false);
         }
         Ok(())
     }
@@ -244,7 +296,7 @@ impl Join for Merge {
         now_ns: u64,
         frames: &mut Frames<'_>,
     ) -> Result<(), BoxError> {
-        self.send(ctx, frames, now_ns, None);
+        self.send(ctx, frames, now_ns, true);
         Ok(())
     }
 

@@ -43,14 +43,14 @@ pub(crate) struct Running {
     imu: ImuPublisher,
     /// IMU packets that did not decode (wrong length, not finite).
     bad_imu_packets: u64,
+    /// IMU samples published: the next one's `sequence`.
+    imu_samples: u64,
     /// The node's mount, which the IMU samples are turned by too.
     mount: Option<lidarflow_cloud::Mount>,
     reported_rejects: u64,
     reported_lost: u64,
     /// The input reached its end (its metadata check was made there).
     ended: bool,
-    /// The node has a `mount`: its points are in the robot frame.
-    robot_frame: bool,
 }
 
 impl SensorRun for Running {
@@ -87,6 +87,7 @@ impl SensorRun for Running {
         Ok(Self {
             imu,
             bad_imu_packets: 0,
+            imu_samples: 0,
             mount: params.mount,
             info,
             decoder,
@@ -98,7 +99,6 @@ impl SensorRun for Running {
             reported_rejects: 0,
             reported_lost: 0,
             ended: false,
-            robot_frame: params.mount.is_some(),
         })
     }
 
@@ -121,15 +121,26 @@ impl SensorRun for Running {
             } => (len, host_time_ns),
             Next::Idle => return Ok(Produced::Continue),
             Next::End => {
-                let mut sink =
-                    ShmSink::new(ctx, frames, frame_limit, monotonic_ns(), self.robot_frame);
+                let mut sink = ShmSink::new(
+                    ctx,
+                    frames,
+                    frame_limit,
+                    monotonic_ns(),
+                    self.mount.is_some(),
+                );
                 self.decoder.flush(&mut sink);
                 self.ended = true;
                 self.check_metadata_fits()?;
                 return Ok(Produced::End);
             }
         };
-        let mut sink = ShmSink::new(ctx, frames, frame_limit, monotonic_ns(), self.robot_frame);
+        let mut sink = ShmSink::new(
+            ctx,
+            frames,
+            frame_limit,
+            monotonic_ns(),
+            self.mount.is_some(),
+        );
         let outcome = self
             .decoder
             .push_packet(&self.buf[..len], host_time_ns, &mut sink);
@@ -137,6 +148,11 @@ impl SensorRun for Running {
         // (rate-limited) per-packet lines, which would otherwise hold it back.
         if let Some(warning) = self.decoder.take_warning() {
             tracing::warn!("[{}] {warning}", ctx.name());
+        }
+        if matches!(outcome, PacketOutcome::Auxiliary) {
+            // An IMU packet sent to the lidar port (a replay of a whole capture to one
+            // port): the decoder counted it; publish it as from the IMU port.
+            self.publish_imu(ctx, len);
         }
         if let PacketOutcome::Rejected(reason) = outcome {
             ctx.log_limited(&format_args!(
@@ -208,7 +224,7 @@ impl Running {
             sample.gyro_radps = mount.rotate(sample.gyro_radps);
         }
         let header = FrameHeader {
-            sequence: self.imu_port_packets - 1,
+            sequence: self.imu_samples,
             first_point_ns: sample.stamp_ns,
             last_point_ns: sample.gyro_stamp_ns,
             source_complete_ns: monotonic_ns(),
@@ -219,8 +235,9 @@ impl Running {
             },
             ..FrameHeader::default()
         };
-        if let Err(e) = self.imu.publish_slice(&header, monotonic_ns(), &[sample]) {
-            ctx.partial_failure(&format_args!("IMU sample not published: {e}"));
+        match self.imu.publish_slice(&header, monotonic_ns(), &[sample]) {
+            Ok(_) => self.imu_samples += 1,
+            Err(e) => ctx.partial_failure(&format_args!("IMU sample not published: {e}")),
         }
     }
 
@@ -395,8 +412,9 @@ impl SimInput {
     }
 
     fn next(&mut self, buf: &mut [u8], ctx: &mut Context) -> anyhow::Result<Next> {
-        // The IMU's packets (every 10 ms) between lidar packets (every 1.6 ms), each
-        // after the lidar packet it follows in time.
+        // The IMU's packets (every 10 ms) between lidar packets (every 1.6 ms): each goes
+        // out right after the first lidar packet later than it, so at most one lidar
+        // packet period (1.6 ms) late; its stamps carry its own time.
         let imu_ns = self.simulator.imu_time_ns(self.imu_index);
         if self.last_capture_ns.is_some_and(|last| imu_ns <= last) {
             self.imu_index += 1;

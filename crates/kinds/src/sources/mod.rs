@@ -116,6 +116,28 @@ pub(crate) fn pacer_speed(speed: Speed) -> anyhow::Result<lidarflow_pcap::Speed>
     })
 }
 
+/// When a replay starts (monotonic): at the graph's shared replay start when `run` set
+/// one (several captures of one drive then replay side by side, see
+/// `REPLAY_START_ENV`), else now. A source that came up after that start replays late
+/// by as much, which is logged.
+fn replay_start(path: &Path) -> u64 {
+    let now = monotonic_ns();
+    match lidarflow_node::spec::replay_start_ns() {
+        Some(start) if start >= now => start,
+        Some(start) => {
+            tracing::warn!(
+                "lidarflow: the replay of {} starts {:.2} s after the graph's shared replay \
+                 start (the node was slow to come up): it runs that far behind the other \
+                 sources",
+                path.display(),
+                (now - start) as f64 / 1e9
+            );
+            now
+        }
+        None => now,
+    }
+}
+
 /// A capture replayed at its recorded pace (or a multiple, or as fast as possible).
 pub(crate) struct PcapInput {
     source: PcapSource,
@@ -134,9 +156,7 @@ impl PcapInput {
             ports: ports.to_vec(),
             reader: open_capture(&source.path)?,
             pacer: Pacer::new(pacer_speed(source.speed)?),
-            // Several captures of one drive start together (see `REPLAY_START_ENV`).
-            start_ns: lidarflow_node::spec::replay_start_ns(monotonic_ns())
-                .unwrap_or_else(monotonic_ns),
+            start_ns: replay_start(&source.path),
         })
     }
 
