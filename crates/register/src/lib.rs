@@ -12,6 +12,9 @@
 //!   Geman-McClure kernel (III-E, Eqs. 9-13), then the map update and eviction. Its
 //!   buffers are reused: no allocation per frame once the map has reached its working
 //!   size (a counting-allocator test holds it to that).
+//! - With [`OdometryConfig::use_imu`] and gyro samples from [`Odometry::add_imu`], the
+//!   prediction's and the deskew's rotation come from the integrated gyro
+//!   ([`GyroIntegrator`], [`imu`]) instead of the constant-velocity model.
 //! - [`register_pair`]: the same ICP between two clouds, coarse to fine, from a guess.
 //! - [`global_register`]: no guess at all: FPFH features (Rusu, Blodow, Beetz, "Fast
 //!   Point Feature Histograms (FPFH) for 3D Registration", ICRA 2009), RANSAC over
@@ -39,6 +42,7 @@
 mod dynamic;
 pub mod global;
 mod icp;
+pub mod imu;
 mod map;
 mod normals;
 pub mod odometry;
@@ -51,6 +55,7 @@ mod voxel;
 pub use dynamic::{mark_dynamic, LABEL_DYNAMIC};
 pub use global::{global_register, GlobalConfig};
 pub use icp::Metric;
+pub use imu::GyroIntegrator;
 pub use map::{VoxelMap, MAX_SEARCH_RING_VOXELS};
 pub use odometry::{Odometry, OdometryConfig};
 pub use pair::{register_pair, PairConfig};

@@ -1,10 +1,11 @@
 //! Scan-to-map odometry: KISS-ICP's pipeline (Vizzo et al. 2023, Sec. III) with a
 //! verdict on every frame.
 
-use lidarflow_cloud::Point;
-use nalgebra::{Isometry3, Vector3};
+use lidarflow_cloud::{ImuSample, Point};
+use nalgebra::{Isometry3, UnitQuaternion, Vector3};
 
 use crate::icp::{self, IcpSettings, IcpWorkspace, Metric};
+use crate::imu::GyroIntegrator;
 use crate::map::VoxelMap;
 use crate::normals;
 use crate::se3::{self, Pose};
@@ -63,6 +64,12 @@ pub const DEFAULT_RESERVED_POINTS: usize = 32_768;
 /// the frame (24 µs at 10 Hz: 0.1 mm at 5 m/s), so consecutive firings share one SE(3)
 /// exponential.
 const DESKEW_TIME_STEPS: f64 = 4096.0;
+/// The IMU is off unless asked for: KISS-ICP uses none, and a gyro in another frame than
+/// the points (an unmounted IMU under mounted points) would make the prediction worse.
+pub const DEFAULT_USE_IMU: bool = false;
+/// A sample older than the newest by more than this, ns, is a clock that went back (a
+/// replay looping): the gyro's samples are dropped and it starts over from that one.
+const IMU_CLOCK_RESET_NS: u64 = 1_000_000_000;
 
 /// Odometry parameters; [`Default`] gives KISS-ICP's.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -102,6 +109,10 @@ pub struct OdometryConfig {
     pub min_structure: f64,
     /// Smallest fraction of registration points matched for a pose.
     pub min_inlier_fraction: f64,
+    /// Take the rotation of the motion prediction and of the deskew from the gyro
+    /// samples given to [`Odometry::add_imu`] wherever they cover the interval (else
+    /// constant velocity, as without). Off by default ([`DEFAULT_USE_IMU`]).
+    pub use_imu: bool,
 }
 
 impl Default for OdometryConfig {
@@ -131,6 +142,7 @@ impl OdometryConfig {
             min_source_points: DEFAULT_MIN_SOURCE_POINTS,
             min_structure: DEFAULT_MIN_STRUCTURE,
             min_inlier_fraction: DEFAULT_MIN_INLIER_FRACTION,
+            use_imu: DEFAULT_USE_IMU,
         }
     }
 
@@ -196,6 +208,10 @@ pub struct Odometry {
     source: Vec<[f64; 3]>,
     downsampler: Downsampler,
     icp: IcpWorkspace,
+    /// Gyro samples from [`Self::add_imu`].
+    gyro: GyroIntegrator,
+    /// Frames whose prediction rotation came from the gyro.
+    imu_predicted_frames: u64,
 }
 
 impl Odometry {
@@ -231,7 +247,36 @@ impl Odometry {
             source: Vec::with_capacity(n),
             downsampler,
             icp,
+            gyro: GyroIntegrator::default(),
+            imu_predicted_frames: 0,
         })
+    }
+
+    /// Adds one IMU reading (its gyroscope part), in the frame of the points given to
+    /// [`Self::register_frame`] and stamped on their clock; used when
+    /// [`OdometryConfig::use_imu`] is on. Give every sample up to a frame's end before
+    /// that frame (samples up to [`crate::imu::MAX_IMU_EXTRAPOLATION_NS`] short of it
+    /// still count). Returns `false` for a sample refused (non-finite, or not newer than
+    /// the last); one much older than the last (a replay looping) restarts the history.
+    /// Allocates nothing.
+    pub fn add_imu(&mut self, sample: &ImuSample) -> bool {
+        if self.gyro.push(sample) {
+            return true;
+        }
+        let went_back = self
+            .gyro
+            .newest_stamp_ns()
+            .is_some_and(|newest| sample.gyro_stamp_ns.saturating_add(IMU_CLOCK_RESET_NS) < newest);
+        if went_back && sample.is_finite() {
+            self.gyro.clear();
+            return self.gyro.push(sample);
+        }
+        false
+    }
+
+    /// How many frames so far had their predicted rotation from the gyro.
+    pub fn imu_predicted_frames(&self) -> u64 {
+        self.imu_predicted_frames
     }
 
     /// The configuration.
@@ -363,11 +408,22 @@ impl Odometry {
             Some(last) if frame_end_ns > last => (frame_end_ns - last) as f64 * 1e-9,
             _ => 0.0,
         };
-        let delta_pred = if self.last_delta_s > 0.0 && since_last_s > 0.0 {
-            se3::scale_se3(&self.last_delta, since_last_s / self.last_delta_s)
-        } else {
-            Isometry3::identity()
+        // With the IMU, the rotation over [last frame end, this frame end] is the gyro's.
+        let gyro_rotation = match self.last_end_ns {
+            Some(last) if self.config.use_imu && since_last_s > 0.0 => {
+                self.gyro.rotation(last, frame_end_ns)
+            }
+            _ => None,
         };
+        if gyro_rotation.is_some() {
+            self.imu_predicted_frames += 1;
+        }
+        let delta_pred = predict_delta(
+            &self.last_delta,
+            self.last_delta_s,
+            since_last_s,
+            gyro_rotation.as_ref(),
+        );
         let prediction = self.last_pose * delta_pred;
 
         self.deskew(points, frame_start_ns, frame_end_ns);
@@ -446,11 +502,23 @@ impl Odometry {
             self.config.min_range_m.powi(2),
             self.config.max_range_m.powi(2),
         );
-        let twist = (self.config.deskew && self.last_delta_s > 0.0).then(|| {
-            let (rho, phi) = se3::log_se3(&self.last_delta);
-            (rho / self.last_delta_s, phi / self.last_delta_s)
-        });
         let span_s = frame_end_ns.saturating_sub(frame_start_ns) as f64 * 1e-9;
+        // With the IMU, the rotation rate is the gyro's mean over this very frame (one
+        // rate per frame: a rate change inside the frame is not followed), the linear
+        // velocity the last interval's.
+        let gyro_rate = (self.config.deskew && self.config.use_imu && span_s > 0.0)
+            .then(|| self.gyro.rotation(frame_start_ns, frame_end_ns))
+            .flatten()
+            .map(|r| r.scaled_axis() / span_s);
+        let twist = if self.config.deskew && self.last_delta_s > 0.0 {
+            let (rho, phi) = se3::log_se3(&self.last_delta);
+            Some((
+                rho / self.last_delta_s,
+                gyro_rate.unwrap_or(phi / self.last_delta_s),
+            ))
+        } else {
+            gyro_rate.map(|w| (Vector3::zeros(), w))
+        };
         let step_s = (span_s / DESKEW_TIME_STEPS).max(1e-6);
         let mut cached: Option<(i64, Isometry3<f64>)> = None;
         for (i, p) in points.iter().enumerate() {
@@ -587,6 +655,34 @@ impl Odometry {
     }
 }
 
+/// Eq. 1, the motion from the last frame's end to this one's over `since_last_s`: the
+/// last motion `last_delta` (over `last_delta_s`) scaled in time, i.e. its constant twist
+/// `ξ = Log(ΔT) / Δt` for `since_last_s`. With `gyro_rotation` (the gyro's
+/// `R_last_from_now` over the same interval) the twist's rotation is replaced by the
+/// gyro's, `Exp(ρ / Δt · since_last_s, Log(R_gyro))`: the body keeps its linear velocity
+/// in its own frame while turning as the gyro says, so the translation bends with the
+/// measured turn.
+fn predict_delta(
+    last_delta: &Isometry3<f64>,
+    last_delta_s: f64,
+    since_last_s: f64,
+    gyro_rotation: Option<&UnitQuaternion<f64>>,
+) -> Isometry3<f64> {
+    let moving = last_delta_s > 0.0 && since_last_s > 0.0;
+    match gyro_rotation {
+        Some(rotation) => {
+            let rho = if moving {
+                se3::log_se3(last_delta).0 * (since_last_s / last_delta_s)
+            } else {
+                Vector3::zeros()
+            };
+            se3::exp_se3(&rho, &rotation.scaled_axis())
+        }
+        None if moving => se3::scale_se3(last_delta, since_last_s / last_delta_s),
+        None => Isometry3::identity(),
+    }
+}
+
 #[cfg(test)]
 mod tests {
     #![allow(clippy::unwrap_used)]
@@ -641,5 +737,74 @@ mod tests {
         odometry.deskew(&far, start_ns, end_ns);
         assert_eq!(odometry.deskewed.len(), points.len());
         assert!((odometry.deskewed[0][0] - f64::from(points[0].x)).abs() < 1e-9);
+    }
+
+    fn gyro_sample(stamp_ns: u64, yaw_rate_radps: f32) -> ImuSample {
+        ImuSample {
+            stamp_ns,
+            gyro_stamp_ns: stamp_ns,
+            gyro_radps: [0.0, 0.0, yaw_rate_radps],
+            ..ImuSample::default()
+        }
+    }
+
+    #[test]
+    fn the_gyro_prediction_beats_constant_velocity_when_the_yaw_rate_jumps() {
+        // Straight at 5 m/s over the last 0.1 s, then the car turns at 0.8 rad/s from
+        // the instant the last frame ended.
+        let last_delta =
+            Isometry3::from_parts(Translation3::new(0.5, 0.0, 0.0), UnitQuaternion::identity());
+        let t0_ns = 1_000_000_000u64;
+        let truth = se3::exp_se3(&Vector3::new(0.5, 0.0, 0.0), &Vector3::new(0.0, 0.0, 0.08));
+        let mut gyro = GyroIntegrator::default();
+        for k in (1..=10u64).rev() {
+            gyro.push(&gyro_sample(t0_ns - k * 10_000_000, 0.0));
+        }
+        gyro.push(&gyro_sample(t0_ns - 1, 0.0));
+        for k in 0..=10u64 {
+            gyro.push(&gyro_sample(t0_ns + k * 10_000_000, 0.8));
+        }
+        let rotation = gyro.rotation(t0_ns, t0_ns + 100_000_000).unwrap();
+        let with_imu = predict_delta(&last_delta, 0.1, 0.1, Some(&rotation));
+        let constant_velocity = predict_delta(&last_delta, 0.1, 0.1, None);
+        let error = |p: &Isometry3<f64>| {
+            let e = p.inverse() * truth;
+            (e.translation.vector.norm(), e.rotation.angle())
+        };
+        let (t_imu, r_imu) = error(&with_imu);
+        let (t_cv, r_cv) = error(&constant_velocity);
+        assert!((r_cv - 0.08).abs() < 1e-9, "{r_cv}");
+        assert!(r_imu < 1e-6, "{r_imu}");
+        // The translation bends with the turn: 2 cm of constant velocity's error gone.
+        assert!(t_cv > 0.019 && t_imu < 1e-6, "{t_cv} vs {t_imu}");
+    }
+
+    #[test]
+    fn use_imu_takes_the_predicted_rotation_from_the_gyro() {
+        for use_imu in [false, true] {
+            let config = OdometryConfig {
+                use_imu,
+                ..OdometryConfig::default()
+            };
+            let mut odometry = Odometry::new(config).unwrap();
+            for k in 0..=30u64 {
+                assert!(odometry.add_imu(&gyro_sample(k * 10_000_000, 1.0)));
+            }
+            // Empty frames are not registered: their pose is the prediction.
+            odometry.register_frame(&[], 0, 100_000_000);
+            let r = odometry.register_frame(&[], 100_000_000, 200_000_000);
+            let angle = r.pose.rotation_angle_rad();
+            if use_imu {
+                assert!((angle - 0.1).abs() < 1e-6, "{angle}");
+                assert_eq!(odometry.imu_predicted_frames(), 1);
+            } else {
+                assert!(angle < 1e-12);
+                assert_eq!(odometry.imu_predicted_frames(), 0);
+            }
+            // A replay looping back restarts the gyro's history.
+            assert!(!odometry.add_imu(&gyro_sample(300_000_000, 1.0)));
+            assert!(odometry.add_imu(&gyro_sample(5_000_000_000, 1.0)));
+            assert!(odometry.add_imu(&gyro_sample(0, 1.0)));
+        }
     }
 }
