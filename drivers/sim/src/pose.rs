@@ -157,6 +157,23 @@ pub const DEFAULT_WEAVE_AMPLITUDE_M: f64 = 1.0;
 /// the tightest curve has a 162 m radius (`1 / (A k²)`, k = 2π/λ): a gentle curve.
 pub const DEFAULT_WEAVE_WAVELENGTH_M: f64 = 80.0;
 
+/// Lateral centre of the lane-change drive's outer position, metres: 3 m right of the
+/// centre line, inside the right driving lane (-3.5..0 m) and clear of the parked cars.
+pub const DEFAULT_TURNS_LANE_Y_M: f64 = -3.0;
+
+/// Lateral offset of each lane change, metres: from y = -3 to y = -0.5 and back, never
+/// across the centre line (the oncoming cars drive at y = +1.75).
+pub const DEFAULT_LANE_CHANGE_OFFSET_M: f64 = 2.5;
+
+/// Length along x of one lane change, metres: the half-cosine over 9 m at 5 m/s turns at
+/// up to 0.76 rad/s (`A π² v / (2 L²)`) with a heading of up to 24° (`A π / 2L`), a hard
+/// swerve.
+pub const DEFAULT_LANE_CHANGE_LENGTH_M: f64 = 9.0;
+
+/// Straight between lane changes, metres: 1.2 s at 5 m/s, so the yaw rate jumps from
+/// about 0.76 rad/s to 0 and back within one sample of a 10 Hz lidar.
+pub const DEFAULT_LANE_CHANGE_STRAIGHT_M: f64 = 6.0;
+
 /// Height of the sensor origin above the road, metres: the KITTI car's Velodyne mount.
 pub const DEFAULT_MOUNT_HEIGHT_M: f64 = 1.73;
 
@@ -193,6 +210,68 @@ pub struct StreetDrive {
     /// The road surface the car drives on; must be the scene's
     /// ([`crate::scene::STREET_ROAD`] for [`crate::Scene::street`]).
     pub road: RoadPlane,
+    /// Hard lane changes added to the path (`None`: none, the default).
+    pub lane_changes: Option<LaneChanges>,
+}
+
+/// A slalom of lane changes, repeating along x with period `2 (straight + change)`:
+/// straight at the lane centre, a half-cosine change of `offset_m` to the left,
+/// straight, the change back. The offset `o(s) = A (1 - cos πs) / 2` over a change
+/// (`s` from 0 to 1 along its length L) keeps the heading continuous, while the
+/// curvature `o'' = A π² cos(πs) / (2 L²)` jumps from 0 to its maximum where a change
+/// begins and back where it ends: the yaw rate changes abruptly, as in a hard swerve.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LaneChanges {
+    /// Lateral offset of a change, metres, to the left (+y) of `lane_y_m`.
+    pub offset_m: f64,
+    /// Length along x of one change, metres (> 0).
+    pub change_length_m: f64,
+    /// Straight between changes, metres (>= 0).
+    pub straight_length_m: f64,
+}
+
+impl Default for LaneChanges {
+    fn default() -> Self {
+        Self {
+            offset_m: DEFAULT_LANE_CHANGE_OFFSET_M,
+            change_length_m: DEFAULT_LANE_CHANGE_LENGTH_M,
+            straight_length_m: DEFAULT_LANE_CHANGE_STRAIGHT_M,
+        }
+    }
+}
+
+impl LaneChanges {
+    /// The lateral offset (metres) and its slope `do/dx` at `x_m`.
+    fn offset_at(&self, x_m: f64) -> (f64, f64) {
+        let (a, l, straight) = (
+            self.offset_m,
+            self.change_length_m,
+            self.straight_length_m.max(0.0),
+        );
+        if l.is_nan() || l <= 0.0 {
+            return (0.0, 0.0);
+        }
+        let period = 2.0 * (straight + l);
+        let u = x_m.rem_euclid(period);
+        let pi = std::f64::consts::PI;
+        if u < straight {
+            (0.0, 0.0)
+        } else if u < straight + l {
+            let s = (u - straight) / l;
+            (
+                a * (1.0 - (pi * s).cos()) / 2.0,
+                a * pi * (pi * s).sin() / (2.0 * l),
+            )
+        } else if u < 2.0 * straight + l {
+            (a, 0.0)
+        } else {
+            let s = (u - 2.0 * straight - l) / l;
+            (
+                a * (1.0 + (pi * s).cos()) / 2.0,
+                -a * pi * (pi * s).sin() / (2.0 * l),
+            )
+        }
+    }
 }
 
 impl Default for StreetDrive {
@@ -206,6 +285,7 @@ impl Default for StreetDrive {
             weave_wavelength_m: DEFAULT_WEAVE_WAVELENGTH_M,
             mount_height_m: DEFAULT_MOUNT_HEIGHT_M,
             road: crate::scene::STREET_ROAD,
+            lane_changes: None,
         }
     }
 }
@@ -256,6 +336,18 @@ impl Trajectory {
     pub fn street_from_rest() -> Self {
         Self::Street(StreetDrive {
             accel_mps2: DEFAULT_START_ACCEL_MPS2,
+            ..StreetDrive::default()
+        })
+    }
+
+    /// The street at speed with hard turns: no weave, a slalom of [`LaneChanges::default`]
+    /// between y = -3 m and -0.5 m (yaw rates up to 0.76 rad/s that switch on and off
+    /// within a frame), for measuring a motion prediction against constant velocity.
+    pub fn street_turns() -> Self {
+        Self::Street(StreetDrive {
+            lane_y_m: DEFAULT_TURNS_LANE_Y_M,
+            weave_amplitude_m: 0.0,
+            lane_changes: Some(LaneChanges::default()),
             ..StreetDrive::default()
         })
     }
@@ -312,6 +404,11 @@ impl StreetDrive {
             let (s, c) = (k * x).sin_cos();
             y += self.weave_amplitude_m * s;
             dy_dx = self.weave_amplitude_m * k * c;
+        }
+        if let Some(changes) = &self.lane_changes {
+            let (offset, slope) = changes.offset_at(x);
+            y += offset;
+            dy_dx += slope;
         }
         // Driving backwards (negative speed) still faces +x: the car reverses.
         let yaw = dy_dx.atan();
@@ -498,5 +595,42 @@ mod tests {
         };
         assert!((turn.pose_at(0.25).yaw_rad - 0.25).abs() < 1e-12);
         assert!(wrap_pi(turn.pose_at(7.0).yaw_rad - 7.0).abs() < 1e-9);
+    }
+
+    #[test]
+    fn the_lane_change_drive_stays_on_the_road_and_turns_hard() {
+        let turns = Trajectory::street_turns();
+        let Trajectory::Street(drive) = turns else {
+            unreachable!()
+        };
+        let yaw_rate = |t: f64| {
+            wrap_pi(turns.pose_at(t + 1e-4).yaw_rad - turns.pose_at(t - 1e-4).yaw_rad) / 2e-4
+        };
+        let (mut max_rate, mut max_jump, mut min_y, mut max_y) = (0.0f64, 0.0f64, 0.0f64, -10.0f64);
+        for i in 0..6000 {
+            let t = f64::from(i) * 0.01;
+            let pose = turns.pose_at(t);
+            let [x, y, z] = pose.position_m;
+            // In the right driving lane, never across the centre line: |y| < 4 m.
+            assert!(y > -3.0 - 1e-9 && y < -0.5 + 1e-9, "y {y} at t {t}");
+            assert!((z - drive.road.height_m(x, y) - drive.mount_height_m).abs() < 1e-9);
+            assert!(
+                pose.yaw_rad.abs() < 0.5,
+                "heading {} at t {t}",
+                pose.yaw_rad
+            );
+            min_y = min_y.min(y);
+            max_y = max_y.max(y);
+            let rate = yaw_rate(t);
+            max_rate = max_rate.max(rate.abs());
+            max_jump = max_jump.max((yaw_rate(t + 0.1) - rate).abs());
+        }
+        assert!(min_y < -2.99 && max_y > -0.51, "{min_y}..{max_y}");
+        // Up to 0.76 rad/s (A π² v / 2L² over the change, less the 1 / (1 + o'²)
+        // of a heading at 0), switching on within one 10 Hz frame.
+        assert!(max_rate > 0.7 && max_rate < 0.8, "{max_rate}");
+        assert!(max_jump > 0.6, "{max_jump}");
+        // The existing drives are untouched.
+        assert_eq!(StreetDrive::default().lane_changes, None);
     }
 }
