@@ -9,6 +9,12 @@
 //! TUM files, and a JSON summary. `odometry_eval eval --est A --truth B` evaluates any
 //! TUM trajectory the same way (compare.py uses it for kiss-icp's, so both are scored
 //! by one implementation).
+//!
+//! `odometry_eval run --sensor os1-64 [--turns]` simulates an OS1-64 instead (packets
+//! decoded by `lidarflow-ouster`, with the simulator's 100 Hz IMU packets decoded by
+//! `decode_imu`) and runs the odometry twice on the same frames, without and with the
+//! gyro prediction (`OdometryConfig::use_imu`), printing both side by side. `--turns`
+//! drives `Trajectory::street_turns` (hard lane changes) instead of the gentle weave.
 
 use std::fs;
 use std::io::Write;
@@ -17,10 +23,12 @@ use std::time::Instant;
 
 use anyhow::{bail, Context, Result};
 use clap::{Parser, Subcommand, ValueEnum};
-use lidarflow_cloud::Point;
+use lidarflow_cloud::{ImuSample, Point};
 use lidarflow_register::traj::{self, Ate, Rpe};
 use lidarflow_register::{Metric, Odometry, OdometryConfig, Pose, Quality};
-use lidarflow_sim::{GroundTruth, PacketSimulator, Scene, Trajectory, Vlp16Config};
+use lidarflow_sim::{
+    GroundTruth, OusterConfig, OusterSimulator, PacketSimulator, Scene, Trajectory, Vlp16Config,
+};
 use lidarflow_velodyne::{Decoder, DecoderConfig, FrameInfo, FrameSink, Model, PointSink};
 
 /// Seconds of drive when `--seconds` is not given: 150 m at the sim's 5 m/s, long enough
@@ -81,6 +89,22 @@ struct RunArgs {
     /// minimum over the runs (the machine is shared: the minimum is the least disturbed).
     #[arg(long, default_value_t = 1)]
     repeat: u32,
+    /// Simulated sensor; `os1-64` runs the odometry without and with its IMU.
+    #[arg(long, value_enum, default_value_t = SensorArg::Vlp16)]
+    sensor: SensorArg,
+    /// Drive the street with hard lane changes (`Trajectory::street_turns`) instead of
+    /// the gentle weave.
+    #[arg(long)]
+    turns: bool,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+enum SensorArg {
+    /// Velodyne VLP-16 (no IMU).
+    Vlp16,
+    /// Ouster OS1-64, 1024x10, with its 100 Hz IMU.
+    #[value(name = "os1-64")]
+    Os164,
 }
 
 #[derive(Debug, Clone, Copy, ValueEnum)]
@@ -121,13 +145,22 @@ impl FrameSink for Collect {
     }
 }
 
+/// The street drive `--turns` selects.
+fn trajectory(turns: bool) -> Trajectory {
+    if turns {
+        Trajectory::street_turns()
+    } else {
+        Trajectory::street()
+    }
+}
+
 /// Simulated, decoded street frames and the simulator (for the truth).
-fn simulate(seconds: f64, seed: u64) -> Result<(Vec<Frame>, PacketSimulator)> {
+fn simulate(seconds: f64, seed: u64, turns: bool) -> Result<(Vec<Frame>, PacketSimulator)> {
     let config = Vlp16Config {
         seed,
         ..Vlp16Config::default()
     };
-    let mut sim = PacketSimulator::new(Scene::street(seed), Trajectory::street(), config)
+    let mut sim = PacketSimulator::new(Scene::street(seed), trajectory(turns), config)
         .map_err(|e| anyhow::anyhow!("simulator: {e}"))?;
     let mut decoder = Decoder::new(DecoderConfig::new(Model::Vlp16))?;
     let mut sink = Collect {
@@ -145,12 +178,88 @@ fn simulate(seconds: f64, seed: u64) -> Result<(Vec<Frame>, PacketSimulator)> {
     Ok((sink.frames, sim))
 }
 
-fn truth_pose(sim: &PacketSimulator, t_ns: u64) -> Pose {
-    let p = sim.pose_at_ns(t_ns);
+fn to_pose(p: &lidarflow_sim::Pose) -> Pose {
     Pose {
         translation_m: p.position_m,
         rotation_xyzw: p.quaternion_xyzw(),
     }
+}
+
+/// Collects the Ouster decoder's whole frames.
+struct OusterCollect {
+    current: Vec<Point>,
+    frames: Vec<Frame>,
+}
+
+impl lidarflow_ouster::PointSink for OusterCollect {
+    fn push(&mut self, point: Point) -> bool {
+        self.current.push(point);
+        true
+    }
+}
+
+impl lidarflow_ouster::FrameSink for OusterCollect {
+    fn finish(&mut self, frame: &lidarflow_ouster::FrameInfo) {
+        let points = std::mem::take(&mut self.current);
+        if !frame.partial {
+            self.frames.push(Frame {
+                points,
+                start_ns: frame.first_column_ns,
+                end_ns: frame.last_column_ns,
+            });
+        }
+    }
+}
+
+/// Simulated OS1-64 street frames (decoded by `lidarflow-ouster`), the IMU samples over
+/// the drive (the simulator's 100 Hz packets through `decode_imu`, turned into the sensor
+/// frame by the metadata's `imu_to_sensor_transform`) and the simulator.
+fn simulate_ouster(
+    seconds: f64,
+    seed: u64,
+    turns: bool,
+) -> Result<(Vec<Frame>, Vec<ImuSample>, OusterSimulator)> {
+    let config = OusterConfig {
+        seed,
+        ..OusterConfig::default()
+    };
+    let mut sim = OusterSimulator::new(Scene::street(seed), trajectory(turns), config)
+        .map_err(|e| anyhow::anyhow!("simulator: {e}"))?;
+    let info = lidarflow_ouster::SensorInfo::from_json(&sim.metadata_json())?;
+    let mut decoder =
+        lidarflow_ouster::Decoder::new(&info, lidarflow_ouster::DecoderConfig::default())?;
+    let mut sink = OusterCollect {
+        current: Vec::new(),
+        frames: Vec::new(),
+    };
+    let packets = (seconds * sim.packets_per_second()).ceil() as u64;
+    let mut packet = vec![0u8; sim.packet_bytes()];
+    let mut truth = vec![GroundTruth::default(); sim.pixels_per_packet()];
+    let mut last_capture_ns = 0;
+    for _ in 0..packets {
+        let stamp = sim
+            .next_packet(&mut packet, &mut truth)
+            .map_err(|e| anyhow::anyhow!("simulator: {e:?}"))?;
+        decoder.push_packet(&packet, stamp.capture_ns, &mut sink);
+        last_capture_ns = stamp.capture_ns;
+    }
+    decoder.flush(&mut sink);
+    let mut imu = Vec::new();
+    let mut bytes = [0u8; lidarflow_sim::OUSTER_IMU_PACKET_BYTES];
+    for index in 0.. {
+        let t_ns = sim.imu_time_ns(index);
+        if t_ns > last_capture_ns {
+            break;
+        }
+        sim.imu_packet(t_ns, &mut bytes);
+        let sample = lidarflow_ouster::decode_imu(&bytes)
+            .map_err(|e| anyhow::anyhow!("IMU packet {index}: {e:?}"))?;
+        imu.push(lidarflow_ouster::imu_in_sensor_frame(
+            &sample,
+            &info.imu_to_sensor_transform,
+        ));
+    }
+    Ok((sink.frames, imu, sim))
 }
 
 fn percentile(sorted: &[f64], q: f64) -> f64 {
@@ -162,8 +271,11 @@ fn percentile(sorted: &[f64], q: f64) -> f64 {
 }
 
 fn run(args: &RunArgs) -> Result<()> {
+    if args.sensor == SensorArg::Os164 {
+        return run_with_and_without_imu(args);
+    }
     let t0 = Instant::now();
-    let (frames, sim) = simulate(args.seconds, args.seed)?;
+    let (frames, sim) = simulate(args.seconds, args.seed, args.turns)?;
     if frames.len() < 3 {
         bail!("only {} whole frames in {} s", frames.len(), args.seconds);
     }
@@ -184,11 +296,15 @@ fn run(args: &RunArgs) -> Result<()> {
         deskew: !args.no_deskew,
         ..OdometryConfig::default()
     };
+    let truth_poses: Vec<(u64, Pose)> = frames
+        .iter()
+        .map(|f| (f.end_ns, to_pose(&sim.pose_at_ns(f.end_ns))))
+        .collect();
     let mut best_ms = vec![f64::INFINITY; frames.len()];
     let mut cpu_ms_total = f64::INFINITY;
     let mut last_run = None;
     for _ in 0..args.repeat.max(1) {
-        let run = run_odometry(&frames, &sim, config)?;
+        let run = run_odometry(&frames, &truth_poses, &[], config)?;
         for (b, t) in best_ms.iter_mut().zip(&run.times_ms) {
             *b = b.min(*t);
         }
@@ -293,6 +409,8 @@ struct OdometryRun {
     cpu_ms: f64,
     verdicts: [usize; 5],
     iterations: u64,
+    /// Frames whose predicted rotation came from the gyro.
+    imu_predicted_frames: u64,
     /// Each frame's `Registration::structure`.
     structure: Vec<f64>,
     /// (seconds into the drive, voxels, points, bytes reserved).
@@ -305,18 +423,20 @@ fn thread_cpu_ns() -> Option<u64> {
     text.split_whitespace().next()?.parse().ok()
 }
 
+/// One pass of the odometry over `frames`; before each frame it is given the `imu`
+/// samples read up to that frame's end (what a live mapper has by then).
 fn run_odometry(
     frames: &[Frame],
-    sim: &PacketSimulator,
+    truth: &[(u64, Pose)],
+    imu: &[ImuSample],
     config: OdometryConfig,
 ) -> Result<OdometryRun> {
     let mut odometry = Odometry::new(config)?;
+    let mut next_imu = 0;
     let mut run = OdometryRun {
         est: Vec::with_capacity(frames.len()),
-        truth: frames
-            .iter()
-            .map(|f| (f.end_ns, truth_pose(sim, f.end_ns)))
-            .collect(),
+        truth: truth.to_vec(),
+        imu_predicted_frames: 0,
         times_ms: Vec::with_capacity(frames.len()),
         cpu_ms: f64::NAN,
         verdicts: [0; 5],
@@ -326,6 +446,10 @@ fn run_odometry(
     };
     let cpu0 = thread_cpu_ns();
     for (k, f) in frames.iter().enumerate() {
+        while let Some(sample) = imu.get(next_imu).filter(|s| s.gyro_stamp_ns <= f.end_ns) {
+            odometry.add_imu(sample);
+            next_imu += 1;
+        }
         let start = Instant::now();
         let r = odometry.register_frame(&f.points, f.start_ns, f.end_ns);
         run.times_ms.push(start.elapsed().as_secs_f64() * 1e3);
@@ -352,7 +476,114 @@ fn run_odometry(
     if let (Some(a), Some(b)) = (cpu0, thread_cpu_ns()) {
         run.cpu_ms = (b - a) as f64 * 1e-6;
     }
+    run.imu_predicted_frames = odometry.imu_predicted_frames();
     Ok(run)
+}
+
+/// One column of the side-by-side table: a run, its ATE and RPE, its sorted frame times.
+type Column = (OdometryRun, Ate, Rpe, Vec<f64>);
+
+/// `--sensor os1-64`: the same frames without and with the gyro prediction, side by side.
+fn run_with_and_without_imu(args: &RunArgs) -> Result<()> {
+    if args.out.is_some() {
+        bail!("--out is for the VLP-16 comparison with kiss-icp; not with --sensor os1-64");
+    }
+    let t0 = Instant::now();
+    let (frames, imu, sim) = simulate_ouster(args.seconds, args.seed, args.turns)?;
+    if frames.len() < 3 {
+        bail!("only {} whole frames in {} s", frames.len(), args.seconds);
+    }
+    let points: usize = frames.iter().map(|f| f.points.len()).sum();
+    let truth: Vec<(u64, Pose)> = frames
+        .iter()
+        .map(|f| (f.end_ns, to_pose(&sim.pose_at_ns(f.end_ns))))
+        .collect();
+    // The truth's own rates, to say how hard the drive is.
+    let mut max_yaw_rate = 0.0f64;
+    let mut max_rate_change = 0.0f64;
+    for w in imu.windows(2) {
+        let (a, b) = (f64::from(w[0].gyro_radps[2]), f64::from(w[1].gyro_radps[2]));
+        max_yaw_rate = max_yaw_rate.max(a.abs());
+        max_rate_change = max_rate_change.max((b - a).abs());
+    }
+    println!(
+        "OS1-64 {}: {} s, seed {}, {} frames, {:.0} points/frame, {} IMU samples (max |yaw rate| {:.2} rad/s, largest change between 10 ms samples {:.2} rad/s; simulated and decoded in {:.1} s)",
+        if args.turns { "street drive with lane changes (--turns)" } else { "street drive" },
+        args.seconds,
+        args.seed,
+        frames.len(),
+        points as f64 / frames.len() as f64,
+        imu.len(),
+        max_yaw_rate,
+        max_rate_change,
+        t0.elapsed().as_secs_f64()
+    );
+    let base = OdometryConfig {
+        metric: match args.metric {
+            MetricArg::PointToPoint => Metric::PointToPoint,
+            MetricArg::PointToPlane => Metric::PointToPlane,
+        },
+        deskew: !args.no_deskew,
+        ..OdometryConfig::default()
+    };
+    let mut columns = Vec::new();
+    for use_imu in [false, true] {
+        let config = OdometryConfig { use_imu, ..base };
+        let mut best_ms = vec![f64::INFINITY; frames.len()];
+        let mut last = None;
+        for _ in 0..args.repeat.max(1) {
+            let run = run_odometry(&frames, &truth, &imu, config)?;
+            for (b, t) in best_ms.iter_mut().zip(&run.times_ms) {
+                *b = b.min(*t);
+            }
+            last = Some(run);
+        }
+        let Some(run) = last else {
+            bail!("no run");
+        };
+        best_ms.sort_by(f64::total_cmp);
+        let ate = traj::ate_rmse(&run.est, &run.truth)?;
+        let rpe = traj::rpe_percent(&run.est, &run.truth, RPE_SEGMENT_M)?;
+        columns.push((run, ate, rpe, best_ms));
+    }
+    println!(
+        "lidarflow-register ({:?}, deskew {}, best of {} runs per column)",
+        base.metric,
+        base.deskew,
+        args.repeat.max(1)
+    );
+    println!();
+    println!("| | without IMU | with IMU (use_imu) |");
+    println!("|---|---|---|");
+    let row = |name: &str, f: &dyn Fn(&Column) -> String| {
+        println!("| {name} | {} | {} |", f(&columns[0]), f(&columns[1]));
+    };
+    row("ATE RMSE", &|c| format!("{:.3} m", c.1.rmse_m));
+    row("ATE max", &|c| format!("{:.3} m", c.1.max_m));
+    row("RPE 10 m", &|c| format!("{:.3} %", c.2.translation_percent));
+    row("RPE rotation", &|c| {
+        format!("{:.4} deg/m", c.2.rotation_deg_per_m)
+    });
+    row("RPE segments", &|c| c.2.segments.to_string());
+    row("verdicts good / not conv. / structure / diverged", &|c| {
+        let v = c.0.verdicts;
+        format!("{} / {} / {} / {}", v[0], v[1], v[2], v[3])
+    });
+    row("ICP iterations / frame", &|c| {
+        format!("{:.1}", c.0.iterations as f64 / frames.len() as f64)
+    });
+    row("frames predicted by the gyro", &|c| {
+        c.0.imu_predicted_frames.to_string()
+    });
+    row("time / frame p50 / p99 / max", &|c| {
+        format!(
+            "{:.2} / {:.2} / {:.2} ms",
+            percentile(&c.3, 0.5),
+            percentile(&c.3, 0.99),
+            percentile(&c.3, 1.0)
+        )
+    });
+    Ok(())
 }
 
 fn print_errors(name: &str, ate: &Ate, rpe: &Rpe) {
