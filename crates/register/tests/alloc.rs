@@ -1,5 +1,5 @@
-//! `Odometry::register_frame` allocates nothing once warmed up: a counting global
-//! allocator watches the frames after the first few.
+//! `Odometry::register_frame` (and `add_imu` with `use_imu`) allocates nothing once
+//! warmed up: a counting global allocator watches the frames after the first few.
 #![allow(unsafe_code)]
 #![allow(clippy::unwrap_used)]
 
@@ -9,6 +9,7 @@ use std::alloc::{GlobalAlloc, Layout, System};
 use std::cell::Cell;
 use std::sync::atomic::{AtomicUsize, Ordering};
 
+use lidarflow_cloud::ImuSample;
 use lidarflow_register::{Metric, Odometry, OdometryConfig};
 
 struct Counting;
@@ -58,16 +59,43 @@ fn register_frame_does_not_allocate_in_steady_state() {
     let drive = common::street(2.5);
     let warmup = 5;
     assert!(drive.frames.len() > warmup + 10);
-    for metric in [Metric::PointToPlane, Metric::PointToPoint] {
+    // A 100 Hz gyro reading the drive's yaw rate (pitch and roll are constant on the
+    // street's plane), for the `use_imu` pass: made before anything is counted.
+    let first_ns = drive.frames[0].start_ns.saturating_sub(100_000_000);
+    let last_ns = drive.frames[drive.frames.len() - 1].end_ns;
+    let gyro: Vec<ImuSample> = (first_ns..=last_ns)
+        .step_by(10_000_000)
+        .map(|t| {
+            let yaw = |t_ns: u64| drive.sim.pose_at_ns(t_ns).yaw_rad;
+            let rate = (yaw(t + 1_000_000) - yaw(t - 1_000_000)) / 2e-3;
+            ImuSample {
+                stamp_ns: t,
+                gyro_stamp_ns: t,
+                gyro_radps: [0.0, 0.0, rate as f32],
+                ..ImuSample::default()
+            }
+        })
+        .collect();
+    for (metric, use_imu) in [
+        (Metric::PointToPlane, false),
+        (Metric::PointToPoint, false),
+        (Metric::PointToPlane, true),
+    ] {
         let config = OdometryConfig {
             metric,
+            use_imu,
             ..OdometryConfig::default()
         };
         let mut odometry = Odometry::new(config).unwrap();
+        let mut next_imu = 0;
         for (k, f) in drive.frames.iter().enumerate() {
             if k == warmup {
                 ALLOCATIONS.store(0, Ordering::Relaxed);
                 COUNTING.with(|c| c.set(true));
+            }
+            while next_imu < gyro.len() && gyro[next_imu].gyro_stamp_ns <= f.end_ns {
+                odometry.add_imu(&gyro[next_imu]);
+                next_imu += 1;
             }
             let r = odometry.register_frame(&f.points, f.start_ns, f.end_ns);
             COUNTING.with(|c| c.set(false));
@@ -77,11 +105,14 @@ fn register_frame_does_not_allocate_in_steady_state() {
             }
         }
         COUNTING.with(|c| c.set(false));
+        if use_imu {
+            assert!(odometry.imu_predicted_frames() > 0);
+        }
         let n = ALLOCATIONS.load(Ordering::Relaxed);
         assert_eq!(
             n,
             0,
-            "{metric:?}: {n} allocations in {} frames",
+            "{metric:?} (use_imu {use_imu}): {n} allocations in {} frames",
             drive.frames.len() - warmup
         );
     }
