@@ -149,7 +149,11 @@ fn main() -> ExitCode {
         Ok(code) => code,
         Err(e) => {
             eprintln!("lidarflow: {e:#}");
-            ExitCode::from(e.downcast_ref::<ConfigError>().map_or(1, |_| EXIT_CONFIG))
+            // A kind's refusal of its parameters (the SDK's `ConfigError`) is the graph
+            // file's to fix too: status 2, so `run` stops instead of restarting it.
+            let config = e.downcast_ref::<ConfigError>().is_some()
+                || e.downcast_ref::<lidarflow_node::ConfigError>().is_some();
+            ExitCode::from(if config { EXIT_CONFIG } else { 1 })
         }
     }
 }

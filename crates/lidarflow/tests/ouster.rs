@@ -271,6 +271,52 @@ fn the_imu_side_topic_carries_the_simulated_imu_in_the_robot_frame() {
 }
 
 #[test]
+fn a_mapper_with_imu_predicts_from_the_ouster_gyro_and_refuses_a_velodyne() {
+    let _turn = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let dir = scratch("mapper-imu");
+    let name = format!("o-mimu-{}", std::process::id());
+    let text = format!(
+        "name = \"{name}\"\n\
+         [nodes.lidar]\nkind = \"ouster\"\nsource = \"sim://street\"\nspeed = \"max\"\nseconds = 2\n\
+         [nodes.mapper]\nkind = \"mapper\"\ninput = \"lidar\"\nimu = true\n\
+         trajectory = \"trajectory.tum\"\n"
+    );
+    let graph = dir.join("graph.toml");
+    std::fs::write(&graph, text).unwrap();
+    let out = lidarflow_raw(&["run", graph.to_str().unwrap(), "--quiet"]);
+    let log = String::from_utf8_lossy(&out.stderr).into_owned();
+    assert!(out.status.success(), "{log}");
+    // 2 s at 10 Hz: every frame but the first (no interval before it) from the gyro.
+    let predicted: u64 = log
+        .lines()
+        .find(|l| l.contains("frames predicted with the IMU's gyro"))
+        .and_then(|l| l.split_whitespace().nth(1))
+        .and_then(|n| n.parse().ok())
+        .unwrap_or_else(|| panic!("no IMU line in {log}"));
+    assert!(predicted >= 15, "{predicted} frames from the gyro\n{log}");
+    let poses = std::fs::read_to_string(dir.join("trajectory.tum")).unwrap();
+    assert!(
+        poses.lines().filter(|l| !l.starts_with('#')).count() >= 18,
+        "{poses}"
+    );
+
+    // A Velodyne has no IMU: the key is refused at start, as a configuration to fix.
+    let text = format!(
+        "name = \"{name}-v\"\n\
+         [nodes.lidar]\nkind = \"velodyne\"\nmodel = \"VLP-16\"\nsource = \"sim://street\"\nseconds = 1\n\
+         [nodes.mapper]\nkind = \"mapper\"\ninput = \"lidar\"\nimu = true\n"
+    );
+    std::fs::write(&graph, text).unwrap();
+    let out = lidarflow_raw(&["run", graph.to_str().unwrap(), "--quiet"]);
+    let log = String::from_utf8_lossy(&out.stderr).into_owned();
+    assert_eq!(out.status.code(), Some(2), "{log}");
+    assert!(
+        log.contains("sets `imu = true`, but no ouster node upstream publishes an IMU"),
+        "{log}"
+    );
+}
+
+#[test]
 fn a_simulated_capture_replays_like_export() {
     let _turn = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
     let dir = scratch("pcap");

@@ -21,7 +21,7 @@ use std::sync::mpsc;
 use std::time::{Duration, Instant};
 
 use anyhow::Context as _;
-use lidarflow_bus::{FrameError, PosePublisher};
+use lidarflow_bus::{FrameError, ImuSubscriber, PosePublisher};
 use lidarflow_cloud::{pose_quality, FrameHeader, FramePose, Point};
 use lidarflow_files::{pcd, ply};
 use lidarflow_node::{BoxError, Context, Frame, Output, Transform};
@@ -220,6 +220,9 @@ impl PlaceVotes {
 /// A mapper node's state.
 pub struct Mapper {
     odometry: Odometry,
+    /// With `imu = true`: the IMU topic of the Ouster source upstream, fed to the
+    /// odometry before each frame.
+    imu: Option<ImuSubscriber>,
     params: MapperParams,
     poses: PosePublisher,
     trajectory: Option<(BufWriter<File>, TrajectoryFormat)>,
@@ -419,8 +422,14 @@ impl Mapper {
             )?),
             _ => None,
         };
+        let imu = if params.odometry.use_imu {
+            Some(imu_upstream(stage)?)
+        } else {
+            None
+        };
         Ok(Self {
             odometry,
+            imu,
             params: params.clone(),
             poses,
             trajectory,
@@ -549,6 +558,15 @@ impl Transform for Mapper {
                 }
             }
         }
+        if let Some(imu) = &self.imu {
+            // Every sample that has come, up to this frame's and a little after: the
+            // odometry integrates the gyro over the time between two frames' ends.
+            while let Ok(Some(received)) = imu.receive() {
+                for sample in received.frame.points() {
+                    self.odometry.add_imu(sample);
+                }
+            }
+        }
         let (odometry, threshold, static_map) = (
             &mut self.odometry,
             self.params.dynamic_threshold_m,
@@ -612,6 +630,14 @@ impl Transform for Mapper {
 
     /// Writes the whole-drive map at the stop (see [`Mapper::save_map`]).
     fn finish(&mut self, ctx: &mut Context) {
+        if self.imu.is_some() {
+            tracing::info!(
+                "[{}] {} frames predicted with the IMU's gyro (the others from the last \
+                 motion: no IMU samples over their interval)",
+                ctx.name(),
+                self.odometry.imu_predicted_frames()
+            );
+        }
         self.save_map(ctx);
     }
 }
@@ -1276,6 +1302,36 @@ fn create_parent(path: &Path) -> anyhow::Result<()> {
 pub(crate) fn start(stage: &mut Stage<'_>) -> anyhow::Result<()> {
     let mapper = Mapper::new(stage, stage.params::<MapperParams>()?)?;
     Ok(lidarflow_node::run_transform(stage.as_mut(), mapper)?)
+}
+
+/// The IMU topic of the nearest Ouster source upstream of the mapper (through every
+/// input of a merge, the first found), for `imu = true`; an error naming the key when
+/// there is none (a Velodyne has no IMU).
+fn imu_upstream(stage: &Stage<'_>) -> anyhow::Result<ImuSubscriber> {
+    let graph = stage.graph;
+    let mut todo = stage.node.inputs.clone();
+    let mut seen = vec![false; graph.nodes.len()];
+    while let Some(id) = todo.first().copied() {
+        todo.remove(0);
+        let Some(node) = graph.nodes.get(usize::from(id)) else {
+            continue;
+        };
+        if std::mem::replace(&mut seen[usize::from(id)], true) {
+            continue;
+        }
+        if node.kind.get::<crate::ouster::OusterParams>().is_some() {
+            let points = lidarflow_node::spec::points(graph, id);
+            let spec = lidarflow_node::spec::imu(&points);
+            return Ok(ImuSubscriber::create(&stage.bus, &spec, spec.buffer)?);
+        }
+        todo.extend(node.inputs.iter().copied());
+    }
+    Err(lidarflow_node::ConfigError::new(format!(
+        "node `{}` sets `imu = true`, but no ouster node upstream publishes an IMU (a \
+         Velodyne has none); remove the key",
+        stage.node.name
+    ))
+    .into())
 }
 
 #[cfg(test)]

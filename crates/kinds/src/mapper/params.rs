@@ -127,6 +127,8 @@ struct MapperTable {
     max_points_per_voxel: Option<i64>,
     /// `deskew`.
     deskew: Option<bool>,
+    /// `imu`: predict (and deskew) rotations with the IMU of the Ouster source upstream.
+    imu: Option<bool>,
     /// `metric`: `point_to_plane` or `point_to_point`.
     metric: Option<String>,
     /// `max_iterations`.
@@ -192,6 +194,11 @@ impl Kind for MapperParams {
         if t.expect("deskew", "true or false", true) {
             if let Some(deskew) = m.deskew {
                 o.deskew = deskew;
+            }
+        }
+        if t.expect("imu", "true or false", true) {
+            if let Some(imu) = m.imu {
+                o.use_imu = imu;
             }
         }
         let choices: Vec<String> = METRICS.iter().map(|c| format!("\"{c}\"")).collect();
@@ -324,6 +331,7 @@ fn describe(p: &MapperParams) -> Vec<(&'static str, String)> {
         ("voxel_size_m", o.voxel_size_m.to_string()),
         ("metric", format!("{:?}", o.metric)),
         ("deskew", o.deskew.to_string()),
+        ("imu", o.use_imu.to_string()),
         (
             "trajectory",
             p.trajectory.as_ref().map_or_else(
