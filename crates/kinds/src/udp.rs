@@ -190,6 +190,16 @@ impl UdpInput {
         }
     }
 
+    /// This input, its receives returning [`Datagram::Timeout`] at once when nothing is
+    /// queued instead of waiting [`RECV_TIMEOUT`]: a side stream checked between the
+    /// main stream's packets (an Ouster's IMU port).
+    pub fn nonblocking(self) -> anyhow::Result<Self> {
+        self.socket
+            .set_nonblocking(true)
+            .context("cannot make the UDP socket non-blocking")?;
+        Ok(self)
+    }
+
     /// The socket, for `poll` over several inputs.
     pub fn socket(&self) -> &UdpSocket {
         &self.socket
@@ -242,6 +252,44 @@ fn drops_of_inode(text: &str, inode: u64) -> Option<u64> {
 mod tests {
     #![allow(clippy::unwrap_used)]
     use super::*;
+
+    #[test]
+    fn a_nonblocking_input_returns_at_once_when_nothing_is_queued() {
+        let (input, _) = UdpInput::open(
+            SocketAddrV4::new(Ipv4Addr::LOCALHOST, 0),
+            1 << 16,
+            None,
+            None,
+            None,
+        )
+        .unwrap();
+        let mut input = input.nonblocking().unwrap();
+        let mut buf = [0u8; 2048];
+        let started = std::time::Instant::now();
+        assert!(matches!(input.recv(&mut buf).unwrap(), Datagram::Timeout));
+        assert!(
+            started.elapsed() < RECV_TIMEOUT / 2,
+            "{:?}",
+            started.elapsed()
+        );
+        let sender = UdpSocket::bind("127.0.0.1:0").unwrap();
+        sender
+            .send_to(&[5u8; 48], input.local_addr().unwrap())
+            .unwrap();
+        let deadline = std::time::Instant::now() + Duration::from_secs(2);
+        loop {
+            match input.recv(&mut buf).unwrap() {
+                Datagram::Packet { len, .. } => {
+                    assert_eq!(len, 48);
+                    break;
+                }
+                _ => assert!(
+                    std::time::Instant::now() < deadline,
+                    "the datagram never came"
+                ),
+            }
+        }
+    }
 
     #[test]
     fn packets_from_the_sensor_pass_and_others_are_counted() {

@@ -228,6 +228,14 @@ fn two_lidars_merge_into_one_robot_frame_and_one_ground() {
         let mut sorted = road.clone();
         sorted.sort_by(f32::total_cmp);
         let median = sorted[sorted.len() / 2];
+        eprintln!(
+            "sensor {sensor}: {:.2} % of {} road points within 2 cm of the road, median z \
+             {:+.4} m; {complete} of {} frames hold both sensors",
+            share * 100.0,
+            road.len(),
+            median,
+            frames.len()
+        );
         assert!(
             median.abs() < 0.01,
             "sensor {sensor}: median road z {median} m"

@@ -540,3 +540,117 @@ fn messages_export_with_the_wrong_decoder_fails_saying_what_the_packets_are() {
     ]);
     assert!(ok, "{stderr}");
 }
+
+#[test]
+fn a_live_sensors_imu_port_reaches_the_imu_topic() {
+    let _turn = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let dir = scratch("udp-imu");
+    let name = format!("o-uimu-{}", std::process::id());
+    let out = lidarflow(&[
+        "sim",
+        "--model",
+        "OS1-64",
+        "--seconds",
+        "2",
+        "--out",
+        dir.join("cap").to_str().unwrap(),
+    ]);
+    assert!(out.status.success());
+    // The sensor's ports, as its metadata says: lidar on one test port, IMU on the next.
+    let lidar_port = 20_000 + (std::process::id() % 20_000) as u16;
+    let imu_port = lidar_port + 1;
+    let mut metadata: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("cap/metadata.json")).unwrap())
+            .unwrap();
+    metadata["config_params"]["udp_port_lidar"] = lidar_port.into();
+    metadata["config_params"]["udp_port_imu"] = imu_port.into();
+    std::fs::write(dir.join("live.json"), metadata.to_string()).unwrap();
+    let graph = graph(
+        &dir,
+        &name,
+        &format!(
+            "source = \"udp://127.0.0.1:{lidar_port}\"\nsensor_address = \"127.0.0.1\"\n\
+             metadata = \"live.json\""
+        ),
+    );
+    let loaded = lidarflow_kinds::load(&graph).unwrap();
+    let lidar = loaded.node("lidar").unwrap().id;
+    let spec = lidarflow_node::spec::imu(&lidarflow_node::spec::points(&loaded, lidar));
+    let monitor = lidarflow_bus::open_node(&name, "monitor", false).unwrap();
+    let imu = lidarflow_bus::ImuSubscriber::create(&monitor, &spec, 256).unwrap();
+    let mut run = Command::new(LIDARFLOW)
+        .args(["run", graph.to_str().unwrap(), "--quiet"])
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    // Both ports bound (nothing else may take them meanwhile: test ports).
+    let bound = |port: u16| {
+        let hex = format!(":{port:04X} ");
+        std::fs::read_to_string("/proc/net/udp").is_ok_and(|t| t.contains(&hex))
+    };
+    let deadline = Instant::now() + Duration::from_secs(20);
+    while !(bound(lidar_port) && bound(imu_port)) {
+        assert!(Instant::now() < deadline, "the node never bound both ports");
+        std::thread::sleep(Duration::from_millis(50));
+    }
+
+    // The capture's packets at their pace, each to its own port (as a sensor sends),
+    // while the samples are read.
+    let capture = dir.join("cap/capture.pcap");
+    let sender = std::thread::spawn(move || {
+        let socket = std::net::UdpSocket::bind("127.0.0.1:0").unwrap();
+        let file = std::fs::File::open(capture).unwrap();
+        let mut reader = lidarflow_pcap::Reader::new(std::io::BufReader::new(file)).unwrap();
+        let (mut imu_sent, mut lidar_sent, mut first_ns) = (0usize, 0usize, None);
+        let started = Instant::now();
+        while let Some(packet) = reader.next_udp(&lidarflow_pcap::Filter::ANY) {
+            let packet = packet.unwrap();
+            let t0 = *first_ns.get_or_insert(packet.timestamp_ns);
+            let due = Duration::from_nanos(packet.timestamp_ns - t0);
+            if let Some(wait) = due.checked_sub(started.elapsed()) {
+                std::thread::sleep(wait);
+            }
+            let port = if packet.dst.port() == 7503 {
+                imu_sent += 1;
+                imu_port
+            } else {
+                lidar_sent += 1;
+                lidar_port
+            };
+            socket.send_to(packet.payload, ("127.0.0.1", port)).unwrap();
+        }
+        (imu_sent, lidar_sent)
+    });
+    let mut samples = Vec::new();
+    let deadline = Instant::now() + Duration::from_secs(20);
+    let mut sent_at = None;
+    while Instant::now() < deadline {
+        let _ = imu.wait(Duration::from_millis(100));
+        while let Some(received) = imu.receive().unwrap() {
+            samples.push((received.frame.header().sequence, received.frame.points()[0]));
+        }
+        // A second after the last packet went out, everything that came is in.
+        if sender.is_finished() && sent_at.get_or_insert_with(Instant::now).elapsed().as_secs() >= 1
+        {
+            break;
+        }
+    }
+    let (imu_sent, lidar_sent) = sender.join().unwrap();
+    assert!(
+        imu_sent >= 150 && lidar_sent > 1000,
+        "{imu_sent} {lidar_sent}"
+    );
+    let _ = run.kill();
+    let _ = run.wait();
+    // Every IMU packet, in order, 100 Hz on the sensor's clock, 1 g on a level road.
+    assert_eq!(samples.len(), imu_sent, "IMU samples of {imu_sent} sent");
+    assert!(samples.windows(2).all(|w| w[1].0 == w[0].0 + 1));
+    assert!(samples
+        .windows(2)
+        .all(|w| w[1].1.stamp_ns - w[0].1.stamp_ns == 10_000_000));
+    for (_, s) in &samples {
+        assert!((s.accel_mps2[2] - 9.80665).abs() < 0.05, "{s:?}");
+    }
+    std::fs::remove_dir_all(&dir).unwrap();
+}

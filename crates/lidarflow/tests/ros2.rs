@@ -3,6 +3,8 @@
 //! or `geometry_msgs/msg/PoseStamped` (and computes the types' RIHS01 hashes), zenoh-ext
 //! decodes the attachment; everything is compared with what the graph recorded itself
 //! (the PCD frames of a `record` node beside the `ros2` node, the mapper's trajectory).
+//! A second peer joins after the node sent its sensors' mounts on `/tf_static` and gets
+//! them from the transient-local publisher's cache, as rviz2 started later would.
 //!
 //! The peer runs from the venv `./test.sh` creates (`target/ci-venv`), or `LIDARFLOW_PYTHON`.
 #![allow(clippy::unwrap_used, clippy::expect_used)]
@@ -12,14 +14,15 @@ use std::path::PathBuf;
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
-use lidarflow_ros2msg::rmw_zenoh::{topic_key_expr, POINT_CLOUD2, POSE_STAMPED};
+use lidarflow_ros2msg::rmw_zenoh::{topic_key_expr, POINT_CLOUD2, POSE_STAMPED, TF_MESSAGE};
 use lidarflow_ros2msg::POINT_FIELDS;
 use serde_json::Value;
 
 mod common;
 use common::{read_report, scratch, skip_or_fail, stage, test_port, LIDARFLOW};
 
-/// The Python with eclipse-zenoh and rosbags, or `None` (the test then says it skipped).
+/// The Python with eclipse-zenoh and rosbags, or `None` after saying the test skipped
+/// (or failing it, unless skips are allowed).
 fn peer_python() -> Option<PathBuf> {
     let python = std::env::var_os("LIDARFLOW_PYTHON").map_or_else(
         || PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../target/ci-venv/bin/python"),
@@ -30,16 +33,19 @@ fn peer_python() -> Option<PathBuf> {
         .stderr(Stdio::null())
         .status()
         .is_ok_and(|s| s.success());
-    ok.then_some(python)
+    if !ok {
+        skip_or_fail(
+            "no Python with eclipse-zenoh and rosbags (./test.sh creates target/ci-venv; \
+             or set LIDARFLOW_PYTHON)",
+        );
+        return None;
+    }
+    Some(python)
 }
 
 #[test]
 fn a_ros2_subscriber_decodes_the_clouds_and_poses_the_graph_recorded() {
     let Some(python) = peer_python() else {
-        skip_or_fail(
-            "no Python with eclipse-zenoh and rosbags (./test.sh creates target/ci-venv; \
-             or set LIDARFLOW_PYTHON)",
-        );
         return;
     };
     let dir = scratch("ros2");
@@ -299,5 +305,148 @@ buffer = 32
         );
         assert!(tokens.contains(&want.as_str()), "{want} not in {tokens:?}");
     }
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn a_late_ros2_subscriber_gets_the_mounts_from_tf_static() {
+    let Some(python) = peer_python() else {
+        return;
+    };
+    let dir = scratch("ros2-tf");
+    let port = test_port();
+    let name = format!("ros2-tf-{}", std::process::id());
+    let graph = dir.join("graph.toml");
+    // Two mounted sensors merged; the node listens, so the peer can join late.
+    std::fs::write(
+        &graph,
+        format!(
+            r#"name = "{name}"
+
+[nodes.roof]
+kind = "velodyne"
+model = "VLP-16"
+source = "sim://street"
+seconds = 8
+mount = {{ xyz_m = [0.0, 0.0, 1.9], rpy_deg = [0.0, 0.0, 0.0] }}
+
+[nodes.front]
+kind = "velodyne"
+model = "VLP-16"
+source = "sim://street"
+seconds = 8
+mount = {{ xyz_m = [3.6, -0.2, 0.6], rpy_deg = [1.0, 5.0, -30.0] }}
+
+[nodes.merged]
+kind = "merge"
+inputs = ["roof", "front"]
+
+[nodes.ros]
+kind = "ros2"
+input = "merged"
+connect = []
+listen = ["tcp/127.0.0.1:{port}"]
+"#
+        ),
+    )
+    .unwrap();
+    let mut run = Command::new(LIDARFLOW)
+        .args(["run", graph.to_str().unwrap(), "--quiet"])
+        .spawn()
+        .unwrap();
+    // Long after the node sent its mounts (at its start, before its first frame).
+    std::thread::sleep(Duration::from_secs(3));
+    assert!(run.try_wait().unwrap().is_none(), "the graph ended early");
+    let out = dir.join("peer.json");
+    let script = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("tests/ros2_tf_peer.py");
+    let peer = Command::new(&python)
+        .arg(&script)
+        .arg(format!("tcp/127.0.0.1:{port}"))
+        .arg(&out)
+        .arg("4")
+        .status()
+        .unwrap();
+    assert!(peer.success(), "the peer failed");
+    assert!(run.wait().unwrap().success());
+    let seen: Value = serde_json::from_str(&std::fs::read_to_string(&out).unwrap()).unwrap();
+
+    assert_eq!(
+        seen["hash"], TF_MESSAGE.hash,
+        "rosbags' RIHS01 of TFMessage"
+    );
+    // Sent once, before the peer existed: only the publisher's cache could hand it over.
+    assert_eq!(seen["live"], 0, "a volatile subscriber gets no old message");
+    let cached = seen["cached"].as_array().unwrap();
+    assert_eq!(cached.len(), 1, "{cached:?}");
+    let message = &cached[0];
+    assert_eq!(
+        message["key"],
+        topic_key_expr(0, "/tf_static", &TF_MESSAGE).as_str()
+    );
+    assert_eq!(message["attachment"]["sequence_number"], 1);
+    assert_eq!(message["attachment"]["gid_len"], 16);
+    let transforms = message["transforms"].as_array().unwrap();
+    assert_eq!(transforms.len(), 2);
+    for (sensor, xyz, rpy) in [
+        ("roof", [0.0, 0.0, 1.9], [0.0, 0.0, 0.0]),
+        ("front", [3.6, -0.2, 0.6], [1.0, 5.0, -30.0]),
+    ] {
+        let t = transforms
+            .iter()
+            .find(|t| t["child_frame_id"] == sensor)
+            .unwrap_or_else(|| panic!("no transform of {sensor}: {transforms:?}"));
+        assert_eq!(t["frame_id"], "base_link");
+        assert!(t["stamp_ns"].as_u64().unwrap() > 1_700_000_000_000_000_000);
+        let mount = lidarflow_cloud::Mount::from_rpy_deg(rpy, xyz);
+        let got = |k: &str| -> Vec<f64> {
+            t[k].as_array()
+                .unwrap()
+                .iter()
+                .map(|v| v.as_f64().unwrap())
+                .collect()
+        };
+        for (g, want) in got("translation").iter().zip(xyz) {
+            assert!(
+                (g - want).abs() < 1e-6,
+                "{sensor}: {:?}",
+                got("translation")
+            );
+        }
+        for (g, want) in got("rotation").iter().zip(mount.quaternion_xyzw()) {
+            assert!((g - want).abs() < 1e-6, "{sensor}: {:?}", got("rotation"));
+        }
+    }
+    // The yaw of -30 degrees, read back from the quaternion tf2 would use.
+    let front = transforms
+        .iter()
+        .find(|t| t["child_frame_id"] == "front")
+        .unwrap();
+    let q: Vec<f64> = front["rotation"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|v| v.as_f64().unwrap())
+        .collect();
+    let yaw_deg = (2.0 * (q[3] * q[2] + q[0] * q[1]))
+        .atan2(1.0 - 2.0 * (q[1] * q[1] + q[2] * q[2]))
+        .to_degrees();
+    assert!((yaw_deg + 30.0).abs() < 1e-3, "yaw {yaw_deg}");
+
+    // Discovery: the publisher's token says reliable, transient local, depth 1 (tf2's
+    // static broadcaster's QoS), as rmw_zenoh writes it.
+    let tokens: Vec<&str> = seen["tokens"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|t| t.as_str().unwrap())
+        .collect();
+    let want = format!(
+        "/0/3/MP/%/%/ros/%tf_static/{}/{}/:1:,1:,:,:,,",
+        TF_MESSAGE.dds_name, TF_MESSAGE.hash
+    );
+    assert!(
+        tokens.iter().any(|t| t.ends_with(&want)),
+        "{want} not in {tokens:?}"
+    );
     std::fs::remove_dir_all(&dir).unwrap();
 }

@@ -12,7 +12,7 @@
 
 use std::time::Duration;
 
-use lidarflow_bus::{with_any_input, Frame, FrameSubscriber, ReadyNotifier};
+use lidarflow_bus::{with_any_input, Frame, FrameSubscriber, ReadyNotifier, TopicSpec};
 use lidarflow_profile::clock::monotonic_ns;
 
 use crate::consume::{count_in, MAX_FAILED_WAITS};
@@ -103,51 +103,72 @@ pub fn run_join<J: Join>(ctx: &mut Context, mut stage: J) -> Result<(), Error> {
             } else {
                 failed_waits = 0;
             }
-            // One frame per input per pass, round-robin, until every queue is empty:
-            // frames that queued up together reach the stage in the order they were
-            // made, not one input's backlog before the other's first frame.
-            let mut got = [0u32; lidarflow_graph::MAX_INPUTS];
-            loop {
-                let mut any = false;
-                for (input, subscriber) in subscribers.iter().enumerate() {
-                    let received = match subscriber.receive() {
-                        Ok(Some(received)) => received,
-                        Ok(None) => continue,
-                        Err(e) => {
-                            ctx.frame_failed(&e);
-                            continue;
-                        }
-                    };
-                    any = true;
-                    if let Some(count) = got.get_mut(input) {
-                        *count += 1;
-                    }
-                    count_in(ctx, &specs[input].node, &received);
-                    let sequence = received.frame.header().sequence;
-                    let outcome = stage.arrived(ctx, input, received.frame, &mut frames);
-                    frames.report(ctx);
-                    handled(ctx, sequence, outcome)?;
-                }
-                if !any {
-                    break;
-                }
-            }
+            let got = drain(ctx, &specs, &subscribers, &mut stage, &mut frames)?;
             for (input, count) in got.iter().enumerate().take(subscribers.len()) {
                 if *count == 0 {
                     say_ready(input);
                 }
             }
-            let now = monotonic_ns();
-            if stage.due_ns().is_some_and(|due| due <= now) {
-                let outcome = stage.due(ctx, now, &mut frames);
-                frames.report(ctx);
-                handled(ctx, frames.sent(), outcome)?;
-            }
+            run_due(ctx, &mut stage, &mut frames, monotonic_ns())?;
         }
         Ok(())
     })?;
     stage.finish(ctx);
     result
+}
+
+/// Hands every queued frame to the stage, one frame per input per pass, round-robin,
+/// until every queue is empty: frames that queued up together reach the stage in the
+/// order they were made, not one input's backlog before the other's first frame.
+/// Returns how many frames each input had.
+pub(crate) fn drain<J: Join>(
+    ctx: &mut Context,
+    specs: &[TopicSpec],
+    subscribers: &[FrameSubscriber],
+    stage: &mut J,
+    frames: &mut Frames<'_>,
+) -> Result<[u32; lidarflow_graph::MAX_INPUTS], Error> {
+    let mut got = [0u32; lidarflow_graph::MAX_INPUTS];
+    loop {
+        let mut any = false;
+        for (input, subscriber) in subscribers.iter().enumerate() {
+            let received = match subscriber.receive() {
+                Ok(Some(received)) => received,
+                Ok(None) => continue,
+                Err(e) => {
+                    ctx.frame_failed(&e);
+                    continue;
+                }
+            };
+            any = true;
+            if let Some(count) = got.get_mut(input) {
+                *count += 1;
+            }
+            count_in(ctx, &specs[input].node, &received);
+            let sequence = received.frame.header().sequence;
+            let outcome = stage.arrived(ctx, input, received.frame, frames);
+            frames.report(ctx);
+            handled(ctx, sequence, outcome)?;
+        }
+        if !any {
+            return Ok(got);
+        }
+    }
+}
+
+/// Calls [`Join::due`] when the stage's deadline has passed by `now_ns`.
+pub(crate) fn run_due<J: Join>(
+    ctx: &mut Context,
+    stage: &mut J,
+    frames: &mut Frames<'_>,
+    now_ns: u64,
+) -> Result<(), Error> {
+    if stage.due_ns().is_some_and(|due| due <= now_ns) {
+        let outcome = stage.due(ctx, now_ns, frames);
+        frames.report(ctx);
+        handled(ctx, frames.sent(), outcome)?;
+    }
+    Ok(())
 }
 
 /// A stage's outcome: a [`Fatal`] error ends the node, any other is a failed frame.

@@ -84,6 +84,13 @@ impl<'p> Frames<'p> {
         self
     }
 
+    /// These frames, the next numbered `sequence` (a harness that makes a `Frames` per
+    /// step keeps the numbering going).
+    pub(crate) fn numbered_from(mut self, sequence: u64) -> Self {
+        self.header.sequence = sequence;
+        self
+    }
+
     /// The frame being filled's sample, loaned now if it has none; `None` when the
     /// topic has no free sample (the frame is lost: counted once, when reported).
     fn writer(&mut self) -> Option<&mut FrameWriter<'p>> {

@@ -1,6 +1,7 @@
 //! Test a stage in one process, through real shared memory: [`TransformHarness`]
 //! publishes input frames, runs the stage on the SDK's own path, and reads its output
-//! ([`SourceHarness`]: a source on the SDK's source loop);
+//! ([`SourceHarness`]: a source on the SDK's source loop; [`JoinHarness`]: a join on
+//! its pass over several inputs);
 //! [`CountingAllocator`] and [`allocations_in`] count what a frame allocates.
 //!
 //! ```ignore
@@ -18,7 +19,7 @@ use lidarflow_profile::clock::monotonic_ns;
 
 pub use lidarflow_testkit::{allocations_in, CountingAllocator};
 
-use crate::{BoxError, Context, Error, Frame, NodeSpec, Produced, Source, Transform};
+use crate::{BoxError, Context, Error, Frame, Frames, Join, NodeSpec, Produced, Source, Transform};
 
 /// A transform between an input topic this harness publishes and an output topic it
 /// reads, in its own graph domain.
@@ -46,11 +47,12 @@ fn harness_topic(graph: &str, node: &str, max_points: usize) -> TopicSpec {
     }
 }
 
-/// The context of node `stage` (reading `input`, if any) in a fresh graph domain, and
-/// the publisher of its output with a connected reader.
+/// The context of node `stage` (reading `inputs` topics: `input`, or `input0`,
+/// `input1`, ... for several) in a fresh graph domain, and the publisher of its output
+/// with a connected reader.
 fn harness_stage(
     max_points: usize,
-    input: bool,
+    inputs: usize,
 ) -> Result<(Context, FramePublisher, FrameSubscriber), Error> {
     static HARNESSES: AtomicU32 = AtomicU32::new(0);
     let graph = format!(
@@ -62,9 +64,15 @@ fn harness_stage(
         graph_file: std::path::PathBuf::new(),
         id: 1,
         topic: harness_topic(&graph, "stage", max_points),
-        inputs: input
-            .then(|| harness_topic(&graph, "input", max_points))
-            .into_iter()
+        inputs: (0..inputs)
+            .map(|i| {
+                let name = if inputs == 1 {
+                    "input".to_string()
+                } else {
+                    format!("input{i}")
+                };
+                harness_topic(&graph, &name, max_points)
+            })
             .collect(),
         buffer: HARNESS_BUFFER,
         budget_ns: None,
@@ -87,7 +95,7 @@ fn next_output(from_output: &mut FrameSubscriber) -> Result<Option<Frame>, Error
 impl TransformHarness {
     /// A harness whose frames hold up to `max_points` points.
     pub fn new(max_points: usize) -> Result<Self, Error> {
-        let (ctx, output, from_output) = harness_stage(max_points, true)?;
+        let (ctx, output, from_output) = harness_stage(max_points, 1)?;
         let input_spec = ctx.spec.input().cloned().ok_or(Error::NoInput)?;
         let input = FramePublisher::create(&ctx.bus, &input_spec, 0)?;
         let from_input = FrameSubscriber::create(&ctx.bus, &input_spec, HARNESS_BUFFER)?;
@@ -145,6 +153,90 @@ impl TransformHarness {
     }
 }
 
+/// A [`Join`] reading several input topics this harness publishes, and an output topic
+/// it reads, in its own graph domain.
+pub struct JoinHarness {
+    ctx: Context,
+    inputs: Vec<FramePublisher>,
+    from_inputs: Vec<FrameSubscriber>,
+    /// The input topics (as `run_join` keeps them).
+    specs: Vec<TopicSpec>,
+    output: FramePublisher,
+    from_output: FrameSubscriber,
+    /// The next output frame's sequence.
+    next_sequence: u64,
+}
+
+impl JoinHarness {
+    /// A harness of `inputs` input topics (at least two); every topic's frames hold
+    /// `max_points` times `inputs` points, so the output holds all inputs' together.
+    pub fn new(inputs: usize, max_points: usize) -> Result<Self, Error> {
+        let (ctx, output, from_output) = harness_stage(max_points * inputs, inputs)?;
+        let mut publishers = Vec::with_capacity(inputs);
+        let mut subscribers = Vec::with_capacity(inputs);
+        for spec in &ctx.spec.inputs {
+            let publisher = FramePublisher::create(&ctx.bus, spec, 0)?;
+            let subscriber = FrameSubscriber::create(&ctx.bus, spec, HARNESS_BUFFER)?;
+            publisher.connect();
+            subscriber.connect();
+            publishers.push(publisher);
+            subscribers.push(subscriber);
+        }
+        let specs = ctx.spec.inputs.clone();
+        Ok(Self {
+            ctx,
+            inputs: publishers,
+            from_inputs: subscribers,
+            specs,
+            output,
+            from_output,
+            next_sequence: 0,
+        })
+    }
+
+    /// The stage's context (to build the stage with, and read its stats).
+    pub fn context(&mut self) -> &mut Context {
+        &mut self.ctx
+    }
+
+    /// Publishes `points` with `header` (its sweep times, sequence and
+    /// `source_complete_ns` as the test sets them) on input `input`.
+    pub fn send(
+        &mut self,
+        input: usize,
+        header: &FrameHeader,
+        points: &[Point],
+    ) -> Result<(), Error> {
+        let publisher = self.inputs.get(input).ok_or(Error::NoInput)?;
+        publisher.publish_slice(header, monotonic_ns(), points)?;
+        Ok(())
+    }
+
+    /// Runs the SDK's join pass the way a node does after a wake-up: every queued input
+    /// frame handed to `stage` (one per input in turn), then [`Join::due`] if its
+    /// deadline has passed by `now_ns`. Returns how many input frames were handed over.
+    pub fn step<J: Join>(&mut self, stage: &mut J, now_ns: u64) -> Result<u32, Error> {
+        let mut frames = Frames::new(&self.output)
+            .counted_in_by_stage()
+            .numbered_from(self.next_sequence);
+        let got = crate::join::drain(
+            &mut self.ctx,
+            &self.specs,
+            &self.from_inputs,
+            stage,
+            &mut frames,
+        )?;
+        crate::join::run_due(&mut self.ctx, stage, &mut frames, now_ns)?;
+        self.next_sequence = frames.header_mut().sequence;
+        Ok(got.iter().sum())
+    }
+
+    /// The next output frame the stage published, read in place.
+    pub fn output(&mut self) -> Result<Option<Frame>, Error> {
+        next_output(&mut self.from_output)
+    }
+}
+
 /// A source publishing to a topic this harness reads, in its own graph domain.
 pub struct SourceHarness {
     ctx: Context,
@@ -156,7 +248,7 @@ impl SourceHarness {
     /// A harness whose frames hold up to `max_points` points (it holds the last 8
     /// frames sent).
     pub fn new(max_points: usize) -> Result<Self, Error> {
-        let (ctx, output, from_output) = harness_stage(max_points, false)?;
+        let (ctx, output, from_output) = harness_stage(max_points, 0)?;
         Ok(Self {
             ctx,
             output,

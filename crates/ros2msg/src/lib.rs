@@ -1,10 +1,11 @@
-//! ROS 2 messages for lidarflow: PointCloud2 and PoseStamped as CDR, and rmw_zenoh's names and attachment (pure).
+//! ROS 2 messages for lidarflow: PointCloud2, PoseStamped and TFMessage as CDR, and rmw_zenoh's names and attachment (pure).
 //!
 //! [`encode_point_cloud`] writes a frame's points as a `sensor_msgs/msg/PointCloud2`
 //! ([`POINT_FIELDS`]: x, y, z, intensity as float32, `t` the time offset in ns, ring,
 //! cluster, label), [`encode_pose_stamped`] a pose as a `geometry_msgs/msg/PoseStamped`,
-//! both in little-endian CDR with its encapsulation header, which is what a ROS 2
-//! middleware puts on the wire. The decoders read any such message back (fields and all),
+//! [`encode_tf_message`] the sensors' mounts as a `tf2_msgs/msg/TFMessage`, all in
+//! little-endian CDR with its encapsulation header, which is what a ROS 2 middleware puts
+//! on the wire. The decoders read any such message back (fields and all),
 //! for tests and tools. [`rmw_zenoh`] holds the names, liveliness tokens and attachment
 //! that rmw_zenoh (ROS 2's Zenoh middleware) expects around the payload. Nothing here
 //! touches a socket or a clock.
@@ -349,6 +350,68 @@ pub fn decode_pose_stamped(bytes: &[u8]) -> Result<PoseStamped<'_>, CdrError> {
     })
 }
 
+/// One `geometry_msgs/msg/TransformStamped`: where `child_frame_id` sits in
+/// `frame_id` (tf2's parent -> child; a point in the child frame maps into the parent's
+/// by the rotation, then the translation).
+#[derive(Debug, Clone, PartialEq)]
+pub struct TransformStamped<'a> {
+    /// When the transform holds (0 for a static one: "always").
+    pub stamp_ns: u64,
+    /// The parent frame (the robot's `base_link`).
+    pub frame_id: &'a str,
+    /// The child frame (a sensor's).
+    pub child_frame_id: &'a str,
+    /// The child's origin in the parent frame, metres.
+    pub translation_m: [f64; 3],
+    /// The rotation parent <- child as a unit quaternion `[x, y, z, w]`.
+    pub rotation_xyzw: [f64; 4],
+}
+
+/// Bytes a `TransformStamped` takes at least (stamp, two empty strings, seven f64):
+/// bounds a hostile sequence count before anything is allocated.
+const MIN_TRANSFORM_BYTES: usize = 8 + 5 + 5 + 56;
+
+/// Writes a `tf2_msgs/msg/TFMessage` (what `/tf` and `/tf_static` carry) in CDR into
+/// `out` (cleared first).
+pub fn encode_tf_message(transforms: &[TransformStamped<'_>], out: &mut Vec<u8>) {
+    let mut w = Writer::new(out);
+    w.u32(u32::try_from(transforms.len()).unwrap_or(u32::MAX));
+    for t in transforms {
+        header(&mut w, t.stamp_ns, t.frame_id);
+        w.string(t.child_frame_id);
+        for v in t.translation_m.into_iter().chain(t.rotation_xyzw) {
+            w.f64(v);
+        }
+    }
+}
+
+/// Reads a `tf2_msgs/msg/TFMessage` from CDR.
+pub fn decode_tf_message(bytes: &[u8]) -> Result<Vec<TransformStamped<'_>>, CdrError> {
+    let mut r = Reader::new(bytes)?;
+    let len = r.sequence_len(MIN_TRANSFORM_BYTES, "transforms")?;
+    let mut transforms = Vec::with_capacity(len);
+    for _ in 0..len {
+        let header = read_header(&mut r)?;
+        let child_frame_id = r.string("child_frame_id")?;
+        let mut translation_m = [0.0; 3];
+        for v in &mut translation_m {
+            *v = r.f64("translation")?;
+        }
+        let mut rotation_xyzw = [0.0; 4];
+        for v in &mut rotation_xyzw {
+            *v = r.f64("rotation")?;
+        }
+        transforms.push(TransformStamped {
+            stamp_ns: header.stamp.to_ns(),
+            frame_id: header.frame_id,
+            child_frame_id,
+            translation_m,
+            rotation_xyzw,
+        });
+    }
+    Ok(transforms)
+}
+
 fn header(w: &mut Writer<'_>, stamp_ns: u64, frame_id: &str) {
     let stamp = Time::from_ns(stamp_ns);
     w.i32(stamp.sec);
@@ -386,6 +449,41 @@ mod tests {
                 sensor: 0,
             })
             .collect()
+    }
+
+    #[test]
+    fn a_tf_message_round_trips_with_hand_computed_offsets() {
+        let transforms = [
+            TransformStamped {
+                stamp_ns: 0,
+                frame_id: "base_link",
+                child_frame_id: "roof",
+                translation_m: [0.0, 0.0, 1.9],
+                rotation_xyzw: [0.0, 0.0, 0.0, 1.0],
+            },
+            TransformStamped {
+                stamp_ns: 1_500_000_000,
+                frame_id: "base_link",
+                child_frame_id: "front",
+                translation_m: [3.6, 0.0, 0.6],
+                rotation_xyzw: [0.0, 0.0436, 0.0, 0.999],
+            },
+        ];
+        let mut out = Vec::new();
+        encode_tf_message(&transforms, &mut out);
+        assert_eq!(decode_tf_message(&out).unwrap(), transforms);
+        // Count 4, stamp 8, "base_link" 4 + 10 (to 26, padded to 28), "roof" 4 + 5 (to
+        // 37, padded to 40): the translation's x starts at 40 after the encapsulation
+        // header's 4 bytes.
+        assert_eq!(out[..4], CDR_LE_HEADER);
+        assert_eq!(out[4..8], 2u32.to_le_bytes());
+        assert_eq!(out[44..52], 0.0f64.to_le_bytes());
+        assert_eq!(out[60..68], 1.9f64.to_le_bytes());
+        // A count larger than the bytes could hold is refused before allocating.
+        let mut hostile = out.clone();
+        hostile[4..8].copy_from_slice(&u32::MAX.to_le_bytes());
+        assert!(decode_tf_message(&hostile).is_err());
+        assert!(decode_tf_message(&out[..out.len() - 1]).is_err());
     }
 
     #[test]

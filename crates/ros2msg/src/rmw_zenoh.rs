@@ -35,6 +35,13 @@ pub const POSE_STAMPED: MessageType = MessageType {
     hash: "RIHS01_10f3786d7d40fd2b54367835614bff85d4ad3b5dab62bf8bca0cc232d73b4cd8",
 };
 
+/// `tf2_msgs/msg/TFMessage` (`/tf`, `/tf_static`; hash as for [`POINT_CLOUD2`]).
+pub const TF_MESSAGE: MessageType = MessageType {
+    name: "tf2_msgs/msg/TFMessage",
+    dds_name: "tf2_msgs::msg::dds_::TFMessage_",
+    hash: "RIHS01_e369d0f05a23ae52508854b66f6aa0437f3449d652e8cbf22d5abe85d020f087",
+};
+
 /// The liveliness tokens' admin space.
 pub const ADMIN_SPACE: &str = "@ros2_lv";
 
@@ -119,11 +126,23 @@ pub enum Reliability {
     BestEffort,
 }
 
-/// The QoS a token advertises: volatile, keep-last, no deadline, lifespan or lease.
+/// Whether a publisher keeps its last messages for subscribers that join later.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Durability {
+    /// Only subscribers present when a message is sent get it (rmw_zenoh's default).
+    Volatile,
+    /// The last `depth` messages are kept and handed to late subscribers (tf2's
+    /// `/tf_static`): rmw_zenoh keeps them in a zenoh-ext advanced publisher's cache.
+    TransientLocal,
+}
+
+/// The QoS a token advertises: keep-last, no deadline, lifespan or lease.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct Qos {
     /// Reliable or best effort.
     pub reliability: Reliability,
+    /// Volatile or transient local.
+    pub durability: Durability,
     /// The keep-last history depth.
     pub depth: u32,
 }
@@ -136,18 +155,23 @@ impl Qos {
     /// `<reliability>:<durability>:<history>,<depth>:<deadline s>,<ns>:<lifespan s>,<ns>:<liveliness>,<lease s>,<ns>`,
     /// each part empty where it equals rmw_zenoh's default (reliable, volatile, keep
     /// last, depth 42, infinite durations, automatic liveliness); `rmw/types.h` numbers
-    /// best effort 2. A reliable depth-7 publisher: `::,7:,:,:,,`.
+    /// best effort 2 and transient local 1. A reliable depth-7 publisher: `::,7:,:,:,,`;
+    /// tf2's static broadcaster (reliable, transient local, depth 1): `:1:,1:,:,:,,`.
     pub fn key(&self) -> String {
         let reliability = match self.reliability {
             Reliability::Reliable => "",
             Reliability::BestEffort => "2",
+        };
+        let durability = match self.durability {
+            Durability::Volatile => "",
+            Durability::TransientLocal => "1",
         };
         let depth = if self.depth == DEFAULT_DEPTH {
             String::new()
         } else {
             self.depth.to_string()
         };
-        format!("{reliability}::,{depth}:,:,:,,")
+        format!("{reliability}:{durability}:,{depth}:,:,:,,")
     }
 }
 
@@ -246,6 +270,7 @@ mod tests {
         };
         let qos = Qos {
             reliability: Reliability::Reliable,
+            durability: Durability::Volatile,
             depth: 7,
         };
         assert_eq!(
@@ -276,9 +301,31 @@ mod tests {
         assert_eq!(mangle(""), "%");
         let qos = Qos {
             reliability: Reliability::BestEffort,
+            durability: Durability::Volatile,
             depth: 42,
         };
         assert_eq!(qos.key(), "2::,:,:,:,,");
+    }
+
+    #[test]
+    fn a_static_transform_publishers_token_comes_out_as_ros_writes_it() {
+        // Captured from ROS 2's `static_transform_publisher` on rmw_zenoh (domain 87).
+        let node = NodeIdentity {
+            domain_id: 87,
+            zid: "35014fbe89d585c32f08f47d73e62323".into(),
+            node_id: 0,
+            namespace: "/".into(),
+            name: "static_transform_publisher_QjRTOJWJVsBx8onc".into(),
+        };
+        let qos = Qos {
+            reliability: Reliability::Reliable,
+            durability: Durability::TransientLocal,
+            depth: 1,
+        };
+        assert_eq!(
+            node.publisher_token(11, "/tf_static", &TF_MESSAGE, &qos),
+            "@ros2_lv/87/35014fbe89d585c32f08f47d73e62323/0/11/MP/%/%/static_transform_publisher_QjRTOJWJVsBx8onc/%tf_static/tf2_msgs::msg::dds_::TFMessage_/RIHS01_e369d0f05a23ae52508854b66f6aa0437f3449d652e8cbf22d5abe85d020f087/:1:,1:,:,:,,"
+        );
     }
 
     #[test]

@@ -4,7 +4,7 @@
 //! themselves. (`crates/lidarflow/tests/ros2.rs` also compares them with rosbags'.)
 #![allow(clippy::unwrap_used)]
 
-use lidarflow_ros2msg::rmw_zenoh::{MessageType, POINT_CLOUD2, POSE_STAMPED};
+use lidarflow_ros2msg::rmw_zenoh::{MessageType, POINT_CLOUD2, POSE_STAMPED, TF_MESSAGE};
 use sha2::{Digest, Sha256};
 
 /// A field: its name, its type id (type_description_interfaces/FieldType: 1 nested,
@@ -63,6 +63,27 @@ const POSE_STAMPED_MSG: Description = (
     &[("header", 1, HEADER.0), ("pose", 1, POSE.0)],
 );
 
+const VECTOR3: Description = (
+    "geometry_msgs/msg/Vector3",
+    &[("x", 11, ""), ("y", 11, ""), ("z", 11, "")],
+);
+const TRANSFORM: Description = (
+    "geometry_msgs/msg/Transform",
+    &[("translation", 1, VECTOR3.0), ("rotation", 1, QUATERNION.0)],
+);
+const TRANSFORM_STAMPED: Description = (
+    "geometry_msgs/msg/TransformStamped",
+    &[
+        ("header", 1, HEADER.0),
+        ("child_frame_id", 17, ""),
+        ("transform", 1, TRANSFORM.0),
+    ],
+);
+const TF_MESSAGE_MSG: Description = (
+    "tf2_msgs/msg/TFMessage",
+    &[("transforms", 144 + 1, TRANSFORM_STAMPED.0)],
+);
+
 /// `{"type_name": ..., "fields": [...]}` as REP-2011 serializes it (Python's
 /// `json.dumps` separators: ", " and ": "; default values are not hashed).
 fn json((name, fields): Description) -> String {
@@ -116,6 +137,22 @@ fn pose_stampeds_hash_is_that_of_its_ros_definition() {
         &POSE_STAMPED,
         POSE_STAMPED_MSG,
         &[TIME, HEADER, POINT, QUATERNION, POSE],
+    );
+}
+
+#[test]
+fn tf_messages_hash_is_that_of_its_ros_definition() {
+    check(
+        &TF_MESSAGE,
+        TF_MESSAGE_MSG,
+        &[
+            TIME,
+            HEADER,
+            VECTOR3,
+            QUATERNION,
+            TRANSFORM,
+            TRANSFORM_STAMPED,
+        ],
     );
 }
 

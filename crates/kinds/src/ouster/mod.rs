@@ -332,16 +332,60 @@ impl FrameSink for ShmSink<'_, '_> {
 
 /// Where packets come from.
 enum Input {
-    /// The socket and the port it listens on.
-    Udp(UdpInput, u16),
+    /// The lidar socket and the port it listens on, and the IMU port's socket (when the
+    /// sensor sends IMU packets to a port of their own, as it does by default: 7503).
+    Udp {
+        lidar: UdpInput,
+        port: u16,
+        imu: Option<(UdpInput, u16)>,
+    },
     Pcap(Box<PcapInput>),
     Sim(Box<SimInput>),
+}
+
+/// Receive buffer of the IMU port's socket: 48-byte packets at 100 Hz, so a few seconds
+/// of them even where the kernel charges a kilobyte or two per datagram.
+const IMU_RECV_BUFFER_BYTES: usize = 1 << 20;
+
+/// The IMU port's socket beside a live lidar socket on `udp`'s address, or `None` when
+/// the IMU comes to the lidar port or the port cannot be had (said in a warning: the
+/// points still come).
+fn open_imu_socket(udp: &crate::sources::UdpSource, imu_port: u16) -> Option<(UdpInput, u16)> {
+    if imu_port == udp.bind.port() {
+        return None;
+    }
+    let bind = std::net::SocketAddrV4::new(*udp.bind.ip(), imu_port);
+    let opened = UdpInput::open(
+        bind,
+        IMU_RECV_BUFFER_BYTES,
+        udp.multicast_group,
+        udp.sensor_address,
+        None,
+    )
+    .and_then(|(input, _)| input.nonblocking());
+    match opened {
+        Ok(input) => Some((input, imu_port)),
+        Err(e) => {
+            tracing::warn!(
+                "lidarflow: no IMU samples from udp://{bind}: {e:#}; the points still come \
+                 (free the port, or send the IMU to the lidar port)"
+            );
+            None
+        }
+    }
 }
 
 impl Input {
     fn open(source: &Source, info: Option<&SensorInfo>) -> anyhow::Result<Self> {
         Ok(match source {
-            Source::Udp(udp) => Input::Udp(open_udp(udp)?, udp.bind.port()),
+            Source::Udp(udp) => {
+                let imu_port = info.map_or(IMU_PORT, |info| ports(info).1);
+                Input::Udp {
+                    lidar: open_udp(udp)?,
+                    port: udp.bind.port(),
+                    imu: open_imu_socket(udp, imu_port),
+                }
+            }
             Source::Pcap(pcap) => {
                 let (lidar, imu) = info.map_or((LIDAR_PORT, IMU_PORT), ports);
                 Input::Pcap(Box::new(PcapInput::open(pcap, &[lidar, imu])?))
@@ -352,7 +396,17 @@ impl Input {
 
     fn next(&mut self, buf: &mut [u8], ctx: &mut Context) -> anyhow::Result<Next> {
         match self {
-            Input::Udp(udp, port) => next_udp(udp, *port, buf, ctx),
+            Input::Udp { lidar, port, imu } => {
+                // The IMU's queue first, without waiting: checked between lidar packets
+                // (hundreds a second), or after a lidar receive's timeout when they stop.
+                if let Some((imu, imu_port)) = imu {
+                    let next = next_udp(imu, *imu_port, buf, ctx)?;
+                    if matches!(next, Next::Packet { .. }) {
+                        return Ok(next);
+                    }
+                }
+                next_udp(lidar, *port, buf, ctx)
+            }
             Input::Pcap(pcap) => pcap.next(buf, ctx),
             Input::Sim(sim) => sim.next(buf, ctx),
         }
@@ -360,15 +414,20 @@ impl Input {
 
     fn foreign_packets(&self) -> u64 {
         match self {
-            Input::Udp(udp, _) => udp.from_others,
+            Input::Udp { lidar, imu, .. } => {
+                lidar.from_others + imu.as_ref().map_or(0, |(imu, _)| imu.from_others)
+            }
             _ => 0,
         }
     }
 
     /// Live input: counts and reports what the kernel dropped for a full buffer.
     fn count_kernel_drops(&mut self, ctx: &mut Context, now_ns: u64) {
-        if let Input::Udp(udp, _) = self {
-            crate::udp::count_kernel_drops(udp, ctx, now_ns);
+        if let Input::Udp { lidar, imu, .. } = self {
+            crate::udp::count_kernel_drops(lidar, ctx, now_ns);
+            if let Some((imu, _)) = imu {
+                crate::udp::count_kernel_drops(imu, ctx, now_ns);
+            }
         }
     }
 }

@@ -4,6 +4,12 @@
 //! attachment rmw_zenoh expects, and liveliness tokens for the node and its publishers so
 //! `ros2 topic list` sees them. No ROS installation is needed on this computer.
 //!
+//! When sensors upstream have a `mount`, their transforms robot <- sensor go out once on
+//! `/tf_static` as a `tf2_msgs/msg/TFMessage`, transient local (depth 1) the way tf2's
+//! static broadcaster publishes them: rmw_zenoh keeps such a message in a zenoh-ext
+//! advanced publisher's cache, which subscribers that start later (rviz2, `tf2_echo`)
+//! query, so they get it whenever they join.
+//!
 //! Zenoh takes ownership of each message's bytes, so one buffer per message is allocated
 //! (encoded into directly, sized from the previous message).
 
@@ -15,12 +21,15 @@ use lidarflow_bus::{Frame, PoseSubscriber};
 use lidarflow_node::{BoxError, Context, Sink};
 use lidarflow_profile::clock::realtime_ns;
 use lidarflow_ros2msg::rmw_zenoh::{
-    gid_of, topic_key_expr, Attachment, MessageType, NodeIdentity, Qos, Reliability, POINT_CLOUD2,
-    POSE_STAMPED,
+    gid_of, topic_key_expr, Attachment, Durability, MessageType, NodeIdentity, Qos, Reliability,
+    POINT_CLOUD2, POSE_STAMPED, TF_MESSAGE,
 };
-use lidarflow_ros2msg::{encode_point_cloud, encode_pose_stamped};
+use lidarflow_ros2msg::{
+    encode_point_cloud, encode_pose_stamped, encode_tf_message, TransformStamped,
+};
 use zenoh::qos::CongestionControl;
 use zenoh::Wait;
+use zenoh_ext::{AdvancedPublisherBuilderExt, CacheConfig, MissDetectionConfig};
 
 use crate::bridge::open_session;
 use crate::Stage;
@@ -28,6 +37,98 @@ use crate::Stage;
 /// The history depth the publishers advertise: rclcpp's customary `QoS(10)`; with
 /// volatile durability nothing is kept for late subscribers either way.
 const HISTORY_DEPTH: u32 = 10;
+
+/// tf2's static transforms topic.
+pub const TF_STATIC_TOPIC: &str = "/tf_static";
+
+/// rmw_zenoh's heartbeat period for a reliable transient-local publisher (its
+/// `SAMPLE_MISS_DETECTION_HEARTBEAT_PERIOD`): subscribers learn of a message they missed
+/// and fetch it from the cache.
+const HEARTBEAT: std::time::Duration = std::time::Duration::from_millis(500);
+
+/// Declares the liveliness token `key` (what makes an entity visible to `ros2 node list`
+/// and `ros2 topic list`).
+fn declare_token(
+    session: &zenoh::Session,
+    key: &str,
+) -> anyhow::Result<zenoh::liveliness::LivelinessToken> {
+    session
+        .liveliness()
+        .declare_token(key.to_string())
+        .wait()
+        .map_err(|e| anyhow!("cannot declare the liveliness token `{key}`: {e}"))
+}
+
+/// The attachment of message number `sequence_number` of the publisher `gid`, now.
+fn attachment(sequence_number: i64, gid: [u8; 16]) -> Vec<u8> {
+    Attachment {
+        sequence_number,
+        source_timestamp_ns: i64::try_from(realtime_ns()).unwrap_or(i64::MAX),
+        source_gid: gid,
+    }
+    .encode()
+    .to_vec()
+}
+
+/// The sensors' mounts on `/tf_static`, sent once: its publisher (with the cache late
+/// subscribers query) and token live as long as the node.
+struct StaticTransforms {
+    _publisher: zenoh_ext::AdvancedPublisher<'static>,
+    _token: zenoh::liveliness::LivelinessToken,
+}
+
+impl StaticTransforms {
+    /// Declares the transient-local publisher and sends `mounts` (sensor frame, mount)
+    /// under `robot_frame_id`, stamped now.
+    fn send(
+        session: &zenoh::Session,
+        identity: &NodeIdentity,
+        entity_id: u32,
+        robot_frame_id: &str,
+        mounts: &[(String, lidarflow_cloud::Mount)],
+    ) -> anyhow::Result<Self> {
+        let key = topic_key_expr(identity.domain_id, TF_STATIC_TOPIC, &TF_MESSAGE);
+        let qos = Qos {
+            reliability: Reliability::Reliable,
+            durability: Durability::TransientLocal,
+            depth: 1,
+        };
+        let token_key = identity.publisher_token(entity_id, TF_STATIC_TOPIC, &TF_MESSAGE, &qos);
+        // As rmw_zenoh declares a reliable transient-local publisher: a cache of `depth`
+        // messages, detectable by late subscribers, with sporadic heartbeats.
+        let publisher = session
+            .declare_publisher(key.clone())
+            .congestion_control(CongestionControl::Drop)
+            .cache(CacheConfig::default().max_samples(qos.depth as usize))
+            .sample_miss_detection(MissDetectionConfig::default().sporadic_heartbeat(HEARTBEAT))
+            .publisher_detection()
+            .wait()
+            .map_err(|e| anyhow!("cannot publish on `{key}`: {e}"))?;
+        let token = declare_token(session, &token_key)?;
+        let stamp_ns = realtime_ns();
+        let transforms: Vec<TransformStamped<'_>> = mounts
+            .iter()
+            .map(|(sensor, mount)| TransformStamped {
+                stamp_ns,
+                frame_id: robot_frame_id,
+                child_frame_id: sensor,
+                translation_m: mount.translation_m.map(f64::from),
+                rotation_xyzw: mount.quaternion_xyzw(),
+            })
+            .collect();
+        let mut message = Vec::new();
+        encode_tf_message(&transforms, &mut message);
+        publisher
+            .put(message)
+            .attachment(attachment(1, gid_of(&token_key)))
+            .wait()
+            .map_err(|e| anyhow!("cannot send the mounts on {TF_STATIC_TOPIC}: {e}"))?;
+        Ok(Self {
+            _publisher: publisher,
+            _token: token,
+        })
+    }
+}
 
 /// One ROS 2 publisher: its Zenoh publisher, token and attachment state.
 struct RosPublisher {
@@ -50,6 +151,7 @@ impl RosPublisher {
         let key = topic_key_expr(identity.domain_id, topic, ty);
         let qos = Qos {
             reliability: Reliability::Reliable,
+            durability: Durability::Volatile,
             depth: HISTORY_DEPTH,
         };
         let token_key = identity.publisher_token(entity_id, topic, ty, &qos);
@@ -59,11 +161,7 @@ impl RosPublisher {
             .congestion_control(CongestionControl::Drop)
             .wait()
             .map_err(|e| anyhow!("cannot publish on `{key}`: {e}"))?;
-        let token = session
-            .liveliness()
-            .declare_token(token_key.clone())
-            .wait()
-            .map_err(|e| anyhow!("cannot declare the liveliness token `{token_key}`: {e}"))?;
+        let token = declare_token(session, &token_key)?;
         Ok(Self {
             publisher,
             _token: token,
@@ -79,14 +177,9 @@ impl RosPublisher {
         encode(&mut message);
         self.last_len = message.len();
         self.sent += 1;
-        let attachment = Attachment {
-            sequence_number: self.sent,
-            source_timestamp_ns: i64::try_from(realtime_ns()).unwrap_or(i64::MAX),
-            source_gid: self.gid,
-        };
         self.publisher
             .put(message)
-            .attachment(attachment.encode().to_vec())
+            .attachment(attachment(self.sent, self.gid))
             .wait()
     }
 }
@@ -97,6 +190,7 @@ pub struct Ros2 {
     _node_token: zenoh::liveliness::LivelinessToken,
     points: RosPublisher,
     poses: Option<(PoseSubscriber, RosPublisher)>,
+    _mounts: Option<StaticTransforms>,
     frame_id: String,
     robot_frame_id: String,
     map_frame_id: String,
@@ -115,11 +209,7 @@ impl Ros2 {
             name: params.node_name.clone(),
         };
         let node_key = identity.node_token();
-        let node_token = session
-            .liveliness()
-            .declare_token(node_key.clone())
-            .wait()
-            .map_err(|e| anyhow!("cannot declare the liveliness token `{node_key}`: {e}"))?;
+        let node_token = declare_token(&session, &node_key)?;
         let points = RosPublisher::declare(&session, &identity, 1, &params.topic, &POINT_CLOUD2)?;
         let mapper_input = stage.node.input().filter(|&id| {
             stage
@@ -143,8 +233,20 @@ impl Ros2 {
             }
             None => None,
         };
+        let mounts = crate::sources::mounts_upstream(stage.graph, stage.node.id);
+        let static_transforms = if mounts.is_empty() {
+            None
+        } else {
+            Some(StaticTransforms::send(
+                &session,
+                &identity,
+                3,
+                &params.robot_frame_id,
+                &mounts,
+            )?)
+        };
         tracing::info!(
-            "[{}] ROS 2 node {}{}{} (domain {}): {} as {}{}",
+            "[{}] ROS 2 node {}{}{} (domain {}): {} as {}{}{}",
             stage.node.name,
             params.namespace,
             if params.namespace.ends_with('/') {
@@ -160,6 +262,15 @@ impl Ros2 {
                 format!(", {} as {}", params.pose_topic, POSE_STAMPED.name)
             } else {
                 String::new()
+            },
+            if mounts.is_empty() {
+                String::new()
+            } else {
+                format!(
+                    ", {} sensor mount(s) under `{}` on {TF_STATIC_TOPIC} (transient local)",
+                    mounts.len(),
+                    params.robot_frame_id
+                )
             }
         );
         Ok(Self {
@@ -167,6 +278,7 @@ impl Ros2 {
             _node_token: node_token,
             points,
             poses,
+            _mounts: static_transforms,
             frame_id: params.frame_id.clone(),
             robot_frame_id: params.robot_frame_id.clone(),
             map_frame_id: params.map_frame_id.clone(),
