@@ -193,11 +193,8 @@ sleep_ms = 80
     // port): none refused, late (the replay's loops included), duplicated or lost.
     let imu = count_before(summary, "IMU packets");
     assert!(imu > 0, "the capture's IMU packets: {summary}");
-    assert_eq!(
-        count_before(summary, "lidar packets") + imu,
-        sent,
-        "{summary}"
-    );
+    let lidar_packets = count_before(summary, "lidar packets");
+    assert_eq!(lidar_packets + imu, sent, "{summary}");
     for what in [
         "refused",
         "late",
@@ -208,9 +205,10 @@ sleep_ms = 80
         assert_eq!(count_before(summary, what), 0, "{what}: {summary}");
     }
     let frames = lidar["frames_out"].as_u64().unwrap();
+    let whole = lidar_packets / PACKETS_PER_FRAME;
     assert!(
-        frames >= sent / PACKETS_PER_FRAME - 1 && frames <= sent / PACKETS_PER_FRAME + 1,
-        "{frames} frames from {sent} packets"
+        frames + 1 >= whole && frames <= whole + 1,
+        "{frames} frames from {lidar_packets} lidar packets"
     );
 
     // The fast consumer got every frame; the slow one dropped its oldest, counted, and
