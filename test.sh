@@ -3,7 +3,7 @@
 # tests need beyond Rust, once, into target/, then runs every test of the workspace.
 #
 # - Foxglove's own WebSocket client (npm) for crates/lidarflow/tests/viewer.rs;
-# - eclipse-zenoh + rosbags (a Python venv) for crates/lidarflow/tests/ros2.rs, and in
+# - eclipse-zenoh + rosbags + xxhash (a Python venv) for crates/lidarflow/tests/ros2.rs, and in
 #   it the lidarflow Python package (`pip install ./python`, numpy, maturin) for
 #   crates/lidarflow/tests/python.rs (scikit-learn for its DBSCAN example);
 # - net.core.rmem_max >= 8 MiB for crates/lidarflow/tests/overload.rs (as a deployment
@@ -50,17 +50,17 @@ if [ ! -d "$client/node_modules/@foxglove/ws-protocol" ]; then
 fi
 
 venv=target/ci-venv
-if ! "$venv/bin/python" -c "import zenoh, rosbags, numpy, maturin, sklearn" 2>/dev/null; then
+if ! "$venv/bin/python" -c "import zenoh, rosbags, numpy, maturin, sklearn, xxhash" 2>/dev/null; then
     if ! python3 -m venv --help >/dev/null 2>&1 || ! python3 -c "import ensurepip" 2>/dev/null; then
         say "installing python3-venv (Debian) for the ROS 2 test"
         apt_install python3-venv || say "WARNING: cannot create a Python venv: the ROS 2 test will fail"
     fi
-    say "creating $venv with eclipse-zenoh, rosbags, numpy, maturin and scikit-learn (once)"
+    say "creating $venv with eclipse-zenoh, rosbags, xxhash, numpy, maturin and scikit-learn (once)"
     rm -rf "$venv"
     python3 -m venv "$venv" &&
         "$venv/bin/pip" install --quiet --disable-pip-version-check \
             "eclipse-zenoh==1.10.2" "rosbags==0.11.9" "numpy>=1.22" "maturin==1.16.0" \
-            "scikit-learn==1.9.1" ||
+            "scikit-learn==1.9.1" "xxhash==3.6.0" ||
         say "WARNING: the venv could not be made: the ROS 2 and Python-stage tests will fail"
 fi
 # The Python stages' package (crates/lidarflow/tests/python.rs), rebuilt from python/

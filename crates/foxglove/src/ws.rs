@@ -1,4 +1,4 @@
-//! The Foxglove WebSocket protocol (`foxglove.websocket.v1`), the part a server that
+//! The Foxglove WebSocket protocol (`foxglove.sdk.v1`, formerly `foxglove.websocket.v1`), the part a server that
 //! only publishes needs: `serverInfo` and `advertise` out, `subscribe` and `unsubscribe`
 //! in, `messageData` frames out. Spec: github.com/foxglove/ws-protocol, `docs/spec.md`.
 
@@ -7,8 +7,20 @@ use serde::{Deserialize, Serialize};
 
 use crate::{MessageKind, MESSAGE_ENCODING};
 
-/// The WebSocket subprotocol a client asks for and the server confirms.
-pub const SUBPROTOCOL: &str = "foxglove.websocket.v1";
+/// The WebSocket subprotocols this server speaks, preferred first. `foxglove.sdk.v1` is
+/// what the Foxglove SDK's own servers negotiate (its `websocket/handshake.rs`) and the
+/// current app offers: the same messages as the retired spec's `foxglove.websocket.v1`
+/// (schemas inline in `advertise`), which older clients and `@foxglove/ws-protocol`
+/// offer. Not `foxglove.sdk.v1.1`: its `advertise` refers to a schema table instead.
+pub const SUBPROTOCOLS: [&str; 2] = ["foxglove.sdk.v1", "foxglove.websocket.v1"];
+
+/// The subprotocol to confirm to a client that offered `offered` (the comma-separated
+/// items of its `Sec-WebSocket-Protocol` headers, in any order): the first of
+/// [`SUBPROTOCOLS`] among them, compared exactly; `None` when it offers neither.
+pub fn select_subprotocol<'a>(offered: impl IntoIterator<Item = &'a str>) -> Option<&'static str> {
+    let offered: Vec<&str> = offered.into_iter().map(str::trim).collect();
+    SUBPROTOCOLS.into_iter().find(|ours| offered.contains(ours))
+}
 
 /// Opcode of a binary `messageData` frame.
 pub const MESSAGE_DATA_OPCODE: u8 = 0x01;
@@ -202,6 +214,25 @@ pub fn parse_client_message(text: &str) -> Result<ClientMessage, ParseError> {
 mod tests {
     #![allow(clippy::unwrap_used)]
     use super::*;
+
+    #[test]
+    fn the_sdks_subprotocol_is_preferred_and_v1_1_is_not_spoken() {
+        assert_eq!(
+            select_subprotocol([
+                "foxglove.sdk.v1.1",
+                " foxglove.sdk.v1",
+                "foxglove.websocket.v1"
+            ]),
+            Some("foxglove.sdk.v1")
+        );
+        assert_eq!(
+            select_subprotocol(["foxglove.websocket.v1"]),
+            Some("foxglove.websocket.v1")
+        );
+        assert_eq!(select_subprotocol(["foxglove.sdk.v1.1"]), None);
+        assert_eq!(select_subprotocol(["foxglove.sdk.v1x", ""]), None);
+        assert_eq!(select_subprotocol([]), None);
+    }
 
     #[test]
     fn advertise_carries_each_schema_in_base64() {

@@ -37,6 +37,50 @@ fn a_ros2_node_takes_rmw_zenohs_defaults() {
 }
 
 #[test]
+fn a_ros2_node_is_a_client_of_a_router_on_another_computer_unless_told() {
+    let mode = |keys: &str| {
+        let g = graph(&format!(
+            "{SOURCE}[nodes.ros]\nkind = \"ros2\"\ninput = \"lidar\"\n{keys}"
+        ))
+        .unwrap();
+        let p = g
+            .node("ros")
+            .unwrap()
+            .kind
+            .get::<lidarflow_kinds::ros2::Ros2Params>()
+            .cloned()
+            .unwrap();
+        p.endpoint.mode
+    };
+    // This computer's router (rmw_zenoh's default): a peer, as ROS 2's own nodes are.
+    assert_eq!(mode(""), ZenohMode::Peer);
+    assert_eq!(
+        mode("connect = [\"tcp/127.0.0.1:7447\"]\n"),
+        ZenohMode::Peer
+    );
+    assert_eq!(mode("connect = [\"tcp/[::1]:7447\"]\n"), ZenohMode::Peer);
+    assert_eq!(
+        mode("connect = []\nlisten = [\"tcp/0.0.0.0:7448\"]\n"),
+        ZenohMode::Peer
+    );
+    // Another computer's router: a client of it.
+    assert_eq!(
+        mode("connect = [\"tcp/192.168.1.10:7447\"]\n"),
+        ZenohMode::Client
+    );
+    assert_eq!(
+        mode("connect = [\"tcp/localhost:7447\", \"tcp/robot.local:7447\"]\n"),
+        ZenohMode::Client
+    );
+    // What the file says stands.
+    assert_eq!(
+        mode("mode = \"peer\"\nconnect = [\"tcp/192.168.1.10:7447\"]\n"),
+        ZenohMode::Peer
+    );
+    assert_eq!(mode("mode = \"client\"\n"), ZenohMode::Client);
+}
+
+#[test]
 fn a_ros2_node_reads_every_key() {
     let g = graph(&format!(
         "{SOURCE}[nodes.ros]\nkind = \"ros2\"\ninput = \"lidar\"\nmode = \"client\"\n\

@@ -29,7 +29,7 @@ fn peer_python() -> Option<PathBuf> {
         PathBuf::from,
     );
     let ok = Command::new(&python)
-        .args(["-c", "import zenoh, rosbags, numpy"])
+        .args(["-c", "import zenoh, rosbags, numpy, xxhash"])
         .stderr(Stdio::null())
         .status()
         .is_ok_and(|s| s.success());
@@ -120,6 +120,7 @@ buffer = 32
     // The type hashes are the ones ROS 2 (rosbags' RIHS01) computes.
     assert_eq!(seen["hashes"][POINT_CLOUD2.name], POINT_CLOUD2.hash);
     assert_eq!(seen["hashes"][POSE_STAMPED.name], POSE_STAMPED.hash);
+    assert_eq!(seen["hashes"][TF_MESSAGE.name], TF_MESSAGE.hash);
 
     // Every recorded frame, by its first point's time (the cloud's stamp).
     let mut recorded: HashMap<u64, Vec<lidarflow_cloud::Point>> = HashMap::new();
@@ -278,11 +279,39 @@ buffer = 32
             assert!((g - want).abs() < 1e-8, "pose at {t}: {got:?} vs {row:?}");
         }
     }
+    // Every pose also went out on /tf as the transform map -> the clouds' frame, the
+    // same numbers (rviz2's fixed frame `map` places the clouds by it).
+    // (Either subscription may have reached the node a message or two after the other.)
+    let tfs = seen["tfs"].as_array().unwrap();
+    assert!(
+        tfs.len() + 2 >= poses.len() && tfs.len() <= poses.len() + 2,
+        "{} transforms, {} poses",
+        tfs.len(),
+        poses.len()
+    );
+    let tf_key = topic_key_expr(0, "/tf", &TF_MESSAGE);
+    let mut matched = 0;
+    for tf in tfs {
+        assert_eq!(tf["key"], tf_key.as_str());
+        let Some(pose) = poses.iter().find(|p| p["stamp_ns"] == tf["stamp_ns"]) else {
+            continue;
+        };
+        matched += 1;
+        assert_eq!(tf["frame_id"], "map");
+        assert_eq!(tf["child_frame_id"], "velodyne");
+        assert_eq!(tf["translation"], pose["position"]);
+        assert_eq!(tf["rotation"], pose["orientation"]);
+    }
+    assert!(
+        matched + 4 >= tfs.len(),
+        "{matched} of {} transforms match a pose",
+        tfs.len()
+    );
     // The last pose moved down the street: the values are real, not zeros.
     let last = poses.last().unwrap()["position"][0].as_f64().unwrap();
     assert!(last > 1.0, "the drive moved {last} m");
 
-    // Discovery: the node's token and its two publishers' tokens, as rmw_zenoh writes them.
+    // Discovery: the node's token and its publishers' tokens, as rmw_zenoh writes them.
     let tokens: Vec<&str> = seen["tokens"]
         .as_array()
         .unwrap()
@@ -295,15 +324,22 @@ buffer = 32
         .unwrap_or_else(|| panic!("no node token in {tokens:?}"));
     let zid = node.split('/').nth(2).unwrap();
     assert_eq!(*node, format!("@ros2_lv/0/{zid}/0/0/NN/%/%/ros"));
-    for (id, topic, ty) in [
-        (1, "%lidarflow%points", POINT_CLOUD2),
-        (2, "%lidarflow%pose", POSE_STAMPED),
+    let first_gid = |messages: &[Value]| messages[0]["attachment"]["gid"].clone();
+    for (id, topic, ty, depth, gid) in [
+        (1, "%lidarflow%points", POINT_CLOUD2, 10, first_gid(clouds)),
+        (2, "%lidarflow%pose", POSE_STAMPED, 10, first_gid(poses)),
+        (4, "%tf", TF_MESSAGE, 100, Value::Null),
     ] {
         let want = format!(
-            "@ros2_lv/0/{zid}/0/{id}/MP/%/%/ros/{topic}/{}/{}/::,10:,:,:,,",
+            "@ros2_lv/0/{zid}/0/{id}/MP/%/%/ros/{topic}/{}/{}/::,{depth}:,:,:,,",
             ty.dds_name, ty.hash
         );
         assert!(tokens.contains(&want.as_str()), "{want} not in {tokens:?}");
+        // The messages' GID is rmw_zenoh's for that publisher: XXH3-128 of its token
+        // (computed by the peer with the xxhash library), as `ros2 topic info -v` lists.
+        if !gid.is_null() {
+            assert_eq!(gid, seen["token_gids"][want.as_str()], "{topic}");
+        }
     }
     std::fs::remove_dir_all(&dir).unwrap();
 }

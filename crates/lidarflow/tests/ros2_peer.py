@@ -1,7 +1,9 @@
 """A ROS 2 subscriber without ROS, for tests/ros2.rs: Python `eclipse-zenoh` receives what
-a `ros2` node publishes, `rosbags` decodes the CDR as sensor_msgs/msg/PointCloud2 and
-geometry_msgs/msg/PoseStamped (and computes the types' RIHS01 hashes), zenoh-ext decodes
-the rmw_zenoh attachment. Writes one JSON document with everything it saw.
+a `ros2` node publishes, `rosbags` decodes the CDR as sensor_msgs/msg/PointCloud2,
+geometry_msgs/msg/PoseStamped and tf2_msgs/msg/TFMessage (and computes the types' RIHS01
+hashes), zenoh-ext decodes the rmw_zenoh attachment, xxhash computes each liveliness
+token's GID. Writes one JSON document with
+everything it saw.
 
 usage: ros2_peer.py LISTEN_LOCATOR OUT.json SECONDS
 """
@@ -11,12 +13,14 @@ import sys
 import time
 
 import numpy as np
+import xxhash
 import zenoh
 from rosbags.typesys import Stores, get_typestore
 from zenoh.ext import Int64, UInt8, z_deserialize
 
 CLOUD = "sensor_msgs/msg/PointCloud2"
 POSE = "geometry_msgs/msg/PoseStamped"
+TF = "tf2_msgs/msg/TFMessage"
 # PointField datatype -> numpy type (sensor_msgs/msg/PointField constants).
 # Clouds written out value by value (the rest as per-field sums, to keep the file small).
 FULL_CLOUDS = 3
@@ -31,7 +35,7 @@ def main():
     conf.insert_json5("listen/endpoints", json.dumps([listen]))
     conf.insert_json5("scouting/multicast/enabled", "false")
     session = zenoh.open(conf)
-    clouds, poses, tokens = [], [], set()
+    clouds, poses, tfs, tokens = [], [], [], set()
 
     def attachment(raw):
         seq, stamp, gid = z_deserialize(tuple[Int64, Int64, list[UInt8]], zenoh.ZBytes(raw))
@@ -78,6 +82,19 @@ def main():
                 "orientation": [q.x, q.y, q.z, q.w],
             })
 
+        elif "tf2_msgs::msg::dds_::TFMessage_" in parts:
+            msg = store.deserialize_cdr(payload, TF)
+            for t in msg.transforms:
+                tr, q = t.transform.translation, t.transform.rotation
+                tfs.append({
+                    "key": key,
+                    "stamp_ns": t.header.stamp.sec * 1_000_000_000 + t.header.stamp.nanosec,
+                    "frame_id": t.header.frame_id,
+                    "child_frame_id": t.child_frame_id,
+                    "translation": [tr.x, tr.y, tr.z],
+                    "rotation": [q.x, q.y, q.z, q.w],
+                })
+
     last_message = [time.time()]
     received = []
 
@@ -110,12 +127,19 @@ def main():
         decode(key, payload, raw_attachment)
     with open(out_path, "w") as out:
         json.dump({
-            "hashes": {CLOUD: store.hash_rihs01(CLOUD), POSE: store.hash_rihs01(POSE)},
+            "hashes": {CLOUD: store.hash_rihs01(CLOUD), POSE: store.hash_rihs01(POSE),
+                       TF: store.hash_rihs01(TF)},
             "clouds": clouds,
             "poses": poses,
+            "tfs": tfs,
             "tokens": sorted(tokens),
+            # Each token's GID as rmw_zenoh computes it: XXH3-128 (the reference C
+            # library's binding), its low 64 bits then its high 64, little-endian.
+            "token_gids": {t: xxhash.xxh3_128_intdigest(t.encode()).to_bytes(16, "little").hex()
+                           for t in tokens},
         }, out)
-    print(f"{len(clouds)} clouds, {len(poses)} poses, {len(tokens)} tokens", flush=True)
+    print(f"{len(clouds)} clouds, {len(poses)} poses, {len(tfs)} transforms, "
+          f"{len(tokens)} tokens", flush=True)
 
 
 if __name__ == "__main__":

@@ -540,12 +540,18 @@ fn a_client_that_stops_reading_loses_frames_at_the_server_not_the_graph() {
         "ws://127.0.0.1:{port}"
     ))
     .unwrap();
+    // As the current Foxglove app offers (its SDK's names): the server speaks v1, not v1.1.
     request.headers_mut().insert(
         "Sec-WebSocket-Protocol",
-        "foxglove.websocket.v1".parse().unwrap(),
+        "foxglove.sdk.v1.1, foxglove.sdk.v1".parse().unwrap(),
     );
     let stream = TcpStream::connect(("127.0.0.1", port)).unwrap();
-    let (mut socket, _) = tungstenite::client(request, stream).unwrap();
+    let (mut socket, response) = tungstenite::client(request, stream).unwrap();
+    assert_eq!(
+        response.headers()["Sec-WebSocket-Protocol"],
+        "foxglove.sdk.v1",
+        "the SDK's name for the v1 messages"
+    );
     let mut advertised = None;
     while advertised.is_none() {
         if let tungstenite::Message::Text(text) = socket.read().unwrap() {

@@ -231,16 +231,12 @@ impl Attachment {
     }
 }
 
-/// A publisher's GID: the 128-bit FNV-1a hash of its liveliness token. rmw_zenoh hashes
-/// the token with XXH3-128; subscribers only compare GIDs with each other, so any hash
-/// that differs between publishers serves, and this one needs no dependency.
+/// An entity's GID as rmw_zenoh computes it (`liveliness_utils.cpp`, `Entity::Entity`):
+/// the XXH3-128 hash of its liveliness token, its low 64 bits then its high 64 bits,
+/// each little-endian. So the GID of a message's attachment is the one `ros2 topic info
+/// -v` lists for its publisher.
 pub fn gid_of(token: &str) -> [u8; 16] {
-    const OFFSET: u128 = 0x6c62_272e_07bb_0142_62b8_2175_6295_c58d;
-    const PRIME: u128 = 0x0000_0000_0100_0000_0000_0000_0000_013b;
-    let hash = token
-        .bytes()
-        .fold(OFFSET, |h, b| (h ^ u128::from(b)).wrapping_mul(PRIME));
-    hash.to_le_bytes()
+    xxhash_rust::xxh3::xxh3_128(token.as_bytes()).to_le_bytes()
 }
 
 #[cfg(test)]
@@ -346,8 +342,12 @@ mod tests {
     }
 
     #[test]
-    fn gids_differ_between_tokens() {
+    fn gids_are_xxh3_128_low_half_first() {
         assert_ne!(gid_of("@ros2_lv/0/a/0/1/MP"), gid_of("@ros2_lv/0/a/0/2/MP"));
-        assert_eq!(gid_of("x"), gid_of("x"));
+        // xxHash's published value for the empty input (seed 0, default secret):
+        // 0x99aa06d3014798d86001c324468d497f; low64 0x6001c324468d497f comes first.
+        let gid = gid_of("");
+        assert_eq!(gid[..8], 0x6001_c324_468d_497f_u64.to_le_bytes());
+        assert_eq!(gid[8..], 0x99aa_06d3_0147_98d8_u64.to_le_bytes());
     }
 }

@@ -1,4 +1,4 @@
-//! `foxglove`: a Foxglove WebSocket server (`foxglove.websocket.v1`) that streams each
+//! `foxglove`: a Foxglove WebSocket server (`foxglove.sdk.v1` / `foxglove.websocket.v1`) that streams each
 //! frame's points, the boxes of the nearest cluster node upstream and the poses of the
 //! nearest mapper upstream, as the well-known Foxglove schemas (`lidarflow-foxglove`).
 //!
@@ -458,24 +458,24 @@ fn accept(listener: &TcpListener, shared: &Arc<Shared>, node: &str) {
     }
 }
 
-/// Accepts the handshake only for clients that speak `foxglove.websocket.v1`.
+/// Accepts the handshake only for clients that speak one of [`ws::SUBPROTOCOLS`], and
+/// confirms the one preferred.
 fn negotiate(request: &Request, mut response: Response) -> Result<Response, ErrorResponse> {
     let offered = request
         .headers()
         .get_all("Sec-WebSocket-Protocol")
         .iter()
         .filter_map(|v| v.to_str().ok())
-        .flat_map(|v| v.split(','))
-        .any(|p| p.trim() == ws::SUBPROTOCOL);
-    if !offered {
+        .flat_map(|v| v.split(','));
+    let Some(chosen) = ws::select_subprotocol(offered) else {
         let mut refusal = ErrorResponse::new(Some(format!(
             "this is a Foxglove WebSocket server; ask for the {} subprotocol",
-            ws::SUBPROTOCOL
+            ws::SUBPROTOCOLS.join(" or ")
         )));
         *refusal.status_mut() = tungstenite::http::StatusCode::BAD_REQUEST;
         return Err(refusal);
-    }
-    if let Ok(value) = ws::SUBPROTOCOL.parse() {
+    };
+    if let Ok(value) = chosen.parse() {
         response
             .headers_mut()
             .insert("Sec-WebSocket-Protocol", value);

@@ -4,6 +4,10 @@
 //! attachment rmw_zenoh expects, and liveliness tokens for the node and its publishers so
 //! `ros2 topic list` sees them. No ROS installation is needed on this computer.
 //!
+//! A mapper input's poses also go out on `/tf` (tf2's QoS: reliable, volatile, depth
+//! 100) as the transform map -> the points' frame, so rviz2 with its fixed frame `map`
+//! places the clouds.
+//!
 //! When sensors upstream have a `mount`, their transforms robot <- sensor go out once on
 //! `/tf_static` as a `tf2_msgs/msg/TFMessage`, transient local (depth 1) the way tf2's
 //! static broadcaster publishes them: rmw_zenoh keeps such a message in a zenoh-ext
@@ -31,12 +35,18 @@ use zenoh::qos::CongestionControl;
 use zenoh::Wait;
 use zenoh_ext::{AdvancedPublisherBuilderExt, CacheConfig, MissDetectionConfig};
 
-use crate::bridge::open_session;
+use crate::bridge::{open_session, ZenohMode};
 use crate::Stage;
 
 /// The history depth the publishers advertise: rclcpp's customary `QoS(10)`; with
 /// volatile durability nothing is kept for late subscribers either way.
 const HISTORY_DEPTH: u32 = 10;
+
+/// tf2's transforms topic.
+pub const TF_TOPIC: &str = "/tf";
+
+/// The history depth of `/tf`: tf2's `DynamicBroadcasterQoS` (reliable, volatile, 100).
+const TF_DEPTH: u32 = 100;
 
 /// tf2's static transforms topic.
 pub const TF_STATIC_TOPIC: &str = "/tf_static";
@@ -141,18 +151,20 @@ struct RosPublisher {
 }
 
 impl RosPublisher {
+    /// A reliable, volatile publisher of `ty` on `topic` keeping the last `depth`.
     fn declare(
         session: &zenoh::Session,
         identity: &NodeIdentity,
         entity_id: u32,
         topic: &str,
         ty: &MessageType,
+        depth: u32,
     ) -> anyhow::Result<Self> {
         let key = topic_key_expr(identity.domain_id, topic, ty);
         let qos = Qos {
             reliability: Reliability::Reliable,
             durability: Durability::Volatile,
-            depth: HISTORY_DEPTH,
+            depth,
         };
         let token_key = identity.publisher_token(entity_id, topic, ty, &qos);
         // rmw_zenoh publishes reliable keep-last topics with congestion control Drop.
@@ -184,12 +196,21 @@ impl RosPublisher {
     }
 }
 
+/// A mapper input's poses and their two publishers.
+struct Poses {
+    subscriber: PoseSubscriber,
+    stamped: RosPublisher,
+    tf: RosPublisher,
+}
+
 /// A `ros2` sink.
 pub struct Ros2 {
     _session: zenoh::Session,
     _node_token: zenoh::liveliness::LivelinessToken,
     points: RosPublisher,
-    poses: Option<(PoseSubscriber, RosPublisher)>,
+    /// The mapper's poses: as `PoseStamped`, and as the transform map -> the points'
+    /// frame on `/tf`.
+    poses: Option<Poses>,
     _mounts: Option<StaticTransforms>,
     frame_id: String,
     robot_frame_id: String,
@@ -200,6 +221,20 @@ impl Ros2 {
     /// Opens the session, declares the node and its publishers (poses too when the
     /// input is a mapper).
     pub fn new(stage: &Stage<'_>, params: &Ros2Params) -> anyhow::Result<Self> {
+        let remote = params
+            .endpoint
+            .connect
+            .iter()
+            .find(|l| names_another_computer(l));
+        if let (ZenohMode::Peer, Some(router)) = (params.endpoint.mode, remote) {
+            tracing::warn!(
+                "[{}] `mode = \"peer\"` with a router on another computer ({router}): \
+                 rmw_zenoh's router does not forward a peer's data, so subscribers behind it \
+                 may see the topics but get no message; remove `mode` (a client of a remote \
+                 router is the default) or set `mode = \"client\"`",
+                stage.node.name
+            );
+        }
         let session = open_session(&params.endpoint)?;
         let identity = NodeIdentity {
             domain_id: params.domain_id,
@@ -210,7 +245,14 @@ impl Ros2 {
         };
         let node_key = identity.node_token();
         let node_token = declare_token(&session, &node_key)?;
-        let points = RosPublisher::declare(&session, &identity, 1, &params.topic, &POINT_CLOUD2)?;
+        let points = RosPublisher::declare(
+            &session,
+            &identity,
+            1,
+            &params.topic,
+            &POINT_CLOUD2,
+            HISTORY_DEPTH,
+        )?;
         let mapper_input = stage.node.input().filter(|&id| {
             stage
                 .graph
@@ -222,14 +264,21 @@ impl Ros2 {
             Some(id) => {
                 let spec = lidarflow_node::spec::poses(stage.graph, id);
                 let subscriber = PoseSubscriber::create(&stage.bus, &spec, spec.buffer)?;
-                let publisher = RosPublisher::declare(
+                let stamped = RosPublisher::declare(
                     &session,
                     &identity,
                     2,
                     &params.pose_topic,
                     &POSE_STAMPED,
+                    HISTORY_DEPTH,
                 )?;
-                Some((subscriber, publisher))
+                let tf =
+                    RosPublisher::declare(&session, &identity, 4, TF_TOPIC, &TF_MESSAGE, TF_DEPTH)?;
+                Some(Poses {
+                    subscriber,
+                    stamped,
+                    tf,
+                })
             }
             None => None,
         };
@@ -259,7 +308,10 @@ impl Ros2 {
             params.topic,
             POINT_CLOUD2.name,
             if poses.is_some() {
-                format!(", {} as {}", params.pose_topic, POSE_STAMPED.name)
+                format!(
+                    ", {} as {} and on {TF_TOPIC} (`{}` -> the points' frame)",
+                    params.pose_topic, POSE_STAMPED.name, params.map_frame_id
+                )
             } else {
                 String::new()
             },
@@ -299,12 +351,13 @@ impl Sink for Ros2 {
         let points = frame.points();
         self.points
             .send(|out| encode_point_cloud(header.first_point_ns, frame_id, points, out))?;
-        if let Some((subscriber, publisher)) = &mut self.poses {
+        if let Some(poses) = &mut self.poses {
             // The mapper sends a frame's pose before its points: drain what has come.
-            while let Ok(Some(received)) = subscriber.receive() {
+            // Its poses are of the frame its points are in (the robot's when mounted).
+            let map_frame_id = self.map_frame_id.as_str();
+            while let Ok(Some(received)) = poses.subscriber.receive() {
                 for pose in received.frame.points() {
-                    let map_frame_id = &self.map_frame_id;
-                    let sent = publisher.send(|out| {
+                    let sent = poses.stamped.send(|out| {
                         encode_pose_stamped(
                             pose.stamp_ns,
                             map_frame_id,
@@ -315,6 +368,19 @@ impl Sink for Ros2 {
                     });
                     if let Err(e) = sent {
                         ctx.partial_failure(&format_args!("pose: {e}"));
+                    }
+                    let transform = TransformStamped {
+                        stamp_ns: pose.stamp_ns,
+                        frame_id: map_frame_id,
+                        child_frame_id: frame_id,
+                        translation_m: pose.position_m,
+                        rotation_xyzw: pose.orientation_xyzw,
+                    };
+                    let sent = poses
+                        .tf
+                        .send(|out| encode_tf_message(std::slice::from_ref(&transform), out));
+                    if let Err(e) = sent {
+                        ctx.partial_failure(&format_args!("{TF_TOPIC}: {e}"));
                     }
                 }
             }

@@ -3,7 +3,7 @@
 use lidarflow_graph::read::{fields, Check, DataKind, Kind, KindDef, KindParams};
 use serde::Deserialize;
 
-use crate::bridge::{describe_endpoint, endpoint, EndpointTable, ZenohEndpoint};
+use crate::bridge::{describe_endpoint, endpoint, EndpointTable, ZenohEndpoint, ZenohMode};
 
 /// Default `connect` of a `ros2` node: the Zenoh router a ROS 2 system with rmw_zenoh
 /// runs on each computer (`ros2 run rmw_zenoh_cpp rmw_zenohd`), where rmw_zenoh's own
@@ -91,7 +91,12 @@ impl Kind for Ros2Params {
         keys
     }
     fn read(t: &mut Check<'_, '_, '_, '_>) -> Option<Self> {
-        let endpoint = endpoint(t, &[DEFAULT_ROS2_CONNECT], &[]);
+        let mut endpoint = endpoint(t, &[DEFAULT_ROS2_CONNECT], &[]);
+        // A router on another computer: a client of it, as rmw_zenoh advises (its
+        // router does not forward a peer's data to the computers behind it).
+        if !t.has("mode") && endpoint.connect.iter().any(|l| names_another_computer(l)) {
+            endpoint.mode = ZenohMode::Client;
+        }
         let p: Ros2Table = t.read()?;
         let range = 0..=i128::from(MAX_DOMAIN_ID);
         let domain_id = t
@@ -118,6 +123,21 @@ impl Kind for Ros2Params {
             namespace: namespace.unwrap_or_else(|| "/".to_string()),
         })
     }
+}
+
+/// True when the locator `tcp/HOST:PORT` names a host other than this computer (not
+/// `localhost`, not a loopback address).
+pub fn names_another_computer(locator: &str) -> bool {
+    let address = locator.split_once('/').map_or(locator, |(_, a)| a);
+    let host = address
+        .rsplit_once(':')
+        .map_or(address, |(host, _)| host)
+        .trim_start_matches('[')
+        .trim_end_matches(']');
+    host != "localhost"
+        && !host
+            .parse::<std::net::IpAddr>()
+            .is_ok_and(|ip| ip.is_loopback())
 }
 
 /// A ROS name at `path`: absolute (`/a/b`), letters, digits, `_` and `/`, no `//`, not
