@@ -265,13 +265,17 @@ mod tests {
         .unwrap();
         let mut input = input.nonblocking().unwrap();
         let mut buf = [0u8; 2048];
-        let started = std::time::Instant::now();
-        assert!(matches!(input.recv(&mut buf).unwrap(), Datagram::Timeout));
-        assert!(
-            started.elapsed() < RECV_TIMEOUT / 2,
-            "{:?}",
-            started.elapsed()
-        );
+        // The quickest of three empty receives (one may lose the CPU): far below the
+        // timeout a blocking one waits.
+        let quickest = (0..3)
+            .map(|_| {
+                let started = std::time::Instant::now();
+                assert!(matches!(input.recv(&mut buf).unwrap(), Datagram::Timeout));
+                started.elapsed()
+            })
+            .min()
+            .unwrap();
+        assert!(quickest < RECV_TIMEOUT / 2, "{quickest:?}");
         let sender = UdpSocket::bind("127.0.0.1:0").unwrap();
         sender
             .send_to(&[5u8; 48], input.local_addr().unwrap())

@@ -67,10 +67,12 @@ fn round(h: &mut JoinHarness, merge: &mut Merge, k: u64, roof: &[Point], front: 
 #[test]
 fn a_merge_allocates_nothing_per_set_after_warm_up() {
     let mut h = JoinHarness::new(2, FRONT_POINTS).unwrap();
-    let mut merge = Merge::new(
-        &MergeParams::default(),
-        vec!["roof".to_string(), "front".to_string()],
-    );
+    // No frame turns stale however long this machine stalls between send and step.
+    let params = MergeParams {
+        max_age_ms: lidarflow_kinds::merge::MAX_SYNC_MS,
+        ..MergeParams::default()
+    };
+    let mut merge = Merge::new(&params, vec!["roof".to_string(), "front".to_string()]);
     let roof = sweep(0, ROOF_POINTS);
     let front = sweep(1, FRONT_POINTS);
 

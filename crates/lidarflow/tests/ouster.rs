@@ -11,6 +11,8 @@ use std::time::{Duration, Instant};
 use lidarflow_cloud::Point;
 use lidarflow_ouster::{Decoder, DecoderConfig, FrameInfo, FrameSink, PointSink, SensorInfo};
 
+mod common;
+
 static SERIAL: Mutex<()> = Mutex::new(());
 
 const LIDARFLOW: &str = env!("CARGO_BIN_EXE_lidarflow");
@@ -556,9 +558,9 @@ fn a_live_sensors_imu_port_reaches_the_imu_topic() {
         dir.join("cap").to_str().unwrap(),
     ]);
     assert!(out.status.success());
-    // The sensor's ports, as its metadata says: lidar on one test port, IMU on the next.
-    let lidar_port = 20_000 + (std::process::id() % 20_000) as u16;
-    let imu_port = lidar_port + 1;
+    // The sensor's ports, as its metadata says: one test port each.
+    let lidar_port = common::test_port();
+    let imu_port = common::test_port();
     let mut metadata: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(dir.join("cap/metadata.json")).unwrap())
             .unwrap();
@@ -584,11 +586,8 @@ fn a_live_sensors_imu_port_reaches_the_imu_topic() {
         .stderr(Stdio::null())
         .spawn()
         .unwrap();
-    // Both ports bound (nothing else may take them meanwhile: test ports).
-    let bound = |port: u16| {
-        let hex = format!(":{port:04X} ");
-        std::fs::read_to_string("/proc/net/udp").is_ok_and(|t| t.contains(&hex))
-    };
+    // Both ports bound.
+    let bound = |port: u16| common::udp_receive_queue(port).is_some();
     let deadline = Instant::now() + Duration::from_secs(20);
     while !(bound(lidar_port) && bound(imu_port)) {
         assert!(Instant::now() < deadline, "the node never bound both ports");
@@ -648,7 +647,7 @@ fn a_live_sensors_imu_port_reaches_the_imu_topic() {
     assert!(samples.windows(2).all(|w| w[1].0 == w[0].0 + 1));
     assert!(samples
         .windows(2)
-        .all(|w| w[1].1.stamp_ns - w[0].1.stamp_ns == 10_000_000));
+        .all(|w| i128::from(w[1].1.stamp_ns) - i128::from(w[0].1.stamp_ns) == 10_000_000));
     for (_, s) in &samples {
         assert!((s.accel_mps2[2] - 9.80665).abs() < 0.05, "{s:?}");
     }

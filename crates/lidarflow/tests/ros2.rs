@@ -363,14 +363,14 @@ fn a_late_ros2_subscriber_gets_the_mounts_from_tf_static() {
 kind = "velodyne"
 model = "VLP-16"
 source = "sim://street"
-seconds = 8
+seconds = 60
 mount = {{ xyz_m = [0.0, 0.0, 1.9], rpy_deg = [0.0, 0.0, 0.0] }}
 
 [nodes.front]
 kind = "velodyne"
 model = "VLP-16"
 source = "sim://street"
-seconds = 8
+seconds = 60
 mount = {{ xyz_m = [3.6, -0.2, 0.6], rpy_deg = [1.0, 5.0, -30.0] }}
 
 [nodes.merged]
@@ -390,8 +390,16 @@ listen = ["tcp/127.0.0.1:{port}"]
         .args(["run", graph.to_str().unwrap(), "--quiet"])
         .spawn()
         .unwrap();
-    // Long after the node sent its mounts (at its start, before its first frame).
-    std::thread::sleep(Duration::from_secs(3));
+    // The node listens once its session is open, and sends its mounts right after:
+    // wait for the port, then long enough that the message surely went out before the
+    // peer joins.
+    let deadline = Instant::now() + Duration::from_secs(30);
+    while std::net::TcpStream::connect(("127.0.0.1", port)).is_err() {
+        assert!(Instant::now() < deadline, "the ros2 node never listened");
+        assert!(run.try_wait().unwrap().is_none(), "the graph ended early");
+        std::thread::sleep(Duration::from_millis(100));
+    }
+    std::thread::sleep(Duration::from_secs(2));
     assert!(run.try_wait().unwrap().is_none(), "the graph ended early");
     let out = dir.join("peer.json");
     let script = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("tests/ros2_tf_peer.py");
@@ -399,11 +407,17 @@ listen = ["tcp/127.0.0.1:{port}"]
         .arg(&script)
         .arg(format!("tcp/127.0.0.1:{port}"))
         .arg(&out)
-        .arg("4")
+        .arg("10")
         .status()
         .unwrap();
     assert!(peer.success(), "the peer failed");
-    assert!(run.wait().unwrap().success());
+    // Stopped as a user stops it (Ctrl-C's SIGTERM twin): the nodes end cleanly.
+    let pid = nix::unistd::Pid::from_raw(i32::try_from(run.id()).unwrap());
+    nix::sys::signal::kill(pid, nix::sys::signal::Signal::SIGTERM).unwrap();
+    assert!(
+        run.wait().unwrap().success(),
+        "the graph did not stop cleanly"
+    );
     let seen: Value = serde_json::from_str(&std::fs::read_to_string(&out).unwrap()).unwrap();
 
     assert_eq!(

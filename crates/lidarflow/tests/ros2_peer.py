@@ -2,8 +2,7 @@
 a `ros2` node publishes, `rosbags` decodes the CDR as sensor_msgs/msg/PointCloud2,
 geometry_msgs/msg/PoseStamped and tf2_msgs/msg/TFMessage (and computes the types' RIHS01
 hashes), zenoh-ext decodes the rmw_zenoh attachment, xxhash computes each liveliness
-token's GID. Writes one JSON document with
-everything it saw.
+token's GID. Writes one JSON document with everything it saw.
 
 usage: ros2_peer.py LISTEN_LOCATOR OUT.json SECONDS
 """

@@ -168,7 +168,8 @@ pub struct JoinHarness {
 }
 
 impl JoinHarness {
-    /// A harness of `inputs` input topics (at least two); every topic's frames hold
+    /// A harness of `inputs` input topics (two or more; one is a transform's, see
+    /// [`TransformHarness`]); every topic's frames hold
     /// `max_points` times `inputs` points, so the output holds all inputs' together.
     pub fn new(inputs: usize, max_points: usize) -> Result<Self, Error> {
         let (ctx, output, from_output) = harness_stage(max_points * inputs, inputs)?;
@@ -215,6 +216,8 @@ impl JoinHarness {
     /// Runs the SDK's join pass the way a node does after a wake-up: every queued input
     /// frame handed to `stage` (one per input in turn), then [`Join::due`] if its
     /// deadline has passed by `now_ns`. Returns how many input frames were handed over.
+    /// Output frames are numbered on from the last step's; a frame the stage left half
+    /// written (not sent) within a step is dropped at its end, unlike in a node.
     pub fn step<J: Join>(&mut self, stage: &mut J, now_ns: u64) -> Result<u32, Error> {
         let mut frames = Frames::new(&self.output)
             .counted_in_by_stage()

@@ -3,7 +3,7 @@
 //! [`encode_point_cloud`] writes a frame's points as a `sensor_msgs/msg/PointCloud2`
 //! ([`POINT_FIELDS`]: x, y, z, intensity as float32, `t` the time offset in ns, ring,
 //! cluster, label), [`encode_pose_stamped`] a pose as a `geometry_msgs/msg/PoseStamped`,
-//! [`encode_tf_message`] the sensors' mounts as a `tf2_msgs/msg/TFMessage`, all in
+//! [`encode_tf_message`] transforms (mounts, poses) as a `tf2_msgs/msg/TFMessage`, all in
 //! little-endian CDR with its encapsulation header, which is what a ROS 2 middleware puts
 //! on the wire. The decoders read any such message back (fields and all),
 //! for tests and tools. [`rmw_zenoh`] holds the names, liveliness tokens and attachment
@@ -355,11 +355,12 @@ pub fn decode_pose_stamped(bytes: &[u8]) -> Result<PoseStamped<'_>, CdrError> {
 /// by the rotation, then the translation).
 #[derive(Debug, Clone, PartialEq)]
 pub struct TransformStamped<'a> {
-    /// When the transform holds (0 for a static one: "always").
+    /// When the transform holds, ns since the Unix epoch (tf2 ignores it for
+    /// `/tf_static`).
     pub stamp_ns: u64,
-    /// The parent frame (the robot's `base_link`).
+    /// The parent frame (`base_link` for a mount, `map` for a pose).
     pub frame_id: &'a str,
-    /// The child frame (a sensor's).
+    /// The child frame (a sensor's, or the clouds').
     pub child_frame_id: &'a str,
     /// The child's origin in the parent frame, metres.
     pub translation_m: [f64; 3],

@@ -336,16 +336,24 @@ enum Input {
     /// sensor sends IMU packets to a port of their own, as it does by default: 7503).
     Udp {
         lidar: UdpInput,
-        port: u16,
+        lidar_port: u16,
         imu: Option<(UdpInput, u16)>,
+        /// IMU packets taken in a row since the last lidar receive.
+        imu_run: u32,
     },
     Pcap(Box<PcapInput>),
     Sim(Box<SimInput>),
 }
 
-/// Receive buffer of the IMU port's socket: 48-byte packets at 100 Hz, so a few seconds
-/// of them even where the kernel charges a kilobyte or two per datagram.
+/// Receive buffer asked for the IMU port's socket: 48-byte packets at 100 Hz, so a few
+/// seconds of them even where the kernel charges a kilobyte or two per datagram (the
+/// kernel caps it at `net.core.rmem_max`; the node says so).
 const IMU_RECV_BUFFER_BYTES: usize = 1 << 20;
+
+/// Most IMU packets taken in a row before the lidar socket is read again: more than
+/// arrive at 100 Hz while a silent lidar socket waits its 100 ms, so the IMU queue
+/// drains, and a flood on the IMU port cannot keep the points from being read.
+const IMU_RUN_MAX: u32 = 32;
 
 /// The IMU port's socket beside a live lidar socket on `udp`'s address, or `None` when
 /// the IMU comes to the lidar port or the port cannot be had (said in a warning: the
@@ -362,7 +370,12 @@ fn open_imu_socket(udp: &crate::sources::UdpSource, imu_port: u16) -> Option<(Ud
         udp.sensor_address,
         None,
     )
-    .and_then(|(input, _)| input.nonblocking());
+    .and_then(|(input, warning)| {
+        if let Some(warning) = warning {
+            tracing::warn!("lidarflow: the IMU port {bind}: {warning}");
+        }
+        input.nonblocking()
+    });
     match opened {
         Ok(input) => Some((input, imu_port)),
         Err(e) => {
@@ -382,8 +395,9 @@ impl Input {
                 let imu_port = info.map_or(IMU_PORT, |info| ports(info).1);
                 Input::Udp {
                     lidar: open_udp(udp)?,
-                    port: udp.bind.port(),
+                    lidar_port: udp.bind.port(),
                     imu: open_imu_socket(udp, imu_port),
+                    imu_run: 0,
                 }
             }
             Source::Pcap(pcap) => {
@@ -396,16 +410,34 @@ impl Input {
 
     fn next(&mut self, buf: &mut [u8], ctx: &mut Context) -> anyhow::Result<Next> {
         match self {
-            Input::Udp { lidar, port, imu } => {
+            Input::Udp {
+                lidar,
+                lidar_port,
+                imu,
+                imu_run,
+            } => {
                 // The IMU's queue first, without waiting: checked between lidar packets
-                // (hundreds a second), or after a lidar receive's timeout when they stop.
-                if let Some((imu, imu_port)) = imu {
-                    let next = next_udp(imu, *imu_port, buf, ctx)?;
-                    if matches!(next, Next::Packet { .. }) {
-                        return Ok(next);
+                // (hundreds a second), or after a lidar receive's timeout when they stop;
+                // at most IMU_RUN_MAX in a row. A broken IMU socket is dropped, not the
+                // points.
+                if let Some((socket, imu_port)) = imu.as_mut().filter(|_| *imu_run < IMU_RUN_MAX) {
+                    match next_udp(socket, *imu_port, buf, ctx) {
+                        Ok(next @ Next::Packet { .. }) => {
+                            *imu_run += 1;
+                            return Ok(next);
+                        }
+                        Ok(_) => {}
+                        Err(e) => {
+                            tracing::warn!(
+                                "[{}] the IMU port stopped working ({e:#}); the points still come",
+                                ctx.name()
+                            );
+                            *imu = None;
+                        }
                     }
                 }
-                next_udp(lidar, *port, buf, ctx)
+                *imu_run = 0;
+                next_udp(lidar, *lidar_port, buf, ctx)
             }
             Input::Pcap(pcap) => pcap.next(buf, ctx),
             Input::Sim(sim) => sim.next(buf, ctx),

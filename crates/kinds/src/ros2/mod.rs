@@ -151,7 +151,8 @@ struct RosPublisher {
 }
 
 impl RosPublisher {
-    /// A reliable, volatile publisher of `ty` on `topic` keeping the last `depth`.
+    /// A reliable, volatile publisher of `ty` on `topic` advertising a history of
+    /// `depth` (what subscribers match QoS on; nothing is kept).
     fn declare(
         session: &zenoh::Session,
         identity: &NodeIdentity,
@@ -198,8 +199,11 @@ impl RosPublisher {
 
 /// A mapper input's poses and their two publishers.
 struct Poses {
+    /// The mapper's pose topic.
     subscriber: PoseSubscriber,
+    /// `PoseStamped` on `pose_topic`.
     stamped: RosPublisher,
+    /// `TFMessage` on `/tf`.
     tf: RosPublisher,
 }
 
@@ -356,6 +360,11 @@ impl Sink for Ros2 {
             // Its poses are of the frame its points are in (the robot's when mounted).
             let map_frame_id = self.map_frame_id.as_str();
             while let Ok(Some(received)) = poses.subscriber.receive() {
+                let child_frame_id = if received.frame.header().in_robot_frame() {
+                    self.robot_frame_id.as_str()
+                } else {
+                    self.frame_id.as_str()
+                };
                 for pose in received.frame.points() {
                     let sent = poses.stamped.send(|out| {
                         encode_pose_stamped(
@@ -372,7 +381,7 @@ impl Sink for Ros2 {
                     let transform = TransformStamped {
                         stamp_ns: pose.stamp_ns,
                         frame_id: map_frame_id,
-                        child_frame_id: frame_id,
+                        child_frame_id,
                         translation_m: pose.position_m,
                         rotation_xyzw: pose.orientation_xyzw,
                     };

@@ -125,8 +125,10 @@ impl Kind for Ros2Params {
     }
 }
 
-/// True when the locator `tcp/HOST:PORT` names a host other than this computer (not
-/// `localhost`, not a loopback address).
+/// True when the locator `tcp/HOST:PORT` names a host that is not this computer's
+/// loopback: not `localhost`, not a loopback (or unspecified) address. This computer's
+/// own LAN address or hostname counts as another computer: a client then, which works
+/// too, through the router.
 pub fn names_another_computer(locator: &str) -> bool {
     let address = locator.split_once('/').map_or(locator, |(_, a)| a);
     let host = address
@@ -134,10 +136,10 @@ pub fn names_another_computer(locator: &str) -> bool {
         .map_or(address, |(host, _)| host)
         .trim_start_matches('[')
         .trim_end_matches(']');
-    host != "localhost"
-        && !host
-            .parse::<std::net::IpAddr>()
-            .is_ok_and(|ip| ip.is_loopback())
+    let local_ip = host
+        .parse::<std::net::IpAddr>()
+        .is_ok_and(|ip| ip.to_canonical().is_loopback() || ip.is_unspecified());
+    !(host.eq_ignore_ascii_case("localhost") || local_ip)
 }
 
 /// A ROS name at `path`: absolute (`/a/b`), letters, digits, `_` and `/`, no `//`, not
@@ -219,5 +221,33 @@ impl KindParams for Ros2Params {
     }
     fn describe(&self) -> Vec<(&'static str, String)> {
         describe(self)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::names_another_computer;
+
+    #[test]
+    fn loopback_locators_are_this_computer() {
+        for local in [
+            "tcp/localhost:7447",
+            "tcp/LOCALHOST:7447",
+            "tcp/127.0.0.1:7447",
+            "tcp/127.8.9.1:7447",
+            "tcp/[::1]:7447",
+            "tcp/[::ffff:127.0.0.1]:7447",
+            "tcp/0.0.0.0:7447",
+        ] {
+            assert!(!names_another_computer(local), "{local}");
+        }
+        for remote in [
+            "tcp/192.168.1.10:7447",
+            "tcp/robot.local:7447",
+            "tcp/[fe80::1]:7447",
+            "tcp/10.0.0.1:7447",
+        ] {
+            assert!(names_another_computer(remote), "{remote}");
+        }
     }
 }
