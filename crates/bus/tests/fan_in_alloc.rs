@@ -5,40 +5,17 @@
 //! pinned at exactly one allocation per frame and waiting plus receiving at none. Its own
 //! `WaitSet` would add two vectors per wake-up, which this wait exists to avoid.
 //!
-//! The only test in its binary, so the global allocation counter sees nothing else.
-#![allow(clippy::unwrap_used, unsafe_code)]
+//! Counted with lidarflow-testkit's allocator, on this thread only.
+#![allow(clippy::unwrap_used)]
 
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::sync::atomic::{AtomicU64, Ordering};
 use std::time::Duration;
 
 use lidarflow_bus::{open_node, with_any_input, FramePublisher, FrameSubscriber, TopicSpec};
 use lidarflow_cloud::{FrameHeader, Point};
-
-static ALLOCATIONS: AtomicU64 = AtomicU64::new(0);
-
-struct Counting;
-
-// SAFETY: forwards every call to the system allocator unchanged; only counts.
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
-        // SAFETY: same contract as our caller's.
-        unsafe { System.alloc(layout) }
-    }
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        // SAFETY: `ptr` came from `System.alloc` with this layout.
-        unsafe { System.dealloc(ptr, layout) }
-    }
-    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
-        // SAFETY: same contract as our caller's.
-        unsafe { System.realloc(ptr, layout, new_size) }
-    }
-}
+use lidarflow_testkit::{allocations_in, CountingAllocator};
 
 #[global_allocator]
-static GLOBAL: Counting = Counting;
+static GLOBAL: CountingAllocator = CountingAllocator;
 
 #[test]
 fn a_two_input_wait_allocates_nothing_per_wake_up() {
@@ -69,21 +46,22 @@ fn a_two_input_wait_allocates_nothing_per_wake_up() {
                 sequence: seq,
                 ..FrameHeader::default()
             };
-            let start = ALLOCATIONS.load(Ordering::Relaxed);
-            publishers[which]
-                .publish_slice(&header, 1, &points)
-                .unwrap();
-            let published = ALLOCATIONS.load(Ordering::Relaxed);
-            any.wait(Duration::from_millis(100)).unwrap();
+            let published = allocations_in(|| {
+                publishers[which]
+                    .publish_slice(&header, 1, &points)
+                    .unwrap();
+            });
             let mut got = 0;
-            for subscriber in any.subscribers() {
-                while let Some(received) = subscriber.receive().unwrap() {
-                    assert_eq!(received.frame.points().len(), 10_000);
-                    got += 1;
+            let received = allocations_in(|| {
+                any.wait(Duration::from_millis(100)).unwrap();
+                for subscriber in any.subscribers() {
+                    while let Some(received) = subscriber.receive().unwrap() {
+                        assert_eq!(received.frame.points().len(), 10_000);
+                        got += 1;
+                    }
                 }
-            }
-            let done = ALLOCATIONS.load(Ordering::Relaxed);
-            (published - start, done - published, got)
+            });
+            (published, received, got)
         };
         for seq in 0..20 {
             round(seq, (seq % 2) as usize);

@@ -176,6 +176,18 @@ impl<'a> Reader<'a> {
         Ok(f64::from_le_bytes(self.array(what)?))
     }
 
+    /// `N` float64s in a row (a vector, a quaternion).
+    pub(crate) fn f64s<const N: usize>(
+        &mut self,
+        what: &'static str,
+    ) -> Result<[f64; N], CdrError> {
+        let mut values = [0.0; N];
+        for v in &mut values {
+            *v = self.f64(what)?;
+        }
+        Ok(values)
+    }
+
     pub(crate) fn string(&mut self, what: &'static str) -> Result<&'a str, CdrError> {
         let start = self.at;
         let len = self.u32(what)? as usize;

@@ -335,18 +335,10 @@ pub fn encode_pose_stamped(
 pub fn decode_pose_stamped(bytes: &[u8]) -> Result<PoseStamped<'_>, CdrError> {
     let mut r = Reader::new(bytes)?;
     let header = read_header(&mut r)?;
-    let mut position_m = [0.0; 3];
-    for v in &mut position_m {
-        *v = r.f64("position")?;
-    }
-    let mut orientation_xyzw = [0.0; 4];
-    for v in &mut orientation_xyzw {
-        *v = r.f64("orientation")?;
-    }
     Ok(PoseStamped {
         header,
-        position_m,
-        orientation_xyzw,
+        position_m: r.f64s("position")?,
+        orientation_xyzw: r.f64s("orientation")?,
     })
 }
 
@@ -393,21 +385,12 @@ pub fn decode_tf_message(bytes: &[u8]) -> Result<Vec<TransformStamped<'_>>, CdrE
     let mut transforms = Vec::with_capacity(len);
     for _ in 0..len {
         let header = read_header(&mut r)?;
-        let child_frame_id = r.string("child_frame_id")?;
-        let mut translation_m = [0.0; 3];
-        for v in &mut translation_m {
-            *v = r.f64("translation")?;
-        }
-        let mut rotation_xyzw = [0.0; 4];
-        for v in &mut rotation_xyzw {
-            *v = r.f64("rotation")?;
-        }
         transforms.push(TransformStamped {
             stamp_ns: header.stamp.to_ns(),
             frame_id: header.frame_id,
-            child_frame_id,
-            translation_m,
-            rotation_xyzw,
+            child_frame_id: r.string("child_frame_id")?,
+            translation_m: r.f64s("translation")?,
+            rotation_xyzw: r.f64s("rotation")?,
         });
     }
     Ok(transforms)

@@ -108,6 +108,25 @@ impl Publisher {
 }
 
 /// Records one received frame, stamped the moment `receive()` handed it over.
+/// Hands every frame queued on `subscriber` to [`handle`], noting when the last came in
+/// `last_frame`; true once the run's last frame is in.
+fn drain(
+    subscriber: &FrameSubscriber,
+    points: usize,
+    recorder: &mut Recorder,
+    last_frame: &mut Instant,
+) -> Result<bool> {
+    while let Some(received) = subscriber.receive()? {
+        let now_ns = monotonic_ns();
+        *last_frame = Instant::now();
+        let sequence = handle(&received, now_ns, points, recorder);
+        if recorder.is_last(sequence) {
+            return Ok(true);
+        }
+    }
+    Ok(false)
+}
+
 fn handle(received: &Received, now_ns: u64, points: usize, recorder: &mut Recorder) -> u64 {
     let header = received.frame.header();
     // `published_ns`: stamped after the copy into the sample, right before send.
@@ -138,13 +157,8 @@ pub fn subscribe(args: &SubscribeArgs, mut recorder: Recorder) -> Result<ChildRe
             say_ready()?;
             'frames: loop {
                 subscriber.wait(WAIT_SLICE)?;
-                while let Some(received) = subscriber.receive()? {
-                    let now_ns = monotonic_ns();
-                    last_frame = Instant::now();
-                    let sequence = handle(&received, now_ns, points, &mut recorder);
-                    if recorder.is_last(sequence) {
-                        break 'frames;
-                    }
+                if drain(&subscriber, points, &mut recorder, &mut last_frame)? {
+                    break 'frames;
                 }
                 if last_frame.elapsed() > IDLE_TIMEOUT {
                     break;
@@ -187,13 +201,8 @@ pub fn subscribe(args: &SubscribeArgs, mut recorder: Recorder) -> Result<ChildRe
                 listener
                     .try_wait(|_| {})
                     .map_err(|e| anyhow!("listener: {e:?}"))?;
-                while let Some(received) = subscriber.receive()? {
-                    let now_ns = monotonic_ns();
-                    last_frame = Instant::now();
-                    let sequence = handle(&received, now_ns, points, &mut recorder);
-                    if recorder.is_last(sequence) {
-                        break 'frames;
-                    }
+                if drain(&subscriber, points, &mut recorder, &mut last_frame)? {
+                    break 'frames;
                 }
                 if last_frame.elapsed() > IDLE_TIMEOUT {
                     break;
@@ -214,13 +223,8 @@ pub fn subscribe(args: &SubscribeArgs, mut recorder: Recorder) -> Result<ChildRe
                 'frames: loop {
                     any.wait(WAIT_SLICE)?;
                     for input in any.subscribers() {
-                        while let Some(received) = input.receive()? {
-                            let now_ns = monotonic_ns();
-                            last_frame = Instant::now();
-                            let sequence = handle(&received, now_ns, points, &mut recorder);
-                            if recorder.is_last(sequence) {
-                                break 'frames;
-                            }
+                        if drain(input, points, &mut recorder, &mut last_frame)? {
+                            break 'frames;
                         }
                     }
                     if last_frame.elapsed() > IDLE_TIMEOUT {

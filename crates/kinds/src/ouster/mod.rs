@@ -110,7 +110,8 @@ impl SensorRun for Running {
         frame_limit: Option<u64>,
     ) -> anyhow::Result<Produced> {
         self.input.count_kernel_drops(ctx, monotonic_ns());
-        let (len, host_time_ns) = match self.input.next(&mut self.buf, ctx)? {
+        // `None`: the capture ended; what the decoder holds is flushed into the frames.
+        let packet = match self.input.next(&mut self.buf, ctx)? {
             Next::Packet { port, len, .. } if port == self.imu_port && port != self.lidar_port => {
                 self.imu_port_packets += 1;
                 self.publish_imu(ctx, len);
@@ -118,21 +119,9 @@ impl SensorRun for Running {
             }
             Next::Packet {
                 len, host_time_ns, ..
-            } => (len, host_time_ns),
+            } => Some((len, host_time_ns)),
             Next::Idle => return Ok(Produced::Continue),
-            Next::End => {
-                let mut sink = ShmSink::new(
-                    ctx,
-                    frames,
-                    frame_limit,
-                    monotonic_ns(),
-                    self.mount.is_some(),
-                );
-                self.decoder.flush(&mut sink);
-                self.ended = true;
-                self.check_metadata_fits()?;
-                return Ok(Produced::End);
-            }
+            Next::End => None,
         };
         let mut sink = ShmSink::new(
             ctx,
@@ -141,6 +130,12 @@ impl SensorRun for Running {
             monotonic_ns(),
             self.mount.is_some(),
         );
+        let Some((len, host_time_ns)) = packet else {
+            self.decoder.flush(&mut sink);
+            self.ended = true;
+            self.check_metadata_fits()?;
+            return Ok(Produced::End);
+        };
         let outcome = self
             .decoder
             .push_packet(&self.buf[..len], host_time_ns, &mut sink);
