@@ -113,6 +113,22 @@ fn base_trajectory(path: &Path) -> Vec<(f64, [f64; 3], [f64; 4])> {
         .collect()
 }
 
+/// The first pose's time in a TUM file, exact: `seconds.nanoseconds` read as integers.
+fn first_stamp_ns(path: &Path) -> u64 {
+    let text = std::fs::read_to_string(path).unwrap();
+    let line = text
+        .lines()
+        .find(|l| !l.trim().is_empty() && !l.starts_with('#'))
+        .unwrap();
+    let (s, ns) = line
+        .split_whitespace()
+        .next()
+        .unwrap()
+        .split_once('.')
+        .unwrap();
+    s.parse::<u64>().unwrap() * 1_000_000_000 + ns.parse::<u64>().unwrap()
+}
+
 /// world_from_base at `time_s`, interpolated between the 100 Hz samples.
 fn base_at(trajectory: &[(f64, [f64; 3], [f64; 4])], time_s: f64) -> Mount {
     let i = trajectory
@@ -212,9 +228,15 @@ fn a_two_lidar_rig_decodes_into_one_robot_frame() {
     front.flush(&mut front_points);
 
     // Same start: both captures' first packets begin at the base trajectory's first pose.
-    let t0_ns = (trajectory[0].0 * 1e9).round() as u64;
-    assert!(roof_points.timed[0].0.abs_diff(t0_ns) < 1_000);
-    assert!(front_points.timed[0].0.abs_diff(t0_ns) < 1_000);
+    // Read as integer nanoseconds: an f64 of epoch seconds is only good to ~0.24 µs, and
+    // the VLP-16's microsecond clock already takes up to 1 µs of the tolerance.
+    let t0_ns = first_stamp_ns(&out.join("trajectory.tum"));
+    let roof_t0_ns = roof_points.timed[0].0;
+    assert!(
+        roof_t0_ns <= t0_ns && t0_ns - roof_t0_ns < 1_000,
+        "roof {roof_t0_ns} vs {t0_ns}"
+    );
+    assert_eq!(front_points.timed[0].0, t0_ns, "front's first point");
 
     for (name, points) in [("roof", &roof_points), ("front", &front_points)] {
         let (share, near) = road_share(&trajectory, &points.timed);
