@@ -33,6 +33,8 @@ fn a_ros2_node_takes_rmw_zenohs_defaults() {
     assert_eq!((p.domain_id, p.topic.as_str()), (0, "/lidarflow/points"));
     assert_eq!(p.node_name, "to_ros", "a ROS node name has no `-`");
     assert_eq!((p.frame_id.as_str(), p.namespace.as_str()), ("lidar", "/"));
+    assert_eq!(p.layout, lidarflow_kinds::ros2::Layout::Lidarflow);
+    assert_eq!(p.distro, lidarflow_kinds::ros2::Distro::Jazzy);
     assert!(g.is_leaf(g.node("to-ros").unwrap().id));
 }
 
@@ -86,7 +88,8 @@ fn a_ros2_node_reads_every_key() {
         "{SOURCE}[nodes.ros]\nkind = \"ros2\"\ninput = \"lidar\"\nmode = \"client\"\n\
          connect = [\"tcp/10.0.0.1:7447\"]\nlisten = [\"tcp/0.0.0.0:0\"]\ndomain_id = 42\n\
          topic = \"/robot1/points\"\npose_topic = \"/robot1/pose\"\nframe_id = \"os_sensor\"\n\
-         map_frame_id = \"odom\"\nnode_name = \"lidar_bridge\"\nnamespace = \"/robot1\"\n"
+         map_frame_id = \"odom\"\nnode_name = \"lidar_bridge\"\nnamespace = \"/robot1\"\n\
+         layout = \"autoware\"\ndistro = \"humble\"\n"
     ))
     .unwrap();
     let Some(p) = g
@@ -112,6 +115,8 @@ fn a_ros2_node_reads_every_key() {
         (p.node_name.as_str(), p.namespace.as_str()),
         ("lidar_bridge", "/robot1")
     );
+    assert_eq!(p.layout, lidarflow_kinds::ros2::Layout::Autoware);
+    assert_eq!(p.distro, lidarflow_kinds::ros2::Distro::Humble);
 }
 
 #[test]
@@ -127,6 +132,8 @@ fn bad_ros2_values_are_refused_with_their_place() {
         ("mode = \"router\"", "\"peer\" or \"client\""),
         ("node_name = \"a-b\"", "`node_name`"),
         ("frame = \"x\"", "did you mean `frame_id`"),
+        ("layout = \"velodine\"", "did you mean `velodyne`"),
+        ("distro = \"iron\"", "`distro` `iron`"),
     ] {
         let e = graph(&format!(
             "{SOURCE}[nodes.ros]\nkind = \"ros2\"\ninput = \"lidar\"\n{line}\n"

@@ -14,8 +14,8 @@ use std::path::PathBuf;
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
+use lidarflow_ros2msg::layout::LIDARFLOW_FIELDS;
 use lidarflow_ros2msg::rmw_zenoh::{topic_key_expr, POINT_CLOUD2, POSE_STAMPED, TF_MESSAGE};
-use lidarflow_ros2msg::POINT_FIELDS;
 use serde_json::Value;
 
 mod common;
@@ -154,7 +154,7 @@ buffer = 32
         "once subscribed, the peer got every cloud, in order"
     );
     let key = topic_key_expr(0, "/lidarflow/points", &POINT_CLOUD2);
-    let fields: Vec<Value> = POINT_FIELDS
+    let fields: Vec<Value> = LIDARFLOW_FIELDS
         .iter()
         .map(|f| serde_json::json!([f.name, f.offset, f.datatype, 1]))
         .collect();
@@ -498,5 +498,209 @@ listen = ["tcp/127.0.0.1:{port}"]
         tokens.iter().any(|t| t.ends_with(&want)),
         "{want} not in {tokens:?}"
     );
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+/// The frames a `record` node wrote into `dir`, by their first point's time.
+fn recorded_frames(dir: &std::path::Path) -> HashMap<u64, Vec<lidarflow_cloud::Point>> {
+    let mut recorded = HashMap::new();
+    for entry in std::fs::read_dir(dir).unwrap() {
+        let path = entry.unwrap().path();
+        let cloud = lidarflow_files::pcd::decode(&std::fs::read(&path).unwrap()).unwrap();
+        recorded.insert(cloud.first_point_ns.unwrap(), cloud.points);
+    }
+    recorded
+}
+
+#[test]
+fn each_point_cloud2_layout_decodes_with_the_upstream_drivers_point_types() {
+    let Some(python) = peer_python() else {
+        return;
+    };
+    let dir = scratch("ros2-layouts");
+    let port = test_port();
+    let name = format!("ros2-layouts-{}", std::process::id());
+    let graph = dir.join("graph.toml");
+    let connect = format!("connect = [\"tcp/127.0.0.1:{port}\"]\nbuffer = 32");
+    std::fs::write(
+        &graph,
+        format!(
+            r#"name = "{name}"
+
+[nodes.vlp]
+kind = "velodyne"
+model = "VLP-16"
+source = "sim://street"
+seconds = 2
+
+[nodes.os]
+kind = "ouster"
+source = "sim://street"
+seconds = 2
+
+[nodes.as_velodyne]
+kind = "ros2"
+input = "vlp"
+topic = "/velodyne_points"
+layout = "velodyne"
+{connect}
+
+[nodes.as_autoware]
+kind = "ros2"
+input = "vlp"
+topic = "/sensing/lidar/top/pointcloud_raw_ex"
+layout = "autoware"
+distro = "humble"
+{connect}
+
+[nodes.as_ouster]
+kind = "ros2"
+input = "os"
+topic = "/ouster/points"
+layout = "ouster"
+distro = "kilted"
+{connect}
+
+[nodes.rec_vlp]
+kind = "record"
+input = "vlp"
+dir = "vlp"
+buffer = 32
+
+[nodes.rec_os]
+kind = "record"
+input = "os"
+dir = "os"
+buffer = 32
+"#
+        ),
+    )
+    .unwrap();
+    let out = dir.join("peer.json");
+    let script = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("tests/ros2_peer.py");
+    let mut peer = Command::new(&python)
+        .arg(&script)
+        .arg(format!("tcp/127.0.0.1:{port}"))
+        .arg(&out)
+        .arg("90")
+        .stdout(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let mut stdout = std::io::BufReader::new(peer.stdout.take().unwrap());
+    let mut line = String::new();
+    std::io::BufRead::read_line(&mut stdout, &mut line).unwrap();
+    assert_eq!(line.trim(), "ready", "the peer did not start");
+    let status = Command::new(LIDARFLOW)
+        .args(["run", graph.to_str().unwrap(), "--quiet"])
+        .status()
+        .unwrap();
+    assert!(status.success());
+    let deadline = Instant::now() + Duration::from_secs(90);
+    while peer.try_wait().unwrap().is_none() {
+        assert!(Instant::now() < deadline, "the peer never finished");
+        std::thread::sleep(Duration::from_millis(100));
+    }
+    let seen: Value = serde_json::from_str(&std::fs::read_to_string(&out).unwrap()).unwrap();
+    let vlp = recorded_frames(&dir.join("vlp"));
+    let os = recorded_frames(&dir.join("os"));
+    let clouds = seen["clouds"].as_array().unwrap();
+    let tokens: Vec<&str> = seen["tokens"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|t| t.as_str().unwrap())
+        .collect();
+
+    // (topic, upstream layout, distro's hash segment, recorded frames)
+    let humble = lidarflow_ros2msg::rmw_zenoh::HUMBLE_TYPE_HASH;
+    for (topic, layout, hash, recorded) in [
+        ("/velodyne_points", "velodyne", POINT_CLOUD2.hash, &vlp),
+        (
+            "/sensing/lidar/top/pointcloud_raw_ex",
+            "autoware",
+            humble,
+            &vlp,
+        ),
+        ("/ouster/points", "ouster", POINT_CLOUD2.hash, &os),
+    ] {
+        let key = format!(
+            "0/{}/{}/{hash}",
+            topic.trim_start_matches('/'),
+            POINT_CLOUD2.dds_name
+        );
+        let mine: Vec<&Value> = clouds.iter().filter(|c| c["key"] == key.as_str()).collect();
+        assert!(
+            mine.len() >= recorded.len() / 2,
+            "{topic}: {} clouds of {} frames on {key}",
+            mine.len(),
+            recorded.len()
+        );
+        // The publisher's token names the same hash segment (Humble: none).
+        let token_tail = format!(
+            "/{}/{}/{hash}/::,10:,:,:,,",
+            topic.replace('/', "%"),
+            POINT_CLOUD2.dds_name
+        );
+        assert!(
+            tokens.iter().any(|t| t.ends_with(&token_tail)),
+            "{topic}: no token ending {token_tail} in {tokens:?}"
+        );
+        let mut compared = 0;
+        for cloud in mine {
+            assert_eq!(
+                cloud["upstream_layout"], layout,
+                "{topic}: {:?}",
+                cloud["fields"]
+            );
+            assert_eq!(cloud["height"], 1);
+            let stamp = cloud["stamp_ns"].as_u64().unwrap();
+            let points = recorded
+                .get(&stamp)
+                .unwrap_or_else(|| panic!("{topic}: cloud at {stamp} matches no frame"));
+            assert_eq!(cloud["width"].as_u64().unwrap() as usize, points.len());
+            let distance =
+                |p: &lidarflow_cloud::Point| f64::from((p.x * p.x + p.y * p.y + p.z * p.z).sqrt());
+            let sum =
+                |f: &dyn Fn(&lidarflow_cloud::Point) -> f64| -> f64 { points.iter().map(f).sum() };
+            let mut want: Vec<(&str, f64, f64)> = vec![
+                ("x", sum(&|p| f64::from(p.x)), 1e-9),
+                ("y", sum(&|p| f64::from(p.y)), 1e-9),
+                ("z", sum(&|p| f64::from(p.z)), 1e-9),
+            ];
+            match layout {
+                "velodyne" => want.extend([
+                    ("intensity", sum(&|p| f64::from(p.intensity)), 1e-9),
+                    ("ring", sum(&|p| f64::from(p.ring)), 1e-9),
+                    // float32 seconds after the stamp: f32 rounding per point.
+                    ("time", sum(&|p| f64::from(p.time_offset_ns) * 1e-9), 1e-6),
+                ]),
+                "autoware" => want.extend([
+                    ("intensity", sum(&|p| f64::from(p.intensity.min(255))), 1e-9),
+                    ("return_type", points.len() as f64, 1e-9),
+                    ("channel", sum(&|p| f64::from(p.ring)), 1e-9),
+                    ("distance", sum(&distance), 1e-6),
+                    ("time_stamp", sum(&|p| f64::from(p.time_offset_ns)), 1e-9),
+                ]),
+                _ => want.extend([
+                    ("intensity", sum(&|p| f64::from(p.intensity)), 1e-9),
+                    ("reflectivity", sum(&|p| f64::from(p.intensity)), 1e-9),
+                    ("t", sum(&|p| f64::from(p.time_offset_ns)), 1e-9),
+                    // The simulator is an OS1-64: ouster-ros's row 0 is the top beam.
+                    ("ring", sum(&|p| f64::from(63 - p.ring)), 1e-9),
+                    ("ambient", 0.0, 0.0),
+                    ("range", sum(&|p| (distance(p) * 1000.0).round()), 1e-6),
+                ]),
+            }
+            for (field, expected, relative) in want {
+                let got = cloud["sums"][field].as_f64().unwrap();
+                assert!(
+                    (got - expected).abs() <= relative * expected.abs().max(1.0),
+                    "{topic} cloud at {stamp}, {field}: {got} vs {expected}"
+                );
+            }
+            compared += 1;
+        }
+        assert!(compared >= 3, "{topic}: {compared} clouds compared");
+    }
     std::fs::remove_dir_all(&dir).unwrap();
 }

@@ -25,6 +25,42 @@ TF = "tf2_msgs/msg/TFMessage"
 FULL_CLOUDS = 3
 NUMPY = {1: "i1", 2: "u1", 3: "<i2", 4: "<u2", 5: "<i4", 6: "<u4", 7: "<f4", 8: "<f8"}
 
+# The point types of the upstream ROS 2 drivers, as their sources define them (name, numpy
+# type, offset; point step), written here from those files, not from lidarflow's code:
+# a cloud whose fields are exactly one of these is decoded with it.
+UPSTREAM = {
+    # ros-drivers/velodyne (ros2): velodyne_pointcloud/src/lib/pointcloudXYZIRT.cpp adds
+    # x y z intensity (FLOAT32), ring (UINT16), time (FLOAT32) with sensor_msgs'
+    # addPointField, which packs them without padding.
+    "velodyne": ([("x", "<f4", 0), ("y", "<f4", 4), ("z", "<f4", 8), ("intensity", "<f4", 12),
+                  ("ring", "<u2", 16), ("time", "<f4", 18)], 22),
+    # ouster-lidar/ouster-ros: ouster-ros/include/ouster_ros/os_point.h, ouster_ros::Point:
+    # PCL_ADD_POINT4D (x y z + 4 bytes), float intensity, uint32_t t, uint16_t
+    # reflectivity, ring, ambient, uint32_t range; EIGEN_ALIGN16, so sizeof 48.
+    "ouster": ([("x", "<f4", 0), ("y", "<f4", 4), ("z", "<f4", 8), ("intensity", "<f4", 16),
+                ("t", "<u4", 20), ("reflectivity", "<u2", 24), ("ring", "<u2", 26),
+                ("ambient", "<u2", 28), ("range", "<u4", 32)], 48),
+    # autowarefoundation/autoware_core: common/autoware_point_types/include/autoware/
+    # point_types/types.hpp, PointXYZIRCAEDT: float x y z; uint8_t intensity,
+    # return_type; uint16_t channel; float azimuth, elevation, distance; uint32_t
+    # time_stamp (sizeof 32).
+    "autoware": ([("x", "<f4", 0), ("y", "<f4", 4), ("z", "<f4", 8), ("intensity", "u1", 12),
+                  ("return_type", "u1", 13), ("channel", "<u2", 14), ("azimuth", "<f4", 16),
+                  ("elevation", "<f4", 20), ("distance", "<f4", 24),
+                  ("time_stamp", "<u4", 28)], 32),
+}
+
+
+def upstream_layout(msg):
+    """The upstream layout whose fields the cloud has exactly (name, type, offset, step)."""
+    fields = [(f.name, NUMPY[f.datatype], f.offset) for f in msg.fields]
+    for name, (want, step) in UPSTREAM.items():
+        if fields == want and msg.point_step == step and all(f.count == 1 for f in msg.fields):
+            return name, np.dtype({"names": [n for n, _, _ in want],
+                                   "formats": [t for _, t, _ in want],
+                                   "offsets": [o for _, _, o in want], "itemsize": step})
+    return None, None
+
 
 def main():
     listen, out_path, seconds = sys.argv[1], sys.argv[2], float(sys.argv[3])
@@ -45,12 +81,14 @@ def main():
         parts = key.split("/")
         if "sensor_msgs::msg::dds_::PointCloud2_" in parts:
             msg = store.deserialize_cdr(payload, CLOUD)
-            dtype = np.dtype({
-                "names": [f.name for f in msg.fields],
-                "formats": [NUMPY[f.datatype] for f in msg.fields],
-                "offsets": [f.offset for f in msg.fields],
-                "itemsize": msg.point_step,
-            })
+            layout, dtype = upstream_layout(msg)
+            if dtype is None:
+                dtype = np.dtype({
+                    "names": [f.name for f in msg.fields],
+                    "formats": [NUMPY[f.datatype] for f in msg.fields],
+                    "offsets": [f.offset for f in msg.fields],
+                    "itemsize": msg.point_step,
+                })
             points = np.frombuffer(msg.data.tobytes(), dtype=dtype)
             clouds.append({
                 "key": key,
@@ -62,10 +100,11 @@ def main():
                 "point_step": msg.point_step,
                 "row_step": msg.row_step,
                 "is_dense": bool(msg.is_dense),
+                "upstream_layout": layout,
                 "fields": [[f.name, f.offset, f.datatype, f.count] for f in msg.fields],
-                # Every value of the first clouds; sums per field of every cloud.
+                # Every value of each topic's first clouds; sums per field of every cloud.
                 "values": ({name: points[name].tolist() for name in points.dtype.names}
-                           if len(clouds) < FULL_CLOUDS else None),
+                           if sum(c["key"] == key for c in clouds) < FULL_CLOUDS else None),
                 "sums": {name: float(points[name].astype(np.float64).sum())
                          for name in points.dtype.names},
             })

@@ -1,20 +1,23 @@
 //! ROS 2 messages for lidarflow: PointCloud2, PoseStamped and TFMessage as CDR, and rmw_zenoh's names and attachment (pure).
 //!
-//! [`encode_point_cloud`] writes a frame's points as a `sensor_msgs/msg/PointCloud2`
-//! ([`POINT_FIELDS`]: x, y, z, intensity as float32, `t` the time offset in ns, ring,
-//! cluster, label), [`encode_pose_stamped`] a pose as a `geometry_msgs/msg/PoseStamped`,
+//! [`encode_point_cloud`] writes a frame's points as a `sensor_msgs/msg/PointCloud2` in
+//! one of the [`Layout`]s (lidarflow's own, or byte for byte the Velodyne, Ouster or
+//! Autoware drivers'), [`encode_pose_stamped`] a pose as a `geometry_msgs/msg/PoseStamped`,
 //! [`encode_tf_message`] transforms (mounts, poses) as a `tf2_msgs/msg/TFMessage`, all in
 //! little-endian CDR with its encapsulation header, which is what a ROS 2 middleware puts
-//! on the wire. The decoders read any such message back (fields and all),
-//! for tests and tools. [`rmw_zenoh`] holds the names, liveliness tokens and attachment
+//! on the wire. The decoders read any such message back (fields and all);
+//! [`read_points`] takes the points of any PointCloud2 by field name. [`rmw_zenoh`] holds
+//! the names, liveliness tokens and attachment
 //! that rmw_zenoh (ROS 2's Zenoh middleware) expects around the payload. Nothing here
 //! touches a socket or a clock.
 
 pub mod cdr;
+pub mod layout;
 pub mod rmw_zenoh;
 
 pub use cdr::{CdrError, CDR_LE_HEADER};
 use cdr::{Reader, Writer};
+pub use layout::{read_points, Layout, LayoutError};
 use lidarflow_cloud::Point;
 
 /// `sensor_msgs/msg/PointField` datatype codes.
@@ -47,57 +50,6 @@ pub struct FieldSpec {
     /// One of [`datatype`].
     pub datatype: u8,
 }
-
-/// The fields lidarflow publishes, in order. `intensity` is float32 (what rviz and the
-/// Velodyne driver use; lidarflow's u16 fits exactly), `t` is the point's time after the
-/// header stamp in nanoseconds (the Ouster driver's name and type, which deskewing
-/// odometries such as LIO-SAM read), `ring` uint16 as both drivers write it.
-pub const POINT_FIELDS: [FieldSpec; 8] = [
-    FieldSpec {
-        name: "x",
-        offset: 0,
-        datatype: datatype::FLOAT32,
-    },
-    FieldSpec {
-        name: "y",
-        offset: 4,
-        datatype: datatype::FLOAT32,
-    },
-    FieldSpec {
-        name: "z",
-        offset: 8,
-        datatype: datatype::FLOAT32,
-    },
-    FieldSpec {
-        name: "intensity",
-        offset: 12,
-        datatype: datatype::FLOAT32,
-    },
-    FieldSpec {
-        name: "t",
-        offset: 16,
-        datatype: datatype::UINT32,
-    },
-    FieldSpec {
-        name: "ring",
-        offset: 20,
-        datatype: datatype::UINT16,
-    },
-    FieldSpec {
-        name: "cluster",
-        offset: 22,
-        datatype: datatype::UINT16,
-    },
-    FieldSpec {
-        name: "label",
-        offset: 24,
-        datatype: datatype::UINT8,
-    },
-];
-
-/// Bytes per point in [`encode_point_cloud`]'s data: the fields' 25 bytes padded to a
-/// multiple of 4, so every float stays aligned in a subscriber's copy.
-pub const POINT_STEP: u32 = 28;
 
 /// A `builtin_interfaces/msg/Time`.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
@@ -181,40 +133,44 @@ pub struct PoseStamped<'a> {
 }
 
 /// Writes `points` as a `sensor_msgs/msg/PointCloud2` in CDR into `out` (cleared first;
-/// its capacity is reused): stamp `stamp_ns`, `frame_id`, one row of [`POINT_FIELDS`].
-pub fn encode_point_cloud(stamp_ns: u64, frame_id: &str, points: &[Point], out: &mut Vec<u8>) {
+/// its capacity is reused): stamp `stamp_ns`, `frame_id`, one row in `layout`.
+pub fn encode_point_cloud(
+    stamp_ns: u64,
+    frame_id: &str,
+    layout: Layout,
+    points: &[Point],
+    out: &mut Vec<u8>,
+) {
     let mut w = Writer::new(out);
     header(&mut w, stamp_ns, frame_id);
-    let width = u32::try_from(points.len()).unwrap_or(u32::MAX);
+    let step = layout.point_step();
+    // At most what a u32 row_step counts.
+    let width = u32::try_from(points.len())
+        .unwrap_or(u32::MAX)
+        .min(u32::MAX / step);
     let points = &points[..width as usize];
     w.u32(1); // height
     w.u32(width);
-    w.u32(POINT_FIELDS.len() as u32);
-    for field in &POINT_FIELDS {
+    w.u32(layout.fields().len() as u32);
+    for field in layout.fields() {
         w.string(field.name);
         w.u32(field.offset);
         w.u8(field.datatype);
         w.u32(1); // count
     }
     w.u8(0); // is_bigendian
-    w.u32(POINT_STEP);
-    let row_step = width.saturating_mul(POINT_STEP);
+    w.u32(step);
+    let row_step = width * step;
     w.u32(row_step);
     w.byte_sequence_len(row_step);
     w.reserve(row_step as usize + 1);
     let mut dense = true;
+    let mut bytes = [0u8; layout::MAX_POINT_STEP];
+    let bytes = &mut bytes[..step as usize];
     for p in points {
         dense &= p.x.is_finite() && p.y.is_finite() && p.z.is_finite();
-        let mut bytes = [0u8; POINT_STEP as usize];
-        bytes[0..4].copy_from_slice(&p.x.to_le_bytes());
-        bytes[4..8].copy_from_slice(&p.y.to_le_bytes());
-        bytes[8..12].copy_from_slice(&p.z.to_le_bytes());
-        bytes[12..16].copy_from_slice(&f32::from(p.intensity).to_le_bytes());
-        bytes[16..20].copy_from_slice(&p.time_offset_ns.to_le_bytes());
-        bytes[20..22].copy_from_slice(&u16::from(p.ring).to_le_bytes());
-        bytes[22..24].copy_from_slice(&p.cluster.to_le_bytes());
-        bytes[24] = p.label;
-        w.raw(&bytes);
+        layout.write(p, bytes);
+        w.raw(bytes);
     }
     w.u8(u8::from(dense));
 }
@@ -252,68 +208,6 @@ pub fn decode_point_cloud(bytes: &[u8]) -> Result<PointCloud2<'_>, CdrError> {
         data,
         is_dense,
     })
-}
-
-/// Why a PointCloud2 is not in lidarflow's layout.
-#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
-pub enum LayoutError {
-    /// The fields differ from [`POINT_FIELDS`] or the step from [`POINT_STEP`].
-    #[error(
-        "the cloud's fields are not lidarflow's (x y z intensity t ring cluster label, step 28)"
-    )]
-    Fields,
-    /// The data length is not `width * height * point_step`.
-    #[error("the cloud has {len} data bytes for {points} points of {step} bytes")]
-    Length {
-        /// Data bytes.
-        len: usize,
-        /// width * height.
-        points: u64,
-        /// point_step.
-        step: u32,
-    },
-}
-
-/// The points of a cloud that [`encode_point_cloud`] wrote (the return index, which the
-/// message does not carry, reads as 0; intensity rounds back to its u16).
-pub fn points_of(cloud: &PointCloud2<'_>) -> Result<Vec<Point>, LayoutError> {
-    let same = cloud.point_step == POINT_STEP
-        && !cloud.is_bigendian
-        && cloud.fields.len() == POINT_FIELDS.len()
-        && cloud.fields.iter().zip(&POINT_FIELDS).all(|(f, s)| {
-            f.name == s.name && f.offset == s.offset && f.datatype == s.datatype && f.count == 1
-        });
-    if !same {
-        return Err(LayoutError::Fields);
-    }
-    let points = u64::from(cloud.width) * u64::from(cloud.height);
-    // Checked: width and height are the sender's to claim (the fuzzer found 2^32 x 2^32
-    // points overflowing the byte count).
-    if points.checked_mul(u64::from(POINT_STEP)) != Some(cloud.data.len() as u64) {
-        return Err(LayoutError::Length {
-            len: cloud.data.len(),
-            points,
-            step: cloud.point_step,
-        });
-    }
-    let f32_at = |b: &[u8], i: usize| f32::from_le_bytes([b[i], b[i + 1], b[i + 2], b[i + 3]]);
-    let u16_at = |b: &[u8], i: usize| u16::from_le_bytes([b[i], b[i + 1]]);
-    Ok(cloud
-        .data
-        .chunks_exact(POINT_STEP as usize)
-        .map(|b| Point {
-            x: f32_at(b, 0),
-            y: f32_at(b, 4),
-            z: f32_at(b, 8),
-            intensity: f32_at(b, 12).clamp(0.0, f32::from(u16::MAX)).round() as u16,
-            time_offset_ns: u32::from_le_bytes([b[16], b[17], b[18], b[19]]),
-            ring: u16_at(b, 20).min(u16::from(u8::MAX)) as u8,
-            cluster: u16_at(b, 22),
-            label: b[24],
-            return_index: 0,
-            sensor: 0,
-        })
-        .collect())
 }
 
 /// Writes a `geometry_msgs/msg/PoseStamped` in CDR into `out` (cleared first).
@@ -475,31 +369,37 @@ mod tests {
         let points = sample_points();
         let mut out = Vec::new();
         let stamp_ns = 1_700_000_123_456_789_012;
-        encode_point_cloud(stamp_ns, "velodyne", &points, &mut out);
+        encode_point_cloud(stamp_ns, "velodyne", Layout::Lidarflow, &points, &mut out);
         let cloud = decode_point_cloud(&out).unwrap();
         assert_eq!(cloud.header.frame_id, "velodyne");
         assert_eq!(cloud.header.stamp.to_ns(), stamp_ns);
         assert_eq!(cloud.header.stamp.sec, 1_700_000_123);
         assert_eq!((cloud.height, cloud.width), (1, 50));
-        assert_eq!(cloud.row_step, 50 * POINT_STEP);
+        assert_eq!(cloud.row_step, 50 * 28);
         assert!(cloud.is_dense && !cloud.is_bigendian);
         let names: Vec<_> = cloud.fields.iter().map(|f| f.name).collect();
         assert_eq!(
             names,
             ["x", "y", "z", "intensity", "t", "ring", "cluster", "label"]
         );
-        assert_eq!(points_of(&cloud).unwrap(), points);
+        assert_eq!(read_points(&cloud).unwrap(), points);
         // The whole payload was consumed: nothing trails the last field.
         let expected_len = out.len();
         let mut again = Vec::new();
-        encode_point_cloud(stamp_ns, "velodyne", &points, &mut again);
+        encode_point_cloud(stamp_ns, "velodyne", Layout::Lidarflow, &points, &mut again);
         assert_eq!(again.len(), expected_len);
     }
 
     #[test]
     fn the_cloud_layout_matches_hand_computed_offsets() {
         let mut out = Vec::new();
-        encode_point_cloud(2_500_000_000, "ab", &[Point::at(1.0, 2.0, 3.0)], &mut out);
+        encode_point_cloud(
+            2_500_000_000,
+            "ab",
+            Layout::Lidarflow,
+            &[Point::at(1.0, 2.0, 3.0)],
+            &mut out,
+        );
         // header: sec 2 @4, nanosec 5e8 @8, frame_id len 3 @12, "ab\0" @16..19.
         assert_eq!(&out[4..8], &2i32.to_le_bytes());
         assert_eq!(&out[8..12], &500_000_000u32.to_le_bytes());
@@ -519,23 +419,35 @@ mod tests {
     #[test]
     fn a_cloud_with_nan_is_not_dense_and_an_empty_one_decodes() {
         let mut out = Vec::new();
-        encode_point_cloud(0, "lidar", &[Point::at(f32::NAN, 0.0, 0.0)], &mut out);
+        encode_point_cloud(
+            0,
+            "lidar",
+            Layout::Lidarflow,
+            &[Point::at(f32::NAN, 0.0, 0.0)],
+            &mut out,
+        );
         assert!(!decode_point_cloud(&out).unwrap().is_dense);
-        encode_point_cloud(0, "lidar", &[], &mut out);
+        encode_point_cloud(0, "lidar", Layout::Lidarflow, &[], &mut out);
         let cloud = decode_point_cloud(&out).unwrap();
         assert_eq!(cloud.width, 0);
-        assert!(points_of(&cloud).unwrap().is_empty());
+        assert!(read_points(&cloud).unwrap().is_empty());
     }
 
     #[test]
     fn a_cloud_claiming_more_points_than_bytes_can_count_is_an_error() {
         // The fuzzer's find: width x height x point_step overflowed u64.
         let mut out = Vec::new();
-        encode_point_cloud(7, "lidar", &sample_points()[..2], &mut out);
+        encode_point_cloud(
+            7,
+            "lidar",
+            Layout::Lidarflow,
+            &sample_points()[..2],
+            &mut out,
+        );
         let mut cloud = decode_point_cloud(&out).unwrap();
         (cloud.width, cloud.height) = (u32::MAX, u32::MAX);
         assert!(matches!(
-            points_of(&cloud),
+            read_points(&cloud),
             Err(LayoutError::Length { points, .. }) if points == u64::from(u32::MAX).pow(2)
         ));
     }
@@ -543,7 +455,13 @@ mod tests {
     #[test]
     fn every_truncation_is_an_error_not_a_panic() {
         let mut out = Vec::new();
-        encode_point_cloud(7, "lidar", &sample_points()[..3], &mut out);
+        encode_point_cloud(
+            7,
+            "lidar",
+            Layout::Lidarflow,
+            &sample_points()[..3],
+            &mut out,
+        );
         for len in 0..out.len() {
             assert!(decode_point_cloud(&out[..len]).is_err(), "length {len}");
         }
@@ -569,12 +487,105 @@ mod tests {
     }
 
     #[test]
-    fn a_foreign_layout_is_refused() {
+    fn a_cloud_without_x_or_with_a_field_past_its_step_is_refused() {
         let mut out = Vec::new();
-        encode_point_cloud(0, "lidar", &sample_points(), &mut out);
+        encode_point_cloud(0, "lidar", Layout::Lidarflow, &sample_points(), &mut out);
         let mut cloud = decode_point_cloud(&out).unwrap();
-        cloud.fields[3].datatype = datatype::UINT16;
-        assert_eq!(points_of(&cloud), Err(LayoutError::Fields));
+        cloud.fields[0].datatype = datatype::UINT16;
+        assert!(matches!(
+            read_points(&cloud),
+            Err(LayoutError::Missing("x", _))
+        ));
+        let mut cloud = decode_point_cloud(&out).unwrap();
+        cloud.fields[7].offset = 28;
+        assert!(matches!(read_points(&cloud), Err(LayoutError::Outside(..))));
+    }
+
+    #[test]
+    fn each_layout_has_the_upstream_offsets_and_reads_back_by_name() {
+        let points = sample_points();
+        let ouster = Layout::Ouster { rows: 128 };
+        for (layout, step, names) in [
+            (
+                Layout::Lidarflow,
+                28,
+                "x y z intensity t ring cluster label",
+            ),
+            (Layout::Velodyne, 22, "x y z intensity ring time"),
+            (
+                ouster,
+                48,
+                "x y z intensity t reflectivity ring ambient range",
+            ),
+            (
+                Layout::Autoware,
+                32,
+                "x y z intensity return_type channel azimuth elevation distance time_stamp",
+            ),
+        ] {
+            let mut out = Vec::new();
+            encode_point_cloud(9, "lidar", layout, &points, &mut out);
+            let cloud = decode_point_cloud(&out).unwrap();
+            let got: Vec<&str> = cloud.fields.iter().map(|f| f.name).collect();
+            assert_eq!(got.join(" "), names, "{layout:?}");
+            assert_eq!(cloud.point_step, step, "{layout:?}");
+            assert_eq!(cloud.data.len(), points.len() * step as usize);
+            let back = read_points(&cloud).unwrap();
+            assert_eq!(back.len(), points.len());
+            for (p, q) in points.iter().zip(&back) {
+                assert_eq!([p.x, p.y, p.z], [q.x, q.y, q.z], "{layout:?}");
+                let intensity = if layout == Layout::Autoware {
+                    p.intensity.min(255)
+                } else {
+                    p.intensity
+                };
+                assert_eq!(q.intensity, intensity, "{layout:?}");
+                // The Velodyne driver's float seconds hold the offset to within 10 ns.
+                assert!(
+                    q.time_offset_ns.abs_diff(p.time_offset_ns) <= 10,
+                    "{layout:?}"
+                );
+                let ring = if layout == ouster {
+                    127 - p.ring
+                } else {
+                    p.ring
+                };
+                assert_eq!(q.ring, ring, "{layout:?}");
+            }
+            // The second point's bytes, hand-placed at the upstream offsets.
+            let p = &points[1];
+            let b = &cloud.data[step as usize..2 * step as usize];
+            let f32_at = |i: usize| f32::from_le_bytes(b[i..i + 4].try_into().unwrap());
+            let u16_at = |i: usize| u16::from_le_bytes(b[i..i + 2].try_into().unwrap());
+            let u32_at = |i: usize| u32::from_le_bytes(b[i..i + 4].try_into().unwrap());
+            assert_eq!([f32_at(0), f32_at(4), f32_at(8)], [p.x, p.y, p.z]);
+            match layout {
+                Layout::Velodyne => {
+                    assert_eq!(u16_at(16), u16::from(p.ring));
+                    assert_eq!(f32_at(18), 55_296e-9);
+                }
+                Layout::Ouster { .. } => {
+                    assert_eq!(f32_at(16), f32::from(p.intensity));
+                    assert_eq!(u32_at(20), 55_296);
+                    assert_eq!(u16_at(24), p.intensity);
+                    assert_eq!(u16_at(26), 127 - u16::from(p.ring));
+                    let range_mm = (p.x * p.x + p.y * p.y + p.z * p.z).sqrt() * 1000.0;
+                    assert_eq!(u32_at(32), range_mm.round() as u32);
+                    assert!(b[12..16].iter().chain(&b[36..]).all(|&v| v == 0), "padding");
+                }
+                Layout::Autoware => {
+                    assert_eq!(b[12], p.intensity.min(255) as u8);
+                    assert_eq!(b[13], layout::AUTOWARE_SINGLE_STRONGEST);
+                    assert_eq!(u16_at(14), u16::from(p.ring));
+                    // (-2.5, -0.25): azimuth in [0, 2 pi), counter-clockwise from x.
+                    let azimuth = (-0.25f32).atan2(-2.5) + std::f32::consts::TAU;
+                    assert_eq!(f32_at(16), azimuth);
+                    assert!(f32_at(20) > 0.0, "z = 0.5 is above the sensor");
+                    assert_eq!(u32_at(28), 55_296);
+                }
+                Layout::Lidarflow => assert_eq!(u32_at(16), 55_296),
+            }
+        }
     }
 
     #[test]

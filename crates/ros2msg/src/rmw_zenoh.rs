@@ -1,8 +1,15 @@
-//! rmw_zenoh's conventions (ROS 2 Jazzy, Kilted and Rolling; rmw_zenoh_cpp 0.2 and
-//! later): the key expression a topic's messages are put on, the liveliness tokens that
-//! make a node and its publishers visible to `ros2 topic list` / `ros2 node list`, and the
-//! attachment every message carries. Taken from rmw_zenoh's `docs/design.md`,
-//! `liveliness_utils.cpp`, `attachment_helpers.cpp` and `qos.cpp`.
+//! rmw_zenoh's conventions (ROS 2 Humble, Jazzy, Kilted and Rolling; rmw_zenoh_cpp 0.1.2,
+//! 0.2.4, 0.6 and later): the key expression a topic's messages are put on, the
+//! liveliness tokens that make a node and its publishers visible to `ros2 topic list` /
+//! `ros2 node list`, and the attachment every message carries. Taken from rmw_zenoh's
+//! `docs/design.md`, `liveliness_utils.cpp`, `attachment_helpers.cpp` and `qos.cpp`.
+//!
+//! The distributions differ in one place ([`Distro`]): Humble's rosidl has no type
+//! hashes, so its rmw_zenoh writes `TypeHashNotSupported` where the others write the
+//! RIHS01 hash (ros2/rmw_zenoh#388, "Updates to compile against Humble"); a subscriber
+//! of one distribution therefore never matches a publisher of the other. The attachment
+//! is the same 33 bytes everywhere (Humble's `RMW_GID_STORAGE_SIZE` is 24, but its
+//! rmw_zenoh hard-codes a 16-byte GID), and the GID is the XXH3-128 of the token.
 
 use std::fmt::Write as _;
 
@@ -41,6 +48,57 @@ pub const TF_MESSAGE: MessageType = MessageType {
     dds_name: "tf2_msgs::msg::dds_::TFMessage_",
     hash: "RIHS01_e369d0f05a23ae52508854b66f6aa0437f3449d652e8cbf22d5abe85d020f087",
 };
+
+/// The ROS 2 distribution whose rmw_zenoh a publisher speaks to.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub enum Distro {
+    /// Humble Hawksbill (rmw_zenoh 0.1): no type hashes.
+    Humble,
+    /// Jazzy Jalisco (rmw_zenoh 0.2).
+    #[default]
+    Jazzy,
+    /// Kilted Kaiju (rmw_zenoh 0.6): Jazzy's conventions and type hashes (the message
+    /// definitions lidarflow publishes did not change).
+    Kilted,
+}
+
+/// What Humble's rmw_zenoh writes in place of a type hash.
+pub const HUMBLE_TYPE_HASH: &str = "TypeHashNotSupported";
+
+impl Distro {
+    /// Every distribution's name, as the `distro` parameter spells it.
+    pub const NAMES: [&'static str; 3] = ["humble", "jazzy", "kilted"];
+
+    /// The distribution called `name`.
+    pub fn from_name(name: &str) -> Option<Self> {
+        match name {
+            "humble" => Some(Self::Humble),
+            "jazzy" => Some(Self::Jazzy),
+            "kilted" => Some(Self::Kilted),
+            _ => None,
+        }
+    }
+
+    /// Its name.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Humble => "humble",
+            Self::Jazzy => "jazzy",
+            Self::Kilted => "kilted",
+        }
+    }
+
+    /// `ty` as this distribution's rmw_zenoh names it in keys and tokens.
+    pub fn message_type(self, ty: MessageType) -> MessageType {
+        match self {
+            Self::Humble => MessageType {
+                hash: HUMBLE_TYPE_HASH,
+                ..ty
+            },
+            Self::Jazzy | Self::Kilted => ty,
+        }
+    }
+}
 
 /// The liveliness tokens' admin space.
 pub const ADMIN_SPACE: &str = "@ros2_lv";
@@ -339,6 +397,26 @@ mod tests {
         let mut bad = bytes;
         bad[16] = 15;
         assert!(Attachment::decode(&bad).is_err());
+    }
+
+    #[test]
+    fn humble_names_types_without_a_hash() {
+        // As a Humble rmw_zenoh puts /clock (a log of one, carla-simulator/carla#9735).
+        let clock = MessageType {
+            name: "rosgraph_msgs/msg/Clock",
+            dds_name: "rosgraph_msgs::msg::dds_::Clock_",
+            hash: "RIHS01_",
+        };
+        assert_eq!(
+            topic_key_expr(0, "/clock", &Distro::Humble.message_type(clock)),
+            "0/clock/rosgraph_msgs::msg::dds_::Clock_/TypeHashNotSupported"
+        );
+        for distro in [Distro::Jazzy, Distro::Kilted] {
+            assert_eq!(distro.message_type(POINT_CLOUD2), POINT_CLOUD2);
+        }
+        for name in Distro::NAMES {
+            assert_eq!(Distro::from_name(name).unwrap().name(), name);
+        }
     }
 
     #[test]

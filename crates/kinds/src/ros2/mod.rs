@@ -4,6 +4,11 @@
 //! attachment rmw_zenoh expects, and liveliness tokens for the node and its publishers so
 //! `ros2 topic list` sees them. No ROS installation is needed on this computer.
 //!
+//! `layout` writes the clouds' points as lidarflow's fields or byte for byte as the
+//! Velodyne, Ouster or Autoware drivers' point types ([`lidarflow_ros2msg::Layout`]);
+//! `distro` names types as Humble's rmw_zenoh (no type hash) or Jazzy's and Kilted's
+//! do ([`Distro`]).
+//!
 //! A mapper input's poses also go out on `/tf` (tf2's QoS: reliable, volatile, depth
 //! 100) as the transform map -> the points' frame, so rviz2 with its fixed frame `map`
 //! places the clouds.
@@ -93,17 +98,19 @@ impl StaticTransforms {
     fn send(
         session: &zenoh::Session,
         identity: &NodeIdentity,
+        distro: Distro,
         entity_id: u32,
         robot_frame_id: &str,
         mounts: &[(String, lidarflow_cloud::Mount)],
     ) -> anyhow::Result<Self> {
-        let key = topic_key_expr(identity.domain_id, TF_STATIC_TOPIC, &TF_MESSAGE);
+        let tf_message = distro.message_type(TF_MESSAGE);
+        let key = topic_key_expr(identity.domain_id, TF_STATIC_TOPIC, &tf_message);
         let qos = Qos {
             reliability: Reliability::Reliable,
             durability: Durability::TransientLocal,
             depth: 1,
         };
-        let token_key = identity.publisher_token(entity_id, TF_STATIC_TOPIC, &TF_MESSAGE, &qos);
+        let token_key = identity.publisher_token(entity_id, TF_STATIC_TOPIC, &tf_message, &qos);
         // As rmw_zenoh declares a reliable transient-local publisher: a cache of `depth`
         // messages, detectable by late subscribers, with sporadic heartbeats.
         let publisher = session
@@ -156,11 +163,13 @@ impl RosPublisher {
     fn declare(
         session: &zenoh::Session,
         identity: &NodeIdentity,
+        distro: Distro,
         entity_id: u32,
         topic: &str,
-        ty: &MessageType,
+        ty: MessageType,
         depth: u32,
     ) -> anyhow::Result<Self> {
+        let ty = &distro.message_type(ty);
         let key = topic_key_expr(identity.domain_id, topic, ty);
         let qos = Qos {
             reliability: Reliability::Reliable,
@@ -219,6 +228,8 @@ pub struct Ros2 {
     frame_id: String,
     robot_frame_id: String,
     map_frame_id: String,
+    /// The clouds' point layout (an Ouster one with its rows).
+    layout: Layout,
 }
 
 impl Ros2 {
@@ -249,12 +260,14 @@ impl Ros2 {
         };
         let node_key = identity.node_token();
         let node_token = declare_token(&session, &node_key)?;
+        let distro = params.distro;
         let points = RosPublisher::declare(
             &session,
             &identity,
+            distro,
             1,
             &params.topic,
-            &POINT_CLOUD2,
+            POINT_CLOUD2,
             HISTORY_DEPTH,
         )?;
         let mapper_input = stage.node.input().filter(|&id| {
@@ -271,13 +284,15 @@ impl Ros2 {
                 let stamped = RosPublisher::declare(
                     &session,
                     &identity,
+                    distro,
                     2,
                     &params.pose_topic,
-                    &POSE_STAMPED,
+                    POSE_STAMPED,
                     HISTORY_DEPTH,
                 )?;
-                let tf =
-                    RosPublisher::declare(&session, &identity, 4, TF_TOPIC, &TF_MESSAGE, TF_DEPTH)?;
+                let tf = RosPublisher::declare(
+                    &session, &identity, distro, 4, TF_TOPIC, TF_MESSAGE, TF_DEPTH,
+                )?;
                 Some(Poses {
                     subscriber,
                     stamped,
@@ -293,14 +308,22 @@ impl Ros2 {
             Some(StaticTransforms::send(
                 &session,
                 &identity,
+                distro,
                 3,
                 &params.robot_frame_id,
                 &mounts,
             )?)
         };
+        let layout = match params.layout {
+            Layout::Ouster { .. } => Layout::Ouster {
+                rows: ouster_rows_upstream(stage)?,
+            },
+            layout => layout,
+        };
         tracing::info!(
-            "[{}] ROS 2 node {}{}{} (domain {}): {} as {}{}{}",
+            "[{}] ROS 2 {} node {}{}{} (domain {}): {} as {} ({} layout){}{}",
             stage.node.name,
+            distro.name(),
             params.namespace,
             if params.namespace.ends_with('/') {
                 ""
@@ -311,6 +334,7 @@ impl Ros2 {
             params.domain_id,
             params.topic,
             POINT_CLOUD2.name,
+            layout.name(),
             if poses.is_some() {
                 format!(
                     ", {} as {} and on {TF_TOPIC} (`{}` -> the points' frame)",
@@ -338,7 +362,50 @@ impl Ros2 {
             frame_id: params.frame_id.clone(),
             robot_frame_id: params.robot_frame_id.clone(),
             map_frame_id: params.map_frame_id.clone(),
+            layout,
         })
+    }
+}
+
+/// The rows (beams) of the Ouster sensors the node's clouds come from, all the same: the
+/// `ouster` layout counts `ring` from the top beam as ouster-ros does (lidarflow counts
+/// from the bottom one), which takes the sensor's rows.
+fn ouster_rows_upstream(stage: &Stage<'_>) -> anyhow::Result<u16> {
+    let mut rows: Vec<(String, u16)> = Vec::new();
+    for node in crate::sources::upstream(stage.graph, stage.node.id) {
+        if let Some(p) = node.kind.get::<crate::ouster::OusterParams>() {
+            let n = p
+                .info
+                .as_ref()
+                .map_or(crate::ouster::SIM_CHANNELS as u16, |info| {
+                    info.pixels_per_column
+                });
+            rows.push((node.name.clone(), n));
+        } else if crate::sources::of(&node.kind).is_some() {
+            rows.push((node.name.clone(), 0));
+        }
+    }
+    match &rows[..] {
+        [(_, n), rest @ ..] if *n > 0 && rest.iter().all(|(_, m)| m == n) => Ok(*n),
+        _ => {
+            let found: Vec<String> = rows
+                .iter()
+                .map(|(name, n)| match n {
+                    0 => format!("{name} (not an ouster node)"),
+                    n => format!("{name} ({n} rows)"),
+                })
+                .collect();
+            Err(anyhow!(
+                "`layout = \"ouster\"` writes ouster-ros's `ring` (the row, 0 = the top beam), \
+                 which needs the clouds to come from ouster sensors of one row count; \
+                 upstream: {}; use `layout = \"lidarflow\"` or another layout",
+                if found.is_empty() {
+                    "no sensor".to_string()
+                } else {
+                    found.join(", ")
+                }
+            ))
+        }
     }
 }
 
@@ -352,9 +419,9 @@ impl Sink for Ros2 {
         } else {
             &self.frame_id
         };
-        let points = frame.points();
+        let (points, layout) = (frame.points(), self.layout);
         self.points
-            .send(|out| encode_point_cloud(header.first_point_ns, frame_id, points, out))?;
+            .send(|out| encode_point_cloud(header.first_point_ns, frame_id, layout, points, out))?;
         if let Some(poses) = &mut self.poses {
             // The mapper sends a frame's pose before its points: drain what has come.
             // Its poses are of the frame its points are in (the robot's when mounted).

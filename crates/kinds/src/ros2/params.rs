@@ -1,6 +1,8 @@
 //! `kind = "ros2"`: the ROS 2 domain, topics and frame ids its PointCloud2 and poses use.
 
 use lidarflow_graph::read::{fields, Check, DataKind, Kind, KindDef, KindParams};
+pub use lidarflow_ros2msg::rmw_zenoh::Distro;
+pub use lidarflow_ros2msg::Layout;
 use serde::Deserialize;
 
 use crate::bridge::{describe_endpoint, endpoint, EndpointTable, ZenohEndpoint, ZenohMode};
@@ -56,6 +58,11 @@ pub struct Ros2Params {
     pub node_name: String,
     /// The ROS namespace of that node (`/` for none).
     pub namespace: String,
+    /// The PointCloud2 point layout (an Ouster one's rows are read from the graph when
+    /// the node starts).
+    pub layout: Layout,
+    /// The ROS 2 distribution the subscribers run.
+    pub distro: Distro,
 }
 
 /// The keys of a `ros2` node's table besides the endpoint's.
@@ -78,6 +85,10 @@ struct Ros2Table {
     node_name: Option<String>,
     /// [`Ros2Params::namespace`].
     namespace: Option<String>,
+    /// [`Ros2Params::layout`].
+    layout: Option<String>,
+    /// [`Ros2Params::distro`].
+    distro: Option<String>,
 }
 
 /// The `ros2` kind, for the registry.
@@ -111,6 +122,22 @@ impl Kind for Ros2Params {
         let map_frame_id = token(t, "map_frame_id", p.map_frame_id, false);
         let robot_frame_id = token(t, "robot_frame_id", p.robot_frame_id, false);
         let node_name = token(t, "node_name", p.node_name, true);
+        let layout = t
+            .choice("layout", p.layout.as_deref(), &Layout::NAMES)
+            .then(|| {
+                p.layout
+                    .as_deref()
+                    .map_or(Some(Layout::default()), Layout::from_name)
+            })
+            .flatten();
+        let distro = t
+            .choice("distro", p.distro.as_deref(), &Distro::NAMES)
+            .then(|| {
+                p.distro
+                    .as_deref()
+                    .map_or(Some(Distro::default()), Distro::from_name)
+            })
+            .flatten();
         Some(Ros2Params {
             endpoint,
             domain_id: domain_id.unwrap_or(DEFAULT_DOMAIN_ID),
@@ -121,6 +148,8 @@ impl Kind for Ros2Params {
             map_frame_id: map_frame_id.unwrap_or_else(|| DEFAULT_MAP_FRAME_ID.to_string()),
             node_name: node_name.unwrap_or_else(|| t.name.replace('-', "_")),
             namespace: namespace.unwrap_or_else(|| "/".to_string()),
+            layout: layout?,
+            distro: distro?,
         })
     }
 }
@@ -208,6 +237,8 @@ fn describe(p: &Ros2Params) -> Vec<(&'static str, String)> {
         ("map_frame_id", p.map_frame_id.clone()),
         ("node_name", p.node_name.clone()),
         ("namespace", p.namespace.clone()),
+        ("layout", p.layout.name().to_string()),
+        ("distro", p.distro.name().to_string()),
     ]);
     out
 }

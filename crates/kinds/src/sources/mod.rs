@@ -372,13 +372,11 @@ pub fn of(kind: &lidarflow_graph::NodeKind) -> Option<&Source> {
     velodyne.or_else(|| kind.get::<crate::ouster::OusterParams>().map(|p| &p.source))
 }
 
-/// The mounted sensors upstream of node `id` (itself included), each once, in graph
-/// order: their node names (the frame ids of their own frames) and mounts, for the
-/// sinks that publish the robot -> sensor transforms.
-pub fn mounts_upstream(
+/// The nodes upstream of node `id` (itself included), each once, in graph order.
+pub fn upstream(
     graph: &lidarflow_graph::Graph,
     id: lidarflow_graph::NodeId,
-) -> Vec<(String, lidarflow_cloud::Mount)> {
+) -> impl Iterator<Item = &lidarflow_graph::Node> {
     let mut seen = vec![false; graph.nodes.len()];
     let mut todo = vec![id];
     while let Some(at) = todo.pop() {
@@ -390,10 +388,17 @@ pub fn mounts_upstream(
         }
         todo.extend(node.inputs.iter().copied());
     }
-    graph
-        .nodes
-        .iter()
-        .filter(|n| seen[usize::from(n.id)])
+    graph.nodes.iter().filter(move |n| seen[usize::from(n.id)])
+}
+
+/// The mounted sensors upstream of node `id` (itself included), each once, in graph
+/// order: their node names (the frame ids of their own frames) and mounts, for the
+/// sinks that publish the robot -> sensor transforms.
+pub fn mounts_upstream(
+    graph: &lidarflow_graph::Graph,
+    id: lidarflow_graph::NodeId,
+) -> Vec<(String, lidarflow_cloud::Mount)> {
+    upstream(graph, id)
         .filter_map(|n| {
             let mount = n
                 .kind

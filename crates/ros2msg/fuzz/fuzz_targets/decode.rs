@@ -1,13 +1,14 @@
 //! Any bytes as a ROS 2 message or rmw_zenoh attachment (the first byte picks which):
 //! decoding must return the message or an error, never panic or allocate what a
-//! length field merely claims; a cloud in lidarflow's layout must encode back and
-//! decode to the same points.
+//! length field merely claims; the points read from a cloud by field name must encode
+//! back in any layout (the selector's next bits pick which) and read to as many points.
 #![no_main]
 
 use libfuzzer_sys::fuzz_target;
 use lidarflow_ros2msg::rmw_zenoh::Attachment;
 use lidarflow_ros2msg::{
-    decode_point_cloud, decode_pose_stamped, encode_point_cloud, encode_pose_stamped, points_of,
+    decode_point_cloud, decode_pose_stamped, encode_point_cloud, encode_pose_stamped, read_points,
+    Layout,
 };
 
 fuzz_target!(|data: &[u8]| {
@@ -19,14 +20,20 @@ fuzz_target!(|data: &[u8]| {
             let Ok(cloud) = decode_point_cloud(message) else {
                 return;
             };
-            let Ok(points) = points_of(&cloud) else {
+            let Ok(points) = read_points(&cloud) else {
                 return;
+            };
+            let layout = match selector / 3 % 4 {
+                0 => Layout::Lidarflow,
+                1 => Layout::Velodyne,
+                2 => Layout::Ouster { rows: 128 },
+                _ => Layout::Autoware,
             };
             let mut out = Vec::new();
             let stamp_ns = cloud.header.stamp.to_ns();
-            encode_point_cloud(stamp_ns, cloud.header.frame_id, &points, &mut out);
+            encode_point_cloud(stamp_ns, cloud.header.frame_id, layout, &points, &mut out);
             let again = decode_point_cloud(&out).expect("an encoded cloud must decode");
-            let again = points_of(&again).expect("an encoded cloud is in our layout");
+            let again = read_points(&again).expect("an encoded cloud reads back");
             assert_eq!(again.len(), points.len());
         }
         1 => {
