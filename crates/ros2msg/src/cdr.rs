@@ -200,6 +200,11 @@ impl<'a> Reader<'a> {
         }
     }
 
+    /// A fixed-size `uint8[n]`, borrowed (no length on the wire).
+    pub(crate) fn bytes(&mut self, n: usize, what: &'static str) -> Result<&'a [u8], CdrError> {
+        self.take(n, what)
+    }
+
     /// A `uint8[]`, borrowed.
     pub(crate) fn byte_sequence(&mut self, what: &'static str) -> Result<&'a [u8], CdrError> {
         let len = self.u32(what)? as usize;

@@ -13,12 +13,14 @@
 
 pub mod cdr;
 pub mod layout;
+pub mod packets;
 pub mod rmw_zenoh;
 
 pub use cdr::{CdrError, CDR_LE_HEADER};
 use cdr::{Reader, Writer};
 pub use layout::{read_points, Layout, LayoutError};
 use lidarflow_cloud::Point;
+pub use packets::{decode_ouster_packet, decode_velodyne_scan, VelodyneScan};
 
 /// `sensor_msgs/msg/PointField` datatype codes.
 pub mod datatype {
