@@ -850,6 +850,51 @@ fn sensor_sources_take_a_frame_limit_and_base_dir_moves_relative_paths() {
     assert_eq!((error.items[0].line, error.items[0].column), (2, 12));
 }
 
+#[test]
+fn a_bag_source_takes_the_drivers_topic_unless_told_and_refuses_a_topic_elsewhere() {
+    use lidarflow_kinds::sources::{BagSource, Source, Speed};
+    let source = |kind: &str, keys: &str| -> Result<Source, String> {
+        let text = format!("name = \"b\"\n[nodes.l]\n{kind}\n{keys}\n");
+        let graph = parse(&text, Path::new("graphs/x.toml")).map_err(|e| e.to_string())?;
+        Ok(lidarflow_kinds::sources::of(&graph.nodes[0].kind)
+            .unwrap()
+            .clone())
+    };
+    let velodyne = "kind = \"velodyne\"\nmodel = \"VLP-16\"";
+    assert_eq!(
+        source(velodyne, "source = \"bag://drive\"").unwrap(),
+        Source::Bag(BagSource {
+            path: PathBuf::from("graphs/drive"),
+            topic: "/velodyne_packets".into(),
+            speed: Speed::Factor(1.0),
+            looping: false,
+        })
+    );
+    let Ok(Source::Bag(b)) = source(
+        velodyne,
+        "source = \"bag://d.mcap\"\ntopic = \"/front/velodyne_packets\"\nspeed = \"max\"\nloop = true",
+    ) else {
+        panic!("a bag source")
+    };
+    assert_eq!(
+        (b.topic.as_str(), b.speed, b.looping),
+        ("/front/velodyne_packets", Speed::Max, true)
+    );
+    for (keys, says) in [
+        ("source = \"pcap://d.pcap\"\ntopic = \"/x\"", "`topic`"),
+        ("source = \"bag://d.db3\"\ntopic = \"x\"", "ROS topic name"),
+        ("source = \"bag://\"", "names no file after bag://"),
+        (
+            "source = \"bag://d.db3\"\nseconds = 3",
+            "applies only to sim://",
+        ),
+        ("source = \"bga://d.db3\"", "did you mean `bag`"),
+    ] {
+        let e = source(velodyne, keys).unwrap_err();
+        assert!(e.contains(says), "{keys}: {e}");
+    }
+}
+
 // hang timeouts
 #[test]
 fn hang_timeout_defaults_and_a_node_overrides_the_graph() {

@@ -15,6 +15,7 @@ use lidarflow_velodyne::{
 };
 
 use crate::ConfigError;
+use lidarflow_kinds::sources::{BagPacketReader, BagPackets};
 use lidarflow_kinds::velodyne::{open_capture, read_calibration};
 
 /// What `export` writes per frame: a point cloud format, or nothing (`none`: decode
@@ -67,6 +68,68 @@ pub struct ExportArgs {
     /// Ouster: the metadata's lidar port, 7502).
     #[arg(long)]
     pub port: Option<u16>,
+    /// A ROS 2 bag's topic of packet messages (the capture is a bag: its folder, or a
+    /// .db3 or .mcap file; default /velodyne_packets, Ouster /ouster/lidar_packets).
+    #[arg(long)]
+    pub topic: Option<String>,
+}
+
+/// Where export reads packets: a pcap, or a ROS 2 bag's packet messages.
+enum Capture {
+    Pcap(Box<lidarflow_pcap::Reader<std::io::BufReader<std::fs::File>>>),
+    /// The bag, and the port its packets count as sent to.
+    Bag(Box<BagPacketReader>, u16),
+}
+
+impl Capture {
+    /// Opens `args.capture`: a bag (a folder, `.db3` or `.mcap`) of `kind` messages on
+    /// `--topic` (else `default_topic`), their packets as sent to `port`; else a pcap.
+    fn open(
+        args: &ExportArgs,
+        kind: BagPackets,
+        default_topic: &str,
+        port: u16,
+    ) -> anyhow::Result<Self> {
+        let path = &args.capture;
+        let bag = path.is_dir()
+            || matches!(
+                path.extension().and_then(|e| e.to_str()),
+                Some("db3" | "mcap")
+            );
+        if !bag {
+            if args.topic.is_some() {
+                return Err(ConfigError(format!(
+                    "--topic: {} is a pcap capture, not a ROS 2 bag (a folder, .db3 or .mcap)",
+                    path.display()
+                ))
+                .into());
+            }
+            return Ok(Capture::Pcap(Box::new(open_capture(path)?)));
+        }
+        let topic = args.topic.as_deref().unwrap_or(default_topic);
+        Ok(Capture::Bag(
+            Box::new(BagPacketReader::open(path, topic, kind)?),
+            port,
+        ))
+    }
+
+    /// The next packet (payload, capture time, destination port) passing `filter`.
+    fn next(&mut self, filter: &Filter) -> Option<anyhow::Result<(&[u8], u64, u16)>> {
+        match self {
+            Capture::Pcap(reader) => reader.next_udp(filter).map(|packet| {
+                packet
+                    .map(|p| (p.payload, p.timestamp_ns, p.dst.port()))
+                    .map_err(anyhow::Error::from)
+            }),
+            Capture::Bag(reader, port) => {
+                let port = *port;
+                reader
+                    .next_packet()
+                    .transpose()
+                    .map(|packet| packet.map(|(t, p)| (p, t, port)))
+            }
+        }
+    }
 }
 
 /// Collects one frame's points, then writes them when the decoder closes the frame.
@@ -238,7 +301,12 @@ pub fn export(args: &ExportArgs) -> anyhow::Result<ExitCode> {
     }
     let mut decoder = Decoder::new(config).map_err(|e| ConfigError(e.to_string()))?;
     let mut sink = FileSink::new(out_dir(args)?);
-    let mut reader = open_capture(&args.capture)?;
+    let mut reader = Capture::open(
+        args,
+        BagPackets::VelodyneScan,
+        "/velodyne_packets",
+        args.port.unwrap_or(VELODYNE_DATA_PORT),
+    )?;
     let filter = Filter {
         dst_port: args.port,
         src_addr: None,
@@ -249,7 +317,7 @@ pub fn export(args: &ExportArgs) -> anyhow::Result<ExitCode> {
     let mut warned = false;
     let mut census = Census::default();
     loop {
-        let packet = match reader.next_udp(&filter) {
+        let (payload, timestamp_ns, port) = match reader.next(&filter) {
             Some(Ok(packet)) => packet,
             Some(Err(e)) => {
                 damage = Some(e);
@@ -257,19 +325,12 @@ pub fn export(args: &ExportArgs) -> anyhow::Result<ExitCode> {
             }
             None => break,
         };
-        census.add(packet.payload.len(), packet.dst.port());
-        if args.port.is_none()
-            && !matches!(
-                packet.dst.port(),
-                VELODYNE_DATA_PORT | VELODYNE_POSITION_PORT
-            )
-        {
+        census.add(payload.len(), port);
+        if args.port.is_none() && !matches!(port, VELODYNE_DATA_PORT | VELODYNE_POSITION_PORT) {
             skipped_ports += 1;
             continue;
         }
-        if let PacketOutcome::Rejected(_) =
-            decoder.push_packet(packet.payload, packet.timestamp_ns, &mut sink)
-        {
+        if let PacketOutcome::Rejected(_) = decoder.push_packet(payload, timestamp_ns, &mut sink) {
             // Counted by reason in the decoder; summarised below.
         }
         if let Some(warning) = decoder.take_warning() {
@@ -317,7 +378,7 @@ pub fn export(args: &ExportArgs) -> anyhow::Result<ExitCode> {
     }
     if let Some(e) = damage {
         // Every frame before the damage was exported; the error says where it is.
-        return Err(anyhow::Error::new(e).context(format!("capture {}", args.capture.display())));
+        return Err(e.context(format!("capture {}", args.capture.display())));
     }
     // Position packets alone are a valid (pointless) capture; refused packets alone are
     // the wrong decoder or port.
@@ -406,14 +467,19 @@ fn export_ouster(args: &ExportArgs) -> anyhow::Result<ExitCode> {
             .unwrap_or(OUSTER_LIDAR_PORT)
     });
     let mut sink = FileSink::new(out_dir(args)?);
-    let mut reader = open_capture(&args.capture)?;
+    let mut reader = Capture::open(
+        args,
+        BagPackets::OusterPacket,
+        "/ouster/lidar_packets",
+        lidar_port,
+    )?;
     let started = Instant::now();
     let mut damage = None;
     let mut warned = false;
     let (mut imu_packets, mut skipped_ports) = (0u64, 0u64);
     let mut census = Census::default();
     loop {
-        let packet = match reader.next_udp(&Filter::ANY) {
+        let (payload, timestamp_ns, port) = match reader.next(&Filter::ANY) {
             Some(Ok(packet)) => packet,
             Some(Err(e)) => {
                 damage = Some(e);
@@ -421,16 +487,16 @@ fn export_ouster(args: &ExportArgs) -> anyhow::Result<ExitCode> {
             }
             None => break,
         };
-        census.add(packet.payload.len(), packet.dst.port());
-        if packet.dst.port() != lidar_port {
-            if packet.payload.len() == lidarflow_ouster::IMU_PACKET_BYTES {
+        census.add(payload.len(), port);
+        if port != lidar_port {
+            if payload.len() == lidarflow_ouster::IMU_PACKET_BYTES {
                 imu_packets += 1;
             } else {
                 skipped_ports += 1;
             }
             continue;
         }
-        decoder.push_packet(packet.payload, packet.timestamp_ns, &mut sink);
+        decoder.push_packet(payload, timestamp_ns, &mut sink);
         if let Some(warning) = decoder.take_warning() {
             if !warned {
                 eprintln!("lidarflow: {warning}");
@@ -475,7 +541,7 @@ fn export_ouster(args: &ExportArgs) -> anyhow::Result<ExitCode> {
         println!("frames written to {} as {format}", out.display());
     }
     if let Some(e) = damage {
-        return Err(anyhow::Error::new(e).context(format!("capture {}", args.capture.display())));
+        return Err(e.context(format!("capture {}", args.capture.display())));
     }
     // IMU packets alone are a valid capture; refused packets alone are the wrong
     // metadata, decoder or port.

@@ -439,6 +439,7 @@ fn expected_frames(graph: &Graph, args: &ProfileArgs, rate_hz: Option<f64>) -> O
 fn speed_factor(source: &Source) -> Option<f64> {
     let speed = match source {
         Source::Pcap(p) => p.speed,
+        Source::Bag(b) => b.speed,
         Source::Sim(s) => s.speed,
         Source::Udp(_) => return Some(1.0),
     };
@@ -468,6 +469,7 @@ fn speed_word(graph: &Graph) -> String {
         .map_or("1".to_string(), |s| match s {
             Source::Udp(_) => "live".to_string(),
             Source::Pcap(p) => speed_text(p.speed),
+            Source::Bag(b) => speed_text(b.speed),
             Source::Sim(s) => speed_text(s.speed),
         })
 }

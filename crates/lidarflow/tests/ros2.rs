@@ -21,6 +21,15 @@ use serde_json::Value;
 mod common;
 use common::{read_report, scratch, skip_or_fail, stage, test_port, LIDARFLOW};
 
+/// One test at a time: each runs a graph and a Python peer, and the first asserts that
+/// no cloud is lost once subscribed, which a second graph's load on a 2-core machine
+/// breaks (the publishers drop what a congested link cannot take, as rmw_zenoh's do).
+static ONE_AT_A_TIME: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
+fn one_at_a_time() -> std::sync::MutexGuard<'static, ()> {
+    ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner())
+}
+
 /// The Python with eclipse-zenoh and rosbags, or `None` after saying the test skipped
 /// (or failing it, unless skips are allowed).
 fn peer_python() -> Option<PathBuf> {
@@ -45,6 +54,7 @@ fn peer_python() -> Option<PathBuf> {
 
 #[test]
 fn a_ros2_subscriber_decodes_the_clouds_and_poses_the_graph_recorded() {
+    let _one = one_at_a_time();
     let Some(python) = peer_python() else {
         return;
     };
@@ -346,6 +356,7 @@ buffer = 32
 
 #[test]
 fn a_late_ros2_subscriber_gets_the_mounts_from_tf_static() {
+    let _one = one_at_a_time();
     let Some(python) = peer_python() else {
         return;
     };
@@ -514,6 +525,7 @@ fn recorded_frames(dir: &std::path::Path) -> HashMap<u64, Vec<lidarflow_cloud::P
 
 #[test]
 fn each_point_cloud2_layout_decodes_with_the_upstream_drivers_point_types() {
+    let _one = one_at_a_time();
     let Some(python) = peer_python() else {
         return;
     };
@@ -536,7 +548,7 @@ seconds = 2
 [nodes.os]
 kind = "ouster"
 source = "sim://street"
-seconds = 2
+seconds = 1
 
 [nodes.as_velodyne]
 kind = "ros2"

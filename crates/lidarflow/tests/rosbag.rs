@@ -87,6 +87,20 @@ fn bags_of(python: &Path, dir: &Path, args: &[&str], port: u16, kind: &str) -> V
     packets
 }
 
+/// The files in `dir` by name, with their bytes.
+fn files_in(dir: &Path) -> Vec<(String, Vec<u8>)> {
+    let mut files: Vec<(String, Vec<u8>)> = std::fs::read_dir(dir)
+        .unwrap()
+        .map(|e| {
+            let path = e.unwrap().path();
+            let name = path.file_name().unwrap().to_string_lossy().into_owned();
+            (name, std::fs::read(&path).unwrap())
+        })
+        .collect();
+    files.sort();
+    files
+}
+
 /// Every message of `topic` in the bag at `path`, and its type.
 fn read_all(path: &Path, topic: &str) -> (Vec<lidarflow_rosbag::BagMessage>, String) {
     let mut reader = TopicReader::open(path, topic).unwrap();
@@ -139,6 +153,90 @@ fn velodyne_and_ouster_bags_give_back_every_packet_of_their_capture() {
             assert!(
                 got == packets,
                 "{kind} {storage}: the packets differ from the capture's"
+            );
+        }
+
+        // Replayed by a graph and exported, each bag gives the pcap's frames exactly.
+        let sensor = if kind == "velodyne" {
+            "kind = \"velodyne\"\nmodel = \"VLP-16\"".to_string()
+        } else {
+            format!(
+                "kind = \"ouster\"\nmetadata = \"{}\"",
+                dir.join("sim/metadata.json").display()
+            )
+        };
+        let export_model: Vec<String> = if kind == "velodyne" {
+            vec!["--model".into(), "VLP-16".into()]
+        } else {
+            vec![
+                "--metadata".into(),
+                dir.join("sim/metadata.json").display().to_string(),
+            ]
+        };
+        let pcap = dir.join("sim/capture.pcap");
+        let mut replays = Vec::new();
+        let mut exports = Vec::new();
+        for (name, source) in [
+            ("pcap", format!("pcap://{}", pcap.display())),
+            ("db3", format!("bag://{}", dir.join("db3").display())),
+            ("mcap", format!("bag://{}", dir.join("mcap").display())),
+        ] {
+            let graph = dir.join(format!("{name}.toml"));
+            std::fs::write(
+                &graph,
+                format!(
+                    "name = \"rosbag-{kind}-{name}-{}\"\n\n[nodes.lidar]\n{sensor}\n\
+                     source = \"{source}\"\nspeed = \"max\"\n\n\
+                     [nodes.rec]\nkind = \"record\"\ninput = \"lidar\"\ndir = \"{name}-frames\"\n",
+                    std::process::id()
+                ),
+            )
+            .unwrap();
+            let run = Command::new(LIDARFLOW)
+                .args(["run", graph.to_str().unwrap(), "--quiet"])
+                .output()
+                .unwrap();
+            assert!(
+                run.status.success(),
+                "{name}: {}",
+                String::from_utf8_lossy(&run.stderr)
+            );
+            replays.push(files_in(&dir.join(format!("{name}-frames"))));
+            let out = dir.join(format!("{name}-export"));
+            let capture = if name == "pcap" {
+                pcap.clone()
+            } else {
+                dir.join(name)
+            };
+            let export = Command::new(LIDARFLOW)
+                .arg("export")
+                .arg(&capture)
+                .args(&export_model)
+                .arg("--out")
+                .arg(&out)
+                .output()
+                .unwrap();
+            assert!(
+                export.status.success(),
+                "{name}: {}",
+                String::from_utf8_lossy(&export.stderr)
+            );
+            exports.push(files_in(&out));
+        }
+        assert!(replays[0].len() >= 3, "{kind}: {} frames", replays[0].len());
+        assert!(
+            exports[0].len() >= 3,
+            "{kind}: {} exported frames",
+            exports[0].len()
+        );
+        for (i, storage) in ["db3", "mcap"].iter().enumerate() {
+            assert!(
+                replays[i + 1] == replays[0],
+                "{kind}: the {storage} replay's frames differ"
+            );
+            assert!(
+                exports[i + 1] == exports[0],
+                "{kind}: the {storage} export's frames differ"
             );
         }
 

@@ -16,8 +16,8 @@ use lidarflow_pcap::Pacer;
 use lidarflow_profile::clock::{monotonic_ns, realtime_ns};
 
 use crate::sources::{
-    next_udp, open_udp, pacer_speed, wait_until_due, FrameDone, Next, PcapInput, Sensor, SensorRun,
-    ShmSink, SimScene, SimSource, Source, DATAGRAM_BYTES,
+    next_udp, open_udp, pacer_speed, wait_until_due, BagInput, BagPackets, FrameDone, Next,
+    PcapInput, Sensor, SensorRun, ShmSink, SimScene, SimSource, Source, DATAGRAM_BYTES,
 };
 use crate::udp::{any_sender_warning, UdpInput};
 use crate::Stage;
@@ -337,6 +337,7 @@ enum Input {
         imu_run: u32,
     },
     Pcap(Box<PcapInput>),
+    Bag(Box<BagInput>),
     Sim(Box<SimInput>),
 }
 
@@ -399,6 +400,14 @@ impl Input {
                 let (lidar, imu) = info.map_or((LIDAR_PORT, IMU_PORT), ports);
                 Input::Pcap(Box::new(PcapInput::open(pcap, &[lidar, imu])?))
             }
+            Source::Bag(bag) => {
+                let lidar = info.map_or(LIDAR_PORT, |info| ports(info).0);
+                Input::Bag(Box::new(BagInput::open(
+                    bag,
+                    BagPackets::OusterPacket,
+                    lidar,
+                )?))
+            }
             Source::Sim(sim) => Input::Sim(Box::new(SimInput::open(sim)?)),
         })
     }
@@ -435,6 +444,7 @@ impl Input {
                 next_udp(lidar, *lidar_port, buf, ctx)
             }
             Input::Pcap(pcap) => pcap.next(buf, ctx),
+            Input::Bag(bag) => bag.next(buf, ctx),
             Input::Sim(sim) => sim.next(buf, ctx),
         }
     }

@@ -92,6 +92,8 @@ impl Kind for OusterParams {
         let port = SensorPort {
             number: OUSTER_LIDAR_PORT,
             optional: true,
+            // ouster-ros's lidar packets in its default namespace (`os_sensor_node.cpp`).
+            bag_topic: "/ouster/lidar_packets",
         };
         let source = source(t, &s, port);
         let mount = crate::sources::mount(t, &s);

@@ -1,5 +1,5 @@
 //! Packet sources shared by the sensor kinds (`velodyne`, `ouster`): live UDP, a
-//! paced pcap replay, and the pacing helpers the simulators use.
+//! paced pcap or ROS 2 bag replay, and the pacing helpers the simulators use.
 
 mod params;
 pub use params::*;
@@ -191,6 +191,196 @@ impl PcapInput {
             len,
             host_time_ns,
             port,
+        })
+    }
+}
+
+/// The packet messages a bag's topic must hold for a sensor kind.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum BagPackets {
+    /// `velodyne_msgs/msg/VelodyneScan`: a revolution's packets, each with its stamp.
+    VelodyneScan,
+    /// Ouster `PacketMsg`: one lidar packet, at the message's receive time.
+    OusterPacket,
+}
+
+impl BagPackets {
+    fn type_names(self) -> &'static [&'static str] {
+        match self {
+            Self::VelodyneScan => &[lidarflow_ros2msg::packets::VELODYNE_SCAN],
+            Self::OusterPacket => &lidarflow_ros2msg::packets::OUSTER_PACKET,
+        }
+    }
+}
+
+/// The packets inside a ROS 2 bag's packet messages, in order, each with its time (a
+/// VelodyneScan packet's own stamp; an Ouster message's receive time). The storage
+/// libraries hand each bag message out as a new buffer: one allocation per message (a
+/// VelodyneScan holds a revolution), none per packet.
+pub struct BagPacketReader {
+    path: std::path::PathBuf,
+    topic: String,
+    kind: BagPackets,
+    reader: lidarflow_rosbag::TopicReader,
+    /// The message being delivered, and its packets' (time, start, length) still to go.
+    message: Vec<u8>,
+    packets: std::collections::VecDeque<(u64, usize, usize)>,
+    /// Messages read, for the errors.
+    messages: u64,
+}
+
+impl BagPacketReader {
+    /// Opens `topic` of the bag at `path`, whose messages must be `kind`'s.
+    pub fn open(path: &Path, topic: &str, kind: BagPackets) -> anyhow::Result<Self> {
+        let reader = BagPacketReader {
+            path: path.to_path_buf(),
+            topic: topic.to_string(),
+            kind,
+            reader: lidarflow_rosbag::TopicReader::open(path, topic)?,
+            message: Vec::new(),
+            packets: std::collections::VecDeque::new(),
+            messages: 0,
+        };
+        reader.check_type()?;
+        Ok(reader)
+    }
+
+    /// Bag messages read so far.
+    pub fn messages(&self) -> u64 {
+        self.messages
+    }
+
+    /// An error when the topic's type (known at once for a `.db3`, with the first
+    /// message for an `.mcap`) is not the packets this kind decodes.
+    fn check_type(&self) -> anyhow::Result<()> {
+        let Some(found) = self.reader.type_name() else {
+            return Ok(());
+        };
+        let wanted = self.kind.type_names();
+        if wanted.contains(&found) {
+            return Ok(());
+        }
+        let hint = if found == "sensor_msgs/msg/PointCloud2" {
+            " (clouds, not packets: a sensor node decodes packets)"
+        } else {
+            ""
+        };
+        Err(anyhow::anyhow!(
+            "bag {}: topic {} holds {found}, not {}{hint}",
+            self.reader.path().display(),
+            self.topic,
+            wanted.join(" or ")
+        ))
+    }
+
+    /// Reads the next message's packets; false at the end of the bag.
+    fn refill(&mut self) -> anyhow::Result<bool> {
+        let Some(message) = self.reader.next_message()? else {
+            return Ok(false);
+        };
+        if self.messages == 0 {
+            self.check_type()?;
+        }
+        self.messages += 1;
+        self.message = message.data;
+        self.packets.clear();
+        let (path, n, topic) = (self.reader.path().display(), self.messages, &self.topic);
+        let wanted = self.kind.type_names()[0];
+        let bad = |e: lidarflow_ros2msg::CdrError| {
+            anyhow::anyhow!("bag {path}: message {n} of {topic} is not a {wanted}: {e}")
+        };
+        // Each packet as its offset in the message (the decoders borrow from it).
+        let base = self.message.as_ptr() as usize;
+        match self.kind {
+            BagPackets::VelodyneScan => {
+                let scan = lidarflow_ros2msg::decode_velodyne_scan(&self.message).map_err(bad)?;
+                for p in &scan.packets {
+                    let start = p.data.as_ptr() as usize - base;
+                    self.packets.push_back((p.stamp_ns, start, p.data.len()));
+                }
+            }
+            BagPackets::OusterPacket => {
+                let buf = lidarflow_ros2msg::decode_ouster_packet(&self.message).map_err(bad)?;
+                let start = buf.as_ptr() as usize - base;
+                self.packets.push_back((message.time_ns, start, buf.len()));
+            }
+        }
+        Ok(true)
+    }
+
+    /// The next packet's time, without taking it; `None` at the end of the bag.
+    fn peek(&mut self) -> anyhow::Result<Option<u64>> {
+        while self.packets.is_empty() {
+            if !self.refill()? {
+                return Ok(None);
+            }
+        }
+        Ok(self.packets.front().map(|p| p.0))
+    }
+
+    /// The next packet and its time; `None` at the end of the bag.
+    pub fn next_packet(&mut self) -> anyhow::Result<Option<(u64, &[u8])>> {
+        if self.peek()?.is_none() {
+            return Ok(None);
+        }
+        let Some((time_ns, start, len)) = self.packets.pop_front() else {
+            return Ok(None);
+        };
+        Ok(Some((time_ns, &self.message[start..start + len])))
+    }
+
+    /// Starts again from the first message.
+    fn rewind(&mut self) -> anyhow::Result<()> {
+        *self = Self::open(&self.path, &self.topic, self.kind)?;
+        Ok(())
+    }
+}
+
+/// A ROS 2 bag's packets replayed at their recorded pace (or a multiple, or as fast as
+/// possible), each delivered as if it came off the wire to `port`.
+pub(crate) struct BagInput {
+    source: BagSource,
+    port: u16,
+    packets: BagPacketReader,
+    pacer: Pacer,
+    start_ns: u64,
+}
+
+impl BagInput {
+    /// Opens the bag's topic; its packets are delivered as datagrams to `port`.
+    pub(crate) fn open(source: &BagSource, kind: BagPackets, port: u16) -> anyhow::Result<Self> {
+        Ok(Self {
+            source: source.clone(),
+            port,
+            packets: BagPacketReader::open(&source.path, &source.topic, kind)?,
+            pacer: Pacer::new(pacer_speed(source.speed)?),
+            start_ns: replay_start(&source.path),
+        })
+    }
+
+    /// The next packet, paced.
+    pub(crate) fn next(&mut self, buf: &mut [u8], ctx: &mut Context) -> anyhow::Result<Next> {
+        let Some(host_time_ns) = self.packets.peek()? else {
+            if !self.source.looping || self.packets.messages() == 0 {
+                return Ok(Next::End);
+            }
+            self.packets.rewind()?;
+            self.pacer = Pacer::new(pacer_speed(self.source.speed)?);
+            self.start_ns = monotonic_ns();
+            return Ok(Next::Idle);
+        };
+        if !wait_until_due(ctx, &mut self.pacer, self.start_ns, host_time_ns) {
+            return Ok(Next::Idle);
+        }
+        let Some((_, packet)) = self.packets.next_packet()? else {
+            return Ok(Next::End);
+        };
+        let len = packet.len().min(buf.len());
+        buf[..len].copy_from_slice(&packet[..len]);
+        Ok(Next::Packet {
+            len,
+            host_time_ns,
+            port: self.port,
         })
     }
 }

@@ -19,6 +19,8 @@ pub enum Source {
     Pcap(PcapSource),
     /// `sim://SCENE`: the built-in simulator, encoding real packets.
     Sim(SimSource),
+    /// `bag://PATH`: a ROS 2 bag of the driver's packet messages, replayed.
+    Bag(BagSource),
 }
 
 /// A live UDP source.
@@ -58,6 +60,21 @@ pub struct PcapSource {
     pub looping: bool,
 }
 
+/// A ROS 2 bag replay source: the packets inside a topic's messages
+/// (`velodyne_msgs/msg/VelodyneScan`, Ouster `PacketMsg`), paced by their stamps.
+#[derive(Debug, Clone, PartialEq)]
+pub struct BagSource {
+    /// The bag (its folder, or its `.db3` / `.mcap` file), resolved against the graph
+    /// file's folder.
+    pub path: PathBuf,
+    /// The topic of packet messages.
+    pub topic: String,
+    /// Pace.
+    pub speed: Speed,
+    /// Start again at the end instead of finishing.
+    pub looping: bool,
+}
+
 pub use lidarflow_sim::SimScene;
 
 /// A simulated sensor source.
@@ -80,9 +97,12 @@ pub struct SensorPort {
     pub(crate) number: u16,
     /// `udp://ADDR` (or `udp://`) without a port means this port.
     pub(crate) optional: bool,
+    /// The topic a `bag://` source reads when `topic` is not written: where the kind's
+    /// ROS 2 driver publishes its packets.
+    pub(crate) bag_topic: &'static str,
 }
 
-const SCHEMES: &[&str] = &["udp", "pcap", "sim"];
+const SCHEMES: &[&str] = &["udp", "pcap", "sim", "bag"];
 
 const SCENES: &[&str] = &["street", "room"];
 
@@ -100,6 +120,7 @@ pub(crate) struct SourceTable {
     recv_buffer_bytes: Option<u64>,
     multicast_group: Option<String>,
     sensor_address: Option<String>,
+    topic: Option<String>,
     mount: Option<MountTable>,
 }
 
@@ -231,7 +252,7 @@ pub(crate) fn source(
         None => {
             t.missing(format!(
                 "node `{name}` has no `source`; add one of `source = \"udp://0.0.0.0:{example}\"`, \
-                 \"pcap://capture.pcap\" or \"sim://street\""
+                 \"pcap://capture.pcap\", \"bag://drive_bag\" or \"sim://street\""
             ));
             return None;
         }
@@ -239,7 +260,9 @@ pub(crate) fn source(
     let Some((scheme, rest)) = url.split_once("://") else {
         t.error_at(
             "source",
-            format!("`source` {at} must start with udp://, pcap:// or sim://, found \"{url}\""),
+            format!(
+                "`source` {at} must start with udp://, pcap://, bag:// or sim://, found \"{url}\""
+            ),
         );
         return None;
     };
@@ -258,8 +281,9 @@ pub(crate) fn source(
     };
     match scheme {
         "udp" => {
-            wrong_scheme(t, "speed", "pcap:// and sim://");
-            wrong_scheme(t, "loop", "pcap://");
+            wrong_scheme(t, "speed", "pcap://, bag:// and sim://");
+            wrong_scheme(t, "loop", "pcap:// and bag://");
+            wrong_scheme(t, "topic", "bag://");
             wrong_scheme(t, "seconds", "sim://");
             wrong_scheme(t, "seed", "sim://");
             let parsed = SocketAddrV4::from_str(rest).ok().or_else(|| {
@@ -309,7 +333,10 @@ pub(crate) fn source(
             (udp.sensor_address, udp.sensor_port) = sensor_address(t, s.sensor_address.as_deref());
             parsed.map(|_| Source::Udp(udp))
         }
-        "pcap" | "sim" => {
+        "pcap" | "sim" | "bag" => {
+            if scheme != "bag" {
+                wrong_scheme(t, "topic", "bag://");
+            }
             wrong_scheme(t, "recv_buffer_bytes", "udp://");
             wrong_scheme(t, "multicast_group", "udp://");
             wrong_scheme(t, "sensor_address", "udp://");
@@ -318,7 +345,7 @@ pub(crate) fn source(
                 None => Some(Speed::Factor(1.0)),
                 speed => speed,
             };
-            if scheme == "pcap" {
+            if scheme == "pcap" || scheme == "bag" {
                 wrong_scheme(t, "seconds", "sim://");
                 wrong_scheme(t, "seed", "sim://");
                 let looping = t
@@ -327,17 +354,37 @@ pub(crate) fn source(
                 if rest.is_empty() {
                     t.error_at(
                         "source",
-                        format!("`source` {at} names no file after pcap://"),
+                        format!("`source` {at} names no file after {scheme}://"),
                     );
                     return None;
                 }
-                Some(Source::Pcap(PcapSource {
-                    path: t.base_dir.join(rest),
+                let path = t.base_dir.join(rest);
+                if scheme == "pcap" {
+                    return Some(Source::Pcap(PcapSource {
+                        path,
+                        speed: speed?,
+                        looping: looping?,
+                    }));
+                }
+                let topic_ok = t.expect(
+                    "topic",
+                    "a ROS topic name starting with `/`, such as \"/velodyne_packets\"",
+                    s.topic
+                        .as_deref()
+                        .is_none_or(|topic| topic.starts_with('/')),
+                );
+                Some(Source::Bag(BagSource {
+                    path,
+                    topic: topic_ok.then(|| {
+                        s.topic
+                            .clone()
+                            .unwrap_or_else(|| port.bag_topic.to_string())
+                    })?,
                     speed: speed?,
                     looping: looping?,
                 }))
             } else {
-                wrong_scheme(t, "loop", "pcap://");
+                wrong_scheme(t, "loop", "pcap:// and bag://");
                 let scene = match rest {
                     "street" => Some(SimScene::Street),
                     "room" => Some(SimScene::Room),
@@ -468,6 +515,12 @@ pub fn describe_source(source: &Source, out: &mut Vec<(&'static str, String)>) {
             out.push(("speed", speed(&c.speed)));
             out.push(("loop", c.looping.to_string()));
         }
+        Source::Bag(b) => {
+            out.push(("source", format!("bag://{}", b.path.display())));
+            out.push(("topic", b.topic.clone()));
+            out.push(("speed", speed(&b.speed)));
+            out.push(("loop", b.looping.to_string()));
+        }
         Source::Sim(s) => {
             let scene = match s.scene {
                 SimScene::Street => "street",
@@ -518,6 +571,9 @@ impl Source {
                 speed: Speed::Max,
                 ..
             }) | Source::Sim(SimSource {
+                speed: Speed::Max,
+                ..
+            }) | Source::Bag(BagSource {
                 speed: Speed::Max,
                 ..
             })

@@ -16,8 +16,8 @@ use lidarflow_velodyne::{
 
 pub use crate::sources::open_capture;
 use crate::sources::{
-    next_udp, open_udp, pacer_speed, wait_until_due, FrameDone, Next, PcapInput, Sensor, SensorRun,
-    ShmSink, SimSource, Source, DATAGRAM_BYTES,
+    next_udp, open_udp, pacer_speed, wait_until_due, BagInput, BagPackets, FrameDone, Next,
+    PcapInput, Sensor, SensorRun, ShmSink, SimSource, Source, DATAGRAM_BYTES,
 };
 use crate::udp::{any_sender_warning, UdpInput};
 use crate::Stage;
@@ -190,6 +190,7 @@ impl FrameSink for ShmSink<'_, '_> {
 enum Input {
     Udp(UdpInput),
     Pcap(Box<PcapInput>),
+    Bag(Box<BagInput>),
     Sim(Box<SimInput>),
 }
 
@@ -201,6 +202,11 @@ impl Input {
                 pcap,
                 &[DATA_PORT, POSITION_PORT],
             )?)),
+            Source::Bag(bag) => Input::Bag(Box::new(BagInput::open(
+                bag,
+                BagPackets::VelodyneScan,
+                DATA_PORT,
+            )?)),
             Source::Sim(sim) => Input::Sim(Box::new(SimInput::open(sim, params)?)),
         })
     }
@@ -209,6 +215,7 @@ impl Input {
         match self {
             Input::Udp(udp) => next_udp(udp, DATA_PORT, buf, ctx),
             Input::Pcap(pcap) => pcap.next(buf, ctx),
+            Input::Bag(bag) => bag.next(buf, ctx),
             Input::Sim(sim) => sim.next(buf, ctx),
         }
     }

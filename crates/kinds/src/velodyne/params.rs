@@ -104,6 +104,8 @@ struct VelodyneTable {
 const VELODYNE_PORT: SensorPort = SensorPort {
     number: 2368,
     optional: false,
+    // velodyne_driver's topic (ros-drivers/velodyne, `velodyne_driver/src/driver/driver.cpp`).
+    bag_topic: "/velodyne_packets",
 };
 
 const MODEL_NAMES: &[&str] = &["VLP-16", "Puck Hi-Res", "VLP-32C", "HDL-32E"];
