@@ -26,6 +26,7 @@ pub mod passthrough;
 mod read;
 pub mod record;
 pub mod ros2;
+pub mod ros2_in;
 pub mod sources;
 pub mod synthetic;
 pub mod udp;
@@ -161,6 +162,10 @@ pub static BUILTINS: &[Builtin] = &[
     Builtin {
         def: ros2::KIND,
         run: ros2::start,
+    },
+    Builtin {
+        def: ros2_in::KIND,
+        run: ros2_in::start,
     },
     Builtin {
         def: bridge::BRIDGE_OUT,

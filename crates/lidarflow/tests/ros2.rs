@@ -716,3 +716,142 @@ buffer = 32
     }
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+#[test]
+fn a_ros2_in_node_reads_the_drivers_clouds_as_a_python_publisher_sends_them() {
+    let _one = one_at_a_time();
+    let Some(python) = peer_python() else {
+        return;
+    };
+    let dir = scratch("ros2-in");
+    let port = test_port();
+    let name = format!("ros2-in-{}", std::process::id());
+    let graph = dir.join("graph.toml");
+    let connect = format!("connect = [\"tcp/127.0.0.1:{port}\"]");
+    std::fs::write(
+        &graph,
+        format!(
+            r#"name = "{name}"
+
+[nodes.velo_in]
+kind = "ros2_in"
+topic = "/velodyne_points"
+{connect}
+
+[nodes.os_in]
+kind = "ros2_in"
+topic = "/ouster/points"
+distro = "humble"
+max_points = 4096
+{connect}
+
+[nodes.rec_velo]
+kind = "record"
+input = "velo_in"
+dir = "velo"
+buffer = 16
+
+[nodes.rec_os]
+kind = "record"
+input = "os_in"
+dir = "os"
+buffer = 16
+"#
+        ),
+    )
+    .unwrap();
+    let out = dir.join("sent.json");
+    let script = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("tests/ros2_publisher.py");
+    let mut publisher = Command::new(&python)
+        .arg(&script)
+        .arg(format!("tcp/127.0.0.1:{port}"))
+        .arg(&out)
+        .stdout(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let mut stdout = std::io::BufReader::new(publisher.stdout.take().unwrap());
+    let mut line = String::new();
+    std::io::BufRead::read_line(&mut stdout, &mut line).unwrap();
+    assert_eq!(line.trim(), "ready", "the publisher did not start");
+    let report = dir.join("report.json");
+    let mut run = Command::new(LIDARFLOW)
+        .args(["run", graph.to_str().unwrap(), "--quiet", "--report"])
+        .arg(&report)
+        .spawn()
+        .unwrap();
+    assert!(publisher.wait().unwrap().success(), "the publisher failed");
+    std::thread::sleep(Duration::from_secs(2));
+    let pid = nix::unistd::Pid::from_raw(i32::try_from(run.id()).unwrap());
+    nix::sys::signal::kill(pid, nix::sys::signal::Signal::SIGTERM).unwrap();
+    assert!(
+        run.wait().unwrap().success(),
+        "the graph did not stop cleanly"
+    );
+
+    let sent: Value = serde_json::from_str(&std::fs::read_to_string(&out).unwrap()).unwrap();
+    for (layout, folder) in [("velodyne", "velo"), ("ouster", "os")] {
+        let recorded = recorded_frames(&dir.join(folder));
+        let clouds = sent[layout].as_array().unwrap();
+        assert_eq!(
+            recorded.len(),
+            clouds.len(),
+            "{layout}: every cloud is a frame"
+        );
+        for cloud in clouds {
+            let column = |k: &str| -> Vec<f64> {
+                cloud[k]
+                    .as_array()
+                    .unwrap()
+                    .iter()
+                    .map(|v| v.as_f64().unwrap())
+                    .collect()
+            };
+            let (x, y, z) = (column("x"), column("y"), column("z"));
+            let (intensity, ring) = (column("intensity"), column("ring"));
+            let times: Vec<i64> = cloud["time_ns"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .map(|v| v.as_i64().unwrap())
+                .collect();
+            // The frame starts at the earliest point (the Velodyne cloud's stamp is its
+            // last point's).
+            let earliest = *times.iter().min().unwrap();
+            let first_ns = cloud["stamp_ns"]
+                .as_u64()
+                .unwrap()
+                .saturating_add_signed(earliest);
+            let points = recorded
+                .get(&first_ns)
+                .unwrap_or_else(|| panic!("{layout}: no frame starts at {first_ns}"));
+            assert_eq!(
+                points.len(),
+                x.len(),
+                "{layout}: the empty pixels skipped, no more"
+            );
+            for (k, p) in points.iter().enumerate() {
+                assert_eq!(
+                    [p.x, p.y, p.z],
+                    [x[k] as f32, y[k] as f32, z[k] as f32],
+                    "{layout} point {k}"
+                );
+                assert_eq!(f64::from(p.intensity), intensity[k], "{layout} point {k}");
+                assert_eq!(f64::from(p.ring), ring[k], "{layout} point {k}");
+                assert_eq!(
+                    i64::from(p.time_offset_ns),
+                    times[k] - earliest,
+                    "{layout} point {k}"
+                );
+            }
+        }
+    }
+    let rep = read_report(&report);
+    let velo = stage(&rep, "velo_in");
+    assert_eq!(velo["dropped"], 1, "the skipped sequence number: {velo}");
+    assert_eq!(
+        velo["bad_packets"], 1,
+        "the message that is not a cloud: {velo}"
+    );
+    assert_eq!(stage(&rep, "os_in")["dropped"], 0);
+    std::fs::remove_dir_all(&dir).unwrap();
+}

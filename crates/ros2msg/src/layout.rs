@@ -357,32 +357,66 @@ impl FieldMap {
         }
     }
 
-    /// The point in `bytes` (one `point_step`); `None` when its coordinates are not
-    /// finite or all zero (an organised cloud's empty pixel: NaN in the Velodyne and
-    /// Ouster drivers, zeros in others). Values beyond a field of lidarflow's saturate.
-    pub fn point(&self, bytes: &[u8]) -> Option<Point> {
+    /// The time of the point in `bytes` after the header stamp, ns (0 without a time
+    /// field; negative before the stamp, as the Velodyne driver's default stamp, the
+    /// scan's last packet, puts most points).
+    pub fn time_ns(&self, bytes: &[u8]) -> i64 {
+        match self.time {
+            Some(TimeSlot::Ns(s)) => self.value(bytes, s) as i64,
+            Some(TimeSlot::Seconds(s)) => (self.value(bytes, s) * 1e9).round() as i64,
+            None => 0,
+        }
+    }
+
+    /// The point in `bytes` (one `point_step`), its time offset counted from `base_ns`
+    /// after the header stamp; `None` when its coordinates are not finite or all zero
+    /// (an organised cloud's empty pixel: NaN in the Velodyne and Ouster drivers, zeros
+    /// in others). Values beyond a field of lidarflow's saturate.
+    pub fn point_after(&self, bytes: &[u8], base_ns: i64) -> Option<Point> {
         let [x, y, z] = self.xyz.map(|s| self.value(bytes, s) as f32);
         if !(x.is_finite() && y.is_finite() && z.is_finite()) || (x, y, z) == (0.0, 0.0, 0.0) {
             return None;
         }
         let get = |slot: Option<Slot>| slot.map_or(0.0, |s| self.value(bytes, s));
-        let time_offset_ns = match self.time {
-            Some(TimeSlot::Ns(s)) => self.value(bytes, s),
-            Some(TimeSlot::Seconds(s)) => (self.value(bytes, s) * 1e9).round(),
-            None => 0.0,
-        };
+        let offset_ns = self.time_ns(bytes).saturating_sub(base_ns);
         Some(Point {
             x,
             y,
             z,
             intensity: get(self.intensity).round() as u16,
             ring: get(self.ring) as u8,
-            time_offset_ns: time_offset_ns as u32,
+            time_offset_ns: offset_ns.clamp(0, i64::from(u32::MAX)) as u32,
             cluster: get(self.cluster) as u16,
             label: get(self.label) as u8,
             ..Point::default()
         })
     }
+
+    /// [`point_after`](Self::point_after) the header stamp.
+    pub fn point(&self, bytes: &[u8]) -> Option<Point> {
+        self.point_after(bytes, 0)
+    }
+
+    /// Bytes per point.
+    pub fn point_step(&self) -> usize {
+        self.step
+    }
+}
+
+/// Checks that `cloud`'s data holds `width * height` points of its step.
+pub fn check_length(cloud: &PointCloud2<'_>) -> Result<(), LayoutError> {
+    let points = u64::from(cloud.width) * u64::from(cloud.height);
+    let step = u64::from(cloud.point_step);
+    // Checked: width and height are the sender's to claim (the fuzzer found 2^32 x 2^32
+    // points overflowing the byte count).
+    if step == 0 || points.checked_mul(step) != Some(cloud.data.len() as u64) {
+        return Err(LayoutError::Length {
+            len: cloud.data.len(),
+            points,
+            step: cloud.point_step,
+        });
+    }
+    Ok(())
 }
 
 /// The points of any PointCloud2 whose x, y, z are float32 or float64, its other fields
@@ -390,16 +424,7 @@ impl FieldMap {
 /// data length do not add up.
 pub fn read_points(cloud: &PointCloud2<'_>) -> Result<Vec<Point>, LayoutError> {
     let map = FieldMap::of(cloud)?;
-    let points = u64::from(cloud.width) * u64::from(cloud.height);
-    // Checked: width and height are the sender's to claim (the fuzzer found 2^32 x 2^32
-    // points overflowing the byte count).
-    if map.step == 0 || points.checked_mul(map.step as u64) != Some(cloud.data.len() as u64) {
-        return Err(LayoutError::Length {
-            len: cloud.data.len(),
-            points,
-            step: cloud.point_step,
-        });
-    }
+    check_length(cloud)?;
     Ok(cloud
         .data
         .chunks_exact(map.step)

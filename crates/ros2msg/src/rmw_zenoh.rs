@@ -151,7 +151,29 @@ impl NodeIdentity {
         ty: &MessageType,
         qos: &Qos,
     ) -> String {
-        let mut token = self.token(entity_id, "MP");
+        self.topic_token(entity_id, "MP", topic, ty, qos)
+    }
+
+    /// A subscription's token: as a publisher's, with entity `MS`.
+    pub fn subscription_token(
+        &self,
+        entity_id: u32,
+        topic: &str,
+        ty: &MessageType,
+        qos: &Qos,
+    ) -> String {
+        self.topic_token(entity_id, "MS", topic, ty, qos)
+    }
+
+    fn topic_token(
+        &self,
+        entity_id: u32,
+        entity: &str,
+        topic: &str,
+        ty: &MessageType,
+        qos: &Qos,
+    ) -> String {
+        let mut token = self.token(entity_id, entity);
         let _ = write!(
             token,
             "/{}/{}/{}/{}",

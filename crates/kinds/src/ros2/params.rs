@@ -174,7 +174,7 @@ pub fn names_another_computer(locator: &str) -> bool {
 /// A ROS name at `path`: absolute (`/a/b`), letters, digits, `_` and `/`, no `//`, not
 /// ending in `/` (a namespace may be just `/`); `None` when not written or wrong
 /// (reported).
-fn ros_name(
+pub(crate) fn ros_name(
     t: &mut Check<'_, '_, '_, '_>,
     path: &str,
     value: Option<String>,
@@ -201,7 +201,7 @@ fn ros_name(
 
 /// A frame id or ROS node name at `path`: letters, digits and `_` (a frame id also `/`,
 /// a node name not starting with a digit); `None` when not written or wrong (reported).
-fn token(
+pub(crate) fn token(
     t: &mut Check<'_, '_, '_, '_>,
     path: &str,
     value: Option<String>,

@@ -1,0 +1,249 @@
+//! `ros2_in`: subscribe to a `sensor_msgs/msg/PointCloud2` topic the way an rmw_zenoh
+//! node does, so a robot that already runs a ROS 2 lidar driver feeds lidarflow's
+//! stages with it. Each cloud becomes one frame: its points taken by field name (any of
+//! the layouts the `ros2` sink writes, and any cloud with float x, y, z; empty pixels of
+//! an organised cloud skipped), its stamp and point times kept (a cloud stamped after
+//! its first point, as the Velodyne driver's default, gets its frame's first point
+//! time from its earliest point). Clouds of any distribution are received (the key's
+//! hash segment is a wildcard); the subscription's liveliness token, in `distro`'s
+//! form, lets `ros2 topic info` list it. A gap in a publisher's sequence numbers is
+//! counted as dropped frames; a message that is not a readable cloud as a bad packet.
+//!
+//! Zenoh hands each message over in a buffer of its own, and the cloud's field list is
+//! read into a small vector: two allocations per cloud, none per point.
+
+mod params;
+pub use params::*;
+
+use std::time::Duration;
+
+use anyhow::anyhow;
+use lidarflow_node::{BoxError, Context, Frames, Produced, Source, WAKE_CHECK};
+use lidarflow_profile::clock::monotonic_ns;
+use lidarflow_ros2msg::layout::{check_length, FieldMap};
+use lidarflow_ros2msg::rmw_zenoh::{
+    Attachment, Durability, NodeIdentity, Qos, Reliability, POINT_CLOUD2,
+};
+use zenoh::handlers::{RingChannel, RingChannelHandler};
+use zenoh::sample::Sample;
+use zenoh::Wait;
+
+use crate::bridge::open_session;
+use crate::Stage;
+
+/// Clouds queued between Zenoh's receive thread and the node; older ones are dropped
+/// (and counted through the sequence gap) when the graph falls behind.
+const RECEIVE_QUEUE: usize = 4;
+
+/// The history depth the subscription advertises (rclcpp's customary `QoS(10)`).
+const HISTORY_DEPTH: u32 = 10;
+
+/// A `ros2_in` source: its session is opened at the first call, once its consumers are
+/// connected.
+pub struct Ros2In<'g> {
+    params: &'g Ros2InParams,
+    link: Option<Subscription>,
+}
+
+/// The open session, subscription, tokens and the publisher last heard from.
+struct Subscription {
+    _session: zenoh::Session,
+    subscriber: zenoh::pubsub::Subscriber<RingChannelHandler<Sample>>,
+    _tokens: [zenoh::liveliness::LivelinessToken; 2],
+    key: String,
+    /// The last publisher's GID and sequence number.
+    last: Option<([u8; 16], i64)>,
+    failed_receives: u32,
+}
+
+impl<'g> Ros2In<'g> {
+    /// The source of a node with `params`.
+    pub fn new(params: &'g Ros2InParams) -> Self {
+        Self { params, link: None }
+    }
+}
+
+fn declare_token(
+    session: &zenoh::Session,
+    key: String,
+) -> anyhow::Result<zenoh::liveliness::LivelinessToken> {
+    session
+        .liveliness()
+        .declare_token(key.clone())
+        .wait()
+        .map_err(|e| anyhow!("cannot declare the liveliness token `{key}`: {e}"))
+}
+
+impl Subscription {
+    fn open(ctx: &Context, params: &Ros2InParams) -> anyhow::Result<Self> {
+        let session = open_session(&params.endpoint)?;
+        let topic = params.topic.trim_start_matches('/');
+        let key = format!("{}/{topic}/{}/*", params.domain_id, POINT_CLOUD2.dds_name);
+        let subscriber = session
+            .declare_subscriber(key.clone())
+            .with(RingChannel::new(RECEIVE_QUEUE))
+            .wait()
+            .map_err(|e| anyhow!("cannot subscribe to `{key}`: {e}"))?;
+        let identity = NodeIdentity {
+            domain_id: params.domain_id,
+            zid: session.zid().to_string(),
+            node_id: 0,
+            namespace: params.namespace.clone(),
+            name: params.node_name.clone(),
+        };
+        let qos = Qos {
+            reliability: Reliability::Reliable,
+            durability: Durability::Volatile,
+            depth: HISTORY_DEPTH,
+        };
+        let ty = params.distro.message_type(POINT_CLOUD2);
+        let tokens = [
+            declare_token(&session, identity.node_token())?,
+            declare_token(
+                &session,
+                identity.subscription_token(1, &params.topic, &ty, &qos),
+            )?,
+        ];
+        tracing::info!(
+            "[{}] ROS 2 node {} subscribed to {} ({}; connect {:?}, listen {:?})",
+            ctx.name(),
+            params.node_name,
+            params.topic,
+            POINT_CLOUD2.name,
+            params.endpoint.connect,
+            params.endpoint.listen
+        );
+        Ok(Self {
+            _session: session,
+            subscriber,
+            _tokens: tokens,
+            key,
+            last: None,
+            failed_receives: 0,
+        })
+    }
+
+    /// Counts the clouds a publisher sent that never arrived, from its attachment.
+    fn count_gap(&mut self, ctx: &mut Context, sample: &Sample) {
+        let Some(attachment) = sample.attachment() else {
+            return;
+        };
+        let Ok(a) = Attachment::decode(&attachment.to_bytes()) else {
+            return;
+        };
+        if let Some((gid, last)) = self.last {
+            if gid == a.source_gid && a.sequence_number > last + 1 {
+                ctx.recorder
+                    .dropped(u64::try_from(a.sequence_number - last - 1).unwrap_or(0));
+            }
+        }
+        self.last = Some((a.source_gid, a.sequence_number));
+    }
+
+    /// Publishes one cloud as a frame.
+    fn handle(&mut self, ctx: &mut Context, frames: &mut Frames<'_>, sample: &Sample) {
+        let received_ns = monotonic_ns();
+        self.count_gap(ctx, sample);
+        let bytes = sample.payload().to_bytes();
+        let cloud = match lidarflow_ros2msg::decode_point_cloud(&bytes) {
+            Ok(cloud) => cloud,
+            Err(e) => {
+                ctx.recorder.bad_packets(1);
+                ctx.log_limited(&format_args!("refused a message on {}: {e}", self.key));
+                return;
+            }
+        };
+        let map = match FieldMap::of(&cloud).and_then(|map| check_length(&cloud).map(|()| map)) {
+            Ok(map) => map,
+            Err(e) => {
+                ctx.recorder.bad_packets(1);
+                ctx.log_limited(&format_args!("refused a cloud: {e}"));
+                return;
+            }
+        };
+        let step = map.point_step();
+        // The earliest point: the frame's first point time (the header stamp may be
+        // a later packet's).
+        let times = cloud
+            .data
+            .chunks_exact(step)
+            .filter(|b| map.point(b).is_some())
+            .map(|b| map.time_ns(b));
+        let (min_ns, max_ns) =
+            times.fold((i64::MAX, i64::MIN), |(lo, hi), t| (lo.min(t), hi.max(t)));
+        let base_ns = if min_ns == i64::MAX { 0 } else { min_ns };
+        let spare = frames.spare_mut();
+        let (mut written, mut beyond) = (0usize, 0usize);
+        for b in cloud.data.chunks_exact(step) {
+            let Some(p) = map.point_after(b, base_ns) else {
+                continue;
+            };
+            match spare.get_mut(written) {
+                Some(slot) => {
+                    *slot = p;
+                    written += 1;
+                }
+                None => beyond += 1,
+            }
+        }
+        if beyond > 0 {
+            ctx.frame_failed(&format_args!(
+                "a cloud on {} has {} points, more than this node's max_points ({}); \
+                 raise max_points",
+                self.key,
+                written + beyond,
+                frames.max_points()
+            ));
+            frames.discard();
+            return;
+        }
+        frames.commit(written);
+        let stamp_ns = cloud.header.stamp.to_ns();
+        let first_point_ns = stamp_ns.saturating_add_signed(base_ns);
+        let header = frames.header_mut();
+        header.first_point_ns = first_point_ns;
+        header.last_point_ns =
+            first_point_ns.saturating_add_signed(max_ns.max(base_ns).saturating_sub(base_ns));
+        frames.send(ctx, received_ns);
+    }
+}
+
+impl Source for Ros2In<'_> {
+    /// Publishes the next cloud (waiting up to the next stats, at most the SDK's
+    /// wake-up check).
+    fn produce(
+        &mut self,
+        ctx: &mut Context,
+        frames: &mut Frames<'_>,
+    ) -> Result<Produced, BoxError> {
+        let link = match &mut self.link {
+            Some(link) => link,
+            None => self.link.insert(Subscription::open(ctx, self.params)?),
+        };
+        let nap = ctx
+            .until_tick(monotonic_ns())
+            .min(Duration::from_millis(50))
+            .clamp(Duration::from_millis(1), WAKE_CHECK);
+        match link.subscriber.recv_timeout(nap) {
+            Ok(Some(sample)) => {
+                link.failed_receives = 0;
+                link.handle(ctx, frames, &sample);
+            }
+            Ok(None) => {}
+            Err(e) => {
+                link.failed_receives += 1;
+                if link.failed_receives > 3 {
+                    let key = &link.key;
+                    return Err(anyhow!("the Zenoh subscription to `{key}` broke: {e}").into());
+                }
+            }
+        }
+        Ok(Produced::Continue)
+    }
+}
+
+/// Runs a `ros2_in` node (its registry entry).
+pub(crate) fn start(stage: &mut Stage<'_>) -> anyhow::Result<()> {
+    let source = Ros2In::new(stage.params::<Ros2InParams>()?);
+    Ok(lidarflow_node::run_source(stage.as_mut(), source)?)
+}
