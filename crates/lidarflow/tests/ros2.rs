@@ -855,3 +855,142 @@ buffer = 16
     assert_eq!(stage(&rep, "os_in")["dropped"], 0);
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+/// Two network namespaces joined by a veth pair: two computers on one link, `a` at
+/// 10.77.N.1 and `b` at 10.77.N.2; removed when dropped.
+struct TwoHosts {
+    a: String,
+    b: String,
+    a_ip: String,
+}
+
+impl TwoHosts {
+    /// The pair, or `None` after saying the test skipped (or failing it) when this
+    /// user cannot make namespaces (`ip netns` needs root).
+    fn new() -> Option<Self> {
+        let id = std::process::id() % 250;
+        let (a, b) = (format!("lf{id}a"), format!("lf{id}b"));
+        let ip = |args: &[&str]| {
+            Command::new("ip")
+                .args(args)
+                .stderr(Stdio::null())
+                .status()
+                .is_ok_and(|s| s.success())
+        };
+        let _ = ip(&["netns", "del", &a]);
+        let _ = ip(&["netns", "del", &b]);
+        let (va, vb) = (format!("{a}v"), format!("{b}v"));
+        let (a_ip, b_ip) = (format!("10.77.{id}.1"), format!("10.77.{id}.2"));
+        let ok = ip(&["netns", "add", &a])
+            && ip(&["netns", "add", &b])
+            && ip(&["link", "add", &va, "type", "veth", "peer", "name", &vb])
+            && ip(&["link", "set", &va, "netns", &a])
+            && ip(&["link", "set", &vb, "netns", &b])
+            && ip(&["-n", &a, "addr", "add", &format!("{a_ip}/24"), "dev", &va])
+            && ip(&["-n", &b, "addr", "add", &format!("{b_ip}/24"), "dev", &vb])
+            && [(&a, &va), (&b, &vb)].iter().all(|(ns, dev)| {
+                ip(&["-n", ns, "link", "set", "lo", "up"])
+                    && ip(&["-n", ns, "link", "set", dev, "up"])
+            });
+        let hosts = Self { a, b, a_ip };
+        if !ok {
+            skip_or_fail(
+                "cannot make two network namespaces (`ip netns add` needs root and iproute2)",
+            );
+            return None;
+        }
+        Some(hosts)
+    }
+
+    /// `program args` run on host `ns`.
+    fn command(ns: &str, program: &std::path::Path) -> Command {
+        let mut c = Command::new("ip");
+        c.args(["netns", "exec", ns]).arg(program);
+        c
+    }
+}
+
+impl Drop for TwoHosts {
+    fn drop(&mut self) {
+        for ns in [&self.a, &self.b] {
+            let _ = Command::new("ip").args(["netns", "del", ns]).status();
+        }
+    }
+}
+
+#[test]
+fn a_ros2_node_on_another_computer_reaches_subscribers_through_their_router_as_a_client() {
+    let _one = one_at_a_time();
+    let Some(python) = peer_python() else {
+        return;
+    };
+    let Some(hosts) = TwoHosts::new() else {
+        return;
+    };
+    let dir = scratch("ros2-two-hosts");
+    let graph = dir.join("graph.toml");
+    let router = format!("tcp/{}:7447", hosts.a_ip);
+    std::fs::write(
+        &graph,
+        format!(
+            "name = \"ros2-two-hosts-{}\"\n\n[nodes.lidar]\nkind = \"velodyne\"\nmodel = \"VLP-16\"\n\
+             source = \"sim://street\"\nseconds = 3\n\n[nodes.ros]\nkind = \"ros2\"\ninput = \"lidar\"\n\
+             connect = [\"{router}\"]\n",
+            std::process::id()
+        ),
+    )
+    .unwrap();
+    // No `mode`: a router on another computer makes the node its client.
+    let check = Command::new(LIDARFLOW)
+        .arg("check")
+        .arg(&graph)
+        .output()
+        .unwrap();
+    let said = String::from_utf8_lossy(&check.stdout);
+    assert!(said.contains("mode = client"), "{said}");
+
+    // The ROS 2 computer: rmw_zenohd's router and an rmw_zenoh node's subscriber.
+    let out = dir.join("router.json");
+    let script = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("tests/ros2_router.py");
+    let mut ros = TwoHosts::command(&hosts.a, &python)
+        .arg(&script)
+        .arg("7447")
+        .arg(&out)
+        .arg("14")
+        .stdout(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let mut stdout = std::io::BufReader::new(ros.stdout.take().unwrap());
+    let mut line = String::new();
+    std::io::BufRead::read_line(&mut stdout, &mut line).unwrap();
+    assert_eq!(line.trim(), "ready", "the router did not start");
+    // The robot computer: the graph.
+    let report = dir.join("report.json");
+    let status = TwoHosts::command(&hosts.b, std::path::Path::new(LIDARFLOW))
+        .args(["run", graph.to_str().unwrap(), "--quiet", "--report"])
+        .arg(&report)
+        .status()
+        .unwrap();
+    assert!(status.success());
+    assert!(ros.wait().unwrap().success(), "the router side failed");
+    let seen: Value = serde_json::from_str(&std::fs::read_to_string(&out).unwrap()).unwrap();
+    let frames = stage(&read_report(&report), "ros")["frames_out"]
+        .as_u64()
+        .unwrap();
+    let clouds = seen["clouds"].as_u64().unwrap();
+    assert!(frames >= 20, "{frames} frames");
+    assert!(
+        clouds * 2 >= frames && clouds <= frames,
+        "{clouds} of {frames} clouds crossed the router"
+    );
+    let tokens = seen["tokens"].as_array().unwrap();
+    assert!(
+        tokens.iter().any(|t| t
+            .as_str()
+            .unwrap()
+            .contains("/MP/%/%/ros/%lidarflow%points/")),
+        "the publisher's token crossed too: {tokens:?}"
+    );
+    drop(hosts);
+    std::fs::remove_dir_all(&dir).unwrap();
+}

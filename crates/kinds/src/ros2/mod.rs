@@ -244,9 +244,11 @@ impl Ros2 {
         if let (ZenohMode::Peer, Some(router)) = (params.endpoint.mode, remote) {
             tracing::warn!(
                 "[{}] `mode = \"peer\"` with a router on another computer ({router}): \
-                 rmw_zenoh's router does not forward a peer's data, so subscribers behind it \
-                 may see the topics but get no message; remove `mode` (a client of a remote \
-                 router is the default) or set `mode = \"client\"`",
+                 rmw_zenoh's maintainers advise client mode there (the router tells a peer \
+                 its subscribers' localhost addresses, which it cannot reach, and whether it \
+                 then forwards the peer's data depends on its version and config); remove \
+                 `mode` (a client of a remote router is the default) or set \
+                 `mode = \"client\"`",
                 stage.node.name
             );
         }
