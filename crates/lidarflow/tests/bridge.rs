@@ -11,81 +11,17 @@
 
 use std::collections::BTreeMap;
 use std::path::Path;
-use std::process::{Child, Command, Output, Stdio};
+use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
 use nix::sys::signal::{kill, Signal};
 use nix::unistd::Pid;
 
 mod common;
-use common::{read_report, scratch, skip_or_fail, stage, wait_for_node, LIDARFLOW};
-
-/// Two network namespaces and the veth pair between them, removed on drop.
-struct Namespaces {
-    sender: String,
-    receiver: String,
-}
+use common::{read_report, scratch, skip_or_fail, stage, wait_for_node, Namespaces, LIDARFLOW};
 
 const SENDER_IP: &str = "10.231.0.1";
 const RECEIVER_IP: &str = "10.231.0.2";
-
-fn ip(args: &[&str]) -> Result<(), String> {
-    let out: Output = Command::new("ip")
-        .args(args)
-        .output()
-        .map_err(|e| format!("cannot run `ip`: {e}"))?;
-    if out.status.success() {
-        Ok(())
-    } else {
-        Err(format!(
-            "`ip {}` failed: {}",
-            args.join(" "),
-            String::from_utf8_lossy(&out.stderr).trim()
-        ))
-    }
-}
-
-impl Namespaces {
-    fn create() -> Result<Self, String> {
-        let pid = std::process::id();
-        let ns = Self {
-            sender: format!("lf-send-{pid}"),
-            receiver: format!("lf-recv-{pid}"),
-        };
-        // Interface names are at most 15 characters.
-        let (a, b) = (
-            format!("lfs{}", pid % 100_000),
-            format!("lfr{}", pid % 100_000),
-        );
-        ip(&["netns", "add", &ns.sender])?;
-        ip(&["netns", "add", &ns.receiver])?;
-        ip(&["link", "add", &a, "type", "veth", "peer", "name", &b])?;
-        ip(&["link", "set", &a, "netns", &ns.sender])?;
-        ip(&["link", "set", &b, "netns", &ns.receiver])?;
-        for (space, dev, addr) in [(&ns.sender, &a, SENDER_IP), (&ns.receiver, &b, RECEIVER_IP)] {
-            ip(&[
-                "-n",
-                space,
-                "addr",
-                "add",
-                &format!("{addr}/30"),
-                "dev",
-                dev,
-            ])?;
-            ip(&["-n", space, "link", "set", dev, "up"])?;
-            ip(&["-n", space, "link", "set", "lo", "up"])?;
-        }
-        Ok(ns)
-    }
-}
-
-impl Drop for Namespaces {
-    fn drop(&mut self) {
-        // Deleting a namespace deletes the veth end inside it, and with it the pair.
-        let _ = ip(&["netns", "del", &self.sender]);
-        let _ = ip(&["netns", "del", &self.receiver]);
-    }
-}
 
 /// `lidarflow run GRAPH`, inside `netns` if given.
 fn run_in(netns: Option<&str>, graph: &Path, report: &Path) -> Child {
@@ -187,7 +123,7 @@ fn frames_cross_between_two_graphs_in_two_network_namespaces() {
     let created = if forced {
         Err("LIDARFLOW_TEST_LOOPBACK is set".to_string())
     } else {
-        Namespaces::create()
+        Namespaces::create(["send", "recv"], [SENDER_IP, RECEIVER_IP])
     };
     let namespaces = match created {
         Ok(ns) => Some(ns),
@@ -264,7 +200,7 @@ buffer = 64
     let ns = |f: fn(&Namespaces) -> &str| namespaces.as_ref().map(f);
 
     // The receiver listens first; the sender connects at start.
-    let recv = run_in(ns(|n| &n.receiver), &recv_graph, &recv_report);
+    let recv = run_in(ns(|n| &n.b), &recv_graph, &recv_report);
     let in_pid = wait_for_node(&recv_graph, "in");
     wait_until(
         "bridge_in to listen on its port",
@@ -275,7 +211,7 @@ buffer = 64
                 .any(|(state, _)| state == "0A")
         },
     );
-    let mut send = run_in(ns(|n| &n.sender), &send_graph, &send_report);
+    let mut send = run_in(ns(|n| &n.a), &send_graph, &send_report);
 
     // Once frames flow, stall the receiver while the sender publishes 30 more (1.5 s at
     // 20 Hz): its 4-frame queue overflows, and the link must count what it lost.

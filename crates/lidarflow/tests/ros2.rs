@@ -19,7 +19,7 @@ use lidarflow_ros2msg::rmw_zenoh::{topic_key_expr, POINT_CLOUD2, POSE_STAMPED, T
 use serde_json::Value;
 
 mod common;
-use common::{read_report, scratch, skip_or_fail, stage, test_port, LIDARFLOW};
+use common::{read_report, scratch, skip_or_fail, stage, test_port, Namespaces, LIDARFLOW};
 
 /// One test at a time: each runs a graph and a Python peer, and the first asserts that
 /// no cloud is lost once subscribed, which a second graph's load on a 2-core machine
@@ -856,80 +856,27 @@ buffer = 16
     std::fs::remove_dir_all(&dir).unwrap();
 }
 
-/// Two network namespaces joined by a veth pair: two computers on one link, `a` at
-/// 10.77.N.1 and `b` at 10.77.N.2; removed when dropped.
-struct TwoHosts {
-    a: String,
-    b: String,
-    a_ip: String,
-}
-
-impl TwoHosts {
-    /// The pair, or `None` after saying the test skipped (or failing it) when this
-    /// user cannot make namespaces (`ip netns` needs root).
-    fn new() -> Option<Self> {
-        let id = std::process::id() % 250;
-        let (a, b) = (format!("lf{id}a"), format!("lf{id}b"));
-        let ip = |args: &[&str]| {
-            Command::new("ip")
-                .args(args)
-                .stderr(Stdio::null())
-                .status()
-                .is_ok_and(|s| s.success())
-        };
-        let _ = ip(&["netns", "del", &a]);
-        let _ = ip(&["netns", "del", &b]);
-        let (va, vb) = (format!("{a}v"), format!("{b}v"));
-        let (a_ip, b_ip) = (format!("10.77.{id}.1"), format!("10.77.{id}.2"));
-        let ok = ip(&["netns", "add", &a])
-            && ip(&["netns", "add", &b])
-            && ip(&["link", "add", &va, "type", "veth", "peer", "name", &vb])
-            && ip(&["link", "set", &va, "netns", &a])
-            && ip(&["link", "set", &vb, "netns", &b])
-            && ip(&["-n", &a, "addr", "add", &format!("{a_ip}/24"), "dev", &va])
-            && ip(&["-n", &b, "addr", "add", &format!("{b_ip}/24"), "dev", &vb])
-            && [(&a, &va), (&b, &vb)].iter().all(|(ns, dev)| {
-                ip(&["-n", ns, "link", "set", "lo", "up"])
-                    && ip(&["-n", ns, "link", "set", dev, "up"])
-            });
-        let hosts = Self { a, b, a_ip };
-        if !ok {
-            skip_or_fail(
-                "cannot make two network namespaces (`ip netns add` needs root and iproute2)",
-            );
-            return None;
-        }
-        Some(hosts)
-    }
-
-    /// `program args` run on host `ns`.
-    fn command(ns: &str, program: &std::path::Path) -> Command {
-        let mut c = Command::new("ip");
-        c.args(["netns", "exec", ns]).arg(program);
-        c
-    }
-}
-
-impl Drop for TwoHosts {
-    fn drop(&mut self) {
-        for ns in [&self.a, &self.b] {
-            let _ = Command::new("ip").args(["netns", "del", ns]).status();
-        }
-    }
-}
-
 #[test]
 fn a_ros2_node_on_another_computer_reaches_subscribers_through_their_router_as_a_client() {
     let _one = one_at_a_time();
     let Some(python) = peer_python() else {
         return;
     };
-    let Some(hosts) = TwoHosts::new() else {
-        return;
+    // Two computers: the ROS 2 one (a) and the robot (b).
+    let (ros_ip, robot_ip) = ("10.232.0.1", "10.232.0.2");
+    let hosts = match Namespaces::create(["ros", "bot"], [ros_ip, robot_ip]) {
+        Ok(hosts) => hosts,
+        Err(why) => {
+            skip_or_fail(&format!(
+                "cannot create two network namespaces ({why}; run as root, ./test.sh \
+                 installs iproute2's `ip`)"
+            ));
+            return;
+        }
     };
     let dir = scratch("ros2-two-hosts");
     let graph = dir.join("graph.toml");
-    let router = format!("tcp/{}:7447", hosts.a_ip);
+    let router = format!("tcp/{ros_ip}:7447");
     std::fs::write(
         &graph,
         format!(
@@ -952,7 +899,7 @@ fn a_ros2_node_on_another_computer_reaches_subscribers_through_their_router_as_a
     // The ROS 2 computer: rmw_zenohd's router and an rmw_zenoh node's subscriber.
     let out = dir.join("router.json");
     let script = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("tests/ros2_router.py");
-    let mut ros = TwoHosts::command(&hosts.a, &python)
+    let mut ros = Namespaces::command(&hosts.a, &python)
         .arg(&script)
         .arg("7447")
         .arg(&out)
@@ -966,7 +913,7 @@ fn a_ros2_node_on_another_computer_reaches_subscribers_through_their_router_as_a
     assert_eq!(line.trim(), "ready", "the router did not start");
     // The robot computer: the graph.
     let report = dir.join("report.json");
-    let status = TwoHosts::command(&hosts.b, std::path::Path::new(LIDARFLOW))
+    let status = Namespaces::command(&hosts.b, std::path::Path::new(LIDARFLOW))
         .args(["run", graph.to_str().unwrap(), "--quiet", "--report"])
         .arg(&report)
         .status()

@@ -289,3 +289,78 @@ pub fn stacks(pid: u32) -> String {
     }
     text
 }
+
+/// Two network namespaces (two "computers") and the veth pair between them, each end
+/// with its address (a /24); removed on drop. Needs root and iproute2's `ip`.
+pub struct Namespaces {
+    /// The first host's namespace.
+    pub a: String,
+    /// The second host's namespace.
+    pub b: String,
+}
+
+fn ip(args: &[&str]) -> Result<(), String> {
+    let out: Output = Command::new("ip")
+        .args(args)
+        .output()
+        .map_err(|e| format!("cannot run `ip`: {e}"))?;
+    if out.status.success() {
+        Ok(())
+    } else {
+        Err(format!(
+            "`ip {}` failed: {}",
+            args.join(" "),
+            String::from_utf8_lossy(&out.stderr).trim()
+        ))
+    }
+}
+
+impl Namespaces {
+    /// `lf-<tag>-<pid>` for each of `tags`, at `ips`.
+    pub fn create(tags: [&str; 2], ips: [&str; 2]) -> Result<Self, String> {
+        let pid = std::process::id();
+        let ns = Self {
+            a: format!("lf-{}-{pid}", tags[0]),
+            b: format!("lf-{}-{pid}", tags[1]),
+        };
+        // Interface names are at most 15 characters.
+        let (va, vb) = (
+            format!("lf{}{}", &tags[0][..1], pid % 100_000),
+            format!("lf{}{}", &tags[1][..1], pid % 100_000),
+        );
+        ip(&["netns", "add", &ns.a])?;
+        ip(&["netns", "add", &ns.b])?;
+        ip(&["link", "add", &va, "type", "veth", "peer", "name", &vb])?;
+        ip(&["link", "set", &va, "netns", &ns.a])?;
+        ip(&["link", "set", &vb, "netns", &ns.b])?;
+        for (space, dev, addr) in [(&ns.a, &va, ips[0]), (&ns.b, &vb, ips[1])] {
+            ip(&[
+                "-n",
+                space,
+                "addr",
+                "add",
+                &format!("{addr}/24"),
+                "dev",
+                dev,
+            ])?;
+            ip(&["-n", space, "link", "set", dev, "up"])?;
+            ip(&["-n", space, "link", "set", "lo", "up"])?;
+        }
+        Ok(ns)
+    }
+
+    /// `program` to run inside namespace `ns`.
+    pub fn command(ns: &str, program: &Path) -> Command {
+        let mut c = Command::new("ip");
+        c.args(["netns", "exec", ns]).arg(program);
+        c
+    }
+}
+
+impl Drop for Namespaces {
+    fn drop(&mut self) {
+        // Deleting a namespace deletes the veth end inside it, and with it the pair.
+        let _ = ip(&["netns", "del", &self.a]);
+        let _ = ip(&["netns", "del", &self.b]);
+    }
+}
