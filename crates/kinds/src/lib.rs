@@ -11,6 +11,7 @@
 //! and `udp.rs` are the packet inputs the two sensor kinds (`velodyne`, `ouster`) share;
 //! `read.rs` the value readers several kinds' tables share.
 
+pub mod bag;
 pub mod bridge;
 pub mod cluster;
 pub mod exec;
@@ -150,6 +151,10 @@ pub static BUILTINS: &[Builtin] = &[
     Builtin {
         def: file::KIND,
         run: file::start,
+    },
+    Builtin {
+        def: bag::KIND,
+        run: bag::start,
     },
     Builtin {
         def: foxglove::KIND,

@@ -285,3 +285,95 @@ fn velodyne_and_ouster_bags_give_back_every_packet_of_their_capture() {
     assert!(e.to_string().contains("no .db3 or .mcap"), "{e}");
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+#[test]
+fn a_bag_node_plays_a_bags_pointcloud2_topic_point_for_point() {
+    let Some(python) = writer_python() else {
+        return;
+    };
+    let dir = scratch("rosbag-clouds");
+    let script = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("tests/rosbag_writer.py");
+    let status = Command::new(&python)
+        .arg(&script)
+        .arg("--clouds")
+        .arg(&dir)
+        .status()
+        .unwrap();
+    assert!(status.success(), "rosbags failed");
+    let sent: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("clouds.json")).unwrap()).unwrap();
+    let sent = sent.as_array().unwrap();
+    for storage in ["db3", "mcap"] {
+        let graph = dir.join(format!("{storage}.toml"));
+        std::fs::write(
+            &graph,
+            format!(
+                "name = \"rosbag-clouds-{storage}-{}\"\n\n[nodes.bag]\nkind = \"bag\"\n\
+                 path = \"{storage}\"\ntopic = \"/ouster/points\"\nspeed = \"max\"\n\n\
+                 [nodes.rec]\nkind = \"record\"\ninput = \"bag\"\ndir = \"{storage}-frames\"\n",
+                std::process::id()
+            ),
+        )
+        .unwrap();
+        let run = Command::new(LIDARFLOW)
+            .args(["run", graph.to_str().unwrap(), "--quiet"])
+            .output()
+            .unwrap();
+        assert!(
+            run.status.success(),
+            "{storage}: {}",
+            String::from_utf8_lossy(&run.stderr)
+        );
+        let mut frames: Vec<lidarflow_files::pcd::PcdCloud> =
+            std::fs::read_dir(dir.join(format!("{storage}-frames")))
+                .unwrap()
+                .map(|e| {
+                    lidarflow_files::pcd::decode(&std::fs::read(e.unwrap().path()).unwrap())
+                        .unwrap()
+                })
+                .collect();
+        frames.sort_by_key(|f| f.first_point_ns);
+        assert_eq!(frames.len(), sent.len(), "{storage}: one frame per cloud");
+        for (frame, cloud) in frames.iter().zip(sent) {
+            assert_eq!(
+                frame.first_point_ns,
+                cloud["stamp_ns"].as_u64(),
+                "{storage}"
+            );
+            let col = |k: &str| -> Vec<f64> {
+                cloud[k]
+                    .as_array()
+                    .unwrap()
+                    .iter()
+                    .map(|v| v.as_f64().unwrap())
+                    .collect()
+            };
+            let (x, y, z, intensity, ring, t) = (
+                col("x"),
+                col("y"),
+                col("z"),
+                col("intensity"),
+                col("ring"),
+                col("t"),
+            );
+            assert_eq!(
+                frame.points.len(),
+                x.len(),
+                "{storage}: the NaN pixels skipped"
+            );
+            for (k, p) in frame.points.iter().enumerate() {
+                assert_eq!([p.x, p.y, p.z], [x[k] as f32, y[k] as f32, z[k] as f32]);
+                assert_eq!(
+                    [
+                        f64::from(p.intensity),
+                        f64::from(p.ring),
+                        f64::from(p.time_offset_ns)
+                    ],
+                    [intensity[k], ring[k], t[k]],
+                    "{storage} point {k}"
+                );
+            }
+        }
+    }
+    std::fs::remove_dir_all(&dir).unwrap();
+}

@@ -2,14 +2,19 @@
 pure-Python `rosbags` (its own rosbag2 writers, no ROS install), for tests/rosbag.rs.
 
 usage: rosbag_writer.py PACKETS OUT_DIR KIND
+       rosbag_writer.py --clouds OUT_DIR
 
 PACKETS holds (u64 receive time ns, u32 length, payload) records, little-endian. KIND
 `velodyne` writes `velodyne_msgs/msg/VelodyneScan` messages of up to 76 packets on
 /velodyne_packets; `ouster` one `ouster_sensor_msgs/msg/PacketMsg` per packet on
 /ouster/lidar_packets. Each is written twice: OUT_DIR/db3 (sqlite3) and OUT_DIR/mcap.
 A /diagnostics-like String topic is written beside it, so a reader must pick its topic.
+
+--clouds writes /ouster/points: ouster-ros organised clouds (`ouster_ros::Point`, 16 x 64,
+a third of the pixels NaN), 10 Hz, and OUT_DIR/clouds.json with the points kept.
 """
 
+import json
 import struct
 import sys
 
@@ -37,7 +42,59 @@ def read_packets(path):
     return out
 
 
+def write_clouds(out_dir):
+    store = get_typestore(Stores.ROS2_HUMBLE)
+    Cloud = store.types["sensor_msgs/msg/PointCloud2"]
+    Field = store.types["sensor_msgs/msg/PointField"]
+    Header = store.types["std_msgs/msg/Header"]
+    Time = store.types["builtin_interfaces/msg/Time"]
+    # ouster-ros ouster_ros::Point (os_point.h): step 48.
+    point = np.dtype({"names": ["x", "y", "z", "intensity", "t", "reflectivity", "ring",
+                                "ambient", "range"],
+                      "formats": ["<f4", "<f4", "<f4", "<f4", "<u4", "<u2", "<u2", "<u2", "<u4"],
+                      "offsets": [0, 4, 8, 16, 20, 24, 26, 28, 32], "itemsize": 48})
+    spec = [("x", 0, 7), ("y", 4, 7), ("z", 8, 7), ("intensity", 16, 7), ("t", 20, 6),
+            ("reflectivity", 24, 4), ("ring", 26, 4), ("ambient", 28, 4), ("range", 32, 6)]
+    rng = np.random.default_rng(11)
+    rows, cols, expected, messages = 16, 64, [], []
+    for i in range(8):
+        stamp_ns = 1_700_000_000_000_000_000 + i * 100_000_000
+        o = np.zeros(rows * cols, dtype=point)
+        for name, lo, hi in [("x", -60, 60), ("y", -60, 60), ("z", -3, 10)]:
+            o[name] = rng.uniform(lo, hi, rows * cols)
+        o["intensity"] = rng.integers(0, 3000, rows * cols)
+        o["ring"] = np.repeat(np.arange(rows), cols)
+        o["t"] = np.tile(np.arange(cols) * 1_562_500, rows)
+        empty = rng.uniform(size=rows * cols) < 0.33
+        for name in ["x", "y", "z"]:
+            o[name][empty] = np.nan
+        msg = Cloud(header=Header(stamp=Time(sec=stamp_ns // 10**9, nanosec=stamp_ns % 10**9),
+                                  frame_id="os_sensor"),
+                    height=rows, width=cols,
+                    fields=[Field(name=n, offset=off, datatype=d, count=1) for n, off, d in spec],
+                    is_bigendian=False, point_step=48, row_step=48 * cols,
+                    data=np.frombuffer(o.tobytes(), dtype=np.uint8), is_dense=False)
+        messages.append((stamp_ns + 5_000_000, bytes(store.serialize_cdr(msg, CLOUD))))
+        kept = o[~empty]
+        expected.append({"stamp_ns": stamp_ns, "x": kept["x"].tolist(), "y": kept["y"].tolist(),
+                         "z": kept["z"].tolist(), "intensity": kept["intensity"].tolist(),
+                         "ring": kept["ring"].tolist(), "t": [int(t) for t in kept["t"]]})
+    for name, plugin in [("db3", StoragePlugin.SQLITE3), ("mcap", StoragePlugin.MCAP)]:
+        with Writer(f"{out_dir}/{name}", version=9, storage_plugin=plugin) as writer:
+            topic = writer.add_connection("/ouster/points", CLOUD, typestore=store)
+            for t, raw in messages:
+                writer.write(topic, t, raw)
+    with open(f"{out_dir}/clouds.json", "w") as out:
+        json.dump(expected, out)
+
+
+CLOUD = "sensor_msgs/msg/PointCloud2"
+
+
 def main():
+    if sys.argv[1] == "--clouds":
+        write_clouds(sys.argv[2])
+        return
     packets_path, out_dir, kind = sys.argv[1], sys.argv[2], sys.argv[3]
     store = get_typestore(Stores.ROS2_JAZZY)
     store.register({

@@ -20,7 +20,6 @@ use std::time::Duration;
 use anyhow::anyhow;
 use lidarflow_node::{BoxError, Context, Frames, Produced, Source, WAKE_CHECK};
 use lidarflow_profile::clock::monotonic_ns;
-use lidarflow_ros2msg::layout::{check_length, FieldMap};
 use lidarflow_ros2msg::rmw_zenoh::{
     Attachment, Durability, NodeIdentity, Qos, Reliability, POINT_CLOUD2,
 };
@@ -145,66 +144,7 @@ impl Subscription {
         let received_ns = monotonic_ns();
         self.count_gap(ctx, sample);
         let bytes = sample.payload().to_bytes();
-        let cloud = match lidarflow_ros2msg::decode_point_cloud(&bytes) {
-            Ok(cloud) => cloud,
-            Err(e) => {
-                ctx.recorder.bad_packets(1);
-                ctx.log_limited(&format_args!("refused a message on {}: {e}", self.key));
-                return;
-            }
-        };
-        let map = match FieldMap::of(&cloud).and_then(|map| check_length(&cloud).map(|()| map)) {
-            Ok(map) => map,
-            Err(e) => {
-                ctx.recorder.bad_packets(1);
-                ctx.log_limited(&format_args!("refused a cloud: {e}"));
-                return;
-            }
-        };
-        let step = map.point_step();
-        // The earliest point: the frame's first point time (the header stamp may be
-        // a later packet's).
-        let times = cloud
-            .data
-            .chunks_exact(step)
-            .filter(|b| map.point(b).is_some())
-            .map(|b| map.time_ns(b));
-        let (min_ns, max_ns) =
-            times.fold((i64::MAX, i64::MIN), |(lo, hi), t| (lo.min(t), hi.max(t)));
-        let base_ns = if min_ns == i64::MAX { 0 } else { min_ns };
-        let spare = frames.spare_mut();
-        let (mut written, mut beyond) = (0usize, 0usize);
-        for b in cloud.data.chunks_exact(step) {
-            let Some(p) = map.point_after(b, base_ns) else {
-                continue;
-            };
-            match spare.get_mut(written) {
-                Some(slot) => {
-                    *slot = p;
-                    written += 1;
-                }
-                None => beyond += 1,
-            }
-        }
-        if beyond > 0 {
-            ctx.frame_failed(&format_args!(
-                "a cloud on {} has {} points, more than this node's max_points ({}); \
-                 raise max_points",
-                self.key,
-                written + beyond,
-                frames.max_points()
-            ));
-            frames.discard();
-            return;
-        }
-        frames.commit(written);
-        let stamp_ns = cloud.header.stamp.to_ns();
-        let first_point_ns = stamp_ns.saturating_add_signed(base_ns);
-        let header = frames.header_mut();
-        header.first_point_ns = first_point_ns;
-        header.last_point_ns =
-            first_point_ns.saturating_add_signed(max_ns.max(base_ns).saturating_sub(base_ns));
-        frames.send(ctx, received_ns);
+        crate::sources::send_cloud(ctx, frames, &bytes, received_ns, &self.key);
     }
 }
 

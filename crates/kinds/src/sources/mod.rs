@@ -1,7 +1,9 @@
 //! Packet sources shared by the sensor kinds (`velodyne`, `ouster`): live UDP, a
 //! paced pcap or ROS 2 bag replay, and the pacing helpers the simulators use.
 
+mod cloud;
 mod params;
+pub(crate) use cloud::send_cloud;
 pub use params::*;
 
 use std::fs::File;
@@ -261,7 +263,7 @@ impl BagPacketReader {
             return Ok(());
         }
         let hint = if found == "sensor_msgs/msg/PointCloud2" {
-            " (clouds, not packets: a sensor node decodes packets)"
+            " (clouds, not packets: a `bag` node plays a PointCloud2 topic)"
         } else {
             ""
         };
