@@ -4,7 +4,7 @@
 #
 # - Foxglove's own WebSocket client (npm) for crates/lidarflow/tests/viewer.rs;
 # - eclipse-zenoh + rosbags + xxhash (a Python venv) for crates/lidarflow/tests/ros2.rs and
-#   rosbag.rs (and a second venv with the Zenoh 1.8.0 that rmw_zenoh ships), and in
+#   rosbag.rs (and a second venv with a Zenoh 1.6.2 that rmw_zenoh ships), and in
 #   it the lidarflow Python package (`pip install ./python`, numpy, maturin) for
 #   crates/lidarflow/tests/python.rs (scikit-learn for its DBSCAN example);
 # - net.core.rmem_max >= 8 MiB for crates/lidarflow/tests/overload.rs (as a deployment
@@ -64,16 +64,16 @@ if ! "$venv/bin/python" -c "import zenoh, rosbags, numpy, maturin, sklearn, xxha
             "scikit-learn==1.9.1" "xxhash==3.6.0" ||
         say "WARNING: the venv could not be made: the ROS 2 and Python-stage tests will fail"
 fi
-# The Zenoh that rmw_zenoh ships (1.8.0 in Humble's, Jazzy's and Kilted's current
-# releases) for the test that speaks to it (crates/lidarflow/tests/ros2.rs).
-venv18=target/zenoh-1.8-venv
-if ! "$venv18/bin/python" -c "import importlib.metadata as m, rosbags, numpy, xxhash; assert m.version('eclipse-zenoh') == '1.8.0'" 2>/dev/null; then
-    say "creating $venv18 with eclipse-zenoh 1.8.0 (rmw_zenoh's), rosbags, xxhash, numpy (once)"
-    rm -rf "$venv18"
-    python3 -m venv "$venv18" &&
-        "$venv18/bin/pip" install --quiet --disable-pip-version-check \
-            "eclipse-zenoh==1.8.0" "rosbags==0.11.9" "numpy>=1.22" "xxhash==3.6.0" ||
-        say "WARNING: the Zenoh 1.8 venv could not be made: its ROS 2 test will fail"
+# A Zenoh that rmw_zenoh ships (1.6.2: rmw_zenoh 0.1.8, 0.2.9, 0.6.6; their latest 1.8.0
+# has no wheel on PyPI) for the test that speaks to it (crates/lidarflow/tests/ros2.rs).
+venv16=target/zenoh-1.6-venv
+if ! "$venv16/bin/python" -c "import importlib.metadata as m, rosbags, numpy, xxhash; assert m.version('eclipse-zenoh') == '1.6.2'" 2>/dev/null; then
+    say "creating $venv16 with eclipse-zenoh 1.6.2 (rmw_zenoh's), rosbags, xxhash, numpy (once)"
+    rm -rf "$venv16"
+    python3 -m venv "$venv16" &&
+        "$venv16/bin/pip" install --quiet --disable-pip-version-check \
+            "eclipse-zenoh==1.6.2" "rosbags==0.11.9" "numpy>=1.22" "xxhash==3.6.0" ||
+        say "WARNING: the Zenoh 1.6 venv could not be made: its ROS 2 test will fail"
 fi
 # The Python stages' package (crates/lidarflow/tests/python.rs), rebuilt from python/
 # every run (cargo's incremental build: seconds when nothing changed).

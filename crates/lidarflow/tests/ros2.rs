@@ -529,9 +529,46 @@ fn each_point_cloud2_layout_decodes_with_the_upstream_drivers_point_types() {
     let Some(python) = peer_python() else {
         return;
     };
-    let dir = scratch("ros2-layouts");
+    layouts_reach(&python, "ros2-layouts");
+}
+
+/// The Zenoh that rmw_zenoh's releases ship, both ways: `ros2` nodes' clouds (every
+/// layout, Humble's and Kilted's keys) reach its subscriber, its publisher's clouds
+/// reach `ros2_in` nodes. rmw_zenoh 0.1.8 (Humble), 0.2.9 (Jazzy) and 0.6.6 (Kilted)
+/// ship Zenoh 1.6.2, their latest releases 1.8.0, which PyPI has no wheel of (its
+/// source build fetches Zenoh from GitHub): 1.6.2 stands for the releases before it,
+/// lidarflow's own 1.10.2 (the other tests' peer) for those after.
+#[test]
+fn the_zenoh_rmw_zenoh_ships_reads_and_sends_the_clouds() {
+    let _one = one_at_a_time();
+    let python = std::env::var_os("LIDARFLOW_ZENOH_1_6_PYTHON").map_or_else(
+        || PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../target/zenoh-1.6-venv/bin/python"),
+        PathBuf::from,
+    );
+    let version = Command::new(&python)
+        .args(["-c", "import importlib.metadata as m, rosbags, numpy, xxhash; print(m.version('eclipse-zenoh'))"])
+        .output();
+    match version {
+        Ok(out) if out.status.success() => {
+            assert_eq!(String::from_utf8_lossy(&out.stdout).trim(), "1.6.2");
+        }
+        _ => {
+            skip_or_fail(
+                "no Python with eclipse-zenoh 1.6.2 (./test.sh creates target/zenoh-1.6-venv)",
+            );
+            return;
+        }
+    }
+    layouts_reach(&python, "ros2-zenoh16-out");
+    ros2_in_reads(&python, "ros2-zenoh16-in");
+}
+
+/// Three `ros2` nodes, one per upstream layout, and `python`'s subscriber decoding them
+/// with the upstream point types; every field compared with the recorded frames.
+fn layouts_reach(python: &std::path::Path, tag: &str) {
+    let dir = scratch(tag);
     let port = test_port();
-    let name = format!("ros2-layouts-{}", std::process::id());
+    let name = format!("{tag}-{}", std::process::id());
     let graph = dir.join("graph.toml");
     let connect = format!("connect = [\"tcp/127.0.0.1:{port}\"]\nbuffer = 32");
     std::fs::write(
@@ -590,7 +627,7 @@ buffer = 32
     .unwrap();
     let out = dir.join("peer.json");
     let script = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("tests/ros2_peer.py");
-    let mut peer = Command::new(&python)
+    let mut peer = Command::new(python)
         .arg(&script)
         .arg(format!("tcp/127.0.0.1:{port}"))
         .arg(&out)
@@ -723,9 +760,15 @@ fn a_ros2_in_node_reads_the_drivers_clouds_as_a_python_publisher_sends_them() {
     let Some(python) = peer_python() else {
         return;
     };
-    let dir = scratch("ros2-in");
+    ros2_in_reads(&python, "ros2-in");
+}
+
+/// Two `ros2_in` nodes and `python`'s publisher of the Velodyne and Ouster drivers'
+/// clouds; every recorded point compared with what it sent.
+fn ros2_in_reads(python: &std::path::Path, tag: &str) {
+    let dir = scratch(tag);
     let port = test_port();
-    let name = format!("ros2-in-{}", std::process::id());
+    let name = format!("{tag}-{}", std::process::id());
     let graph = dir.join("graph.toml");
     let connect = format!("connect = [\"tcp/127.0.0.1:{port}\"]");
     std::fs::write(
@@ -762,7 +805,7 @@ buffer = 16
     .unwrap();
     let out = dir.join("sent.json");
     let script = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("tests/ros2_publisher.py");
-    let mut publisher = Command::new(&python)
+    let mut publisher = Command::new(python)
         .arg(&script)
         .arg(format!("tcp/127.0.0.1:{port}"))
         .arg(&out)
