@@ -882,7 +882,10 @@ fn a_bag_source_takes_the_drivers_topic_unless_told_and_refuses_a_topic_elsewher
     );
     for (keys, says) in [
         ("source = \"pcap://d.pcap\"\ntopic = \"/x\"", "`topic`"),
-        ("source = \"bag://d.db3\"\ntopic = \"x\"", "ROS topic name"),
+        (
+            "source = \"bag://d.db3\"\ntopic = \"x\"",
+            "absolute ROS name",
+        ),
         ("source = \"bag://\"", "names no file after bag://"),
         (
             "source = \"bag://d.db3\"\nseconds = 3",

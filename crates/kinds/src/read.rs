@@ -23,6 +23,19 @@ pub enum IntegerOrWord {
     Word(String),
 }
 
+/// `max_points` (not written: `default`): 1 to `limit` points; `None` when wrong
+/// (reported).
+pub(crate) fn max_points(
+    t: &mut Check<'_, '_, '_, '_>,
+    value: Option<i64>,
+    default: usize,
+    limit: i128,
+) -> Option<usize> {
+    t.integer("max_points", value, 1..=limit, "points")
+        .then(|| value.map_or(Some(default), |n| usize::try_from(n).ok()))
+        .flatten()
+}
+
 /// A `format` value (`None`: not written): one of the point cloud format names; `None`
 /// also when it names none (reported).
 pub(crate) fn format(

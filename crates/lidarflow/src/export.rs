@@ -113,6 +113,16 @@ impl Capture {
         ))
     }
 
+    /// Says how many bag messages were skipped as unreadable, if any.
+    fn report_unreadable(&self) {
+        if let Capture::Bag(reader, _) = self {
+            let (n, why) = reader.unreadable();
+            if n > 0 {
+                println!("skipped {n} unreadable bag messages (the last: {why})");
+            }
+        }
+    }
+
     /// The next packet (payload, capture time, destination port) passing `filter`.
     fn next(&mut self, filter: &Filter) -> Option<anyhow::Result<(&[u8], u64, u16)>> {
         match self {
@@ -344,6 +354,7 @@ pub fn export(args: &ExportArgs) -> anyhow::Result<ExitCode> {
         }
     }
     decoder.flush(&mut sink);
+    reader.report_unreadable();
     if let Some(e) = sink.error.take() {
         return Err(e);
     }
@@ -508,6 +519,7 @@ fn export_ouster(args: &ExportArgs) -> anyhow::Result<ExitCode> {
         }
     }
     decoder.flush(&mut sink);
+    reader.report_unreadable();
     if let Some(e) = sink.error.take() {
         return Err(e);
     }

@@ -375,5 +375,33 @@ fn a_bag_node_plays_a_bags_pointcloud2_topic_point_for_point() {
             }
         }
     }
+    // `loop = true`: the clouds again and again, until stopped.
+    let graph = dir.join("loop.toml");
+    std::fs::write(
+        &graph,
+        format!(
+            "name = \"rosbag-clouds-loop-{}\"\n\n[nodes.bag]\nkind = \"bag\"\npath = \"mcap\"\n\
+             topic = \"/ouster/points\"\nspeed = 4\nloop = true\n\n\
+             [nodes.rec]\nkind = \"record\"\ninput = \"bag\"\ndir = \"loop-frames\"\n",
+            std::process::id()
+        ),
+    )
+    .unwrap();
+    let mut run = Command::new(LIDARFLOW)
+        .args(["run", graph.to_str().unwrap(), "--quiet"])
+        .spawn()
+        .unwrap();
+    std::thread::sleep(std::time::Duration::from_secs(3));
+    let pid = nix::unistd::Pid::from_raw(i32::try_from(run.id()).unwrap());
+    nix::sys::signal::kill(pid, nix::sys::signal::Signal::SIGTERM).unwrap();
+    assert!(
+        run.wait().unwrap().success(),
+        "the looping graph did not stop cleanly"
+    );
+    let looped = std::fs::read_dir(dir.join("loop-frames")).unwrap().count();
+    assert!(
+        looped >= 2 * sent.len(),
+        "{looped} frames: the bag did not loop"
+    );
     std::fs::remove_dir_all(&dir).unwrap();
 }

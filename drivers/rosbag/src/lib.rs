@@ -15,7 +15,8 @@ use std::fs::File;
 use std::io::BufReader;
 use std::path::{Path, PathBuf};
 
-/// Messages fetched from SQLite per query.
+/// Message keys fetched from SQLite per query (each message's data is then read alone,
+/// so a batch of large clouds is never held at once).
 const BATCH: i64 = 256;
 
 /// Why a bag cannot be read.
@@ -68,7 +69,8 @@ enum Storage {
         topic_id: i64,
         /// The last (timestamp, id) handed out: the next batch starts after it.
         after: (i64, i64),
-        batch: VecDeque<(i64, i64, Vec<u8>)>,
+        /// The next messages' (timestamp, id).
+        batch: VecDeque<(i64, i64)>,
         done: bool,
     },
     Mcap {
@@ -215,18 +217,20 @@ impl TopicReader {
                 batch,
                 done,
             } => {
+                let sql = |e| BagError::Sqlite(self.path.clone(), e);
                 if batch.is_empty() && !*done {
-                    let sql = |e| BagError::Sqlite(self.path.clone(), e);
+                    // Keyset pagination on rosbag2's `timestamp_idx`: the range starts at
+                    // the last timestamp, ties broken by id.
                     let mut q = db
-                        .prepare(
-                            "SELECT timestamp, id, data FROM messages WHERE topic_id = ?1 \
-                             AND (timestamp > ?2 OR (timestamp = ?2 AND id > ?3)) \
+                        .prepare_cached(
+                            "SELECT timestamp, id FROM messages WHERE topic_id = ?1 \
+                             AND timestamp >= ?2 AND (timestamp > ?2 OR id > ?3) \
                              ORDER BY timestamp, id LIMIT ?4",
                         )
                         .map_err(sql)?;
                     let rows = q
                         .query_map((*topic_id, after.0, after.1, BATCH), |r| {
-                            Ok((r.get(0)?, r.get(1)?, r.get(2)?))
+                            Ok((r.get(0)?, r.get(1)?))
                         })
                         .map_err(sql)?;
                     for row in rows {
@@ -234,12 +238,17 @@ impl TopicReader {
                     }
                     *done = (batch.len() as i64) < BATCH;
                 }
-                Ok(batch.pop_front().map(|(time, id, data)| {
-                    *after = (time, id);
-                    BagMessage {
-                        time_ns: u64::try_from(time).unwrap_or(0),
-                        data,
-                    }
+                let Some((time, id)) = batch.pop_front() else {
+                    return Ok(None);
+                };
+                *after = (time, id);
+                let data: Vec<u8> = db
+                    .prepare_cached("SELECT data FROM messages WHERE id = ?1")
+                    .and_then(|mut q| q.query_row([id], |r| r.get(0)))
+                    .map_err(sql)?;
+                Ok(Some(BagMessage {
+                    time_ns: u64::try_from(time).unwrap_or(0),
+                    data,
                 }))
             }
             Storage::Mcap {

@@ -18,7 +18,7 @@ use lidarflow_pcap::Pacer;
 use lidarflow_profile::clock::monotonic_ns;
 use lidarflow_rosbag::TopicReader;
 
-use crate::sources::{pacer_speed, send_cloud, wait_until_due};
+use crate::sources::{pacer_speed, replay_start, send_cloud, wait_until_due};
 use crate::Stage;
 
 /// The type a `bag` node's topic must have.
@@ -31,6 +31,8 @@ pub struct BagPlayer<'g> {
     reader: Option<TopicReader>,
     pacer: Pacer,
     start_ns: u64,
+    /// Clouds sent since the bag was (re)opened, and in all.
+    pass_clouds: u64,
     clouds: u64,
 }
 
@@ -42,14 +44,21 @@ impl<'g> BagPlayer<'g> {
             reader: None,
             pacer: Pacer::new(pacer_speed(params.speed)?),
             start_ns: 0,
+            pass_clouds: 0,
             clouds: 0,
         })
     }
 
+    /// Opens the bag: the first time at the graph's shared replay start (several
+    /// sources of one drive start together), again at the end of a loop now.
     fn open(&mut self) -> anyhow::Result<&mut TopicReader> {
         let reader = TopicReader::open(&self.params.path, &self.params.topic)?;
         self.pacer = Pacer::new(pacer_speed(self.params.speed)?);
-        self.start_ns = monotonic_ns();
+        self.start_ns = match self.reader {
+            None => replay_start(&self.params.path),
+            Some(_) => monotonic_ns(),
+        };
+        self.pass_clouds = 0;
         Ok(self.reader.insert(reader))
     }
 }
@@ -84,7 +93,8 @@ impl Source for BagPlayer<'_> {
         };
         check_type(reader, topic)?;
         let Some(message) = reader.next_message()? else {
-            if !self.params.looping || self.clouds == 0 {
+            // A pass without one cloud would loop forever: end.
+            if !self.params.looping || self.pass_clouds == 0 {
                 return Ok(Produced::End);
             }
             self.open()?;
@@ -94,8 +104,10 @@ impl Source for BagPlayer<'_> {
         if !wait_until_due(ctx, &mut self.pacer, self.start_ns, message.time_ns) {
             return Ok(Produced::End);
         }
-        self.clouds += 1;
-        send_cloud(ctx, frames, &message.data, monotonic_ns(), topic);
+        if send_cloud(ctx, frames, &message.data, monotonic_ns(), topic) {
+            self.clouds += 1;
+            self.pass_clouds += 1;
+        }
         Ok(Produced::Continue)
     }
 

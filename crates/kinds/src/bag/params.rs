@@ -65,13 +65,7 @@ impl Kind for BagParams {
                 ));
             }
         }
-        let topic_ok = t.expect(
-            "topic",
-            "a ROS topic name starting with `/`, such as \"/points\"",
-            b.topic
-                .as_deref()
-                .is_none_or(|topic| topic.starts_with('/')),
-        );
+        let topic = crate::ros2::ros_name(t, "topic", b.topic, false);
         let speed = match t.has("speed") {
             true => speed(t, "speed", b.speed.as_ref()),
             false => Some(Speed::Factor(1.0)),
@@ -79,18 +73,12 @@ impl Kind for BagParams {
         let looping = t
             .expect("loop", "true or false", true)
             .then_some(b.looping.unwrap_or(false));
-        let max_points = t
-            .integer(
-                "max_points",
-                b.max_points,
-                1..=crate::ros2_in::MAX_ROS2_IN_POINTS,
-                "points",
-            )
-            .then(|| {
-                b.max_points
-                    .map_or(Some(DEFAULT_BAG_MAX_POINTS), |n| usize::try_from(n).ok())
-            })
-            .flatten();
+        let max_points = crate::read::max_points(
+            t,
+            b.max_points,
+            DEFAULT_BAG_MAX_POINTS,
+            crate::ros2_in::MAX_ROS2_IN_POINTS,
+        );
         let path = t.file_path(
             "path",
             b.path.as_deref().unwrap_or(""),
@@ -102,7 +90,7 @@ impl Kind for BagParams {
         }
         Some(BagParams {
             path,
-            topic: topic_ok.then_some(b.topic).flatten()?,
+            topic: topic?,
             speed: speed?,
             looping: looping?,
             max_points: max_points?,

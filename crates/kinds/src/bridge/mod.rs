@@ -434,23 +434,13 @@ impl Source for BridgeIn<'_> {
             .until_tick(now)
             .min(Duration::from_millis(50))
             .clamp(Duration::from_millis(1), WAKE_CHECK);
-        match link.subscriber.recv_timeout(nap) {
-            Ok(Some(sample)) => {
-                link.failed_receives = 0;
-                let ahead = match self.params.clock {
-                    LinkClock::Synced => 0,
-                    LinkClock::Estimate => link.pinger.sender_clock_ahead_ns,
-                };
-                link.handle(ctx, frames, &sample, ahead);
-            }
-            Ok(None) => {}
-            Err(e) => {
-                link.failed_receives += 1;
-                if link.failed_receives > 3 {
-                    let key = &link.key;
-                    return Err(anyhow!("the Zenoh subscription to `{key}` broke: {e}").into());
-                }
-            }
+        if let Some(sample) = receive(&link.subscriber, nap, &mut link.failed_receives, &link.key)?
+        {
+            let ahead = match self.params.clock {
+                LinkClock::Synced => 0,
+                LinkClock::Estimate => link.pinger.sender_clock_ahead_ns,
+            };
+            link.handle(ctx, frames, &sample, ahead);
         }
         Ok(Produced::Continue)
     }
@@ -459,6 +449,29 @@ impl Source for BridgeIn<'_> {
     fn finish(&mut self, ctx: &mut Context) {
         if let Some(link) = &self.link {
             link.pinger.log_summary(ctx.name());
+        }
+    }
+}
+
+/// The next message of `subscriber` within `nap` (`None`: none came); more than three
+/// failed receives in a row end the node (the subscription to `key` broke).
+pub(crate) fn receive(
+    subscriber: &zenoh::pubsub::Subscriber<RingChannelHandler<Sample>>,
+    nap: Duration,
+    failed_receives: &mut u32,
+    key: &str,
+) -> Result<Option<Sample>, BoxError> {
+    match subscriber.recv_timeout(nap) {
+        Ok(sample) => {
+            *failed_receives = 0;
+            Ok(sample)
+        }
+        Err(e) => {
+            *failed_receives += 1;
+            if *failed_receives > 3 {
+                return Err(anyhow!("the Zenoh subscription to `{key}` broke: {e}").into());
+            }
+            Ok(None)
         }
     }
 }

@@ -63,7 +63,7 @@ const HEARTBEAT: std::time::Duration = std::time::Duration::from_millis(500);
 
 /// Declares the liveliness token `key` (what makes an entity visible to `ros2 node list`
 /// and `ros2 topic list`).
-fn declare_token(
+pub(crate) fn declare_token(
     session: &zenoh::Session,
     key: &str,
 ) -> anyhow::Result<zenoh::liveliness::LivelinessToken> {

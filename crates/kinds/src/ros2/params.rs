@@ -102,19 +102,9 @@ impl Kind for Ros2Params {
         keys
     }
     fn read(t: &mut Check<'_, '_, '_, '_>) -> Option<Self> {
-        let mut endpoint = endpoint(t, &[DEFAULT_ROS2_CONNECT], &[]);
-        // A router on another computer: a client of it, as rmw_zenoh advises (its
-        // router does not forward a peer's data to the computers behind it).
-        if !t.has("mode") && endpoint.connect.iter().any(|l| names_another_computer(l)) {
-            endpoint.mode = ZenohMode::Client;
-        }
+        let endpoint = ros_endpoint(t);
         let p: Ros2Table = t.read()?;
-        let range = 0..=i128::from(MAX_DOMAIN_ID);
-        let domain_id = t
-            .integer("domain_id", p.domain_id, range, "")
-            .then_some(p.domain_id)
-            .flatten()
-            .and_then(|d| u32::try_from(d).ok());
+        let domain_id = domain_id(t, p.domain_id);
         let topic = ros_name(t, "topic", p.topic, false);
         let pose_topic = ros_name(t, "pose_topic", p.pose_topic, false);
         let namespace = ros_name(t, "namespace", p.namespace, true);
@@ -130,17 +120,10 @@ impl Kind for Ros2Params {
                     .map_or(Some(Layout::default()), Layout::from_name)
             })
             .flatten();
-        let distro = t
-            .choice("distro", p.distro.as_deref(), &Distro::NAMES)
-            .then(|| {
-                p.distro
-                    .as_deref()
-                    .map_or(Some(Distro::default()), Distro::from_name)
-            })
-            .flatten();
+        let distro = distro(t, p.distro.as_deref());
         Some(Ros2Params {
             endpoint,
-            domain_id: domain_id.unwrap_or(DEFAULT_DOMAIN_ID),
+            domain_id,
             topic: topic.unwrap_or_else(|| DEFAULT_ROS2_TOPIC.to_string()),
             pose_topic: pose_topic.unwrap_or_else(|| DEFAULT_ROS2_POSE_TOPIC.to_string()),
             frame_id: frame_id.unwrap_or_else(|| DEFAULT_FRAME_ID.to_string()),
@@ -152,6 +135,35 @@ impl Kind for Ros2Params {
             distro: distro?,
         })
     }
+}
+
+/// The Zenoh endpoint of a node that speaks to ROS 2: the local router by default, and
+/// a client of a router on another computer unless `mode` says otherwise, as rmw_zenoh
+/// advises (its router gossips subscribers' localhost addresses, which a peer on
+/// another computer cannot reach).
+pub(crate) fn ros_endpoint(t: &mut Check<'_, '_, '_, '_>) -> ZenohEndpoint {
+    let mut endpoint = endpoint(t, &[DEFAULT_ROS2_CONNECT], &[]);
+    if !t.has("mode") && endpoint.connect.iter().any(|l| names_another_computer(l)) {
+        endpoint.mode = ZenohMode::Client;
+    }
+    endpoint
+}
+
+/// `domain_id`: 0 to [`MAX_DOMAIN_ID`] (not written or wrong, reported: the default).
+pub(crate) fn domain_id(t: &mut Check<'_, '_, '_, '_>, value: Option<i64>) -> u32 {
+    let range = 0..=i128::from(MAX_DOMAIN_ID);
+    t.integer("domain_id", value, range, "")
+        .then_some(value)
+        .flatten()
+        .and_then(|d| u32::try_from(d).ok())
+        .unwrap_or(DEFAULT_DOMAIN_ID)
+}
+
+/// `distro` (not written: Jazzy); `None` when it names none (reported).
+pub(crate) fn distro(t: &mut Check<'_, '_, '_, '_>, value: Option<&str>) -> Option<Distro> {
+    t.choice("distro", value, &Distro::NAMES)
+        .then(|| value.map_or(Some(Distro::default()), Distro::from_name))
+        .flatten()
 }
 
 /// True when the locator `tcp/HOST:PORT` names a host that is not this computer's

@@ -27,7 +27,8 @@ use zenoh::handlers::{RingChannel, RingChannelHandler};
 use zenoh::sample::Sample;
 use zenoh::Wait;
 
-use crate::bridge::open_session;
+use crate::bridge::{open_session, receive};
+use crate::ros2::declare_token;
 use crate::Stage;
 
 /// Clouds queued between Zenoh's receive thread and the node; older ones are dropped
@@ -62,17 +63,6 @@ impl<'g> Ros2In<'g> {
     }
 }
 
-fn declare_token(
-    session: &zenoh::Session,
-    key: String,
-) -> anyhow::Result<zenoh::liveliness::LivelinessToken> {
-    session
-        .liveliness()
-        .declare_token(key.clone())
-        .wait()
-        .map_err(|e| anyhow!("cannot declare the liveliness token `{key}`: {e}"))
-}
-
 impl Subscription {
     fn open(ctx: &Context, params: &Ros2InParams) -> anyhow::Result<Self> {
         let session = open_session(&params.endpoint)?;
@@ -97,10 +87,10 @@ impl Subscription {
         };
         let ty = params.distro.message_type(POINT_CLOUD2);
         let tokens = [
-            declare_token(&session, identity.node_token())?,
+            declare_token(&session, &identity.node_token())?,
             declare_token(
                 &session,
-                identity.subscription_token(1, &params.topic, &ty, &qos),
+                &identity.subscription_token(1, &params.topic, &ty, &qos),
             )?,
         ];
         tracing::info!(
@@ -131,9 +121,10 @@ impl Subscription {
             return;
         };
         if let Some((gid, last)) = self.last {
-            if gid == a.source_gid && a.sequence_number > last + 1 {
-                ctx.recorder
-                    .dropped(u64::try_from(a.sequence_number - last - 1).unwrap_or(0));
+            // i128: the numbers are the sender's to claim.
+            let gap = i128::from(a.sequence_number) - i128::from(last) - 1;
+            if gid == a.source_gid && gap > 0 {
+                ctx.recorder.dropped(u64::try_from(gap).unwrap_or(u64::MAX));
             }
         }
         self.last = Some((a.source_gid, a.sequence_number));
@@ -164,19 +155,9 @@ impl Source for Ros2In<'_> {
             .until_tick(monotonic_ns())
             .min(Duration::from_millis(50))
             .clamp(Duration::from_millis(1), WAKE_CHECK);
-        match link.subscriber.recv_timeout(nap) {
-            Ok(Some(sample)) => {
-                link.failed_receives = 0;
-                link.handle(ctx, frames, &sample);
-            }
-            Ok(None) => {}
-            Err(e) => {
-                link.failed_receives += 1;
-                if link.failed_receives > 3 {
-                    let key = &link.key;
-                    return Err(anyhow!("the Zenoh subscription to `{key}` broke: {e}").into());
-                }
-            }
+        if let Some(sample) = receive(&link.subscriber, nap, &mut link.failed_receives, &link.key)?
+        {
+            link.handle(ctx, frames, &sample);
         }
         Ok(Produced::Continue)
     }

@@ -3,8 +3,8 @@
 use lidarflow_graph::read::{fields, Check, DataKind, Kind, KindDef, KindParams};
 use serde::Deserialize;
 
-use crate::bridge::{describe_endpoint, endpoint, EndpointTable, ZenohEndpoint, ZenohMode};
-use crate::ros2::{names_another_computer, ros_name, token, Distro, DEFAULT_ROS2_CONNECT};
+use crate::bridge::{describe_endpoint, EndpointTable, ZenohEndpoint};
+use crate::ros2::{distro, domain_id, ros_endpoint, ros_name, token, Distro};
 
 /// Default `max_points`: an OS1-128 at 2048 columns, single return (6 MB a sample).
 pub const DEFAULT_ROS2_IN_MAX_POINTS: usize = 128 * 2048;
@@ -62,10 +62,7 @@ impl Kind for Ros2InParams {
     }
     /// `None` when `topic` is missing or a value is wrong (reported).
     fn read(t: &mut Check<'_, '_, '_, '_>) -> Option<Self> {
-        let mut endpoint = endpoint(t, &[DEFAULT_ROS2_CONNECT], &[]);
-        if !t.has("mode") && endpoint.connect.iter().any(|l| names_another_computer(l)) {
-            endpoint.mode = ZenohMode::Client;
-        }
+        let endpoint = ros_endpoint(t);
         let p: Ros2InTable = t.read()?;
         let name = t.name;
         if !t.has("topic") {
@@ -75,33 +72,19 @@ impl Kind for Ros2InParams {
             ));
         }
         let topic = ros_name(t, "topic", p.topic, false);
-        let range = 0..=i128::from(crate::ros2::MAX_DOMAIN_ID);
-        let domain_id = t
-            .integer("domain_id", p.domain_id, range, "")
-            .then_some(p.domain_id)
-            .flatten()
-            .and_then(|d| u32::try_from(d).ok());
+        let domain_id = domain_id(t, p.domain_id);
         let namespace = ros_name(t, "namespace", p.namespace, true);
         let node_name = token(t, "node_name", p.node_name, true);
-        let distro = t
-            .choice("distro", p.distro.as_deref(), &Distro::NAMES)
-            .then(|| {
-                p.distro
-                    .as_deref()
-                    .map_or(Some(Distro::default()), Distro::from_name)
-            })
-            .flatten();
-        let max_points = t
-            .integer("max_points", p.max_points, 1..=MAX_ROS2_IN_POINTS, "points")
-            .then(|| {
-                p.max_points.map_or(Some(DEFAULT_ROS2_IN_MAX_POINTS), |n| {
-                    usize::try_from(n).ok()
-                })
-            })
-            .flatten();
+        let distro = distro(t, p.distro.as_deref());
+        let max_points = crate::read::max_points(
+            t,
+            p.max_points,
+            DEFAULT_ROS2_IN_MAX_POINTS,
+            MAX_ROS2_IN_POINTS,
+        );
         Some(Ros2InParams {
             endpoint,
-            domain_id: domain_id.unwrap_or(crate::ros2::DEFAULT_DOMAIN_ID),
+            domain_id,
             topic: topic?,
             node_name: node_name.unwrap_or_else(|| t.name.replace('-', "_")),
             namespace: namespace.unwrap_or_else(|| "/".to_string()),

@@ -53,6 +53,11 @@ pub(crate) fn send_cloud(
             None => beyond += 1,
         }
     }
+    // No place at all although the cloud fits: the frame got no sample, which `send`
+    // counts (as a failed loan, not as a cloud too large).
+    if beyond > 0 && written == 0 && beyond <= frames.max_points() {
+        return frames.send(ctx, received_ns);
+    }
     if beyond > 0 {
         ctx.frame_failed(&format_args!(
             "a cloud on {what} has {} points, more than this node's max_points ({}); \

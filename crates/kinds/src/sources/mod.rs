@@ -122,7 +122,7 @@ pub(crate) fn pacer_speed(speed: Speed) -> anyhow::Result<lidarflow_pcap::Speed>
 /// one (several captures of one drive then replay side by side, see
 /// `REPLAY_START_ENV`), else now. A source that came up after that start replays late
 /// by as much, which is logged.
-fn replay_start(path: &Path) -> u64 {
+pub(crate) fn replay_start(path: &Path) -> u64 {
     let now = monotonic_ns();
     match lidarflow_node::spec::replay_start_ns() {
         Some(start) if start >= now => start,
@@ -229,6 +229,11 @@ pub struct BagPacketReader {
     packets: std::collections::VecDeque<(u64, usize, usize)>,
     /// Messages read, for the errors.
     messages: u64,
+    /// Packets handed out since the bag was (re)opened.
+    packets_out: u64,
+    /// Messages that were not `kind`'s (skipped), and why the last one was not.
+    unreadable: u64,
+    last_unreadable: String,
 }
 
 impl BagPacketReader {
@@ -242,14 +247,18 @@ impl BagPacketReader {
             message: Vec::new(),
             packets: std::collections::VecDeque::new(),
             messages: 0,
+            packets_out: 0,
+            unreadable: 0,
+            last_unreadable: String::new(),
         };
         reader.check_type()?;
         Ok(reader)
     }
 
-    /// Bag messages read so far.
-    pub fn messages(&self) -> u64 {
-        self.messages
+    /// Messages skipped because they were not readable packet messages, and why the
+    /// last one was not.
+    pub fn unreadable(&self) -> (u64, &str) {
+        (self.unreadable, &self.last_unreadable)
     }
 
     /// An error when the topic's type (known at once for a `.db3`, with the first
@@ -286,26 +295,33 @@ impl BagPacketReader {
         self.messages += 1;
         self.message = message.data;
         self.packets.clear();
-        let (path, n, topic) = (self.reader.path().display(), self.messages, &self.topic);
-        let wanted = self.kind.type_names()[0];
-        let bad = |e: lidarflow_ros2msg::CdrError| {
-            anyhow::anyhow!("bag {path}: message {n} of {topic} is not a {wanted}: {e}")
-        };
         // Each packet as its offset in the message (the decoders borrow from it).
         let base = self.message.as_ptr() as usize;
-        match self.kind {
-            BagPackets::VelodyneScan => {
-                let scan = lidarflow_ros2msg::decode_velodyne_scan(&self.message).map_err(bad)?;
-                for p in &scan.packets {
-                    let start = p.data.as_ptr() as usize - base;
-                    self.packets.push_back((p.stamp_ns, start, p.data.len()));
-                }
-            }
-            BagPackets::OusterPacket => {
-                let buf = lidarflow_ros2msg::decode_ouster_packet(&self.message).map_err(bad)?;
-                let start = buf.as_ptr() as usize - base;
-                self.packets.push_back((message.time_ns, start, buf.len()));
-            }
+        let decoded =
+            match self.kind {
+                BagPackets::VelodyneScan => lidarflow_ros2msg::decode_velodyne_scan(&self.message)
+                    .map(|scan| {
+                        for p in &scan.packets {
+                            let start = p.data.as_ptr() as usize - base;
+                            self.packets.push_back((p.stamp_ns, start, p.data.len()));
+                        }
+                    }),
+                BagPackets::OusterPacket => lidarflow_ros2msg::decode_ouster_packet(&self.message)
+                    .map(|buf| {
+                        let start = buf.as_ptr() as usize - base;
+                        self.packets.push_back((message.time_ns, start, buf.len()));
+                    }),
+            };
+        if let Err(e) = decoded {
+            // Skipped, counted: the packets around it still decode.
+            self.unreadable += 1;
+            self.last_unreadable = format!(
+                "bag {}: message {} of {} is not a {}: {e}",
+                self.reader.path().display(),
+                self.messages,
+                self.topic,
+                self.kind.type_names()[0]
+            );
         }
         Ok(true)
     }
@@ -328,6 +344,7 @@ impl BagPacketReader {
         let Some((time_ns, start, len)) = self.packets.pop_front() else {
             return Ok(None);
         };
+        self.packets_out += 1;
         Ok(Some((time_ns, &self.message[start..start + len])))
     }
 
@@ -346,6 +363,8 @@ pub(crate) struct BagInput {
     packets: BagPacketReader,
     pacer: Pacer,
     start_ns: u64,
+    /// Unreadable messages already counted as bad packets.
+    unreadable_reported: u64,
 }
 
 impl BagInput {
@@ -357,16 +376,27 @@ impl BagInput {
             packets: BagPacketReader::open(&source.path, &source.topic, kind)?,
             pacer: Pacer::new(pacer_speed(source.speed)?),
             start_ns: replay_start(&source.path),
+            unreadable_reported: 0,
         })
     }
 
     /// The next packet, paced.
     pub(crate) fn next(&mut self, buf: &mut [u8], ctx: &mut Context) -> anyhow::Result<Next> {
-        let Some(host_time_ns) = self.packets.peek()? else {
-            if !self.source.looping || self.packets.messages() == 0 {
+        let peeked = self.packets.peek()?;
+        let (unreadable, why) = self.packets.unreadable();
+        if unreadable > self.unreadable_reported {
+            ctx.recorder
+                .bad_packets(unreadable - self.unreadable_reported);
+            ctx.log_limited(&format_args!("skipped {why}"));
+            self.unreadable_reported = unreadable;
+        }
+        let Some(host_time_ns) = peeked else {
+            // A pass that gave no packet would loop forever: end.
+            if !self.source.looping || self.packets.packets_out == 0 {
                 return Ok(Next::End);
             }
             self.packets.rewind()?;
+            self.unreadable_reported = 0;
             self.pacer = Pacer::new(pacer_speed(self.source.speed)?);
             self.start_ns = monotonic_ns();
             return Ok(Next::Idle);

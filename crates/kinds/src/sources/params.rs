@@ -366,20 +366,13 @@ pub(crate) fn source(
                         looping: looping?,
                     }));
                 }
-                let topic_ok = t.expect(
-                    "topic",
-                    "a ROS topic name starting with `/`, such as \"/velodyne_packets\"",
-                    s.topic
-                        .as_deref()
-                        .is_none_or(|topic| topic.starts_with('/')),
-                );
+                let topic = match &s.topic {
+                    Some(_) => crate::ros2::ros_name(t, "topic", s.topic.clone(), false)?,
+                    None => port.bag_topic.to_string(),
+                };
                 Some(Source::Bag(BagSource {
                     path,
-                    topic: topic_ok.then(|| {
-                        s.topic
-                            .clone()
-                            .unwrap_or_else(|| port.bag_topic.to_string())
-                    })?,
+                    topic,
                     speed: speed?,
                     looping: looping?,
                 }))
