@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Seeds the decode corpus with one message of each kind the target reads: selector 0 a
 # two-point PointCloud2 in lidarflow's layout, 1 a PoseStamped, 2 an rmw_zenoh
-# attachment. Written by python3 from the CDR rules (crates/ros2msg/src/cdr.rs).
+# attachment, 3 a two-packet velodyne_msgs/VelodyneScan. Written by python3 from the CDR rules (crates/ros2msg/src/cdr.rs).
 set -euo pipefail
 cd "$(dirname "$0")"
 mkdir -p corpus/decode
@@ -54,5 +54,14 @@ open("corpus/decode/pose", "wb").write(b"\x01" + w.b)
 
 attachment = struct.pack("<qqB", 1, 1700000000250000000, 16) + bytes(range(16))
 open("corpus/decode/attachment", "wb").write(b"\x02" + attachment)
+
+w = W()
+w.header()
+w.put("I", 2)  # packets
+for i in range(2):
+    w.put("i", 1700000000)
+    w.put("I", i)
+    w.b += bytes([i]) * 1206
+open("corpus/decode/velodyne_scan", "wb").write(b"\x03" + w.b)
 PY
 echo "seeded $(ls corpus/decode | wc -l) files"

@@ -1,4 +1,4 @@
-//! ROS 2 messages for lidarflow: PointCloud2, PoseStamped and TFMessage as CDR, and rmw_zenoh's names and attachment (pure).
+//! ROS 2 messages for lidarflow: PointCloud2 (its drivers' layouts), PoseStamped, TFMessage and lidar packet messages as CDR, and rmw_zenoh's names and attachment (pure).
 //!
 //! [`encode_point_cloud`] writes a frame's points as a `sensor_msgs/msg/PointCloud2` in
 //! one of the [`Layout`]s (lidarflow's own, or byte for byte the Velodyne, Ouster or
