@@ -30,6 +30,18 @@ fn one_at_a_time() -> std::sync::MutexGuard<'static, ()> {
     ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner())
 }
 
+/// Starts a Python peer (`what`) and waits for its "ready" line; its stdout stays open
+/// for what it prints later.
+fn spawn_ready(command: &mut Command, what: &str) -> std::process::Child {
+    let mut child = command.stdout(Stdio::piped()).spawn().unwrap();
+    let mut stdout = std::io::BufReader::new(child.stdout.take().unwrap());
+    let mut line = String::new();
+    std::io::BufRead::read_line(&mut stdout, &mut line).unwrap();
+    assert_eq!(line.trim(), "ready", "the {what} did not start");
+    child.stdout = Some(stdout.into_inner());
+    child
+}
+
 /// The Python with eclipse-zenoh and rosbags, or `None` after saying the test skipped
 /// (or failing it, unless skips are allowed).
 fn peer_python() -> Option<PathBuf> {
@@ -100,18 +112,14 @@ buffer = 32
     // The subscriber listens; the node connects to it, as a node connects to its router.
     let out = dir.join("peer.json");
     let script = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("tests/ros2_peer.py");
-    let mut peer = Command::new(&python)
-        .arg(&script)
-        .arg(format!("tcp/127.0.0.1:{port}"))
-        .arg(&out)
-        .arg("60")
-        .stdout(Stdio::piped())
-        .spawn()
-        .unwrap();
-    let mut stdout = std::io::BufReader::new(peer.stdout.take().unwrap());
-    let mut line = String::new();
-    std::io::BufRead::read_line(&mut stdout, &mut line).unwrap();
-    assert_eq!(line.trim(), "ready", "the peer did not start");
+    let mut peer = spawn_ready(
+        Command::new(&python)
+            .arg(&script)
+            .arg(format!("tcp/127.0.0.1:{port}"))
+            .arg(&out)
+            .arg("60"),
+        "peer",
+    );
 
     let report = dir.join("report.json");
     let status = Command::new(LIDARFLOW)
@@ -627,18 +635,14 @@ buffer = 32
     .unwrap();
     let out = dir.join("peer.json");
     let script = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("tests/ros2_peer.py");
-    let mut peer = Command::new(python)
-        .arg(&script)
-        .arg(format!("tcp/127.0.0.1:{port}"))
-        .arg(&out)
-        .arg("90")
-        .stdout(Stdio::piped())
-        .spawn()
-        .unwrap();
-    let mut stdout = std::io::BufReader::new(peer.stdout.take().unwrap());
-    let mut line = String::new();
-    std::io::BufRead::read_line(&mut stdout, &mut line).unwrap();
-    assert_eq!(line.trim(), "ready", "the peer did not start");
+    let mut peer = spawn_ready(
+        Command::new(python)
+            .arg(&script)
+            .arg(format!("tcp/127.0.0.1:{port}"))
+            .arg(&out)
+            .arg("90"),
+        "peer",
+    );
     let status = Command::new(LIDARFLOW)
         .args(["run", graph.to_str().unwrap(), "--quiet"])
         .status()
@@ -805,17 +809,13 @@ buffer = 16
     .unwrap();
     let out = dir.join("sent.json");
     let script = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("tests/ros2_publisher.py");
-    let mut publisher = Command::new(python)
-        .arg(&script)
-        .arg(format!("tcp/127.0.0.1:{port}"))
-        .arg(&out)
-        .stdout(Stdio::piped())
-        .spawn()
-        .unwrap();
-    let mut stdout = std::io::BufReader::new(publisher.stdout.take().unwrap());
-    let mut line = String::new();
-    std::io::BufRead::read_line(&mut stdout, &mut line).unwrap();
-    assert_eq!(line.trim(), "ready", "the publisher did not start");
+    let mut publisher = spawn_ready(
+        Command::new(python)
+            .arg(&script)
+            .arg(format!("tcp/127.0.0.1:{port}"))
+            .arg(&out),
+        "publisher",
+    );
     let report = dir.join("report.json");
     let mut run = Command::new(LIDARFLOW)
         .args(["run", graph.to_str().unwrap(), "--quiet", "--report"])
@@ -942,18 +942,14 @@ fn a_ros2_node_on_another_computer_reaches_subscribers_through_their_router_as_a
     // The ROS 2 computer: rmw_zenohd's router and an rmw_zenoh node's subscriber.
     let out = dir.join("router.json");
     let script = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("tests/ros2_router.py");
-    let mut ros = Namespaces::command(&hosts.a, &python)
-        .arg(&script)
-        .arg("7447")
-        .arg(&out)
-        .arg("14")
-        .stdout(Stdio::piped())
-        .spawn()
-        .unwrap();
-    let mut stdout = std::io::BufReader::new(ros.stdout.take().unwrap());
-    let mut line = String::new();
-    std::io::BufRead::read_line(&mut stdout, &mut line).unwrap();
-    assert_eq!(line.trim(), "ready", "the router did not start");
+    let mut ros = spawn_ready(
+        Namespaces::command(&hosts.a, &python)
+            .arg(&script)
+            .arg("7447")
+            .arg(&out)
+            .arg("14"),
+        "router",
+    );
     // The robot computer: the graph.
     let report = dir.join("report.json");
     let status = Namespaces::command(&hosts.b, std::path::Path::new(LIDARFLOW))
