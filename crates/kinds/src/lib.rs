@@ -10,6 +10,11 @@
 //! setup, one endpoint syntax (which `ros2` opens too) and one wire format; `sources/`
 //! and `udp.rs` are the packet inputs the two sensor kinds (`velodyne`, `ouster`) share;
 //! `read.rs` the value readers several kinds' tables share.
+//!
+//! Cargo features choose the kinds a build runs (all by default): `viewer` (`foxglove`,
+//! `mcap`), `zenoh` (`ros2`, `ros2_in`, `bridge_out`, `bridge_in`) and `rosbag` (the
+//! storage formats of `bag` and `bag://`). A kind left out keeps its parameters, but
+//! its registry entry reports, at `lidarflow check`, the feature that brings it.
 
 pub mod bag;
 pub mod bridge;
@@ -156,30 +161,48 @@ pub static BUILTINS: &[Builtin] = &[
         def: bag::KIND,
         run: bag::start,
     },
+    #[cfg(feature = "viewer")]
     Builtin {
         def: foxglove::KIND,
         run: foxglove::start,
     },
+    #[cfg(not(feature = "viewer"))]
+    left_out::<VIEWER>(foxglove::KIND),
+    #[cfg(feature = "viewer")]
     Builtin {
         def: mcap::KIND,
         run: mcap::start,
     },
+    #[cfg(not(feature = "viewer"))]
+    left_out::<VIEWER>(mcap::KIND),
+    #[cfg(feature = "zenoh")]
     Builtin {
         def: ros2::KIND,
         run: ros2::start,
     },
+    #[cfg(not(feature = "zenoh"))]
+    left_out::<ZENOH>(ros2::KIND),
+    #[cfg(feature = "zenoh")]
     Builtin {
         def: ros2_in::KIND,
         run: ros2_in::start,
     },
+    #[cfg(not(feature = "zenoh"))]
+    left_out::<ZENOH>(ros2_in::KIND),
+    #[cfg(feature = "zenoh")]
     Builtin {
         def: bridge::BRIDGE_OUT,
         run: bridge::start_out,
     },
+    #[cfg(not(feature = "zenoh"))]
+    left_out::<ZENOH>(bridge::BRIDGE_OUT),
+    #[cfg(feature = "zenoh")]
     Builtin {
         def: bridge::BRIDGE_IN,
         run: bridge::start_in,
     },
+    #[cfg(not(feature = "zenoh"))]
+    left_out::<ZENOH>(bridge::BRIDGE_IN),
     Builtin {
         def: merge::KIND,
         run: merge::start,
@@ -189,6 +212,62 @@ pub static BUILTINS: &[Builtin] = &[
         run: exec::start,
     },
 ];
+
+/// The cargo features that bring kinds, by index (for [`left_out`]).
+const FEATURES: &[&str] = &["viewer", "zenoh"];
+#[cfg_attr(feature = "viewer", allow(dead_code))]
+const VIEWER: usize = 0;
+#[cfg_attr(feature = "zenoh", allow(dead_code))]
+const ZENOH: usize = 1;
+
+/// The registry entry of a kind this build leaves out: the graph still knows its name
+/// and keys, and reports at its node that feature `FEATURES[F]` brings it.
+#[cfg_attr(all(feature = "viewer", feature = "zenoh"), allow(dead_code))]
+const fn left_out<const F: usize>(def: KindDef) -> Builtin {
+    Builtin {
+        def: KindDef {
+            name: def.name,
+            keys: def.keys,
+            read: read_left_out::<F>,
+        },
+        run: run_left_out::<F>,
+    }
+}
+
+/// [`KindDef::read`] of a kind left out of this build: one problem at its node.
+#[cfg_attr(all(feature = "viewer", feature = "zenoh"), allow(dead_code))]
+fn read_left_out<const F: usize>(
+    checker: &mut lidarflow_graph::read::Checker<'_>,
+    table: &mut lidarflow_graph::NodeTable<'_, '_, '_>,
+) -> Option<std::sync::Arc<dyn KindParams>> {
+    let keys: Vec<String> = table
+        .entries
+        .all()
+        .map(|(k, _)| k.get_ref().to_string())
+        .collect();
+    for key in keys {
+        table.entries.take(&key);
+    }
+    checker.error(table.name_span.start, not_built::<F>(table.name));
+    None
+}
+
+/// Never runs: the graph refuses a node of a kind left out; said again all the same.
+#[cfg_attr(all(feature = "viewer", feature = "zenoh"), allow(dead_code))]
+fn run_left_out<const F: usize>(stage: &mut Stage<'_>) -> anyhow::Result<()> {
+    Err(anyhow!(not_built::<F>(&stage.node.name)))
+}
+
+/// Why node `name`'s kind cannot run in this build, and how to get a build that can.
+#[cfg_attr(all(feature = "viewer", feature = "zenoh"), allow(dead_code))]
+fn not_built<const F: usize>(name: &str) -> String {
+    let feature = FEATURES[F];
+    format!(
+        "node `{name}`'s kind is not in this build of lidarflow: it comes with the \
+         `{feature}` feature, which this build leaves out (rebuild with the default \
+         features, or add `--features {feature}`)"
+    )
+}
 
 static DEFS: LazyLock<Vec<KindDef>> = LazyLock::new(|| BUILTINS.iter().map(|b| b.def).collect());
 
@@ -219,6 +298,7 @@ pub fn run(stage: &mut Stage<'_>) -> anyhow::Result<()> {
 }
 
 #[cfg(test)]
+#[allow(clippy::expect_used)]
 mod tests {
     use super::*;
 
@@ -236,6 +316,32 @@ mod tests {
                 "graphs/README.md's kind row lacks `{kind}`"
             );
         }
+    }
+
+    #[test]
+    fn a_kind_left_out_of_the_build_is_refused_at_its_node_naming_its_feature() {
+        let defs: Vec<KindDef> = kinds()
+            .iter()
+            .map(|d| match d.name {
+                "ros2" => left_out::<ZENOH>(ros2::KIND).def,
+                _ => *d,
+            })
+            .collect();
+        let text = "name = \"g\"\n[nodes.lidar]\nkind = \"synthetic\"\n\
+                    [nodes.out]\nkind = \"ros2\"\ninput = \"lidar\"\ntopic = \"/x\"\n";
+        let problems = lidarflow_graph::parse_with(text, Path::new("g.toml"), &defs)
+            .expect_err("a kind left out must be refused")
+            .to_string();
+        assert!(
+            problems.contains("node `out`'s kind is not in this build")
+                && problems.contains("--features zenoh")
+                && problems.contains("g.toml:4:"),
+            "{problems}"
+        );
+        // Its own keys are not reported as unknown on top of that.
+        assert!(!problems.contains("topic"), "{problems}");
+        // The same graph with the kind built reads cleanly.
+        assert!(lidarflow_graph::parse_with(text, Path::new("g.toml"), kinds()).is_ok());
     }
 
     #[test]

@@ -164,6 +164,7 @@ pub fn profile(args: &ProfileArgs) -> anyhow::Result<ExitCode> {
         args.duration,
         MAX_RECORDS_PER_STAGE,
         crate::resources::DEFAULT_SAMPLE_EVERY_S,
+        &crate::run::PrefixArgs::default(),
         &mut progress,
     )?;
     if tty && !quiet {

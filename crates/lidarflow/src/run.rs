@@ -5,6 +5,12 @@
 //! outlive the launcher, even after `kill -9` of it), and are restarted per their
 //! `restart` policy with exponential backoff. Stats arrive from every node once a
 //! second over iceoryx2 and feed the live table, the final summary and `--report`.
+//!
+//! `--prefix` starts nodes under another program, as ROS 2 launch's `prefix` does:
+//! `qemu-aarch64` (an ARM build on an x86 computer), `valgrind`, `gdb -ex run --args`,
+//! `perf record -g --`. A prefix that forks (`perf`, `strace -f`) becomes the node's
+//! parent; the node then ties its life to that process (see
+//! `lidarflow_node::die_with_launcher`).
 
 use std::io::{IsTerminal, Write};
 use std::os::unix::process::CommandExt;
@@ -22,7 +28,7 @@ use nix::sys::signal::{kill, Signal};
 use nix::unistd::Pid;
 
 use crate::status::{NodeStatus, StatusFile, LAUNCHER};
-use lidarflow_node::{PARENT_PID_ENV, REPLAY_START_ENV};
+use lidarflow_node::{PARENT_PID_ENV, PREFIX_ENV, REPLAY_START_ENV};
 
 /// First restart delay after a node dies (100 ms): quick enough that a one-off crash
 /// costs about one frame at 10 Hz.
@@ -83,6 +89,62 @@ pub struct RunArgs {
     /// the graph's shared memory (the report's `resources` section).
     #[arg(long, value_name = "SECONDS", default_value_t = crate::resources::DEFAULT_SAMPLE_EVERY_S)]
     pub sample_every: f64,
+    #[command(flatten)]
+    pub prefix: PrefixArgs,
+}
+
+/// `--prefix` and `--prefix-nodes`: a program each node (or some) starts under.
+#[derive(clap::Args, Debug, Default, Clone)]
+pub struct PrefixArgs {
+    /// Start each node under this command, its words split at spaces (like ROS 2
+    /// launch's `prefix`): "qemu-aarch64 -L /usr/aarch64-linux-gnu", "valgrind",
+    /// "perf record -g -o perf.data --".
+    #[arg(long, value_name = "COMMAND")]
+    pub prefix: Option<String>,
+    /// Only these nodes start under --prefix (comma-separated; default: every node).
+    #[arg(
+        long,
+        value_name = "NODE,...",
+        value_delimiter = ',',
+        requires = "prefix"
+    )]
+    pub prefix_nodes: Vec<String>,
+}
+
+impl PrefixArgs {
+    /// The prefix's words for node `name`; empty when it starts as it is.
+    fn words_for(&self, name: &str) -> Vec<String> {
+        let Some(prefix) = &self.prefix else {
+            return Vec::new();
+        };
+        if !self.prefix_nodes.is_empty() && !self.prefix_nodes.iter().any(|n| n == name) {
+            return Vec::new();
+        }
+        prefix.split_whitespace().map(str::to_string).collect()
+    }
+
+    /// A readable error for an empty prefix or a node `--prefix-nodes` names that the
+    /// graph lacks.
+    fn check(&self, graph: &Graph) -> Result<(), crate::ConfigError> {
+        if self.prefix.as_deref().is_some_and(|p| p.trim().is_empty()) {
+            return Err(crate::ConfigError(
+                "--prefix is empty: give the command nodes start under, e.g. \
+                 --prefix \"qemu-aarch64\""
+                    .to_string(),
+            ));
+        }
+        for name in &self.prefix_nodes {
+            if graph.node(name).is_none() {
+                let names: Vec<_> = graph.nodes.iter().map(|n| n.name.as_str()).collect();
+                return Err(crate::ConfigError(format!(
+                    "--prefix-nodes: graph `{}` has no node `{name}`; its nodes are: {}",
+                    graph.name,
+                    names.join(", ")
+                )));
+            }
+        }
+        Ok(())
+    }
 }
 
 /// One supervised node.
@@ -112,6 +174,8 @@ struct Supervised {
     /// The node exited with status 2: it refused its configuration (its table in the
     /// graph file), which no restart can fix.
     refused_config: bool,
+    /// The command the node starts under (`--prefix`); empty for none.
+    prefix: Vec<String>,
 }
 
 impl Supervised {
@@ -133,6 +197,7 @@ impl Supervised {
             started_work: false,
             in_hand: 0,
             refused_config: false,
+            prefix: Vec::new(),
         }
     }
 }
@@ -216,7 +281,14 @@ pub fn run(args: &RunArgs) -> anyhow::Result<ExitCode> {
         ))
         .into());
     }
-    let outcome = launch(&args.graph, args.duration, 0, args.sample_every, &mut show)?;
+    let outcome = launch(
+        &args.graph,
+        args.duration,
+        0,
+        args.sample_every,
+        &args.prefix,
+        &mut show,
+    )?;
     let report = &outcome.report;
     println!(
         "lidarflow: `{}` stopped ({}) after {:.1} s",
@@ -256,15 +328,18 @@ pub fn run(args: &RunArgs) -> anyhow::Result<ExitCode> {
 /// Starts every node of the graph at `graph_path` and supervises them until a signal,
 /// `duration_s`, or the end of the finite sources. `keep_records` per-frame records are
 /// kept per node (0: none); every `sample_every_s` the processes' memory, descriptors
-/// and shared memory are sampled. `each_second` sees the totals once a second.
+/// and shared memory are sampled; nodes start under `prefix`'s command. `each_second`
+/// sees the totals once a second.
 pub fn launch(
     graph_path: &Path,
     duration_s: Option<f64>,
     keep_records: usize,
     sample_every_s: f64,
+    prefix: &PrefixArgs,
     each_second: &mut dyn FnMut(&Graph, &[StageTotals], u64),
 ) -> anyhow::Result<Outcome> {
     let graph = crate::load_graph(graph_path)?;
+    prefix.check(&graph)?;
     crate::check::shared_memory_fits(&graph)?;
     let domain = Domain::of(&graph.name)?;
     let _lock = claim(&domain, &graph)?;
@@ -295,7 +370,10 @@ pub fn launch(
     let mut children: Vec<Supervised> = graph
         .nodes
         .iter()
-        .map(|n| Supervised::new(n, start_ns))
+        .map(|n| Supervised {
+            prefix: prefix.words_for(&n.name),
+            ..Supervised::new(n, start_ns)
+        })
         .collect();
 
     let status_file = StatusFile::create(&graph);
@@ -556,7 +634,7 @@ fn supervise(
             .start_at_ns
             .filter(|_| several_sources && !restarting)
             .map(|at| at + lidarflow_graph::duration_ns(REPLAY_LEAD));
-        match spawn(exe, graph_path, &child.name, replay_start_ns) {
+        match spawn(exe, graph_path, &child.name, &child.prefix, replay_start_ns) {
             Ok(process) => {
                 child.process = Some(process);
                 child.started_ns = now;
@@ -574,7 +652,14 @@ fn supervise(
                 }
             }
             Err(e) => {
-                tracing::error!("lidarflow: cannot start node `{}`: {e:#}", child.name);
+                let under = match child.prefix.first() {
+                    Some(program) => format!(" under --prefix `{program}`"),
+                    None => String::new(),
+                };
+                tracing::error!(
+                    "lidarflow: cannot start node `{}`{under}: {e:#}",
+                    child.name
+                );
                 child.finished = Some(true);
                 child.start_at_ns = None;
             }
@@ -670,15 +755,24 @@ fn describe(status: ExitStatus) -> String {
 /// 2-core machine are rare), so the captures of one drive replay side by side.
 const REPLAY_LEAD: Duration = Duration::from_secs(1);
 
-/// Starts `lidarflow node GRAPH --name NAME` in its own process group; `replay_start_ns`
-/// is when the graph's replays start, for a graph with several sources.
+/// Starts `lidarflow node GRAPH --name NAME` (after the `prefix` command's words, if
+/// any) in its own process group; `replay_start_ns` is when the graph's replays start,
+/// for a graph with several sources.
 fn spawn(
     exe: &Path,
     graph_path: &Path,
     name: &str,
+    prefix: &[String],
     replay_start_ns: Option<u64>,
 ) -> std::io::Result<Child> {
-    let mut command = Command::new(exe);
+    let mut command = match prefix.split_first() {
+        Some((program, args)) => {
+            let mut c = Command::new(program);
+            c.args(args).arg(exe).env(PREFIX_ENV, prefix.join(" "));
+            c
+        }
+        None => Command::new(exe),
+    };
     if let Some(start) = replay_start_ns {
         command.env(REPLAY_START_ENV, start.to_string());
     }
@@ -694,10 +788,14 @@ fn spawn(
 }
 
 /// SIGTERM to every running child, then SIGKILL to those still running after the grace.
+/// A child started under a prefix gets it in its whole process group, so a prefix that
+/// forks (and does not pass signals on) does not keep the node from stopping.
 fn stop_all(children: &mut [Supervised]) {
     for child in children.iter() {
         if let Some(p) = &child.process {
-            let _ = kill(Pid::from_raw(p.id() as i32), Signal::SIGTERM);
+            let pid = p.id() as i32;
+            let target = if child.prefix.is_empty() { pid } else { -pid };
+            let _ = kill(Pid::from_raw(target), Signal::SIGTERM);
         }
     }
     let until = monotonic_ns() + STOP_GRACE.as_nanos() as u64;

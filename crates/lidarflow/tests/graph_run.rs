@@ -237,6 +237,101 @@ fn a_killed_node_restarts_and_sigterm_stops_everything_cleanly() {
     );
 }
 
+/// Runs the three-node graph with `prefix` (and `--prefix-nodes only`, if given) to its
+/// end; returns the report and what the prefix scripts logged.
+fn run_prefixed(tag: &str, script: &str, only: Option<&str>) -> (serde_json::Value, String) {
+    let dir = scratch(tag);
+    let name = format!("t-{tag}-{}", std::process::id());
+    let graph = three_node_graph(&dir, &name, 50, Some(20), 0.0);
+    let log = dir.join("prefix.log");
+    let wrapper = dir.join("wrapper.sh");
+    std::fs::write(&wrapper, script.replace("LOG", &log.display().to_string())).unwrap();
+    let prefix = format!("sh {}", wrapper.display());
+    let mut extra = vec!["--prefix", prefix.as_str()];
+    if let Some(only) = only {
+        extra.extend(["--prefix-nodes", only]);
+    }
+    let report_path = dir.join("report.json");
+    let (code, output) = finish(
+        start_run(&graph, &report_path, &extra),
+        Duration::from_secs(30),
+    );
+    assert_eq!(code, 0, "{output}");
+    assert!(output.contains("all sources finished"), "{output}");
+    let report = read_report(&report_path);
+    for node in ["lidar", "relay", "rec"] {
+        assert_eq!(stage(&report, node)["frames_out"], 20, "{node}: {report:#}");
+        assert_eq!(stage(&report, node)["restarts"], 0, "{node}: {report:#}");
+    }
+    (report, std::fs::read_to_string(&log).unwrap_or_default())
+}
+
+#[test]
+fn nodes_start_under_a_prefix_that_execs_or_forks() {
+    let _turn = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    // As qemu-aarch64 or valgrind: the prefix becomes the node (same pid), here only
+    // for the relay.
+    let exec = "#!/bin/sh\necho \"exec $*\" >> LOG\nexec \"$@\"\n";
+    let (_, log) = run_prefixed("prefix-exec", exec, Some("relay"));
+    let lines: Vec<&str> = log.lines().collect();
+    assert_eq!(lines.len(), 1, "only the relay starts under it: {log}");
+    assert!(
+        lines[0].starts_with("exec ")
+            && lines[0].contains(" node ")
+            && lines[0].ends_with("--name relay"),
+        "the prefix's words, then the node's command: {log}"
+    );
+    // As `perf record` or `strace -f`: the prefix forks and stays the node's parent,
+    // which the node accepts (the launcher is alive), for every node.
+    let fork = "#!/bin/sh\necho \"fork $*\" >> LOG\n\"$@\"\n";
+    let (_, log) = run_prefixed("prefix-fork", fork, None);
+    let mut names: Vec<&str> = log
+        .lines()
+        .filter_map(|l| l.strip_prefix("fork ")?.rsplit(' ').next())
+        .collect();
+    names.sort_unstable();
+    assert_eq!(names, ["lidar", "rec", "relay"], "{log}");
+}
+
+#[test]
+fn a_prefix_naming_no_node_or_no_program_is_refused_readably() {
+    let _turn = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let dir = scratch("test-prefix-bad");
+    let name = format!("t-prefix-bad-{}", std::process::id());
+    let graph = three_node_graph(&dir, &name, 50, Some(5), 0.0);
+    let report_path = dir.join("report.json");
+    let run = start_run(
+        &graph,
+        &report_path,
+        &["--prefix", "env", "--prefix-nodes", "relya"],
+    );
+    let (code, output) = finish(run, Duration::from_secs(10));
+    assert_eq!(code, 2, "a configuration error: {output}");
+    assert!(
+        output.contains("--prefix-nodes: graph")
+            && output.contains("has no node `relya`; its nodes are: lidar, relay, rec"),
+        "{output}"
+    );
+    let run = start_run(
+        &graph,
+        &report_path,
+        &[
+            "--prefix",
+            "no-such-prefix-program",
+            "--prefix-nodes",
+            "rec",
+            "--duration",
+            "3",
+        ],
+    );
+    let (code, output) = finish(run, Duration::from_secs(15));
+    assert_ne!(code, 0, "{output}");
+    assert!(
+        output.contains("cannot start node `rec` under --prefix `no-such-prefix-program`"),
+        "{output}"
+    );
+}
+
 #[test]
 fn check_refuses_a_bad_graph_with_its_line_and_column() {
     let dir = scratch("test-check");

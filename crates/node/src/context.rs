@@ -297,14 +297,25 @@ impl RateLimit {
 
 /// When `run` started this process, asks the kernel to send SIGTERM when the launcher
 /// dies (so no node outlives it), and refuses to start if it is already gone.
+///
+/// Under a `--prefix` that forks (`perf record`, `strace -f`) the parent is that
+/// program, not the launcher: the signal then comes when the prefix's process dies,
+/// and the launcher need only be alive.
 pub fn die_with_launcher() -> Result<(), String> {
     let Ok(parent) = std::env::var(crate::PARENT_PID_ENV) else {
         return Ok(());
     };
     nix::sys::prctl::set_pdeathsig(nix::sys::signal::Signal::SIGTERM)
         .map_err(|e| format!("cannot set the parent-death signal: {e}"))?;
-    if parent.parse::<i32>().ok() != Some(nix::unistd::getppid().as_raw()) {
-        return Err(format!("the launcher (pid {parent}) is gone; not starting"));
+    let launcher = parent.parse::<i32>().ok();
+    if launcher == Some(nix::unistd::getppid().as_raw()) {
+        return Ok(());
     }
-    Ok(())
+    let prefixed = std::env::var_os(crate::PREFIX_ENV).is_some();
+    let alive = launcher
+        .is_some_and(|pid| nix::sys::signal::kill(nix::unistd::Pid::from_raw(pid), None).is_ok());
+    if prefixed && alive && nix::unistd::getppid().as_raw() != 1 {
+        return Ok(());
+    }
+    Err(format!("the launcher (pid {parent}) is gone; not starting"))
 }

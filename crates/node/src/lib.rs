@@ -32,7 +32,7 @@ pub use lidarflow_cloud::{label, FrameHeader, Point};
 pub use lidarflow_graph::read::Check;
 pub use lidarflow_profile::clock;
 pub use source::{run_source, Frames, Produced, Source};
-pub use spec::{NodeSpec, SpecError, PARENT_PID_ENV, REPLAY_START_ENV, SPEC_ENV};
+pub use spec::{NodeSpec, SpecError, PARENT_PID_ENV, PREFIX_ENV, REPLAY_START_ENV, SPEC_ENV};
 pub use stage::{
     run, run_sink, run_transform, AsSink, AsSource, AsTransform, BoxError, Build, ConfigError,
     Output, Sink, Stage, Transform, EXIT_CONFIG,

@@ -18,6 +18,10 @@ pub const SPEC_ENV: &str = "LIDARFLOW_NODE_SPEC";
 /// child can ask the kernel to stop it when the launcher dies.
 pub const PARENT_PID_ENV: &str = "LIDARFLOW_PARENT_PID";
 
+/// Environment variable through which `run` tells a node it started under a prefix
+/// (`--prefix`, the command's words): a prefix that forks is the node's parent.
+pub const PREFIX_ENV: &str = "LIDARFLOW_NODE_PREFIX";
+
 /// Environment variable through which `run` tells the sources of a graph with several
 /// of them when (monotonic ns) their replays start, so captures of one drive (one per
 /// sensor) replay side by side instead of as far apart as their processes started.

@@ -9,14 +9,32 @@
 //! with the `mcap` crate's streaming reader (zstd and lz4 chunks), `log_time` as the
 //! time. Split bags (several storage files) and per-message compression are refused
 //! with a message that says so.
+//!
+//! Each storage is a cargo feature, both on by default: `db3` (SQLite, its C source
+//! compiled in, about 40 s of a clean build) and `mcap`. A lean robot build without
+//! them still compiles every caller; opening a bag then is [`BagError::NotBuilt`].
 
-use std::collections::{BTreeMap, VecDeque};
+#[cfg(feature = "mcap")]
+use std::collections::BTreeMap;
+#[cfg(feature = "db3")]
+use std::collections::VecDeque;
+#[cfg(feature = "mcap")]
 use std::fs::File;
+#[cfg(feature = "mcap")]
 use std::io::BufReader;
 use std::path::{Path, PathBuf};
 
+/// The storage formats this build reads (file extensions), by its cargo features.
+pub const FORMATS: &[&str] = &[
+    #[cfg(feature = "db3")]
+    "db3",
+    #[cfg(feature = "mcap")]
+    "mcap",
+];
+
 /// Message keys fetched from SQLite per query (each message's data is then read alone,
 /// so a batch of large clouds is never held at once).
+#[cfg(feature = "db3")]
 const BATCH: i64 = 256;
 
 /// Why a bag cannot be read.
@@ -29,11 +47,19 @@ pub enum BagError {
     #[error("{0}: {1}")]
     NotABag(PathBuf, String),
     /// SQLite refused the file or a query (not a rosbag2 database, or damaged).
+    #[cfg(feature = "db3")]
     #[error("{0}: not a readable rosbag2 .db3 ({1})")]
     Sqlite(PathBuf, rusqlite::Error),
     /// The MCAP stream is damaged or truncated.
+    #[cfg(feature = "mcap")]
     #[error("{0}: {1} (after {2} messages of the topic)")]
     Mcap(PathBuf, mcap::McapError, u64),
+    /// A storage format this build leaves out (its cargo feature is off).
+    #[error(
+        "{0}: this lidarflow was built without ROS 2 bag support for .{1} files; \
+         rebuild it with the default features (or `--features rosbag`)"
+    )]
+    NotBuilt(PathBuf, &'static str),
     /// The bag has no such topic.
     #[error("{path}: no topic `{topic}`; the bag has {}", list(.topics))]
     NoTopic {
@@ -64,6 +90,11 @@ pub struct BagMessage {
 }
 
 enum Storage {
+    /// A build without any storage format: never made (opening is `NotBuilt`).
+    #[cfg(not(any(feature = "db3", feature = "mcap")))]
+    #[allow(dead_code)]
+    None(std::convert::Infallible),
+    #[cfg(feature = "db3")]
     Sqlite {
         db: rusqlite::Connection,
         topic_id: i64,
@@ -73,6 +104,7 @@ enum Storage {
         batch: VecDeque<(i64, i64)>,
         done: bool,
     },
+    #[cfg(feature = "mcap")]
     Mcap {
         reader: Box<mcap::io::MessageReader<BufReader<File>>>,
         /// The topics seen so far (name, schema name), for the error when the one
@@ -92,8 +124,19 @@ pub struct TopicReader {
     storage: Storage,
 }
 
-/// The one storage file of a bag given as a file or a folder.
+/// The one storage file of a bag given as a file or a folder; [`BagError::NotBuilt`]
+/// for a format this build leaves out.
 pub fn storage_file(path: &Path) -> Result<PathBuf, BagError> {
+    let file = find_storage_file(path)?;
+    for format in ["db3", "mcap"] {
+        if extension(&file) == Some(format) && !FORMATS.contains(&format) {
+            return Err(BagError::NotBuilt(file, format));
+        }
+    }
+    Ok(file)
+}
+
+fn find_storage_file(path: &Path) -> Result<PathBuf, BagError> {
     let meta = std::fs::metadata(path).map_err(|e| BagError::Open(path.to_path_buf(), e))?;
     if !meta.is_dir() {
         return Ok(path.to_path_buf());
@@ -126,10 +169,18 @@ fn extension(path: &Path) -> Option<&str> {
 
 impl TopicReader {
     /// Opens `topic` of the bag at `path` (a storage file or a bag folder).
+    // Without `mcap`, every arm returns early: the reader below is never built.
+    #[cfg_attr(not(feature = "mcap"), allow(unreachable_code, unused_variables))]
     pub fn open(path: &Path, topic: &str) -> Result<Self, BagError> {
         let path = storage_file(path)?;
         let storage = match extension(&path) {
+            #[cfg(feature = "db3")]
             Some("db3") => return Self::open_sqlite(path, topic),
+            #[cfg(not(feature = "db3"))]
+            Some("db3") => return Err(BagError::NotBuilt(path, "db3")),
+            #[cfg(not(feature = "mcap"))]
+            Some("mcap") => return Err(BagError::NotBuilt(path, "mcap")),
+            #[cfg(feature = "mcap")]
             Some("mcap") => {
                 let file = File::open(&path).map_err(|e| BagError::Open(path.clone(), e))?;
                 Storage::Mcap {
@@ -161,6 +212,7 @@ impl TopicReader {
         })
     }
 
+    #[cfg(feature = "db3")]
     fn open_sqlite(path: PathBuf, topic: &str) -> Result<Self, BagError> {
         let sql = |e| BagError::Sqlite(path.clone(), e);
         let flags = rusqlite::OpenFlags::SQLITE_OPEN_READ_ONLY;
@@ -200,6 +252,11 @@ impl TopicReader {
         &self.path
     }
 
+    /// The topic read.
+    pub fn topic(&self) -> &str {
+        &self.topic
+    }
+
     /// The topic's message type (`velodyne_msgs/msg/VelodyneScan`), once known: at once
     /// for a `.db3`, after the first [`next_message`](Self::next_message) for an `.mcap`.
     pub fn type_name(&self) -> Option<&str> {
@@ -210,6 +267,9 @@ impl TopicReader {
     /// ends without one message of the topic is [`BagError::NoTopic`].
     pub fn next_message(&mut self) -> Result<Option<BagMessage>, BagError> {
         match &mut self.storage {
+            #[cfg(not(any(feature = "db3", feature = "mcap")))]
+            Storage::None(never) => match *never {},
+            #[cfg(feature = "db3")]
             Storage::Sqlite {
                 db,
                 topic_id,
@@ -251,6 +311,7 @@ impl TopicReader {
                     data,
                 }))
             }
+            #[cfg(feature = "mcap")]
             Storage::Mcap {
                 reader,
                 seen,

@@ -366,6 +366,16 @@ pub(crate) fn source(
                         looping: looping?,
                     }));
                 }
+                if lidarflow_rosbag::FORMATS.is_empty() {
+                    t.error_at(
+                        "source",
+                        format!(
+                            "`source` {at}: this build of lidarflow reads no ROS 2 bags: \
+                             rebuild it with the default features (or `--features rosbag`)"
+                        ),
+                    );
+                    return None;
+                }
                 let topic = match &s.topic {
                     Some(_) => crate::ros2::ros_name(t, "topic", s.topic.clone(), false)?,
                     None => port.bag_topic.to_string(),
