@@ -16,7 +16,7 @@ use lidarflow_pcap::Pacer;
 use lidarflow_profile::clock::{monotonic_ns, realtime_ns};
 
 use crate::sources::{
-    next_udp, open_udp, pacer_speed, wait_until_due, BagInput, BagPackets, FrameDone, Next,
+    due_ahead, next_udp, open_udp, pacer_speed, sleep_until, BagInput, BagPackets, FrameDone, Next,
     PcapInput, Sensor, SensorRun, ShmSink, SimScene, SimSource, Source, DATAGRAM_BYTES,
 };
 use crate::udp::{any_sender_warning, UdpInput};
@@ -112,25 +112,36 @@ impl SensorRun for Running {
         self.input.count_kernel_drops(ctx, monotonic_ns());
         // `None`: the capture ended; what the decoder holds is flushed into the frames.
         let packet = match self.input.next(&mut self.buf, ctx)? {
-            Next::Packet { port, len, .. } if port == self.imu_port && port != self.lidar_port => {
+            Next::Packet {
+                port, len, due_ns, ..
+            } if port == self.imu_port && port != self.lidar_port => {
+                // A replay's IMU sample goes out when it is due, not read ahead.
+                if due_ns.is_some_and(|due| !sleep_until(ctx, due)) {
+                    return Ok(Produced::Continue);
+                }
                 self.imu_port_packets += 1;
                 self.publish_imu(ctx, len);
                 return Ok(Produced::Continue);
             }
             Next::Packet {
-                len, host_time_ns, ..
-            } => Some((len, host_time_ns)),
+                len,
+                host_time_ns,
+                due_ns,
+                ..
+            } => Some((len, host_time_ns, due_ns)),
             Next::Idle => return Ok(Produced::Continue),
             Next::End => None,
         };
+        let due_ns = packet.and_then(|(_, _, due)| due);
         let mut sink = ShmSink::new(
             ctx,
             frames,
             frame_limit,
             monotonic_ns(),
             self.mount.is_some(),
-        );
-        let Some((len, host_time_ns)) = packet else {
+        )
+        .paced(due_ns);
+        let Some((len, host_time_ns, _)) = packet else {
             self.decoder.flush(&mut sink);
             self.ended = true;
             self.check_metadata_fits()?;
@@ -482,6 +493,8 @@ struct SimInput {
     imu_index: u64,
     /// The capture time of the last lidar packet sent: IMU packets up to it go first.
     last_capture_ns: Option<u64>,
+    /// When that packet is due (a replay reads ahead): its IMU packets go out then.
+    last_due_ns: Option<u64>,
 }
 
 impl SimInput {
@@ -504,6 +517,7 @@ impl SimInput {
                 .map(|s| start_epoch_ns.saturating_add(lidarflow_graph::seconds_to_ns(s))),
             imu_index: 0,
             last_capture_ns: None,
+            last_due_ns: None,
         })
     }
 
@@ -522,6 +536,7 @@ impl SimInput {
                 len,
                 host_time_ns: imu_ns,
                 port: IMU_PORT,
+                due_ns: self.last_due_ns,
             });
         }
         let stamp = self
@@ -534,13 +549,15 @@ impl SimInput {
         let len = self.packet.len().min(buf.len());
         buf[..len].copy_from_slice(&self.packet[..len]);
         self.last_capture_ns = Some(stamp.capture_ns);
-        if !wait_until_due(ctx, &mut self.pacer, self.start_ns, stamp.capture_ns) {
+        let Ok(due_ns) = due_ahead(ctx, &mut self.pacer, self.start_ns, stamp.capture_ns) else {
             return Ok(Next::Idle);
-        }
+        };
+        self.last_due_ns = due_ns;
         Ok(Next::Packet {
             len,
             host_time_ns: stamp.capture_ns,
             port: LIDAR_PORT,
+            due_ns,
         })
     }
 }

@@ -32,6 +32,9 @@ pub(crate) enum Next {
         len: usize,
         host_time_ns: u64,
         port: u16,
+        /// A replay's packet: when it is due (monotonic ns), which may still be up to
+        /// [`DECODE_AHEAD`] away; `None` for a live packet or `speed = "max"`.
+        due_ns: Option<u64>,
     },
     /// Nothing yet (a receive timed out, or a foreign packet was dropped).
     Idle,
@@ -66,6 +69,7 @@ pub(crate) fn next_udp(
             len,
             host_time_ns: lidarflow_profile::clock::realtime_ns(),
             port,
+            due_ns: None,
         },
         Datagram::Timeout => Next::Idle,
         Datagram::Foreign { from } => {
@@ -73,6 +77,35 @@ pub(crate) fn next_udp(
             Next::Idle
         }
     })
+}
+
+/// How far ahead of its recorded time a replayed packet may be read and decoded. The
+/// frame it completes still goes out on time: the sink waits until that packet is due
+/// ([`ShmSink::paced`]). So a replay naps once or twice per frame, not once per packet
+/// (a VLP-16's 75 naps per frame took ~4 ms of CPU; see bench/pacing).
+pub(crate) const DECODE_AHEAD: Duration = Duration::from_millis(100);
+
+/// The node is stopping (a signal came during a nap).
+pub(crate) struct Stopping;
+
+/// When the packet captured at `capture_ns` is due on a replay's clock (its `pacer`,
+/// started at monotonic `start_ns`), after napping until it is due if that is more than
+/// [`DECODE_AHEAD`] away; `None`: at once (`speed = "max"`).
+pub(crate) fn due_ahead(
+    ctx: &mut Context,
+    pacer: &mut Pacer,
+    start_ns: u64,
+    capture_ns: u64,
+) -> Result<Option<u64>, Stopping> {
+    let Some(due) = pacer.due_after(capture_ns) else {
+        return Ok(None);
+    };
+    let due_ns = start_ns.saturating_add(lidarflow_graph::duration_ns(due));
+    let horizon_ns = monotonic_ns().saturating_add(lidarflow_graph::duration_ns(DECODE_AHEAD));
+    if due_ns > horizon_ns && !sleep_until(ctx, due_ns) {
+        return Err(Stopping);
+    }
+    Ok(Some(due_ns))
 }
 
 /// Waits until the packet captured at `capture_ns` is due on a replay's clock (its
@@ -186,13 +219,14 @@ impl PcapInput {
         let len = packet.payload.len().min(buf.len());
         buf[..len].copy_from_slice(&packet.payload[..len]);
         let host_time_ns = packet.timestamp_ns;
-        if !wait_until_due(ctx, &mut self.pacer, self.start_ns, host_time_ns) {
+        let Ok(due_ns) = due_ahead(ctx, &mut self.pacer, self.start_ns, host_time_ns) else {
             return Ok(Next::Idle);
-        }
+        };
         Ok(Next::Packet {
             len,
             host_time_ns,
             port,
+            due_ns,
         })
     }
 }
@@ -401,9 +435,9 @@ impl BagInput {
             self.start_ns = monotonic_ns();
             return Ok(Next::Idle);
         };
-        if !wait_until_due(ctx, &mut self.pacer, self.start_ns, host_time_ns) {
+        let Ok(due_ns) = due_ahead(ctx, &mut self.pacer, self.start_ns, host_time_ns) else {
             return Ok(Next::Idle);
-        }
+        };
         let Some((_, packet)) = self.packets.next_packet()? else {
             return Ok(Next::End);
         };
@@ -413,6 +447,7 @@ impl BagInput {
             len,
             host_time_ns,
             port: self.port,
+            due_ns,
         })
     }
 }
@@ -432,6 +467,8 @@ pub(crate) struct ShmSink<'a, 'p> {
     pub frames: &'a mut Frames<'p>,
     /// When the packet being decoded arrived (monotonic ns).
     received_ns: u64,
+    /// A replay's packet read ahead: a frame it completes waits until then to go out.
+    due_ns: Option<u64>,
     /// The node's `frames`: stop after sending this many.
     frame_limit: Option<u64>,
     /// The node has a `mount`: its frames are flagged [`frame_flags::ROBOT_FRAME`].
@@ -462,8 +499,19 @@ impl<'a, 'p> ShmSink<'a, 'p> {
             ctx,
             frames,
             received_ns,
+            due_ns: None,
             frame_limit,
         }
+    }
+
+    /// The sink of a replay's packet due at `due_ns` (monotonic, see [`due_ahead`]): it
+    /// counts as received then, and a frame it completes is sent no earlier.
+    pub fn paced(mut self, due_ns: Option<u64>) -> Self {
+        if let Some(due) = due_ns {
+            self.received_ns = due;
+            self.due_ns = Some(due);
+        }
+        self
     }
 
     /// Sends the frame filled so far; `hint` says which settings size the topic.
@@ -473,6 +521,10 @@ impl<'a, 'p> ShmSink<'a, 'p> {
             // one) are not sent.
             self.frames.discard();
             return;
+        }
+        if let Some(due) = self.due_ns {
+            // A stop during the wait still sends the frame: it is complete.
+            let _ = sleep_until(self.ctx, due);
         }
         *self.frames.header_mut() = FrameHeader {
             sequence: frame.sequence,

@@ -16,8 +16,8 @@ use lidarflow_velodyne::{
 
 pub use crate::sources::open_capture;
 use crate::sources::{
-    next_udp, open_udp, pacer_speed, wait_until_due, BagInput, BagPackets, FrameDone, Next,
-    PcapInput, Sensor, SensorRun, ShmSink, SimSource, Source, DATAGRAM_BYTES,
+    due_ahead, next_udp, open_udp, pacer_speed, BagInput, BagPackets, FrameDone, Next, PcapInput,
+    Sensor, SensorRun, ShmSink, SimSource, Source, DATAGRAM_BYTES,
 };
 use crate::udp::{any_sender_warning, UdpInput};
 use crate::Stage;
@@ -78,10 +78,13 @@ impl SensorRun for Running {
         frame_limit: Option<u64>,
     ) -> anyhow::Result<Produced> {
         self.input.count_kernel_drops(ctx, monotonic_ns());
-        let (len, host_time_ns) = match self.input.next(&mut self.buf, ctx)? {
+        let (len, host_time_ns, due_ns) = match self.input.next(&mut self.buf, ctx)? {
             Next::Packet {
-                len, host_time_ns, ..
-            } => (len, host_time_ns),
+                len,
+                host_time_ns,
+                due_ns,
+                ..
+            } => (len, host_time_ns, due_ns),
             Next::Idle => return Ok(Produced::Continue),
             Next::End => {
                 let mut sink =
@@ -90,7 +93,8 @@ impl SensorRun for Running {
                 return Ok(Produced::End);
             }
         };
-        let mut sink = ShmSink::new(ctx, frames, frame_limit, monotonic_ns(), self.robot_frame);
+        let mut sink =
+            ShmSink::new(ctx, frames, frame_limit, monotonic_ns(), self.robot_frame).paced(due_ns);
         match self
             .decoder
             .push_packet(&self.buf[..len], host_time_ns, &mut sink)
@@ -281,13 +285,14 @@ impl SimInput {
         }
         let len = self.packet.len();
         buf[..len].copy_from_slice(&self.packet);
-        if !wait_until_due(ctx, &mut self.pacer, self.start_ns, stamp.capture_ns) {
+        let Ok(due_ns) = due_ahead(ctx, &mut self.pacer, self.start_ns, stamp.capture_ns) else {
             return Ok(Next::Idle);
-        }
+        };
         Ok(Next::Packet {
             len,
             host_time_ns: stamp.capture_ns,
             port: DATA_PORT,
+            due_ns,
         })
     }
 }
