@@ -113,7 +113,7 @@ made = stages["lidar"]["frames_out"]
 assert made >= 15, f"the source made {made} frames"
 for name, s in stages.items():
     assert s["frames_out"] == made and s["dropped"] == 0, f"{name}: {s['frames_out']} of {made} frames, {s['dropped']} dropped"
-files = len(os.listdir(sys.argv[2]))
+files = len([f for f in os.listdir(sys.argv[2]) if f.endswith(".pcd")])
 assert files == made, f"the recorder wrote {files} of {made} frames"
 print(f"   {made} frames through 5 nodes under qemu, every one recorded")
 PY

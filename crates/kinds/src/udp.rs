@@ -1,15 +1,88 @@
 //! The live UDP input: one socket sized and filtered for a sensor's packet stream.
+//!
+//! Datagrams come in with `recvmmsg` (nix's safe wrapper), up to [`RECV_BATCH`] per
+//! system call into slots allocated once: a burst the kernel queued while the node
+//! decoded or published comes out in one call instead of one call each. Each is then
+//! handed out alone, as before.
 
-use std::io::{ErrorKind, Read};
+use std::io::Read;
 use std::net::{Ipv4Addr, SocketAddr, SocketAddrV4, UdpSocket};
 use std::os::fd::AsRawFd;
 use std::time::Duration;
 
 use anyhow::Context;
+use nix::errno::Errno;
+use nix::sys::socket::{recvmmsg, MsgFlags, MultiHeaders, SockaddrStorage};
 use socket2::{Domain, Protocol, Socket, Type};
+use std::io::IoSliceMut;
 
 /// How long one receive waits before the caller checks for SIGTERM and sends stats.
 pub const RECV_TIMEOUT: Duration = Duration::from_millis(100);
+
+/// The most datagrams one `recvmmsg` takes.
+pub const RECV_BATCH: usize = 16;
+
+/// Bytes of one receive slot: the largest UDP payload.
+const SLOT_BYTES: usize = 65_536;
+
+/// Datagrams received in one `recvmmsg`, handed out one by one.
+struct Batch {
+    headers: MultiHeaders<SockaddrStorage>,
+    /// [`RECV_BATCH`] slots of [`SLOT_BYTES`].
+    slots: Vec<u8>,
+    /// Per received datagram: its length and sender.
+    received: [(usize, Option<SocketAddr>); RECV_BATCH],
+    count: usize,
+    next: usize,
+}
+
+impl Batch {
+    fn new() -> Self {
+        Batch {
+            headers: MultiHeaders::preallocate(RECV_BATCH, None),
+            slots: vec![0; RECV_BATCH * SLOT_BYTES],
+            received: [(0, None); RECV_BATCH],
+            count: 0,
+            next: 0,
+        }
+    }
+
+    /// Receives up to [`RECV_BATCH`] datagrams, waiting (the socket's timeout) for the
+    /// first only; `Ok(false)` when none came.
+    fn fill(&mut self, socket: &UdpSocket) -> std::io::Result<bool> {
+        let Batch {
+            headers,
+            slots,
+            received,
+            count,
+            next,
+        } = self;
+        let mut chunks = slots.chunks_exact_mut(SLOT_BYTES);
+        let mut iovs: [[IoSliceMut<'_>; 1]; RECV_BATCH] =
+            std::array::from_fn(|_| [IoSliceMut::new(chunks.next().unwrap_or_default())]);
+        let flags = MsgFlags::MSG_WAITFORONE;
+        match recvmmsg(socket.as_raw_fd(), headers, iovs.iter_mut(), flags, None) {
+            Ok(results) => {
+                let mut n = 0;
+                for (slot, message) in received.iter_mut().zip(results) {
+                    let from = message.address.and_then(|a| sender(&a));
+                    *slot = (message.bytes, from);
+                    n += 1;
+                }
+                (*count, *next) = (n, 0);
+                Ok(n > 0)
+            }
+            Err(Errno::EAGAIN | Errno::EINTR | Errno::ETIMEDOUT) => Ok(false),
+            Err(e) => Err(std::io::Error::from(e)),
+        }
+    }
+}
+
+/// A received datagram's IPv4 sender.
+fn sender(address: &SockaddrStorage) -> Option<SocketAddr> {
+    let v4 = address.as_sockaddr_in()?;
+    Some(SocketAddr::V4(SocketAddrV4::new(v4.ip(), v4.port())))
+}
 
 /// The start-up warning for a UDP source without `sensor_address`: it takes datagrams
 /// from any sender on `bind`. `example` is an address to suggest (a sensor's default).
@@ -40,6 +113,8 @@ pub struct UdpInput {
     kernel_drops_read_ns: Option<u64>,
     /// `/proc/net/udp`'s text, reused so the reads do not allocate.
     proc_text: String,
+    /// The datagrams of the last `recvmmsg` not handed out yet.
+    batch: Box<Batch>,
 }
 
 /// Counts a datagram `udp` refused for coming from `from`, not the configured
@@ -122,6 +197,7 @@ impl UdpInput {
                 kernel_drops_seen: 0,
                 kernel_drops_read_ns: None,
                 proc_text: String::with_capacity(64 << 10),
+                batch: Box::new(Batch::new()),
             },
             warning,
         ))
@@ -157,36 +233,36 @@ impl UdpInput {
         drops_of_inode(&self.proc_text, inode)
     }
 
-    /// Waits up to [`RECV_TIMEOUT`] for one datagram into `buf`.
+    /// Waits up to [`RECV_TIMEOUT`] for one datagram into `buf` (the next of the last
+    /// batch, or of a new one).
     pub fn recv(&mut self, buf: &mut [u8]) -> anyhow::Result<Datagram> {
-        match self.socket.recv_from(buf) {
-            Ok((len, sender)) => {
-                let from = match sender {
-                    SocketAddr::V4(from) => Some(from),
-                    SocketAddr::V6(_) => None,
-                };
-                match from {
-                    Some(from)
-                        if self.sensor.is_none_or(|sensor| *from.ip() == sensor)
-                            && self.sensor_port.is_none_or(|port| from.port() == port) =>
-                    {
-                        Ok(Datagram::Packet { len, from })
-                    }
-                    _ => {
-                        self.from_others += 1;
-                        Ok(Datagram::Foreign { from: sender })
-                    }
-                }
+        let batch = &mut self.batch;
+        if batch.next == batch.count {
+            match batch.fill(&self.socket) {
+                Ok(true) => {}
+                Ok(false) => return Ok(Datagram::Timeout),
+                Err(e) => return Err(e).context("UDP receive failed"),
             }
-            Err(e)
-                if matches!(
-                    e.kind(),
-                    ErrorKind::WouldBlock | ErrorKind::TimedOut | ErrorKind::Interrupted
-                ) =>
+        }
+        let index = batch.next;
+        batch.next += 1;
+        let (received, sender) = batch.received[index];
+        let len = received.min(buf.len()).min(SLOT_BYTES);
+        buf[..len].copy_from_slice(&batch.slots[index * SLOT_BYTES..][..len]);
+        match sender {
+            Some(SocketAddr::V4(from))
+                if self.sensor.is_none_or(|sensor| *from.ip() == sensor)
+                    && self.sensor_port.is_none_or(|port| from.port() == port) =>
             {
-                Ok(Datagram::Timeout)
+                Ok(Datagram::Packet { len, from })
             }
-            Err(e) => Err(e).context("UDP receive failed"),
+            _ => {
+                self.from_others += 1;
+                Ok(Datagram::Foreign {
+                    from: sender
+                        .unwrap_or(SocketAddr::V4(SocketAddrV4::new(Ipv4Addr::UNSPECIFIED, 0))),
+                })
+            }
         }
     }
 
