@@ -5,7 +5,7 @@
 #   bench/pacing/run.sh [BASELINE_REV]     # default a134b1e: a nap per packet
 #   PACING_BENCH_SECONDS=20 PACING_BENCH_ROUNDS=3 bench/pacing/run.sh
 #
-# The baseline is built once from a git worktree into $TARGET/bench-pacing-baseline.
+# The baseline is built once from a git worktree (bench/baseline.sh).
 # Captures: a simulated 60 s VLP-16 drive and a 30 s OS1-64 1024x10 drive (lidar and IMU
 # packets). Each round runs `lidarflow profile --speed 1` of bench/pacing/*.toml with the
 # baseline binary, then this tree's, alternating. Printed per sensor and binary: the
@@ -22,17 +22,8 @@ ROUNDS=${PACING_BENCH_ROUNDS:-3}
 
 cargo build --release -q -p lidarflow
 NEW=$TARGET/release/lidarflow
-BASE_TARGET=$TARGET/bench-pacing-baseline
-BASE=$BASE_TARGET/release/lidarflow
-if [ "$(cat "$BASE_TARGET/rev" 2>/dev/null)" != "$BASE_REV" ] || [ ! -x "$BASE" ]; then
-    echo "== building the baseline $BASE_REV (once)"
-    src=$(mktemp -d)/baseline
-    git worktree add -f -q "$src" "$BASE_REV"
-    (cd "$src" && CARGO_TARGET_DIR="$PWD/../../$BASE_TARGET" cargo build --release -q -p lidarflow) ||
-        { git worktree remove --force "$src"; exit 1; }
-    git worktree remove --force "$src"
-    echo "$BASE_REV" > "$BASE_TARGET/rev"
-fi
+. bench/baseline.sh
+BASE=$(baseline_binary "$BASE_REV")
 rm -rf "$WORK"
 mkdir -p "$WORK"
 echo "== machine: $(nproc) CPUs, $(grep -m1 'model name' /proc/cpuinfo | cut -d: -f2 | xargs), load $(cut -d' ' -f1-3 /proc/loadavg)"

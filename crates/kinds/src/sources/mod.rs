@@ -452,11 +452,17 @@ impl BagInput {
     }
 }
 
+/// The read buffer of a capture: the reader asks for a record header, then its body
+/// (two small reads per packet); 1 MiB makes that one system call per ~800 VLP-16
+/// packets instead of one per ~6 with the default 8 KiB.
+const CAPTURE_READ_BYTES: usize = 1 << 20;
+
 /// Opens a capture for reading, with a message that names the file.
 pub fn open_capture(path: &Path) -> anyhow::Result<Reader<BufReader<File>>> {
     let file =
         File::open(path).with_context(|| format!("cannot open the capture {}", path.display()))?;
-    Reader::new(BufReader::new(file)).with_context(|| format!("capture {}", path.display()))
+    Reader::new(BufReader::with_capacity(CAPTURE_READ_BYTES, file))
+        .with_context(|| format!("capture {}", path.display()))
 }
 
 /// A sensor driver's points, written straight into the SDK's loaned frames: one
