@@ -82,7 +82,7 @@ pub(crate) fn next_udp(
 /// How far ahead of its recorded time a replayed packet may be read and decoded. The
 /// frame it completes still goes out on time: the sink waits until that packet is due
 /// ([`ShmSink::paced`]). So a replay naps once or twice per frame, not once per packet
-/// (a VLP-16's 75 naps per frame took ~4 ms of CPU; see bench/pacing).
+/// (a VLP-16 replay's 75 naps per frame: bench/pacing measured 8.4x less CPU per frame).
 pub(crate) const DECODE_AHEAD: Duration = Duration::from_millis(100);
 
 /// The node is stopping (a signal came during a nap).
