@@ -19,9 +19,10 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::OnceLock;
 use std::time::Duration;
 
-use nix::poll::{PollFd, PollFlags, PollTimeout};
+use nix::poll::{PollFd, PollFlags};
 use nix::sys::signal::{SigSet, Signal};
 use nix::sys::signalfd::{SfdFlags, SignalFd};
+use nix::sys::time::TimeSpec;
 
 static SIGNALS: OnceLock<SignalFd> = OnceLock::new();
 static REQUESTED: AtomicBool = AtomicBool::new(false);
@@ -61,10 +62,11 @@ pub fn wait(timeout: Duration) -> bool {
         std::thread::sleep(timeout);
         return requested();
     };
-    let ms = timeout.as_millis().min(u128::from(u16::MAX)) as u16;
     let mut fds = [PollFd::new(fd.as_fd(), PollFlags::POLLIN)];
-    // EINTR (another signal) just ends the sleep early, like a timeout.
-    let _ = nix::poll::poll(&mut fds, PollTimeout::from(ms));
+    // ppoll, not poll: poll's whole milliseconds made every wait under 1 ms a zero
+    // timeout, so a paced source spun through the last fraction of each nap (most of a
+    // VLP-16 replay's CPU). EINTR (another signal) just ends the sleep early.
+    let _ = nix::poll::ppoll(&mut fds, Some(TimeSpec::from_duration(timeout)), None);
     requested()
 }
 
