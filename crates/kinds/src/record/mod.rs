@@ -8,62 +8,41 @@
 //! Each box line goes to the file in one `write` call, and a restarted recorder appends
 //! to `boxes.jsonl`, first cutting back a half line a kill mid-write could have left. With
 //! `fsync`, what was written is also pushed to the disk, against power loss.
+//!
+//! The writing happens on a thread of its own, behind the frame loop ([`writer`]): a
+//! frame is done once its points are copied out of shared memory, and a stop writes
+//! every frame handed over before the node exits.
 
 mod params;
+mod writer;
 pub use params::*;
+pub use writer::WRITE_BEHIND_FRAMES;
 
-use std::fmt::Write as _;
 use std::fs::{File, OpenOptions};
-use std::io::{Read as _, Seek as _, SeekFrom, Write as _};
-use std::path::{Path, PathBuf};
+use std::io::{Read as _, Seek as _, SeekFrom};
+use std::path::Path;
 
 use anyhow::Context;
 use lidarflow_bus::{BoxSubscriber, Frame};
 use lidarflow_cloud::{ClusterBox, FrameHeader};
-use lidarflow_files::{Encoder, Format};
-use lidarflow_node::{BoxError, Context as NodeContext, FrameFailure, Sink};
+use lidarflow_node::{BoxError, Context as NodeContext, Sink};
 
 use crate::Stage;
+use writer::{Files, FrameOutcome, Writer, TEMP_SUFFIX};
 
-/// A recording sink with buffers reused for every frame.
+/// A recording sink: picks the frames and box lines to write, and hands them to its
+/// writer thread.
 pub struct Record {
-    dir: PathBuf,
     every: u64,
     seen: u64,
-    format: Format,
-    encoder: Encoder,
-    encoded: Vec<u8>,
-    file_name: String,
-    path: PathBuf,
-    /// Where a frame is written before it is renamed to `path`.
-    temp_path: PathBuf,
-    boxes: Option<BoxLog>,
-    fsync: RecordFsync,
-    /// The folder, opened to sync its entries (the renames) when `fsync` asks.
-    dir_handle: Option<File>,
-    /// Frame files written since the last sync (`fsync = N` only), still open.
-    unsynced: Vec<File>,
-    /// Frames handled since the last sync (`fsync = N` only).
-    frames_since_sync: u32,
-}
-
-/// Prefix of a frame being written (hidden, so `*.pcd` never matches it).
-const TEMP_PREFIX: &str = ".";
-
-/// Suffix of a frame being written.
-const TEMP_SUFFIX: &str = ".tmp";
-
-/// The boxes of a cluster input and where they are written.
-struct BoxLog {
-    subscriber: BoxSubscriber,
-    /// Unbuffered: each line is one `write`.
-    out: File,
-    line: String,
+    /// The clusterer's boxes, for a cluster input.
+    boxes: Option<BoxSubscriber>,
+    writer: Writer,
 }
 
 impl Record {
-    /// Creates the folder (and its parents), the reusable buffers, and for a cluster
-    /// input the box subscription and `boxes.jsonl`.
+    /// Creates the folder (and its parents), for a cluster input the box subscription
+    /// and `boxes.jsonl`, and starts the writer thread.
     pub fn new(stage: &Stage<'_>, params: &RecordParams) -> anyhow::Result<Self> {
         std::fs::create_dir_all(&params.dir)
             .with_context(|| format!("cannot create the record folder {}", params.dir.display()))?;
@@ -72,157 +51,79 @@ impl Record {
             .node
             .input()
             .map(|id| (id, &stage.graph.nodes[usize::from(id)]));
-        let boxes = match input {
+        let (boxes, box_file) = match input {
             Some((id, node)) if node.kind.params().max_boxes().is_some() => {
                 let spec = lidarflow_node::spec::boxes(stage.graph, id);
                 let path = params.dir.join("boxes.jsonl");
                 let file = open_line_log(&path, &stage.node.name)?;
-                Some(BoxLog {
-                    subscriber: BoxSubscriber::create(&stage.bus, &spec, stage.node.buffer)?,
-                    out: file,
-                    line: String::with_capacity(4096),
-                })
+                let subscriber = BoxSubscriber::create(&stage.bus, &spec, stage.node.buffer)?;
+                (Some(subscriber), Some(file))
             }
-            _ => None,
+            _ => (None, None),
         };
+        Self::open(params, boxes, box_file)
+    }
+
+    /// A recorder of frames without boxes (an input that is not a clusterer): what
+    /// [`Record::new`] builds for one, without a graph (tests, an embedding program).
+    pub fn without_boxes(params: &RecordParams) -> anyhow::Result<Self> {
+        std::fs::create_dir_all(&params.dir)
+            .with_context(|| format!("cannot create the record folder {}", params.dir.display()))?;
+        remove_partial_frames(&params.dir);
+        Self::open(params, None, None)
+    }
+
+    fn open(
+        params: &RecordParams,
+        boxes: Option<BoxSubscriber>,
+        box_file: Option<File>,
+    ) -> anyhow::Result<Self> {
         let dir_handle = match params.fsync {
             RecordFsync::Never => None,
             _ => Some(File::open(&params.dir).with_context(|| {
                 format!("cannot open the record folder {}", params.dir.display())
             })?),
         };
-        let unsynced = match params.fsync {
-            RecordFsync::EveryFrames(n) => Vec::with_capacity(n as usize),
-            _ => Vec::new(),
-        };
+        let files = Files::new(
+            params.dir.clone(),
+            params.format,
+            params.fsync,
+            box_file,
+            dir_handle,
+        );
         Ok(Self {
-            boxes,
-            dir: params.dir.clone(),
             every: params.every,
             seen: 0,
-            format: params.format,
-            encoder: Encoder::default(),
-            encoded: Vec::new(),
-            file_name: String::with_capacity(64),
-            path: PathBuf::with_capacity(params.dir.as_os_str().len() + 64),
-            temp_path: PathBuf::with_capacity(params.dir.as_os_str().len() + 64),
-            fsync: params.fsync,
-            dir_handle,
-            unsynced,
-            frames_since_sync: 0,
+            boxes,
+            writer: Writer::start(files)?,
         })
-    }
-
-    /// Writes every `every`-th frame to `frame_{sequence:08}_{first_point_ns}.{ext}` (the
-    /// format's extension: pcd, ply, xyz, csv, las, laz, bin).
-    fn write_frame(&mut self, frame: &Frame) -> Result<(), FrameFailure> {
-        let header = frame.header();
-        self.seen += 1;
-        if !(self.seen - 1).is_multiple_of(self.every) {
-            return Ok(());
-        }
-        if let Err(e) = self
-            .encoder
-            .encode(self.format, header, frame.points(), &mut self.encoded)
-        {
-            return Err(FrameFailure::new(format!(
-                "cannot encode frame {} as {}: {e}",
-                header.sequence, self.format
-            )));
-        }
-        self.file_name.clear();
-        let _ = write!(
-            self.file_name,
-            "frame_{:08}_{}.{}",
-            header.sequence,
-            header.first_point_ns,
-            self.format.extension()
-        );
-        self.path.clear();
-        self.path.push(&self.dir);
-        self.path.push(&self.file_name);
-        self.temp_path.clear();
-        self.temp_path.push(&self.dir);
-        self.file_name.insert_str(0, TEMP_PREFIX);
-        self.file_name.push_str(TEMP_SUFFIX);
-        self.temp_path.push(&self.file_name);
-        let sync_file = self.fsync == RecordFsync::Frame;
-        match write_whole(&self.temp_path, &self.path, &self.encoded, sync_file) {
-            Ok(file) => {
-                if matches!(self.fsync, RecordFsync::EveryFrames(_)) {
-                    self.unsynced.push(file);
-                }
-                Ok(())
-            }
-            Err(e) => {
-                let _ = std::fs::remove_file(&self.temp_path);
-                Err(FrameFailure::new(format!(
-                    "cannot write {}: {e}",
-                    self.path.display()
-                )))
-            }
-        }
-    }
-
-    /// Pushes what this frame (`"frame"`) or the last N frames (`N`) wrote to the disk.
-    fn sync_if_due(&mut self) -> std::io::Result<()> {
-        match self.fsync {
-            RecordFsync::Never => return Ok(()),
-            RecordFsync::Frame => {}
-            RecordFsync::EveryFrames(n) => {
-                self.frames_since_sync += 1;
-                if self.frames_since_sync < n {
-                    return Ok(());
-                }
-                self.frames_since_sync = 0;
-                for file in self.unsynced.drain(..) {
-                    file.sync_data()?;
-                }
-            }
-        }
-        if let Some(log) = &self.boxes {
-            log.out.sync_data()?;
-        }
-        // The renames are entries of the folder: without this a frame file could be
-        // whole on the disk and missing from its folder after a power loss.
-        match &self.dir_handle {
-            Some(dir) => dir.sync_all(),
-            None => Ok(()),
-        }
     }
 }
 
 impl Sink for Record {
-    /// Writes the frame (every `every`-th), then its boxes' line; a box line or a sync
-    /// that fails is a partial failure: the frame itself was handled.
+    /// Hands the writer the frame (every `every`-th) and its boxes' line. A box line or
+    /// a sync that fails is a partial failure: the frame itself was handled.
     fn consume(&mut self, ctx: &mut NodeContext, frame: &Frame) -> Result<(), BoxError> {
-        self.write_frame(frame)?;
-        if let Some(log) = &mut self.boxes {
-            if let Err(e) = log.write(frame.header()) {
-                ctx.partial_failure(&format_args!("cannot write boxes.jsonl: {e}"));
-            }
+        let header = frame.header();
+        self.seen += 1;
+        let sampled = (self.seen - 1).is_multiple_of(self.every);
+        let mut job = self.writer.job(ctx)?;
+        let boxes = self
+            .boxes
+            .as_mut()
+            .map(|subscriber| take_boxes(subscriber, header, &mut job.boxes));
+        job.set(header, sampled.then(|| frame.points()), boxes);
+        match self.writer.send(ctx, job) {
+            Ok(()) => Ok(()),
+            Err(FrameOutcome::Failed(e)) => Err(e.into()),
+            Err(FrameOutcome::Fatal(e)) => Err(e.into()),
         }
-        if let Err(e) = self.sync_if_due() {
-            ctx.partial_failure(&format_args!(
-                "cannot sync the record folder {}: {e}",
-                self.dir.display()
-            ));
-        }
-        Ok(())
     }
-}
 
-/// Writes `bytes` to `temp` (and syncs it when `sync`), then renames it to `path`
-/// (atomic within one folder); returns the file, still open.
-fn write_whole(temp: &Path, path: &Path, bytes: &[u8], sync: bool) -> std::io::Result<File> {
-    let mut file = File::create(temp)?;
-    file.write_all(bytes)?;
-    if sync {
-        // Before the rename: a name that survives a power loss then names whole data.
-        file.sync_data()?;
+    /// Writes what the writer still holds.
+    fn finish(&mut self, ctx: &mut NodeContext) {
+        self.writer.finish(ctx);
     }
-    std::fs::rename(temp, path)?;
-    Ok(file)
 }
 
 /// Opens a log of lines at `path` for appending, creating it if needed; when it does not
@@ -299,46 +200,22 @@ fn remove_partial_frames(dir: &Path) {
     }
 }
 
-impl BoxLog {
-    /// Writes the boxes of frame `header.sequence` as one JSON line (an empty list
-    /// when the clusterer's boxes for it never arrived, which the line says).
-    fn write(&mut self, header: &FrameHeader) -> std::io::Result<()> {
-        // The clusterer sends a frame's boxes before its points: drain up to this frame.
-        let mut found = None;
-        while let Ok(Some(received)) = self.subscriber.receive() {
-            let sequence = received.frame.header().sequence;
-            if sequence == header.sequence {
-                found = Some(received);
-                break;
-            }
+/// The clusterer's boxes of frame `header.sequence` into `boxes` (none when they never
+/// arrived: false).
+fn take_boxes(
+    subscriber: &mut BoxSubscriber,
+    header: &FrameHeader,
+    boxes: &mut Vec<ClusterBox>,
+) -> bool {
+    boxes.clear();
+    // The clusterer sends a frame's boxes before its points: drain up to this frame.
+    while let Ok(Some(received)) = subscriber.receive() {
+        if received.frame.header().sequence == header.sequence {
+            boxes.extend_from_slice(received.frame.points());
+            return true;
         }
-        self.line.clear();
-        let _ = write!(
-            self.line,
-            "{{\"sequence\":{},\"first_point_ns\":{},\"boxes_received\":{},\"boxes\":[",
-            header.sequence,
-            header.first_point_ns,
-            found.is_some()
-        );
-        let boxes: &[ClusterBox] = found.as_ref().map_or(&[], |r| r.frame.points());
-        for (i, b) in boxes.iter().enumerate() {
-            let _ = write!(
-                self.line,
-                "{}{{\"id\":{},\"points\":{},\"centroid\":{:?},\"aabb_min\":{:?},\"aabb_max\":{:?},\"center\":{:?},\"size\":{:?},\"yaw_rad\":{}}}",
-                if i == 0 { "" } else { "," },
-                b.id,
-                b.point_count,
-                b.centroid,
-                b.aabb_min,
-                b.aabb_max,
-                b.obb_center,
-                b.obb_size,
-                b.obb_yaw_rad
-            );
-        }
-        self.line.push_str("]}\n");
-        self.out.write_all(self.line.as_bytes())
     }
+    false
 }
 
 /// Runs a `record` node (its registry entry).
@@ -352,6 +229,7 @@ pub(crate) fn start(stage: &mut Stage<'_>) -> anyhow::Result<()> {
 mod tests {
     #![allow(clippy::unwrap_used)]
     use super::*;
+    use std::io::Write as _;
 
     #[test]
     fn a_frame_appears_whole_under_its_name_and_leftovers_are_removed() {
@@ -360,7 +238,7 @@ mod tests {
         let _ = std::fs::remove_dir_all(&dir);
         std::fs::create_dir_all(&dir).unwrap();
         let (temp, path) = (dir.join(".frame_1.pcd.tmp"), dir.join("frame_1.pcd"));
-        write_whole(&temp, &path, b"0123456789", true).unwrap();
+        writer::write_whole(&temp, &path, b"0123456789", true).unwrap();
         assert_eq!(std::fs::read(&path).unwrap(), b"0123456789");
         assert!(!temp.exists(), "the temporary name is gone");
 

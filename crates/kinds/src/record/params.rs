@@ -31,7 +31,9 @@ pub enum RecordFsync {
     /// `"never"`: the kernel writes back when it likes.
     Never,
     /// `"frame"`: each frame file before its rename, the folder after it, and each
-    /// `boxes.jsonl` line: a frame the recorder finished survives a power loss.
+    /// `boxes.jsonl` line: a frame the recorder finished survives a power loss. The
+    /// frame loop then waits for each frame's write (it writes behind otherwise: up to
+    /// [`super::WRITE_BEHIND_FRAMES`] frames, which a `kill -9` of the recorder loses).
     Frame,
     /// `N` (an integer >= 1): every N-th frame, the frame files and `boxes.jsonl` lines
     /// written since the last sync, then the folder: a power loss takes back at most the
