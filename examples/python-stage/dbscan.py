@@ -26,8 +26,7 @@ class Dbscan(lf.Transform):
 
     def process(self, frame, out):
         points = frame.points
-        view = out.view(len(points))
-        view[...] = points  # the output's one write: every point, in the loaned sample
+        view = out.write(points)  # the output's one write: every point, in the loaned sample
         view["cluster"] = 0
         obstacles = np.flatnonzero(points["label"] != lf.LABEL_GROUND)
         if len(obstacles) < self.min_points:

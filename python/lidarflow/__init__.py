@@ -9,7 +9,7 @@ lidarflow node. Import ``lidarflow`` before libraries that start threads at impo
 
 ``frame.points`` is a numpy structured array (`POINT_DTYPE`) that is a view of the
 shared-memory sample, not a copy, valid during the call: copy what you keep
-(``numpy.array(frame.points)``). ``out.view(n)`` is a writable view of the first ``n``
+(``numpy.array(frame.points)``). ``out.view(n)`` is a writable, zeroed view of the first ``n``
 places of the loaned output sample; the frame sent holds the ``n`` points written there
 (``out.write(points)`` copies an array in, once). Raise `FrameFailed` to fail one frame
 (counted); any other exception ends the node, which the launcher restarts as its
@@ -124,7 +124,15 @@ class Output:
         self.count = 0
 
     def view(self, n: int) -> np.ndarray:
-        """A writable view of the first ``n`` places; the frame holds these ``n``."""
+        """A writable view of the first ``n`` places, zeroed (a stage may set some
+        fields only); the frame holds these ``n``."""
+        places = self._places_view(n)
+        places[...] = 0
+        return places
+
+    def _places_view(self, n: int) -> np.ndarray:
+        # The loaned places as they are: an earlier frame's points (the loan does not
+        # clear them), for `write` and `keep`, which overwrite whole records.
         if not 0 <= n <= self.capacity:
             raise ValueError(f"{n} points do not fit the frame's {self.capacity} places (max_points)")
         self.count = n
@@ -132,9 +140,12 @@ class Output:
             return np.empty(0, POINT_DTYPE)
         return np.frombuffer(self._places, POINT_DTYPE, count=n)
 
-    def write(self, points: np.ndarray) -> None:
-        """Copies ``points`` (a `POINT_DTYPE` array) into the sample, as the frame."""
-        self.view(len(points))[...] = points
+    def write(self, points: np.ndarray) -> np.ndarray:
+        """Copies ``points`` (a `POINT_DTYPE` array) into the sample, as the frame;
+        returns the written places (to change fields in place)."""
+        places = self._places_view(len(points))
+        places[...] = points
+        return places
 
     def keep(self, points: np.ndarray, mask: np.ndarray) -> int:
         """Writes the ``points`` where ``mask`` is true into the sample, once, as the
@@ -146,7 +157,7 @@ class Output:
         index = np.flatnonzero(mask)
         # mode="clip": the indices are in range, and numpy then writes `out` directly
         # (mode="raise" would buffer the whole result first).
-        np.take(points.view(_RECORD), index, out=self.view(len(index)).view(_RECORD), mode="clip")
+        np.take(points.view(_RECORD), index, out=self._places_view(len(index)).view(_RECORD), mode="clip")
         return len(index)
 
 

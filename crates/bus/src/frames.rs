@@ -23,9 +23,22 @@ use crate::{Node, OpenError, Service, TopicSpec};
 
 /// What a topic's frames are slices of: points, or cluster boxes. The name is the last
 /// part of the service name (`lidarflow/{graph}/{node}/{TOPIC}`).
-pub trait Item: Debug + Copy + Default + ZeroCopySend + 'static {
+///
+/// Sealed: a loaned frame's places are taken as they are in shared memory
+/// (`crate::loan`), so every bit pattern must be a valid item; the four items are
+/// structs of integers and floats.
+pub trait Item: sealed::Sealed + Debug + Copy + Default + ZeroCopySend + 'static {
     /// Service name suffix.
     const TOPIC: &'static str;
+}
+
+mod sealed {
+    /// Only this crate's items (see [`super::Item`]).
+    pub trait Sealed {}
+    impl Sealed for lidarflow_cloud::Point {}
+    impl Sealed for lidarflow_cloud::ClusterBox {}
+    impl Sealed for lidarflow_cloud::FramePose {}
+    impl Sealed for lidarflow_cloud::ImuSample {}
 }
 
 impl Item for Point {
@@ -266,15 +279,16 @@ impl<T: Item> ItemPublisher<T> {
     /// Loans a frame of `max_points` places to fill point by point (a decoder filling
     /// a revolution packet by packet); only the pushed points are published.
     ///
-    /// iceoryx2's safe loan initializes every place first (one pass of plain stores);
-    /// the stage's own write into the sample is still its only one.
+    /// The places are not initialised first (`crate::loan`): the stage's write into the
+    /// sample is the only one. A place not yet written holds an earlier frame's bytes,
+    /// which no reader sees (they read `point_count` points).
     pub fn loan_frame(&self) -> Result<ItemWriter<'_, T>, FrameError> {
         let sample = self
             .publisher
-            .loan_slice(self.max_points)
+            .loan_slice_uninit(self.max_points)
             .map_err(FrameError::Loan)?;
         Ok(ItemWriter {
-            sample,
+            sample: crate::loan::places(sample),
             len: 0,
             publisher: self,
         })

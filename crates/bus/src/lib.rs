@@ -4,7 +4,10 @@
 //! [`FrameHeader`](lidarflow_cloud::FrameHeader) user header, plus an event service of
 //! the same name whose notification wakes subscribers. A publisher loans a sample in
 //! shared memory, the stage writes its points straight into it, and subscribers read
-//! them in place: point data is never copied or serialized between processes.
+//! them in place: point data is never copied or serialized between processes. A loan
+//! does not clear the sample first (iceoryx2's safe loan would write every one of the
+//! topic's `max_points` places before the stage writes its own): `loan.rs`, this crate's
+//! one `unsafe`, says why that is sound.
 //!
 //! Every service is sized explicitly by a [`TopicSpec`] computed from the graph (all
 //! processes compute the same one, so `open_or_create` always agrees), and
@@ -28,6 +31,7 @@
 
 mod domain;
 mod frames;
+mod loan;
 mod ready;
 mod stats;
 mod topic;

@@ -13,6 +13,10 @@ use lidarflow_node::{BoxError, Context, Frame, Output, Point, Sink, Transform};
 #[global_allocator]
 static GLOBAL: CountingAllocator = CountingAllocator;
 
+/// Most allocations one log line may make (the recorder's "the disk is slower than the
+/// frames", at most one per 5 s): far fewer than one per frame of the test.
+const LOG_LINE_ALLOCATIONS: u64 = 8;
+
 /// The allocation count is the process's: the tests take turns.
 static SERIAL: std::sync::Mutex<()> = std::sync::Mutex::new(());
 
@@ -157,6 +161,7 @@ fn recording_behind_allocates_nothing_per_frame_after_warm_up() {
         record_one(&mut h, &mut record, &points);
     }
     // The count covers the writer thread too: `finish` waits for its last write.
+    let waits_before = record.disk_waits();
     let with_record = allocations_in(|| {
         for _ in 0..FRAMES {
             record_one(&mut h, &mut record, &points);
@@ -164,9 +169,14 @@ fn recording_behind_allocates_nothing_per_frame_after_warm_up() {
         record.finish(h.context());
     });
     assert_eq!(frame_files(&dir).len(), 2 * WRITE_BEHIND_FRAMES + FRAMES);
-    assert_eq!(
-        with_record, harness_only,
-        "recording {FRAMES} frames allocated {with_record}, the harness alone {harness_only}"
+    let waits = record.disk_waits() - waits_before;
+    // When this machine's disk fell behind, the recorder waited and said so once (a
+    // rate-limited log line, which may allocate a few blocks); never once per frame.
+    let allowed = if waits == 0 { 0 } else { LOG_LINE_ALLOCATIONS };
+    assert!(
+        with_record <= harness_only + allowed,
+        "recording {FRAMES} frames allocated {with_record}, the harness alone {harness_only} \
+         ({waits} waits for the disk)"
     );
     std::fs::remove_dir_all(&dir).unwrap();
 }

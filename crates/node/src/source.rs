@@ -123,7 +123,9 @@ impl<'p> Frames<'p> {
     }
 
     /// Every place of the frame's sample after the written points, to write in bulk
-    /// (empty when it has no sample); then [`Self::commit`] how many were written.
+    /// (empty when it has no sample); then [`Self::commit`] how many were written. The
+    /// places hold an earlier frame's points (the loan does not clear them): write
+    /// whole points.
     pub fn spare_mut(&mut self) -> &mut [Point] {
         match self.writer() {
             Some(writer) => writer.spare_mut(),

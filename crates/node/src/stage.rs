@@ -111,7 +111,8 @@ impl Output<'_> {
     }
 
     /// Every place of the sample after the written points, to write in bulk; then
-    /// [`Self::commit`] how many were written.
+    /// [`Self::commit`] how many were written. The places hold an earlier frame's
+    /// points (the loan does not clear them): write whole points.
     pub fn spare_mut(&mut self) -> &mut [Point] {
         self.writer.spare_mut()
     }

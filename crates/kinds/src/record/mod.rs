@@ -100,6 +100,14 @@ impl Record {
     }
 }
 
+impl Record {
+    /// Times the frame loop found every write-behind job in flight and waited for the
+    /// disk.
+    pub fn disk_waits(&self) -> u64 {
+        self.writer.disk_waits
+    }
+}
+
 impl Sink for Record {
     /// Hands the writer the frame (every `every`-th) and its boxes' line. A box line or
     /// a sync that fails is a partial failure: the frame itself was handled.
