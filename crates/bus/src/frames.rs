@@ -328,6 +328,7 @@ pub struct ItemWriter<'p, T: Item> {
 
 impl<T: Item> ItemWriter<'_, T> {
     /// Appends an item; false (and nothing written) when the frame is full.
+    #[inline]
     pub fn push(&mut self, point: T) -> bool {
         match self.sample.payload_mut().get_mut(self.len) {
             Some(place) => {

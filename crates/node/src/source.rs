@@ -108,7 +108,19 @@ impl<'p> Frames<'p> {
 
     /// Appends a point to the frame being filled; false when it is full (the topic's
     /// `max_points`) or has no sample.
+    // Inlined into the drivers (another crate): a call per point was 16 % of a
+    // replaying VLP-16 source's CPU (perf). The frame's first point loans, out of line.
+    #[inline]
     pub fn push(&mut self, point: Point) -> bool {
+        match &mut self.writer {
+            Some(writer) => writer.push(point),
+            None => self.push_first(point),
+        }
+    }
+
+    /// [`Self::push`] of a frame's first point: loans the sample first.
+    #[cold]
+    fn push_first(&mut self, point: Point) -> bool {
         self.writer().is_some_and(|w| w.push(point))
     }
 
