@@ -20,14 +20,8 @@ WORK=$TARGET/bench-replay
 RUN_S=${REPLAY_BENCH_SECONDS:-20}
 ROUNDS=${REPLAY_BENCH_ROUNDS:-3}
 
-cargo build --release -q -p lidarflow
-NEW=$TARGET/release/lidarflow
 . bench/baseline.sh
-BASE=$(baseline_binary "$BASE_REV")
-rm -rf "$WORK"
-mkdir -p "$WORK"
-echo "== machine: $(nproc) CPUs, $(grep -m1 'model name' /proc/cpuinfo | cut -d: -f2 | xargs), load $(cut -d' ' -f1-3 /proc/loadavg)"
-echo "== baseline $BASE_REV ($(git log -1 --format=%s "$BASE_REV" | cut -c1-60)...) against $(git rev-parse --short HEAD)$(git diff --quiet || echo ' + uncommitted changes')"
+bench_against "$BASE_REV" "$WORK"
 "$NEW" sim --model VLP-16 --seconds 60 --out "$WORK/sim" > /dev/null
 
 for round in $(seq 1 "$ROUNDS"); do

@@ -20,13 +20,8 @@ WORK=$TARGET/bench-udp
 RUN_S=${UDP_BENCH_SECONDS:-10}
 SPEEDS=${UDP_BENCH_SPEEDS:-"1 4"}
 
-cargo build --release -q -p lidarflow
-NEW=$TARGET/release/lidarflow
 . bench/baseline.sh
-BASE=$(baseline_binary "$BASE_REV")
-rm -rf "$WORK"
-mkdir -p "$WORK"
-echo "== machine: $(nproc) CPUs, $(grep -m1 'model name' /proc/cpuinfo | cut -d: -f2 | xargs), load $(cut -d' ' -f1-3 /proc/loadavg), rmem_max $(cat /proc/sys/net/core/rmem_max)"
+bench_against "$BASE_REV" "$WORK"
 "$NEW" sim --model OS2-128 --mode 2048x10 --seconds "$RUN_S" --out "$WORK/os2" > /dev/null
 cat > "$WORK/graph.toml" <<TOML
 name = "bench-udp-$$"

@@ -44,9 +44,7 @@ impl Record {
     /// Creates the folder (and its parents), for a cluster input the box subscription
     /// and `boxes.jsonl`, and starts the writer thread.
     pub fn new(stage: &Stage<'_>, params: &RecordParams) -> anyhow::Result<Self> {
-        std::fs::create_dir_all(&params.dir)
-            .with_context(|| format!("cannot create the record folder {}", params.dir.display()))?;
-        remove_partial_frames(&params.dir);
+        prepare_folder(&params.dir)?;
         let input = stage
             .node
             .input()
@@ -67,9 +65,7 @@ impl Record {
     /// A recorder of frames without boxes (an input that is not a clusterer): what
     /// [`Record::new`] builds for one, without a graph (tests, an embedding program).
     pub fn without_boxes(params: &RecordParams) -> anyhow::Result<Self> {
-        std::fs::create_dir_all(&params.dir)
-            .with_context(|| format!("cannot create the record folder {}", params.dir.display()))?;
-        remove_partial_frames(&params.dir);
+        prepare_folder(&params.dir)?;
         Self::open(params, None, None)
     }
 
@@ -132,6 +128,15 @@ impl Sink for Record {
     fn finish(&mut self, ctx: &mut NodeContext) {
         self.writer.finish(ctx);
     }
+}
+
+/// Creates the record folder (and its parents) and removes what a killed recorder left
+/// half-written there.
+fn prepare_folder(dir: &Path) -> anyhow::Result<()> {
+    std::fs::create_dir_all(dir)
+        .with_context(|| format!("cannot create the record folder {}", dir.display()))?;
+    remove_partial_frames(dir);
+    Ok(())
 }
 
 /// Opens a log of lines at `path` for appending, creating it if needed; when it does not
