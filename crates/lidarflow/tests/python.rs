@@ -378,6 +378,41 @@ fn the_python_point_dtype_is_the_wire_contracts_point_layout() {
     assert_eq!(theirs, ours);
 }
 
+/// A loaned output sample holds an earlier frame's points (the loan does not clear it:
+/// `crates/bus/src/loan.rs`): `out.view(n)` zeroes exactly its `n` places, so a stage
+/// that sets some fields only sends zeros in the others; `out.write` copies whole
+/// records and returns them to change in place.
+#[test]
+fn an_output_view_is_zeroed_and_write_returns_the_places_it_wrote() {
+    let Some(python) = python_or_skip() else {
+        return;
+    };
+    let script = "import numpy as np, lidarflow as lf\n\
+         raw = bytearray(b'\\xab' * 24 * 8)\n\
+         out = lf.Output(raw, 8)\n\
+         v = out.view(3)\n\
+         assert bytes(raw[:72]) == bytes(72), 'view zeroes its n places'\n\
+         assert bytes(raw[72:]) == b'\\xab' * (24 * 5), 'and only those'\n\
+         v['x'] = 4.0\n\
+         got = np.frombuffer(bytes(raw), lf.POINT_DTYPE, count=3)\n\
+         assert list(got['x']) == [4.0] * 3 and not got['intensity'].any() and not got['cluster'].any()\n\
+         pts = np.zeros(2, lf.POINT_DTYPE); pts['x'] = [1.5, 2.5]; pts['intensity'] = 7\n\
+         w = out.write(pts)\n\
+         w['ring'] = 5\n\
+         got = np.frombuffer(bytes(raw), lf.POINT_DTYPE, count=3)\n\
+         assert list(got['x']) == [1.5, 2.5, 4.0], got\n\
+         assert list(got['ring']) == [5, 5, 0] and list(got['intensity']) == [7, 7, 0], got\n\
+         assert out.count == 2\n\
+         print('ok')";
+    let out = Command::new(&python).args(["-c", script]).output().unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert_eq!(String::from_utf8_lossy(&out.stdout).trim(), "ok");
+}
+
 /// A Python source: `frames` ramps of `points` points at 20 Hz, then the end; ramp
 /// `fail_at` is refused with `lf.FrameFailed` (counted, the source goes on).
 const RAMP: &str = r#"
