@@ -51,6 +51,8 @@ pub(crate) struct Running {
     reported_lost: u64,
     /// The input reached its end (its metadata check was made there).
     ended: bool,
+    /// When the last lidar packet of a replay is due (see the velodyne kind's).
+    last_due_ns: Option<u64>,
 }
 
 impl SensorRun for Running {
@@ -99,6 +101,7 @@ impl SensorRun for Running {
             reported_rejects: 0,
             reported_lost: 0,
             ended: false,
+            last_due_ns: None,
         })
     }
 
@@ -132,7 +135,15 @@ impl SensorRun for Running {
             Next::Idle => return Ok(Produced::Continue),
             Next::End => None,
         };
-        let due_ns = packet.and_then(|(_, _, due)| due);
+        // The end of a replay flushes its last frame when the last packet is due, not
+        // when the read-ahead reached the end.
+        let due_ns = match packet {
+            Some((_, _, due)) => {
+                self.last_due_ns = due;
+                due
+            }
+            None => self.last_due_ns,
+        };
         let mut sink = ShmSink::new(
             ctx,
             frames,

@@ -41,6 +41,9 @@ pub(crate) struct Running {
     reported_lost: u64,
     /// The node has a `mount`: its points are in the robot frame.
     robot_frame: bool,
+    /// When the last packet of a replay is due: the frame the end of the capture
+    /// flushes goes out then, not when the read-ahead reached the end.
+    last_due_ns: Option<u64>,
 }
 
 impl SensorRun for Running {
@@ -67,6 +70,7 @@ impl SensorRun for Running {
             seen_rejects: 0,
             reported_lost: 0,
             robot_frame: params.mount.is_some(),
+            last_due_ns: None,
         })
     }
 
@@ -88,11 +92,13 @@ impl SensorRun for Running {
             Next::Idle => return Ok(Produced::Continue),
             Next::End => {
                 let mut sink =
-                    ShmSink::new(ctx, frames, frame_limit, monotonic_ns(), self.robot_frame);
+                    ShmSink::new(ctx, frames, frame_limit, monotonic_ns(), self.robot_frame)
+                        .paced(self.last_due_ns);
                 self.decoder.flush(&mut sink);
                 return Ok(Produced::End);
             }
         };
+        self.last_due_ns = due_ns;
         let mut sink =
             ShmSink::new(ctx, frames, frame_limit, monotonic_ns(), self.robot_frame).paced(due_ns);
         match self
