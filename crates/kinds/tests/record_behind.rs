@@ -6,9 +6,10 @@
 
 use std::path::{Path, PathBuf};
 
+use lidarflow_kinds::passthrough::{Passthrough, PassthroughParams};
 use lidarflow_kinds::record::{Record, RecordFsync, RecordParams, WRITE_BEHIND_FRAMES};
 use lidarflow_node::testing::{allocations_in, CountingAllocator, TransformHarness};
-use lidarflow_node::{BoxError, Context, Frame, Output, Point, Sink, Transform};
+use lidarflow_node::{Point, Sink};
 
 #[global_allocator]
 static GLOBAL: CountingAllocator = CountingAllocator;
@@ -20,21 +21,13 @@ const LOG_LINE_ALLOCATIONS: u64 = 8;
 /// The allocation count is the process's: the tests take turns.
 static SERIAL: std::sync::Mutex<()> = std::sync::Mutex::new(());
 
-/// Copies its input: the harness's way to hand the recorder shared-memory frames.
-struct Copy;
-
-impl Transform for Copy {
-    fn process(
-        &mut self,
-        _ctx: &mut Context,
-        input: &Frame,
-        output: &mut Output<'_>,
-    ) -> Result<(), BoxError> {
-        let points = input.points();
-        output.spare_mut()[..points.len()].copy_from_slice(points);
-        output.commit(points.len());
-        Ok(())
-    }
+/// The passthrough kind with no work: the harness's way to hand the recorder
+/// shared-memory frames.
+fn copy() -> Passthrough {
+    Passthrough::new(&PassthroughParams {
+        work_ms: 0.0,
+        sleep_ms: 0.0,
+    })
 }
 
 /// A VLP-16 sweep's worth of points, different for each frame `k`.
@@ -81,7 +74,7 @@ fn frame_files(dir: &Path) -> Vec<PathBuf> {
 /// Sends `points` through the harness and hands the frame to `record`.
 fn record_one(h: &mut TransformHarness, record: &mut Record, points: &[Point]) {
     h.send(points).unwrap();
-    assert!(h.step(&mut Copy).unwrap());
+    assert!(h.step(&mut copy()).unwrap());
     let frame = h.output().unwrap().expect("the copy's frame");
     record.consume(h.context(), &frame).unwrap();
 }
@@ -142,13 +135,13 @@ fn recording_behind_allocates_nothing_per_frame_after_warm_up() {
     let mut bare = TransformHarness::new(30_000).unwrap();
     for _ in 0..WRITE_BEHIND_FRAMES + 2 {
         bare.send(&points).unwrap();
-        bare.step(&mut Copy).unwrap();
+        bare.step(&mut copy()).unwrap();
         drop(bare.output().unwrap());
     }
     let harness_only = allocations_in(|| {
         for _ in 0..FRAMES {
             bare.send(&points).unwrap();
-            bare.step(&mut Copy).unwrap();
+            bare.step(&mut copy()).unwrap();
             drop(bare.output().unwrap());
         }
     });

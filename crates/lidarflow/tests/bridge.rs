@@ -118,7 +118,8 @@ fn status(graph: &str) -> Option<(u64, BTreeMap<String, u64>)> {
 fn frames_cross_between_two_graphs_in_two_network_namespaces() {
     let dir = scratch("bridge");
     let pid = std::process::id();
-    // LIDARFLOW_TEST_LOOPBACK=1 takes the path of a machine without CAP_NET_ADMIN.
+    // LIDARFLOW_TEST_LOOPBACK=1 takes the path of a machine without CAP_NET_ADMIN (a
+    // skip like any other: it passes with LIDARFLOW_ALLOW_SKIP=1 only).
     let forced = std::env::var_os("LIDARFLOW_TEST_LOOPBACK").is_some();
     let created = if forced {
         Err("LIDARFLOW_TEST_LOOPBACK is set".to_string())
@@ -129,7 +130,6 @@ fn frames_cross_between_two_graphs_in_two_network_namespaces() {
         Ok(ns) => Some(ns),
         // Without namespaces only the loopback half of the check runs: that is a skip,
         // so it fails unless the user opted out (./test.sh installs `ip`; it needs root).
-        Err(_) if forced => None,
         Err(why) => {
             skip_or_fail(&format!(
                 "cannot create the network namespaces ({why}), so the bridge would cross \

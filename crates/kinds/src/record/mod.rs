@@ -28,7 +28,7 @@ use lidarflow_cloud::{ClusterBox, FrameHeader};
 use lidarflow_node::{BoxError, Context as NodeContext, Sink};
 
 use crate::Stage;
-use writer::{Files, FrameOutcome, Writer, TEMP_SUFFIX};
+use writer::{Files, Writer, TEMP_SUFFIX};
 
 /// A recording sink: picks the frames and box lines to write, and hands them to its
 /// writer thread.
@@ -117,11 +117,7 @@ impl Sink for Record {
             .as_mut()
             .map(|subscriber| take_boxes(subscriber, header, &mut job.boxes));
         job.set(header, sampled.then(|| frame.points()), boxes);
-        match self.writer.send(ctx, job) {
-            Ok(()) => Ok(()),
-            Err(FrameOutcome::Failed(e)) => Err(e.into()),
-            Err(FrameOutcome::Fatal(e)) => Err(e.into()),
-        }
+        self.writer.send(ctx, job)
     }
 
     /// Writes what the writer still holds.

@@ -19,7 +19,7 @@ use std::time::Duration;
 
 use lidarflow_cloud::{ClusterBox, FrameHeader, Point};
 use lidarflow_files::{Encoder, Format};
-use lidarflow_node::{Context, Fatal, FrameFailure};
+use lidarflow_node::{BoxError, Context, Fatal, FrameFailure};
 use lidarflow_profile::clock::monotonic_ns;
 
 use super::RecordFsync;
@@ -92,15 +92,15 @@ struct Done {
 
 /// What the writer thread owns: the files and the buffers to fill them.
 pub(super) struct Files {
-    pub(super) dir: PathBuf,
-    pub(super) format: Format,
-    pub(super) fsync: RecordFsync,
+    dir: PathBuf,
+    format: Format,
+    fsync: RecordFsync,
     /// `boxes.jsonl`, unbuffered: each line is one `write`.
-    pub(super) boxes: Option<File>,
+    boxes: Option<File>,
     /// A box line being written.
     line: String,
     /// The folder, opened to sync its entries (the renames) when `fsync` asks.
-    pub(super) dir_handle: Option<File>,
+    dir_handle: Option<File>,
     encoder: Encoder,
     encoded: Vec<u8>,
     file_name: String,
@@ -346,20 +346,17 @@ impl Writer {
     }
 
     /// Hands `job` to the writer. With `fsync = "frame"`, waits for it: its frame's
-    /// failure is then this frame's.
-    pub(super) fn send(&mut self, ctx: &mut Context, job: Job) -> Result<(), FrameOutcome> {
-        let jobs = self
-            .jobs
-            .as_ref()
-            .ok_or_else(|| FrameOutcome::Fatal(gone()))?;
-        jobs.send(job).map_err(|_| FrameOutcome::Fatal(gone()))?;
+    /// failure ([`FrameFailure`]) is then this frame's. A gone writer thread is
+    /// [`Fatal`]: the node stops, its launcher restarts it.
+    pub(super) fn send(&mut self, ctx: &mut Context, job: Job) -> Result<(), BoxError> {
+        let jobs = self.jobs.as_ref().ok_or_else(gone)?;
+        jobs.send(job).map_err(|_| gone())?;
         if !self.wait_each {
             return Ok(());
         }
-        let done = self.recv(ctx).map_err(FrameOutcome::Fatal)?;
-        let frame_error = self.report_partial(ctx, done);
-        match frame_error {
-            Some(e) => Err(FrameOutcome::Failed(FrameFailure::new(e))),
+        let done = self.recv(ctx)?;
+        match self.report_partial(ctx, done) {
+            Some(e) => Err(FrameFailure::new(e).into()),
             None => Ok(()),
         }
     }
@@ -413,14 +410,6 @@ impl Writer {
         self.spare.push(done.job);
         done.frame_error
     }
-}
-
-/// How a frame handed to the writer ended, when it did not simply go.
-pub(super) enum FrameOutcome {
-    /// This frame was lost (`fsync = "frame"`: its write failed).
-    Failed(FrameFailure),
-    /// The writer thread is gone: the node stops, its launcher restarts it.
-    Fatal(Fatal),
 }
 
 fn gone() -> Fatal {
