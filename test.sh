@@ -13,7 +13,7 @@
 #
 # A test whose peer is missing fails, it does not pass silently. To run without them
 # on purpose: LIDARFLOW_ALLOW_SKIP=1 ./test.sh (those tests then print SKIPPED).
-# Extra arguments go to `cargo test` (e.g. ./test.sh -p lidarflow --test viewer).
+# Extra arguments go to `cargo test` (e.g. ./test.sh -p lidarflow --test e2e viewer::).
 set -euo pipefail
 cd "$(dirname "$0")"
 
@@ -84,9 +84,11 @@ if [ -x "$venv/bin/maturin" ]; then
         say "WARNING: the lidarflow Python package did not build: the Python-stage tests will fail"
 fi
 
-# The example stage is a program the `exec` tests run (tests/exec.rs): `cargo test`
-# builds only a package's test harness, so build the program itself first.
-say "cargo build --release -p rust-stage"
-cargo build --release -p rust-stage
+# The example stage's programs, which the `exec` tests run: Cargo builds a package's
+# binaries for its integration tests, so building the example's one (`by_hand`) with
+# --workspace builds them with the workspace's features, which the test build below
+# then reuses (a `cargo build -p rust-stage` compiled ~120 crates twice, with others).
+say "cargo test --workspace --release --test by_hand --no-run (the example stage's programs)"
+cargo test --workspace --release --test by_hand --no-run
 say "cargo test --workspace --release $*"
 exec cargo test --workspace --release "$@"

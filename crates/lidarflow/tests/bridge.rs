@@ -17,8 +17,9 @@ use std::time::{Duration, Instant};
 use nix::sys::signal::{kill, Signal};
 use nix::unistd::Pid;
 
-mod common;
-use common::{read_report, scratch, skip_or_fail, stage, wait_for_node, Namespaces, LIDARFLOW};
+use crate::common::{
+    read_report, scratch, skip_or_fail, stage, wait_for_node, Namespaces, LIDARFLOW,
+};
 
 const SENDER_IP: &str = "10.231.0.1";
 const RECEIVER_IP: &str = "10.231.0.2";

@@ -13,8 +13,10 @@ use lidarflow_bus::{open_node, FrameSubscriber};
 use nix::sys::signal::{kill, Signal};
 use nix::unistd::Pid;
 
-mod common;
-use common::{finish, iceoryx2_files, read_report, scratch, stage, start_run, wait_for_node};
+use crate::common;
+use crate::common::{
+    finish, iceoryx2_files, read_report, scratch, stage, start_run, wait_for_node,
+};
 
 static SERIAL: Mutex<()> = Mutex::new(());
 

@@ -15,8 +15,8 @@ use nix::sys::signal::{kill, Signal};
 use nix::unistd::Pid;
 use serde_json::Value;
 
-mod common;
-use common::{iceoryx2_files, node_pid, read_report, scratch, stage, wait_for_node};
+use crate::common;
+use crate::common::{iceoryx2_files, node_pid, read_report, scratch, stage, wait_for_node};
 
 static SERIAL: Mutex<()> = Mutex::new(());
 
@@ -469,7 +469,7 @@ fn run_and_keep_lines(run: Run, limit: Duration) -> (i32, (String, Vec<(Instant,
 }
 
 /// Rounds of "kill -9 each stage in turn": 1 in CI; the long version is
-/// `LIDARFLOW_FAULT_ROUNDS=30 cargo test --release -p lidarflow --test faults each_killed`
+/// `LIDARFLOW_FAULT_ROUNDS=30 cargo test --release -p lidarflow --test e2e faults::each_killed`
 /// (a round takes 11 s, so each stage has run the 10 s that make it healthy again and
 /// restarts without backoff).
 fn fault_rounds() -> u64 {

@@ -2,13 +2,11 @@
 //! format into a `record` sink of another format, and `lidarflow export --format`.
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
-mod common;
-
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 use std::sync::Mutex;
 
-use common::{read_report, scratch, stage, LIDARFLOW};
+use crate::common::{read_report, scratch, stage, LIDARFLOW};
 use lidarflow_cloud::Point;
 use lidarflow_files::{read_file, write_file, Format};
 

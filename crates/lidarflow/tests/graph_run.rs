@@ -12,8 +12,7 @@ use lidarflow_bus::{open_node, FrameSubscriber};
 use nix::sys::signal::{kill, Signal};
 use nix::unistd::Pid;
 
-mod common;
-use common::{
+use crate::common::{
     finish, iceoryx2_files, node_pid, read_report, scratch, stage, start_run, start_run_sigint,
     wait_for_node, LIDARFLOW,
 };

@@ -2,13 +2,11 @@
 //! the graph's processes, its frames and its rate; a stopped or killed launcher shows.
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
-mod common;
-
 use std::path::Path;
 use std::process::{Child, Command, Output, Stdio};
 use std::time::{Duration, Instant};
 
-use common::{graph_file, node_pid, scratch, succeed, wait_for_node, LIDARFLOW};
+use crate::common::{graph_file, node_pid, scratch, succeed, wait_for_node, LIDARFLOW};
 use serde_json::Value;
 
 /// `lidarflow ARGS` with the test's runtime folder.

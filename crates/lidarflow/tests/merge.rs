@@ -2,12 +2,12 @@
 //! two-LiDAR rig merged in the robot frame.
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
-mod common;
+use crate::common;
 
 use std::path::Path;
 use std::time::Duration;
 
-use common::{finish, graph_file, lidarflow, scratch, start_run};
+use crate::common::{finish, graph_file, lidarflow, scratch, start_run};
 use lidarflow_cloud::{label, Point};
 
 /// Every recorded frame of `dir`, in sequence order.

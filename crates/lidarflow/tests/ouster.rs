@@ -11,7 +11,7 @@ use std::time::{Duration, Instant};
 use lidarflow_cloud::Point;
 use lidarflow_ouster::{Decoder, DecoderConfig, FrameInfo, FrameSink, PointSink, SensorInfo};
 
-mod common;
+use crate::common;
 
 static SERIAL: Mutex<()> = Mutex::new(());
 

@@ -3,6 +3,9 @@
 //! and a consumer slower than the sensor drops its oldest frames, counted, without
 //! slowing the decoder or its other consumer.
 //!
+//! A test binary of its own, not a module of `e2e`: it needs the machine to itself (a
+//! test beside it on the other core cost it 470 of 27 582 packets in the kernel).
+//!
 //! CI runs 10 s; the long version is the same test for 60 s:
 //! `LIDARFLOW_OVERLOAD_SECONDS=60 cargo test --release -p lidarflow --test overload`.
 #![allow(clippy::unwrap_used, clippy::expect_used)]

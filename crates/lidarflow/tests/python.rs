@@ -19,8 +19,8 @@ use lidarflow_cloud::Point;
 use nix::sys::signal::{kill, Signal};
 use nix::unistd::Pid;
 
-mod common;
-use common::{finish, read_report, scratch, skip_or_fail, stage, start_run};
+use crate::common;
+use crate::common::{finish, read_report, scratch, skip_or_fail, stage, start_run};
 
 static SERIAL: Mutex<()> = Mutex::new(());
 

@@ -3,7 +3,7 @@
 //! them; a mapper killed mid-drive leaves its map checkpoint, and its successor carries
 //! the trajectory on in the same map frame after a gap line; and what the recorder's
 //! `fsync` key costs per frame (`measure_record_fsync_cost`, run by
-//! hand: `cargo test --release -p lidarflow --test restart measure -- --ignored --nocapture`).
+//! hand: `cargo test --release -p lidarflow --test e2e restart::measure -- --ignored --nocapture`).
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
 use std::path::Path;
@@ -16,8 +16,8 @@ use nix::sys::signal::{kill, Signal};
 use nix::unistd::Pid;
 use serde_json::Value;
 
-mod common;
-use common::{graph_file, node_pid, read_report, scratch, stage, wait_for_node};
+use crate::common;
+use crate::common::{graph_file, node_pid, read_report, scratch, stage, wait_for_node};
 
 /// The tests run whole graphs on a 2-core machine: one at a time.
 static SERIAL: Mutex<()> = Mutex::new(());

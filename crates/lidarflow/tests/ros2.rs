@@ -18,8 +18,7 @@ use lidarflow_ros2msg::layout::LIDARFLOW_FIELDS;
 use lidarflow_ros2msg::rmw_zenoh::{topic_key_expr, POINT_CLOUD2, POSE_STAMPED, TF_MESSAGE};
 use serde_json::Value;
 
-mod common;
-use common::{read_report, scratch, skip_or_fail, stage, test_port, Namespaces, LIDARFLOW};
+use crate::common::{read_report, scratch, skip_or_fail, stage, test_port, Namespaces, LIDARFLOW};
 
 /// One test at a time: each runs a graph and a Python peer, and the first asserts that
 /// no cloud is lost once subscribed, which a second graph's load on a 2-core machine

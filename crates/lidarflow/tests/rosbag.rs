@@ -14,8 +14,7 @@ use std::process::{Command, Stdio};
 
 use lidarflow_rosbag::{BagError, TopicReader};
 
-mod common;
-use common::{scratch, skip_or_fail, LIDARFLOW};
+use crate::common::{scratch, skip_or_fail, LIDARFLOW};
 
 /// The Python with rosbags, or `None` after saying the test skipped (or failing it).
 fn writer_python() -> Option<PathBuf> {

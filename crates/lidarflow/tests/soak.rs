@@ -4,14 +4,12 @@
 //! sampled into the report: they stay flat, and frames keep flowing.
 //!
 //! CI runs 60 s sampled every second; the long version is an hour at the default 5 s:
-//! `LIDARFLOW_SOAK_SECONDS=3600 cargo test --release -p lidarflow --test soak -- --nocapture`.
+//! `LIDARFLOW_SOAK_SECONDS=3600 cargo test --release -p lidarflow --test e2e soak:: -- --nocapture`.
 #![allow(clippy::unwrap_used, clippy::expect_used)]
-
-mod common;
 
 use std::process::Command;
 
-use common::{graph_file, read_report, scratch, stage, succeed, LIDARFLOW};
+use crate::common::{graph_file, read_report, scratch, stage, succeed, LIDARFLOW};
 
 const NODES: [&str; 5] = ["lidar", "filter", "ground", "cluster", "mapper"];
 

@@ -2,14 +2,14 @@
 //! recorder, compared with `lidarflow export` of the same packets.
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
-mod common;
+use crate::common;
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 use std::sync::Mutex;
 use std::time::{Duration, Instant};
 
-use common::{lidarflow, wait_for_udp_port};
+use crate::common::{lidarflow, wait_for_udp_port};
 use serde_json::Value;
 
 static SERIAL: Mutex<()> = Mutex::new(());

@@ -6,15 +6,13 @@
 //! viewer sink wrote from the same frames.
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
-mod common;
-
 use std::collections::{BTreeMap, HashMap};
 use std::net::TcpStream;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
-use common::{read_report, scratch, skip_or_fail, stage, succeed, test_port, LIDARFLOW};
+use crate::common::{read_report, scratch, skip_or_fail, stage, succeed, test_port, LIDARFLOW};
 use foxglove::messages::{FrameTransform, PointCloud, PosesInFrame, SceneUpdate};
 use foxglove::Decode;
 use lidarflow_cloud::Point;

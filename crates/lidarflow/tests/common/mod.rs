@@ -155,15 +155,20 @@ pub fn skip_or_fail(missing: &str) -> bool {
 ///
 /// Picking one by binding port 0 and letting the node bind it later raced every other
 /// program that binds port 0 meanwhile: the kernel hands out exactly those ephemeral
-/// ports (32768-60999). These come from below that range, ten per test process chosen
-/// by its pid, so only a program that asks for one by number could take it.
+/// ports (32768-60999). These come from below that range, 40 per test process chosen
+/// by its pid (every test of `e2e` is one process), so only a program that asks for one
+/// by number could take it.
 pub fn test_port() -> u16 {
     use std::sync::atomic::{AtomicU16, Ordering};
+    const PER_PROCESS: u16 = 40;
     static NEXT: AtomicU16 = AtomicU16::new(0);
-    let base = 10_000 + (std::process::id() % 2_000) as u16 * 10;
+    let base = 10_000 + (std::process::id() % 500) as u16 * PER_PROCESS;
     loop {
         let slot = NEXT.fetch_add(1, Ordering::Relaxed);
-        assert!(slot < 10, "a test process takes at most 10 ports");
+        assert!(
+            slot < PER_PROCESS,
+            "a test process takes at most {PER_PROCESS} ports"
+        );
         let port = base + slot;
         let free = std::net::TcpListener::bind(("127.0.0.1", port)).is_ok()
             && std::net::UdpSocket::bind(("127.0.0.1", port)).is_ok();
