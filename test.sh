@@ -17,7 +17,7 @@
 set -euo pipefail
 cd "$(dirname "$0")"
 
-say() { echo "== test.sh: $*"; }
+say() { echo "== test.sh (at ${SECONDS} s): $*"; }
 as_root() { if [ "$(id -u)" = 0 ]; then "$@"; elif command -v sudo >/dev/null; then sudo -n "$@"; else return 1; fi; }
 apt_install() {
     command -v apt-get >/dev/null || return 1
