@@ -152,7 +152,9 @@ fn main() -> ExitCode {
             // A kind's refusal of its parameters (the SDK's `ConfigError`) is the graph
             // file's to fix too: status 2, so `run` stops instead of restarting it.
             let config = e.downcast_ref::<ConfigError>().is_some()
-                || e.downcast_ref::<lidarflow_node::ConfigError>().is_some();
+                || e.downcast_ref::<lidarflow_node::ConfigError>().is_some()
+                || e.downcast_ref::<lidarflow_node::Error>()
+                    .is_some_and(lidarflow_node::Error::is_config);
             ExitCode::from(if config { EXIT_CONFIG } else { 1 })
         }
     }

@@ -402,5 +402,68 @@ fn a_bag_node_plays_a_bags_pointcloud2_topic_point_for_point() {
         looped >= 2 * sent.len(),
         "{looped} frames: the bag did not loop"
     );
+    a_topic_of_another_type_stops_the_graph_with_status_2(&dir);
     std::fs::remove_dir_all(&dir).unwrap();
+}
+
+/// A node pointed at a topic of another type (a `bag` node at a String topic, a
+/// `velodyne` one at clouds) stops the graph with status 2 and says what the topic
+/// holds, at once, not restarted again and again: the graph file is what is wrong. The
+/// type is known when a `.db3` opens, with the first message of an `.mcap`.
+fn a_topic_of_another_type_stops_the_graph_with_status_2(dir: &Path) {
+    let cases = [
+        (
+            "kind = \"bag\"\ntopic = \"/status\"\npath",
+            "topic /status holds std_msgs/msg/String, not sensor_msgs/msg/PointCloud2",
+        ),
+        (
+            "kind = \"velodyne\"\nmodel = \"VLP-16\"\ntopic = \"/ouster/points\"\nsource",
+            "holds sensor_msgs/msg/PointCloud2, not velodyne_msgs/msg/VelodyneScan (clouds, \
+             not packets: a `bag` node plays a PointCloud2 topic)",
+        ),
+    ];
+    for (i, (node, said)) in cases.iter().enumerate() {
+        for storage in ["db3", "mcap"] {
+            let place = if node.ends_with("path") {
+                format!("\"{storage}\"")
+            } else {
+                format!("\"bag://{storage}\"")
+            };
+            let graph = dir.join(format!("wrong-{i}-{storage}.toml"));
+            std::fs::write(
+                &graph,
+                format!(
+                    "name = \"rosbag-wrong-{i}-{storage}-{}\"\n\n[nodes.src]\n{node} = {place}\n\
+                     speed = \"max\"\n\n[nodes.rec]\nkind = \"record\"\ninput = \"src\"\n\
+                     dir = \"wrong-frames\"\n",
+                    std::process::id()
+                ),
+            )
+            .unwrap();
+            // `--duration`: a node restarted again and again would keep the graph up.
+            let started = std::time::Instant::now();
+            let run = Command::new(LIDARFLOW)
+                .args([
+                    "run",
+                    graph.to_str().unwrap(),
+                    "--quiet",
+                    "--duration",
+                    "15",
+                ])
+                .output()
+                .unwrap();
+            let stderr = String::from_utf8_lossy(&run.stderr);
+            assert_eq!(run.status.code(), Some(2), "{i} {storage}: {stderr}");
+            assert_eq!(
+                stderr.matches(said).count(),
+                1,
+                "{i} {storage}: said once, the node not restarted: {stderr}"
+            );
+            assert!(
+                started.elapsed() < std::time::Duration::from_secs(10),
+                "{i} {storage}: took {:?}",
+                started.elapsed()
+            );
+        }
+    }
 }

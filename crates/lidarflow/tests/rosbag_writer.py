@@ -11,7 +11,8 @@ PACKETS holds (u64 receive time ns, u32 length, payload) records, little-endian.
 A /diagnostics-like String topic is written beside it, so a reader must pick its topic.
 
 --clouds writes /ouster/points: ouster-ros organised clouds (`ouster_ros::Point`, 16 x 64,
-a third of the pixels NaN), 10 Hz, and OUT_DIR/clouds.json with the points kept.
+a third of the pixels NaN), 10 Hz, and OUT_DIR/clouds.json with the points kept; and one
+String on /status, before the first cloud (a topic of another type).
 """
 
 import json
@@ -82,7 +83,12 @@ def write_clouds(out_dir):
     for name, plugin in [("db3", StoragePlugin.SQLITE3), ("mcap", StoragePlugin.MCAP)]:
         with Writer(f"{out_dir}/{name}", version=9, storage_plugin=plugin) as writer:
             topic = writer.add_connection("/ouster/points", CLOUD, typestore=store)
-            for t, raw in messages:
+            other = writer.add_connection("/status", "std_msgs/msg/String", typestore=store)
+            for i, (t, raw) in enumerate(messages):
+                if i == 0:
+                    String = store.types["std_msgs/msg/String"]
+                    note = bytes(store.serialize_cdr(String(data="up"), "std_msgs/msg/String"))
+                    writer.write(other, t - 1, note)
                 writer.write(topic, t, raw)
     with open(f"{out_dir}/clouds.json", "w") as out:
         json.dump(expected, out)

@@ -36,6 +36,14 @@ impl Fatal {
     }
 }
 
+/// True when `error` is a [`crate::ConfigError`], bare or made [`Fatal`].
+pub(crate) fn is_config(error: &(dyn std::error::Error + 'static)) -> bool {
+    error.is::<crate::ConfigError>()
+        || error
+            .downcast_ref::<Fatal>()
+            .is_some_and(|f| f.0.is::<crate::ConfigError>())
+}
+
 impl Context {
     /// Counts and logs (rate-limited, with the failed frames) a part of the frame that
     /// failed (a side file or topic not written) while the stage handled the rest: the
@@ -150,5 +158,16 @@ mod tests {
         let now = crate::clock::monotonic_ns();
         let (stats, _) = harness.context().recorder.take_interval(now).unwrap();
         assert_eq!((stats.frames_out, stats.errors), (1, 0));
+    }
+
+    #[test]
+    fn a_config_error_bare_or_fatal_is_the_graph_files_to_fix_and_nothing_else_is() {
+        let config = || crate::ConfigError::new("topic /status holds std_msgs/msg/String");
+        let stage = |e: BoxError| crate::Error::Stage(e);
+        assert!(stage(config().into()).is_config());
+        assert!(stage(Fatal::new(config()).into()).is_config());
+        assert!(!stage("the socket broke".into()).is_config());
+        assert!(!stage(Fatal::new("the model file is gone").into()).is_config());
+        assert!(!crate::Error::NoInput.is_config());
     }
 }

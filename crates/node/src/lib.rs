@@ -62,6 +62,19 @@ pub enum Error {
     NoInput,
 }
 
+impl Error {
+    /// True when the stage refused its configuration: a [`ConfigError`] (or a [`Fatal`]
+    /// one) from a source's `produce` or a stage's frame, for what only the data shows
+    /// (a bag topic of another type). The node then exits with [`EXIT_CONFIG`], so the
+    /// launcher stops the graph instead of restarting a node that would fail again.
+    pub fn is_config(&self) -> bool {
+        match self {
+            Error::Stage(e) => failure::is_config(e.as_ref()),
+            _ => false,
+        }
+    }
+}
+
 /// Routes a node's log lines: `LIDARFLOW_LOG` filters them (`warn`, `info`,
 /// `lidarflow=debug`; default `info`), `LIDARFLOW_LOG_FORMAT=json` writes one JSON
 /// object per line (time, level, message) for journald or a log shipper. Text lines are

@@ -20,9 +20,10 @@ pub type BoxError = Box<dyn std::error::Error + Send + Sync>;
 /// (exit status 2 too) instead of restarting the node, which would fail the same way.
 pub const EXIT_CONFIG: u8 = 2;
 
-/// A parameter value the stage refuses in [`Transform::new`] (or a source's or sink's):
-/// the node exits with status 2 and the launcher stops the graph, as for a mistyped key.
-/// `Err(ConfigError::new("min_z_m must be below max_z_m").into())`.
+/// A parameter value the stage refuses in [`Transform::new`] (or a source's or sink's),
+/// or later when only the data shows it (a source's `produce`: a bag topic of another
+/// type): the node exits with status 2 and the launcher stops the graph, as for a
+/// mistyped key. `Err(ConfigError::new("min_z_m must be below max_z_m").into())`.
 #[derive(Debug, thiserror::Error)]
 #[error("{0}")]
 pub struct ConfigError(String);
@@ -298,7 +299,11 @@ pub fn run<S: Stage>() -> ExitCode {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
             tracing::error!("[{name}] {e}");
-            ExitCode::FAILURE
+            if e.is_config() {
+                ExitCode::from(EXIT_CONFIG)
+            } else {
+                ExitCode::FAILURE
+            }
         }
     }
 }

@@ -223,8 +223,12 @@ pub enum LayoutError {
     /// A field does not fit inside the point.
     #[error("field `{0}` at offset {1} does not fit in a point of {2} bytes")]
     Outside(String, u32, u32),
-    /// The data length is not `width * height * point_step`.
-    #[error("the cloud has {len} data bytes for {points} points of {step} bytes")]
+    /// The data length is neither `width * height * point_step` nor `row_step * height`
+    /// with rows longer than their points.
+    #[error(
+        "the cloud has {len} data bytes for {points} points of {step} bytes \
+         (row_step {row_step})"
+    )]
     Length {
         /// Data bytes.
         len: usize,
@@ -232,6 +236,8 @@ pub enum LayoutError {
         points: u64,
         /// point_step.
         step: u32,
+        /// row_step.
+        row_step: u32,
     },
 }
 
@@ -403,20 +409,73 @@ impl FieldMap {
     }
 }
 
-/// Checks that `cloud`'s data holds `width * height` points of its step.
-pub fn check_length(cloud: &PointCloud2<'_>) -> Result<(), LayoutError> {
-    let points = u64::from(cloud.width) * u64::from(cloud.height);
+/// Where a cloud's points lie in its data: `height` rows `row_bytes` apart, each starting
+/// with `width` points of `step` bytes (the rest of a padded row is skipped). From
+/// [`check_length`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Rows {
+    /// Rows (a cloud's height).
+    height: usize,
+    /// Bytes of a row's points: width * point_step.
+    points_bytes: usize,
+    /// Bytes from one row's start to the next's: row_step, or points_bytes when the
+    /// data is packed.
+    row_bytes: usize,
+    /// Bytes per point.
+    step: usize,
+}
+
+impl Rows {
+    /// Each point's bytes in `data` (the cloud's), row by row.
+    pub fn points<'a>(&self, data: &'a [u8]) -> impl Iterator<Item = &'a [u8]> + 'a {
+        let Rows {
+            height,
+            points_bytes,
+            row_bytes,
+            step,
+        } = *self;
+        // An empty row (width 0) has no points and must not reach `chunks(0)`.
+        let rows = if points_bytes == 0 { 0 } else { height };
+        data.chunks(row_bytes.max(1))
+            .take(rows)
+            .flat_map(move |row| row[..points_bytes].chunks_exact(step))
+    }
+}
+
+/// Checks that `cloud`'s data holds `height` rows of `width` points of its step, packed
+/// (`width * height * point_step` bytes, whatever `row_step` says: some senders leave it
+/// 0) or in rows of `row_step` bytes with padding after each row's points
+/// (`row_step * height` bytes), and says where the points are.
+pub fn check_length(cloud: &PointCloud2<'_>) -> Result<Rows, LayoutError> {
+    let (width, height) = (u64::from(cloud.width), u64::from(cloud.height));
     let step = u64::from(cloud.point_step);
+    let len = cloud.data.len() as u64;
     // Checked: width and height are the sender's to claim (the fuzzer found 2^32 x 2^32
     // points overflowing the byte count).
-    if step == 0 || points.checked_mul(step) != Some(cloud.data.len() as u64) {
+    let points_bytes = width.checked_mul(step);
+    let packed = points_bytes.and_then(|b| b.checked_mul(height)) == Some(len);
+    let row_step = u64::from(cloud.row_step);
+    let padded =
+        points_bytes.is_some_and(|b| row_step > b) && row_step.checked_mul(height) == Some(len);
+    if step == 0 || !(packed || padded) {
         return Err(LayoutError::Length {
             len: cloud.data.len(),
-            points,
+            points: width * height,
             step: cloud.point_step,
+            row_step: cloud.row_step,
         });
     }
-    Ok(())
+    let points_bytes = (width * step) as usize;
+    Ok(Rows {
+        height: height as usize,
+        points_bytes,
+        row_bytes: if packed {
+            points_bytes
+        } else {
+            row_step as usize
+        },
+        step: step as usize,
+    })
 }
 
 /// The points of any PointCloud2 whose x, y, z are float32 or float64, its other fields
@@ -424,10 +483,9 @@ pub fn check_length(cloud: &PointCloud2<'_>) -> Result<(), LayoutError> {
 /// data length do not add up.
 pub fn read_points(cloud: &PointCloud2<'_>) -> Result<Vec<Point>, LayoutError> {
     let map = FieldMap::of(cloud)?;
-    check_length(cloud)?;
-    Ok(cloud
-        .data
-        .chunks_exact(map.step)
+    let rows = check_length(cloud)?;
+    Ok(rows
+        .points(cloud.data)
         .filter_map(|b| map.point(b))
         .collect())
 }

@@ -436,6 +436,60 @@ mod tests {
     }
 
     #[test]
+    fn rows_padded_to_row_step_read_the_points_and_skip_the_padding() {
+        let points = sample_points();
+        let mut out = Vec::new();
+        encode_point_cloud(7, "lidar", Layout::Lidarflow, &points, &mut out);
+        let packed = decode_point_cloud(&out).unwrap();
+        // 5 rows of 10 points, each row followed by 2 points' worth of padding holding
+        // a real point, so reading the padding would add points.
+        let step = packed.point_step as usize;
+        let mut data = Vec::new();
+        for row in packed.data.chunks(10 * step) {
+            data.extend_from_slice(row);
+            data.extend_from_slice(&packed.data[..step]);
+            data.extend_from_slice(&[0x55; 8]);
+        }
+        let padded = PointCloud2 {
+            height: 5,
+            width: 10,
+            row_step: (11 * step + 8) as u32,
+            data: &data,
+            ..packed.clone()
+        };
+        assert_eq!(read_points(&padded).unwrap(), points);
+        // Packed data is read as such whatever row_step claims (some senders write 0).
+        for row_step in [0, 1, 28 * 50, u32::MAX] {
+            let cloud = PointCloud2 {
+                height: 5,
+                width: 10,
+                row_step,
+                ..packed.clone()
+            };
+            assert_eq!(read_points(&cloud).unwrap(), points, "row_step {row_step}");
+        }
+        // Neither packed nor whole padded rows: refused, saying row_step.
+        let short = PointCloud2 {
+            data: &data[..data.len() - 1],
+            ..padded.clone()
+        };
+        let e = read_points(&short).unwrap_err();
+        assert!(matches!(e, LayoutError::Length { row_step, .. } if row_step == padded.row_step));
+        assert!(
+            e.to_string()
+                .contains(&format!("(row_step {})", padded.row_step)),
+            "{e}"
+        );
+        // A row_step shorter than the row's points cannot be padding.
+        let overlapping = PointCloud2 {
+            row_step: (10 * step - 1) as u32,
+            data: &data[..(10 * step - 1) * 5],
+            ..padded
+        };
+        assert!(read_points(&overlapping).is_err());
+    }
+
+    #[test]
     fn a_cloud_claiming_more_points_than_bytes_can_count_is_an_error() {
         // The fuzzer's find: width x height x point_step overflowed u64.
         let mut out = Vec::new();

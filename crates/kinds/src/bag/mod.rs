@@ -3,7 +3,7 @@
 //! times) times `speed`, or as fast as the graph takes them (`speed = "max"`). Each
 //! cloud's points are taken by field name as `ros2_in` takes them (any driver's layout,
 //! empty pixels skipped, the first point time the earliest point's). A bag whose topic
-//! is of another type stops the node with a message that says what it holds; a message
+//! is of another type stops the graph (status 2) with a message that says what it holds; a message
 //! that is not a readable cloud is counted as a bad packet and skipped.
 //!
 //! The storage libraries hand each message out as a new buffer: one allocation per
@@ -12,8 +12,7 @@
 mod params;
 pub use params::*;
 
-use anyhow::anyhow;
-use lidarflow_node::{BoxError, Context, Frames, Produced, Source};
+use lidarflow_node::{BoxError, ConfigError, Context, Frames, Produced, Source};
 use lidarflow_pcap::Pacer;
 use lidarflow_profile::clock::monotonic_ns;
 use lidarflow_rosbag::TopicReader;
@@ -63,10 +62,11 @@ impl<'g> BagPlayer<'g> {
     }
 }
 
-/// An error when the topic's type (once known) is not PointCloud2.
-fn check_type(reader: &TopicReader, topic: &str) -> anyhow::Result<()> {
+/// An error when the topic's type (once known) is not PointCloud2: the graph's to fix
+/// (a [`ConfigError`]: the node exits 2 and the graph stops, not restarted in a loop).
+fn check_type(reader: &TopicReader, topic: &str) -> Result<(), ConfigError> {
     match reader.type_name() {
-        Some(found) if found != POINT_CLOUD2 => Err(anyhow!(
+        Some(found) if found != POINT_CLOUD2 => Err(ConfigError::new(format!(
             "bag {}: topic {topic} holds {found}, not {POINT_CLOUD2}{}",
             reader.path().display(),
             if found.ends_with("VelodyneScan") || found.ends_with("PacketMsg") {
@@ -74,7 +74,7 @@ fn check_type(reader: &TopicReader, topic: &str) -> anyhow::Result<()> {
             } else {
                 ""
             }
-        )),
+        ))),
         _ => Ok(()),
     }
 }

@@ -23,25 +23,23 @@ pub(crate) fn send_cloud(
             return false;
         }
     };
-    let map = match FieldMap::of(&cloud).and_then(|map| check_length(&cloud).map(|()| map)) {
-        Ok(map) => map,
+    let (map, rows) = match FieldMap::of(&cloud).and_then(|map| Ok((map, check_length(&cloud)?))) {
+        Ok(found) => found,
         Err(e) => {
             ctx.recorder.bad_packets(1);
             ctx.log_limited(&format_args!("refused a cloud on {what}: {e}"));
             return false;
         }
     };
-    let step = map.point_step();
-    let times = cloud
-        .data
-        .chunks_exact(step)
+    let times = rows
+        .points(cloud.data)
         .filter(|b| map.point(b).is_some())
         .map(|b| map.time_ns(b));
     let (min_ns, max_ns) = times.fold((i64::MAX, i64::MIN), |(lo, hi), t| (lo.min(t), hi.max(t)));
     let base_ns = if min_ns == i64::MAX { 0 } else { min_ns };
     let spare = frames.spare_mut();
     let (mut written, mut beyond) = (0usize, 0usize);
-    for b in cloud.data.chunks_exact(step) {
+    for b in rows.points(cloud.data) {
         let Some(p) = map.point_after(b, base_ns) else {
             continue;
         };

@@ -310,12 +310,15 @@ impl BagPacketReader {
         } else {
             ""
         };
-        Err(anyhow::anyhow!(
+        // The graph's to fix: a `ConfigError` stops the graph (status 2) rather than
+        // restarting a node that would fail again.
+        Err(lidarflow_node::ConfigError::new(format!(
             "bag {}: topic {} holds {found}, not {}{hint}",
             self.reader.path().display(),
             self.topic,
             wanted.join(" or ")
         ))
+        .into())
     }
 
     /// Reads the next message's packets; false at the end of the bag.
@@ -609,15 +612,27 @@ impl<R: SensorRun> lidarflow_node::Source for Sensor<'_, R> {
         }
         let running = match &mut self.running {
             Some(running) => running,
-            None => self.running.insert(R::open(ctx, self.params)?),
+            None => self
+                .running
+                .insert(R::open(ctx, self.params).map_err(stage_error)?),
         };
-        Ok(running.step(ctx, frames, frame_limit)?)
+        running.step(ctx, frames, frame_limit).map_err(stage_error)
     }
 
     fn finish(&mut self, ctx: &mut Context) {
         if let Some(running) = &self.running {
             running.finish(ctx);
         }
+    }
+}
+
+/// A source's error as the SDK's: a [`lidarflow_node::ConfigError`] inside stays one,
+/// so the node exits 2 and the graph stops (anyhow's own conversion would box it in a
+/// wrapper the SDK cannot see through, and the node would be restarted in a loop).
+fn stage_error(error: anyhow::Error) -> BoxError {
+    match error.downcast::<lidarflow_node::ConfigError>() {
+        Ok(config) => Box::new(config),
+        Err(other) => other.into(),
     }
 }
 
