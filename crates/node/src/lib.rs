@@ -63,9 +63,9 @@ pub enum Error {
 }
 
 impl Error {
-    /// True when the stage refused its configuration: a [`ConfigError`] (or a [`Fatal`]
-    /// one) from a source's `produce` or a stage's frame, for what only the data shows
-    /// (a bag topic of another type). The node then exits with [`EXIT_CONFIG`], so the
+    /// True when the stage refused its configuration: a [`ConfigError`] from a source's
+    /// `produce`, or one a transform or sink made [`Fatal`], for what only the data
+    /// shows (a bag topic of another type). The node then exits with [`EXIT_CONFIG`], so the
     /// launcher stops the graph instead of restarting a node that would fail again.
     pub fn is_config(&self) -> bool {
         match self {

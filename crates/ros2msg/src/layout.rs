@@ -426,7 +426,8 @@ pub struct Rows {
 }
 
 impl Rows {
-    /// Each point's bytes in `data` (the cloud's), row by row.
+    /// Each point's bytes in `data` (the checked cloud's), row by row; a row cut short
+    /// (other data than the cloud's) yields none.
     pub fn points<'a>(&self, data: &'a [u8]) -> impl Iterator<Item = &'a [u8]> + 'a {
         let Rows {
             height,
@@ -438,7 +439,7 @@ impl Rows {
         let rows = if points_bytes == 0 { 0 } else { height };
         data.chunks(row_bytes.max(1))
             .take(rows)
-            .flat_map(move |row| row[..points_bytes].chunks_exact(step))
+            .flat_map(move |row| row.get(..points_bytes).unwrap_or(&[]).chunks_exact(step))
     }
 }
 

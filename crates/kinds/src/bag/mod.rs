@@ -3,8 +3,8 @@
 //! times) times `speed`, or as fast as the graph takes them (`speed = "max"`). Each
 //! cloud's points are taken by field name as `ros2_in` takes them (any driver's layout,
 //! empty pixels skipped, the first point time the earliest point's). A bag whose topic
-//! is of another type stops the graph (status 2) with a message that says what it holds; a message
-//! that is not a readable cloud is counted as a bad packet and skipped.
+//! is of another type stops the graph (status 2) with a message that says what it
+//! holds; a message that is not a readable cloud is counted as a bad packet and skipped.
 //!
 //! The storage libraries hand each message out as a new buffer: one allocation per
 //! cloud, and the field list's, none per point.
