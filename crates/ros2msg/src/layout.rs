@@ -267,7 +267,6 @@ pub struct FieldMap {
     cluster: Option<Slot>,
     label: Option<Slot>,
     big_endian: bool,
-    step: usize,
 }
 
 /// Bytes of one value of PointField `datatype` (0 for an unknown code).
@@ -333,7 +332,6 @@ impl FieldMap {
             cluster: find(&["cluster"])?,
             label: find(&["label"])?,
             big_endian: cloud.is_bigendian,
-            step: cloud.point_step as usize,
         })
     }
 
@@ -401,11 +399,6 @@ impl FieldMap {
     /// [`point_after`](Self::point_after) the header stamp.
     pub fn point(&self, bytes: &[u8]) -> Option<Point> {
         self.point_after(bytes, 0)
-    }
-
-    /// Bytes per point.
-    pub fn point_step(&self) -> usize {
-        self.step
     }
 }
 

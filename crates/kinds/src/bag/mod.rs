@@ -17,7 +17,7 @@ use lidarflow_pcap::Pacer;
 use lidarflow_profile::clock::monotonic_ns;
 use lidarflow_rosbag::TopicReader;
 
-use crate::sources::{pacer_speed, replay_start, send_cloud, wait_until_due};
+use crate::sources::{check_topic_type, pacer_speed, replay_start, send_cloud, wait_until_due};
 use crate::Stage;
 
 /// The type a `bag` node's topic must have.
@@ -62,21 +62,10 @@ impl<'g> BagPlayer<'g> {
     }
 }
 
-/// An error when the topic's type (once known) is not PointCloud2: the graph's to fix
-/// (a [`ConfigError`]: the node exits 2 and the graph stops, not restarted in a loop).
+/// An error when the topic's type (once known) is not PointCloud2 (a `ConfigError`:
+/// the graph stops with status 2).
 fn check_type(reader: &TopicReader, topic: &str) -> Result<(), ConfigError> {
-    match reader.type_name() {
-        Some(found) if found != POINT_CLOUD2 => Err(ConfigError::new(format!(
-            "bag {}: topic {topic} holds {found}, not {POINT_CLOUD2}{}",
-            reader.path().display(),
-            if found.ends_with("VelodyneScan") || found.ends_with("PacketMsg") {
-                " (packets: a velodyne or ouster node with `source = \"bag://...\"` decodes them)"
-            } else {
-                ""
-            }
-        ))),
-        _ => Ok(()),
-    }
+    check_topic_type(reader, topic, &[POINT_CLOUD2])
 }
 
 impl Source for BagPlayer<'_> {

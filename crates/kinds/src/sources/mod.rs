@@ -249,6 +249,37 @@ impl BagPackets {
     }
 }
 
+/// An error when a bag topic's type (known at once for a `.db3`, with the first
+/// message for an `.mcap`) is none of `wanted`, with a hint when it holds what another
+/// kind reads. The graph's to fix: a `ConfigError` stops the graph (status 2) rather
+/// than restarting a node that would fail again.
+pub(crate) fn check_topic_type(
+    reader: &lidarflow_rosbag::TopicReader,
+    topic: &str,
+    wanted: &[&str],
+) -> Result<(), lidarflow_node::ConfigError> {
+    const POINT_CLOUD2: &str = lidarflow_ros2msg::rmw_zenoh::POINT_CLOUD2.name;
+    let Some(found) = reader.type_name() else {
+        return Ok(());
+    };
+    if wanted.contains(&found) {
+        return Ok(());
+    }
+    let packets = found.ends_with("VelodyneScan") || found.ends_with("PacketMsg");
+    let hint = if found == POINT_CLOUD2 {
+        " (clouds, not packets: a `bag` node plays a PointCloud2 topic)"
+    } else if packets && wanted.contains(&POINT_CLOUD2) {
+        " (packets: a velodyne or ouster node with `source = \"bag://...\"` decodes them)"
+    } else {
+        ""
+    };
+    Err(lidarflow_node::ConfigError::new(format!(
+        "bag {}: topic {topic} holds {found}, not {}{hint}",
+        reader.path().display(),
+        wanted.join(" or ")
+    )))
+}
+
 /// The packets inside a ROS 2 bag's packet messages, in order, each with its time (a
 /// VelodyneScan packet's own stamp; an Ouster message's receive time). The storage
 /// libraries hand each bag message out as a new buffer: one allocation per message (a
@@ -295,30 +326,9 @@ impl BagPacketReader {
         (self.unreadable, &self.last_unreadable)
     }
 
-    /// An error when the topic's type (known at once for a `.db3`, with the first
-    /// message for an `.mcap`) is not the packets this kind decodes.
-    fn check_type(&self) -> anyhow::Result<()> {
-        let Some(found) = self.reader.type_name() else {
-            return Ok(());
-        };
-        let wanted = self.kind.type_names();
-        if wanted.contains(&found) {
-            return Ok(());
-        }
-        let hint = if found == "sensor_msgs/msg/PointCloud2" {
-            " (clouds, not packets: a `bag` node plays a PointCloud2 topic)"
-        } else {
-            ""
-        };
-        // The graph's to fix: a `ConfigError` stops the graph (status 2) rather than
-        // restarting a node that would fail again.
-        Err(lidarflow_node::ConfigError::new(format!(
-            "bag {}: topic {} holds {found}, not {}{hint}",
-            self.reader.path().display(),
-            self.topic,
-            wanted.join(" or ")
-        ))
-        .into())
+    /// An error when the topic's type is not the packets this kind decodes.
+    fn check_type(&self) -> Result<(), lidarflow_node::ConfigError> {
+        check_topic_type(&self.reader, &self.topic, self.kind.type_names())
     }
 
     /// Reads the next message's packets; false at the end of the bag.
