@@ -76,7 +76,9 @@ if ! "$venv16/bin/python" -c "import importlib.metadata as m, rosbags, numpy, xx
         say "WARNING: the Zenoh 1.6 venv could not be made: its ROS 2 test will fail"
 fi
 # The Python stages' package (crates/lidarflow/tests/python.rs), rebuilt from python/
-# every run (cargo's incremental build: seconds when nothing changed).
+# every run (cargo's incremental build: seconds when nothing changed). Its dependencies
+# compile with the workspace's features (python/Cargo.toml's feature alignment), so the
+# test build below reuses them.
 if [ -x "$venv/bin/maturin" ]; then
     say "pip install ./python into $venv"
     PATH="$PWD/$venv/bin:$PATH" "$venv/bin/pip" install --quiet --disable-pip-version-check \
