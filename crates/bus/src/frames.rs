@@ -12,6 +12,9 @@ use iceoryx2::port::LoanError;
 use iceoryx2::prelude::{AllocationStrategy, BackpressureStrategy, ServiceName};
 use iceoryx2::sample::Sample;
 use iceoryx2::sample_mut::SampleMut;
+use iceoryx2_bb_posix::file_descriptor_set::{
+    FileDescriptorSet, FileDescriptorSetWaitError, FileEvent,
+};
 use lidarflow_cloud::{ClusterBox, FrameHeader, FramePose, ImuSample, Point, StageStamp};
 use std::fmt::Debug;
 
@@ -424,6 +427,8 @@ pub struct ItemSubscriber<T: Item> {
     service: ItemsFactory<T>,
     subscriber: Subscriber<Service, [T], FrameHeader>,
     listener: Listener<Service>,
+    /// The listener's descriptor, for [`Self::wait`]'s select(2), set up once.
+    wake: FileDescriptorSet,
     /// In a cell so a receive takes `&self`: a fan-in wait ([`crate::AnyInput`]) holds
     /// the listeners while the node receives.
     last_output_index: Cell<Option<u32>>,
@@ -444,10 +449,19 @@ impl<T: Item> ItemSubscriber<T> {
             .listener_builder()
             .create()
             .map_err(|e| port_error("listener", &service)(format!("{e:?}")))?;
+        let wake = FileDescriptorSet::new();
+        let guard = wake
+            .add(&listener)
+            .map_err(|e| port_error("listener wait", &service)(format!("{e:?}")))?;
+        // The guard would take the descriptor out of the set when dropped; the set
+        // lives beside the listener (same struct, same lifetime) and only reads the
+        // descriptor's number, so the descriptor stays in it for good.
+        std::mem::forget(guard);
         Ok(Self {
             service: pubsub,
             subscriber,
             listener,
+            wake,
             last_output_index: Cell::new(None),
         })
     }
@@ -478,10 +492,30 @@ impl<T: Item> ItemSubscriber<T> {
         &self.listener
     }
 
-    /// Blocks until the producer signals a frame or `timeout` passes, consuming every
-    /// pending notification. Callers then drain with [`receive`](Self::receive), since
-    /// several frames may have arrived for one wake-up.
+    /// Blocks until the producer signals a frame, a signal arrives or `timeout` passes,
+    /// consuming every pending notification. Callers then drain with
+    /// [`receive`](Self::receive), since several frames may have arrived for one
+    /// wake-up.
+    ///
+    /// One select(2) on the listener's descriptor, then non-blocking reads of its
+    /// notifications: 3 system calls per wake-up with one frame. The listener's own
+    /// `timed_wait` made 7 (it switches its socket between blocking and non-blocking
+    /// and sets a receive timeout around every blocking read); the socket now stays
+    /// non-blocking. `bench/README.md` (hop-latency, `listener` mode) measures both.
     pub fn wait(&self, timeout: Duration) -> Result<(), FrameError> {
+        if !timeout.is_zero() {
+            match self.wake.timed_wait(timeout, FileEvent::Read, |_| {}) {
+                Ok(_) | Err(FileDescriptorSetWaitError::Interrupt) => {}
+                Err(_) => return Err(FrameError::Event),
+            }
+        }
+        self.clear_events()
+    }
+
+    /// The wait iceoryx2's listener does itself (`timed_wait`), kept as the baseline
+    /// of the hop benchmark (`hop-latency --modes listener`).
+    #[doc(hidden)]
+    pub fn wait_on_listener(&self, timeout: Duration) -> Result<(), FrameError> {
         // iceoryx2 would take a zero timeout as "block forever" (see `ReadyListener::wait`).
         let waited = if timeout.is_zero() {
             self.listener.try_wait(|_| {})

@@ -24,10 +24,11 @@
 //! Waiting: a node with one input blocks on that input's event listener
 //! ([`FrameSubscriber::wait`]); there is no polling. iceoryx2's `WaitSet` (which the
 //! launcher uses to multiplex) allocates two small vectors per wake-up in 0.10, and a
-//! node must not allocate per frame, so the single-input case waits on the listener
-//! directly, which is what the `WaitSet` would do underneath; a node with several inputs
-//! (a merge) waits on all of their listeners in one select(2) ([`AnyInput`]), set up
-//! once, which is again what the `WaitSet` does, without its per-wake-up vectors.
+//! node must not allocate per frame, so a node waits with its own select(2) on the
+//! listeners' descriptors, set up once, which is what the `WaitSet` does underneath
+//! without its per-wake-up vectors: one input's ([`FrameSubscriber::wait`], 3 system
+//! calls per wake-up where the listener's own `timed_wait` makes 7), or all of a merge
+//! node's inputs at once ([`AnyInput`]).
 
 mod domain;
 mod frames;

@@ -206,3 +206,56 @@ fn boxes_travel_on_their_own_topic_next_to_the_points() {
         3
     );
 }
+
+#[test]
+fn wait_times_out_when_idle_and_wakes_on_a_frame_long_before_its_timeout() {
+    use std::time::Instant;
+    let graph = unique("wake");
+    let spec = spec(&graph, 16, 4);
+    let node = open_node(&graph, "sink", false).unwrap();
+    let sub = FrameSubscriber::create(&node, &spec, 4).unwrap();
+
+    // Nothing published: the wait lasts its timeout, and a zero timeout does not block.
+    let start = Instant::now();
+    sub.wait(Duration::from_millis(50)).unwrap();
+    let idle = start.elapsed();
+    assert!(
+        idle >= Duration::from_millis(45),
+        "an idle wait returned after {idle:?}"
+    );
+    let start = Instant::now();
+    sub.wait(Duration::ZERO).unwrap();
+    assert!(start.elapsed() < Duration::from_millis(20));
+
+    // A frame sent from another thread (its own node: ports are single-threaded) 30 ms
+    // in ends a 10-second wait; the producer stays up until the frame is read.
+    let (done, finished) = std::sync::mpsc::channel::<()>();
+    std::thread::scope(|s| {
+        let spec = &spec;
+        let graph = &graph;
+        s.spawn(move || {
+            let node = open_node(graph, "src", false).unwrap();
+            let publisher = FramePublisher::create(&node, spec, 0).unwrap();
+            std::thread::sleep(Duration::from_millis(30));
+            publisher
+                .publish_slice(&FrameHeader::default(), 0, &[Point::default(); 2])
+                .unwrap();
+            let _ = finished.recv_timeout(Duration::from_secs(20));
+        });
+        let start = Instant::now();
+        sub.wait(Duration::from_secs(10)).unwrap();
+        let woke = start.elapsed();
+        assert!(
+            woke < Duration::from_secs(5),
+            "the frame did not wake the wait ({woke:?})"
+        );
+        assert!(sub.receive().unwrap().is_some());
+        done.send(()).unwrap();
+    });
+
+    // The wake-up consumed its notification: the next wait sleeps its full timeout
+    // again instead of returning at once on a stale one.
+    let start = Instant::now();
+    sub.wait(Duration::from_millis(50)).unwrap();
+    assert!(start.elapsed() >= Duration::from_millis(45));
+}

@@ -153,10 +153,15 @@ pub fn subscribe(args: &SubscribeArgs, mut recorder: Recorder) -> Result<ChildRe
     let points = args.points;
     let mut last_frame = Instant::now();
     let wait = match args.mode {
-        Mode::Sleep => {
+        Mode::Sleep | Mode::Listener => {
+            let own_select = args.mode == Mode::Sleep;
             say_ready()?;
             'frames: loop {
-                subscriber.wait(WAIT_SLICE)?;
+                if own_select {
+                    subscriber.wait(WAIT_SLICE)?;
+                } else {
+                    subscriber.wait_on_listener(WAIT_SLICE)?;
+                }
                 if drain(&subscriber, points, &mut recorder, &mut last_frame)? {
                     break 'frames;
                 }
@@ -164,7 +169,11 @@ pub fn subscribe(args: &SubscribeArgs, mut recorder: Recorder) -> Result<ChildRe
                     break;
                 }
             }
-            "FrameSubscriber::wait (blocks on the iceoryx2 event listener), then receive()"
+            if own_select {
+                "FrameSubscriber::wait (select(2) on the event listener's descriptor), then receive()"
+            } else {
+                "the event listener's timed_wait (iceoryx2's own), then receive()"
+            }
         }
         Mode::Waitset => {
             // `FrameSubscriber::listener()` borrows the subscriber, and `receive()`

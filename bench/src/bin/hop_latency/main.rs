@@ -79,7 +79,7 @@ struct BenchArgs {
     #[arg(
         long,
         value_delimiter = ',',
-        default_value = "sleep,waitset,fanin,poll"
+        default_value = "sleep,listener,waitset,fanin,poll"
     )]
     modes: Vec<Mode>,
     /// Also write the results as JSON to this file.
@@ -134,9 +134,13 @@ enum Transport {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 enum Mode {
-    /// Block in the kernel: iceoryx2 `FrameSubscriber::wait` (the event listener),
-    /// socket a blocking `read`.
+    /// Block in the kernel: iceoryx2 `FrameSubscriber::wait` (one select(2) on the event
+    /// listener's descriptor, then its pending notifications), socket a blocking `read`.
     Sleep,
+    /// Block in the iceoryx2 event listener's own `timed_wait` (iceoryx2 only): what
+    /// `FrameSubscriber::wait` did before it made its own select(2), the baseline of
+    /// `sleep`.
+    Listener,
     /// Block in an iceoryx2 `WaitSet` with the event listener attached (iceoryx2 only).
     Waitset,
     /// Block in lidarflow's fan-in wait (`lidarflow_bus::AnyInput`: one select(2) over
@@ -160,6 +164,7 @@ impl Mode {
     fn name(self) -> &'static str {
         match self {
             Mode::Sleep => "sleep",
+            Mode::Listener => "listener",
             Mode::Waitset => "waitset",
             Mode::Fanin => "fanin",
             Mode::Poll => "poll",
@@ -207,7 +212,9 @@ fn run_bench(args: &BenchArgs) -> Result<()> {
     for &points in &args.sizes {
         for &transport in &args.transports {
             for &mode in &args.modes {
-                if transport == Transport::Socket && matches!(mode, Mode::Waitset | Mode::Fanin) {
+                if transport == Transport::Socket
+                    && matches!(mode, Mode::Waitset | Mode::Fanin | Mode::Listener)
+                {
                     continue;
                 }
                 cases.push(Case {

@@ -146,7 +146,7 @@ pub fn ratios(rows: &[Row]) -> Vec<Ratio> {
     let mut out = Vec::new();
     for ice in rows.iter().filter(|r| r.transport == Transport::Iceoryx2) {
         let socket_mode = match ice.mode {
-            Mode::Waitset | Mode::Fanin => Mode::Sleep,
+            Mode::Waitset | Mode::Fanin | Mode::Listener => Mode::Sleep,
             other => other,
         };
         if let Some(socket) = find(rows, Transport::Socket, socket_mode, ice.points) {
@@ -218,6 +218,7 @@ pub fn markdown(rows: &[Row]) -> String {
             let mode = match r.mode {
                 Mode::Waitset => "waitset (socket: sleep)",
                 Mode::Fanin => "fanin (socket: sleep)",
+                Mode::Listener => "listener (socket: sleep)",
                 other => other.name(),
             };
             let _ = writeln!(
@@ -227,33 +228,19 @@ pub fn markdown(rows: &[Row]) -> String {
             );
         }
     }
-    let two_inputs: Vec<(&Row, &Row)> = rows
-        .iter()
-        .filter(|r| r.transport == Transport::Iceoryx2 && r.mode == Mode::Fanin)
-        .filter_map(|fanin| {
-            find(rows, Transport::Iceoryx2, Mode::Sleep, fanin.points).map(|one| (fanin, one))
-        })
-        .collect();
-    if !two_inputs.is_empty() {
-        let _ = writeln!(out);
-        let _ = writeln!(
-            out,
-            "two-input node (fanin) / one-input node (sleep), iceoryx2 (1.0x = the same):"
-        );
-        let _ = writeln!(out);
-        let _ = writeln!(out, "| points | hop p50 | hop p99 | hop max |");
-        let _ = writeln!(out, "|---:|---:|---:|---:|");
-        for (fanin, one) in two_inputs {
-            let _ = writeln!(
-                out,
-                "| {} | {:.2}x | {:.2}x | {:.2}x |",
-                fanin.points,
-                fanin.hop.p50_us / one.hop.p50_us,
-                fanin.hop.p99_us / one.hop.p99_us,
-                fanin.hop.max_us / one.hop.max_us
-            );
-        }
-    }
+    versus(
+        &mut out,
+        rows,
+        (Mode::Sleep, Mode::Listener),
+        "lidarflow's wait (sleep) / iceoryx2's listener wait (listener), iceoryx2 \
+         (below 1.0x = lidarflow's faster):",
+    );
+    versus(
+        &mut out,
+        rows,
+        (Mode::Fanin, Mode::Sleep),
+        "two-input node (fanin) / one-input node (sleep), iceoryx2 (1.0x = the same):",
+    );
     for r in rows.iter().filter(|r| r.lost > 0 || r.corrupt > 0) {
         let _ = writeln!(
             out,
@@ -270,6 +257,33 @@ pub fn markdown(rows: &[Row]) -> String {
         let _ = writeln!(out, "- {transport} {mode}: {wait}");
     }
     out
+}
+
+/// The hop of iceoryx2 mode `a` over mode `b` at each frame size both ran.
+fn versus(out: &mut String, rows: &[Row], (a, b): (Mode, Mode), title: &str) {
+    let pairs: Vec<(&Row, &Row)> = rows
+        .iter()
+        .filter(|r| r.transport == Transport::Iceoryx2 && r.mode == a)
+        .filter_map(|ra| find(rows, Transport::Iceoryx2, b, ra.points).map(|rb| (ra, rb)))
+        .collect();
+    if pairs.is_empty() {
+        return;
+    }
+    let _ = writeln!(out);
+    let _ = writeln!(out, "{title}");
+    let _ = writeln!(out);
+    let _ = writeln!(out, "| points | hop p50 | hop p99 | hop max |");
+    let _ = writeln!(out, "|---:|---:|---:|---:|");
+    for (ra, rb) in pairs {
+        let _ = writeln!(
+            out,
+            "| {} | {:.2}x | {:.2}x | {:.2}x |",
+            ra.points,
+            ra.hop.p50_us / rb.hop.p50_us,
+            ra.hop.p99_us / rb.hop.p99_us,
+            ra.hop.max_us / rb.hop.max_us
+        );
+    }
 }
 
 /// How each (transport, mode) subscriber waited, once each.
