@@ -263,7 +263,7 @@ impl Domain {
     /// process maps: a node whose topic creation failed half way (a data segment too
     /// large for `/dev/shm`) leaves its file behind on every restart, and nothing else
     /// ever frees it. A live publisher maps its own within microseconds of creating it,
-    /// so only segments older than [`UNMAPPED_SEGMENT_AGE`] go (one being created by a
+    /// so only segments older than `UNMAPPED_SEGMENT_AGE` go (one being created by a
     /// restarting node right now stays). Returns how many went.
     pub fn remove_unmapped_data_segments(&self) -> usize {
         let segments: Vec<PathBuf> = self
