@@ -116,5 +116,18 @@ fn main() -> anyhow::Result<()> {
             pooled(|s| (s.pedestrian.found, s.pedestrian.objects)),
         );
     }
+    // Objects with fewer points than the smallest cluster cannot be found by any
+    // setting of the clusterer; how much of the gap to 1.0 they are.
+    if let (Some((car_seed, car)), Some((ped_seed, ped))) = (
+        worst(|s| s.car.recall_dense()),
+        worst(|s| s.pedestrian.recall_dense()),
+    ) {
+        println!(
+            "objects with >= {min_points} points only: worst cars {car:.3} (seed {car_seed}), \
+             pedestrians {ped:.3} (seed {ped_seed}); pooled cars {:.3}, pedestrians {:.3}",
+            pooled(|s| (s.car.found_dense, s.car.objects_dense)),
+            pooled(|s| (s.pedestrian.found_dense, s.pedestrian.objects_dense)),
+        );
+    }
     Ok(())
 }

@@ -24,7 +24,8 @@
 //!   along the line of sight (an end-on car's body face and, behind the bonnet, its
 //!   cabin), never a pedestrian-sized one: at 0.34 m, through the full chain, car
 //!   recall 0.883 -> 0.902 and pedestrians 0.919 within 30 m on the benchmark's
-//!   street (on two other street layouts cars 0.896 and 0.882).
+//!   street (on two other street layouts cars 0.896 and 0.882; 0.915, 0.910 and 0.906
+//!   since the zone ground stopped taking far cars' lowest rings for ground).
 //!
 //! Neighbours are found with a grid of cells whose diagonal is just below the radius,
 //! built by one radix sort of the points by cell (exact, and a cell's points are all

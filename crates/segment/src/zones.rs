@@ -131,11 +131,16 @@ pub const COLUMN_AZIMUTH_RAD: f32 = 0.4 * std::f32::consts::PI / 180.0;
 
 /// Continuity: a patch may rise this much above the ground predicted from the patches
 /// inside it, metres: a curb and a sidewalk's cross slope (0.15 + 0.06 m in the
-/// simulator) with margin.
-pub const CONTINUITY_STEP_M: f32 = 0.4;
+/// simulator) with margin. Was 0.4 with a 5 % slope term (below): at 20-30 m a VLP-16's
+/// -3° and -5° rings reach no road, so a far patch holds only the lowest scan lines of
+/// the cars there, 0.35-0.7 m above the road, and those passed as ground (their level
+/// line fits an upright plane), leaving each far car its roof line alone. 0.3 and 1 %
+/// were chosen on street layouts 201-205 (cars 0.891 -> 0.906 pooled) and checked on
+/// 101-110 and 301-310, which the choice never saw (`bench/cluster/README.md`).
+pub const CONTINUITY_STEP_M: f32 = 0.3;
 /// Continuity: and this much more per metre from the predicting patch (a change of
-/// grade of 5 %).
-pub const CONTINUITY_SLOPE: f32 = 0.05;
+/// grade of 1 %; the predicting patch's own grade is already extrapolated).
+pub const CONTINUITY_SLOPE: f32 = 0.01;
 /// Continuity: steepest grade a reference patch predicts with; a steeper fit is more
 /// likely a tilted small patch than terrain (17°).
 pub const MAX_REFERENCE_SLOPE: f32 = 0.3;
