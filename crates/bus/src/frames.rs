@@ -427,8 +427,9 @@ pub struct ItemSubscriber<T: Item> {
     service: ItemsFactory<T>,
     subscriber: Subscriber<Service, [T], FrameHeader>,
     listener: Listener<Service>,
-    /// The listener's descriptor, for [`Self::wait`]'s select(2), set up once.
-    wake: FileDescriptorSet,
+    /// The listener's descriptor, for [`Self::wait`]'s select(2), set up once (`None`
+    /// when the descriptor is beyond select's 1024: the listener's own wait then).
+    wake: Option<FileDescriptorSet>,
     /// In a cell so a receive takes `&self`: a fan-in wait ([`crate::AnyInput`]) holds
     /// the listeners while the node receives.
     last_output_index: Cell<Option<u32>>,
@@ -449,14 +450,18 @@ impl<T: Item> ItemSubscriber<T> {
             .listener_builder()
             .create()
             .map_err(|e| port_error("listener", &service)(format!("{e:?}")))?;
-        let wake = FileDescriptorSet::new();
-        let guard = wake
-            .add(&listener)
-            .map_err(|e| port_error("listener wait", &service)(format!("{e:?}")))?;
-        // The guard would take the descriptor out of the set when dropped; the set
-        // lives beside the listener (same struct, same lifetime) and only reads the
-        // descriptor's number, so the descriptor stays in it for good.
-        std::mem::forget(guard);
+        let set = FileDescriptorSet::new();
+        // A process with over a thousand open files: select(2) cannot take the
+        // descriptor, and the listener's own wait serves.
+        let in_set = crate::wait::selectable(&listener)
+            && set.add(&listener).is_ok_and(|guard| {
+                // The guard would take the descriptor out of the set when dropped; the
+                // set lives beside the listener (same struct, same lifetime) and only
+                // reads the descriptor's number, so the descriptor stays in it for good.
+                std::mem::forget(guard);
+                true
+            });
+        let wake = in_set.then_some(set);
         Ok(Self {
             service: pubsub,
             subscriber,
@@ -503,8 +508,11 @@ impl<T: Item> ItemSubscriber<T> {
     /// and sets a receive timeout around every blocking read); the socket now stays
     /// non-blocking. `bench/README.md` (hop-latency, `listener` mode) measures both.
     pub fn wait(&self, timeout: Duration) -> Result<(), FrameError> {
+        let Some(wake) = &self.wake else {
+            return self.wait_on_listener(timeout);
+        };
         if !timeout.is_zero() {
-            match self.wake.timed_wait(timeout, FileEvent::Read, |_| {}) {
+            match wake.timed_wait(timeout, FileEvent::Read, |_| {}) {
                 Ok(_) | Err(FileDescriptorSetWaitError::Interrupt) => {}
                 Err(_) => return Err(FrameError::Event),
             }
@@ -512,9 +520,9 @@ impl<T: Item> ItemSubscriber<T> {
         self.clear_events()
     }
 
-    /// The wait iceoryx2's listener does itself (`timed_wait`), kept as the baseline
-    /// of the hop benchmark (`hop-latency --modes listener`).
-    #[doc(hidden)]
+    /// The wait iceoryx2's listener does itself (`timed_wait`): [`Self::wait`]'s when
+    /// select(2) cannot take the descriptor, and the baseline of the hop benchmark
+    /// (`hop-latency --modes listener`).
     pub fn wait_on_listener(&self, timeout: Duration) -> Result<(), FrameError> {
         // iceoryx2 would take a zero timeout as "block forever" (see `ReadyListener::wait`).
         let waited = if timeout.is_zero() {

@@ -8,6 +8,7 @@
 
 use std::time::Duration;
 
+use iceoryx2_bb_posix::file_descriptor::FileDescriptorBased;
 use iceoryx2_bb_posix::file_descriptor_set::{
     FileDescriptorSet, FileDescriptorSetGuard, FileDescriptorSetWaitError, FileEvent,
 };
@@ -21,10 +22,29 @@ pub struct AnyInput<'s, T: Item> {
     subscribers: &'s [ItemSubscriber<T>],
 }
 
+/// Whether select(2) can wait on `port`'s descriptor: its number is below `FD_SETSIZE`
+/// (1024). iceoryx2's `FileDescriptorSet::add` does not check the number, and a larger
+/// one would be written past the end of the `fd_set`. The number is only exposed by an
+/// `unsafe` accessor, so it is read from the descriptor's `Debug` form (`FileDescriptor
+/// { value: N, .. }`); anything else reads as "no".
+pub(crate) fn selectable(port: &impl FileDescriptorBased) -> bool {
+    descriptor_number(&format!("{:?}", port.file_descriptor()))
+        .is_some_and(|fd| fd < FileDescriptorSet::capacity())
+}
+
+/// The `N` of `FileDescriptor { value: N, .. }`.
+fn descriptor_number(debug: &str) -> Option<usize> {
+    let rest = debug.strip_prefix("FileDescriptor { value: ")?;
+    rest.split(|c: char| !c.is_ascii_digit())
+        .next()?
+        .parse()
+        .ok()
+}
+
 /// Runs `body` with a wait over `subscribers`' events; the subscribers stay readable
 /// (receives take `&self`) while it runs. select(2) takes descriptors below
 /// `FD_SETSIZE` (1024): a node process holds a few dozen, so this is not a limit in
-/// practice, but a process with a thousand open files could not use it.
+/// practice, but in a process with a thousand open files the wait is refused.
 pub fn with_any_input<T: Item, R>(
     subscribers: &[ItemSubscriber<T>],
     body: impl FnOnce(&AnyInput<'_, T>) -> R,
@@ -32,6 +52,15 @@ pub fn with_any_input<T: Item, R>(
     let set = FileDescriptorSet::new();
     let mut guards: Vec<FileDescriptorSetGuard<'_, '_>> = Vec::with_capacity(subscribers.len());
     for subscriber in subscribers {
+        if !selectable(subscriber.listener()) {
+            return Err(OpenError::Port {
+                port: "fan-in wait",
+                service: subscriber.service_name(),
+                reason: "its event descriptor is 1024 or above, beyond select(2): the \
+                         process has too many files open"
+                    .into(),
+            });
+        }
         let guard = set
             .add(subscriber.listener())
             .map_err(|e| OpenError::Port {
@@ -69,5 +98,38 @@ impl<T: Item> AnyInput<'_, T> {
     /// The subscribers waited on, in the order given.
     pub fn subscribers(&self) -> &[ItemSubscriber<T>] {
         self.subscribers
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_listener_descriptor_is_read_and_a_high_one_is_refused() {
+        let graph = format!("wait-unit-{}", std::process::id());
+        let node = crate::open_node(&graph, "n", false).unwrap_or_else(|e| panic!("{e}"));
+        let spec = crate::TopicSpec {
+            graph,
+            node: "n".into(),
+            max_points: 4,
+            consumers: 1,
+            buffer: 1,
+            lossless: false,
+        };
+        let sub = crate::FrameSubscriber::create(&node, &spec, 1).unwrap_or_else(|e| panic!("{e}"));
+        let debug = format!("{:?}", sub.listener().file_descriptor());
+        let fd = descriptor_number(&debug);
+        assert!(fd.is_some_and(|n| n > 2 && n < 1024), "{debug}: {fd:?}");
+        assert!(selectable(sub.listener()));
+        assert_eq!(
+            descriptor_number("FileDescriptor { value: 1500, is_owned: true }"),
+            Some(1500)
+        );
+        assert_eq!(
+            descriptor_number("FileDescriptor { value: -1, is_owned: true }"),
+            None
+        );
+        assert_eq!(descriptor_number("Fd(7)"), None);
     }
 }
