@@ -323,9 +323,11 @@ trajectory = "{name}.tum"
             .map(|i| (expected.translation_m[i] - pose.translation_m[i]).powi(2))
             .sum::<f64>()
             .sqrt();
+        // The graph's log with it: an identity pose here would be a new map frame
+        // (a restart that did not re-localise), which only the log shows.
         assert!(
             d < tolerance_m,
-            "pose at {t}: {:?} vs {:?} ({d} m)",
+            "pose at {t}: {:?} vs {:?} ({d} m); the graph's log:\n{log}",
             pose.translation_m,
             expected.translation_m
         );
