@@ -10,8 +10,8 @@
 #      as fast as the graph takes it), each node started under qemu with --prefix:
 #      every frame must reach the recorder.
 # Timings under emulation mean nothing and are not checked. The aarch64 builds use
-# opt-level 1 (CARGO_PROFILE_RELEASE_OPT_LEVEL below): the same code and bytes at a
-# third less compile time (269 s vs 387 s for this script on 2 cores), keeping CI
+# opt-level 1 (CARGO_PROFILE_RELEASE_OPT_LEVEL below): the same code and bytes at
+# 30 % less time (269 s vs 387 s for this script on 2 cores), keeping CI
 # under its 45 minutes; the deployed binary is the README's plain --release build.
 # Needs Debian's
 # gcc-aarch64-linux-gnu and qemu-user (installed here as root or with sudo) and the
