@@ -126,11 +126,21 @@ pub(crate) struct PartitionBuffers {
     pub(crate) label: Vec<u32>,
     /// Per label (index 0 unused): points.
     pub(crate) sizes: Vec<u32>,
-    /// Per stored point: horizontal range from the sensor, metres (ring bridging).
-    range_m: Vec<f32>,
+    /// Per stored point: x, y, z and the horizontal range from the sensor, metres, in
+    /// one 16-byte load (ring bridging).
+    xyzr: Vec<[f32; 4]>,
     /// Per column: the largest vertical tolerance of its points, and its x, y bounds
     /// (min x, min y, max x, max y) (ring bridging).
     reach: Vec<(f32, [f32; 4])>,
+}
+
+/// The ring-bridging neighbour test of two `[x, y, z, range]` points (see
+/// [`PartitionBuffers::ring_bridged`]); inlined, it is the hot loop's body.
+#[inline(always)]
+fn ring_near(p: [f32; 4], q: [f32; 4], t: f32, t_sq: f32, slope: f32) -> bool {
+    let (dx, dy) = (p[0] - q[0], p[1] - q[1]);
+    let h = t.max(slope * p[3].min(q[3]));
+    (dx * dx + dy * dy < t_sq) & ((q[2] - p[2]).abs() < h)
 }
 
 /// Union-find root with path halving.
@@ -401,7 +411,10 @@ impl PartitionBuffers {
     ///
     /// Within a column and between two columns, points are visited in z order and a
     /// pair is tested only inside the z window the column's largest tolerance allows;
-    /// two columns that are each one component stop at their first near pair.
+    /// two columns that are each one component stop at their first near pair; a point
+    /// that meets a near point of the other column skips the rest of that point's run
+    /// (consecutive near points, already one component): on the simulated street this
+    /// halves the pair tests and cuts the unions fivefold, same components.
     pub(crate) fn ring_bridged(
         &mut self,
         grid: &CellGrid,
@@ -411,9 +424,13 @@ impl PartitionBuffers {
     ) -> u32 {
         self.reset(grid);
         let (xs, ys, zs) = (&grid.xs, &grid.ys, &grid.zs);
-        self.range_m.clear();
-        self.range_m
-            .extend(xs.iter().zip(ys).map(|(&x, &y)| (x * x + y * y).sqrt()));
+        self.xyzr.clear();
+        self.xyzr.extend(
+            xs.iter()
+                .zip(ys)
+                .zip(zs)
+                .map(|((&x, &y), &z)| [x, y, z, (x * x + y * y).sqrt()]),
+        );
         let t = tolerance_m;
         let t_sq = t * t;
         self.reach.clear();
@@ -426,7 +443,7 @@ impl PartitionBuffers {
                 f32::NEG_INFINITY,
             ];
             for s in grid.range(c) {
-                far = far.max(self.range_m[s]);
+                far = far.max(self.xyzr[s][3]);
                 b = [
                     b[0].min(xs[s]),
                     b[1].min(ys[s]),
@@ -436,14 +453,10 @@ impl PartitionBuffers {
             }
             self.reach.push((t.max(slope * far), b));
         }
-        let range_m = &self.range_m;
+        let pts = &self.xyzr[..];
         let reach = &self.reach;
         let parent = &mut self.parent;
-        let near = |i: usize, j: usize| {
-            let (dx, dy) = (xs[i] - xs[j], ys[i] - ys[j]);
-            let h = t.max(slope * range_m[i].min(range_m[j]));
-            (dx * dx + dy * dy < t_sq) & ((zs[j] - zs[i]).abs() < h)
-        };
+        let near = |i: usize, j: usize| ring_near(pts[i], pts[j], t, t_sq, slope);
         // Within a column (z ascending): first the chains of consecutive near points
         // (runs, already one component each); then each point against the points
         // after its run, up to the first beyond the reach.
@@ -485,6 +498,7 @@ impl PartitionBuffers {
                 .push(if whole { own.start as u32 } else { NONE });
         }
         let whole = &self.first_core;
+        let run_end = &*run_end;
         grid.for_each_pair(|a, b| {
             let ((ra, ba), (rb, bb)) = (reach[a as usize], reach[b as usize]);
             let gx = (ba[0] - bb[2]).max(bb[0] - ba[2]).max(0.0);
@@ -506,7 +520,8 @@ impl PartitionBuffers {
                 while lo < other.end && zi - zs[lo] >= window {
                     lo += 1;
                 }
-                for j in lo..other.end {
+                let mut j = lo;
+                while j < other.end {
                     if zs[j] - zi >= window {
                         break;
                     }
@@ -515,6 +530,10 @@ impl PartitionBuffers {
                         if both_whole {
                             return;
                         }
+                        // The rest of j's run is already j's component.
+                        j = run_end[j] as usize;
+                    } else {
+                        j += 1;
                     }
                 }
             }
