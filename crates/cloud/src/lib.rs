@@ -1,5 +1,8 @@
 //! Point, FrameHeader, boxes, poses, IMU samples, sensor mounts and the drivers' point sink: the data every lidarflow stage shares.
 //!
+//! [`sort`] holds the one stable sort by height that the ground and cluster stages
+//! share (it was two copies): it orders their points, so it lives beside them.
+//!
 //! Both types are `#[repr(C)]` plain old data and `ZeroCopySend`, so they live in
 //! iceoryx2 shared memory as they are: a topic carries `[Point]` slices with a
 //! [`FrameHeader`] as the user header, and no stage ever serializes either. Side topics
@@ -20,6 +23,7 @@ mod mount;
 mod point;
 mod pose;
 mod sink;
+pub mod sort;
 
 pub use boxes::ClusterBox;
 pub use frame::{frame_flags, FrameHeader, StageStamp, MAX_STAGES};

@@ -69,6 +69,7 @@ mod merge;
 mod normals;
 mod partition;
 
+use lidarflow_cloud::sort::{radix_sort_by_key, z_key};
 use lidarflow_cloud::{label, ClusterBox, Point};
 
 pub use boxes::{BoxFit, LSHAPE_MAX_FIT_POINTS, LSHAPE_MIN_POINTS, LSHAPE_STEPS_DEG};
@@ -700,58 +701,6 @@ fn ring_bridging_partition(p: &RingBridgingParams, ws: &mut Workspace) -> u32 {
         p.ring_gaps * p.ring_spacing_rad,
         &ws.by_input,
     )
-}
-
-/// Bits sorted per radix pass: a 2048-entry histogram stays in L1.
-const RADIX_BITS: u32 = 11;
-
-/// A u32 whose unsigned order is `f32::total_cmp`'s order of `z`.
-#[inline]
-fn z_key(z: f32) -> u32 {
-    let bits = z.to_bits();
-    if bits >> 31 == 1 {
-        !bits
-    } else {
-        bits | 0x8000_0000
-    }
-}
-
-/// Sorts `order` by `key` (moved along), stably: least-significant-digit radix sort
-/// (Knuth, TAOCP vol. 3, §5.2.5), skipping passes whose digit all keys share.
-fn radix_sort_by_key(
-    order: &mut Vec<u32>,
-    key: &mut Vec<u32>,
-    order_tmp: &mut Vec<u32>,
-    key_tmp: &mut Vec<u32>,
-) {
-    let n = order.len();
-    order_tmp.clear();
-    order_tmp.resize(n, 0);
-    key_tmp.clear();
-    key_tmp.resize(n, 0);
-    let mut shift = 0;
-    while shift < u32::BITS {
-        let digit = |k: u32| ((k >> shift) & ((1 << RADIX_BITS) - 1)) as usize;
-        let mut count = [0u32; 1 << RADIX_BITS];
-        for &k in key.iter() {
-            count[digit(k)] += 1;
-        }
-        if count.iter().all(|&c| (c as usize) < n) {
-            let mut running = 0;
-            for c in count.iter_mut() {
-                (*c, running) = (running, running + *c);
-            }
-            for (&i, &k) in order.iter().zip(key.iter()) {
-                let at = &mut count[digit(k)];
-                order_tmp[*at as usize] = i;
-                key_tmp[*at as usize] = k;
-                *at += 1;
-            }
-            std::mem::swap(order, order_tmp);
-            std::mem::swap(key, key_tmp);
-        }
-        shift += RADIX_BITS;
-    }
 }
 
 #[cfg(test)]

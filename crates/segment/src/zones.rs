@@ -72,6 +72,7 @@
 //! and 8, and 0.90 for the reference Patchwork++ (pypatchworkpp); the ablation is in
 //! `bench/segment/README.md`.
 
+use lidarflow_cloud::sort::{radix_sort_by_key, z_key};
 use lidarflow_cloud::{label, Point};
 
 use crate::plane::{Moments, PlaneFit};
@@ -620,61 +621,6 @@ fn azimuth(y: f32, x: f32) -> f32 {
         0.0
     } else {
         r
-    }
-}
-
-/// Bits sorted per radix pass: a 2048-entry histogram stays in L1; 32-bit keys take
-/// three passes.
-const RADIX_BITS: u32 = 11;
-
-/// A u32 whose unsigned order is `f32::total_cmp`'s order of `z` (flip the sign bit
-/// of positives, every bit of negatives).
-#[inline]
-fn z_key(z: f32) -> u32 {
-    let bits = z.to_bits();
-    if bits >> 31 == 1 {
-        !bits
-    } else {
-        bits | 0x8000_0000
-    }
-}
-
-/// Sorts `order` by `key` (same length, moved along), stably: least-significant-digit
-/// radix sort (Knuth, TAOCP vol. 3, §5.2.5); passes whose digit is the same for all
-/// keys are skipped.
-fn radix_sort_by_key(
-    order: &mut Vec<u32>,
-    key: &mut Vec<u32>,
-    order_tmp: &mut Vec<u32>,
-    key_tmp: &mut Vec<u32>,
-) {
-    let n = order.len();
-    order_tmp.clear();
-    order_tmp.resize(n, 0);
-    key_tmp.clear();
-    key_tmp.resize(n, 0);
-    let mut shift = 0;
-    while shift < u32::BITS {
-        let digit = |k: u32| ((k >> shift) & ((1 << RADIX_BITS) - 1)) as usize;
-        let mut count = [0u32; 1 << RADIX_BITS];
-        for &k in key.iter() {
-            count[digit(k)] += 1;
-        }
-        if count.iter().all(|&c| (c as usize) < n) {
-            let mut running = 0;
-            for c in count.iter_mut() {
-                (*c, running) = (running, running + *c);
-            }
-            for (&i, &k) in order.iter().zip(key.iter()) {
-                let at = &mut count[digit(k)];
-                order_tmp[*at as usize] = i;
-                key_tmp[*at as usize] = k;
-                *at += 1;
-            }
-            std::mem::swap(order, order_tmp);
-            std::mem::swap(key, key_tmp);
-        }
-        shift += RADIX_BITS;
     }
 }
 
@@ -1265,38 +1211,6 @@ fn raised_step(
 #[allow(clippy::unwrap_used)]
 mod tests {
     use super::*;
-
-    #[test]
-    fn radix_sort_orders_z_as_total_cmp_and_keeps_ties_in_order() {
-        let mut rng = 12345u64;
-        let mut next = || {
-            rng = rng.wrapping_mul(6364136223846793005).wrapping_add(1);
-            (rng >> 33) as u32
-        };
-        let specials = [0.0, -0.0, 1e-30, -1e-30, 3.0e38, -3.0e38, 1.5, -1.5, 1.5];
-        let z: Vec<f32> = (0..5000)
-            .map(|i| match i % 7 {
-                0 => specials[(next() % 9) as usize],
-                1 => (next() % 16) as f32 * 0.25 - 2.0, // many ties
-                _ => (next() as f32 / u32::MAX as f32 - 0.5) * 80.0,
-            })
-            .collect();
-        let mut order: Vec<u32> = (0..z.len() as u32).collect();
-        let mut key: Vec<u32> = z.iter().map(|&v| z_key(v)).collect();
-        radix_sort_by_key(&mut order, &mut key, &mut Vec::new(), &mut Vec::new());
-        let mut want: Vec<u32> = (0..z.len() as u32).collect();
-        want.sort_by(|&a, &b| z[a as usize].total_cmp(&z[b as usize])); // stable
-        assert_eq!(order, want);
-        for (&i, &k) in order.iter().zip(&key) {
-            assert_eq!(k, z_key(z[i as usize]));
-        }
-        // Empty and one key.
-        for n in [0, 1] {
-            let (mut o, mut k) = (vec![0u32; n], vec![7u32; n]);
-            radix_sort_by_key(&mut o, &mut k, &mut Vec::new(), &mut Vec::new());
-            assert_eq!(o.len(), n);
-        }
-    }
 
     #[test]
     fn azimuth_matches_atan2_everywhere() {

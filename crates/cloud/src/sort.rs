@@ -1,0 +1,119 @@
+//! The stable sort by height that the ground and cluster stages share: a
+//! least-significant-digit radix sort of `f32::total_cmp` keys (Knuth, TAOCP vol. 3,
+//! §5.2.5). Pure, allocation-free once its buffers have grown.
+
+/// Bits sorted per pass: a 2048-entry histogram stays in L1; 32-bit keys take three.
+const RADIX_BITS: u32 = 11;
+/// Passes a 32-bit key takes.
+const PASSES: usize = u32::BITS.div_ceil(RADIX_BITS) as usize;
+/// Entries of one pass's histogram.
+const BUCKETS: usize = 1 << RADIX_BITS;
+
+/// A u32 whose unsigned order is `f32::total_cmp`'s order of `z` (flip the sign bit
+/// of positives, every bit of negatives).
+#[inline]
+pub fn z_key(z: f32) -> u32 {
+    let bits = z.to_bits();
+    if bits >> 31 == 1 {
+        !bits
+    } else {
+        bits | 0x8000_0000
+    }
+}
+
+/// Sorts `order` by `key` (same length, moved along), stably; `order_tmp` and
+/// `key_tmp` are scratch. The histograms of all passes are counted in one read of the
+/// keys, and a pass whose digit every key shares is skipped.
+pub fn radix_sort_by_key(
+    order: &mut Vec<u32>,
+    key: &mut Vec<u32>,
+    order_tmp: &mut Vec<u32>,
+    key_tmp: &mut Vec<u32>,
+) {
+    let n = order.len();
+    debug_assert_eq!(n, key.len());
+    order_tmp.clear();
+    order_tmp.resize(n, 0);
+    key_tmp.clear();
+    key_tmp.resize(n, 0);
+    let mask = (BUCKETS - 1) as u32;
+    let mut counts = [[0u32; BUCKETS]; PASSES];
+    for &k in key.iter() {
+        for (pass, count) in counts.iter_mut().enumerate() {
+            count[((k >> (pass as u32 * RADIX_BITS)) & mask) as usize] += 1;
+        }
+    }
+    for (pass, count) in counts.iter_mut().enumerate() {
+        if count.iter().any(|&c| c as usize == n) {
+            continue;
+        }
+        let mut running = 0;
+        for c in count.iter_mut() {
+            (*c, running) = (running, running + *c);
+        }
+        let shift = pass as u32 * RADIX_BITS;
+        let (dst_order, dst_key) = (&mut order_tmp[..], &mut key_tmp[..]);
+        for (&i, &k) in order.iter().zip(key.iter()) {
+            let at = &mut count[((k >> shift) & mask) as usize];
+            dst_order[*at as usize] = i;
+            dst_key[*at as usize] = k;
+            *at += 1;
+        }
+        std::mem::swap(order, order_tmp);
+        std::mem::swap(key, key_tmp);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn radix_sort_orders_z_as_total_cmp_and_keeps_ties_in_order() {
+        let mut rng = 12345u64;
+        let mut next = || {
+            rng = rng.wrapping_mul(6364136223846793005).wrapping_add(1);
+            (rng >> 33) as u32
+        };
+        let specials = [0.0, -0.0, 1e-30, -1e-30, 3.0e38, -3.0e38, 1.5, -1.5, 1.5];
+        let z: Vec<f32> = (0..5000)
+            .map(|i| match i % 7 {
+                0 => specials[(next() % 9) as usize],
+                1 => (next() % 16) as f32 * 0.25 - 2.0, // many ties
+                _ => (next() as f32 / u32::MAX as f32 - 0.5) * 80.0,
+            })
+            .collect();
+        let mut order: Vec<u32> = (0..z.len() as u32).collect();
+        let mut key: Vec<u32> = z.iter().map(|&v| z_key(v)).collect();
+        radix_sort_by_key(&mut order, &mut key, &mut Vec::new(), &mut Vec::new());
+        let mut want: Vec<u32> = (0..z.len() as u32).collect();
+        want.sort_by(|&a, &b| z[a as usize].total_cmp(&z[b as usize])); // stable
+        assert_eq!(order, want);
+        for (&i, &k) in order.iter().zip(&key) {
+            assert_eq!(k, z_key(z[i as usize]));
+        }
+        // Empty and one key.
+        for n in [0, 1] {
+            let (mut o, mut k) = (vec![0u32; n], vec![7u32; n]);
+            radix_sort_by_key(&mut o, &mut k, &mut Vec::new(), &mut Vec::new());
+            assert_eq!(o.len(), n);
+        }
+    }
+
+    #[test]
+    fn keys_that_share_digits_skip_those_passes_and_still_sort() {
+        // Only the middle digit differs (the others are shared and skipped), and a
+        // key set where every digit differs somewhere.
+        for keys in [
+            vec![5u32 << 11, 3 << 11, 5 << 11, 1 << 11],
+            vec![0xFFFF_FFFF, 0, 0x0040_0001, 0x0040_0000, 0x7FF],
+        ] {
+            let mut order: Vec<u32> = (0..keys.len() as u32).collect();
+            let mut key = keys.clone();
+            radix_sort_by_key(&mut order, &mut key, &mut Vec::new(), &mut Vec::new());
+            let mut want: Vec<u32> = (0..keys.len() as u32).collect();
+            want.sort_by_key(|&i| keys[i as usize]);
+            assert_eq!(order, want);
+        }
+    }
+}
