@@ -401,6 +401,9 @@ pub(crate) struct PatchPoint {
 pub(crate) struct ZoneBuffers {
     /// Patch of each input point, or `u32::MAX`.
     bins: Vec<u32>,
+    /// Column key ([`Columns::key`]) of each finite input point, from the range and
+    /// azimuth the binning computed (the obstacle-foot test would compute them again).
+    column_key: Vec<u64>,
     /// Start of each patch in `sorted`, plus the end.
     starts: Vec<u32>,
     /// Write cursors of the scatter.
@@ -470,11 +473,11 @@ impl Columns {
         }
     }
 
-    /// The column of (x, y): a cell of [`COLUMN_RANGE_M`] in horizontal range by
-    /// [`COLUMN_AZIMUTH_RAD`] in azimuth.
-    fn key(x: f32, y: f32) -> u64 {
-        let range = ((x * x + y * y).sqrt() / COLUMN_RANGE_M) as u32;
-        let sector = (azimuth(y, x) / COLUMN_AZIMUTH_RAD) as u32;
+    /// The column of a point at horizontal range `r` and azimuth `theta`: a cell of
+    /// [`COLUMN_RANGE_M`] in range by [`COLUMN_AZIMUTH_RAD`] in azimuth.
+    fn key(r: f32, theta: f32) -> u64 {
+        let range = (r / COLUMN_RANGE_M) as u32;
+        let sector = (theta / COLUMN_AZIMUTH_RAD) as u32;
         (u64::from(range) << 32) | u64::from(sector)
     }
 
@@ -483,10 +486,9 @@ impl Columns {
         (key.wrapping_mul(0x9E37_79B9_7F4A_7C15) >> 32) as usize & self.mask
     }
 
-    /// Adds the column of (x, y), with no point in it yet (lowest z +infinity), and
+    /// Adds the column `key`, with no point in it yet (lowest z +infinity), and
     /// returns its slot.
-    fn insert(&mut self, x: f32, y: f32) -> u32 {
-        let key = Self::key(x, y);
+    fn insert(&mut self, key: u64) -> u32 {
         let mut at = self.slot(key);
         loop {
             let slot = &mut self.slots[at];
@@ -505,9 +507,8 @@ impl Columns {
         }
     }
 
-    /// Lowers the floor of the column of (x, y) to z, if the column is in the table.
-    fn lower(&mut self, x: f32, y: f32, z: f32) {
-        let key = Self::key(x, y);
+    /// Lowers the floor of the column `key` to z, if the column is in the table.
+    fn lower(&mut self, key: u64, z: f32) {
         let mut at = self.slot(key);
         loop {
             let slot = &mut self.slots[at];
@@ -635,6 +636,7 @@ pub(crate) fn segment(
     let total = layout.first_patch[ZONES];
     let b = &mut ws.zones;
     b.bins.clear();
+    b.column_key.clear();
     b.starts.clear();
     b.starts.resize(total + 1, 0);
     let (min_sq, max_sq) = (p.min_range_m * p.min_range_m, p.max_range_m * p.max_range_m);
@@ -643,11 +645,14 @@ pub(crate) fn segment(
     for (pt, o) in input.iter().zip(out.iter_mut()) {
         *o = *pt;
         let mut bin = u32::MAX;
+        let mut column = 0;
         if pt.x.is_finite() && pt.y.is_finite() && pt.z.is_finite() {
             o.label = label::NOT_GROUND;
             let r_sq = pt.x * pt.x + pt.y * pt.y;
+            let (r, theta) = (r_sq.sqrt(), azimuth(pt.y, pt.x));
+            column = Columns::key(r, theta);
             if r_sq > min_sq && r_sq <= max_sq {
-                let patch = layout.patch_of(p, r_sq.sqrt(), azimuth(pt.y, pt.x));
+                let patch = layout.patch_of(p, r, theta);
                 b.starts[patch + 1] += 1;
                 bin = patch as u32;
             }
@@ -656,6 +661,7 @@ pub(crate) fn segment(
             unlabelled += 1;
         }
         b.bins.push(bin);
+        b.column_key.push(column);
     }
     for i in 0..total {
         b.starts[i + 1] += b.starts[i];
@@ -789,12 +795,13 @@ pub(crate) fn segment(
         let mut top_z = f32::NEG_INFINITY;
         b.column_of.clear();
         for pt in ground {
-            b.column_of.push(b.columns.insert(pt.x, pt.y));
+            b.column_of
+                .push(b.columns.insert(b.column_key[pt.index as usize]));
             top_z = top_z.max(pt.z);
         }
-        for o in out.iter().filter(|o| o.label == label::NOT_GROUND) {
-            if o.z - top_z < p.obstacle_clearance_m {
-                b.columns.lower(o.x, o.y, o.z);
+        for (o, &key) in out.iter().zip(&b.column_key) {
+            if o.label == label::NOT_GROUND && o.z - top_z < p.obstacle_clearance_m {
+                b.columns.lower(key, o.z);
             }
         }
         // The same ground points in the same order as they were inserted.
