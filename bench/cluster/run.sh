@@ -13,11 +13,8 @@ VENV=${LIDARFLOW_VENV:-bench/.venv}
 CORES=$(getconf _NPROCESSORS_ONLN)
 export OMP_NUM_THREADS=1
 
-if [ ! -x "$VENV/bin/python" ]; then
-    python3 -m venv "$VENV"
-fi
-"$VENV/bin/python" -c "import open3d, numpy" 2>/dev/null ||
-    "$VENV/bin/pip" install --quiet "open3d-cpu==0.20.0" numpy
+. bench/open3d-venv.sh
+open3d_venv "$VENV"
 
 echo "machine: $CORES cores, $(grep -m1 'model name' /proc/cpuinfo | cut -d: -f2 | xargs), load $(cut -d' ' -f1-3 /proc/loadavg)"
 cargo build --release -p lidarflow-bench --bin cluster_eval

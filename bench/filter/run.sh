@@ -10,17 +10,8 @@ WORK="${FILTER_BENCH_WORK:-$TARGET/filter-bench}"
 # The last CPU; both sides are pinned to it (Open3D would otherwise use a thread per core).
 CPU="${FILTER_BENCH_CPU:-$(( $(nproc) - 1 ))}"
 
-if [ ! -x "$VENV/bin/python" ]; then
-    python3 -m venv "$VENV"
-fi
-"$VENV/bin/pip" install --quiet --disable-pip-version-check "open3d-cpu==0.20.0" numpy
-if ! "$VENV/bin/python" -c "import open3d" 2>/dev/null; then
-    # open3d-cpu links libusb-1.0 and libgomp, which slim images lack.
-    if [ "$(id -u)" = 0 ] && command -v apt-get >/dev/null; then
-        apt-get install -y -qq libusb-1.0-0 libgomp1 >/dev/null || { apt-get update -qq && apt-get install -y -qq libusb-1.0-0 libgomp1 >/dev/null; }
-    fi
-    "$VENV/bin/python" -c "import open3d" || { echo "open3d does not import; install libusb-1.0-0 and libgomp1" >&2; exit 1; }
-fi
+. bench/open3d-venv.sh
+open3d_venv "$VENV"
 
 cargo build --release -q -p lidarflow-filter --example make_frames
 cargo build --release -q -p lidarflow-bench --bin filter_ops

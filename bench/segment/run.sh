@@ -13,10 +13,8 @@ cd "$(dirname "$0")/../.."
 venv=${LIDARFLOW_VENV:-bench/.venv}
 out=${SEGMENT_BENCH_OUT:-${TMPDIR:-/tmp}/lidarflow-segment-bench}
 
-if [ ! -x "$venv/bin/python" ]; then
-    python3 -m venv "$venv"
-fi
-"$venv/bin/pip" install -q open3d-cpu==0.20.0 numpy
+. bench/open3d-venv.sh
+open3d_venv "$venv"
 # The reference Patchwork++ is optional: compare.py skips it when it is missing.
 "$venv/bin/pip" install -q pypatchworkpp==1.4.1 || echo "pypatchworkpp not installed; skipping it"
 
