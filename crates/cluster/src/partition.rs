@@ -114,7 +114,8 @@ impl Radius {
 /// Reusable buffers of the partitions.
 #[derive(Debug, Default, Clone)]
 pub(crate) struct PartitionBuffers {
-    /// Per stored point: neighbours counted so far, itself included (DBSCAN).
+    /// Per stored point: neighbours counted so far, itself included (DBSCAN); the
+    /// end of its run in its column (ring bridging).
     count: Vec<u32>,
     /// Per stored point: union-find parent.
     parent: Vec<u32>,
@@ -411,10 +412,10 @@ impl PartitionBuffers {
     ///
     /// Within a column and between two columns, points are visited in z order and a
     /// pair is tested only inside the z window the column's largest tolerance allows;
-    /// two columns that are each one component stop at their first near pair; a point
-    /// that meets a near point of the other column skips the rest of that point's run
-    /// (consecutive near points, already one component): on the simulated street this
-    /// halves the pair tests and cuts the unions fivefold, same components.
+    /// two columns that are each one component stop at their first near pair; when
+    /// point i meets a near point j of the other column, the scan skips the rest of
+    /// j's run (consecutive near points, already one component), which spares most
+    /// pair tests and unions of dense surfaces and leaves the components as they were.
     pub(crate) fn ring_bridged(
         &mut self,
         grid: &CellGrid,

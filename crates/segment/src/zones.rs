@@ -401,8 +401,9 @@ pub(crate) struct PatchPoint {
 pub(crate) struct ZoneBuffers {
     /// Patch of each input point, or `u32::MAX`.
     bins: Vec<u32>,
-    /// Column key ([`Columns::key`]) of each finite input point, from the range and
-    /// azimuth the binning computed (the obstacle-foot test would compute them again).
+    /// Column key ([`Columns::key`]) of each input point, from the range and azimuth
+    /// the binning computed (the obstacle-foot test would compute them again); 0 for a
+    /// non-finite point, which never reaches the column table.
     column_key: Vec<u64>,
     /// Start of each patch in `sorted`, plus the end.
     starts: Vec<u32>,
