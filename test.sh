@@ -7,7 +7,7 @@
 #   rosbag.rs (and a second venv with a Zenoh 1.6.2 that rmw_zenoh ships), and in
 #   it the lidarflow Python package (`pip install ./python`, numpy, maturin) for
 #   crates/lidarflow/tests/python.rs (scikit-learn for its DBSCAN example);
-# - net.core.rmem_max >= 8 MiB for crates/lidarflow/tests/overload.rs (as a deployment
+# - net.core.rmem_max >= 32 MiB for crates/lidarflow/tests/overload.rs (as a deployment
 #   sets it: README, "Deploy on a robot");
 # - iproute2's `ip` (and root) for the network namespaces of crates/lidarflow/tests/bridge.rs.
 #
@@ -24,7 +24,7 @@ apt_install() {
     as_root apt-get update -qq && as_root env DEBIAN_FRONTEND=noninteractive apt-get install -y -qq "$@" >/dev/null
 }
 
-want=8388608
+want=33554432
 if [ "$(cat /proc/sys/net/core/rmem_max)" -lt "$want" ]; then
     say "raising net.core.rmem_max to $want for the overload test"
     as_root sysctl -q -w net.core.rmem_max="$want" ||

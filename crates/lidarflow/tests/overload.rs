@@ -21,7 +21,9 @@ use common::{
 };
 
 /// The receive buffer the graph asks for; the kernel grants at most `net.core.rmem_max`.
-const RECV_BUFFER_BYTES: u64 = 8 << 20;
+/// The default (32 MiB): a busy 2-core runner once stalled the decoder past what the
+/// earlier 8 MiB held (130 ms at this rate; RcvbufErrors +78).
+const RECV_BUFFER_BYTES: u64 = 32 << 20;
 /// Packets per OS-128 2048x10 frame: 2048 columns, 16 per packet.
 const PACKETS_PER_FRAME: u64 = 128;
 

@@ -584,6 +584,9 @@ impl Source {
     }
 }
 
-/// Default receive buffer: 8 MiB holds over a second of a VLP-32C's packets, so a
-/// scheduling hiccup of the decoder never overflows the kernel's queue.
-pub const DEFAULT_RECV_BUFFER_BYTES: usize = 8 << 20;
+/// Default receive buffer: 32 MiB holds half a second of an Ouster 2048x128 at twice
+/// its rate (8 MiB, the earlier default, held 130 ms, and a busy 2-core computer
+/// stalled the decoder longer than that), so a scheduling hiccup of the decoder never
+/// overflows the kernel's queue. It is a limit, not memory taken: the kernel queues
+/// only what the node has not read yet.
+pub const DEFAULT_RECV_BUFFER_BYTES: usize = 32 << 20;
