@@ -1,7 +1,7 @@
 //! Point, FrameHeader, boxes, poses, IMU samples, sensor mounts and the drivers' point sink: the data every lidarflow stage shares.
 //!
-//! [`sort`] holds the one stable sort by height that the ground and cluster stages
-//! share (it was two copies): it orders their points, so it lives beside them.
+//! [`sort`] holds the one stable radix sort the ground and cluster stages order their
+//! points with (by height, and by the cluster grid's cell), so it lives beside them.
 //!
 //! Both types are `#[repr(C)]` plain old data and `ZeroCopySend`, so they live in
 //! iceoryx2 shared memory as they are: a topic carries `[Point]` slices with a

@@ -1,13 +1,39 @@
-//! The stable sort by height that the ground and cluster stages share: a
-//! least-significant-digit radix sort of `f32::total_cmp` keys (Knuth, TAOCP vol. 3,
-//! §5.2.5). Pure, allocation-free once its buffers have grown.
+//! The stable sorts the ground and cluster stages share: a least-significant-digit
+//! radix sort (Knuth, TAOCP vol. 3, §5.2.5) of u32 keys (heights, by [`z_key`]) or u64
+//! keys (the cluster grid's packed cells). Pure, allocation-free once its buffers have
+//! grown.
 
 /// Bits sorted per pass: a 2048-entry histogram stays in L1; 32-bit keys take three.
 const RADIX_BITS: u32 = 11;
-/// Passes a 32-bit key takes.
-const PASSES: usize = u32::BITS.div_ceil(RADIX_BITS) as usize;
+/// Passes whose histograms are counted in one read of the keys: a 32-bit key's
+/// three (24 KiB of counts, within L1); longer keys take a second group.
+const GROUP: usize = u32::BITS.div_ceil(RADIX_BITS) as usize;
 /// Entries of one pass's histogram.
 const BUCKETS: usize = 1 << RADIX_BITS;
+
+/// A key [`radix_sort_by_key`] sorts by: u32 or u64.
+pub trait RadixKey: Copy + Default {
+    /// Bits of the key.
+    const BITS: u32;
+    /// The histogram bucket of the digit at `shift`.
+    fn digit(self, shift: u32) -> usize;
+}
+
+impl RadixKey for u32 {
+    const BITS: u32 = u32::BITS;
+    #[inline]
+    fn digit(self, shift: u32) -> usize {
+        ((self >> shift) as usize) & (BUCKETS - 1)
+    }
+}
+
+impl RadixKey for u64 {
+    const BITS: u32 = u64::BITS;
+    #[inline]
+    fn digit(self, shift: u32) -> usize {
+        ((self >> shift) as usize) & (BUCKETS - 1)
+    }
+}
 
 /// A u32 whose unsigned order is `f32::total_cmp`'s order of `z` (flip the sign bit
 /// of positives, every bit of negatives).
@@ -21,46 +47,53 @@ pub fn z_key(z: f32) -> u32 {
     }
 }
 
-/// Sorts `order` by `key` (same length, moved along), stably; `order_tmp` and
-/// `key_tmp` are scratch. The histograms of all passes are counted in one read of the
-/// keys, and a pass whose digit every key shares is skipped.
-pub fn radix_sort_by_key(
+/// Sorts `order` by the low `bits` bits of `key` (same length, moved along; higher
+/// bits must be 0, or they are ignored), stably; `order_tmp` and `key_tmp` are
+/// scratch. The histograms of up to three passes are counted in one read of the keys,
+/// and a pass whose digit every key shares is skipped.
+pub fn radix_sort_by_key<K: RadixKey>(
     order: &mut Vec<u32>,
-    key: &mut Vec<u32>,
+    key: &mut Vec<K>,
     order_tmp: &mut Vec<u32>,
-    key_tmp: &mut Vec<u32>,
+    key_tmp: &mut Vec<K>,
+    bits: u32,
 ) {
     let n = order.len();
     debug_assert_eq!(n, key.len());
     order_tmp.clear();
     order_tmp.resize(n, 0);
     key_tmp.clear();
-    key_tmp.resize(n, 0);
-    let mask = (BUCKETS - 1) as u32;
-    let mut counts = [[0u32; BUCKETS]; PASSES];
-    for &k in key.iter() {
-        for (pass, count) in counts.iter_mut().enumerate() {
-            count[((k >> (pass as u32 * RADIX_BITS)) & mask) as usize] += 1;
+    key_tmp.resize(n, K::default());
+    let passes = bits.min(K::BITS).div_ceil(RADIX_BITS) as usize;
+    for first in (0..passes).step_by(GROUP) {
+        // A digit's histogram does not depend on the keys' order, so a group's can be
+        // counted after the passes before it.
+        let mut counts = [[0u32; BUCKETS]; GROUP];
+        let counts = &mut counts[..(passes - first).min(GROUP)];
+        for &k in key.iter() {
+            for (g, count) in counts.iter_mut().enumerate() {
+                count[k.digit((first + g) as u32 * RADIX_BITS)] += 1;
+            }
         }
-    }
-    for (pass, count) in counts.iter_mut().enumerate() {
-        if count.iter().any(|&c| c as usize == n) {
-            continue;
+        for (g, count) in counts.iter_mut().enumerate() {
+            if count.iter().any(|&c| c as usize == n) {
+                continue;
+            }
+            let mut running = 0;
+            for c in count.iter_mut() {
+                (*c, running) = (running, running + *c);
+            }
+            let shift = (first + g) as u32 * RADIX_BITS;
+            let (dst_order, dst_key) = (&mut order_tmp[..], &mut key_tmp[..]);
+            for (&i, &k) in order.iter().zip(key.iter()) {
+                let at = &mut count[k.digit(shift)];
+                dst_order[*at as usize] = i;
+                dst_key[*at as usize] = k;
+                *at += 1;
+            }
+            std::mem::swap(order, order_tmp);
+            std::mem::swap(key, key_tmp);
         }
-        let mut running = 0;
-        for c in count.iter_mut() {
-            (*c, running) = (running, running + *c);
-        }
-        let shift = pass as u32 * RADIX_BITS;
-        let (dst_order, dst_key) = (&mut order_tmp[..], &mut key_tmp[..]);
-        for (&i, &k) in order.iter().zip(key.iter()) {
-            let at = &mut count[((k >> shift) & mask) as usize];
-            dst_order[*at as usize] = i;
-            dst_key[*at as usize] = k;
-            *at += 1;
-        }
-        std::mem::swap(order, order_tmp);
-        std::mem::swap(key, key_tmp);
     }
 }
 
@@ -85,7 +118,13 @@ mod tests {
             .collect();
         let mut order: Vec<u32> = (0..z.len() as u32).collect();
         let mut key: Vec<u32> = z.iter().map(|&v| z_key(v)).collect();
-        radix_sort_by_key(&mut order, &mut key, &mut Vec::new(), &mut Vec::new());
+        radix_sort_by_key(
+            &mut order,
+            &mut key,
+            &mut Vec::new(),
+            &mut Vec::new(),
+            u32::BITS,
+        );
         let mut want: Vec<u32> = (0..z.len() as u32).collect();
         want.sort_by(|&a, &b| z[a as usize].total_cmp(&z[b as usize])); // stable
         assert_eq!(order, want);
@@ -95,7 +134,7 @@ mod tests {
         // Empty and one key.
         for n in [0, 1] {
             let (mut o, mut k) = (vec![0u32; n], vec![7u32; n]);
-            radix_sort_by_key(&mut o, &mut k, &mut Vec::new(), &mut Vec::new());
+            radix_sort_by_key(&mut o, &mut k, &mut Vec::new(), &mut Vec::new(), u32::BITS);
             assert_eq!(o.len(), n);
         }
     }
@@ -110,10 +149,39 @@ mod tests {
         ] {
             let mut order: Vec<u32> = (0..keys.len() as u32).collect();
             let mut key = keys.clone();
-            radix_sort_by_key(&mut order, &mut key, &mut Vec::new(), &mut Vec::new());
+            radix_sort_by_key(
+                &mut order,
+                &mut key,
+                &mut Vec::new(),
+                &mut Vec::new(),
+                u32::BITS,
+            );
             let mut want: Vec<u32> = (0..keys.len() as u32).collect();
             want.sort_by_key(|&i| keys[i as usize]);
             assert_eq!(order, want);
         }
+    }
+
+    #[test]
+    fn u64_keys_sort_by_their_low_bits() {
+        let mut rng = 99u64;
+        let keys: Vec<u64> = (0..3000)
+            .map(|_| {
+                rng = rng.wrapping_mul(6364136223846793005).wrapping_add(1);
+                (rng >> 27) & ((1 << 37) - 1) // 37 bits: four passes, ties likely below
+            })
+            .map(|k| k & !0xFF)
+            .collect();
+        let mut order: Vec<u32> = (0..keys.len() as u32).collect();
+        let mut key = keys.clone();
+        radix_sort_by_key(&mut order, &mut key, &mut Vec::new(), &mut Vec::new(), 37);
+        let mut want: Vec<u32> = (0..keys.len() as u32).collect();
+        want.sort_by_key(|&i| keys[i as usize]); // stable
+        assert_eq!(order, want);
+        // No bits: nothing moves.
+        let mut order: Vec<u32> = (0..4).collect();
+        let mut key = vec![3u64, 1, 2, 0];
+        radix_sort_by_key(&mut order, &mut key, &mut Vec::new(), &mut Vec::new(), 0);
+        assert_eq!(order, [0, 1, 2, 3]);
     }
 }

@@ -14,6 +14,8 @@
 //! contiguous, and neighbour pairs come from sweeping each row against the 12 rows
 //! ahead of it (found by cursors that only move forward, not per cell pair).
 
+use lidarflow_cloud::sort::radix_sort_by_key;
+
 /// Bits per axis of a packed cell key (three axes fit a u64).
 const AXIS_BITS: u32 = 21;
 /// Largest cell coordinate along an axis; coordinates beyond are clamped onto it.
@@ -26,9 +28,6 @@ const AXIS_MAX: i64 = (1 << AXIS_BITS) - 1;
 const CELL_SHRINK: f64 = 1e-6;
 /// Marks an empty hash slot.
 const EMPTY: u32 = u32::MAX;
-/// Bits of the cell key sorted per radix pass: a 2048-entry histogram stays in L1,
-/// and a frame's keys (about 25 bits for a street scan) take three passes.
-const RADIX_BITS: u32 = 11;
 
 /// Points sorted into clique cells, with each cell's neighbour cells.
 #[derive(Debug, Default, Clone)]
@@ -170,39 +169,17 @@ impl CellGrid {
         }));
         let total_bits = bits[0] + bits[1] + bits[2];
 
-        // LSD radix sort of the indices by `sort_key`, RADIX_BITS per pass; the keys
-        // move with the indices, so every pass reads both arrays in order.
+        // LSD radix sort of the indices by `sort_key`'s `total_bits` (about 25 for a
+        // street scan: three passes); the keys move with the indices.
         self.order.clear();
         self.order.extend(0..n as u32);
-        self.order_tmp.clear();
-        self.order_tmp.resize(n, 0);
-        self.key_tmp.clear();
-        self.key_tmp.resize(n, 0);
-        let mut shift = 0;
-        while shift < total_bits {
-            let mut count = [0u32; 1 << RADIX_BITS];
-            let digit = |k: u64| ((k >> shift) & ((1 << RADIX_BITS) - 1)) as usize;
-            for &k in &self.sort_key {
-                count[digit(k)] += 1;
-            }
-            if count.iter().any(|&c| c as usize == n) {
-                shift += RADIX_BITS;
-                continue; // one digit value: the pass would not move anything
-            }
-            let mut running = 0;
-            for c in count.iter_mut() {
-                (*c, running) = (running, running + *c);
-            }
-            for (&i, &k) in self.order.iter().zip(&self.sort_key) {
-                let at = &mut count[digit(k)];
-                self.order_tmp[*at as usize] = i;
-                self.key_tmp[*at as usize] = k;
-                *at += 1;
-            }
-            std::mem::swap(&mut self.order, &mut self.order_tmp);
-            std::mem::swap(&mut self.sort_key, &mut self.key_tmp);
-            shift += RADIX_BITS;
-        }
+        radix_sort_by_key(
+            &mut self.order,
+            &mut self.sort_key,
+            &mut self.order_tmp,
+            &mut self.key_tmp,
+            total_bits,
+        );
 
         // Cells are the runs of equal keys; store the points in sorted order.
         for v in [&mut self.xs, &mut self.ys, &mut self.zs] {

@@ -677,6 +677,7 @@ fn ring_bridging_partition(p: &RingBridgingParams, ws: &mut Workspace) -> u32 {
         &mut ws.z_key,
         &mut ws.sort_scratch.0,
         &mut ws.sort_scratch.1,
+        u32::BITS,
     );
     ws.moved_xyz.clear();
     ws.moved_index.clear();

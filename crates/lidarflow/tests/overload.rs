@@ -20,10 +20,10 @@ use common::{
     graph_file, read_report, scratch, skip_or_fail, stage, succeed, udp_receive_queue, LIDARFLOW,
 };
 
-/// The receive buffer the graph asks for; the kernel grants at most `net.core.rmem_max`.
-/// The default (32 MiB): a busy 2-core runner once stalled the decoder past what the
-/// earlier 8 MiB held (130 ms at this rate; RcvbufErrors +78).
-const RECV_BUFFER_BYTES: u64 = 32 << 20;
+/// The receive buffer the graph asks for, the default (32 MiB; a busy 2-core runner
+/// once stalled the decoder past the earlier 8 MiB's 130 ms at this rate); the kernel
+/// grants at most `net.core.rmem_max`.
+const RECV_BUFFER_BYTES: u64 = lidarflow_kinds::sources::DEFAULT_RECV_BUFFER_BYTES as u64;
 /// Packets per OS-128 2048x10 frame: 2048 columns, 16 per packet.
 const PACKETS_PER_FRAME: u64 = 128;
 

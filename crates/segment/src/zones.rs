@@ -680,7 +680,13 @@ pub(crate) fn segment(
             b.z_key.push(z_key(pt.z));
         }
     }
-    radix_sort_by_key(&mut b.order, &mut b.z_key, &mut b.order_tmp, &mut b.key_tmp);
+    radix_sort_by_key(
+        &mut b.order,
+        &mut b.z_key,
+        &mut b.order_tmp,
+        &mut b.key_tmp,
+        u32::BITS,
+    );
     b.sorted.clear();
     b.sorted.resize(binned, PatchPoint::default());
     for &i in &b.order {
