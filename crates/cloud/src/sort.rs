@@ -101,6 +101,21 @@ pub fn radix_sort_by_key<K: RadixKey>(
 mod tests {
     use super::*;
 
+    /// The order (and moved keys) the radix sort gives `keys` by their low `bits`.
+    fn radix_order<K: RadixKey>(keys: &[K], bits: u32) -> (Vec<u32>, Vec<K>) {
+        let mut order: Vec<u32> = (0..keys.len() as u32).collect();
+        let mut key = keys.to_vec();
+        radix_sort_by_key(&mut order, &mut key, &mut Vec::new(), &mut Vec::new(), bits);
+        (order, key)
+    }
+
+    /// The order a stable comparison sort gives `keys`.
+    fn stable_order<K: RadixKey + Ord>(keys: &[K]) -> Vec<u32> {
+        let mut want: Vec<u32> = (0..keys.len() as u32).collect();
+        want.sort_by_key(|&i| keys[i as usize]);
+        want
+    }
+
     #[test]
     fn radix_sort_orders_z_as_total_cmp_and_keeps_ties_in_order() {
         let mut rng = 12345u64;
@@ -116,15 +131,8 @@ mod tests {
                 _ => (next() as f32 / u32::MAX as f32 - 0.5) * 80.0,
             })
             .collect();
-        let mut order: Vec<u32> = (0..z.len() as u32).collect();
-        let mut key: Vec<u32> = z.iter().map(|&v| z_key(v)).collect();
-        radix_sort_by_key(
-            &mut order,
-            &mut key,
-            &mut Vec::new(),
-            &mut Vec::new(),
-            u32::BITS,
-        );
+        let keys: Vec<u32> = z.iter().map(|&v| z_key(v)).collect();
+        let (order, key) = radix_order(&keys, u32::BITS);
         let mut want: Vec<u32> = (0..z.len() as u32).collect();
         want.sort_by(|&a, &b| z[a as usize].total_cmp(&z[b as usize])); // stable
         assert_eq!(order, want);
@@ -133,9 +141,7 @@ mod tests {
         }
         // Empty and one key.
         for n in [0, 1] {
-            let (mut o, mut k) = (vec![0u32; n], vec![7u32; n]);
-            radix_sort_by_key(&mut o, &mut k, &mut Vec::new(), &mut Vec::new(), u32::BITS);
-            assert_eq!(o.len(), n);
+            assert_eq!(radix_order(&vec![7u32; n], u32::BITS).0.len(), n);
         }
     }
 
@@ -147,18 +153,7 @@ mod tests {
             vec![5u32 << 11, 3 << 11, 5 << 11, 1 << 11],
             vec![0xFFFF_FFFF, 0, 0x0040_0001, 0x0040_0000, 0x7FF],
         ] {
-            let mut order: Vec<u32> = (0..keys.len() as u32).collect();
-            let mut key = keys.clone();
-            radix_sort_by_key(
-                &mut order,
-                &mut key,
-                &mut Vec::new(),
-                &mut Vec::new(),
-                u32::BITS,
-            );
-            let mut want: Vec<u32> = (0..keys.len() as u32).collect();
-            want.sort_by_key(|&i| keys[i as usize]);
-            assert_eq!(order, want);
+            assert_eq!(radix_order(&keys, u32::BITS).0, stable_order(&keys));
         }
     }
 
@@ -168,20 +163,11 @@ mod tests {
         let keys: Vec<u64> = (0..3000)
             .map(|_| {
                 rng = rng.wrapping_mul(6364136223846793005).wrapping_add(1);
-                (rng >> 27) & ((1 << 37) - 1) // 37 bits: four passes, ties likely below
+                ((rng >> 27) % 5000) << 30 // 43 bits, many ties: four passes, two groups
             })
-            .map(|k| k & !0xFF)
             .collect();
-        let mut order: Vec<u32> = (0..keys.len() as u32).collect();
-        let mut key = keys.clone();
-        radix_sort_by_key(&mut order, &mut key, &mut Vec::new(), &mut Vec::new(), 37);
-        let mut want: Vec<u32> = (0..keys.len() as u32).collect();
-        want.sort_by_key(|&i| keys[i as usize]); // stable
-        assert_eq!(order, want);
+        assert_eq!(radix_order(&keys, 43).0, stable_order(&keys));
         // No bits: nothing moves.
-        let mut order: Vec<u32> = (0..4).collect();
-        let mut key = vec![3u64, 1, 2, 0];
-        radix_sort_by_key(&mut order, &mut key, &mut Vec::new(), &mut Vec::new(), 0);
-        assert_eq!(order, [0, 1, 2, 3]);
+        assert_eq!(radix_order(&[3u64, 1, 2, 0], 0).0, [0, 1, 2, 3]);
     }
 }
