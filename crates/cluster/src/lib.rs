@@ -25,7 +25,12 @@
 //!   cabin), never a pedestrian-sized one: at 0.34 m, through the full chain, car
 //!   recall 0.883 -> 0.902 and pedestrians 0.919 within 30 m on the benchmark's
 //!   street (on two other street layouts cars 0.896 and 0.882; 0.915, 0.910 and 0.906
-//!   since the zone ground stopped taking far cars' lowest rings for ground).
+//!   since the zone ground stopped taking far cars' lowest rings for ground). With
+//!   [`RingBridgingParams::ring_neighbours`] ([`RingNeighbourParams`], the `ring`
+//!   module) consecutive returns of a ring on one grazing surface join too, however
+//!   far apart: the side of a far car parked along the street stays with its car
+//!   (cars 0.933 / 0.930 / 0.939 on those three streets, pedestrians 0.916 / 0.926 /
+//!   0.923; worst of forty other layouts: cars 0.914, from 0.887).
 //!
 //! Neighbours are found with a grid of cells whose diagonal is just below the radius,
 //! built by one radix sort of the points by cell (exact, and a cell's points are all
@@ -68,6 +73,7 @@ mod cells;
 mod merge;
 mod normals;
 mod partition;
+mod ring;
 
 use lidarflow_cloud::sort::{radix_sort_by_key, z_key};
 use lidarflow_cloud::{label, ClusterBox, Point};
@@ -81,6 +87,7 @@ pub use normals::{
 use cells::CellGrid;
 use merge::MergeBuffers;
 use partition::{PartitionBuffers, Radius};
+use ring::RingNeighbours;
 
 /// Default Euclidean tolerance, metres. On the simulated VLP-16 street
 /// (`bench/cluster`), 0.4 m balances the two failure modes of an isotropic radius:
@@ -108,6 +115,55 @@ pub const DEFAULT_RING_GAPS: f32 = 1.5;
 /// distant pedestrians and cars (5 lost 4-6 % of the cars in the street benchmark)
 /// while isolated returns stay noise.
 pub const DEFAULT_DBSCAN_MIN_POINTS: u32 = 3;
+
+/// Default [`RingNeighbourParams::max_step_rad`]: 1.5 azimuth steps of a VLP-16 at
+/// 600 rpm (0.2°), so two returns with one missing between them are not neighbours.
+pub const DEFAULT_RING_MAX_STEP_RAD: f32 = 0.3 * std::f32::consts::PI / 180.0;
+/// Default [`RingNeighbourParams::min_incidence_rad`]: 8°. Chosen on the street layouts
+/// of seeds 201-210 (`bench/cluster/README.md`): 5° joined pedestrians to the wall
+/// 0.4-0.5 m behind them, 10° left more car sides in pieces.
+pub const DEFAULT_RING_MIN_INCIDENCE_RAD: f32 = 8.0 * std::f32::consts::PI / 180.0;
+/// Default [`RingNeighbourParams::max_gap_m`], metres: a car side 8° off the beams at
+/// 30 m has its returns 0.75 m apart.
+pub const DEFAULT_RING_MAX_GAP_M: f32 = 1.0;
+
+/// Ring neighbours ([`RingBridgingParams::ring_neighbours`]): two returns that follow
+/// each other in one scan ring (same `ring`, `return_index` and `sensor`, nothing of
+/// that ring between them in input order) are also joined when they lie on one
+/// surface seen at a grazing angle, however far apart its returns are spaced:
+/// at most `max_step_rad` apart in azimuth (no return missing between them), at most
+/// `max_gap_m` apart horizontally, the segment between them at least
+/// `min_incidence_rad` off the nearer one's line of sight (Bogoslavskyi and
+/// Stachniss's β; a pedestrian's edge and the wall behind it are nearly along it), and
+/// within the bridging's vertical tolerance.
+///
+/// It reads the input order, so it needs points in firing order, as lidarflow's drivers
+/// emit them (Velodyne and Ouster: column by column). On the simulated street it
+/// keeps the grazing sides of far cars in their car's cluster: car recall within 30 m
+/// 0.907 -> 0.933 pooled over ten layouts, pedestrians 0.918 -> 0.917
+/// (`bench/cluster/README.md`).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RingNeighbourParams {
+    /// Largest azimuth step between the two returns, radians: 1.5 × the sensor's
+    /// horizontal resolution (VLP-16 at 600 rpm 0.3°, at 1200 rpm 0.6°; Ouster at
+    /// 1024 columns 0.53°, at 2048 0.26°); in (0, π/2).
+    pub max_step_rad: f32,
+    /// Least angle between the segment and the nearer return's line of sight,
+    /// radians; in [0, π/2).
+    pub min_incidence_rad: f32,
+    /// Largest horizontal distance between the two returns, metres; > 0.
+    pub max_gap_m: f32,
+}
+
+impl Default for RingNeighbourParams {
+    fn default() -> Self {
+        Self {
+            max_step_rad: DEFAULT_RING_MAX_STEP_RAD,
+            min_incidence_rad: DEFAULT_RING_MIN_INCIDENCE_RAD,
+            max_gap_m: DEFAULT_RING_MAX_GAP_M,
+        }
+    }
+}
 
 /// Parameters of Euclidean clustering.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -154,6 +210,9 @@ pub struct RingBridgingParams {
     pub min_points: u32,
     /// Clusters with more points are dropped (their points get cluster 0).
     pub max_points: u32,
+    /// Also join consecutive returns of a ring on one grazing surface; `None`: no such
+    /// pairs.
+    pub ring_neighbours: Option<RingNeighbourParams>,
     /// Afterwards (before the size filter), join clusters that look like one car split
     /// along the line of sight; `None`: no such pass.
     pub object_merge: Option<ObjectMergeParams>,
@@ -167,6 +226,7 @@ impl Default for RingBridgingParams {
             ring_gaps: DEFAULT_RING_GAPS,
             min_points: DEFAULT_MIN_CLUSTER_POINTS,
             max_points: DEFAULT_MAX_CLUSTER_POINTS,
+            ring_neighbours: None,
             object_merge: None,
         }
     }
@@ -339,6 +399,14 @@ pub enum ClusterError {
         /// Value given.
         value: f32,
     },
+    /// A ring-neighbour parameter is out of its range (see [`RingNeighbourParams`]).
+    #[error("ring neighbours: {name} = {value} is out of range")]
+    RingNeighbours {
+        /// Parameter name.
+        name: &'static str,
+        /// Value given.
+        value: f32,
+    },
     /// An object-merge parameter is out of its range (see [`ObjectMergeParams`]).
     #[error("object merge: {name} = {value} is out of range")]
     ObjectMerge {
@@ -387,6 +455,9 @@ pub fn validate(method: &Method) -> Result<(), ClusterError> {
                     return Err(ClusterError::RingBridging { name, value });
                 }
             }
+            if let Some(n) = p.ring_neighbours {
+                validate_ring_neighbours(&n)?;
+            }
             if let Some(m) = p.object_merge {
                 validate_merge(&m)?;
             }
@@ -424,6 +495,30 @@ fn validate_merge(m: &ObjectMergeParams) -> Result<(), ClusterError> {
     for (name, value, ok) in checks {
         if !(ok && value.is_finite()) {
             return Err(ClusterError::ObjectMerge { name, value });
+        }
+    }
+    Ok(())
+}
+
+/// Checks ring neighbours' parameters.
+fn validate_ring_neighbours(n: &RingNeighbourParams) -> Result<(), ClusterError> {
+    let right = std::f32::consts::FRAC_PI_2;
+    let checks: [(&'static str, f32, bool); 3] = [
+        (
+            "max_step_rad",
+            n.max_step_rad,
+            n.max_step_rad > 0.0 && n.max_step_rad < right,
+        ),
+        (
+            "min_incidence_rad",
+            n.min_incidence_rad,
+            n.min_incidence_rad >= 0.0 && n.min_incidence_rad < right,
+        ),
+        ("max_gap_m", n.max_gap_m, n.max_gap_m > 0.0),
+    ];
+    for (name, value, ok) in checks {
+        if !(ok && value.is_finite()) {
+            return Err(ClusterError::RingNeighbours { name, value });
         }
     }
     Ok(())
@@ -467,6 +562,8 @@ pub struct Workspace {
     sort_scratch: (Vec<u32>, Vec<u32>),
     moved_xyz: Vec<[f32; 3]>,
     moved_index: Vec<u32>,
+    /// Ring bridging's ring neighbours: each ring's latest candidate, the pairs.
+    ring: RingNeighbours,
     grid: CellGrid,
     parts: PartitionBuffers,
     merge: MergeBuffers,
@@ -520,17 +617,34 @@ pub fn cluster(
     // Candidates: non-ground points with finite coordinates.
     ws.xyz.clear();
     ws.input_index.clear();
+    // (No pairs of an earlier frame or method may stay.)
+    ws.ring.pairs.clear();
+    let ring_neighbours = match *method {
+        Method::RingBridging(p) => p.ring_neighbours.map(|n| {
+            ws.ring
+                .reset(&n, (p.tolerance_m, p.ring_gaps * p.ring_spacing_rad));
+        }),
+        _ => None,
+    }
+    .is_some();
     for (i, (p, o)) in input.iter().zip(out.iter_mut()).enumerate() {
         *o = *p;
         o.cluster = 0;
-        if p.label != label::NOT_GROUND {
-            continue;
-        }
-        if p.x.is_finite() && p.y.is_finite() && p.z.is_finite() {
+        let candidate = p.label == label::NOT_GROUND;
+        if candidate && p.x.is_finite() && p.y.is_finite() && p.z.is_finite() {
+            let k = ws.xyz.len() as u32;
             ws.xyz.push([p.x, p.y, p.z]);
             ws.input_index.push(i as u32);
-        } else {
+            if ring_neighbours {
+                ws.ring.visit(p, k, &ws.xyz);
+            }
+            continue;
+        }
+        if candidate {
             result.invalid_points += 1;
+        }
+        if ring_neighbours {
+            ws.ring.interrupt(p);
         }
     }
     result.candidate_points = ws.xyz.len();
@@ -701,6 +815,7 @@ fn ring_bridging_partition(p: &RingBridgingParams, ws: &mut Workspace) -> u32 {
         p.tolerance_m,
         p.ring_gaps * p.ring_spacing_rad,
         &ws.by_input,
+        &ws.ring.pairs,
     )
 }
 

@@ -416,12 +416,15 @@ impl PartitionBuffers {
     /// point i meets a near point j of the other column, the scan skips the rest of
     /// j's run (consecutive near points, already one component), which spares most
     /// pair tests and unions of dense surfaces and leaves the components as they were.
+    /// `ring_pairs` (candidate indices, as `by_input` counts them) are joined too: the
+    /// ring neighbours ([`crate::RingNeighbourParams`]).
     pub(crate) fn ring_bridged(
         &mut self,
         grid: &CellGrid,
         tolerance_m: f32,
         slope: f32,
         by_input: &[u32],
+        ring_pairs: &[(u32, u32)],
     ) -> u32 {
         self.reset(grid);
         let (xs, ys, zs) = (&grid.xs, &grid.ys, &grid.zs);
@@ -539,6 +542,10 @@ impl PartitionBuffers {
                 }
             }
         });
+        // Ring neighbours (candidate indices, input order).
+        for &(a, b) in ring_pairs {
+            union(&mut self.parent, by_input[a as usize], by_input[b as usize]);
+        }
         // Components numbered by their first point in input order.
         let mut next = 0u32;
         for &stored in by_input {

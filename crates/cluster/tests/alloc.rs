@@ -9,7 +9,7 @@ use std::cell::Cell;
 use lidarflow_cloud::{label, ClusterBox, Point};
 use lidarflow_cluster::{
     cluster, estimate_normals, BoxFit, DbscanParams, EuclideanParams, Method, NormalWorkspace,
-    ObjectMergeParams, RingBridgingParams, Workspace,
+    ObjectMergeParams, RingBridgingParams, RingNeighbourParams, Workspace,
 };
 
 thread_local! {
@@ -97,9 +97,11 @@ fn no_allocation_per_frame_after_warm_up() {
             max_points: 10_000,
         }),
         Method::RingBridging(RingBridgingParams::default()),
-        // With the object merge (the end-on cars of `frame` are joined by it).
+        // With ring neighbours and the object merge (the end-on cars of `frame` are
+        // joined by it).
         Method::RingBridging(RingBridgingParams {
             tolerance_m: 0.34,
+            ring_neighbours: Some(RingNeighbourParams::default()),
             object_merge: Some(ObjectMergeParams::default()),
             ..RingBridgingParams::default()
         }),

@@ -1,8 +1,9 @@
 //! Object recall of the obstacle chain the README describes, as `graphs/vlp16.toml`
 //! ships it (its filter, zone ground and clustering, read from the file), on simulated
 //! VLP-16 street drives whose every point knows which car or pedestrian it hit: the
-//! README's figures ("cars 0.915, pedestrians 0.919 within 30 m on 60 s of simulated
-//! street; on two other street layouts cars 0.910 and 0.906, pedestrians 0.926") are
+//! README's figures ("cars 0.933, pedestrians 0.916 within 30 m on 60 s of simulated
+//! street; on two other street layouts cars 0.930 and 0.939, pedestrians 0.926 and
+//! 0.923") are
 //! `bench/cluster`'s, and this runs the same scoring (`lidarflow-simeval`) on the same
 //! frames of the same three streets.
 #![allow(clippy::unwrap_used)]
@@ -49,15 +50,15 @@ fn the_vlp16_chain_finds_cars_and_pedestrians_on_three_streets_as_the_readme_say
             s.clusters_ground,
         );
     }
-    // Measured (this code, these frames; the bench's figures exactly): cars 0.915 /
-    // 0.910 / 0.906, pedestrians 0.919 / 0.926 / 0.926; car precision 0.612-0.628 (the
+    // Measured (this code, these frames; the bench's figures exactly): cars 0.933 /
+    // 0.930 / 0.939, pedestrians 0.916 / 0.926 / 0.923; car precision 0.653-0.677 (the
     // unmatched car clusters are mostly second pieces of cars that were found),
     // pedestrian precision 0.992-1.000; 6.0-6.5 clusters per frame mostly of true ground
     // (curb and sidewalk pieces the zone segmenter left). The bounds are those less a
-    // margin. With the zone ground's looser continuity of before (0.4 m + 5 % per metre,
-    // which took far cars' lowest scan lines for ground) cars were 0.902 / 0.896 / 0.882
-    // and 5.2-5.7 ground clusters per frame: the car bounds fail there, as they do
-    // without the object merge (0.02-0.025 less) or with Euclidean 0.4 m.
+    // margin. Without ring neighbours (the grazing sides of far cars in pieces) cars
+    // were 0.915 / 0.910 / 0.906 and the car bounds fail, as they do without the object
+    // merge or with the zone ground's looser continuity of before (0.4 m + 5 % per
+    // metre, which took far cars' lowest scan lines for ground).
     for (seed, s) in seeds.iter().zip(&scores) {
         // Enough of both to make a recall mean something.
         assert_eq!(s.frames, 120, "seed {seed}");
@@ -66,7 +67,7 @@ fn the_vlp16_chain_finds_cars_and_pedestrians_on_three_streets_as_the_readme_say
             "seed {seed}: {s:?}"
         );
         assert!(
-            s.car.recall() >= 0.89,
+            s.car.recall() >= 0.92,
             "seed {seed}: car recall {:.3}",
             s.car.recall()
         );
@@ -83,7 +84,7 @@ fn the_vlp16_chain_finds_cars_and_pedestrians_on_three_streets_as_the_readme_say
             s.pedestrian.precision()
         );
         assert!(
-            s.car.precision() >= 0.55,
+            s.car.precision() >= 0.62,
             "seed {seed}: car precision {:.3}",
             s.car.precision()
         );
@@ -103,8 +104,8 @@ fn the_vlp16_chain_finds_cars_and_pedestrians_on_three_streets_as_the_readme_say
     let cars = pooled(|s| (s.car.found, s.car.objects));
     let pedestrians = pooled(|s| (s.pedestrian.found, s.pedestrian.objects));
     println!("three streets: cars {cars:.3}, pedestrians {pedestrians:.3}");
-    // Measured 0.911 and 0.924.
-    assert!(cars >= 0.90, "cars {cars:.3} over the three streets");
+    // Measured 0.934 and 0.921.
+    assert!(cars >= 0.925, "cars {cars:.3} over the three streets");
     assert!(
         pedestrians >= 0.91,
         "pedestrians {pedestrians:.3} over the three streets"

@@ -5,7 +5,8 @@
 
 use lidarflow_cloud::{label, ClusterBox, Point};
 use lidarflow_cluster::{
-    cluster, BoxFit, DbscanParams, EuclideanParams, Method, RingBridgingParams, Workspace,
+    cluster, BoxFit, DbscanParams, EuclideanParams, Method, RingBridgingParams,
+    RingNeighbourParams, Workspace,
 };
 
 /// SplitMix64, uniform in [0, 1).
@@ -311,6 +312,7 @@ fn ring_bridging_matches_its_relation_on_random_clouds() {
                     ring_gaps: gaps,
                     min_points: min,
                     max_points: max,
+                    ring_neighbours: None,
                     object_merge: None,
                 };
                 let (ids, xyz) = ours(Method::RingBridging(p), input, &mut ws);
@@ -335,6 +337,165 @@ fn ring_bridging_matches_its_relation_on_random_clouds() {
         }
     }
     assert!(bridged > 1000, "only {bridged} pairs bridged");
+}
+
+/// A scan in firing order, as a driver emits it: columns 0.2° apart over 120°, 16
+/// rings 2° apart, each return on the nearest of a few random walls (many at grazing
+/// angles), a tenth of them ground, some missing, first and second returns and two
+/// sensors' rings interleaved.
+fn scanned_cloud(seed: u64) -> Vec<Point> {
+    let mut rng = Rng(seed);
+    let walls: Vec<([f64; 2], [f64; 2])> = (0..14)
+        .map(|_| {
+            let (r, az) = (rng.range(4.0, 35.0), rng.range(-1.0, 1.0));
+            let (len, dir) = (rng.range(2.0, 12.0), rng.range(0.0, std::f64::consts::PI));
+            let c = [r * az.cos(), r * az.sin()];
+            let d = [0.5 * len * dir.cos(), 0.5 * len * dir.sin()];
+            ([c[0] - d[0], c[1] - d[1]], [c[0] + d[0], c[1] + d[1]])
+        })
+        .collect();
+    let mut points = Vec::new();
+    for column in 0..600 {
+        let az = (-60.0 + 0.2 * column as f64).to_radians();
+        let ray = [az.cos(), az.sin()];
+        // Nearest wall along the ray (segment intersection).
+        let hit = walls
+            .iter()
+            .filter_map(|(a, b)| {
+                let e = [b[0] - a[0], b[1] - a[1]];
+                let den = ray[0] * e[1] - ray[1] * e[0];
+                if den.abs() < 1e-9 {
+                    return None;
+                }
+                let t = (a[0] * e[1] - a[1] * e[0]) / den;
+                let u = (a[0] * ray[1] - a[1] * ray[0]) / den;
+                (t > 0.5 && (0.0..=1.0).contains(&u)).then_some(t)
+            })
+            .min_by(f64::total_cmp);
+        let Some(r) = hit else { continue };
+        for ring in 0..16u8 {
+            if rng.next() < 0.05 {
+                continue; // no return
+            }
+            let elevation = (-15.0 + 2.0 * f64::from(ring)).to_radians();
+            let q = |v: f64| ((v * 1000.0).round() / 1000.0) as f32; // 1 mm lattice
+            let mut p = Point::at(
+                q(r * ray[0] + rng.range(-0.01, 0.01)),
+                q(r * ray[1] + rng.range(-0.01, 0.01)),
+                q(r * elevation.tan()),
+            );
+            p.ring = ring;
+            p.sensor = u8::from(column % 7 == 3);
+            p.label = if rng.next() < 0.1 {
+                label::GROUND
+            } else {
+                label::NOT_GROUND
+            };
+            points.push(p);
+            if rng.next() < 0.1 {
+                let mut second = p;
+                second.return_index = 1;
+                second.x = q(f64::from(p.x) * 1.3);
+                second.y = q(f64::from(p.y) * 1.3);
+                points.push(second);
+            }
+        }
+    }
+    points
+}
+
+/// The ring-neighbour pairs of `input` (indices of its candidates, in input order),
+/// found the slow way: for each candidate, the nearest earlier return of the same
+/// ring, return and sensor, if it is a candidate, tested as the crate's docs state the
+/// relation (in the same f32 arithmetic, as `bridging_neighbours` does).
+fn ring_pairs_reference(
+    input: &[Point],
+    p: &RingBridgingParams,
+    n: &RingNeighbourParams,
+) -> Vec<(usize, usize)> {
+    let candidate: Vec<Option<usize>> = input
+        .iter()
+        .scan(0usize, |k, q| {
+            Some((q.label == label::NOT_GROUND).then(|| {
+                *k += 1;
+                *k - 1
+            }))
+        })
+        .collect();
+    let same_ring = |a: &Point, b: &Point| {
+        (a.ring, a.return_index.min(1), a.sensor) == (b.ring, b.return_index.min(1), b.sensor)
+    };
+    let mut pairs = Vec::new();
+    for (i, a) in input.iter().enumerate() {
+        let Some(ka) = candidate[i] else { continue };
+        let Some(j) = (0..i).rev().find(|&j| same_ring(&input[j], a)) else {
+            continue;
+        };
+        let Some(kb) = candidate[j] else { continue };
+        let b = &input[j];
+        let (rb_sq, ra_sq) = (b.x * b.x + b.y * b.y, a.x * a.x + a.y * a.y);
+        let cross = (a.x * b.y - a.y * b.x).abs();
+        let dot = a.x * b.x + a.y * b.y;
+        let gap_sq = (a.x - b.x) * (a.x - b.x) + (a.y - b.y) * (a.y - b.y);
+        let vertical = p
+            .tolerance_m
+            .max(p.ring_gaps * p.ring_spacing_rad * ra_sq.min(rb_sq).sqrt());
+        if cross <= n.max_step_rad.sin() * (ra_sq * rb_sq).sqrt()
+            && dot > 0.0
+            && cross >= n.min_incidence_rad.tan() * (ra_sq.max(rb_sq) - dot)
+            && (a.z - b.z).abs() < vertical
+            && gap_sq < n.max_gap_m * n.max_gap_m
+        {
+            pairs.push((kb, ka));
+        }
+    }
+    pairs
+}
+
+#[test]
+fn ring_neighbours_join_exactly_their_pairs_besides_the_bridging_relation() {
+    let mut ws = Workspace::new();
+    let mut joined = 0;
+    for seed in 60..66u64 {
+        let input = scanned_cloud(seed);
+        for (tol, step_deg, incidence_deg, gap) in [
+            (0.34f32, 0.3f32, 8.0f32, 1.0f32),
+            (0.2, 0.5, 3.0, 2.0),
+            (0.4, 0.25, 20.0, 0.6),
+        ] {
+            let n = RingNeighbourParams {
+                max_step_rad: step_deg.to_radians(),
+                min_incidence_rad: incidence_deg.to_radians(),
+                max_gap_m: gap,
+            };
+            let p = RingBridgingParams {
+                tolerance_m: tol,
+                min_points: 2,
+                max_points: u32::MAX,
+                ring_neighbours: Some(n),
+                ..RingBridgingParams::default()
+            };
+            let (ids, xyz) = ours(Method::RingBridging(p), &input, &mut ws);
+            let mut graph = bridging_neighbours(&xyz, &p);
+            let pairs = ring_pairs_reference(&input, &p, &n);
+            for &(a, b) in &pairs {
+                graph[a].push(b);
+                graph[b].push(a);
+            }
+            let reference = components_of(&graph, 2, usize::MAX);
+            let ids: Vec<u32> = ids.iter().map(|&c| u32::from(c)).collect();
+            let first_difference = ids.iter().zip(&reference).position(|(a, b)| a != b);
+            assert_eq!(first_difference, None, "seed {seed} {n:?}");
+            assert_eq!(ids.len(), reference.len());
+            // Pairs the distance relation alone leaves in different components.
+            let plain = components_of(&bridging_neighbours(&xyz, &p), 1, usize::MAX);
+            joined += pairs.iter().filter(|&&(a, b)| plain[a] != plain[b]).count();
+        }
+    }
+    assert!(
+        joined > 100,
+        "only {joined} ring pairs joined what bridging did not"
+    );
 }
 
 #[test]

@@ -745,6 +745,65 @@ fn the_bridging_object_merge_reads_its_keys_and_refuses_them_elsewhere() {
 }
 
 #[test]
+fn the_bridging_ring_neighbours_read_their_step_and_refuse_it_alone() {
+    let node = |keys: &str| {
+        inline(&format!(
+            "{SOURCE}[nodes.c]\nkind = \"cluster\"\ninput = \"lidar\"\n{keys}\n"
+        ))
+    };
+    let neighbours_of = |g: &lidarflow_graph::Graph| {
+        let p = g
+            .first::<lidarflow_kinds::cluster::ClusterParams>()
+            .expect("a cluster node");
+        let lidarflow_cluster::Method::RingBridging(b) = p.method else {
+            panic!("{:?}", p.method);
+        };
+        b.ring_neighbours
+    };
+    let g = node("method = \"bridging\"").unwrap();
+    assert_eq!(neighbours_of(&g), None, "off unless asked for");
+    let g = node("method = \"bridging\"\nring_neighbours = true").unwrap();
+    assert_eq!(
+        neighbours_of(&g),
+        Some(lidarflow_cluster::RingNeighbourParams::default())
+    );
+    let g =
+        node("method = \"bridging\"\nring_neighbours = true\nring_max_step_deg = 0.53").unwrap();
+    let step = neighbours_of(&g).unwrap().max_step_rad;
+    assert!((step - 0.53f32.to_radians()).abs() < 1e-7, "{step}");
+    for (keys, phrase) in [
+        ("ring_neighbours = true", "does not apply"),
+        (
+            "method = \"dbscan\"\nring_max_step_deg = 1",
+            "does not apply",
+        ),
+        (
+            "method = \"bridging\"\nring_neighbours = 1",
+            "true or false",
+        ),
+        (
+            "method = \"bridging\"\nring_max_step_deg = 0.5",
+            "only with `ring_neighbours = true`",
+        ),
+        (
+            "method = \"bridging\"\nring_neighbours = true\nring_max_step_deg = 95",
+            "max_step_rad",
+        ),
+    ] {
+        let message = node(keys).unwrap_err().to_string();
+        assert!(message.contains(phrase), "{keys}: {message}");
+    }
+    // The shipped single-VLP-16 graphs run it.
+    for file in ["vlp16.toml", "replay-vlp16.toml"] {
+        let path = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+            .join("../../graphs")
+            .join(file);
+        let g = load(&path).unwrap();
+        assert!(neighbours_of(&g).is_some(), "{file}");
+    }
+}
+
+#[test]
 fn mapper_files_are_checked_before_anything_runs() {
     let mapper = |keys: &str| {
         inline(&format!(

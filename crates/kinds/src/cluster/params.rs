@@ -2,6 +2,7 @@
 
 use lidarflow_cluster::{
     BoxFit, DbscanParams, EuclideanParams, ObjectMergeParams, RingBridgingParams,
+    RingNeighbourParams,
 };
 
 use lidarflow_graph::read::{fields, Check, DataKind, Kind, KindDef, KindParams};
@@ -38,6 +39,8 @@ struct ClusterTable {
     min_points: Option<u64>,
     ring_spacing_deg: Option<f32>,
     ring_gaps: Option<f32>,
+    ring_neighbours: Option<bool>,
+    ring_max_step_deg: Option<f32>,
     object_merge: Option<bool>,
     merge_max_gap_m: Option<f32>,
     merge_min_part_width_m: Option<f32>,
@@ -72,6 +75,8 @@ const BRIDGING_KEYS: &[&str] = &[
     "max_cluster_points",
     "ring_spacing_deg",
     "ring_gaps",
+    "ring_neighbours",
+    "ring_max_step_deg",
 ];
 
 /// The dbscan method's keys.
@@ -98,8 +103,9 @@ impl Kind for ClusterParams {
             .find(|m| c.method.as_deref() == Some(*m))
             .unwrap_or("euclidean");
         let bridging_keys: Vec<&str> = BRIDGING_KEYS.iter().chain(MERGE_KEYS).copied().collect();
-        let not_euclidean: Vec<&str> = ["eps_m", "min_points", "ring_spacing_deg", "ring_gaps"]
+        let not_euclidean: Vec<&str> = DBSCAN_KEYS
             .iter()
+            .chain(&BRIDGING_KEYS[SIZE_KEYS.len()..])
             .chain(MERGE_KEYS)
             .copied()
             .collect();
@@ -147,6 +153,17 @@ impl Kind for ClusterParams {
         f32_key(t, "ring_spacing_deg", c.ring_spacing_deg, &mut deg);
         bridging.ring_spacing_rad = deg.to_radians();
         f32_key(t, "ring_gaps", c.ring_gaps, &mut bridging.ring_gaps);
+        let mut neighbours = RingNeighbourParams::default();
+        let mut neighbours_on = false;
+        if is_own("ring_neighbours") && t.expect("ring_neighbours", "true or false", true) {
+            neighbours_on = c.ring_neighbours.unwrap_or(false);
+        }
+        let mut step_deg = neighbours.max_step_rad.to_degrees();
+        f32_key(t, "ring_max_step_deg", c.ring_max_step_deg, &mut step_deg);
+        if c.ring_max_step_deg.is_some() {
+            // Unwritten, the default stays exact (degrees and back would round it).
+            neighbours.max_step_rad = step_deg.to_radians();
+        }
         let mut merge_on = false;
         if is_own("object_merge") && t.expect("object_merge", "true or false", true) {
             merge_on = c.object_merge.unwrap_or(false);
@@ -199,6 +216,7 @@ impl Kind for ClusterParams {
                 tolerance_m: p.tolerance_m,
                 min_points: p.min_points,
                 max_points: p.max_points,
+                ring_neighbours: neighbours_on.then_some(neighbours),
                 object_merge: merge_on.then_some(merge),
                 ..bridging
             }),
@@ -220,6 +238,16 @@ impl Kind for ClusterParams {
             t.error(
                 first,
                 format!("{at}: merge_* keys take effect only with `object_merge = true`"),
+            );
+        }
+        if let (false, Some(first)) = (
+            neighbours_on,
+            first_of(t, &["ring_max_step_deg"]).filter(|_| is_own("ring_max_step_deg")),
+        ) {
+            let at = t.at();
+            t.error(
+                first,
+                format!("{at}: ring_max_step_deg takes effect only with `ring_neighbours = true`"),
             );
         }
         if let (Err(e), Some(first)) = (lidarflow_cluster::validate(&method), first_of(t, own)) {
