@@ -129,5 +129,14 @@ fn main() -> anyhow::Result<()> {
             pooled(|s| (s.pedestrian.found_dense, s.pedestrian.objects_dense)),
         );
     }
+    // A clusterer that splits too eagerly shows here: more clusters of other things.
+    let sum = |count: fn(&ObjectScore) -> u64| scores.iter().map(|(_, s)| count(s)).sum::<u64>();
+    println!(
+        "clusters within range: {}, of them mostly other things (buildings, poles, trees) {}, \
+         mostly ground {}",
+        sum(|s| s.clusters_in_range),
+        sum(|s| s.clusters_other),
+        sum(|s| s.clusters_ground),
+    );
     Ok(())
 }

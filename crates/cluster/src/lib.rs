@@ -30,7 +30,12 @@
 //!   module) consecutive returns of a ring on one grazing surface join too, however
 //!   far apart: the side of a far car parked along the street stays with its car
 //!   (cars 0.933 / 0.930 / 0.939 on those three streets, pedestrians 0.916 / 0.926 /
-//!   0.923; worst of forty other layouts: cars 0.914, from 0.887).
+//!   0.923; worst of thirty layouts it was not tuned on: cars 0.914, from 0.888).
+//!   With [`RingBridgingParams::wall_split`] ([`WallSplitParams`], the `split`
+//!   module) a pedestrian within the tolerance of a facade or a tree splits off it:
+//!   pedestrians 0.937 / 0.943 / 0.938 on the three streets, pooled over thirty
+//!   untuned layouts 0.906-0.930 -> 0.923-0.942 per ten, cars unchanged, 0.4 % more
+//!   clusters of other things.
 //!
 //! Neighbours are found with a grid of cells whose diagonal is just below the radius,
 //! built by one radix sort of the points by cell (exact, and a cell's points are all
@@ -74,6 +79,7 @@ mod merge;
 mod normals;
 mod partition;
 mod ring;
+mod split;
 
 use lidarflow_cloud::sort::{radix_sort_by_key, z_key};
 use lidarflow_cloud::{label, ClusterBox, Point};
@@ -88,6 +94,7 @@ use cells::CellGrid;
 use merge::MergeBuffers;
 use partition::{PartitionBuffers, Radius};
 use ring::RingNeighbours;
+use split::SplitBuffers;
 
 /// Default Euclidean tolerance, metres. On the simulated VLP-16 street
 /// (`bench/cluster`), 0.4 m balances the two failure modes of an isotropic radius:
@@ -138,10 +145,11 @@ pub const DEFAULT_RING_MAX_GAP_M: f32 = 1.0;
 /// within the bridging's vertical tolerance.
 ///
 /// It reads the input order, so it needs points in firing order, as lidarflow's drivers
-/// emit them (Velodyne and Ouster: column by column). On the simulated street it
-/// keeps the grazing sides of far cars in their car's cluster: car recall within 30 m
-/// 0.907 -> 0.933 pooled over ten layouts, pedestrians 0.918 -> 0.917
-/// (`bench/cluster/README.md`).
+/// emit them (Velodyne and Ouster: column by column), in their sensor's frame (the
+/// line of sight starts at the origin). On the simulated street it keeps the grazing
+/// sides of far cars in their car's cluster: car recall within 30 m pooled over
+/// thirty layouts the values were not chosen on 0.906-0.912 -> 0.934-0.935 per ten,
+/// pedestrians 0.906-0.930, 0-0.3 points less (`bench/cluster/README.md`).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct RingNeighbourParams {
     /// Largest azimuth step between the two returns, radians: 1.5 × the sensor's
@@ -161,6 +169,50 @@ impl Default for RingNeighbourParams {
             max_step_rad: DEFAULT_RING_MAX_STEP_RAD,
             min_incidence_rad: DEFAULT_RING_MIN_INCIDENCE_RAD,
             max_gap_m: DEFAULT_RING_MAX_GAP_M,
+        }
+    }
+}
+
+/// People in front of walls ([`RingBridgingParams::wall_split`], the `split` module):
+/// a pedestrian within the tolerance of a facade or a tree is one component with it.
+/// In a cluster at least `min_wall_height_m` tall, per bearing bin of
+/// `bearing_bin_rad`, the wall's range is the farthest of the cluster's points more
+/// than `person_height_m` above its lowest one; its points below that height and at
+/// least `min_depth_m` nearer than the wall stand in front of it. Grouped by ring
+/// bridging's relation among themselves, a group of at least `min_part_points` that
+/// is at most `max_part_width_m` wide (x and y extent), with the cluster's low points
+/// just beside it (on at least one side) all `min_depth_m` farther, becomes a cluster
+/// of its own. Needs points in their sensor's frame (bearings and ranges from the
+/// origin) and a level sensor, like the boxes. On the simulated street: pedestrian
+/// recall within 30 m pooled over thirty layouts the values were not chosen on
+/// 0.906-0.930 -> 0.923-0.942 per ten, cars unchanged, 0.4 % more clusters of other
+/// things (`bench/cluster/README.md`).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct WallSplitParams {
+    /// Clusters at least this tall are walls, metres; > 0.
+    pub min_wall_height_m: f32,
+    /// Height above a wall cluster's lowest point that separates a person's points
+    /// (below) from the wall seen above their head, metres; > 0.
+    pub person_height_m: f32,
+    /// Least distance, in range, in front of the wall, metres; >= 0.
+    pub min_depth_m: f32,
+    /// Bearing bins of the wall's range, radians; in (0, π).
+    pub bearing_bin_rad: f32,
+    /// Widest part (its larger x or y extent) that splits off, metres; > 0.
+    pub max_part_width_m: f32,
+    /// Fewest points of a part that splits off; >= 1.
+    pub min_part_points: u32,
+}
+
+impl Default for WallSplitParams {
+    fn default() -> Self {
+        Self {
+            min_wall_height_m: 2.5,
+            person_height_m: 2.0,
+            min_depth_m: 0.15,
+            bearing_bin_rad: 0.4f32.to_radians(),
+            max_part_width_m: 1.2,
+            min_part_points: DEFAULT_MIN_CLUSTER_POINTS,
         }
     }
 }
@@ -213,6 +265,9 @@ pub struct RingBridgingParams {
     /// Also join consecutive returns of a ring on one grazing surface; `None`: no such
     /// pairs.
     pub ring_neighbours: Option<RingNeighbourParams>,
+    /// Afterwards (before the object merge), split people off the walls they stand in
+    /// front of; `None`: no such pass.
+    pub wall_split: Option<WallSplitParams>,
     /// Afterwards (before the size filter), join clusters that look like one car split
     /// along the line of sight; `None`: no such pass.
     pub object_merge: Option<ObjectMergeParams>,
@@ -227,6 +282,7 @@ impl Default for RingBridgingParams {
             min_points: DEFAULT_MIN_CLUSTER_POINTS,
             max_points: DEFAULT_MAX_CLUSTER_POINTS,
             ring_neighbours: None,
+            wall_split: None,
             object_merge: None,
         }
     }
@@ -407,6 +463,14 @@ pub enum ClusterError {
         /// Value given.
         value: f32,
     },
+    /// A wall-split parameter is out of its range (see [`WallSplitParams`]).
+    #[error("wall split: {name} = {value} is out of range")]
+    WallSplit {
+        /// Parameter name.
+        name: &'static str,
+        /// Value given.
+        value: f32,
+    },
     /// An object-merge parameter is out of its range (see [`ObjectMergeParams`]).
     #[error("object merge: {name} = {value} is out of range")]
     ObjectMerge {
@@ -458,6 +522,9 @@ pub fn validate(method: &Method) -> Result<(), ClusterError> {
             if let Some(n) = p.ring_neighbours {
                 validate_ring_neighbours(&n)?;
             }
+            if let Some(w) = p.wall_split {
+                validate_wall_split(&w)?;
+            }
             if let Some(m) = p.object_merge {
                 validate_merge(&m)?;
             }
@@ -495,6 +562,44 @@ fn validate_merge(m: &ObjectMergeParams) -> Result<(), ClusterError> {
     for (name, value, ok) in checks {
         if !(ok && value.is_finite()) {
             return Err(ClusterError::ObjectMerge { name, value });
+        }
+    }
+    Ok(())
+}
+
+/// Checks a wall split's parameters.
+fn validate_wall_split(w: &WallSplitParams) -> Result<(), ClusterError> {
+    let checks: [(&'static str, f32, bool); 6] = [
+        (
+            "min_wall_height_m",
+            w.min_wall_height_m,
+            w.min_wall_height_m > 0.0,
+        ),
+        (
+            "person_height_m",
+            w.person_height_m,
+            w.person_height_m > 0.0,
+        ),
+        ("min_depth_m", w.min_depth_m, w.min_depth_m >= 0.0),
+        (
+            "bearing_bin_rad",
+            w.bearing_bin_rad,
+            w.bearing_bin_rad > 0.0 && w.bearing_bin_rad < std::f32::consts::PI,
+        ),
+        (
+            "max_part_width_m",
+            w.max_part_width_m,
+            w.max_part_width_m > 0.0,
+        ),
+        (
+            "min_part_points",
+            w.min_part_points as f32,
+            w.min_part_points >= 1,
+        ),
+    ];
+    for (name, value, ok) in checks {
+        if !(ok && value.is_finite()) {
+            return Err(ClusterError::WallSplit { name, value });
         }
     }
     Ok(())
@@ -564,6 +669,7 @@ pub struct Workspace {
     moved_index: Vec<u32>,
     /// Ring bridging's ring neighbours: each ring's latest candidate, the pairs.
     ring: RingNeighbours,
+    split: SplitBuffers,
     grid: CellGrid,
     parts: PartitionBuffers,
     merge: MergeBuffers,
@@ -620,13 +726,19 @@ pub fn cluster(
     // (No pairs of an earlier frame or method may stay.)
     ws.ring.pairs.clear();
     let ring_neighbours = match *method {
-        Method::RingBridging(p) => p.ring_neighbours.map(|n| {
+        Method::RingBridging(RingBridgingParams {
+            ring_neighbours: Some(n),
+            tolerance_m,
+            ring_gaps,
+            ring_spacing_rad,
+            ..
+        }) => {
             ws.ring
-                .reset(&n, (p.tolerance_m, p.ring_gaps * p.ring_spacing_rad));
-        }),
-        _ => None,
-    }
-    .is_some();
+                .reset(&n, (tolerance_m, ring_gaps * ring_spacing_rad));
+            true
+        }
+        _ => false,
+    };
     for (i, (p, o)) in input.iter().zip(out.iter_mut()).enumerate() {
         *o = *p;
         o.cluster = 0;
@@ -662,7 +774,17 @@ pub fn cluster(
                 .dbscan(&ws.grid, Radius::new(p.eps_m), p.min_points)
         }
         Method::RingBridging(p) => {
-            let found = ring_bridging_partition(&p, ws);
+            let mut found = ring_bridging_partition(&p, ws);
+            if let Some(w) = p.wall_split {
+                found = ws.split.split(
+                    &ws.grid,
+                    (&mut ws.parts.label, &mut ws.parts.sizes),
+                    found,
+                    &ws.by_input,
+                    &w,
+                    (p.tolerance_m, p.ring_gaps * p.ring_spacing_rad),
+                );
+            }
             match p.object_merge {
                 Some(m) => ws.merge.merge(
                     &ws.grid,

@@ -12,6 +12,7 @@
 //! points plus a sweep over the clusters sorted by bearing.
 
 use crate::cells::CellGrid;
+use crate::partition::{find, relabel};
 use crate::ObjectMergeParams;
 
 /// A full turn, radians.
@@ -99,16 +100,6 @@ pub(crate) struct MergeBuffers {
     candidates: Vec<u32>,
     /// Per old label: the new label.
     renumber: Vec<u32>,
-}
-
-/// Root of label `x`, with path halving.
-fn find(parent: &mut [u32], mut x: u32) -> u32 {
-    while parent[x as usize] != x {
-        let grand = parent[parent[x as usize] as usize];
-        parent[x as usize] = grand;
-        x = grand;
-    }
-    x
 }
 
 /// Whether the groups summarised by `a` and `b` (`b` aligned to `a`) are one object
@@ -252,14 +243,7 @@ impl MergeBuffers {
         if next == found {
             return found;
         }
-        sizes.clear();
-        sizes.resize(next as usize + 1, 0);
-        for lab in labels.iter_mut() {
-            if *lab != 0 {
-                *lab = self.renumber[*lab as usize];
-                sizes[*lab as usize] += 1;
-            }
-        }
+        relabel(labels, sizes, &self.renumber, next);
         next
     }
 }

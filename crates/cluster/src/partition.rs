@@ -144,9 +144,9 @@ fn ring_near(p: [f32; 4], q: [f32; 4], t: f32, t_sq: f32, slope: f32) -> bool {
     (dx * dx + dy * dy < t_sq) & ((q[2] - p[2]).abs() < h)
 }
 
-/// Union-find root with path halving.
+/// Union-find root with path halving (the merge and the split use it too).
 #[inline]
-fn find(parent: &mut [u32], mut x: u32) -> u32 {
+pub(crate) fn find(parent: &mut [u32], mut x: u32) -> u32 {
     while parent[x as usize] != x {
         let grand = parent[parent[x as usize] as usize];
         parent[x as usize] = grand;
@@ -157,12 +157,26 @@ fn find(parent: &mut [u32], mut x: u32) -> u32 {
 
 /// Joins the sets of `a` and `b` (any members) under the smaller root index.
 #[inline]
-fn union(parent: &mut [u32], a: u32, b: u32) {
+pub(crate) fn union(parent: &mut [u32], a: u32, b: u32) {
     let (ra, rb) = (find(parent, a), find(parent, b));
     if ra < rb {
         parent[rb as usize] = ra;
     } else if rb < ra {
         parent[ra as usize] = rb;
+    }
+}
+
+/// Renumbers a partition after a pass moved points between labels: each stored
+/// point's label `l` (0 = none) becomes `renumber[l]`, and `sizes` is recounted for
+/// labels `1..=count`.
+pub(crate) fn relabel(labels: &mut [u32], sizes: &mut Vec<u32>, renumber: &[u32], count: u32) {
+    sizes.clear();
+    sizes.resize(count as usize + 1, 0);
+    for lab in labels.iter_mut() {
+        if *lab != 0 {
+            *lab = renumber[*lab as usize];
+            sizes[*lab as usize] += 1;
+        }
     }
 }
 

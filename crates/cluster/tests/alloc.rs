@@ -9,7 +9,7 @@ use std::cell::Cell;
 use lidarflow_cloud::{label, ClusterBox, Point};
 use lidarflow_cluster::{
     cluster, estimate_normals, BoxFit, DbscanParams, EuclideanParams, Method, NormalWorkspace,
-    ObjectMergeParams, RingBridgingParams, RingNeighbourParams, Workspace,
+    ObjectMergeParams, RingBridgingParams, RingNeighbourParams, WallSplitParams, Workspace,
 };
 
 thread_local! {
@@ -45,7 +45,8 @@ fn allocations() -> usize {
     ALLOCATIONS.with(Cell::get)
 }
 
-/// A frame: a few boxes, end-on cars and a wall of points, slightly different each time.
+/// A frame: a few boxes, end-on cars, a person before a facade and a wall of points,
+/// slightly different each time.
 fn frame(seed: u32) -> Vec<Point> {
     let mut pts = Vec::new();
     for obj in 0..30u32 {
@@ -70,6 +71,17 @@ fn frame(seed: u32) -> Vec<Point> {
                 p.label = label::NOT_GROUND;
                 pts.push(p);
             }
+        }
+    }
+    // A facade 25 m out (4 m tall) and a person 0.25 m before it, for the wall split.
+    let shift = seed as f32 * 0.01;
+    for (i, j) in (0..60u32).flat_map(|i| (0..42u32).map(move |j| (i, j))) {
+        let mut p = Point::at(-3.0 + 0.1 * i as f32 + shift, 25.0, -1.7 + 0.1 * j as f32);
+        p.label = label::NOT_GROUND;
+        pts.push(p);
+        if (-0.25..=0.25).contains(&(p.x - shift)) && p.z <= 0.0 {
+            p.y -= 0.25;
+            pts.push(p);
         }
     }
     for k in 0..500u32 {
@@ -97,17 +109,18 @@ fn no_allocation_per_frame_after_warm_up() {
             max_points: 10_000,
         }),
         Method::RingBridging(RingBridgingParams::default()),
-        // With ring neighbours and the object merge (the end-on cars of `frame` are
-        // joined by it).
+        // With ring neighbours, the wall split (the person of `frame` splits off) and
+        // the object merge (the end-on cars of `frame` are joined by it).
         Method::RingBridging(RingBridgingParams {
             tolerance_m: 0.34,
             ring_neighbours: Some(RingNeighbourParams::default()),
+            wall_split: Some(WallSplitParams::default()),
             object_merge: Some(ObjectMergeParams::default()),
             ..RingBridgingParams::default()
         }),
     ];
     let frames: Vec<Vec<Point>> = (0..6).map(frame).collect();
-    // The merge path is exercised: it joins clusters on these frames.
+    // The merge and split paths are exercised: they join and split clusters here.
     {
         let (mut out, mut boxes) = (vec![Point::default(); 10_000], [ClusterBox::default(); 99]);
         let mut ws = Workspace::new();
@@ -124,6 +137,12 @@ fn no_allocation_per_frame_after_warm_up() {
         });
         let (a, b) = (count(&methods[3]), count(&plain));
         assert!(a < b, "{a} {b}");
+        let unsplit = Method::RingBridging(RingBridgingParams {
+            wall_split: None,
+            ..merging
+        });
+        let c = count(&unsplit);
+        assert_eq!(a, c + 1, "the person splits off: {a} {c}");
     }
     let mut out = vec![Point::default(); 10_000];
     let mut boxes = vec![ClusterBox::default(); 20];

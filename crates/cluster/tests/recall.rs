@@ -1,9 +1,9 @@
 //! Object recall of the obstacle chain the README describes, as `graphs/vlp16.toml`
 //! ships it (its filter, zone ground and clustering, read from the file), on simulated
 //! VLP-16 street drives whose every point knows which car or pedestrian it hit: the
-//! README's figures ("cars 0.933, pedestrians 0.916 within 30 m on 60 s of simulated
-//! street; on two other street layouts cars 0.930 and 0.939, pedestrians 0.926 and
-//! 0.923") are
+//! README's figures ("cars 0.933, pedestrians 0.937 within 30 m on 60 s of simulated
+//! street; on two other street layouts cars 0.930 and 0.939, pedestrians 0.943 and
+//! 0.938") are
 //! `bench/cluster`'s, and this runs the same scoring (`lidarflow-simeval`) on the same
 //! frames of the same three streets.
 #![allow(clippy::unwrap_used)]
@@ -35,8 +35,8 @@ fn the_vlp16_chain_finds_cars_and_pedestrians_on_three_streets_as_the_readme_say
     for (seed, s) in seeds.iter().zip(&scores) {
         println!(
             "seed {seed}: {} frames; cars recall {:.3} ({}/{}) precision {:.3}; pedestrians \
-             recall {:.3} ({}/{}) precision {:.3}; clusters within 30 m {} ({} mostly true \
-             ground)",
+             recall {:.3} ({}/{}) precision {:.3}; clusters within 30 m {} ({} mostly other \
+             things, {} mostly true ground)",
             s.frames,
             s.car.recall(),
             s.car.found,
@@ -47,18 +47,23 @@ fn the_vlp16_chain_finds_cars_and_pedestrians_on_three_streets_as_the_readme_say
             s.pedestrian.objects,
             s.pedestrian.precision(),
             s.clusters_in_range,
+            s.clusters_other,
             s.clusters_ground,
         );
     }
     // Measured (this code, these frames; the bench's figures exactly): cars 0.933 /
-    // 0.930 / 0.939, pedestrians 0.916 / 0.926 / 0.923; car precision 0.653-0.677 (the
+    // 0.930 / 0.939, pedestrians 0.937 / 0.943 / 0.938; car precision 0.653-0.677 (the
     // unmatched car clusters are mostly second pieces of cars that were found),
     // pedestrian precision 0.992-1.000; 6.0-6.5 clusters per frame mostly of true ground
-    // (curb and sidewalk pieces the zone segmenter left). The bounds are those less a
-    // margin. Without ring neighbours (the grazing sides of far cars in pieces) cars
-    // were 0.915 / 0.910 / 0.906 and the car bounds fail, as they do without the object
-    // merge or with the zone ground's looser continuity of before (0.4 m + 5 % per
-    // metre, which took far cars' lowest scan lines for ground).
+    // (curb and sidewalk pieces the zone segmenter left), 43.7-44.5 mostly of
+    // buildings, poles and trees (43.6-44.3 without the wall split; a split that cut
+    // trunks off their crowns and facades under their windows made about 58). The bounds are those less a margin. Without
+    // the wall split (pedestrians lost in the facade they stand at) pedestrians were
+    // 0.916 / 0.926 / 0.923 and their bounds fail; without ring neighbours (the grazing
+    // sides of far cars in pieces) cars were 0.915 / 0.910 / 0.906 and the car bounds
+    // fail, as they do without the object merge or with the zone ground's looser
+    // continuity of before (0.4 m + 5 % per metre, which took far cars' lowest scan
+    // lines for ground).
     for (seed, s) in seeds.iter().zip(&scores) {
         // Enough of both to make a recall mean something.
         assert_eq!(s.frames, 120, "seed {seed}");
@@ -72,7 +77,7 @@ fn the_vlp16_chain_finds_cars_and_pedestrians_on_three_streets_as_the_readme_say
             s.car.recall()
         );
         assert!(
-            s.pedestrian.recall() >= 0.9,
+            s.pedestrian.recall() >= 0.93,
             "seed {seed}: pedestrian recall {:.3}",
             s.pedestrian.recall()
         );
@@ -87,6 +92,11 @@ fn the_vlp16_chain_finds_cars_and_pedestrians_on_three_streets_as_the_readme_say
             s.car.precision() >= 0.62,
             "seed {seed}: car precision {:.3}",
             s.car.precision()
+        );
+        let other_per_frame = s.clusters_other as f64 / s.frames as f64;
+        assert!(
+            other_per_frame <= 46.0,
+            "seed {seed}: {other_per_frame:.1} clusters per frame of other things (split too much?)"
         );
         let ground_per_frame = s.clusters_ground as f64 / s.frames as f64;
         assert!(
@@ -104,10 +114,10 @@ fn the_vlp16_chain_finds_cars_and_pedestrians_on_three_streets_as_the_readme_say
     let cars = pooled(|s| (s.car.found, s.car.objects));
     let pedestrians = pooled(|s| (s.pedestrian.found, s.pedestrian.objects));
     println!("three streets: cars {cars:.3}, pedestrians {pedestrians:.3}");
-    // Measured 0.934 and 0.921.
+    // Measured 0.934 and 0.939.
     assert!(cars >= 0.925, "cars {cars:.3} over the three streets");
     assert!(
-        pedestrians >= 0.91,
+        pedestrians >= 0.93,
         "pedestrians {pedestrians:.3} over the three streets"
     );
 }

@@ -313,6 +313,7 @@ fn ring_bridging_matches_its_relation_on_random_clouds() {
                     min_points: min,
                     max_points: max,
                     ring_neighbours: None,
+                    wall_split: None,
                     object_merge: None,
                 };
                 let (ids, xyz) = ours(Method::RingBridging(p), input, &mut ws);

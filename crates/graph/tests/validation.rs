@@ -635,6 +635,32 @@ fn inline(text: &str) -> Result<lidarflow_graph::Graph, lidarflow_graph::Diagnos
 
 const SOURCE: &str = "name = \"g\"\n[nodes.lidar]\nkind = \"synthetic\"\n";
 
+/// A graph of the synthetic source and one cluster node `c` with `keys`.
+fn cluster_node(keys: &str) -> Result<lidarflow_graph::Graph, lidarflow_graph::Diagnostics> {
+    inline(&format!(
+        "{SOURCE}[nodes.c]\nkind = \"cluster\"\ninput = \"lidar\"\n{keys}\n"
+    ))
+}
+
+/// The ring bridging parameters of a graph's first cluster node.
+fn bridging_of(g: &lidarflow_graph::Graph) -> lidarflow_cluster::RingBridgingParams {
+    let p = g
+        .first::<lidarflow_kinds::cluster::ClusterParams>()
+        .expect("a cluster node");
+    let lidarflow_cluster::Method::RingBridging(b) = p.method else {
+        panic!("{:?}", p.method);
+    };
+    b
+}
+
+/// The ring bridging parameters of the shipped `graphs/<file>`.
+fn shipped_bridging(file: &str) -> lidarflow_cluster::RingBridgingParams {
+    let path = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+        .join("../../graphs")
+        .join(file);
+    bridging_of(&load(&path).unwrap())
+}
+
 #[test]
 fn the_bridging_cluster_method_reads_its_ring_keys_in_degrees() {
     let g = inline(&format!(
@@ -668,25 +694,8 @@ fn the_bridging_cluster_method_reads_its_ring_keys_in_degrees() {
 
 #[test]
 fn the_bridging_object_merge_reads_its_keys_and_refuses_them_elsewhere() {
-    let node = |keys: &str| {
-        inline(&format!(
-            "{SOURCE}[nodes.c]\nkind = \"cluster\"\ninput = \"lidar\"\n{keys}\n"
-        ))
-    };
-    let merge_of = |g: &lidarflow_graph::Graph| {
-        let Some(p) = g
-            .node("c")
-            .unwrap()
-            .kind
-            .get::<lidarflow_kinds::cluster::ClusterParams>()
-        else {
-            panic!("not a cluster node");
-        };
-        let lidarflow_cluster::Method::RingBridging(b) = p.method else {
-            panic!("{:?}", p.method);
-        };
-        b.object_merge
-    };
+    let node = cluster_node;
+    let merge_of = |g: &lidarflow_graph::Graph| bridging_of(g).object_merge;
     let g = node("method = \"bridging\"").unwrap();
     assert_eq!(merge_of(&g), None, "off unless asked for");
     let g = node("method = \"bridging\"\nobject_merge = true").unwrap();
@@ -730,36 +739,14 @@ fn the_bridging_object_merge_reads_its_keys_and_refuses_them_elsewhere() {
     }
     // The shipped VLP-16 graphs run it.
     for file in ["vlp16.toml", "replay-vlp16.toml"] {
-        let path = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-            .join("../../graphs")
-            .join(file);
-        let g = load(&path).unwrap();
-        let merge = g
-            .first::<lidarflow_kinds::cluster::ClusterParams>()
-            .and_then(|p| match p.method {
-                lidarflow_cluster::Method::RingBridging(b) => Some(b.object_merge),
-                _ => None,
-            });
-        assert!(matches!(merge, Some(Some(_))), "{file}");
+        assert!(shipped_bridging(file).object_merge.is_some(), "{file}");
     }
 }
 
 #[test]
 fn the_bridging_ring_neighbours_read_their_step_and_refuse_it_alone() {
-    let node = |keys: &str| {
-        inline(&format!(
-            "{SOURCE}[nodes.c]\nkind = \"cluster\"\ninput = \"lidar\"\n{keys}\n"
-        ))
-    };
-    let neighbours_of = |g: &lidarflow_graph::Graph| {
-        let p = g
-            .first::<lidarflow_kinds::cluster::ClusterParams>()
-            .expect("a cluster node");
-        let lidarflow_cluster::Method::RingBridging(b) = p.method else {
-            panic!("{:?}", p.method);
-        };
-        b.ring_neighbours
-    };
+    let node = cluster_node;
+    let neighbours_of = |g: &lidarflow_graph::Graph| bridging_of(g).ring_neighbours;
     let g = node("method = \"bridging\"").unwrap();
     assert_eq!(neighbours_of(&g), None, "off unless asked for");
     let g = node("method = \"bridging\"\nring_neighbours = true").unwrap();
@@ -795,11 +782,35 @@ fn the_bridging_ring_neighbours_read_their_step_and_refuse_it_alone() {
     }
     // The shipped single-VLP-16 graphs run it.
     for file in ["vlp16.toml", "replay-vlp16.toml"] {
-        let path = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-            .join("../../graphs")
-            .join(file);
-        let g = load(&path).unwrap();
-        assert!(neighbours_of(&g).is_some(), "{file}");
+        assert!(shipped_bridging(file).ring_neighbours.is_some(), "{file}");
+    }
+}
+
+#[test]
+fn the_bridging_wall_split_is_read_and_refused_elsewhere() {
+    let node = cluster_node;
+    let split_of = |g: &lidarflow_graph::Graph| bridging_of(g).wall_split;
+    let g = node("method = \"bridging\"").unwrap();
+    assert_eq!(split_of(&g), None, "off unless asked for");
+    let g = node("method = \"bridging\"\nwall_split = true").unwrap();
+    assert_eq!(
+        split_of(&g),
+        Some(lidarflow_cluster::WallSplitParams::default())
+    );
+    for (keys, phrase) in [
+        ("wall_split = true", "does not apply"),
+        ("method = \"dbscan\"\nwall_split = true", "does not apply"),
+        (
+            "method = \"bridging\"\nwall_split = \"yes\"",
+            "true or false",
+        ),
+    ] {
+        let message = node(keys).unwrap_err().to_string();
+        assert!(message.contains(phrase), "{keys}: {message}");
+    }
+    // The shipped single-VLP-16 graphs run it.
+    for file in ["vlp16.toml", "replay-vlp16.toml"] {
+        assert!(shipped_bridging(file).wall_split.is_some(), "{file}");
     }
 }
 

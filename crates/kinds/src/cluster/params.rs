@@ -2,7 +2,7 @@
 
 use lidarflow_cluster::{
     BoxFit, DbscanParams, EuclideanParams, ObjectMergeParams, RingBridgingParams,
-    RingNeighbourParams,
+    RingNeighbourParams, WallSplitParams,
 };
 
 use lidarflow_graph::read::{fields, Check, DataKind, Kind, KindDef, KindParams};
@@ -41,6 +41,7 @@ struct ClusterTable {
     ring_gaps: Option<f32>,
     ring_neighbours: Option<bool>,
     ring_max_step_deg: Option<f32>,
+    wall_split: Option<bool>,
     object_merge: Option<bool>,
     merge_max_gap_m: Option<f32>,
     merge_min_part_width_m: Option<f32>,
@@ -77,6 +78,7 @@ const BRIDGING_KEYS: &[&str] = &[
     "ring_gaps",
     "ring_neighbours",
     "ring_max_step_deg",
+    "wall_split",
 ];
 
 /// The dbscan method's keys.
@@ -164,6 +166,10 @@ impl Kind for ClusterParams {
             // Unwritten, the default stays exact (degrees and back would round it).
             neighbours.max_step_rad = step_deg.to_radians();
         }
+        let mut split_on = false;
+        if is_own("wall_split") && t.expect("wall_split", "true or false", true) {
+            split_on = c.wall_split.unwrap_or(false);
+        }
         let mut merge_on = false;
         if is_own("object_merge") && t.expect("object_merge", "true or false", true) {
             merge_on = c.object_merge.unwrap_or(false);
@@ -217,6 +223,7 @@ impl Kind for ClusterParams {
                 min_points: p.min_points,
                 max_points: p.max_points,
                 ring_neighbours: neighbours_on.then_some(neighbours),
+                wall_split: split_on.then(WallSplitParams::default),
                 object_merge: merge_on.then_some(merge),
                 ..bridging
             }),
