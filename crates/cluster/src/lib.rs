@@ -196,7 +196,7 @@ pub struct WallSplitParams {
     pub person_height_m: f32,
     /// Least distance, in range, in front of the wall, metres; >= 0.
     pub min_depth_m: f32,
-    /// Bearing bins of the wall's range, radians; in (0, π).
+    /// Bearing bins of the wall's range, radians; in [1e-4, π) (at most 62 832 bins).
     pub bearing_bin_rad: f32,
     /// Widest part (its larger x or y extent) that splits off, metres; > 0.
     pub max_part_width_m: f32,
@@ -584,7 +584,7 @@ fn validate_wall_split(w: &WallSplitParams) -> Result<(), ClusterError> {
         (
             "bearing_bin_rad",
             w.bearing_bin_rad,
-            w.bearing_bin_rad > 0.0 && w.bearing_bin_rad < std::f32::consts::PI,
+            w.bearing_bin_rad >= 1e-4 && w.bearing_bin_rad < std::f32::consts::PI,
         ),
         (
             "max_part_width_m",

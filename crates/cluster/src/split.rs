@@ -3,13 +3,13 @@
 //! cluster tens of metres long. Seen from the sensor, the wall goes on above the
 //! person's head at the same bearings, farther away; the person's points are the low
 //! ones clearly nearer than that. So, per tall cluster and per bearing bin, the wall's
-//! range is the farthest of its points above person height; the low points at least
+//! range is the nearest of its points above person height; the low points at least
 //! `min_depth_m` nearer stand in front. They are grouped by ring bridging's relation
 //! among themselves, and a group no wider than a person splits off as a cluster of
 //! its own. A hedge or a shop front in front of the facade is wider and stays.
 //!
 //! Two guards keep walls and trees whole. The wall's range is the *nearest* point
-//! above person height (with the farthest, a trunk stood "in front of" its crown and a
+//! above person height, not the farthest (with the farthest, a trunk stood "in front of" its crown and a
 //! facade "in front of" its recessed windows: 32 % more clusters of other things on
 //! the benchmark's street). And the wall must show beside the part: the cluster's low
 //! points in the bins next to it, on at least one side, are all `min_depth_m` farther
@@ -27,8 +27,8 @@ use crate::cells::CellGrid;
 use crate::partition::{find, relabel, union};
 use crate::WallSplitParams;
 
-/// Largest group of in-front points of one cluster that is grouped (pairwise); a
-/// bigger one (a row of hedges before a long facade) is left as it is.
+/// Largest group of in-front points of one cluster that is grouped; a bigger one (a
+/// row of hedges before a long facade) is left as it is.
 const MAX_FRONT_POINTS: usize = 4096;
 
 /// Reusable buffers of the split.
@@ -48,12 +48,41 @@ pub(crate) struct SplitBuffers {
     bin_bits: u32,
     /// Union-find over positions in `front` (one label's group at a time).
     parent: Vec<u32>,
-    /// Per position in the group (at part roots): the part's point count and x, y
-    /// bounds, and its new label (0: it stays with the wall).
+    /// Per position in the group (at part roots): the part, and its new label (0: it
+    /// stays with the wall).
     part: Vec<Part>,
     new_label: Vec<u32>,
     /// New label of each label after renumbering; first point seen per label.
     renumber: Vec<u32>,
+}
+
+/// The bearing of finite (x, y), radians in [−π, π]: `atan2` to within 1e-5 rad (a
+/// 0.4° bin is 7e-3) without its branches and range reduction; 0 at the origin. An
+/// 11th-order polynomial of atan on [0, 1] (1.7e-6 rad off at most), then the octant.
+fn bearing_rad(x: f32, y: f32) -> f32 {
+    use std::f32::consts::{FRAC_PI_2, PI};
+    let (ax, ay) = (x.abs(), y.abs());
+    let (lo, hi) = (ax.min(ay), ax.max(ay));
+    if hi == 0.0 {
+        return 0.0;
+    }
+    let a = lo / hi;
+    let s = a * a;
+    let mut r = a
+        * (0.999_977_26
+            + s * (-0.332_623_47
+                + s * (0.193_543_46 + s * (-0.116_432_87 + s * (0.052_653_32 - 0.011_721_2 * s)))));
+    if ay > ax {
+        r = FRAC_PI_2 - r;
+    }
+    if x < 0.0 {
+        r = PI - r;
+    }
+    if y < 0.0 {
+        -r
+    } else {
+        r
+    }
 }
 
 /// Bearing bins on each side of a part where the wall must show behind it.
@@ -131,7 +160,7 @@ impl SplitBuffers {
         let turn = 2.0 * std::f32::consts::PI;
         let bins = (turn / p.bearing_bin_rad).ceil() as u32;
         let bin_of = |s: usize| {
-            let bearing = ys[s].atan2(xs[s]) + std::f32::consts::PI;
+            let bearing = bearing_rad(xs[s], ys[s]) + std::f32::consts::PI;
             ((bearing / p.bearing_bin_rad) as u32).min(bins - 1)
         };
         self.bin_bits = u32::BITS - (bins - 1).leading_zeros();
@@ -425,6 +454,90 @@ mod tests {
             seen = seen.max(id);
         }
         assert_eq!(seen, 2);
+    }
+
+    #[test]
+    fn out_of_range_parameters_are_refused_by_name() {
+        let d = WallSplitParams::default();
+        for (bad, name) in [
+            (
+                WallSplitParams {
+                    min_wall_height_m: 0.0,
+                    ..d
+                },
+                "min_wall_height_m",
+            ),
+            (
+                WallSplitParams {
+                    person_height_m: f32::NAN,
+                    ..d
+                },
+                "person_height_m",
+            ),
+            (
+                WallSplitParams {
+                    min_depth_m: -0.1,
+                    ..d
+                },
+                "min_depth_m",
+            ),
+            (
+                WallSplitParams {
+                    bearing_bin_rad: 1e-5,
+                    ..d
+                },
+                "bearing_bin_rad",
+            ),
+            (
+                WallSplitParams {
+                    bearing_bin_rad: 4.0,
+                    ..d
+                },
+                "bearing_bin_rad",
+            ),
+            (
+                WallSplitParams {
+                    max_part_width_m: 0.0,
+                    ..d
+                },
+                "max_part_width_m",
+            ),
+            (
+                WallSplitParams {
+                    min_part_points: 0,
+                    ..d
+                },
+                "min_part_points",
+            ),
+        ] {
+            let method = Method::RingBridging(RingBridgingParams {
+                wall_split: Some(bad),
+                ..RingBridgingParams::default()
+            });
+            match crate::validate(&method) {
+                Err(crate::ClusterError::WallSplit { name: n, .. }) => assert_eq!(n, name),
+                other => panic!("{name}: {other:?}"),
+            }
+        }
+        let good = Method::RingBridging(RingBridgingParams {
+            wall_split: Some(d),
+            ..RingBridgingParams::default()
+        });
+        assert!(crate::validate(&good).is_ok());
+    }
+
+    #[test]
+    fn the_bearing_is_atan2_within_1e_5_rad() {
+        let mut worst = 0.0f32;
+        for k in 0..=72_000 {
+            let angle = -std::f32::consts::PI + k as f32 * (std::f32::consts::TAU / 72_000.0);
+            for r in [0.01f32, 1.0, 37.5, 250.0] {
+                let (x, y) = (r * angle.cos(), r * angle.sin());
+                worst = worst.max((super::bearing_rad(x, y) - y.atan2(x)).abs());
+            }
+        }
+        assert!(worst < 1e-5, "{worst}");
+        assert_eq!(super::bearing_rad(0.0, 0.0), 0.0);
     }
 
     #[test]
