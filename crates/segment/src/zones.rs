@@ -403,7 +403,8 @@ pub(crate) struct ZoneBuffers {
     bins: Vec<u32>,
     /// Column key ([`Columns::key`]) of each input point, from the range and azimuth
     /// the binning computed (the obstacle-foot test would compute them again); 0 for a
-    /// non-finite point, which never reaches the column table.
+    /// non-finite point, which never reaches the column table; empty when that test
+    /// is off (`obstacle_clearance_m` 0).
     column_key: Vec<u64>,
     /// Start of each patch in `sorted`, plus the end.
     starts: Vec<u32>,
@@ -642,6 +643,8 @@ pub(crate) fn segment(
     b.starts.resize(total + 1, 0);
     let (min_sq, max_sq) = (p.min_range_m * p.min_range_m, p.max_range_m * p.max_range_m);
     let mut unlabelled = 0;
+    // Column keys only for the obstacle-foot test (off at clearance 0).
+    let feet = p.obstacle_clearance_m > 0.0;
     // CZM: bin every point, count per patch.
     for (pt, o) in input.iter().zip(out.iter_mut()) {
         *o = *pt;
@@ -651,7 +654,9 @@ pub(crate) fn segment(
             o.label = label::NOT_GROUND;
             let r_sq = pt.x * pt.x + pt.y * pt.y;
             let (r, theta) = (r_sq.sqrt(), azimuth(pt.y, pt.x));
-            column = Columns::key(r, theta);
+            if feet {
+                column = Columns::key(r, theta);
+            }
             if r_sq > min_sq && r_sq <= max_sq {
                 let patch = layout.patch_of(p, r, theta);
                 b.starts[patch + 1] += 1;
@@ -662,7 +667,9 @@ pub(crate) fn segment(
             unlabelled += 1;
         }
         b.bins.push(bin);
-        b.column_key.push(column);
+        if feet {
+            b.column_key.push(column);
+        }
     }
     for i in 0..total {
         b.starts[i + 1] += b.starts[i];
@@ -793,7 +800,7 @@ pub(crate) fn segment(
     // column's floor if the column is there. Points at least the clearance above the
     // highest ground point cannot be within it of any ground point; skipping them
     // leaves every decision as it was (a column's lowest point still decides).
-    if p.obstacle_clearance_m > 0.0 {
+    if feet {
         let ground = b
             .sorted
             .iter()

@@ -519,3 +519,31 @@ fn zones_beat_ransac_on_the_simulated_street() {
         assert!(zf1 > rf1 + 0.05, "seed {seed}: zones {zf1} vs RANSAC {rf1}");
     }
 }
+
+#[test]
+fn obstacle_feet_demote_the_ground_under_a_wall_and_clearance_zero_turns_it_off() {
+    // Flat ground, and a wall standing on it from 5 cm above it.
+    let mut input = surface((-20.0, 20.0), (-20.0, 20.0), 0.2, |_, _| -H);
+    let plane = input.len();
+    input.extend(wall_y(6.0, (-3.0, 3.0), (-H + 0.05, 1.0), 0.1));
+    // Ground points called not ground, at the wall's foot and in all.
+    let at_foot = |p: &Point| (p.y - 6.0).abs() < 0.3 && p.x.abs() < 2.9;
+    let not_ground = |clearance: f32| {
+        let method = Method::Zones(ZoneParams {
+            obstacle_clearance_m: clearance,
+            ..ZoneParams::default()
+        });
+        let (out, _) = run(&method, &input);
+        let off: Vec<&Point> = out[..plane]
+            .iter()
+            .filter(|p| p.label != label::GROUND)
+            .collect();
+        (off.iter().filter(|p| at_foot(p)).count(), off.len())
+    };
+    let (foot_on, all_on) = not_ground(ZoneParams::default().obstacle_clearance_m);
+    let (foot_off, all_off) = not_ground(0.0);
+    // (The columns are polar cells: the wall's hold part of the band.)
+    assert!(foot_on >= 20, "{foot_on} at the foot");
+    assert_eq!(foot_off, 0);
+    assert!(all_on >= all_off + foot_on, "{all_on} {all_off} {foot_on}");
+}
