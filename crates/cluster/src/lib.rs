@@ -176,13 +176,13 @@ impl Default for RingNeighbourParams {
 /// People in front of walls ([`RingBridgingParams::wall_split`], the `split` module):
 /// a pedestrian within the tolerance of a facade or a tree is one component with it.
 /// In a cluster at least `min_wall_height_m` tall, per bearing bin of
-/// `bearing_bin_rad`, the wall's range is the farthest of the cluster's points more
+/// `bearing_bin_rad`, the wall's range is the nearest of the cluster's points more
 /// than `person_height_m` above its lowest one; its points below that height and at
 /// least `min_depth_m` nearer than the wall stand in front of it. Grouped by ring
 /// bridging's relation among themselves, a group of at least `min_part_points` that
-/// is at most `max_part_width_m` wide (x and y extent), with the cluster's low points
-/// just beside it (on at least one side) all `min_depth_m` farther, becomes a cluster
-/// of its own. Needs points in their sensor's frame (bearings and ranges from the
+/// is at most `max_part_width_m` wide (x and y extent) becomes a cluster of its own
+/// when the wall shows beside it: the cluster has low points in the two bins on
+/// either side of it, and all of them are at least `min_depth_m` farther than it. Needs points in their sensor's frame (bearings and ranges from the
 /// origin) and a level sensor, like the boxes. On the simulated street: pedestrian
 /// recall within 30 m pooled over thirty layouts the values were not chosen on
 /// 0.906-0.930 -> 0.923-0.942 per ten, cars unchanged, 0.4 % more clusters of other
@@ -200,7 +200,8 @@ pub struct WallSplitParams {
     pub bearing_bin_rad: f32,
     /// Widest part (its larger x or y extent) that splits off, metres; > 0.
     pub max_part_width_m: f32,
-    /// Fewest points of a part that splits off; >= 1.
+    /// Fewest points of a part that splits off; >= 1 (the graph's cluster node sets
+    /// its `min_cluster_points`: a smaller part would be dropped as noise).
     pub min_part_points: u32,
 }
 

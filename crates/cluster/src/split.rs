@@ -9,11 +9,12 @@
 //! its own. A hedge or a shop front in front of the facade is wider and stays.
 //!
 //! Two guards keep walls and trees whole. The wall's range is the *nearest* point
-//! above person height, not the farthest (with the farthest, a trunk stood "in front of" its crown and a
-//! facade "in front of" its recessed windows: 32 % more clusters of other things on
-//! the benchmark's street). And the wall must show beside the part: the cluster's low
-//! points in the bins next to it, on at least one side, are all `min_depth_m` farther
-//! (the face below a recessed window goes on at its own range beside it).
+//! above person height, not the farthest (with the farthest, a trunk stood "in front
+//! of" its crown and a facade "in front of" its recessed windows: 32 % more clusters
+//! of other things on the benchmark's street). And the wall must show beside the
+//! part, as the face below a recessed window does not (it goes on at its own range):
+//! the cluster has low points in the bins next to the part, and none of them is
+//! nearer than the part's nearest point plus `min_depth_m`.
 //!
 //! The pass costs one sweep over the clustered points, a radix sort of the tall
 //! clusters' points by (cluster, bearing bin), and a grouping of the few points in
@@ -44,7 +45,8 @@ pub(crate) struct SplitBuffers {
     /// Stored points in front of their cluster's wall and their bearing bins, by
     /// label and bin.
     front: Vec<(u32, u32)>,
-    /// Bits of a bin in `key` (below the label's).
+    /// Bearing bins in a turn, and the bits of a bin in `key` (below the label's).
+    bins: u32,
     bin_bits: u32,
     /// Union-find over positions in `front` (one label's group at a time).
     parent: Vec<u32>,
@@ -163,6 +165,7 @@ impl SplitBuffers {
             let bearing = bearing_rad(xs[s], ys[s]) + std::f32::consts::PI;
             ((bearing / p.bearing_bin_rad) as u32).min(bins - 1)
         };
+        self.bins = bins;
         self.bin_bits = u32::BITS - (bins - 1).leading_zeros();
         let bin_mask = (1u64 << self.bin_bits) - 1;
         for (s, &lab) in labels.iter().enumerate() {
@@ -235,7 +238,7 @@ impl SplitBuffers {
                 let reach = if t < r_i {
                     ((t / r_i).asin() / p.bearing_bin_rad) as u32 + 1
                 } else {
-                    u32::MAX
+                    self.bins // within t of the sensor: every bin
                 };
                 for j in i + 1..m {
                     let (sj, bin_j) = (pts[j].0 as usize, pts[j].1);
@@ -302,10 +305,10 @@ impl SplitBuffers {
 }
 
 impl SplitBuffers {
-    /// Whether label `lab`'s points below `head` in the bearing bins just beside
-    /// `part` (on at least one side) are all at least `min_depth_m` farther than the
-    /// part: a person before a wall, not a stretch of the facade's own face (under a
-    /// recessed window, say), which goes on at the same range beside it.
+    /// Whether label `lab` has points below `head` in the bearing bins just beside
+    /// `part` (either side), all at least `min_depth_m` farther than the part: a
+    /// person before a wall, not a stretch of the facade's own face (under a recessed
+    /// window, say), which goes on at the same range beside it.
     fn wall_beside(
         &self,
         lab: u32,
@@ -315,8 +318,9 @@ impl SplitBuffers {
         (xs, ys, zs): (&[f32], &[f32], &[f32]),
     ) -> bool {
         let (lo, hi) = part.bins;
-        let flanks =
-            (lo.saturating_sub(FLANK_BINS)..lo).chain(hi + 1..=hi.saturating_add(FLANK_BINS));
+        // (Not across the seam: the last bin is `bins - 1`.)
+        let last = (hi + FLANK_BINS).min(self.bins - 1);
+        let flanks = (lo.saturating_sub(FLANK_BINS)..lo).chain(hi + 1..=last);
         let mut seen = false;
         for bin in flanks {
             let key = (u64::from(lab) << self.bin_bits) | u64::from(bin);
@@ -346,38 +350,50 @@ mod tests {
     use crate::{cluster, BoxFit, Method, RingBridgingParams, WallSplitParams, Workspace};
     use lidarflow_cloud::{label, ClusterBox, Point};
 
-    /// What a ray hit: the facade or one of the boxes standing in front of it.
+    /// What a ray hit: the facade, a window recessed into it, or one of the boxes
+    /// standing in front of it.
     #[derive(Debug, Clone, Copy, PartialEq)]
     enum Hit {
         Wall,
+        Window,
         Person,
         Hedge,
+        Pole,
     }
 
-    /// A VLP-16-like scan (16 rings 2° apart, columns 0.2° apart, firing order) of a
-    /// 4.7 m facade at x = 8 m, 1.73 m below to 3 m above the sensor, with a person
-    /// (0.5 m wide, 1.73 m tall) 0.25 m before it at y = 0 and a 3 m wide, 1 m tall
-    /// hedge 0.25 m before it at y = 2.5 m; the ground itself is not in the cloud.
-    fn facade_scene() -> (Vec<Point>, Vec<Hit>) {
-        let (floor, wall_x) = (-1.73f64, 8.0f64);
-        // (front x, y range, top z) of the boxes.
-        let boxes = [
-            (Hit::Person, wall_x - 0.25, (-0.25, 0.25), 0.0),
-            (Hit::Hedge, wall_x - 0.25, (1.0, 4.0), floor + 1.0),
-        ];
+    /// Floor and facade of the scenes, metres: 1.73 m below the sensor, x = 8.
+    const FLOOR: f64 = -1.73;
+    const WALL_X: f64 = 8.0;
+
+    /// An opening or a box: what it is, its x (a box's front face, a window's back),
+    /// its y and z ranges.
+    type Shape = (Hit, f64, (f64, f64), (f64, f64));
+
+    /// A VLP-16-like scan (16 rings 2° apart, columns 0.2° apart from -40° to 40°,
+    /// firing order) of a facade at x = 8 m from the floor to 3 m above the sensor,
+    /// with `windows` recessed into it and `boxes` before it (the nearest hit wins);
+    /// the floor itself is not in the cloud.
+    fn scene(windows: &[Shape], boxes: &[Shape]) -> (Vec<Point>, Vec<Hit>) {
         let (mut points, mut hits) = (Vec::new(), Vec::new());
+        let inside = |(_, _, (y0, y1), (z0, z1)): &Shape, (y, z): (f64, f64)| {
+            (*y0..=*y1).contains(&y) && (*z0..=*z1).contains(&z)
+        };
         for column in 0..400 {
             let az = (-40.0 + 0.2 * f64::from(column)).to_radians();
             for ring in 0..16u8 {
                 let el = (-15.0 + 2.0 * f64::from(ring)).to_radians();
                 let along = |x: f64| (x * az.tan(), x / az.cos() * el.tan());
-                let hit = boxes.iter().find_map(|&(kind, x, (y0, y1), top)| {
-                    let (y, z) = along(x);
-                    ((y0..=y1).contains(&y) && (floor..=top).contains(&z)).then_some((kind, x))
-                });
-                let (kind, x) = hit.unwrap_or((Hit::Wall, wall_x));
+                let wall = windows
+                    .iter()
+                    .find(|w| inside(w, along(WALL_X)))
+                    .map_or((Hit::Wall, WALL_X), |w| (w.0, w.1));
+                let (kind, x) = boxes
+                    .iter()
+                    .filter(|b| inside(b, along(b.1)))
+                    .map(|b| (b.0, b.1))
+                    .fold(wall, |a, b| if b.1 < a.1 { b } else { a });
                 let (y, z) = along(x);
-                if !(floor..=3.0).contains(&z) {
+                if !(FLOOR..=3.0).contains(&z) {
                     continue;
                 }
                 let mut p = Point::at(x as f32, y as f32, z as f32);
@@ -388,6 +404,18 @@ mod tests {
             }
         }
         (points, hits)
+    }
+
+    /// The facade with a person (0.5 m wide, 1.73 m tall) 0.25 m before it at y = 0
+    /// and a 3 m wide, 1 m tall hedge 0.25 m before it at y = 1-4 m.
+    fn facade_scene() -> (Vec<Point>, Vec<Hit>) {
+        scene(
+            &[],
+            &[
+                (Hit::Person, WALL_X - 0.25, (-0.25, 0.25), (FLOOR, 0.0)),
+                (Hit::Hedge, WALL_X - 0.25, (1.0, 4.0), (FLOOR, FLOOR + 1.0)),
+            ],
+        )
     }
 
     fn ids(split: bool, input: &[Point]) -> Vec<u16> {
@@ -447,13 +475,39 @@ mod tests {
         assert_ne!(own, [0]);
         // The hedge is wider than a person: it stays with the facade.
         assert_eq!(ids_of(&split, &hits, Hit::Hedge), wall);
-        // Ids still follow first points in input order: 1, 2, ... as they appear.
-        let mut seen = 0;
-        for &id in split.iter().filter(|&&id| id != 0) {
-            assert!(id <= seen + 1, "id {id} before id {}", seen + 1);
-            seen = seen.max(id);
-        }
-        assert_eq!(seen, 2);
+    }
+
+    #[test]
+    fn the_face_under_a_recessed_window_stays_with_its_facade() {
+        // A 1 m window 0.3 m deep from 0.2 m above the sensor up: the face below it is
+        // nearer than every point above person height at those bearings, but the
+        // facade goes on beside it at the same range (the side check alone keeps it).
+        let (points, hits) = scene(&[(Hit::Window, WALL_X + 0.3, (-0.5, 0.5), (0.2, 3.0))], &[]);
+        assert!(hits.contains(&Hit::Window));
+        let split = ids(true, &points);
+        assert_eq!(ids_of(&split, &hits, Hit::Wall), [1]);
+        assert_eq!(ids_of(&split, &hits, Hit::Window), [1]);
+    }
+
+    #[test]
+    fn split_off_parts_are_numbered_by_their_first_point_in_input_order() {
+        // Sweeping from -40°: the facade, then a person before it at -26°, then a
+        // pole (a tall cluster of its own, 3 m before the facade) at 0°. The person's
+        // new label comes last (3); renumbered, the ids follow the input: 1, 2, 3.
+        let (points, hits) = scene(
+            &[],
+            &[
+                (Hit::Person, WALL_X - 0.25, (-4.25, -3.75), (FLOOR, 0.0)),
+                (Hit::Pole, 5.0, (-0.1, 0.1), (FLOOR, 3.0)),
+            ],
+        );
+        let joined = ids(false, &points);
+        assert_eq!(ids_of(&joined, &hits, Hit::Person), [1]);
+        assert_eq!(ids_of(&joined, &hits, Hit::Pole), [2]);
+        let split = ids(true, &points);
+        assert_eq!(ids_of(&split, &hits, Hit::Wall), [1]);
+        assert_eq!(ids_of(&split, &hits, Hit::Person), [2]);
+        assert_eq!(ids_of(&split, &hits, Hit::Pole), [3]);
     }
 
     #[test]
@@ -527,7 +581,7 @@ mod tests {
     }
 
     #[test]
-    fn the_bearing_is_atan2_within_1e_5_rad() {
+    fn the_bearing_is_atan2_within_2_5e_6_rad() {
         let mut worst = 0.0f32;
         for k in 0..=72_000 {
             let angle = -std::f32::consts::PI + k as f32 * (std::f32::consts::TAU / 72_000.0);
@@ -536,7 +590,7 @@ mod tests {
                 worst = worst.max((super::bearing_rad(x, y) - y.atan2(x)).abs());
             }
         }
-        assert!(worst < 1e-5, "{worst}");
+        assert!(worst < 2.5e-6, "{worst}");
         assert_eq!(super::bearing_rad(0.0, 0.0), 0.0);
     }
 

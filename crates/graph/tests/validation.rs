@@ -797,6 +797,9 @@ fn the_bridging_wall_split_is_read_and_refused_elsewhere() {
         split_of(&g),
         Some(lidarflow_cluster::WallSplitParams::default())
     );
+    // A part splits off only as big as a cluster may be.
+    let g = node("method = \"bridging\"\nwall_split = true\nmin_cluster_points = 5").unwrap();
+    assert_eq!(split_of(&g).unwrap().min_part_points, 5);
     for (keys, phrase) in [
         ("wall_split = true", "does not apply"),
         ("method = \"dbscan\"\nwall_split = true", "does not apply"),

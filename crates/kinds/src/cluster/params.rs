@@ -223,7 +223,10 @@ impl Kind for ClusterParams {
                 min_points: p.min_points,
                 max_points: p.max_points,
                 ring_neighbours: neighbours_on.then_some(neighbours),
-                wall_split: split_on.then(WallSplitParams::default),
+                wall_split: split_on.then_some(WallSplitParams {
+                    min_part_points: p.min_points.max(1),
+                    ..WallSplitParams::default()
+                }),
                 object_merge: merge_on.then_some(merge),
                 ..bridging
             }),
