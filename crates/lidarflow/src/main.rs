@@ -15,6 +15,7 @@ mod resources;
 mod run;
 mod simulate;
 mod status;
+mod wake_latency;
 
 use std::path::PathBuf;
 use std::process::ExitCode;

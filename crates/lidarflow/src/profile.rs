@@ -67,6 +67,8 @@ pub struct ProfileArgs {
     /// No progress line.
     #[arg(long)]
     pub quiet: bool,
+    #[command(flatten)]
+    pub wake: crate::wake_latency::WakeLatencyArgs,
 }
 
 /// `60s`, `2m`, `1h`, `500ms` or a bare number of seconds.
@@ -159,6 +161,8 @@ pub fn profile(args: &ProfileArgs) -> anyhow::Result<ExitCode> {
         }
         let _ = std::io::stderr().flush();
     };
+    // Held until the replay ends, like `run`'s.
+    let _wake = args.wake.hold()?;
     let outcome = launch(
         &run_path,
         args.duration,

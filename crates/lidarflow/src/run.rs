@@ -91,6 +91,8 @@ pub struct RunArgs {
     pub sample_every: f64,
     #[command(flatten)]
     pub prefix: PrefixArgs,
+    #[command(flatten)]
+    pub wake: crate::wake_latency::WakeLatencyArgs,
 }
 
 /// `--prefix` and `--prefix-nodes`: a program each node (or some) starts under.
@@ -281,6 +283,8 @@ pub fn run(args: &RunArgs) -> anyhow::Result<ExitCode> {
         ))
         .into());
     }
+    // Held until the run ends (the nodes wake on CPUs it keeps out of deep idle).
+    let _wake = args.wake.hold()?;
     let outcome = launch(
         &args.graph,
         args.duration,

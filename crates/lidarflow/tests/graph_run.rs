@@ -236,9 +236,14 @@ fn a_killed_node_restarts_and_sigterm_stops_everything_cleanly() {
     );
 }
 
-/// Runs the three-node graph with `prefix` (and `--prefix-nodes only`, if given) to its
-/// end; returns the report and what the prefix scripts logged.
-fn run_prefixed(tag: &str, script: &str, only: Option<&str>) -> (serde_json::Value, String) {
+/// Runs the three-node graph with `prefix` (and `--prefix-nodes only`, if given, and
+/// `more` arguments) to its end; returns the report and what the prefix scripts logged.
+fn run_prefixed(
+    tag: &str,
+    script: &str,
+    only: Option<&str>,
+    more: &[&str],
+) -> (serde_json::Value, String) {
     let dir = scratch(tag);
     let name = format!("t-{tag}-{}", std::process::id());
     let graph = three_node_graph(&dir, &name, 50, Some(20), 0.0);
@@ -250,6 +255,7 @@ fn run_prefixed(tag: &str, script: &str, only: Option<&str>) -> (serde_json::Val
     if let Some(only) = only {
         extra.extend(["--prefix-nodes", only]);
     }
+    extra.extend(more);
     let report_path = dir.join("report.json");
     let (code, output) = finish(
         start_run(&graph, &report_path, &extra),
@@ -271,7 +277,7 @@ fn nodes_start_under_a_prefix_that_execs_or_forks() {
     // As qemu-aarch64 or valgrind: the prefix becomes the node (same pid), here only
     // for the relay.
     let exec = "#!/bin/sh\necho \"exec $*\" >> LOG\nexec \"$@\"\n";
-    let (_, log) = run_prefixed("prefix-exec", exec, Some("relay"));
+    let (_, log) = run_prefixed("prefix-exec", exec, Some("relay"), &[]);
     let lines: Vec<&str> = log.lines().collect();
     assert_eq!(lines.len(), 1, "only the relay starts under it: {log}");
     assert!(
@@ -283,13 +289,54 @@ fn nodes_start_under_a_prefix_that_execs_or_forks() {
     // As `perf record` or `strace -f`: the prefix forks and stays the node's parent,
     // which the node accepts (the launcher is alive), for every node.
     let fork = "#!/bin/sh\necho \"fork $*\" >> LOG\n\"$@\"\n";
-    let (_, log) = run_prefixed("prefix-fork", fork, None);
+    let (_, log) = run_prefixed("prefix-fork", fork, None, &[]);
     let mut names: Vec<&str> = log
         .lines()
         .filter_map(|l| l.strip_prefix("fork ")?.rsplit(' ').next())
         .collect();
     names.sort_unstable();
     assert_eq!(names, ["lidar", "rec", "relay"], "{log}");
+}
+
+/// The limit in the PM QoS file now, microseconds.
+fn cpu_latency_us() -> i32 {
+    let bytes = std::fs::read("/dev/cpu_dma_latency").unwrap_or_default();
+    i32::from_ne_bytes(
+        bytes
+            .get(..4)
+            .and_then(|b| b.try_into().ok())
+            .unwrap_or([0xFF; 4]),
+    )
+}
+
+#[test]
+fn nodes_run_under_the_cpu_latency_limit_the_launcher_holds() {
+    let _turn = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let qos = "/dev/cpu_dma_latency";
+    if std::fs::OpenOptions::new().write(true).open(qos).is_err() {
+        // Not root: the run is refused, saying what it needs.
+        let dir = scratch("test-cpu-latency-refused");
+        let name = format!("t-cpu-latency-refused-{}", std::process::id());
+        let graph = three_node_graph(&dir, &name, 50, Some(5), 0.0);
+        let run = start_run(&graph, &dir.join("report.json"), &["--cpu-latency-us", "5"]);
+        let (code, output) = finish(run, Duration::from_secs(10));
+        assert_eq!(code, 2, "{output}");
+        assert!(
+            output.contains("cannot write /dev/cpu_dma_latency"),
+            "{output}"
+        );
+        return;
+    }
+    let before = cpu_latency_us();
+    // Each node, as it starts, reads the limit the kernel applies.
+    let read = "#!/bin/sh\nod -An -td4 /dev/cpu_dma_latency >> LOG\nexec \"$@\"\n";
+    let (_, log) = run_prefixed("cpu-latency", read, None, &["--cpu-latency-us", "5"]);
+    let seen: Vec<i32> = log
+        .split_whitespace()
+        .filter_map(|v| v.parse().ok())
+        .collect();
+    assert_eq!(seen, [before.min(5); 3], "{log}");
+    assert_eq!(cpu_latency_us(), before, "lifted when the run ended");
 }
 
 #[test]
