@@ -70,10 +70,9 @@ impl WakeLatencyHold {
         let before_us = current_us(path)?;
         let refused = |e: std::io::Error| {
             crate::ConfigError(format!(
-                "--cpu-latency-us {us}: cannot write {}: {e} (it needs root, or a udev rule \
-                 such as KERNEL==\"cpu_dma_latency\", GROUP=\"lidarflow\", MODE=\"0660\"; \
-                 or leave the option out)",
-                path.display()
+                "--cpu-latency-us {us}: cannot write {}: {e} ({}; or leave the option out)",
+                path.display(),
+                remedy(&e)
             ))
         };
         let mut file = File::options().write(true).open(path).map_err(refused)?;
@@ -94,12 +93,25 @@ fn current_us(path: &Path) -> Result<i32, crate::ConfigError> {
         .and_then(|mut f| f.read_exact(&mut bytes))
         .map_err(|e| {
             crate::ConfigError(format!(
-                "--cpu-latency-us: cannot read {}: {e} (a kernel without PM QoS, or a \
-                 container without the device; leave the option out)",
-                path.display()
+                "--cpu-latency-us: cannot read {}: {e} ({}; or leave the option out)",
+                path.display(),
+                remedy(&e)
             ))
         })?;
     Ok(i32::from_ne_bytes(bytes))
+}
+
+/// What to do about a failed open of the PM QoS file.
+fn remedy(e: &std::io::Error) -> &'static str {
+    match e.kind() {
+        std::io::ErrorKind::NotFound => {
+            "no such device: a kernel without PM QoS, or a container without it"
+        }
+        _ => {
+            "it needs root, or a udev rule such as KERNEL==\"cpu_dma_latency\", \
+             GROUP=\"lidarflow\", MODE=\"0660\""
+        }
+    }
 }
 
 #[cfg(test)]
@@ -124,7 +136,7 @@ mod tests {
                 let text = e.to_string();
                 assert!(text.contains(QOS_PATH), "{text}");
                 assert!(
-                    text.contains("root") || text.contains("container"),
+                    text.contains("it needs root") || text.contains("no such device"),
                     "{text}"
                 );
             }
@@ -147,7 +159,7 @@ mod tests {
             .map(|e| e.to_string())
             .unwrap_or_default();
         assert!(
-            e.contains("cannot read /nonexistent/cpu_dma_latency"),
+            e.contains("cannot read /nonexistent/cpu_dma_latency") && e.contains("no such device"),
             "{e}"
         );
     }

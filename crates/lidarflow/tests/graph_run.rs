@@ -314,15 +314,16 @@ fn nodes_run_under_the_cpu_latency_limit_the_launcher_holds() {
     let _turn = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
     let qos = "/dev/cpu_dma_latency";
     if std::fs::OpenOptions::new().write(true).open(qos).is_err() {
-        // Not root: the run is refused, saying what it needs.
+        // Not root, or no such device: the run is refused, saying what it needs.
         let dir = scratch("test-cpu-latency-refused");
         let name = format!("t-cpu-latency-refused-{}", std::process::id());
         let graph = three_node_graph(&dir, &name, 50, Some(5), 0.0);
         let run = start_run(&graph, &dir.join("report.json"), &["--cpu-latency-us", "5"]);
         let (code, output) = finish(run, Duration::from_secs(10));
         assert_eq!(code, 2, "{output}");
+        // (Cannot read: no such device, in a container; cannot write: not root.)
         assert!(
-            output.contains("cannot write /dev/cpu_dma_latency"),
+            output.contains("--cpu-latency-us") && output.contains("/dev/cpu_dma_latency"),
             "{output}"
         );
         return;
