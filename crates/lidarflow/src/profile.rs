@@ -119,6 +119,8 @@ pub fn profile(args: &ProfileArgs) -> anyhow::Result<ExitCode> {
         ));
     };
     let original = crate::load_graph(graph_path)?;
+    // Held until the replay ends, like `run`'s; taken before anything is written.
+    let _wake = args.wake.hold()?;
     std::fs::create_dir_all(out)
         .with_context(|| format!("cannot create the output folder {}", out.display()))?;
     let (text, input) = effective_graph(graph_path, &original, args)?;
@@ -161,8 +163,6 @@ pub fn profile(args: &ProfileArgs) -> anyhow::Result<ExitCode> {
         }
         let _ = std::io::stderr().flush();
     };
-    // Held until the replay ends, like `run`'s.
-    let _wake = args.wake.hold()?;
     let outcome = launch(
         &run_path,
         args.duration,

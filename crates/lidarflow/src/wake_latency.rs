@@ -76,7 +76,8 @@ impl WakeLatencyHold {
             ))
         };
         let mut file = File::options().write(true).open(path).map_err(refused)?;
-        // The kernel reads a 4-byte native-endian s32 (a longer write is parsed as hex).
+        // The kernel reads a 4-byte native-endian s32 (a write of any other length is
+        // parsed as hex text).
         file.write_all(&(us as i32).to_ne_bytes())
             .map_err(refused)?;
         Ok(Self {
@@ -121,13 +122,18 @@ mod tests {
     /// As root (CI), the limit is the smaller of the one before and ours while held,
     /// and the one before once dropped; otherwise the refusal says what is needed.
     #[test]
+    /// (Only this test and the e2e `graph_run` one hold the limit; `cargo test` runs
+    /// their binaries one after the other.)
     fn the_limit_holds_while_open_and_lifts_when_dropped() {
         let path = Path::new(QOS_PATH);
-        match WakeLatencyHold::at(path, 7) {
+        // Below what is held now, so that holding it shows; 100, not a single digit,
+        // reads differently as hex text (a wrong write format fails).
+        let us = current_us(path).map_or(100, |b| b.saturating_sub(1).clamp(0, 100)) as u32;
+        match WakeLatencyHold::at(path, us) {
             Ok(hold) => {
                 let before = hold.before_us;
                 let held = current_us(path).unwrap_or_else(|e| panic!("{e}"));
-                assert_eq!(held, before.min(7), "held: {held}, before: {before}");
+                assert_eq!(held, us as i32, "held: {held}, before: {before}");
                 drop(hold);
                 let after = current_us(path).unwrap_or_else(|e| panic!("{e}"));
                 assert_eq!(after, before, "after the drop: {after}, before: {before}");

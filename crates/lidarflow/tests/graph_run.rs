@@ -329,14 +329,18 @@ fn nodes_run_under_the_cpu_latency_limit_the_launcher_holds() {
         return;
     }
     let before = cpu_latency_us();
+    // Below what is held now, so that holding it shows; not a single digit, which
+    // would read the same as hex text.
+    let us = before.saturating_sub(1).clamp(0, 100);
     // Each node, as it starts, reads the limit the kernel applies.
     let read = "#!/bin/sh\nod -An -td4 /dev/cpu_dma_latency >> LOG\nexec \"$@\"\n";
-    let (_, log) = run_prefixed("cpu-latency", read, None, &["--cpu-latency-us", "5"]);
+    let limit = us.to_string();
+    let (_, log) = run_prefixed("cpu-latency", read, None, &["--cpu-latency-us", &limit]);
     let seen: Vec<i32> = log
         .split_whitespace()
         .filter_map(|v| v.parse().ok())
         .collect();
-    assert_eq!(seen, [before.min(5); 3], "{log}");
+    assert_eq!(seen, [us; 3], "{log}");
     assert_eq!(cpu_latency_us(), before, "lifted when the run ended");
 }
 
