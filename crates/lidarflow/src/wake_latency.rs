@@ -119,11 +119,11 @@ fn remedy(e: &std::io::Error) -> &'static str {
 mod tests {
     use super::*;
 
-    /// As root (CI), the limit is the smaller of the one before and ours while held,
-    /// and the one before once dropped; otherwise the refusal says what is needed.
+    /// As root (CI), the limit is ours while held and the one before once dropped;
+    /// otherwise the refusal says what is needed. (Only this test and the e2e
+    /// `graph_run` one hold the limit; `cargo test` runs their binaries one after the
+    /// other.)
     #[test]
-    /// (Only this test and the e2e `graph_run` one hold the limit; `cargo test` runs
-    /// their binaries one after the other.)
     fn the_limit_holds_while_open_and_lifts_when_dropped() {
         let path = Path::new(QOS_PATH);
         // Below what is held now, so that holding it shows; 100, not a single digit,
