@@ -360,6 +360,55 @@ fn main() -> anyhow::Result<()> {
         );
     }
 
+    // The tail: frames that are slow in every run (their data), or the machine's noise?
+    // Each frame's best run of each stage is what the frame itself costs.
+    let frame_count = frames.len();
+    let best = |t: &StageTimes, fi: usize| {
+        (0..args.repeats)
+            .map(|r| t.cpu_ms[r * frame_count + fi])
+            .fold(f64::INFINITY, f64::min)
+    };
+    let bests: Vec<Vec<f64>> = times
+        .iter()
+        .map(|t| (0..frame_count).map(|fi| best(t, fi)).collect())
+        .collect();
+    println!(
+        "\neach frame's best of its {} runs, CPU ms (the frames' own cost, less the machine's noise)",
+        args.repeats
+    );
+    println!("| stage | p50 | p99 | max |");
+    println!("|---|---:|---:|---:|");
+    for (name, b) in names.iter().zip(&bests) {
+        println!(
+            "| {name} | {:.3} | {:.3} | {:.3} |",
+            percentile(b, 0.5),
+            percentile(b, 0.99),
+            percentile(b, 1.0)
+        );
+    }
+    let mut slowest: Vec<usize> = (0..frame_count).collect();
+    slowest.sort_by(|&a, &b| bests[3][b].total_cmp(&bests[3][a]));
+    println!(
+        "slowest frames by that cost: frame: chain = filter + ground + cluster ms; points, \
+         not ground, clusters (mean frame: {:.0}, {:.0}, {:.1})",
+        mean(|c| c.points),
+        mean(|c| c.candidates),
+        mean(|c| c.clusters)
+    );
+    for &fi in slowest.iter().take(5) {
+        let c = counts[fi];
+        println!(
+            "  {fi}: {:.2} = {:.2} + {:.2} + {:.2} ms; {}, {}, {}",
+            bests[3][fi],
+            bests[0][fi],
+            bests[1][fi],
+            bests[2][fi],
+            c.points,
+            c.candidates,
+            c.clusters
+        );
+    }
+
     if let Some(path) = &args.digest {
         std::fs::write(path, &digest).with_context(|| format!("writing {}", path.display()))?;
     }
