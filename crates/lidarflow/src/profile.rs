@@ -184,6 +184,7 @@ pub fn profile(args: &ProfileArgs) -> anyhow::Result<ExitCode> {
         machine: Machine {
             load_at_start,
             load_at_end: load_average(),
+            cpu_latency_us: args.wake.cpu_latency_us,
             ..machine()
         },
         duration_s,
@@ -507,6 +508,10 @@ fn machine() -> Machine {
         memory_mb,
         load_at_start: [0.0; 3],
         load_at_end: [0.0; 3],
+        cpuidle_driver: read("/sys/devices/system/cpu/cpuidle/current_driver")
+            .trim()
+            .to_string(),
+        cpu_latency_us: None,
     }
 }
 
@@ -585,6 +590,16 @@ fn compare(a: &Path, b: &Path) -> anyhow::Result<ExitCode> {
             ra.run.machine.cpu_model,
             rb.run.machine.cores,
             rb.run.machine.cpu_model
+        );
+    }
+    let (la, lb) = (ra.run.machine.cpu_latency_us, rb.run.machine.cpu_latency_us);
+    if la != lb {
+        let held = |l: Option<u32>| l.map_or_else(|| "no".to_string(), |us| format!("a {us} us"));
+        println!(
+            "note: A held {} CPU wake-up limit, B {} (--cpu-latency-us): waking from deep \
+             idle costs the stages time, so part of any change is that",
+            held(la),
+            held(lb)
         );
     }
     let rows = profile::compare(&ra, &rb);

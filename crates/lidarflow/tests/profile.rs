@@ -112,6 +112,10 @@ fn profile_writes_the_reports_and_its_exit_status_gates_on_budgets() {
     }
     assert!(report["machine"]["cores"].as_u64().unwrap() >= 1);
     assert!(!report["machine"]["cpu_model"].as_str().unwrap().is_empty());
+    let driver = std::fs::read_to_string("/sys/devices/system/cpu/cpuidle/current_driver")
+        .unwrap_or_default();
+    assert_eq!(report["machine"]["cpuidle_driver"], driver.trim());
+    assert!(report["machine"]["cpu_latency_us"].is_null(), "none held");
     assert_eq!(report["input"], "sim://street");
     assert_eq!(report["verdict"]["passed"], true);
     assert!(report["real_time_multiple"].as_f64().unwrap() > 0.0);
@@ -208,6 +212,8 @@ fn profile_writes_the_reports_and_its_exit_status_gates_on_budgets() {
             block[key] = Value::from(slowest * 1.5 + i as f64 * 0.01);
         }
     }
+    // B also held the CPUs awake: compare says so.
+    slower["machine"]["cpu_latency_us"] = Value::from(0);
     let b = dir.join("slower.json");
     std::fs::write(&b, slower.to_string()).unwrap();
     let cmp = Command::new(LIDARFLOW)
@@ -219,6 +225,10 @@ fn profile_writes_the_reports_and_its_exit_status_gates_on_budgets() {
     let text = String::from_utf8_lossy(&cmp.stdout);
     assert_eq!(cmp.status.code(), Some(1), "{text}");
     assert!(text.contains("SLOWER: ground"), "{text}");
+    assert!(
+        text.contains("note: A held no CPU wake-up limit, B a 0 us"),
+        "{text}"
+    );
     let _ = std::fs::remove_dir_all(&dir);
 }
 

@@ -36,6 +36,15 @@ pub struct Machine {
     pub load_at_start: [f64; 3],
     /// The same when it ended.
     pub load_at_end: [f64; 3],
+    /// The kernel's cpuidle driver (`/sys/devices/system/cpu/cpuidle/current_driver`:
+    /// `none` where idle CPUs just halt, as on many VMs); empty when unknown.
+    #[serde(default)]
+    pub cpuidle_driver: String,
+    /// The CPU wake-up latency limit the run held (`--cpu-latency-us`), microseconds;
+    /// none if it held none. Waking from deep idle costs the stages time (README,
+    /// "Deploy on a robot").
+    #[serde(default)]
+    pub cpu_latency_us: Option<u32>,
 }
 
 /// The percentiles of one time block of a stage's frames.
