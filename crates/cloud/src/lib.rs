@@ -1,7 +1,8 @@
 //! Point, FrameHeader, boxes, poses, IMU samples, sensor mounts and the drivers' point sink: the data every lidarflow stage shares.
 //!
 //! [`sort`] holds the one stable radix sort the ground and cluster stages order their
-//! points with (by height, and by the cluster grid's cell), so it lives beside them.
+//! points with (by height, and by the cluster grid's cell), so it lives beside them;
+//! [`angle`] the octant reduction of the fast `atan2` both bin bearings with.
 //!
 //! Both types are `#[repr(C)]` plain old data and `ZeroCopySend`, so they live in
 //! iceoryx2 shared memory as they are: a topic carries `[Point]` slices with a
@@ -16,6 +17,7 @@
 //! `lidarflow-bus` turns on) the types are iceoryx2 `ZeroCopySend`, and without it this
 //! crate depends on nothing, so the algorithm crates build without iceoryx2.
 
+pub mod angle;
 mod boxes;
 mod frame;
 mod imu;

@@ -62,29 +62,12 @@ pub(crate) struct SplitBuffers {
 /// 0.4° bin is 7e-3) without its branches and range reduction; 0 at the origin. An
 /// 11th-order polynomial of atan on [0, 1] (1.7e-6 rad off at most), then the octant.
 fn bearing_rad(x: f32, y: f32) -> f32 {
-    use std::f32::consts::{FRAC_PI_2, PI};
-    let (ax, ay) = (x.abs(), y.abs());
-    let (lo, hi) = (ax.min(ay), ax.max(ay));
-    if hi == 0.0 {
-        return 0.0;
-    }
-    let a = lo / hi;
-    let s = a * a;
-    let mut r = a
-        * (0.999_977_26
+    lidarflow_cloud::angle::atan2_by(y, x, |a| {
+        let s = a * a;
+        a * (0.999_977_26
             + s * (-0.332_623_47
-                + s * (0.193_543_46 + s * (-0.116_432_87 + s * (0.052_653_32 - 0.011_721_2 * s)))));
-    if ay > ax {
-        r = FRAC_PI_2 - r;
-    }
-    if x < 0.0 {
-        r = PI - r;
-    }
-    if y < 0.0 {
-        -r
-    } else {
-        r
-    }
+                + s * (0.193_543_46 + s * (-0.116_432_87 + s * (0.052_653_32 - 0.011_721_2 * s)))))
+    })
 }
 
 /// Bearing bins on each side of a part where the wall must show behind it.

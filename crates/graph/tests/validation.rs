@@ -642,6 +642,14 @@ fn cluster_node(keys: &str) -> Result<lidarflow_graph::Graph, lidarflow_graph::D
     ))
 }
 
+/// Each set of cluster-node keys is refused with a message holding its phrase.
+fn cluster_node_refuses(cases: &[(&str, &str)]) {
+    for (keys, phrase) in cases {
+        let message = cluster_node(keys).unwrap_err().to_string();
+        assert!(message.contains(phrase), "{keys}: {message}");
+    }
+}
+
 /// The ring bridging parameters of a graph's first cluster node.
 fn bridging_of(g: &lidarflow_graph::Graph) -> lidarflow_cluster::RingBridgingParams {
     let p = g
@@ -721,7 +729,7 @@ fn the_bridging_object_merge_reads_its_keys_and_refuses_them_elsewhere() {
             min_range_m: 4.0,
         })
     );
-    for (keys, phrase) in [
+    cluster_node_refuses(&[
         ("object_merge = true", "does not apply"),
         ("method = \"dbscan\"\nmerge_max_gap_m = 1", "does not apply"),
         ("method = \"bridging\"\nobject_merge = 1", "true or false"),
@@ -733,10 +741,7 @@ fn the_bridging_object_merge_reads_its_keys_and_refuses_them_elsewhere() {
             "method = \"bridging\"\nobject_merge = true\nmerge_min_overlap = 2",
             "min_overlap",
         ),
-    ] {
-        let message = node(keys).unwrap_err().to_string();
-        assert!(message.contains(phrase), "{keys}: {message}");
-    }
+    ]);
     // The shipped VLP-16 graphs run it.
     for file in ["vlp16.toml", "replay-vlp16.toml"] {
         assert!(shipped_bridging(file).object_merge.is_some(), "{file}");
@@ -758,7 +763,7 @@ fn the_bridging_ring_neighbours_read_their_step_and_refuse_it_alone() {
         node("method = \"bridging\"\nring_neighbours = true\nring_max_step_deg = 0.53").unwrap();
     let step = neighbours_of(&g).unwrap().max_step_rad;
     assert!((step - 0.53f32.to_radians()).abs() < 1e-7, "{step}");
-    for (keys, phrase) in [
+    cluster_node_refuses(&[
         ("ring_neighbours = true", "does not apply"),
         (
             "method = \"dbscan\"\nring_max_step_deg = 1",
@@ -776,10 +781,7 @@ fn the_bridging_ring_neighbours_read_their_step_and_refuse_it_alone() {
             "method = \"bridging\"\nring_neighbours = true\nring_max_step_deg = 95",
             "max_step_rad",
         ),
-    ] {
-        let message = node(keys).unwrap_err().to_string();
-        assert!(message.contains(phrase), "{keys}: {message}");
-    }
+    ]);
     // The shipped single-VLP-16 graphs run it.
     for file in ["vlp16.toml", "replay-vlp16.toml"] {
         assert!(shipped_bridging(file).ring_neighbours.is_some(), "{file}");
@@ -800,17 +802,14 @@ fn the_bridging_wall_split_is_read_and_refused_elsewhere() {
     // A part splits off only as big as a cluster may be.
     let g = node("method = \"bridging\"\nwall_split = true\nmin_cluster_points = 5").unwrap();
     assert_eq!(split_of(&g).unwrap().min_part_points, 5);
-    for (keys, phrase) in [
+    cluster_node_refuses(&[
         ("wall_split = true", "does not apply"),
         ("method = \"dbscan\"\nwall_split = true", "does not apply"),
         (
             "method = \"bridging\"\nwall_split = \"yes\"",
             "true or false",
         ),
-    ] {
-        let message = node(keys).unwrap_err().to_string();
-        assert!(message.contains(phrase), "{keys}: {message}");
-    }
+    ]);
     // The shipped single-VLP-16 graphs run it.
     for file in ["vlp16.toml", "replay-vlp16.toml"] {
         assert!(shipped_bridging(file).wall_split.is_some(), "{file}");

@@ -604,22 +604,13 @@ impl Layout {
 /// no point that matters (1 mm at 100 m), and it is several times faster than `f32::atan2`.
 #[inline]
 fn azimuth(y: f32, x: f32) -> f32 {
-    use std::f32::consts::{FRAC_PI_2, PI, TAU};
-    let (ax, ay) = (x.abs(), y.abs());
-    let (lo, hi) = if ax < ay { (ax, ay) } else { (ay, ax) };
-    let a = lo / hi;
-    let s = a * a;
-    let mut r =
-        a * (0.999_866 + s * (-0.330_299_5 + s * (0.180_141 + s * (-0.085_133 + s * 0.020_835_1))));
-    if ay > ax {
-        r = FRAC_PI_2 - r;
-    }
-    if x < 0.0 {
-        r = PI - r;
-    }
-    if y < 0.0 {
-        r = TAU - r;
-    }
+    use std::f32::consts::TAU;
+    let r = lidarflow_cloud::angle::atan2_by(y, x, |a| {
+        let s = a * a;
+        a * (0.999_866 + s * (-0.330_299_5 + s * (0.180_141 + s * (-0.085_133 + s * 0.020_835_1))))
+    });
+    // TAU + r is TAU - |r| exactly; a tiny negative bearing rounds up to TAU, i.e. 0.
+    let r = if y < 0.0 { TAU + r } else { r };
     if r >= TAU {
         0.0
     } else {
