@@ -228,6 +228,10 @@ fn main() -> anyhow::Result<()> {
     let max_points = frames.iter().map(Vec::len).max().unwrap_or(0);
     let mean_points = frames.iter().map(Vec::len).sum::<usize>() as f64 / frames.len() as f64;
     println!(
+        "SIMD: {} (LIDARFLOW_SIMD=off for the baseline build)",
+        lidarflow_cloud::simd::level()
+    );
+    println!(
         "graph {}: filter {:?}\n  ground {:?}\n  cluster {:?}, {:?}, {} boxes",
         args.graph.display(),
         chain.filter,

@@ -200,6 +200,10 @@ fn main() -> Result<()> {
     let budget = Duration::from_secs_f64(cli.budget_s);
     let mut results = Vec::new();
     println!(
+        "SIMD: {} (LIDARFLOW_SIMD=off for the baseline build)",
+        lidarflow_cloud::simd::level()
+    );
+    println!(
         "{:<8} {:<18} {:>8} {:>8} {:>6} {:>10} {:>10} {:>10} {:>10}",
         "frame", "op", "in", "out", "reps", "p50 us", "p99 us", "CPU p50 us", "CPU min us"
     );

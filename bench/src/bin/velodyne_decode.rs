@@ -430,6 +430,7 @@ fn main() -> anyhow::Result<()> {
             "points_per_pass": points,
             "frames_per_pass": frames,
             "cpus_allowed": cpus_allowed(),
+            "simd": lidarflow_cloud::simd::level(),
             "pass_seconds": seconds,
             "pass_s": {"p50": p50_s, "p99": p99_s, "max": max_s, "min": min_s},
             "points_per_s": {"p50": rate(p50_s), "p99": rate(p99_s), "max": rate(max_s), "best": rate(min_s)},

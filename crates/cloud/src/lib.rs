@@ -2,7 +2,8 @@
 //!
 //! [`sort`] holds the one stable radix sort the ground and cluster stages order their
 //! points with (by height, and by the cluster grid's cell), so it lives beside them;
-//! [`angle`] the octant reduction of the fast `atan2` both bin bearings with.
+//! [`angle`] the octant reduction of the fast `atan2` both bin bearings with; [`simd`]
+//! runs a hot loop compiled for the CPU's widest instruction set, detected at run time.
 //!
 //! Both types are `#[repr(C)]` plain old data and `ZeroCopySend`, so they live in
 //! iceoryx2 shared memory as they are: a topic carries `[Point]` slices with a
@@ -15,7 +16,8 @@
 //!
 //! Point cloud files are `lidarflow-files`' job; with the `shm` feature (which
 //! `lidarflow-bus` turns on) the types are iceoryx2 `ZeroCopySend`, and without it this
-//! crate depends on nothing, so the algorithm crates build without iceoryx2.
+//! crate depends only on `pulp` (for [`simd`]), so the algorithm crates build without
+//! iceoryx2.
 
 pub mod angle;
 mod boxes;
@@ -24,6 +26,7 @@ mod imu;
 mod mount;
 mod point;
 mod pose;
+pub mod simd;
 mod sink;
 pub mod sort;
 

@@ -68,6 +68,7 @@ impl Point {
     }
 
     /// Distance from the sensor origin, metres.
+    #[inline(always)]
     pub fn range_m(&self) -> f32 {
         (self.x * self.x + self.y * self.y + self.z * self.z).sqrt()
     }

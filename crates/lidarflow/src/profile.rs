@@ -512,6 +512,7 @@ fn machine() -> Machine {
             .trim()
             .to_string(),
         cpu_latency_us: None,
+        simd: lidarflow_cloud::simd::level().to_string(),
     }
 }
 
@@ -597,9 +598,16 @@ fn compare(a: &Path, b: &Path) -> anyhow::Result<ExitCode> {
         let held = |l: Option<u32>| l.map_or_else(|| "no".to_string(), |us| format!("a {us} us"));
         println!(
             "note: A held {} CPU wake-up limit, B {} (--cpu-latency-us): waking from deep \
-             idle costs the stages time, so part of any change is that",
+             idle costs the stages time, so some of any change comes from that",
             held(la),
             held(lb)
+        );
+    }
+    let (sa, sb) = (&ra.run.machine.simd, &rb.run.machine.simd);
+    if sa != sb && !sa.is_empty() && !sb.is_empty() {
+        println!(
+            "note: A's hot loops ran with SIMD {sa}, B's with {sb} (LIDARFLOW_SIMD): the \
+             filter stage takes about twice as long without AVX2"
         );
     }
     let rows = profile::compare(&ra, &rb);

@@ -116,6 +116,7 @@ fn profile_writes_the_reports_and_its_exit_status_gates_on_budgets() {
         .unwrap_or_default();
     assert_eq!(report["machine"]["cpuidle_driver"], driver.trim());
     assert!(report["machine"]["cpu_latency_us"].is_null(), "none held");
+    assert_eq!(report["machine"]["simd"], lidarflow_cloud::simd::level());
     assert_eq!(report["input"], "sim://street");
     assert_eq!(report["verdict"]["passed"], true);
     assert!(report["real_time_multiple"].as_f64().unwrap() > 0.0);
@@ -212,8 +213,9 @@ fn profile_writes_the_reports_and_its_exit_status_gates_on_budgets() {
             block[key] = Value::from(slowest * 1.5 + i as f64 * 0.01);
         }
     }
-    // B also held the CPUs awake: compare says so.
+    // B also held the CPUs awake and ran without SIMD: compare says both.
     slower["machine"]["cpu_latency_us"] = Value::from(0);
+    slower["machine"]["simd"] = Value::from("baseline");
     let b = dir.join("slower.json");
     std::fs::write(&b, slower.to_string()).unwrap();
     let cmp = Command::new(LIDARFLOW)
@@ -227,6 +229,14 @@ fn profile_writes_the_reports_and_its_exit_status_gates_on_budgets() {
     assert!(text.contains("SLOWER: ground"), "{text}");
     assert!(
         text.contains("note: A held no CPU wake-up limit, B a 0 us"),
+        "{text}"
+    );
+    let a_simd = lidarflow_cloud::simd::level();
+    assert_eq!(
+        text.contains(&format!(
+            "note: A's hot loops ran with SIMD {a_simd}, B's with baseline"
+        )),
+        a_simd != "baseline",
         "{text}"
     );
     let _ = std::fs::remove_dir_all(&dir);

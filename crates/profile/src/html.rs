@@ -119,7 +119,7 @@ fn run_info(out: &mut String, r: &ProfileReport) {
     let _ = writeln!(
         out,
         "<p>Graph <code>{}</code>, input <code>{}</code> at speed {}; {:.1} s, {} source frames, {:.1} frames/s{multiple}; stopped: {}.<br>\
-         Machine: {} cores, {}, {} MB, kernel {}, cpuidle {}, CPU wake-up limit {}; load {:.2} / {:.2} / {:.2} at start, {:.2} / {:.2} / {:.2} at end. lidarflow {}.</p>",
+         Machine: {} cores, {}, {} MB, kernel {}, cpuidle {}, CPU wake-up limit {}, SIMD {}; load {:.2} / {:.2} / {:.2} at start, {:.2} / {:.2} / {:.2} at end. lidarflow {}.</p>",
         esc(&r.run.graph_file),
         esc(&r.run.input),
         esc(&r.run.speed),
@@ -138,6 +138,7 @@ fn run_info(out: &mut String, r: &ProfileReport) {
         }),
         m.cpu_latency_us
             .map_or_else(|| "none held".to_string(), |us| format!("{us} us")),
+        esc(if m.simd.is_empty() { "unknown" } else { &m.simd }),
         m.load_at_start[0],
         m.load_at_start[1],
         m.load_at_start[2],

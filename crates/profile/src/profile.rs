@@ -45,6 +45,10 @@ pub struct Machine {
     /// "Deploy on a robot").
     #[serde(default)]
     pub cpu_latency_us: Option<u32>,
+    /// The instruction set the hot loops ran with (`lidarflow_cloud::simd::level`:
+    /// `avx2`, `neon` or `baseline`); empty when unknown (older reports).
+    #[serde(default)]
+    pub simd: String,
 }
 
 /// The percentiles of one time block of a stage's frames.
