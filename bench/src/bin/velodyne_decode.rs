@@ -144,10 +144,13 @@ fn read_packets(path: &Path) -> anyhow::Result<Packets> {
     Ok(packets)
 }
 
-/// The timed sink: the current frame's points in a preallocated Vec, handed to
-/// `black_box` at the frame's end (a consumer that reads them) and cleared.
+/// The timed sink: the current frame's points in preallocated storage that it also
+/// offers as room to write in place (`spare` / `commit`, as a loaned iceoryx2 sample
+/// does in a node), handed to `black_box` at the frame's end (a consumer that reads
+/// them) and reset.
 struct FrameBuffer {
     points: Vec<Point>,
+    len: usize,
     frames: u64,
     points_total: u64,
 }
@@ -155,31 +158,46 @@ struct FrameBuffer {
 impl FrameBuffer {
     fn new() -> Self {
         Self {
-            points: Vec::with_capacity(FRAME_CAPACITY_POINTS),
+            points: vec![Point::default(); FRAME_CAPACITY_POINTS],
+            len: 0,
             frames: 0,
             points_total: 0,
         }
+    }
+
+    fn clear(&mut self) {
+        self.len = 0;
     }
 }
 
 impl PointSink for FrameBuffer {
     #[inline]
     fn push(&mut self, point: Point) -> bool {
-        if self.points.len() < FRAME_CAPACITY_POINTS {
-            self.points.push(point);
-            true
-        } else {
-            false
+        match self.points.get_mut(self.len) {
+            Some(slot) => {
+                *slot = point;
+                self.len += 1;
+                true
+            }
+            None => false,
         }
+    }
+
+    fn spare(&mut self) -> &mut [Point] {
+        &mut self.points[self.len..]
+    }
+
+    fn commit(&mut self, n: usize) {
+        self.len = (self.len + n).min(self.points.len());
     }
 }
 
 impl FrameSink for FrameBuffer {
     fn finish(&mut self, _frame: &FrameInfo) {
-        std::hint::black_box(self.points.as_slice());
+        std::hint::black_box(&self.points[..self.len]);
         self.frames += 1;
-        self.points_total += self.points.len() as u64;
-        self.points.clear();
+        self.points_total += self.len as u64;
+        self.clear();
     }
 }
 
@@ -230,7 +248,7 @@ fn run_pass(template: &Decoder, packets: &Packets, sink: &mut FrameBuffer) -> Pa
     let mut decoder = template.clone();
     sink.frames = 0;
     sink.points_total = 0;
-    sink.points.clear();
+    sink.clear();
     let allocations_before = ALLOCATIONS.load(Ordering::Relaxed);
     let started = Instant::now();
     for (payload, stamp_ns) in packets.iter() {

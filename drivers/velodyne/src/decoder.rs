@@ -322,6 +322,19 @@ impl fmt::Display for Warning {
 /// [`crate::parse_position_packet`]), `Rejected` for an invalid one; never `Dropped`.
 pub type PacketOutcome = lidarflow_cloud::PacketOutcome<PacketError>;
 
+/// [`LaserLut`]'s fields per channel slot, one array each (for [`Decoder::emit_column`]).
+#[derive(Debug, Clone)]
+struct ChannelLut {
+    sin_elevation: [f64; CHANNELS_PER_BLOCK],
+    cos_elevation: [f64; CHANNELS_PER_BLOCK],
+    vertical_offset_m: [f64; CHANNELS_PER_BLOCK],
+    horizontal_offset_m: [f64; CHANNELS_PER_BLOCK],
+    distance_correction_m: [f64; CHANNELS_PER_BLOCK],
+    ring: [u8; CHANNELS_PER_BLOCK],
+    /// The channel fires in the block's second sequence (VLP-16, Puck Hi-Res).
+    second_sequence: [bool; CHANNELS_PER_BLOCK],
+}
+
 /// Per-laser values precomputed from the calibration.
 #[derive(Debug, Clone, Copy)]
 struct LaserLut {
@@ -383,6 +396,9 @@ pub struct Decoder {
     cut_cdeg: u16,
     window: Option<AzimuthWindow>,
     lasers: [LaserLut; CHANNELS_PER_BLOCK],
+    /// The laser of each channel slot (`lasers[channel_laser[c]]`), one array per field,
+    /// for the column-at-a-time path ([`Decoder::emit_column`]).
+    by_channel: ChannelLut,
     /// Laser id (index into `lasers`) of each channel slot, from the model's layout.
     channel_laser: [usize; CHANNELS_PER_BLOCK],
     /// Firing sequence (0 or 1) within the block of each channel slot.
@@ -493,6 +509,18 @@ impl Decoder {
         let cut_cdeg = (f64::from(config.cut_azimuth_deg) * 100.0)
             .round()
             .rem_euclid(f64::from(FULL_TURN_CDEG)) as u16;
+        let channel_laser: [usize; CHANNELS_PER_BLOCK] =
+            std::array::from_fn(|channel| spec.laser_of_channel(channel));
+        let of = |f: fn(&LaserLut) -> f64| std::array::from_fn(|c| f(&lasers[channel_laser[c]]));
+        let by_channel = ChannelLut {
+            sin_elevation: of(|l| l.sin_elevation),
+            cos_elevation: of(|l| l.cos_elevation),
+            vertical_offset_m: of(|l| l.vertical_offset_m),
+            horizontal_offset_m: of(|l| l.horizontal_offset_m),
+            distance_correction_m: of(|l| l.distance_correction_m),
+            ring: std::array::from_fn(|c| lasers[channel_laser[c]].ring),
+            second_sequence: std::array::from_fn(|c| spec.sequence_of_channel(c) & 1 == 1),
+        };
         Ok(Self {
             spec,
             mount: config.mount,
@@ -505,7 +533,8 @@ impl Decoder {
             cut_cdeg,
             window,
             lasers,
-            channel_laser: std::array::from_fn(|channel| spec.laser_of_channel(channel)),
+            by_channel,
+            channel_laser,
             channel_sequence: std::array::from_fn(|channel| spec.sequence_of_channel(channel)),
             timing_ns,
             firing_delay_ns,
@@ -736,6 +765,20 @@ impl Decoder {
                     block_direction
                 },
             ];
+            // The usual case, single return and no azimuth window, a column at a time
+            // into the sink's room: the same arithmetic, vectorised ([`Self::emit_column`]).
+            if !dual && self.window.is_none() && sink.spare().len() >= CHANNELS_PER_BLOCK {
+                points += self.emit_column(
+                    packet,
+                    block,
+                    sequence_direction,
+                    &turn,
+                    packet_ns,
+                    single_index,
+                    sink,
+                );
+                continue;
+            }
             for (channel, &channel_turn) in turn.iter().enumerate() {
                 let offset_ns = self.timing_ns[table][block][channel];
                 let sequence = self.channel_sequence[channel];
@@ -863,6 +906,107 @@ impl Decoder {
         }
         sink.finish(&info);
         Some(info)
+    }
+
+    /// One column's single returns as points, written into the sink's room (at least
+    /// [`CHANNELS_PER_BLOCK`] points, the caller checked) and committed; returns how
+    /// many. The points, their order and every count are [`Self::emit`]'s for each
+    /// channel in turn (a test compares the two paths), with the arithmetic done for
+    /// all channels at once (f64 lanes, branch-free compaction) instead of per point.
+    /// Not for dual returns or an azimuth window, which take [`Self::emit`].
+    #[allow(clippy::too_many_arguments)]
+    #[inline(always)]
+    fn emit_column<S: FrameSink + ?Sized>(
+        &mut self,
+        packet: &DataPacket<'_>,
+        block: usize,
+        sequence_direction: [UnitVector; 2],
+        turn: &[UnitVector; CHANNELS_PER_BLOCK],
+        packet_ns: u64,
+        return_index: u8,
+        sink: &mut S,
+    ) -> u32 {
+        const C: usize = CHANNELS_PER_BLOCK;
+        let lut = &self.by_channel;
+        let timing = &self.timing_ns[0][block];
+        let mut raw = [0u16; C];
+        let mut reflectivity = [0u8; C];
+        for (c, (r, refl)) in raw.iter_mut().zip(&mut reflectivity).enumerate() {
+            (*r, *refl) = packet.channel(block, c);
+        }
+        let (mut x, mut y, mut z) = ([0f32; C], [0f32; C], [0f32; C]);
+        let mut keep = [false; C];
+        let (mut zero, mut out_of_range) = (0u64, 0u64);
+        for c in 0..C {
+            let base = if lut.second_sequence[c] {
+                sequence_direction[1]
+            } else {
+                sequence_direction[0]
+            };
+            let UnitVector {
+                cos: cos_a,
+                sin: sin_a,
+            } = base.turned_by(turn[c]);
+            let distance_m =
+                f64::from(raw[c]) * self.distance_unit_m + lut.distance_correction_m[c];
+            let in_range = (distance_m >= self.min_range_m) & (distance_m <= self.max_range_m);
+            let nonzero = raw[c] != 0;
+            zero += u64::from(!nonzero);
+            out_of_range += u64::from(nonzero & !in_range);
+            keep[c] = nonzero & in_range;
+            // As in `emit`: Velodyne frame, then the sensor frame x = Y, y = -X.
+            let xy = distance_m * lut.cos_elevation[c];
+            let velodyne_x = xy * sin_a - lut.horizontal_offset_m[c] * cos_a;
+            let velodyne_y = xy * cos_a + lut.horizontal_offset_m[c] * sin_a;
+            x[c] = velodyne_y as f32;
+            y[c] = -velodyne_x as f32;
+            z[c] = (distance_m * lut.sin_elevation[c] + lut.vertical_offset_m[c]) as f32;
+        }
+        self.counters.zero_range_points += zero;
+        self.counters.out_of_range_points += out_of_range;
+        let time_ns = |c: usize| packet_ns.saturating_add(u64::from(timing[c]));
+        let (Some(first), Some(last)) =
+            (keep.iter().position(|&k| k), keep.iter().rposition(|&k| k))
+        else {
+            return 0;
+        };
+        if self.frame.offered == 0 {
+            self.frame.first_point_ns = time_ns(first);
+        }
+        let first_ns = self.frame.first_point_ns;
+        let room = sink.spare();
+        let Some(room) = room.get_mut(..C) else {
+            return 0; // unreachable: the caller checked the room
+        };
+        let mut n = 0;
+        for c in 0..C {
+            let time_offset_ns =
+                u32::try_from(time_ns(c).saturating_sub(first_ns)).unwrap_or(u32::MAX);
+            room[n] = Point {
+                x: x[c],
+                y: y[c],
+                z: z[c],
+                intensity: u16::from(reflectivity[c]),
+                ring: lut.ring[c],
+                return_index,
+                time_offset_ns,
+                cluster: 0,
+                label: 0,
+                sensor: 0,
+            };
+            n += usize::from(keep[c]);
+        }
+        if let Some(mount) = &self.mount {
+            for point in &mut room[..n] {
+                mount.apply(point);
+            }
+        }
+        sink.commit(n);
+        self.frame.offered += n;
+        self.frame.points += n;
+        self.frame.last_point_ns = time_ns(last);
+        self.counters.points += n as u64;
+        n as u32
     }
 
     /// Turn one return into a point and offer it. Returns 1 if the sink accepted it.

@@ -13,20 +13,36 @@ use lidarflow_velodyne::{
 static GLOBAL: CountingAllocator = CountingAllocator;
 
 /// A sink that writes into preallocated storage and recycles it on `finish`, as a node
-/// writing into a loaned iceoryx2 sample does.
+/// writing into a loaned iceoryx2 sample does; with `offers_room` it also offers that
+/// storage for in-place writes (`spare` / `commit`, the decoder's column path).
 struct FixedSink {
     points: Vec<Point>,
+    len: usize,
+    offers_room: bool,
     frames: u64,
     last: Option<FrameInfo>,
 }
 
 impl PointSink for FixedSink {
     fn push(&mut self, point: Point) -> bool {
-        if self.points.len() == self.points.capacity() {
+        let Some(slot) = self.points.get_mut(self.len) else {
             return false;
-        }
-        self.points.push(point);
+        };
+        *slot = point;
+        self.len += 1;
         true
+    }
+
+    fn spare(&mut self) -> &mut [Point] {
+        if self.offers_room {
+            &mut self.points[self.len..]
+        } else {
+            &mut []
+        }
+    }
+
+    fn commit(&mut self, n: usize) {
+        self.len += n;
     }
 }
 
@@ -34,7 +50,7 @@ impl FrameSink for FixedSink {
     fn finish(&mut self, frame: &FrameInfo) {
         self.frames += 1;
         self.last = Some(*frame);
-        self.points.clear();
+        self.len = 0;
     }
 }
 
@@ -66,11 +82,13 @@ fn stream(dual: bool, packets: usize) -> Vec<Vec<u8>> {
     out
 }
 
-fn steady_state_allocations(config: DecoderConfig, dual: bool) -> (u64, u64) {
+fn steady_state_allocations(config: DecoderConfig, dual: bool, offers_room: bool) -> (u64, u64) {
     let packets = stream(dual, 600);
     let mut decoder = Decoder::new(config).unwrap_or_else(|e| panic!("{e}"));
     let mut sink = FixedSink {
-        points: Vec::with_capacity(40_000),
+        points: vec![Point::default(); 40_000],
+        len: 0,
+        offers_room,
         frames: 0,
         last: None,
     };
@@ -100,21 +118,24 @@ fn steady_state_allocations(config: DecoderConfig, dual: bool) -> (u64, u64) {
 
 #[test]
 fn no_allocation_per_packet_in_steady_state() {
-    let (count, frames) = steady_state_allocations(DecoderConfig::new(Model::Vlp16), false);
-    assert!(
-        frames >= 4,
-        "the measured stretch must close frames ({frames})"
-    );
-    assert_eq!(
-        count, 0,
-        "allocations while decoding 400 single-return packets"
-    );
+    for offers_room in [false, true] {
+        let (count, frames) =
+            steady_state_allocations(DecoderConfig::new(Model::Vlp16), false, offers_room);
+        assert!(
+            frames >= 4,
+            "the measured stretch must close frames ({frames})"
+        );
+        assert_eq!(
+            count, 0,
+            "allocations while decoding 400 single-return packets (room offered: {offers_room})"
+        );
+    }
 
     let mut config = DecoderConfig::new(Model::Vlp16);
     config.fov_deg = Some((270.0, 90.0));
     config.cut_azimuth_deg = 180.0;
     config.return_mode = Some(ReturnMode::Dual);
-    let (count, frames) = steady_state_allocations(config, true);
+    let (count, frames) = steady_state_allocations(config, true, true);
     assert!(frames >= 4, "{frames}");
     assert_eq!(
         count, 0,

@@ -1,9 +1,10 @@
-//! Random bytes of random lengths through `push_packet`: never a panic, and every payload
-//! is accounted for exactly once.
+//! Random bytes of random lengths through `push_packet`: never a panic, every payload is
+//! accounted for exactly once, and a sink with room (the column path) sees what a
+//! push-only sink sees.
 
 mod common;
 
-use common::{CollectSink, PacketBuilder};
+use common::{CollectSink, PacketBuilder, RoomSink};
 use lidarflow_velodyne::{
     parse_position_packet, AzimuthInterpolation, Calibration, Decoder, DecoderConfig,
     PacketOutcome, ReturnMode, ALL_MODELS,
@@ -107,6 +108,8 @@ fn random_payloads_never_panic_and_are_all_counted() {
             capacity: Some(5_000),
             ..CollectSink::default()
         };
+        let mut by_column = Decoder::new(config.clone()).unwrap_or_else(|e| panic!("{e}"));
+        let mut room = RoomSink::new(5_000);
         let mut pushed = 0u64;
         for _ in 0..2_000 {
             let p = payload(&mut rng);
@@ -116,6 +119,7 @@ fn random_payloads_never_panic_and_are_all_counted() {
                 _ => 1_700_000_000_000_000_000 + rng.below(10_000_000_000),
             };
             let outcome = decoder.push_packet(&p, host_ns, &mut sink);
+            assert_eq!(by_column.push_packet(&p, host_ns, &mut room), outcome);
             pushed += 1;
             if let PacketOutcome::Points { points, .. } = outcome {
                 assert!(points <= 384 * 2);
@@ -123,10 +127,15 @@ fn random_payloads_never_panic_and_are_all_counted() {
             let _ = parse_position_packet(&p);
             if rng.below(300) == 0 {
                 decoder.flush(&mut sink);
+                by_column.flush(&mut room);
             }
             while decoder.take_warning().is_some() {}
+            while by_column.take_warning().is_some() {}
         }
         decoder.flush(&mut sink);
+        by_column.flush(&mut room);
+        assert_eq!(by_column.counters(), decoder.counters());
+        assert_eq!(room.frames, sink.frames, "{:?}", config.model);
         let c = decoder.counters();
         assert_eq!(
             c.data_packets + c.position_packets + c.rejected.total(),

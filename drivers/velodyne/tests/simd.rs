@@ -1,10 +1,11 @@
 //! The decoder's per-point loop runs under `lidarflow_cloud::simd::run` (AVX2 or NEON
-//! when the CPU has it): its points must be the baseline build's, bit for bit.
+//! when the CPU has it): its points must be the baseline build's, bit for bit, on the
+//! column path (single return into a sink with room) and the per-point one (dual).
 
 mod common;
 
-use common::{CollectSink, PacketBuilder};
-use lidarflow_velodyne::{AzimuthInterpolation, Decoder, DecoderConfig, Model, Point};
+use common::{bits, PacketBuilder, RoomSink};
+use lidarflow_velodyne::{AzimuthInterpolation, Decoder, DecoderConfig, Model};
 
 /// Two revolutions at an uneven rate, with a field-of-view jump, ranges and
 /// reflectivities varying per channel and packet; single (0x37) or dual (0x39) return.
@@ -42,10 +43,10 @@ fn stream(dual: bool) -> Vec<Vec<u8>> {
     out
 }
 
-fn decode(config: &DecoderConfig, packets: &[Vec<u8>], baseline: bool) -> CollectSink {
+fn decode(config: &DecoderConfig, packets: &[Vec<u8>], baseline: bool) -> RoomSink {
     lidarflow_cloud::simd::force_baseline(baseline);
     let mut decoder = Decoder::new(config.clone()).unwrap_or_else(|e| panic!("{e}"));
-    let mut sink = CollectSink::default();
+    let mut sink = RoomSink::new(100_000);
     for (i, p) in packets.iter().enumerate() {
         decoder.push_packet(
             p,
@@ -56,22 +57,6 @@ fn decode(config: &DecoderConfig, packets: &[Vec<u8>], baseline: bool) -> Collec
     decoder.flush(&mut sink);
     lidarflow_cloud::simd::force_baseline(false);
     sink
-}
-
-fn bits(points: &[Point]) -> Vec<[u32; 6]> {
-    points
-        .iter()
-        .map(|p| {
-            [
-                p.x.to_bits(),
-                p.y.to_bits(),
-                p.z.to_bits(),
-                u32::from(p.intensity) | u32::from(p.ring) << 16,
-                p.time_offset_ns,
-                u32::from(p.return_index),
-            ]
-        })
-        .collect()
 }
 
 #[test]

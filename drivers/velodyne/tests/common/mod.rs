@@ -111,6 +111,76 @@ impl FrameSink for CollectSink {
     }
 }
 
+/// Frames written in place into fixed room of `capacity` points per frame (a sink that
+/// offers `spare` / `commit`, as a loaned iceoryx2 sample does: the decoder's column
+/// path); allocates per frame: tests only.
+pub struct RoomSink {
+    room: Vec<Point>,
+    len: usize,
+    pub frames: Vec<(FrameInfo, Vec<Point>)>,
+}
+
+impl RoomSink {
+    pub fn new(capacity: usize) -> Self {
+        Self {
+            room: vec![Point::default(); capacity],
+            len: 0,
+            frames: Vec::new(),
+        }
+    }
+}
+
+impl PointSink for RoomSink {
+    fn push(&mut self, point: Point) -> bool {
+        match self.room.get_mut(self.len) {
+            Some(slot) => {
+                *slot = point;
+                self.len += 1;
+                true
+            }
+            None => false,
+        }
+    }
+
+    fn spare(&mut self) -> &mut [Point] {
+        &mut self.room[self.len..]
+    }
+
+    fn commit(&mut self, n: usize) {
+        assert!(self.len + n <= self.room.len(), "committed beyond the room");
+        self.len += n;
+    }
+}
+
+impl FrameSink for RoomSink {
+    fn finish(&mut self, frame: &FrameInfo) {
+        assert_eq!(
+            frame.points, self.len,
+            "FrameInfo.points matches the writes"
+        );
+        self.frames.push((*frame, self.room[..self.len].to_vec()));
+        self.len = 0;
+    }
+}
+
+/// Every field of each point as bits, for bit-for-bit comparisons.
+pub fn bits(points: &[Point]) -> Vec<[u32; 7]> {
+    points
+        .iter()
+        .map(|p| {
+            [
+                p.x.to_bits(),
+                p.y.to_bits(),
+                p.z.to_bits(),
+                u32::from(p.intensity) | u32::from(p.ring) << 16,
+                p.time_offset_ns,
+                u32::from(p.return_index),
+                u32::from(p.cluster) | u32::from(p.label) << 16 | u32::from(p.sensor) << 24,
+            ]
+        })
+        .collect()
+}
+
 /// Builds synthetic data packets per spec §1.1.
 #[derive(Clone)]
 pub struct PacketBuilder {
