@@ -144,7 +144,10 @@ impl Capture {
 
 /// Collects one frame's points, then writes them when the decoder closes the frame.
 struct FileSink {
+    /// The frame's points are `points[..len]`; the rest is room offered to the decoder
+    /// (`spare`), grown when it runs short, so a decoder writes points in place.
     points: Vec<Point>,
+    len: usize,
     encoded: Vec<u8>,
     encoder: Encoder,
     /// Where and how frames are written; `None` counts only.
@@ -158,15 +161,28 @@ struct FileSink {
 /// One point path for both drivers: points are collected until the frame ends.
 impl PointSink for FileSink {
     fn push(&mut self, point: Point) -> bool {
-        self.points.push(point);
+        self.room(1)[0] = point;
+        self.len += 1;
         true
     }
 
     fn push_slice(&mut self, points: &[Point]) -> usize {
-        self.points.extend_from_slice(points);
+        self.room(points.len())[..points.len()].copy_from_slice(points);
+        self.len += points.len();
         points.len()
     }
+
+    fn spare(&mut self) -> &mut [Point] {
+        self.room(EXPORT_ROOM_POINTS)
+    }
+
+    fn commit(&mut self, n: usize) {
+        self.len = (self.len + n).min(self.points.len());
+    }
 }
+
+/// Room a file sink offers at least: more than a packet's points of any sensor.
+const EXPORT_ROOM_POINTS: usize = 4_096;
 
 impl FrameSink for FileSink {
     fn finish(&mut self, frame: &FrameInfo) {
@@ -191,17 +207,28 @@ impl lidarflow_ouster::FrameSink for FileSink {
 }
 
 impl FileSink {
+    /// The room after the frame's points, at least `n` (grown by doubling).
+    fn room(&mut self, n: usize) -> &mut [Point] {
+        let needed = self.len + n;
+        if self.points.len() < needed {
+            let grown = needed.max(2 * self.points.len());
+            self.points.resize(grown, Point::default());
+        }
+        &mut self.points[self.len..]
+    }
+
     /// Writes the collected points as frame `index` and starts the next frame.
     fn write_frame(&mut self, index: u64, first_point_ns: u64, last_point_ns: u64, partial: bool) {
         self.frames += 1;
         self.partial += u64::from(partial);
-        self.written_points += self.points.len() as u64;
+        let points = &self.points[..self.len];
+        self.written_points += points.len() as u64;
         if let (Some((dir, format)), None) = (&self.out, &self.error) {
             let header = FrameHeader {
                 sequence: index,
                 first_point_ns,
                 last_point_ns,
-                point_count: self.points.len() as u32,
+                point_count: points.len() as u32,
                 ..FrameHeader::default()
             };
             let path = dir.join(format!(
@@ -210,14 +237,14 @@ impl FileSink {
             ));
             let written = self
                 .encoder
-                .encode(*format, &header, &self.points, &mut self.encoded)
+                .encode(*format, &header, points, &mut self.encoded)
                 .map_err(anyhow::Error::new)
                 .and_then(|()| std::fs::write(&path, &self.encoded).map_err(anyhow::Error::new));
             if let Err(e) = written {
                 self.error = Some(e.context(format!("cannot write {}", path.display())));
             }
         }
-        self.points.clear();
+        self.len = 0;
     }
 }
 
@@ -417,7 +444,8 @@ pub fn export(args: &ExportArgs) -> anyhow::Result<ExitCode> {
 impl FileSink {
     fn new(out: Option<(PathBuf, Format)>) -> FileSink {
         FileSink {
-            points: Vec::with_capacity(120_000),
+            points: vec![Point::default(); 120_000],
+            len: 0,
             encoded: Vec::new(),
             encoder: Encoder::default(),
             out,

@@ -3,7 +3,11 @@
 //! Pure: a UDP payload (`&[u8]`) and the packet's capture or host time go in, [`Point`]s
 //! come out through a caller-provided [`FrameSink`] (a [`PointSink`], the point-writing
 //! trait shared by every driver, plus `finish` at each frame's end); no sockets, files or
-//! clocks, and no allocation per packet. [`PacketOutcome`] is the shared
+//! clocks, and no allocation per packet. A sink that offers room (`spare` / `commit`, as
+//! a loaned iceoryx2 sample does) gets single-return columns computed a column at a time
+//! and written in place (about a quarter faster); any other sink, dual returns and an
+//! azimuth window get a `push` per point; the points are the same bits either way
+//! (`tests/paths.rs`). [`PacketOutcome`] is the shared
 //! `lidarflow_cloud::PacketOutcome` with this driver's [`PacketError`]. The byte
 //! layout, formulas and pitfalls this follows are `shared/spec/lidar_formats.md` §1;
 //! each formula in the code cites its source.
