@@ -974,14 +974,30 @@ impl Decoder {
             self.frame.first_point_ns = time_ns(first);
         }
         let first_ns = self.frame.first_point_ns;
+        // Each point's time after the frame's first, as `emit` computes it (saturating,
+        // then clamped to u32); when nothing saturates or clamps (always, but for clocks
+        // near the ends of u64) that is one u32 add per point.
+        let mut time_offset_ns = [0u32; C];
+        let since_first_ns = packet_ns.wrapping_sub(first_ns);
+        let latest_ns = u64::from(timing.iter().copied().max().unwrap_or(0));
+        if packet_ns >= first_ns
+            && packet_ns <= u64::MAX - u64::from(u32::MAX)
+            && since_first_ns + latest_ns <= u64::from(u32::MAX)
+        {
+            for (t, &offset) in time_offset_ns.iter_mut().zip(timing) {
+                *t = since_first_ns as u32 + offset;
+            }
+        } else {
+            for (c, t) in time_offset_ns.iter_mut().enumerate() {
+                *t = u32::try_from(time_ns(c).saturating_sub(first_ns)).unwrap_or(u32::MAX);
+            }
+        }
         let room = sink.spare();
         let Some(room) = room.get_mut(..C) else {
             return 0; // unreachable: the caller checked the room
         };
         let mut n = 0;
         for c in 0..C {
-            let time_offset_ns =
-                u32::try_from(time_ns(c).saturating_sub(first_ns)).unwrap_or(u32::MAX);
             room[n] = Point {
                 x: x[c],
                 y: y[c],
@@ -989,7 +1005,7 @@ impl Decoder {
                 intensity: u16::from(reflectivity[c]),
                 ring: lut.ring[c],
                 return_index,
-                time_offset_ns,
+                time_offset_ns: time_offset_ns[c],
                 cluster: 0,
                 label: 0,
                 sensor: 0,
