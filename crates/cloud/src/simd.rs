@@ -33,15 +33,22 @@ pub fn run<K: WithSimd>(kernel: K) -> K::Output {
     arch().dispatch(kernel)
 }
 
-/// The instruction set [`run`] uses: `"avx2"`, `"neon"` or `"baseline"`.
+/// The instruction set [`run`] uses: `"avx2"`, `"neon"`, `"baseline"` (or `"avx512"`
+/// should a dependency turn on pulp's `x86-v4`).
 pub fn level() -> &'static str {
-    match arch() {
-        #[cfg(target_arch = "x86_64")]
+    #[cfg(target_arch = "x86_64")]
+    return match arch() {
+        pulp::Arch::Scalar => "baseline",
         pulp::Arch::V3(_) => "avx2",
-        #[cfg(target_arch = "aarch64")]
+        _ => "avx512",
+    };
+    #[cfg(target_arch = "aarch64")]
+    return match arch() {
         pulp::Arch::Neon(_) => "neon",
         _ => "baseline",
-    }
+    };
+    #[allow(unreachable_code)]
+    "baseline"
 }
 
 /// Makes [`run`] use the baseline code (`true`) or the detected set again (`false`).
@@ -71,41 +78,51 @@ fn arch() -> pulp::Arch {
 mod tests {
     use super::*;
 
-    struct SumSq<'a>(&'a [f32]);
+    /// `a * x + b` per element: a loop the compiler vectorises, and would turn into
+    /// FMAs (other bits) if it contracted floating-point arithmetic.
+    struct MulAdd<'a>(&'a mut [f32]);
 
-    impl WithSimd for SumSq<'_> {
-        type Output = f32;
+    impl WithSimd for MulAdd<'_> {
+        type Output = ();
 
         #[inline(always)]
-        fn with_simd<S: Simd>(self, _: S) -> f32 {
-            self.0
-                .iter()
-                .map(|x| x * x + 0.5)
-                .fold(0.0f32, |a, b| a + b)
+        fn with_simd<S: Simd>(self, _: S) {
+            for x in self.0.iter_mut() {
+                *x = *x * 1.000_1 + 0.3;
+            }
         }
+    }
+
+    fn input() -> Vec<f32> {
+        (0..1000).map(|i| (i as f32 * 0.37).sin() * 1e3).collect()
+    }
+
+    fn mul_add_bits(baseline: bool) -> Vec<u32> {
+        let mut v = input();
+        force_baseline(baseline);
+        run(MulAdd(&mut v));
+        force_baseline(false);
+        v.iter().map(|x| x.to_bits()).collect()
     }
 
     #[test]
     fn run_gives_the_baseline_bits_and_baseline_can_be_forced() {
-        let v: Vec<f32> = (0..1000).map(|i| i as f32 * 0.37).collect();
-        let plain: f32 = v.iter().map(|x| x * x + 0.5).fold(0.0f32, |a, b| a + b);
-        assert_eq!(run(SumSq(&v)).to_bits(), plain.to_bits());
+        let plain: Vec<u32> = input()
+            .iter()
+            .map(|x| (x * 1.000_1 + 0.3).to_bits())
+            .collect();
+        assert_eq!(mul_add_bits(false), plain);
+        assert_eq!(mul_add_bits(true), plain);
         force_baseline(true);
         assert_eq!(level(), "baseline");
-        assert_eq!(run(SumSq(&v)).to_bits(), plain.to_bits());
         force_baseline(false);
-        #[cfg(target_arch = "aarch64")]
-        assert_eq!(level(), "neon");
-        #[cfg(target_arch = "x86_64")]
-        assert_eq!(
-            level(),
-            if std::arch::is_x86_feature_detected!("avx2")
-                && std::arch::is_x86_feature_detected!("fma")
-            {
-                "avx2"
-            } else {
-                "baseline"
-            }
-        );
+        // What pulp detects (V3 needs AVX2, FMA, BMI1/2, LZCNT and more, not AVX2 alone).
+        let detected = match pulp::Arch::new() {
+            pulp::Arch::Scalar => "baseline",
+            _ if cfg!(target_arch = "aarch64") => "neon",
+            _ => "avx2",
+        };
+        assert_eq!(level(), detected);
+        println!("SIMD here: {}", level());
     }
 }

@@ -286,6 +286,8 @@ mod tests {
         // `retain_chain` runs the kernel compiled for this CPU's widest instruction set
         // (AVX2 here, NEON on aarch64); calling the kernel directly runs it as this test
         // function is compiled: the baseline.
+        // On a CPU without AVX2 (or NEON) this compares the baseline with itself: say which.
+        println!("comparing {} with baseline", simd::level());
         let src = awkward_points();
         let tests = tests_of_every_kind();
         for first in 0..tests.len() {

@@ -607,7 +607,7 @@ fn compare(a: &Path, b: &Path) -> anyhow::Result<ExitCode> {
     if sa != sb && !sa.is_empty() && !sb.is_empty() {
         println!(
             "note: A's hot loops ran with SIMD {sa}, B's with {sb} (LIDARFLOW_SIMD): the \
-             filter stage takes about twice as long without AVX2"
+             filter stage takes about twice as long without SIMD"
         );
     }
     let rows = profile::compare(&ra, &rb);

@@ -158,10 +158,12 @@ pub enum ConfigError {
 /// Where the decoder writes points: a [`PointSink`] that also hears when a frame ends.
 /// It never blocks: a full sink refuses points.
 ///
-/// Protocol: [`push`](PointSink::push) the points of the current frame, in firing order
-/// (the decoder only pushes, one point at a time: it never asks for
-/// [`spare`](PointSink::spare) room); `finish` ends the frame (with its summary) and the
-/// next `push` belongs to the next frame.
+/// Protocol: the points of the current frame, in firing order, either
+/// [`push`](PointSink::push)ed one at a time or, when the sink offers
+/// [`spare`](PointSink::spare) room of at least a column (32 points), written there a
+/// column at a time and [`commit`](PointSink::commit)ted (single returns without an
+/// azimuth window); `finish` ends the frame (with its summary) and the next point
+/// belongs to the next frame.
 pub trait FrameSink: PointSink {
     /// The current frame is complete; `frame` describes it.
     fn finish(&mut self, frame: &FrameInfo);
@@ -767,17 +769,21 @@ impl Decoder {
             ];
             // The usual case, single return and no azimuth window, a column at a time
             // into the sink's room: the same arithmetic, vectorised ([`Self::emit_column`]).
-            if !dual && self.window.is_none() && sink.spare().len() >= CHANNELS_PER_BLOCK {
-                points += self.emit_column(
-                    packet,
-                    block,
-                    sequence_direction,
-                    &turn,
-                    packet_ns,
-                    single_index,
-                    sink,
-                );
-                continue;
+            if !dual && self.window.is_none() {
+                if let Some(room) = sink.spare().get_mut(..CHANNELS_PER_BLOCK) {
+                    let n = self.emit_column(
+                        packet,
+                        block,
+                        sequence_direction,
+                        &turn,
+                        packet_ns,
+                        single_index,
+                        room,
+                    );
+                    sink.commit(n);
+                    points += n as u32;
+                    continue;
+                }
             }
             for (channel, &channel_turn) in turn.iter().enumerate() {
                 let offset_ns = self.timing_ns[table][block][channel];
@@ -908,15 +914,14 @@ impl Decoder {
         Some(info)
     }
 
-    /// One column's single returns as points, written into the sink's room (at least
-    /// [`CHANNELS_PER_BLOCK`] points, the caller checked) and committed; returns how
-    /// many. The points, their order and every count are [`Self::emit`]'s for each
+    /// One column's single returns as points, written to the front of `room` (a column
+    /// of the sink's spare room), for the caller to commit; returns how many. The points, their order and every count are [`Self::emit`]'s for each
     /// channel in turn (a test compares the two paths), with the arithmetic done for
     /// all channels at once (f64 lanes, branch-free compaction) instead of per point.
     /// Not for dual returns or an azimuth window, which take [`Self::emit`].
     #[allow(clippy::too_many_arguments)]
     #[inline(always)]
-    fn emit_column<S: FrameSink + ?Sized>(
+    fn emit_column(
         &mut self,
         packet: &DataPacket<'_>,
         block: usize,
@@ -924,8 +929,8 @@ impl Decoder {
         turn: &[UnitVector; CHANNELS_PER_BLOCK],
         packet_ns: u64,
         return_index: u8,
-        sink: &mut S,
-    ) -> u32 {
+        room: &mut [Point],
+    ) -> usize {
         const C: usize = CHANNELS_PER_BLOCK;
         let lut = &self.by_channel;
         let timing = &self.timing_ns[0][block];
@@ -975,27 +980,27 @@ impl Decoder {
         }
         let first_ns = self.frame.first_point_ns;
         // Each point's time after the frame's first, as `emit` computes it (saturating,
-        // then clamped to u32); when nothing saturates or clamps (always, but for clocks
-        // near the ends of u64) that is one u32 add per point.
+        // then clamped to u32). When no firing of the column saturates or clamps (every
+        // column but for clocks near the ends of u64 or a frame over 4.29 s) the true
+        // offsets lie in 0..=u32::MAX, so u32 arithmetic modulo 2^32 gives them exactly:
+        // one add per point.
         let mut time_offset_ns = [0u32; C];
-        let since_first_ns = packet_ns.wrapping_sub(first_ns);
-        let latest_ns = u64::from(timing.iter().copied().max().unwrap_or(0));
-        if packet_ns >= first_ns
-            && packet_ns <= u64::MAX - u64::from(u32::MAX)
-            && since_first_ns + latest_ns <= u64::from(u32::MAX)
-        {
+        let (soonest_ns, latest_ns) = timing
+            .iter()
+            .fold((u32::MAX, 0), |(lo, hi), &t| (lo.min(t), hi.max(t)));
+        let no_saturation = packet_ns <= u64::MAX - u64::from(u32::MAX)
+            && packet_ns + u64::from(soonest_ns) >= first_ns
+            && packet_ns + u64::from(latest_ns) - first_ns <= u64::from(u32::MAX);
+        if no_saturation {
+            let since_first = packet_ns.wrapping_sub(first_ns) as u32;
             for (t, &offset) in time_offset_ns.iter_mut().zip(timing) {
-                *t = since_first_ns as u32 + offset;
+                *t = since_first.wrapping_add(offset);
             }
         } else {
             for (c, t) in time_offset_ns.iter_mut().enumerate() {
                 *t = u32::try_from(time_ns(c).saturating_sub(first_ns)).unwrap_or(u32::MAX);
             }
         }
-        let room = sink.spare();
-        let Some(room) = room.get_mut(..C) else {
-            return 0; // unreachable: the caller checked the room
-        };
         let mut n = 0;
         for c in 0..C {
             room[n] = Point {
@@ -1017,12 +1022,11 @@ impl Decoder {
                 mount.apply(point);
             }
         }
-        sink.commit(n);
         self.frame.offered += n;
         self.frame.points += n;
         self.frame.last_point_ns = time_ns(last);
         self.counters.points += n as u64;
-        n as u32
+        n
     }
 
     /// Turn one return into a point and offer it. Returns 1 if the sink accepted it.

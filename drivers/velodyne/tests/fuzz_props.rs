@@ -4,7 +4,7 @@
 
 mod common;
 
-use common::{CollectSink, PacketBuilder, RoomSink};
+use common::{bits, CollectSink, PacketBuilder, RoomSink};
 use lidarflow_velodyne::{
     parse_position_packet, AzimuthInterpolation, Calibration, Decoder, DecoderConfig,
     PacketOutcome, ReturnMode, ALL_MODELS,
@@ -135,7 +135,11 @@ fn random_payloads_never_panic_and_are_all_counted() {
         decoder.flush(&mut sink);
         by_column.flush(&mut room);
         assert_eq!(by_column.counters(), decoder.counters());
-        assert_eq!(room.frames, sink.frames, "{:?}", config.model);
+        assert_eq!(room.frames.len(), sink.frames.len(), "{:?}", config.model);
+        for ((info_room, room), (info_push, push)) in room.frames.iter().zip(&sink.frames) {
+            assert_eq!(info_room, info_push, "{:?}", config.model);
+            assert_eq!(bits(room), bits(push), "{:?}", config.model);
+        }
         let c = decoder.counters();
         assert_eq!(
             c.data_packets + c.position_packets + c.rejected.total(),

@@ -5,7 +5,7 @@
 mod common;
 
 use common::{bits, PacketBuilder, RoomSink};
-use lidarflow_velodyne::{AzimuthInterpolation, Decoder, DecoderConfig, Model};
+use lidarflow_velodyne::{AzimuthInterpolation, Counters, Decoder, DecoderConfig, Model};
 
 /// Two revolutions at an uneven rate, with a field-of-view jump, ranges and
 /// reflectivities varying per channel and packet; single (0x37) or dual (0x39) return.
@@ -43,7 +43,7 @@ fn stream(dual: bool) -> Vec<Vec<u8>> {
     out
 }
 
-fn decode(config: &DecoderConfig, packets: &[Vec<u8>], baseline: bool) -> RoomSink {
+fn decode(config: &DecoderConfig, packets: &[Vec<u8>], baseline: bool) -> (RoomSink, Counters) {
     lidarflow_cloud::simd::force_baseline(baseline);
     let mut decoder = Decoder::new(config.clone()).unwrap_or_else(|e| panic!("{e}"));
     let mut sink = RoomSink::new(100_000);
@@ -56,11 +56,13 @@ fn decode(config: &DecoderConfig, packets: &[Vec<u8>], baseline: bool) -> RoomSi
     }
     decoder.flush(&mut sink);
     lidarflow_cloud::simd::force_baseline(false);
-    sink
+    (sink, *decoder.counters())
 }
 
 #[test]
 fn the_dispatched_decoder_gives_the_baseline_points_bit_for_bit() {
+    // On a CPU without AVX2 (or NEON) this compares the baseline with itself: say which.
+    println!("comparing {} with baseline", lidarflow_cloud::simd::level());
     for model in [Model::Vlp16, Model::Vlp32c, Model::Hdl32e] {
         for interpolation in [
             AzimuthInterpolation::PerFiring,
@@ -70,8 +72,9 @@ fn the_dispatched_decoder_gives_the_baseline_points_bit_for_bit() {
                 let mut config = DecoderConfig::new(model);
                 config.azimuth_interpolation = interpolation;
                 let packets = stream(dual);
-                let fast = decode(&config, &packets, false);
-                let base = decode(&config, &packets, true);
+                let (fast, fast_counters) = decode(&config, &packets, false);
+                let (base, base_counters) = decode(&config, &packets, true);
+                assert_eq!(fast_counters, base_counters);
                 let what = format!("{model:?} {interpolation:?} dual {dual}");
                 assert!(fast.frames.len() >= 2, "{what}");
                 assert_eq!(fast.frames.len(), base.frames.len(), "{what}");

@@ -178,8 +178,9 @@ fn report(ctx: &Context, decoder: &Decoder, foreign: u64) {
     );
 }
 
-/// Points go through the shared `PointSink` of `ShmSink` (the decoder pushes them one
-/// at a time); a finished frame is sent.
+/// Points go through the shared `PointSink` of `ShmSink` (the decoder writes single
+/// returns a column at a time into the loaned sample's room, others one at a time); a
+/// finished frame is sent.
 impl FrameSink for ShmSink<'_, '_> {
     fn finish(&mut self, frame: &FrameInfo) {
         let done = FrameDone {
