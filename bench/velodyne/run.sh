@@ -61,3 +61,9 @@ echo "== command: ${pin[*]} $venv/bin/python bench/velodyne/compare.py ... --pas
     --agreement vlp16_1200rpm_50frames \
     --passes "$passes" \
     --out "$out"
+
+echo "== whole process: lidarflow export --format none vs a Python read_pcap loop (whole.py)"
+"${pin[@]}" "$venv/bin/python" bench/velodyne/whole.py \
+    --capture "$out/sim/capture.pcap" \
+    --lidarflow "$target/release/lidarflow" \
+    --rounds "${VBENCH_WHOLE_ROUNDS:-5}"
