@@ -1,4 +1,87 @@
-//! Helpers the benchmark binaries share: the thread's CPU clock and percentiles.
+//! Helpers the benchmark binaries share: the thread's CPU clock, percentiles and the
+//! decoders' timed sink.
+
+use lidarflow_cloud::{Point, PointSink};
+
+/// The decoder benchmarks' sink: the current frame's points in storage allocated once,
+/// offered for in-place writes (`spare` / `commit`, as a node's loaned iceoryx2 sample
+/// is), read at each frame's end (a consumer that looks at them: a checksum) and reset.
+pub struct RoomSink {
+    points: Vec<Point>,
+    len: usize,
+    /// Frames finished.
+    pub frames: u64,
+    /// Points of the finished frames.
+    pub points_total: u64,
+    /// Sum of each finished frame's last x, so the work cannot be optimized away.
+    pub checksum: f64,
+}
+
+impl RoomSink {
+    /// Room for `capacity` points per frame.
+    pub fn new(capacity: usize) -> Self {
+        Self {
+            points: vec![Point::default(); capacity],
+            len: 0,
+            frames: 0,
+            points_total: 0,
+            checksum: 0.0,
+        }
+    }
+
+    /// Zero the counts and drop the current frame's points.
+    pub fn reset(&mut self) {
+        self.len = 0;
+        self.frames = 0;
+        self.points_total = 0;
+        self.checksum = 0.0;
+    }
+
+    /// Ends the current frame: counts and reads its points, empties the room.
+    fn finish_frame(&mut self) {
+        let frame = std::hint::black_box(&self.points[..self.len]);
+        if let Some(p) = frame.last() {
+            self.checksum += f64::from(p.x);
+        }
+        self.frames += 1;
+        self.points_total += self.len as u64;
+        self.len = 0;
+    }
+}
+
+impl PointSink for RoomSink {
+    #[inline]
+    fn push(&mut self, point: Point) -> bool {
+        match self.points.get_mut(self.len) {
+            Some(slot) => {
+                *slot = point;
+                self.len += 1;
+                true
+            }
+            None => false,
+        }
+    }
+
+    fn spare(&mut self) -> &mut [Point] {
+        &mut self.points[self.len..]
+    }
+
+    fn commit(&mut self, n: usize) {
+        self.len = (self.len + n).min(self.points.len());
+    }
+}
+
+impl lidarflow_velodyne::FrameSink for RoomSink {
+    fn finish(&mut self, _frame: &lidarflow_velodyne::FrameInfo) {
+        self.finish_frame();
+    }
+}
+
+impl lidarflow_ouster::FrameSink for RoomSink {
+    fn finish(&mut self, _frame: &lidarflow_ouster::FrameInfo) {
+        self.finish_frame();
+    }
+}
 
 /// CPU time this thread has run, ns: the scheduler's `sum_exec_runtime` from
 /// `/proc/thread-self/schedstat`, brought up to date by a yield (the counter advances at

@@ -24,6 +24,7 @@ use lidarflow_ouster::{
     Decoder, DecoderConfig, FrameInfo, FrameSink, HeaderType, PacketFormat, Point, PointSink,
     Profile, SensorInfo,
 };
+use lidarflow_bench::RoomSink;
 use lidarflow_pcap::{Filter, Reader};
 use serde_json::json;
 
@@ -88,48 +89,6 @@ fn read_capture(data: &Path, stem: &str) -> anyhow::Result<(String, Datagrams)> 
     Ok((metadata, out))
 }
 
-/// Keeps the current frame's points in preallocated storage, offered to the decoder to
-/// write into (as a loaned iceoryx2 sample would be); counts points and frames.
-struct BenchSink {
-    points: Vec<Point>,
-    len: usize,
-    total_points: u64,
-    frames: u64,
-    checksum: f64,
-}
-
-impl PointSink for BenchSink {
-    fn push(&mut self, point: Point) -> bool {
-        match self.points.get_mut(self.len) {
-            Some(slot) => {
-                *slot = point;
-                self.len += 1;
-                true
-            }
-            None => false,
-        }
-    }
-
-    fn spare(&mut self) -> &mut [Point] {
-        &mut self.points[self.len..]
-    }
-
-    fn commit(&mut self, n: usize) {
-        self.len += n;
-    }
-}
-
-impl FrameSink for BenchSink {
-    fn finish(&mut self, _frame: &FrameInfo) {
-        self.total_points += self.len as u64;
-        self.frames += 1;
-        // Touch the output so the work cannot be optimized away.
-        if let Some(p) = self.points[..self.len].last() {
-            self.checksum += f64::from(p.x);
-        }
-        self.len = 0;
-    }
-}
 
 fn format_of(info: &SensorInfo) -> PacketFormat {
     PacketFormat::new(
@@ -244,13 +203,7 @@ fn bench(data: &Path, seconds: f64, min_frames: usize, only: Option<&str>) -> an
         let mut decoder = Decoder::new(&info, DecoderConfig::default())?;
         let capacity =
             usize::from(info.pixels_per_column) * usize::from(info.columns_per_frame) * 2;
-        let mut sink = BenchSink {
-            points: vec![Point::default(); capacity],
-            len: 0,
-            total_points: 0,
-            frames: 0,
-            checksum: 0.0,
-        };
+        let mut sink = RoomSink::new(capacity);
         let mut packets = stream.packets.clone();
         let base_id = lidarflow_ouster::LidarPacket::parse(&format, &packets[0])?.frame_id();
         let mut per_frame_ms = Vec::new();
@@ -264,7 +217,7 @@ fn bench(data: &Path, seconds: f64, min_frames: usize, only: Option<&str>) -> an
             for p in packets.iter_mut() {
                 set_frame_id(&format, p, frame_id);
             }
-            let points_before = sink.total_points;
+            let points_before = sink.points_total;
             let t0 = Instant::now();
             for p in &packets {
                 decoder.push_packet(p, 0, &mut sink);
@@ -273,7 +226,7 @@ fn bench(data: &Path, seconds: f64, min_frames: usize, only: Option<&str>) -> an
             if rep >= warmup {
                 per_frame_ms.push(dt * 1e3);
                 busy_s += dt;
-                points_measured += sink.total_points - points_before;
+                points_measured += sink.points_total - points_before;
                 packets_measured += packets.len() as u64;
             }
             rep += 1;

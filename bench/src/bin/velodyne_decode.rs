@@ -17,6 +17,7 @@ use std::time::Instant;
 
 use anyhow::{bail, Context};
 use clap::Parser;
+use lidarflow_bench::RoomSink;
 use lidarflow_pcap::{Filter, Reader};
 use lidarflow_velodyne::{
     Counters, Decoder, DecoderConfig, FrameEnd, FrameInfo, FrameSink, Model, Point, PointSink,
@@ -144,62 +145,6 @@ fn read_packets(path: &Path) -> anyhow::Result<Packets> {
     Ok(packets)
 }
 
-/// The timed sink: the current frame's points in preallocated storage that it also
-/// offers as room to write in place (`spare` / `commit`, as a loaned iceoryx2 sample
-/// does in a node), handed to `black_box` at the frame's end (a consumer that reads
-/// them) and reset.
-struct FrameBuffer {
-    points: Vec<Point>,
-    len: usize,
-    frames: u64,
-    points_total: u64,
-}
-
-impl FrameBuffer {
-    fn new() -> Self {
-        Self {
-            points: vec![Point::default(); FRAME_CAPACITY_POINTS],
-            len: 0,
-            frames: 0,
-            points_total: 0,
-        }
-    }
-
-    fn clear(&mut self) {
-        self.len = 0;
-    }
-}
-
-impl PointSink for FrameBuffer {
-    #[inline]
-    fn push(&mut self, point: Point) -> bool {
-        match self.points.get_mut(self.len) {
-            Some(slot) => {
-                *slot = point;
-                self.len += 1;
-                true
-            }
-            None => false,
-        }
-    }
-
-    fn spare(&mut self) -> &mut [Point] {
-        &mut self.points[self.len..]
-    }
-
-    fn commit(&mut self, n: usize) {
-        self.len = (self.len + n).min(self.points.len());
-    }
-}
-
-impl FrameSink for FrameBuffer {
-    fn finish(&mut self, _frame: &FrameInfo) {
-        std::hint::black_box(&self.points[..self.len]);
-        self.frames += 1;
-        self.points_total += self.len as u64;
-        self.clear();
-    }
-}
 
 /// The dump sink: every point with its frame and packet, and every frame's summary.
 struct DumpSink<W: Write> {
@@ -244,11 +189,9 @@ struct Pass {
     allocations: u64,
 }
 
-fn run_pass(template: &Decoder, packets: &Packets, sink: &mut FrameBuffer) -> Pass {
+fn run_pass(template: &Decoder, packets: &Packets, sink: &mut RoomSink) -> Pass {
     let mut decoder = template.clone();
-    sink.frames = 0;
-    sink.points_total = 0;
-    sink.clear();
+    sink.reset();
     let allocations_before = ALLOCATIONS.load(Ordering::Relaxed);
     let started = Instant::now();
     for (payload, stamp_ns) in packets.iter() {
@@ -335,7 +278,7 @@ fn main() -> anyhow::Result<()> {
     let packets = read_packets(&args.pcap)?;
     let template = Decoder::new(DecoderConfig::new(model)).context("decoder configuration")?;
 
-    let mut sink = FrameBuffer::new();
+    let mut sink = RoomSink::new(FRAME_CAPACITY_POINTS);
     let mut passes = Vec::with_capacity(args.passes);
     let mut warmup_allocations = 0;
     for i in 0..args.warmup + args.passes {
