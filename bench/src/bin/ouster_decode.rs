@@ -20,11 +20,11 @@ use std::time::Instant;
 
 use anyhow::{bail, Context};
 use clap::{Parser, Subcommand};
+use lidarflow_bench::RoomSink;
 use lidarflow_ouster::{
     Decoder, DecoderConfig, FrameInfo, FrameSink, HeaderType, PacketFormat, Point, PointSink,
     Profile, SensorInfo,
 };
-use lidarflow_bench::RoomSink;
 use lidarflow_pcap::{Filter, Reader};
 use serde_json::json;
 
@@ -88,7 +88,6 @@ fn read_capture(data: &Path, stem: &str) -> anyhow::Result<(String, Datagrams)> 
     }
     Ok((metadata, out))
 }
-
 
 fn format_of(info: &SensorInfo) -> PacketFormat {
     PacketFormat::new(

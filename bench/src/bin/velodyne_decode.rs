@@ -145,7 +145,6 @@ fn read_packets(path: &Path) -> anyhow::Result<Packets> {
     Ok(packets)
 }
 
-
 /// The dump sink: every point with its frame and packet, and every frame's summary.
 struct DumpSink<W: Write> {
     out: W,

@@ -915,10 +915,11 @@ impl Decoder {
     }
 
     /// One column's single returns as points, written to the front of `room` (a column
-    /// of the sink's spare room), for the caller to commit; returns how many. The points, their order and every count are [`Self::emit`]'s for each
-    /// channel in turn (a test compares the two paths), with the arithmetic done for
-    /// all channels at once (f64 lanes, branch-free compaction) instead of per point.
-    /// Not for dual returns or an azimuth window, which take [`Self::emit`].
+    /// of the sink's spare room) for the caller to commit; returns how many. The points,
+    /// their order and every count are [`Self::emit`]'s for each channel in turn (a test
+    /// compares the two paths), with the arithmetic done for all channels at once (f64
+    /// lanes, branch-free compaction) instead of per point. Not for dual returns or an
+    /// azimuth window, which take [`Self::emit`].
     #[allow(clippy::too_many_arguments)]
     #[inline(always)]
     fn emit_column(
@@ -1129,8 +1130,9 @@ struct Firing {
     time_ns: u64,
 }
 
-/// [`Decoder::decode`] as a kernel of [`lidarflow_cloud::simd::run`]: the per-point loop
-/// compiled for the CPU's widest instruction set (about 10 % faster with AVX2).
+/// [`Decoder::decode`] as a kernel of [`lidarflow_cloud::simd::run`]: the column path and
+/// the per-point loop compiled for the CPU's widest instruction set (with AVX2 the
+/// per-point loop measured about 10 % faster).
 struct DecodeKernel<'a, 'p, S: FrameSink + ?Sized> {
     decoder: &'a mut Decoder,
     packet: &'a DataPacket<'p>,
