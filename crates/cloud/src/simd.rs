@@ -5,9 +5,9 @@
 //! FMA, i.e. x86-64-v3, on x86-64; NEON on aarch64; the baseline otherwise), chosen at
 //! run time by [`pulp`]: one binary runs on any x86-64 and uses AVX2 where it exists.
 //! The kernel's loops, and whatever it inlines, are auto-vectorised for that set. (A
-//! closure would not do: it is compiled on its own, for the baseline, and called.) Rust neither
-//! contracts `a * b + c` into an FMA nor reorders float sums, so a kernel gives the
-//! same bits under [`run`] as without it; each kernel has a test that checks.
+//! closure would not do: it is compiled on its own, for the baseline, and called.)
+//! Rust neither contracts `a * b + c` into an FMA nor reorders float sums, so a kernel
+//! gives the same bits under [`run`] as without it; each kernel has a test that checks.
 //!
 //! Why `pulp` and not `std::arch`: the hot loops are plain Rust the compiler vectorises
 //! well once it may use 256-bit registers; hand-written intrinsics would need `unsafe`
