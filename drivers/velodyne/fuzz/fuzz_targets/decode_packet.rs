@@ -1,5 +1,6 @@
 //! Any bytes through the decoder (every model, both interpolations, a field-of-view
-//! window) and the position-packet parser: must never panic.
+//! window, a sink with and without room: the column path and the per-point one) and
+//! the position-packet parser: must never panic.
 #![no_main]
 
 use libfuzzer_sys::fuzz_target;
@@ -8,19 +9,37 @@ use lidarflow_velodyne::{
     Point, PointSink, ReturnMode, ALL_MODELS,
 };
 
-struct CountSink(usize);
+struct CountSink {
+    points: usize,
+    /// Offered as `spare` when not empty (reused: only the count matters).
+    room: Vec<Point>,
+}
+
+fn assert_finite(point: &Point) {
+    assert!(point.x.is_finite() && point.y.is_finite() && point.z.is_finite());
+}
 
 impl PointSink for CountSink {
     fn push(&mut self, point: Point) -> bool {
-        assert!(point.x.is_finite() && point.y.is_finite() && point.z.is_finite());
-        self.0 += 1;
-        self.0 < 100_000
+        assert_finite(&point);
+        self.points += 1;
+        self.points < 100_000
+    }
+
+    fn spare(&mut self) -> &mut [Point] {
+        &mut self.room
+    }
+
+    fn commit(&mut self, n: usize) {
+        assert!(n <= self.room.len());
+        self.room[..n].iter().for_each(assert_finite);
+        self.points += n;
     }
 }
 
 impl FrameSink for CountSink {
     fn finish(&mut self, _frame: &FrameInfo) {
-        self.0 = 0;
+        self.points = 0;
     }
 }
 
@@ -48,7 +67,11 @@ fuzz_target!(|data: &[u8]| {
     let Ok(mut decoder) = Decoder::new(config) else {
         return;
     };
-    let mut sink = CountSink(0);
+    let room = if selector & 0x20 != 0 { 64 } else { 0 };
+    let mut sink = CountSink {
+        points: 0,
+        room: vec![Point::default(); room],
+    };
     let _ = parse_position_packet(payload);
     decoder.push_packet(payload, host_ns, &mut sink);
     decoder.push_packet(payload, host_ns.wrapping_add(1_327_104), &mut sink);
