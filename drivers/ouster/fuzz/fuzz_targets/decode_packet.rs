@@ -66,6 +66,7 @@ fn decoders() -> &'static Vec<Option<Decoder>> {
                         crc,
                         check_serial: false,
                         reorder_window_packets: window,
+                        mount: None,
                     };
                     out.push(Decoder::new(info, config).ok());
                 }
