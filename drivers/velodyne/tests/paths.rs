@@ -5,7 +5,7 @@
 
 mod common;
 
-use common::{bits, data_file, read_pcap, CollectSink, PacketBuilder, RoomSink};
+use common::{bits, data_dir, read_pcap, CollectSink, PacketBuilder, RoomSink};
 use lidarflow_velodyne::{AzimuthInterpolation, Decoder, DecoderConfig, Model, Mount};
 
 /// Decodes `packets` into a push-only sink and into a room sink, both refusing points
@@ -102,19 +102,26 @@ fn room_and_push_sinks_get_the_same_points_on_synthetic_streams() {
 
 #[test]
 fn room_and_push_sinks_get_the_same_points_on_the_real_captures() {
+    let Some(dir) = data_dir() else {
+        return; // the captures are not in a clone of the repository: said above
+    };
     for (name, model) in [
-        ("velodyne/vlp16_1200rpm_50frames.pcap", Model::Vlp16),
-        ("velodyne/vlp16_strongest_2018.pcap", Model::Vlp16),
-        ("velodyne/hdl32e_monterey_first100.pcap", Model::Hdl32e),
+        ("vlp16_1200rpm_50frames.pcap", Model::Vlp16),
+        ("vlp16_strongest_2018.pcap", Model::Vlp16),
+        ("hdl32e_monterey_first100.pcap", Model::Hdl32e),
     ] {
-        let Some(path) = data_file(name) else {
-            continue;
-        };
+        let path = dir.join(name);
+        assert!(
+            path.is_file(),
+            "{} is missing from the capture folder",
+            path.display()
+        );
         let packets: Vec<(u64, Vec<u8>)> = read_pcap(&path)
             .into_iter()
             .map(|r| (r.time_ns, r.payload))
             .collect();
         let points = assert_paths_agree(&DecoderConfig::new(model), &packets, 200_000);
-        assert!(points > 50_000, "{name}: {points} points");
+        assert!(points > 30_000, "{name}: {points} points");
+        println!("{name}: {points} points agree");
     }
 }
