@@ -17,15 +17,17 @@ pub fn data_dir() -> Option<PathBuf> {
     }
 }
 
-/// A data file of the capture folder, or `None` (with a message) when absent.
+/// A data file of the capture folder, or `None` (with a message) when the folder is
+/// absent. A folder without the file fails the test: a misnamed capture must not turn a
+/// test into one that checks nothing.
 pub fn data_file(name: &str) -> Option<PathBuf> {
     let path = data_dir()?.join(name);
-    if path.is_file() {
-        Some(path)
-    } else {
-        println!("skipped: {} not found", path.display());
-        None
-    }
+    assert!(
+        path.is_file(),
+        "{} is missing from the capture folder",
+        path.display()
+    );
+    Some(path)
 }
 
 /// One UDP datagram of a capture.
