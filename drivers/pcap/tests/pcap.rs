@@ -172,7 +172,7 @@ const REAL_CAPTURES: &[Expected] = &[
 fn real_captures_have_the_documented_packet_counts_per_port() {
     let dir = data_dir();
     if !dir.join("velodyne").is_dir() || !dir.join("ouster").is_dir() {
-        println!("skipped: {} not found", dir.display());
+        println!("SKIPPED: {} not found", dir.display());
         return;
     }
     // Every pcap in the folders is covered by the table.
@@ -251,7 +251,7 @@ fn real_captures_have_the_documented_packet_counts_per_port() {
 fn real_capture_survives_a_read_write_read_round_trip() {
     let path = data_dir().join("velodyne/vlp16_1200rpm_50frames.pcap");
     if !path.is_file() {
-        println!("skipped: {} not found", path.display());
+        println!("SKIPPED: {} not found", path.display());
         return;
     }
     let original = std::fs::read(&path).expect("read");

@@ -1,5 +1,5 @@
 //! Golden checks on the real captures in `shared/data/velodyne` (spec §3.1, data README).
-//! Each test prints "skipped: … not found" and passes when the folder is absent.
+//! Each test prints "SKIPPED: … not found" and passes when the folder is absent.
 
 mod common;
 

@@ -12,7 +12,7 @@ pub fn data_dir() -> Option<PathBuf> {
     if dir.is_dir() {
         Some(dir)
     } else {
-        println!("skipped: capture folder {} not found", dir.display());
+        println!("SKIPPED: capture folder {} not found", dir.display());
         None
     }
 }
