@@ -249,36 +249,38 @@ mod tests {
         points
     }
 
-    fn tests_of_every_kind() -> [Test; 6] {
+    /// Each point test, as `apply` makes them from steps (boxes bounded and not).
+    fn tests_of_every_kind() -> Vec<Test> {
+        use crate::Step;
         [
-            Test::Valid,
-            Test::Range {
+            Step::RemoveInvalid,
+            Step::CropRange {
                 min_m: 1.0,
                 max_m: 50.0,
             },
-            Test::Box {
+            Step::CropBox {
                 min_m: [-20.0, -10.0, -3.0],
                 max_m: [20.0, 10.0, 3.0],
                 keep_inside: true,
-                bounded: true,
             },
-            Test::Box {
+            Step::CropBox {
                 min_m: [-2.0, -1.5, f32::NEG_INFINITY],
                 max_m: [2.0, 1.5, 0.5],
                 keep_inside: true,
-                bounded: false,
             },
-            Test::Box {
+            Step::CropBox {
                 min_m: [-2.5, -1.2, -2.0],
                 max_m: [2.5, 1.2, 0.5],
                 keep_inside: false,
-                bounded: true,
             },
-            Test::Height {
+            Step::CropHeight {
                 min_z_m: -1.5,
                 max_z_m: 2.0,
             },
         ]
+        .iter()
+        .filter_map(crate::point_test)
+        .collect()
     }
 
     #[test]

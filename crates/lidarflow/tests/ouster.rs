@@ -493,12 +493,16 @@ fn messages_export_with_the_wrong_decoder_fails_saying_what_the_packets_are() {
     let data = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data");
     let velodyne = data.join("velodyne/vlp16_1200rpm_50frames.pcap");
     let ouster = data.join("ouster/os1-32_legacy_fw2.1.1_1024x10.pcap");
-    if !velodyne.is_file() || !ouster.is_file() {
+    if !data.is_dir() {
         eprintln!(
             "SKIPPED: {} is absent (the real captures live beside the checkout in CI)",
             data.display()
         );
         return;
+    }
+    // The folder is there: a capture missing from it fails rather than skips.
+    for capture in [&velodyne, &ouster] {
+        assert!(capture.is_file(), "{} is missing", capture.display());
     }
     let export = |args: &[&str]| {
         let out = Command::new(LIDARFLOW)

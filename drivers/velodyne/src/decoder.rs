@@ -333,7 +333,9 @@ struct ChannelLut {
     horizontal_offset_m: [f64; CHANNELS_PER_BLOCK],
     distance_correction_m: [f64; CHANNELS_PER_BLOCK],
     ring: [u8; CHANNELS_PER_BLOCK],
-    /// The channel fires in the block's second sequence (VLP-16, Puck Hi-Res).
+    /// The channel fires in the block's second sequence (VLP-16, Puck Hi-Res):
+    /// `channel_sequence` as one byte per channel, which the vectorised select reads
+    /// (reading the usize array instead measured 3-5 % slower).
     second_sequence: [bool; CHANNELS_PER_BLOCK],
 }
 
